@@ -1,0 +1,35 @@
+"""chainedform: the second-order chained form, the underactuated manipulator it models, the
+Nakayama & Ito state-transition expert, Gymnasium environments and residual RL."""
+
+from chainedform.controllers import (
+    ChainedExpert,
+    ManipulatorExpert,
+    PDGains,
+    Plan,
+    SampledChainedExpert,
+    chained_expert,
+    manipulator_expert,
+    plan_rest_to_rest,
+)
+from chainedform.dynamics import ChainedParams, ManipulatorParams, SingularityError
+from chainedform.simulation import Trajectory, run_expert, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ChainedExpert",
+    "ChainedParams",
+    "ManipulatorExpert",
+    "ManipulatorParams",
+    "PDGains",
+    "Plan",
+    "SampledChainedExpert",
+    "SingularityError",
+    "Trajectory",
+    "__version__",
+    "chained_expert",
+    "manipulator_expert",
+    "plan_rest_to_rest",
+    "run_expert",
+    "simulate",
+]

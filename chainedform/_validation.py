@@ -1,0 +1,52 @@
+"""Checks for user input, applied once where it enters (constructors, reset options, CLI)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def vector(name: str, value: Any, size: int) -> NDArray[np.float64]:
+    """``value`` as a finite float array of shape ``(size,)``, or a ValueError naming ``name``."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}") from None
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return arr
+
+
+def positive(name: str, value: Any) -> float:
+    """``value`` as a finite float > 0, or a ValueError naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return v
+
+
+def finite(name: str, value: Any) -> float:
+    """``value`` as a finite float, or a ValueError naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return v
+
+
+def steps_per_period(T: float, dt: float) -> int:
+    """``T / dt`` as an integer, or a ValueError: a sampled plan needs whole samples per step."""
+    n = round(T / dt)
+    if n < 1 or abs(n * dt - T) > 1e-9 * T:
+        raise ValueError(f"period T = {T!r} s must be a whole multiple of dt = {dt!r} s")
+    return n

@@ -1,0 +1,157 @@
+"""The paper's expert: the state-transition plan tracked by PD (SPEC §2–§4).
+
+The plan is made once, before the motion, from the *nominal* start, which may differ from where
+the plant actually starts (that is the paper's initial-error experiment).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from chainedform import _validation as check
+from chainedform.controllers.planner import Plan, SampledPlan, plan_rest_to_rest
+from chainedform.controllers.tracking import PDGains, pd_input
+from chainedform.dynamics.manipulator import NOMINAL_MANIPULATOR, ManipulatorParams
+from chainedform.dynamics.maps import check_theta, chi_to_xi, u_to_alpha
+
+__all__ = [
+    "ChainedExpert",
+    "ManipulatorExpert",
+    "SampledChainedExpert",
+    "chained_expert",
+    "manipulator_expert",
+    "manipulator_plan",
+]
+
+
+def _check_c_for_pd(plan: Plan) -> None:
+    if plan.c <= 0:
+        raise ValueError(
+            f"c (transition value) must be > 0 for PD tracking, got {plan.c!r}: in step 2 "
+            "ξ̈3 = c·u1 with u1 = q3, so c < 0 flips the sign of the feedback"
+        )
+
+
+@dataclass(frozen=True)
+class ChainedExpert:
+    """Continuous-time expert for the chained form, ``u = u(t, x)``.
+
+    The law (SPEC §3), on the active coordinate ``i`` of the current step::
+
+        q_i = q_ref,i(t) + k_p (ξ_ref,i(t) − ξ_i) + k_d (ξ̇_ref,i(t) − ξ̇_i)
+
+    Attributes:
+        plan: the plan, made from the nominal start.
+        gains: PD gains.
+    """
+
+    plan: Plan
+    gains: PDGains = field(default_factory=PDGains)
+
+    def __post_init__(self) -> None:
+        _check_c_for_pd(self.plan)
+
+    def __call__(self, t: ArrayLike, x: ArrayLike, step: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Input ``u`` ``(..., 2)`` at time ``t`` and state ``x`` ``(..., 6)``; ``step`` as in
+        :meth:`Plan.evaluate`."""
+        ref = self.plan.evaluate(t, step)
+        return pd_input(ref.q, ref.xi, ref.xi_dot, x, ref.step, self.gains)
+
+
+@dataclass(frozen=True)
+class SampledChainedExpert:
+    """Sampled-data expert for the chained form, exact under zero-order hold (SPEC §5).
+
+    At sample ``k`` it holds ``q_i = q̄_i[k] + k_p (ξ_i^d[k] − ξ_i) + k_d (ξ̇_i^d[k] − ξ̇_i)``
+    where ``q̄`` is the interval average of the sinusoid and ``ξ^d`` the discrete trajectory
+    that it produces. After the last sample the input is zero.
+
+    Attributes:
+        sampled: the sampled plan.
+        gains: PD gains.
+    """
+
+    sampled: SampledPlan
+    gains: PDGains = field(default_factory=PDGains)
+
+    def __post_init__(self) -> None:
+        _check_c_for_pd(self.sampled.plan)
+
+    def __call__(self, k: ArrayLike, x: ArrayLike) -> NDArray[np.float64]:
+        """Held input ``u`` ``(..., 2)`` for sample index ``k`` (int, ``≥ 0``) and state ``x``."""
+        k = np.asarray(k, dtype=np.int64)
+        n = self.sampled.n_samples
+        kc = np.clip(k, 0, n - 1)
+        ref = self.sampled.x[kc]
+        step = np.where(k < n, self.sampled.step[kc], 6)
+        return pd_input(self.sampled.q[kc], ref[..., :3], ref[..., 3:], x, step, self.gains)
+
+
+@dataclass(frozen=True)
+class ManipulatorExpert:
+    """Continuous-time expert for the manipulator: the chained-form expert through the maps,
+    ``α(t, χ) = u_to_alpha(u(t, chi_to_xi(χ)), χ)`` (SPEC §4).
+
+    Attributes:
+        chained: the chained-form expert, planned in ξ from the nominal start.
+        params: the *nominal* link parameters (for ``L_CoP``).
+    """
+
+    chained: ChainedExpert
+    params: ManipulatorParams = NOMINAL_MANIPULATOR
+
+    @property
+    def plan(self) -> Plan:
+        """The plan in ξ coordinates."""
+        return self.chained.plan
+
+    def __call__(self, t: ArrayLike, chi: ArrayLike, step: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Input ``α`` ``(..., 2)`` at time ``t`` and manipulator state ``chi`` ``(..., 6)``."""
+        xi = chi_to_xi(chi, self.params)
+        return u_to_alpha(self.chained(t, xi, step), chi)
+
+
+def chained_expert(
+    start: ArrayLike,
+    target: ArrayLike,
+    T: float = 1.0,
+    c: float = 1.0,
+    kp: float = 1.0,
+    kd: float = 1.0,
+) -> ChainedExpert:
+    """The paper's expert for the chained form, planned from ``start`` (at rest) to ``target``."""
+    return ChainedExpert(plan_rest_to_rest(start, target, T, c), PDGains(kp, kd))
+
+
+def manipulator_plan(
+    start: ArrayLike,
+    target: ArrayLike,
+    T: float = 1.0,
+    c: float = 1.0,
+    params: ManipulatorParams = NOMINAL_MANIPULATOR,
+) -> Plan:
+    """The plan in ξ for a manipulator motion from ``start = (x, y, θ)`` to ``target``, at rest."""
+    start = check.vector("start", start, 3)
+    target = check.vector("target", target, 3)
+    check_theta(start[2], name="start theta")
+    check_theta(target[2], name="target theta")
+    xi0 = chi_to_xi(np.concatenate([start, np.zeros(3)]), params)[:3]
+    xi1 = chi_to_xi(np.concatenate([target, np.zeros(3)]), params)[:3]
+    return plan_rest_to_rest(xi0, xi1, T, c)
+
+
+def manipulator_expert(
+    start: ArrayLike,
+    target: ArrayLike,
+    T: float = 1.0,
+    c: float = 1.0,
+    kp: float = 1.0,
+    kd: float = 1.0,
+    params: ManipulatorParams = NOMINAL_MANIPULATOR,
+) -> ManipulatorExpert:
+    """The paper's expert for the manipulator, planned from the nominal ``start = (x, y, θ)``."""
+    plan = manipulator_plan(start, target, T, c, params)
+    return ManipulatorExpert(ChainedExpert(plan, PDGains(kp, kd)), params)

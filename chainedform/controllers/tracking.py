@@ -1,0 +1,75 @@
+"""PD trajectory tracking of the active coordinate (SPEC §3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from chainedform import _validation as check
+from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
+
+__all__ = ["PDGains", "pd_input"]
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """Gains of the PD tracking law; both must be > 0 for ``ë + k_d ė + k_p e = 0`` to be stable.
+
+    Attributes:
+        kp: proportional gain [1/s²].
+        kd: derivative gain [1/s].
+    """
+
+    kp: float = 1.0
+    kd: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kp", check.positive("kp", self.kp))
+        object.__setattr__(self, "kd", check.positive("kd", self.kd))
+
+
+_ACTIVE6 = np.append(np.asarray(ACTIVE), 0)
+_INPUT6 = np.append(np.asarray(_INPUT_OF_STEP), 0)
+
+
+def pd_input(
+    q_ref: ArrayLike,
+    xi_ref: ArrayLike,
+    xi_dot_ref: ArrayLike,
+    x: ArrayLike,
+    step: ArrayLike,
+    gains: PDGains,
+) -> NDArray[np.float64]:
+    """The chained-form input of the PD law on the step's active coordinate ``i``::
+
+        q_i = q_ref,i + k_p (ξ_ref,i − ξ_i) + k_d (ξ̇_ref,i − ξ̇_i)
+
+    with ``u1 = q_i`` in steps 2 (``i = 3``, not divided by ξ2) and 4 (``i = 1``), ``u2 = q_2``
+    in steps 1, 3, 5, the other input zero, and ``u = 0`` once the motion is over (step 6).
+
+    Args:
+        q_ref: reference sinusoid of each coordinate ``(..., 3)``.
+        xi_ref: reference positions ``(..., 3)``.
+        xi_dot_ref: reference velocities ``(..., 3)``.
+        x: state ``(ξ, ξ̇)`` ``(..., 6)``.
+        step: plan step 1..6, broadcastable to the batch.
+        gains: the PD gains.
+
+    Returns:
+        ``u`` of shape ``(..., 2)``.
+    """
+    x = np.asarray(x, dtype=float)
+    k = np.asarray(step) - 1
+    i = _ACTIVE6[k]
+    shape = np.broadcast_shapes(np.shape(x)[:-1], np.shape(q_ref)[:-1], np.shape(k))
+
+    def pick(a: ArrayLike, offset: int = 0) -> NDArray[np.float64]:
+        a = np.broadcast_to(np.asarray(a, dtype=float), shape + np.shape(a)[-1:])
+        return np.take_along_axis(a, np.broadcast_to(i + offset, shape)[..., None], axis=-1)[..., 0]
+
+    q = pick(q_ref) + gains.kp * (pick(xi_ref) - pick(x)) + gains.kd * (pick(xi_dot_ref) - pick(x, 3))
+    q = np.where(k < N_STEPS, q, 0.0)
+    which = np.broadcast_to(_INPUT6[k], shape)
+    return np.stack([np.where(which == 0, q, 0.0), np.where(which == 1, q, 0.0)], axis=-1)

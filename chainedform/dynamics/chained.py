@@ -1,0 +1,109 @@
+"""The second-order chained form (SPEC §1) and its exact zero-order-hold step (SPEC §5).
+
+State ``x = (ξ1, ξ2, ξ3, ξ̇1, ξ̇2, ξ̇3)`` of shape ``(..., 6)``, input ``u = (u1, u2)`` of shape
+``(..., 2)``::
+
+    ξ̈1 = u1,   ξ̈2 = u2,   ξ̈3 = ξ2 · u1
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["NOMINAL_CHAINED", "ChainedParams", "chained_f", "chained_zoh", "chained_zoh_step"]
+
+
+@dataclass(frozen=True)
+class ChainedParams:
+    """Unmodelled effects of a true chained-form plant (all zero for the nominal model).
+
+    Attributes:
+        viscous: viscous damping on each velocity, ``ξ̈ -= viscous · ξ̇`` [1/s].
+        input_gain: multiplicative actuator gain on ``(u1, u2)`` [-], nominal ``(1, 1)``.
+    """
+
+    viscous: float = 0.0
+    input_gain: tuple[float, float] = (1.0, 1.0)
+
+    @property
+    def is_nominal(self) -> bool:
+        """True when the plant is exactly the chained form (closed-form ZOH step is exact)."""
+        return self.viscous == 0.0 and tuple(self.input_gain) == (1.0, 1.0)
+
+
+NOMINAL_CHAINED = ChainedParams()
+
+
+def chained_f(
+    t: float, x: ArrayLike, u: ArrayLike, params: ChainedParams = NOMINAL_CHAINED
+) -> NDArray[np.float64]:
+    """Right-hand side ``ẋ = f(t, x, u)`` of the chained form, batch-capable.
+
+    Args:
+        t: time [s] (the system is time-invariant; kept for the ``f(t, x, u, params)`` convention).
+        x: state ``(..., 6)``.
+        u: input ``(..., 2)``.
+        params: unmodelled effects of the true plant; the default is the exact chained form.
+
+    Returns:
+        ``ẋ`` of shape ``broadcast(x, u)[..., 6]``.
+    """
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    u1 = u[..., 0] * params.input_gain[0]
+    u2 = u[..., 1] * params.input_gain[1]
+    v = x[..., 3:6]
+    acc = np.stack(np.broadcast_arrays(u1, u2, x[..., 1] * u1), axis=-1)
+    if params.viscous:
+        acc = acc - params.viscous * v
+    pos_dot = np.broadcast_to(v, acc.shape)
+    return np.concatenate([pos_dot, acc], axis=-1)
+
+
+def chained_zoh(
+    p1: Any, p2: Any, p3: Any, v1: Any, v2: Any, v3: Any, u1: Any, u2: Any, dt: Any
+) -> tuple[Any, Any, Any, Any, Any, Any]:
+    """Exact state after holding ``(u1, u2)`` for ``dt``, component-wise (SPEC §5).
+
+    Pure arithmetic, so the components may be Python floats (the single env's fast path) or
+    arrays of one batch shape (the vector env). Under a held input ``ξ1``, ``ξ2`` are quadratics
+    in time and ``ξ3`` is a quartic::
+
+        ξ2(τ)  = ξ2 + ξ̇2 τ + u2 τ²/2
+        ξ̇3(τ) = ξ̇3 + u1 (ξ2 τ + ξ̇2 τ²/2 + u2 τ³/6)
+        ξ3(τ)  = ξ3 + ξ̇3 τ + u1 (ξ2 τ²/2 + ξ̇2 τ³/6 + u2 τ⁴/24)
+
+    Returns:
+        ``(ξ1, ξ2, ξ3, ξ̇1, ξ̇2, ξ̇3)`` at ``t + dt``.
+    """
+    dt2 = dt * dt
+    dt3 = dt2 * dt
+    return (
+        p1 + v1 * dt + u1 * dt2 / 2,
+        p2 + v2 * dt + u2 * dt2 / 2,
+        p3 + v3 * dt + u1 * (p2 * dt2 / 2 + v2 * dt3 / 6 + u2 * dt3 * dt / 24),
+        v1 + u1 * dt,
+        v2 + u2 * dt,
+        v3 + u1 * (p2 * dt + v2 * dt2 / 2 + u2 * dt3 / 6),
+    )
+
+
+def chained_zoh_step(x: ArrayLike, u: ArrayLike, dt: float | ArrayLike) -> NDArray[np.float64]:
+    """Exact state after holding a constant ``u`` for ``dt`` (array form of :func:`chained_zoh`).
+
+    Args:
+        x: state ``(..., 6)``.
+        u: held input ``(..., 2)``.
+        dt: hold time [s], scalar or broadcastable to the batch.
+
+    Returns:
+        The state at ``t + dt``, shape ``(..., 6)``.
+    """
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    out = chained_zoh(*np.moveaxis(x, -1, 0), *np.moveaxis(u, -1, 0), np.asarray(dt, dtype=float))
+    return np.stack(np.broadcast_arrays(*out), axis=-1)

@@ -1,0 +1,167 @@
+"""The reduced model of the planar 3-joint arm with a passive third joint (SPEC §4).
+
+State ``χ-state = (x, y, θ, ẋ, ẏ, θ̇)`` of shape ``(..., 6)``: the center of percussion (CoP) of
+link 3 in the base frame [m] and the angle of link 3 to the X axis [rad], with their rates.
+Input ``α = (α1, α2)`` of shape ``(..., 2)``: translational acceleration along link 3 [m/s²]
+and angular acceleration about the CoP [rad/s²] (Yoshikawa et al.)::
+
+    ẍ = cos θ · α1,   ÿ = sin θ · α1,   θ̈ = α2
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["NOMINAL_MANIPULATOR", "ManipulatorParams", "manipulator_f", "manipulator_zoh", "manipulator_zoh_step"]
+
+
+def _positive(name: str, value: float) -> None:
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def _non_negative(name: str, value: float) -> None:
+    if not (np.isfinite(value) and value >= 0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ManipulatorParams:
+    """Link-3 parameters and the unmodelled effects of a true plant.
+
+    The nominal model the expert uses and the true plant an environment simulates are two
+    instances of this class, so model mismatch is a parameter, not a code path.
+
+    Attributes:
+        m3: mass of link 3 [kg].
+        d3: distance from joint 3 to the center of mass of link 3 [m].
+        I3: moment of inertia of link 3 about its center of mass [kg·m²].
+        viscous: viscous damping ``(translational [1/s], angular [1/s])``.
+        coulomb: Coulomb friction magnitude ``(translational [m/s²], angular [rad/s²])``,
+            smoothed as ``tanh(v / coulomb_speed)``.
+        coulomb_speed: velocity scale of the Coulomb smoothing [m/s or rad/s].
+        input_gain: multiplicative actuator gain on ``(α1, α2)`` [-].
+    """
+
+    m3: float = 0.6
+    d3: float = 0.3
+    I3: float = 4.5e-3
+    viscous: tuple[float, float] = (0.0, 0.0)
+    coulomb: tuple[float, float] = (0.0, 0.0)
+    coulomb_speed: float = 1e-2
+    input_gain: tuple[float, float] = field(default=(1.0, 1.0))
+
+    def __post_init__(self) -> None:
+        _positive("m3", self.m3)
+        _positive("d3", self.d3)
+        _positive("I3", self.I3)
+        _positive("coulomb_speed", self.coulomb_speed)
+        for name in ("viscous", "coulomb", "input_gain"):
+            value = getattr(self, name)
+            if len(value) != 2:
+                raise ValueError(f"{name} must have 2 entries (translational, angular), got {value!r}")
+            for v in value:
+                (_positive if name == "input_gain" else _non_negative)(name, float(v))
+
+    @property
+    def is_frictionless(self) -> bool:
+        """True when there is no damping or friction, so :func:`manipulator_zoh` is exact."""
+        return not (any(self.viscous) or any(self.coulomb))
+
+    @property
+    def L_cop(self) -> float:
+        """Distance from joint 3 to the CoP, ``(I3 + m3 d3²) / (m3 d3)`` [m]."""
+        return (self.I3 + self.m3 * self.d3**2) / (self.m3 * self.d3)
+
+
+NOMINAL_MANIPULATOR = ManipulatorParams()
+
+
+def manipulator_f(
+    t: float, x: ArrayLike, alpha: ArrayLike, params: ManipulatorParams = NOMINAL_MANIPULATOR
+) -> NDArray[np.float64]:
+    """Right-hand side of the reduced manipulator model, batch-capable.
+
+    Args:
+        t: time [s] (time-invariant; kept for the ``f(t, x, u, params)`` convention).
+        x: state ``(x, y, θ, ẋ, ẏ, θ̇)`` of shape ``(..., 6)``.
+        alpha: input ``(α1, α2)`` of shape ``(..., 2)``.
+        params: the plant; friction, damping and gain terms are zero in the nominal model.
+
+    Returns:
+        ``ẋ`` of shape ``(..., 6)``.
+    """
+    x = np.asarray(x, dtype=float)
+    alpha = np.asarray(alpha, dtype=float)
+    theta = x[..., 2]
+    a1 = alpha[..., 0] * params.input_gain[0]
+    a2 = alpha[..., 1] * params.input_gain[1]
+    acc = np.stack(np.broadcast_arrays(np.cos(theta) * a1, np.sin(theta) * a1, a2), axis=-1)
+    v = x[..., 3:6]
+    b_lin, b_ang = params.viscous
+    f_lin, f_ang = params.coulomb
+    if b_lin or b_ang or f_lin or f_ang:
+        b = np.array([b_lin, b_lin, b_ang])
+        f = np.array([f_lin, f_lin, f_ang])
+        acc = acc - b * v - f * np.tanh(v / params.coulomb_speed)
+    return np.concatenate([np.broadcast_to(v, acc.shape), acc], axis=-1)
+
+
+# Gauss-Legendre nodes and weights on [0, 1]: exact for polynomials of degree <= 7.
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
+_GL_NODES = tuple(float(v) for v in (_GL_X + 1) / 2)
+_GL_WEIGHTS = tuple(float(v) for v in _GL_W / 2)
+
+
+def manipulator_zoh(
+    x: Any, y: Any, theta: Any, xd: Any, yd: Any, thetad: Any, a1: Any, a2: Any, dt: Any
+) -> tuple[Any, Any, Any, Any, Any, Any]:
+    """State of the frictionless reduced model after holding ``(α1, α2)`` for ``dt``, component-wise.
+
+    With ``α2`` held, ``θ(s) = θ + θ̇ s + α2 s²/2`` exactly, and the position follows from the
+    integrals of ``cos θ(s)`` and ``sin θ(s)``::
+
+        ẋ(dt) = ẋ + α1 ∫₀^dt cos θ(s) ds,   x(dt) = x + ẋ dt + α1 ∫₀^dt (dt − s) cos θ(s) ds
+
+    (likewise ``y`` with ``sin``), evaluated by 4-point Gauss-Legendre quadrature, whose error is
+    ``O((θ̇ dt)⁸)``: at machine precision for any sample time an environment uses.
+    The components may be Python floats or arrays of one batch shape.
+
+    Returns:
+        ``(x, y, θ, ẋ, ẏ, θ̇)`` at ``t + dt``.
+    """
+    if isinstance(theta, np.ndarray):
+        cos, sin = np.cos, np.sin
+    else:
+        cos, sin = math.cos, math.sin
+    ic = is_ = mc = ms = 0.0
+    for s, w in zip(_GL_NODES, _GL_WEIGHTS):
+        h = s * dt
+        th = theta + thetad * h + 0.5 * a2 * h * h
+        c, sn = w * cos(th), w * sin(th)
+        ic = ic + c
+        is_ = is_ + sn
+        mc = mc + (1.0 - s) * c
+        ms = ms + (1.0 - s) * sn
+    dt2 = dt * dt
+    return (
+        x + xd * dt + a1 * mc * dt2,
+        y + yd * dt + a1 * ms * dt2,
+        theta + thetad * dt + 0.5 * a2 * dt2,
+        xd + a1 * ic * dt,
+        yd + a1 * is_ * dt,
+        thetad + a2 * dt,
+    )
+
+
+def manipulator_zoh_step(x: ArrayLike, alpha: ArrayLike, dt: float | ArrayLike) -> NDArray[np.float64]:
+    """Array form of :func:`manipulator_zoh`: state ``(..., 6)`` after holding ``α`` ``(..., 2)``."""
+    x = np.asarray(x, dtype=float)
+    alpha = np.asarray(alpha, dtype=float)
+    out = manipulator_zoh(*np.moveaxis(x, -1, 0), *np.moveaxis(alpha, -1, 0), np.asarray(dt, dtype=float))
+    return np.stack(np.broadcast_arrays(*out), axis=-1)
