@@ -6,21 +6,29 @@ the plant actually starts (that is the paper's initial-error experiment).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from chainedform import _validation as check
-from chainedform.controllers.planner import Plan, SampledPlan, plan_rest_to_rest
-from chainedform.controllers.tracking import PDGains, pd_input
+from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, Plan, SampledPlan, plan_rest_to_rest
+from chainedform.controllers.tracking import PDGains, pd, pd_input
 from chainedform.dynamics.manipulator import NOMINAL_MANIPULATOR, ManipulatorParams
-from chainedform.dynamics.maps import check_theta, chi_to_xi, u_to_alpha
+from chainedform.dynamics.maps import (
+    check_theta,
+    chi_to_xi,
+    chi_to_xi_components,
+    u_to_alpha,
+    u_to_alpha_components,
+)
 
 __all__ = [
     "ChainedExpert",
     "ManipulatorExpert",
     "SampledChainedExpert",
+    "SampledManipulatorExpert",
     "chained_expert",
     "manipulator_expert",
     "manipulator_plan",
@@ -61,6 +69,16 @@ class ChainedExpert:
         return pd_input(ref.q, ref.xi, ref.xi_dot, x, ref.step, self.gains)
 
 
+def _pd_table(sampled: SampledPlan) -> list[tuple[int, int, float, float, float]]:
+    """Per sample: (input index, active coordinate, held q, reference position, velocity)."""
+    rows = []
+    for k in range(sampled.n_samples):
+        s = int(sampled.step[k]) - 1
+        i = ACTIVE[s]
+        rows.append((_INPUT_OF_STEP[s], i, float(sampled.q[k, i]), float(sampled.x[k, i]), float(sampled.x[k, 3 + i])))
+    return rows
+
+
 @dataclass(frozen=True)
 class SampledChainedExpert:
     """Sampled-data expert for the chained form, exact under zero-order hold (SPEC §5).
@@ -79,6 +97,16 @@ class SampledChainedExpert:
 
     def __post_init__(self) -> None:
         _check_c_for_pd(self.sampled.plan)
+        object.__setattr__(self, "_table", _pd_table(self.sampled))
+
+    def input_at(self, k: int, x: Sequence[float]) -> tuple[float, float]:
+        """Held input ``(u1, u2)`` at sample ``k`` for one state ``x`` (6 floats): the fast path
+        of a single environment, same law as :meth:`__call__`."""
+        if k >= len(self._table):  # type: ignore[attr-defined]
+            return (0.0, 0.0)
+        j, i, q_ref, r, r_dot = self._table[k]  # type: ignore[attr-defined]
+        q = pd(q_ref, r - x[i], r_dot - x[i + 3], self.gains)
+        return (q, 0.0) if j == 0 else (0.0, q)
 
     def __call__(self, k: ArrayLike, x: ArrayLike) -> NDArray[np.float64]:
         """Held input ``u`` ``(..., 2)`` for sample index ``k`` (int, ``≥ 0``) and state ``x``."""
@@ -155,3 +183,69 @@ def manipulator_expert(
     """The paper's expert for the manipulator, planned from the nominal ``start = (x, y, θ)``."""
     plan = manipulator_plan(start, target, T, c, params)
     return ManipulatorExpert(ChainedExpert(plan, PDGains(kp, kd)), params)
+
+
+@dataclass(frozen=True)
+class SampledManipulatorExpert:
+    """Sampled-data expert for the manipulator under a zero-order hold on ``α``.
+
+    ``theta_aware=False`` is the paper's law at the samples: the chained-form sampled expert
+    (exact for ``u`` held in ξ) mapped through ``α = α(u, χ_k)``. Since ``α`` held over ``dt`` is
+    not ``u`` held (θ moves within the sample), it pays an ``O(dt)`` error (SPEC §5).
+
+    ``theta_aware=True`` accounts for the hold: in steps 1, 3, 5 (``u1 = 0``, so ``α1 = 0``) only θ
+    moves and ``θ̈ = α2`` is a double integrator, so ξ2 is steered through θ, with the same
+    interval-averaged sinusoid and PD on θ between the same waypoints ``θ = arctan ξ2``; in
+    steps 2 and 4 θ is at rest, ``α1 = u1 sec θ`` held is exactly ``u`` held, and the chained-form
+    sampled law is used. Nominally exact under the hold.
+
+    Attributes:
+        chained: the chained-form sampled expert in ξ.
+        theta: the sampled expert whose coordinate 2 is θ (used in steps 1, 3, 5 when theta-aware).
+        params: the nominal link parameters (for ``L_CoP``).
+        theta_aware: which of the two laws above.
+    """
+
+    chained: SampledChainedExpert
+    theta: SampledChainedExpert
+    params: ManipulatorParams = NOMINAL_MANIPULATOR
+    theta_aware: bool = False
+
+    @classmethod
+    def from_plan(
+        cls,
+        plan: Plan,
+        dt: float,
+        gains: PDGains = PDGains(),
+        params: ManipulatorParams = NOMINAL_MANIPULATOR,
+        theta_aware: bool = False,
+    ) -> SampledManipulatorExpert:
+        """Build both laws from the ξ plan at sample time ``dt``."""
+        w = plan.waypoints
+        theta_plan = plan_rest_to_rest(
+            (w[0, 0], np.arctan(w[0, 1]), w[0, 2]), (w[5, 0], np.arctan(w[5, 1]), w[5, 2]), plan.T,
+            float(np.arctan(plan.c)),
+        )
+        return cls(
+            SampledChainedExpert(plan.sampled(dt), gains),
+            SampledChainedExpert(theta_plan.sampled(dt), gains),
+            params,
+            theta_aware,
+        )
+
+    @property
+    def plan(self) -> Plan:
+        """The plan in ξ."""
+        return self.chained.sampled.plan
+
+    def input_at(self, k: int, chi: Sequence[float]) -> tuple[float, float]:
+        """Held ``α = (α1, α2)`` at sample ``k`` for one manipulator state ``chi`` (6 floats)."""
+        table = self.chained._table  # type: ignore[attr-defined]
+        if k >= len(table):
+            return (0.0, 0.0)
+        if self.theta_aware and table[k][0] == 1:
+            # coordinate 2 of the θ plan is θ: reorder χ to (x, θ, y, ẋ, θ̇, ẏ)
+            return self.theta.input_at(k, (chi[0], chi[2], chi[1], chi[3], chi[5], chi[4]))
+        xi = chi_to_xi_components(*chi, self.params.L_cop)
+        u1, u2 = self.chained.input_at(k, xi)
+        return u_to_alpha_components(u1, u2, chi[2], chi[5])

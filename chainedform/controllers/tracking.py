@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -10,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 from chainedform import _validation as check
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
 
-__all__ = ["PDGains", "pd_input"]
+__all__ = ["PDGains", "pd", "pd_input"]
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,18 @@ class PDGains:
     def __post_init__(self) -> None:
         object.__setattr__(self, "kp", check.positive("kp", self.kp))
         object.__setattr__(self, "kd", check.positive("kd", self.kd))
+
+
+def pd(q_ref: Any, e: Any, e_dot: Any, gains: PDGains) -> Any:
+    """The PD law on one coordinate, ``q = q_ref + k_p e + k_d ė`` (floats or arrays).
+
+    Args:
+        q_ref: feedforward (the reference sinusoid).
+        e: position error, reference minus state.
+        e_dot: velocity error, reference minus state.
+        gains: the PD gains.
+    """
+    return q_ref + gains.kp * e + gains.kd * e_dot
 
 
 _ACTIVE6 = np.append(np.asarray(ACTIVE), 0)
@@ -69,7 +82,7 @@ def pd_input(
         a = np.broadcast_to(np.asarray(a, dtype=float), shape + np.shape(a)[-1:])
         return np.take_along_axis(a, np.broadcast_to(i + offset, shape)[..., None], axis=-1)[..., 0]
 
-    q = pick(q_ref) + gains.kp * (pick(xi_ref) - pick(x)) + gains.kd * (pick(xi_dot_ref) - pick(x, 3))
+    q = pd(pick(q_ref), pick(xi_ref) - pick(x), pick(xi_dot_ref) - pick(x, 3), gains)
     q = np.where(k < N_STEPS, q, 0.0)
     which = np.broadcast_to(_INPUT6[k], shape)
     return np.stack([np.where(which == 0, q, 0.0), np.where(which == 1, q, 0.0)], axis=-1)

@@ -15,6 +15,8 @@ from chainedform.dynamics.maps import (
     alpha_to_u,
     check_theta,
     chi_to_xi,
+    chi_to_xi_components,
+    u_to_alpha_components,
     u_to_alpha,
     xi_to_chi,
 )
@@ -32,6 +34,8 @@ __all__ = [
     "chained_zoh_step",
     "check_theta",
     "chi_to_xi",
+    "chi_to_xi_components",
+    "u_to_alpha_components",
     "manipulator_f",
     "manipulator_zoh",
     "manipulator_zoh_step",

@@ -46,6 +46,9 @@ class ManipulatorParams:
             smoothed as ``tanh(v / coulomb_speed)``.
         coulomb_speed: velocity scale of the Coulomb smoothing [m/s or rad/s].
         input_gain: multiplicative actuator gain on ``(α1, α2)`` [-].
+        centripetal: ``δ = L_model − L_true`` [m]: when the controller's CoP is off the true one
+            by δ along link 3, the commanded joint-3 acceleration gives the true CoP an extra
+            ``δ θ̇²`` along the link (``α1 → g1 α1 + δ θ̇²``); zero for the nominal plant.
     """
 
     m3: float = 0.6
@@ -55,6 +58,7 @@ class ManipulatorParams:
     coulomb: tuple[float, float] = (0.0, 0.0)
     coulomb_speed: float = 1e-2
     input_gain: tuple[float, float] = field(default=(1.0, 1.0))
+    centripetal: float = 0.0
 
     def __post_init__(self) -> None:
         _positive("m3", self.m3)
@@ -99,7 +103,7 @@ def manipulator_f(
     x = np.asarray(x, dtype=float)
     alpha = np.asarray(alpha, dtype=float)
     theta = x[..., 2]
-    a1 = alpha[..., 0] * params.input_gain[0]
+    a1 = alpha[..., 0] * params.input_gain[0] + params.centripetal * x[..., 5] ** 2
     a2 = alpha[..., 1] * params.input_gain[1]
     acc = np.stack(np.broadcast_arrays(np.cos(theta) * a1, np.sin(theta) * a1, a2), axis=-1)
     v = x[..., 3:6]
@@ -119,7 +123,16 @@ _GL_WEIGHTS = tuple(float(v) for v in _GL_W / 2)
 
 
 def manipulator_zoh(
-    x: Any, y: Any, theta: Any, xd: Any, yd: Any, thetad: Any, a1: Any, a2: Any, dt: Any
+    x: Any,
+    y: Any,
+    theta: Any,
+    xd: Any,
+    yd: Any,
+    thetad: Any,
+    a1: Any,
+    a2: Any,
+    dt: Any,
+    centripetal: float = 0.0,
 ) -> tuple[Any, Any, Any, Any, Any, Any]:
     """State of the frictionless reduced model after holding ``(α1, α2)`` for ``dt``, component-wise.
 
@@ -128,7 +141,8 @@ def manipulator_zoh(
 
         ẋ(dt) = ẋ + α1 ∫₀^dt cos θ(s) ds,   x(dt) = x + ẋ dt + α1 ∫₀^dt (dt − s) cos θ(s) ds
 
-    (likewise ``y`` with ``sin``), evaluated by 4-point Gauss-Legendre quadrature, whose error is
+    (likewise ``y`` with ``sin``; with ``centripetal = δ ≠ 0``, ``α1`` becomes ``α1 + δ θ̇(s)²``
+    inside the integrals; input gains are applied by the caller), evaluated by 4-point Gauss-Legendre quadrature, whose error is
     ``O((θ̇ dt)⁸)``: at machine precision for any sample time an environment uses.
     The components may be Python floats or arrays of one batch shape.
 
@@ -143,18 +157,22 @@ def manipulator_zoh(
     for s, w in zip(_GL_NODES, _GL_WEIGHTS):
         h = s * dt
         th = theta + thetad * h + 0.5 * a2 * h * h
-        c, sn = w * cos(th), w * sin(th)
+        acc = a1
+        if centripetal:
+            wd = thetad + a2 * h
+            acc = a1 + centripetal * wd * wd
+        c, sn = w * acc * cos(th), w * acc * sin(th)
         ic = ic + c
         is_ = is_ + sn
         mc = mc + (1.0 - s) * c
         ms = ms + (1.0 - s) * sn
     dt2 = dt * dt
     return (
-        x + xd * dt + a1 * mc * dt2,
-        y + yd * dt + a1 * ms * dt2,
+        x + xd * dt + mc * dt2,
+        y + yd * dt + ms * dt2,
         theta + thetad * dt + 0.5 * a2 * dt2,
-        xd + a1 * ic * dt,
-        yd + a1 * is_ * dt,
+        xd + ic * dt,
+        yd + is_ * dt,
         thetad + a2 * dt,
     )
 

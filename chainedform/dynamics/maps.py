@@ -12,6 +12,9 @@ when ``|θ| > π/2 − margin`` (or θ is not finite) instead of returning inf o
 
 from __future__ import annotations
 
+import math
+from typing import Any, Callable
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -22,6 +25,8 @@ __all__ = [
     "SingularityError",
     "check_theta",
     "chi_to_xi",
+    "chi_to_xi_components",
+    "u_to_alpha_components",
     "xi_to_chi",
     "alpha_to_u",
     "u_to_alpha",
@@ -55,15 +60,33 @@ def check_theta(theta: ArrayLike, margin: float = THETA_MARGIN, name: str = "the
         )
 
 
+def _trig(theta: Any) -> tuple[Callable[[Any], Any], Callable[[Any], Any]]:
+    return (np.cos, np.tan) if isinstance(theta, np.ndarray) else (math.cos, math.tan)
+
+
+def chi_to_xi_components(
+    x: Any, y: Any, theta: Any, xd: Any, yd: Any, thetad: Any, L_cop: float
+) -> tuple[Any, Any, Any, Any, Any, Any]:
+    """Component-wise ``χ → ξ`` (floats or arrays of one shape); θ is assumed in the domain."""
+    cos, tan = _trig(theta)
+    c = cos(theta)
+    return (x - L_cop, tan(theta), y, xd, thetad / (c * c), yd)
+
+
+def u_to_alpha_components(u1: Any, u2: Any, theta: Any, thetad: Any) -> tuple[Any, Any]:
+    """Component-wise ``u → α`` at ``(θ, θ̇)``: ``α1 = u1 sec θ``, ``α2 = u2 cos²θ − 2 θ̇² tan θ``."""
+    cos, tan = _trig(theta)
+    c = cos(theta)
+    return (u1 / c, u2 * c * c - 2.0 * thetad * thetad * tan(theta))
+
+
 def chi_to_xi(
     chi: ArrayLike, params: ManipulatorParams = NOMINAL_MANIPULATOR, margin: float = THETA_MARGIN
 ) -> NDArray[np.float64]:
     """Manipulator state ``(x, y, θ, ẋ, ẏ, θ̇)`` → chained-form state ``(ξ, ξ̇)``, shape ``(..., 6)``."""
     chi = np.asarray(chi, dtype=float)
-    x, y, theta, xd, yd, thetad = np.moveaxis(chi, -1, 0)
-    check_theta(theta, margin)
-    sec2 = 1.0 / np.cos(theta) ** 2
-    return np.stack([x - params.L_cop, np.tan(theta), y, xd, thetad * sec2, yd], axis=-1)
+    check_theta(chi[..., 2], margin)
+    return np.stack(chi_to_xi_components(*np.moveaxis(chi, -1, 0), params.L_cop), axis=-1)
 
 
 def xi_to_chi(
@@ -81,12 +104,9 @@ def u_to_alpha(u: ArrayLike, chi: ArrayLike, margin: float = THETA_MARGIN) -> ND
     """Chained-form input ``u`` → manipulator input ``α`` at state ``χ``, shape ``(..., 2)``."""
     u = np.asarray(u, dtype=float)
     chi = np.asarray(chi, dtype=float)
-    theta, thetad = chi[..., 2], chi[..., 5]
-    check_theta(theta, margin)
-    cos = np.cos(theta)
-    a1 = u[..., 0] / cos
-    a2 = u[..., 1] * cos**2 - 2.0 * thetad**2 * np.tan(theta)
-    return np.stack(np.broadcast_arrays(a1, a2), axis=-1)
+    check_theta(chi[..., 2], margin)
+    out = u_to_alpha_components(u[..., 0], u[..., 1], chi[..., 2], chi[..., 5])
+    return np.stack(np.broadcast_arrays(*out), axis=-1)
 
 
 def alpha_to_u(alpha: ArrayLike, chi: ArrayLike, margin: float = THETA_MARGIN) -> NDArray[np.float64]:
