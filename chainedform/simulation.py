@@ -73,7 +73,7 @@ def simulate(
         x0: initial state ``(6,)``.
         t_final: end time [s], > 0.
         breakpoints: times in ``(0, t_final)`` at which integration restarts.
-        params: passed to ``f`` (the true plant).
+        params: passed to ``f`` (the true plant); ``None`` leaves ``f`` its own default.
         method: a :func:`scipy.integrate.solve_ivp` method.
         rtol: relative tolerance.
         atol: absolute tolerance (default ``rtol · 1e-2``).
@@ -90,11 +90,12 @@ def simulate(
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     bps = np.asarray(breakpoints, dtype=float)
     edges = np.concatenate([[0.0], np.sort(bps[(bps > 0) & (bps < t_final)]), [t_final]])
+    f_args = () if params is None else (params,)
     ts, xs, us, steps = [], [], [], []
     x = x0
     for seg, (a, b) in enumerate(zip(edges[:-1], edges[1:]), start=1):
         def rhs(t: float, y: NDArray[np.float64], seg: int = seg) -> NDArray[np.float64]:
-            return f(t, y, controller(t, y, seg), params)
+            return f(t, y, controller(t, y, seg), *f_args)
 
         t_eval = np.linspace(a, b, samples_per_segment)
         sol = solve_ivp(rhs, (a, b), x, method=method, t_eval=t_eval, rtol=rtol, atol=atol)
