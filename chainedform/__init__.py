@@ -13,6 +13,9 @@ from chainedform.controllers import (
 )
 from chainedform.dynamics import ChainedParams, ManipulatorParams, SingularityError
 from chainedform.simulation import Trajectory, run_expert, simulate
+from chainedform.envs import register_envs
+
+register_envs()
 
 __version__ = "0.1.0"
 

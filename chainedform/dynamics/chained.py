@@ -23,16 +23,20 @@ class ChainedParams:
 
     Attributes:
         viscous: viscous damping on each velocity, ``ξ̈ -= viscous · ξ̇`` [1/s].
+        coulomb: Coulomb friction on each velocity, ``ξ̈ -= coulomb · tanh(ξ̇ / coulomb_speed)``.
+        coulomb_speed: velocity scale of the Coulomb smoothing.
         input_gain: multiplicative actuator gain on ``(u1, u2)`` [-], nominal ``(1, 1)``.
     """
 
     viscous: float = 0.0
+    coulomb: float = 0.0
+    coulomb_speed: float = 1e-2
     input_gain: tuple[float, float] = (1.0, 1.0)
 
     @property
-    def is_nominal(self) -> bool:
-        """True when the plant is exactly the chained form (closed-form ZOH step is exact)."""
-        return self.viscous == 0.0 and tuple(self.input_gain) == (1.0, 1.0)
+    def is_frictionless(self) -> bool:
+        """True without damping or friction, so :func:`chained_zoh` (with the gains) is exact."""
+        return self.viscous == 0.0 and self.coulomb == 0.0
 
 
 NOMINAL_CHAINED = ChainedParams()
@@ -58,8 +62,8 @@ def chained_f(
     u2 = u[..., 1] * params.input_gain[1]
     v = x[..., 3:6]
     acc = np.stack(np.broadcast_arrays(u1, u2, x[..., 1] * u1), axis=-1)
-    if params.viscous:
-        acc = acc - params.viscous * v
+    if params.viscous or params.coulomb:
+        acc = acc - params.viscous * v - params.coulomb * np.tanh(v / params.coulomb_speed)
     pos_dot = np.broadcast_to(v, acc.shape)
     return np.concatenate([pos_dot, acc], axis=-1)
 

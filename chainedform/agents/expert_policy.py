@@ -1,0 +1,110 @@
+"""The paper's expert as a policy with stable-baselines3's ``predict`` signature."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["ExpertPolicy", "expert_views"]
+
+
+def expert_views(env: Any) -> list[Any]:
+    """The per-sub-env views an expert reads: the unwrapped single envs, or a vector env's views.
+
+    Accepts a Gymnasium env (wrapped or not), a Gymnasium vector env (native or ``SyncVectorEnv``)
+    or a stable-baselines3 ``VecEnv`` (``DummyVecEnv``, or an adapter of a native vector env).
+    A view has ``sample_index``, ``measured_state``, ``episode_id`` and ``make_expert(...)``.
+    """
+    if hasattr(env, "expert_views"):
+        return list(env.expert_views())
+    for attr in ("envs",):  # DummyVecEnv, SyncVectorEnv
+        if hasattr(env, attr):
+            return [v for e in getattr(env, attr) for v in expert_views(e)]
+    if hasattr(env, "venv"):  # SB3 VecEnv wrappers (VecMonitor, VecNormalize, ...)
+        return expert_views(env.venv)
+    base = getattr(env, "unwrapped", env)
+    if hasattr(base, "expert_views"):
+        return list(base.expert_views())
+    if not hasattr(base, "make_expert"):
+        raise ValueError(
+            f"ExpertPolicy needs a chainedform env (or a vector env of them), got {type(env).__name__}"
+        )
+    return [base]
+
+
+class ExpertPolicy:
+    """The state-transition plan with PD tracking, acting on chainedform envs.
+
+    It re-plans for each sub-env whenever that sub-env starts an episode, from what the env
+    exposes at reset (nominal start, target, ``T``, ``dt``), and reads the measured state in full
+    precision (the float32 observation would cost the expert its 1e-9 accuracy). So it acts on
+    the env it was built from: ``predict`` must be given that env's current observation.
+
+    Args:
+        env: the env (see :func:`expert_views`).
+        theta_aware: on the manipulator, the sampled-data-aware variant instead of the paper's law.
+        kp: PD proportional gain.
+        kd: PD derivative gain.
+        c: transition value of the plan.
+    """
+
+    def __init__(self, env: Any, theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0):
+        self.env = env
+        self.views = expert_views(env)
+        self.theta_aware = bool(theta_aware)
+        self.kp, self.kd, self.c = kp, kd, c
+        self._experts: list[Any] = [None] * len(self.views)
+        self._episodes: list[int] = [-2] * len(self.views)
+
+    def _expert(self, i: int) -> Any:
+        view = self.views[i]
+        eid = view.episode_id
+        if eid != self._episodes[i]:
+            self._experts[i] = view.make_expert(self.theta_aware, self.kp, self.kd, self.c)
+            self._episodes[i] = eid
+        return self._experts[i]
+
+    def action(self, i: int = 0) -> tuple[float, float]:
+        """The expert's held input for sub-env ``i`` now."""
+        view = self.views[i]
+        return self._expert(i).input_at(view.sample_index, view.measured_state)  # type: ignore[no-any-return]
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float64], None]:
+        """Actions for the observation(s) of the env(s), as in stable-baselines3.
+
+        Args:
+            observation: ``(15,)`` for a single env or ``(n_envs, 15)``.
+            state: unused (no recurrent state).
+            episode_start: unused (episodes are detected from the env).
+            deterministic: unused (the expert is deterministic).
+
+        Returns:
+            ``(actions, None)``; actions are float64 ``(2,)`` or ``(n_envs, 2)``.
+        """
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        n = 1 if single else obs.shape[0]
+        if n != len(self.views) or obs.shape[-1] != 15:
+            raise ValueError(
+                f"observation must have shape (15,) or ({len(self.views)}, 15) for this env, got {obs.shape}"
+            )
+        rows = obs[None] if single else obs
+        out = np.empty((n, 2))
+        for i in range(n):
+            view = self.views[i]
+            m = view.measured_state
+            if abs(float(rows[i, 0]) - m[0]) > 1e-5 * (1 + abs(m[0])):
+                raise ValueError(
+                    f"observation of sub-env {i} does not match that env's state: ExpertPolicy acts on the "
+                    "env it was built from, and predict needs that env's current observation"
+                )
+            out[i] = self._expert(i).input_at(view.sample_index, m)
+        return (out[0] if single else out), None

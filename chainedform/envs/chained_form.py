@@ -1,0 +1,141 @@
+"""``chainedform/ChainedForm-v0``: the second-order chained form, rest to rest."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from chainedform.controllers import PDGains, SampledChainedExpert, plan_rest_to_rest
+from chainedform.dynamics import ChainedParams, chained_f, chained_zoh, rk4_hold
+from chainedform.envs.rest_to_rest import RestToRestEnv
+from chainedform.envs.scenarios import Perturbation
+
+__all__ = ["ChainedFormEnv"]
+
+
+class ChainedFormEnv(RestToRestEnv):
+    """## Description
+
+    The second-order chained form (SPEC §1), the canonical form of underactuated manipulators
+    with a passive joint, V/STOL aircraft, hovercraft and cranes::
+
+        ξ̈1 = u1,   ξ̈2 = u2,   ξ̈3 = ξ2 · u1
+
+    The task is rest to rest: from a start ``ξ(0)`` at rest, reach the target ``ξ*`` at rest at
+    ``t = 5T``, the horizon of the Nakayama & Ito state-transition plan (five steps of period
+    ``T``). No smooth time-invariant feedback can do it (Brockett), so the observation carries
+    time. The environment steps exactly: a held input has a closed-form solution (SPEC §5).
+
+    ## Action Space
+
+    ``Box(-b, b, (2,), float32)``, the inputs held over ``dt`` (zero-order hold). Actions out of
+    the bounds are clipped; a NaN or infinite action raises ``ValueError`` and leaves the state
+    untouched.
+
+    | Num | Action | Min | Max |
+    |-----|--------|-----|-----|
+    | 0   | u1     | -b1 | b1  |
+    | 1   | u2     | -b2 | b2  |
+
+    ``b = action_bound`` (default 20).
+
+    ## Observation Space
+
+    ``Box((15,), float32)``:
+
+    | Num   | Observation                        | Min  | Max |
+    |-------|------------------------------------|------|-----|
+    | 0-2   | ξ1, ξ2, ξ3 (measured)              | -10  | 10  |
+    | 3-5   | ξ̇1, ξ̇2, ξ̇3 (measured)           | -20  | 20  |
+    | 6-8   | target ξ*                          | -10  | 10  |
+    | 9-11  | nominal start (what the expert planned from) | -10 | 10 |
+    | 12    | t / 5T                             | 0    | 1   |
+    | 13-14 | sin ωt, cos ωt, ``ω = 2π/T``        | -1   | 1   |
+
+    ## Rewards
+
+    With ``D = sqrt(|ξ − ξ*|² + w_v |ξ̇|²)`` and the potential ``Φ = −log(D + δ)``::
+
+        r_k = Φ(s_{k+1}) − Φ(s_k) − β |a_k|² dt
+
+    so the undiscounted return is ``log(D_0 + δ) − log(D_K + δ) − β Σ|a|² dt``: a monotone function
+    of how close the motion ends to the target at rest, up to effort. A terminating step gives
+    ``−failure_penalty`` instead. Defaults ``w_v = 1``, ``δ = 1e-3``, ``β = 1e-3``, penalty 10.
+
+    ## Starting State
+
+    The paper's case by default: ``ξ(0) = (3, 0.5, 1)`` at rest, target ``ξ* = (1, 1, 0)``
+    (SPEC §2). ``start``/``target`` (constructor or ``reset(options=...)``) set them (allowed
+    ``|ξi| ≤ 5``), or ``"random"`` samples them uniformly per episode from
+    ``START_RANGE = [1, 4] × [−1, 1] × [−1.5, 1.5]`` and ``TARGET_RANGE = [−1, 2] × [−1, 1] × [−1.5, 1.5]``.
+    A scenario may move the plant's actual start away from the nominal one.
+
+    ## Episode End
+
+    Truncated after ``5T / dt`` steps (the plan's horizon; the env counts it, so ``T`` and ``dt``
+    can change). Terminated when the state is non-finite or leaves the observation bounds
+    (``|ξ| > 10`` or ``|ξ̇| > 20``), with ``−failure_penalty``.
+    ``info`` at every step: ``position_error`` (ξ − ξ*, 3 values), ``velocity_error`` (ξ̇, 3),
+    ``is_success`` (every ``|position error| ≤ position_tolerance`` and ``|velocity error| ≤
+    velocity_tolerance``, defaults 1e-2), ``step`` (plan step 1..5, 6 after) and ``time``.
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym
+    import chainedform
+    env = gym.make("chainedform/ChainedForm-v0", scenario="theta-error", dt=0.01)
+    ```
+
+    ``start``, ``target`` (3 numbers or ``"random"``), ``scenario`` (see
+    :mod:`chainedform.envs.scenarios`; on this env ``theta-error`` perturbs ``ξ2 = tan θ``,
+    ``mismatch`` the input gains), ``T`` (1 s), ``dt`` (0.01 s; ``T`` a whole multiple),
+    ``action_bound``, ``velocity_weight``, ``error_floor``, ``effort_weight``,
+    ``failure_penalty``, ``position_tolerance``, ``velocity_tolerance``, ``render_mode``.
+
+    ## Version History
+
+    * v0: initial version.
+
+    ## References
+
+    Nakayama & Ito, state-transition feedforward control of the second-order chained form;
+    Yoshikawa et al., the underactuated manipulator's reduced model.
+    """
+
+    system = "chained"
+    coordinates = ("xi1", "xi2", "xi3")
+    DEFAULT_START = (3.0, 0.5, 1.0)
+    DEFAULT_TARGET = (1.0, 1.0, 0.0)
+    START_RANGE = ((1.0, -1.0, -1.5), (4.0, 1.0, 1.5))
+    TARGET_RANGE = ((-1.0, -1.0, -1.5), (2.0, 1.0, 1.5))
+    START_LIMIT = (5.0, 5.0, 5.0)
+    POSITION_LIMIT = (10.0, 10.0, 10.0)
+    VELOCITY_LIMIT = (20.0, 20.0, 20.0)
+
+    def _make_plant(self, p: Perturbation) -> ChainedParams:
+        g = p.input_gain
+        return ChainedParams(
+            viscous=p.viscous,
+            coulomb=p.coulomb,
+            input_gain=(g[0] * (1 + p.model_error), g[1] * (1 + p.model_error)),
+        )
+
+    def _plant_step(self, state: Sequence[float], u1: float, u2: float) -> Sequence[float]:
+        plant: ChainedParams = self._plant
+        if plant.is_frictionless:
+            return chained_zoh(*state, plant.input_gain[0] * u1, plant.input_gain[1] * u2, self.cfg.dt)
+        return rk4_hold(chained_f, 0.0, np.array(state), np.array((u1, u2)), self.cfg.dt, plant).tolist()
+
+    def _true_start(self, start: tuple[float, float, float], p: Perturbation) -> list[float]:
+        xi2 = math.tan((1 + p.theta_error) * math.atan(start[1]))
+        o = p.start_offset
+        return [start[0] + o[0], xi2 + o[1], start[2] + o[2], 0.0, 0.0, 0.0]
+
+    def make_expert(self, theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0) -> Any:
+        """The sampled-data expert (exact under the hold), planned from the nominal start."""
+        plan = plan_rest_to_rest(self.nominal_start, self.target, self.cfg.T, c)
+        return SampledChainedExpert(plan.sampled(self.cfg.dt), PDGains(kp, kd))

@@ -1,0 +1,175 @@
+"""``chainedform/Manipulator-v0``: the planar arm with a passive third joint, rest to rest."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from chainedform import _validation as check
+from chainedform.controllers import PDGains, SampledManipulatorExpert, manipulator_plan
+from chainedform.dynamics import NOMINAL_MANIPULATOR, ManipulatorParams, manipulator_f, manipulator_zoh, rk4_hold
+from chainedform.envs.rest_to_rest import RestToRestEnv
+from chainedform.envs.scenarios import Perturbation
+
+__all__ = ["ManipulatorEnv"]
+
+
+class ManipulatorEnv(RestToRestEnv):
+    """## Description
+
+    A planar three-joint arm, joints 1 and 2 actuated, joint 3 passive; through the dynamic
+    coupling the accelerations at the center of percussion (CoP) of link 3 act as inputs
+    (Yoshikawa et al., SPEC §4)::
+
+        ẍ = cos θ · α1,   ÿ = sin θ · α1,   θ̈ = α2
+
+    ``(x, y)`` is the CoP in the base frame [m], θ the angle of link 3 to the X axis [rad]. The
+    task is rest to rest in ``5T``. The plant steps exactly under the hold (θ is a quadratic in
+    time within a sample; the CoP integrals by 4-point Gauss-Legendre), or by RK4 when a scenario
+    adds damping or friction. The model is singular at ``θ = ±π/2``: the episode ends before.
+
+    ## Action Space
+
+    ``Box(-b, b, (2,), float32)``, held over ``dt``; out-of-bound actions are clipped; a NaN or
+    infinite action raises ``ValueError`` and leaves the state untouched.
+
+    | Num | Action                                   | Min | Max |
+    |-----|------------------------------------------|-----|-----|
+    | 0   | α1, acceleration along link 3 [m/s²]      | -b1 | b1  |
+    | 1   | α2, angular acceleration [rad/s²]         | -b2 | b2  |
+
+    ``b = action_bound`` (default 30).
+
+    ## Observation Space
+
+    ``Box((15,), float32)``:
+
+    | Num   | Observation                              | Min          | Max         |
+    |-------|------------------------------------------|--------------|-------------|
+    | 0-2   | x [m], y [m], θ [rad] (measured)          | -10, -10, -θ_lim | 10, 10, θ_lim |
+    | 3-5   | ẋ, ẏ [m/s], θ̇ [rad/s] (measured)          | -20, -20, -50 | 20, 20, 50 |
+    | 6-8   | target χ*                                | as 0-2       | as 0-2      |
+    | 9-11  | nominal start (what the expert planned from) | as 0-2   | as 0-2      |
+    | 12    | t / 5T                                   | 0            | 1           |
+    | 13-14 | sin ωt, cos ωt                           | -1           | 1           |
+
+    ## Rewards
+
+    With ``D = sqrt(|χ − χ*|² + w_v |χ̇|²)`` (metres and radians) and ``Φ = −log(D + δ)``::
+
+        r_k = Φ(s_{k+1}) − Φ(s_k) − β |a_k|² dt
+
+    so the undiscounted return is ``log(D_0 + δ) − log(D_K + δ) − β Σ|a|² dt``, a monotone function
+    of the terminal error up to effort; a terminating step gives ``−failure_penalty``.
+    Defaults ``w_v = 1``, ``δ = 1e-3``, ``β = 1e-3``, penalty 10.
+
+    ## Starting State
+
+    The case the paper perturbs (SPEC §4): ``χ(0) = (3.33 m, 1 m, 0.46 rad)`` at rest, target
+    ``χ* = (1.33 m, 0 m, 0.78 rad)``. ``start``/``target`` set them (allowed ``|x|, |y| ≤ 5``,
+    ``|θ| ≤ 1.2``), or ``"random"`` samples them per episode from
+    ``START_RANGE = [2.5, 3.5] × [0.5, 1.5] × [0.2, 0.6]`` and
+    ``TARGET_RANGE = [1.0, 1.6] × [−0.3, 0.3] × [0.5, 0.9]``. With ``scenario="theta-error:0.1"``
+    the plant starts at ``θ = 0.46 · 1.1`` while the expert plans from 0.46 (the paper's
+    experiment).
+
+    ## Episode End
+
+    Truncated after ``5T / dt`` steps. Terminated, with ``−failure_penalty``, when the state is
+    non-finite, leaves the observation bounds, or ``|θ| > theta_limit`` (default 1.4 rad, below
+    the singularity π/2). ``info``: ``position_error`` (χ − χ*), ``velocity_error`` (χ̇),
+    ``is_success``, ``step``, ``time``, as on ``ChainedForm-v0``.
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym
+    import chainedform
+    env = gym.make("chainedform/Manipulator-v0", scenario="theta-error:0.1")
+    ```
+
+    As ``ChainedForm-v0``, plus ``theta_limit`` (rad, in ``(0, π/2)``) and ``params``, the
+    *nominal* :class:`~chainedform.dynamics.ManipulatorParams` (``m3, d3, I3``); the ``mismatch``
+    scenario makes the true link's ``L_CoP`` differ from it, which moves the point the arm
+    controls off the true CoP: the true CoP gets ``δ θ̇²`` extra along the link and
+    ``θ̈ = (L_model / L_true) α2``.
+
+    ## Version History
+
+    * v0: initial version.
+
+    ## References
+
+    Nakayama & Ito (state-transition control); Yoshikawa et al. (reduced model at the CoP).
+    """
+
+    system = "manipulator"
+    coordinates = ("x", "y", "theta")
+    DEFAULT_START = (3.33, 1.0, 0.46)
+    DEFAULT_TARGET = (1.33, 0.0, 0.78)
+    START_RANGE = ((2.5, 0.5, 0.2), (3.5, 1.5, 0.6))
+    TARGET_RANGE = ((1.0, -0.3, 0.5), (1.6, 0.3, 0.9))
+    START_LIMIT = (5.0, 5.0, 1.2)
+    VELOCITY_LIMIT = (20.0, 20.0, 50.0)
+    DEFAULT_ACTION_BOUND = 30.0
+
+    def __init__(
+        self,
+        *args: Any,
+        theta_limit: float = 1.4,
+        params: ManipulatorParams = NOMINAL_MANIPULATOR,
+        **kwargs: Any,
+    ) -> None:
+        theta_limit = check.positive("theta_limit", theta_limit)
+        if not theta_limit < math.pi / 2 - 1e-3:
+            raise ValueError(f"theta_limit must be in (0, π/2 − 1e-3) rad, got {theta_limit}")
+        if not isinstance(params, ManipulatorParams):
+            raise ValueError(f"params must be a ManipulatorParams, got {type(params).__name__}")
+        self.POSITION_LIMIT = (10.0, 10.0, theta_limit)  # type: ignore[misc]
+        self.START_LIMIT = (5.0, 5.0, min(1.2, theta_limit - 0.1))  # type: ignore[misc]
+        self.params = params
+        super().__init__(*args, **kwargs)
+
+    def _make_plant(self, p: Perturbation) -> ManipulatorParams:
+        nom = self.params
+        r = 1 + p.model_error
+        true = replace(nom, d3=nom.d3 * r, I3=nom.I3 * r * r)  # L_CoP scales by r
+        self._delta = nom.L_cop - true.L_cop
+        g = p.input_gain
+        return replace(
+            true,
+            viscous=(p.viscous, p.viscous),
+            coulomb=(p.coulomb, p.coulomb),
+            input_gain=(g[0], g[1] * nom.L_cop / true.L_cop),
+            centripetal=self._delta,
+        )
+
+    def _plant_step(self, state: Sequence[float], u1: float, u2: float) -> Sequence[float]:
+        plant: ManipulatorParams = self._plant
+        if plant.is_frictionless:
+            g = plant.input_gain
+            return manipulator_zoh(*state, g[0] * u1, g[1] * u2, self.cfg.dt, centripetal=plant.centripetal)
+        return rk4_hold(manipulator_f, 0.0, np.array(state), np.array((u1, u2)), self.cfg.dt, plant).tolist()
+
+    def _measure(self, state: Sequence[float]) -> Sequence[float]:
+        d = self._delta
+        if not d:
+            return state
+        x, y, th, xd, yd, thd = state
+        c, s = math.cos(th), math.sin(th)
+        return (x + d * c, y + d * s, th, xd - d * s * thd, yd + d * c * thd, thd)
+
+    def _true_start(self, start: tuple[float, float, float], p: Perturbation) -> list[float]:
+        o = p.start_offset
+        th = start[2] * (1 + p.theta_error) + o[2]
+        d = self._delta
+        return [start[0] + o[0] - d * math.cos(th), start[1] + o[1] - d * math.sin(th), th, 0.0, 0.0, 0.0]
+
+    def make_expert(self, theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0) -> Any:
+        """The expert for this episode: the paper's law at the samples, or the θ-aware variant."""
+        plan = manipulator_plan(self.nominal_start, self.target, self.cfg.T, c, self.params)
+        return SampledManipulatorExpert.from_plan(plan, self.cfg.dt, PDGains(kp, kd), self.params, theta_aware)
