@@ -149,7 +149,7 @@ def manipulator_zoh(
     Returns:
         ``(x, y, θ, ẋ, ẏ, θ̇)`` at ``t + dt``.
     """
-    if isinstance(theta, np.ndarray):
+    if any(isinstance(v, np.ndarray) for v in (theta, thetad, a2, dt)):  # θ(s) is an array
         cos, sin = np.cos, np.sin
     else:
         cos, sin = math.cos, math.sin
