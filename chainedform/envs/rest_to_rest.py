@@ -257,8 +257,9 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
         Args:
             seed: seeds ``self.np_random`` (start/target sampling and the scenario's draws).
-            options: ``start``, ``target``, ``nominal_start`` (3 numbers or ``"random"``), and
-                ``scenario`` (a name) override the constructor's for this and later episodes.
+            options: ``start``, ``target`` (3 numbers or ``"random"``) and ``scenario`` (a name)
+                override the constructor's for this and later episodes; ``nominal_start`` (this
+                episode only) is where the expert believes the plant starts (default: ``start``).
         """
         super().reset(seed=seed)
         opts = dict(options or {})
@@ -274,15 +275,17 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if "target" in opts:
             self._target_arg = self._check_point("target", opts["target"], self.DEFAULT_TARGET)
         rng = self.np_random
-        nominal = self._draw(self._start_arg, self.START_RANGE, rng)
+        start = self._draw(self._start_arg, self.START_RANGE, rng)
         target = self._draw(self._target_arg, self.TARGET_RANGE, rng)
+        # the expert plans from the nominal start; the plant starts at `start` (then perturbed)
+        nominal = start
         if opts.get("nominal_start") is not None:
-            nominal = self._draw(self._check_point("nominal_start", opts["nominal_start"], nominal), self.START_RANGE, rng)
+            nominal = self._draw(self._check_point("nominal_start", opts["nominal_start"], start), self.START_RANGE, rng)
         self._pert = self.scenario.sample(rng, self._n, self._npp)
         self._plant = self._make_plant(self._pert)
         self._nominal = nominal
         self._target = target
-        self._state = self._true_start(nominal, self._pert)
+        self._state = self._true_start(start, self._pert)
         m = self._measure(self._state)
         if self._out_of_bounds(m) or not all(math.isfinite(v) for v in m):
             raise ValueError(f"the scenario {self.scenario.name!r} put the start {list(m[:3])} outside the workspace")
