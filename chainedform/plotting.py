@@ -66,7 +66,7 @@ def plot_run(result: Result, path: str | Path, title: str | None = None) -> Path
     case, traj = result.case, result.trajectory
     x_ref, u_ref = result.reference()
     names, units = COORDINATES[case.system], _UNITS[case.system]
-    fig, axes = plt.subplots(3, 1, figsize=(7.5, 8), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
     groups = (
         ("positions", [n + u for n, u in zip(names, units, strict=True)], slice(0, 3)),
         ("velocities", list(_velocity_names(case.system)), slice(3, 6)),
@@ -85,7 +85,7 @@ def plot_run(result: Result, path: str | Path, title: str | None = None) -> Path
     axes[2].plot([], [], **_REF_STYLE, label="reference (plan)")
     for i, ax in enumerate(axes):
         _step_boundaries(ax, case.T, label_steps=i == 0)
-        ax.legend(loc="upper right", fontsize=8, ncol=3)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1), fontsize=8, borderaxespad=0)
     start = ", ".join(f"{v:g}" for v in case.start)
     target = ", ".join(f"{v:g}" for v in case.target)
     fig.suptitle(title or f"{case.system}: ({start}) → ({target}), PD k_p = {case.kp:g}, k_d = {case.kd:g}")
