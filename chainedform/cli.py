@@ -5,7 +5,8 @@ function ``_add_<name>(subparsers)`` that registers its parser with ``set_defaul
 (``func(args) -> int``, the exit status) and append it to :data:`_COMMANDS`.
 
 Errors are one line on stderr, ``chainedform: error: <message>``, exit status 2: bad options
-(from argparse), and ValueError raised by the library (SingularityError included).
+(from argparse), and ValueError raised by the library (SingularityError included); an output
+that cannot be written (OSError) is one line too, exit status 1.
 """
 
 from __future__ import annotations
@@ -212,3 +213,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileExistsError) as e:
         sys.stderr.write(_error_line(e))
         return 2
+    except OSError as e:  # cannot write the output: still one line, not a traceback
+        sys.stderr.write(_error_line(e))
+        return 1

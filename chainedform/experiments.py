@@ -295,13 +295,13 @@ def reproduce(
     existing = existing_results(out)
     if existing and not overwrite:
         raise FileExistsError(f"{out} already holds results ({', '.join(p.name for p in existing)})")
+    out.mkdir(parents=True, exist_ok=True)  # fail before the runs, not after
     cases = paper_cases()
     results = [case.run(rtol) for case in tqdm(cases, desc="runs", unit="run", disable=not progress_bar)]
     by_experiment: dict[str, list[Result]] = {}
     for result in results:
         by_experiment.setdefault(result.case.experiment, []).append(result)
 
-    out.mkdir(parents=True, exist_ok=True)
     plotting.plot_run(by_experiment["chained"][0], out / FIGURES["chained"])
     plotting.plot_run(by_experiment["manipulator"][0], out / FIGURES["manipulator"])
     plotting.plot_theta_error(by_experiment["theta_error"], out / FIGURES["theta_error"])

@@ -180,3 +180,10 @@ def test_reproduce_refuses_to_overwrite(tmp_path, capsys, existing):
     _one_error_line(capsys, existing, "--force", "--out")
     assert (tmp_path / existing).read_text() == "keep"
     assert sorted(p.name for p in tmp_path.iterdir()) == [existing]
+
+
+def test_reproduce_into_a_file_fails_before_running(tmp_path, capsys):
+    not_a_dir = tmp_path / "file"
+    not_a_dir.write_text("")
+    assert main(["reproduce", "--out", str(not_a_dir)]) == 2
+    _one_error_line(capsys, str(not_a_dir))
