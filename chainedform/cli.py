@@ -179,9 +179,165 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- evaluate
+
+
+def _add_evaluate(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "evaluate",
+        help="evaluate policies (expert, residual or scratch agents) on held-out episodes",
+        description="Run each --policy for --episodes episodes, episode j reset with seed S + j "
+        "(evaluation seeds start at 10000, disjoint from training seeds [0, 5000) and validation "
+        "seeds 5000 + j). Policies: expert, expert-theta, residual:PATH_OR_NAME, scratch:PATH_OR_NAME "
+        "(NAME: a shipped agent in chainedform/zoo).",
+    )
+    p.add_argument("--env", required=True, metavar="ID",
+                   help="chainedform/Manipulator-v0 or chainedform/ChainedForm-v0")
+    p.add_argument("--policy", required=True, action="append", metavar="SPEC",
+                   help="policy to evaluate; repeat to evaluate several")
+    p.add_argument("--scenario", default="nominal", metavar="NAME", help="perturbation scenario (default nominal)")
+    p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes (default 100)")
+    p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
+    p.add_argument("--json", type=Path, metavar="PATH", help="write the summaries as JSON")
+    p.add_argument("--plot", type=Path, metavar="DIR", help="write PNGs of the first episode into DIR")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --json file or plot")
+    p.set_defaults(func=_evaluate)
+
+
+def _summary_rows(policies: dict[str, Any]) -> list[list[str]]:
+    rows = []
+    for name, s in policies.items():
+        pe, ve = s["terminal_position_error"], s["terminal_velocity_error"]
+        rows.append([name, f"{pe['median']:.2e}", f"{pe['p95']:.2e}", f"{pe['max']:.2e}", f"{ve['median']:.2e}",
+                     f"{100 * s['success_rate']:.0f} %", f"{s['effort']:.1f}", f"{s['return']:.2f}"])
+    return rows
+
+
+_SUMMARY_COLUMNS = ["policy", "median pos. err", "p95 pos. err", "max pos. err", "median vel. err", "success",
+                    "effort", "return"]
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    from chainedform.agents import evaluation
+    from chainedform.agents.figures import plot_episode
+    from chainedform.agents.training import check_env_id
+    from chainedform.envs import get_scenario
+    from chainedform.experiments import write_json
+
+    env_id = check_env_id(args.env)
+    scenario = get_scenario(args.scenario).name
+    if args.episodes <= 0:
+        raise ValueError(f"argument --episodes: must be > 0, got {args.episodes}")
+    if args.seed < 0:
+        raise ValueError(f"argument --seed: must be >= 0, got {args.seed}")
+    for spec in args.policy:
+        evaluation.parse_policy(spec)
+    plot_file = None if args.plot is None else args.plot / f"episode_{env_id.split('/')[-1]}_{scenario}_{args.seed}.png"
+    if not args.force:
+        existing = [p for p in (args.json, plot_file) if p is not None and p.exists()]
+        _refuse_overwrite(existing, "pass --force to overwrite, or choose another path")
+    policies = {spec: evaluation.evaluate(env_id, spec, scenario, args.episodes, args.seed) for spec in args.policy}
+    record = {"env": env_id, "scenario": scenario, "seed": args.seed, "episodes": args.episodes, "policies": policies}
+    _print_table(f"{env_id}, {scenario}: {args.episodes} episodes from seed {args.seed}", _SUMMARY_COLUMNS,
+                 _summary_rows(policies))
+    if args.json is not None:
+        write_json(args.json, record, overwrite=True)
+        print(f"wrote {args.json}")
+    if plot_file is not None:
+        plot_file.parent.mkdir(parents=True, exist_ok=True)
+        shown = {spec: evaluation.run_episode(evaluation.make_runner(spec, gym.make(env_id, scenario=scenario)),
+                                              args.seed, record=True) for spec in args.policy}
+        plot_episode(shown, plot_file, f"{env_id}, {scenario}, seed {args.seed}")
+        print(f"wrote {plot_file}")
+    return 0
+
+
+# --------------------------------------------------------------------------- train
+
+
+def _add_train(subparsers: Any) -> None:
+    from chainedform.agents.training import ALGOS
+
+    p = subparsers.add_parser(
+        "train",
+        help="train a residual agent on the expert (or one from scratch) with stable-baselines3",
+        description="Train an SB3 agent. By default it learns a residual u = u_expert + s·a on the paper's "
+        "expert; --no-residual learns from scratch on the plain env with the same budget. Hyperparameters: "
+        "chainedform/configs/<env>.yaml, overridden by --config. Writes model.zip, model.json (metadata), "
+        "best_model.zip, evaluations.npz and checkpoint/ into --out. Training seeds are in [0, 5000).",
+    )
+    p.add_argument("--env", required=True, metavar="ID",
+                   help="chainedform/Manipulator-v0 or chainedform/ChainedForm-v0")
+    p.add_argument("--scenario", required=True, metavar="NAME", help="perturbation scenario to train on")
+    p.add_argument("--algo", required=True, choices=ALGOS, type=str.lower)
+    p.add_argument("--timesteps", type=int, metavar="N", help="budget in env steps (default: the config's n_timesteps)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="training seed in [0, 5000) (default 0)")
+    p.add_argument("--config", type=Path, metavar="YAML", help="hyperparameters overriding the shipped ones")
+    p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default runs/<env>_<scenario>_<algo>_s<S>)")
+    p.add_argument("--no-residual", action="store_true", help="learn from scratch on the plain env")
+    p.add_argument("--force", action="store_true", help="overwrite a run already in --out")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.set_defaults(func=_train)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from chainedform.agents.training import check_env_id, train
+
+    env_id = check_env_id(args.env)
+    out = args.out
+    if out is None:
+        kind = "scratch" if args.no_residual else "residual"
+        out = Path("runs") / f"{env_id.split('/')[-1]}_{args.scenario}_{args.algo}_{kind}_s{args.seed}"
+    meta = train(env_id, args.scenario, args.algo, out, timesteps=args.timesteps, seed=args.seed, config=args.config,
+                 residual=not args.no_residual, force=args.force, resume=args.resume,
+                 command=[PROG, *sys.argv[1:]])
+    print(f"trained {meta['kind']} {meta['algo']} on {meta['env']}, {meta['scenario']}: "
+          f"{meta['timesteps_done']} steps in {meta['wall_time_s']:.0f} s; wrote {out}")
+    return 0
+
+
+# --------------------------------------------------------------------------- compare
+
+
+def _add_compare(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "compare",
+        help="compare policies on the same held-out episodes: table, figures, learning curves",
+        description="Evaluate every policy of --policies on the same episodes (seed S + j) and write "
+        "comparison.md, comparison.json, errors.png (terminal-error distributions), episode.png "
+        "(one episode overlaid with the expert's) and learning_curves.png (from the runs' "
+        "evaluations.npz, when available) into --out.",
+    )
+    p.add_argument("--env", required=True, metavar="ID")
+    p.add_argument("--scenario", required=True, metavar="NAME")
+    p.add_argument("--policies", required=True, metavar="SPEC,SPEC,...",
+                   help="comma-separated policies, e.g. expert,residual:PATH,scratch:PATH")
+    p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes (default 100)")
+    p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
+    p.add_argument("--out", type=Path, default=Path("results/compare"), metavar="DIR",
+                   help="output folder (default results/compare)")
+    p.add_argument("--force", action="store_true", help="overwrite files already in --out")
+    p.set_defaults(func=_compare)
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from chainedform.agents.comparison import compare
+
+    if args.episodes <= 0:
+        raise ValueError(f"argument --episodes: must be > 0, got {args.episodes}")
+    policies = [s.strip() for s in args.policies.split(",") if s.strip()]
+    record = compare(args.env, args.scenario, policies, args.out, args.episodes, args.seed, args.force)
+    _print_table(f"{record['env']}, {record['scenario']}: {args.episodes} episodes from seed {args.seed}",
+                 _SUMMARY_COLUMNS, _summary_rows(record["policies"]))
+    print(f"wrote {args.out}")
+    return 0
+
+
 # --------------------------------------------------------------------------- main
 
-_COMMANDS: list[Callable[[Any], None]] = [_add_reproduce, _add_simulate]
+_COMMANDS: list[Callable[[Any], None]] = [_add_reproduce, _add_simulate, _add_evaluate, _add_train, _add_compare]
 """Functions that register one subcommand each (see the module docstring)."""
 
 

@@ -1,0 +1,150 @@
+"""stable-baselines3 pieces of residual training.
+
+Zero-warm-up algorithms, the zero initialisation of a residual policy, the NaN guard and the
+last-checkpoint callback.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import SAC, TD3
+from stable_baselines3.common.callbacks import BaseCallback
+
+__all__ = ["CheckpointLast", "NonFiniteGuard", "ResidualSAC", "ResidualTD3", "init_residual"]
+
+
+class _ZeroWarmup:
+    """Off-policy warm-up with the residual held at zero (the expert acts alone), then a critic burn-in.
+
+    For the first ``learning_starts`` steps the residual is exactly zero instead of SB3's uniform
+    random actions, so the replay buffer starts with the expert's own episodes. After that, for
+    ``actor_delay`` gradient steps, only the critic learns (the actor's learning rate is held at
+    zero) while the policy explores around zero: an actor following the gradient of a critic
+    that has only seen ``a = 0`` would walk away from the expert.
+    """
+
+    num_timesteps: int
+    action_space: Any
+    _n_updates: int
+    actor_delay: int = 0
+
+    def _update_learning_rate(self, optimizers: Any) -> None:
+        super()._update_learning_rate(optimizers)  # type: ignore[misc]
+        if self._n_updates < self.actor_delay:
+            for group in self.actor.optimizer.param_groups:  # type: ignore[attr-defined]
+                group["lr"] = 0.0
+
+    def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> tuple[Any, Any]:
+        if self.num_timesteps < learning_starts:
+            a = np.zeros((n_envs, *self.action_space.shape), dtype=np.float32)
+            return a, a.copy()
+        return super()._sample_action(learning_starts, action_noise, n_envs)  # type: ignore[misc]
+
+
+class ResidualSAC(_ZeroWarmup, SAC):
+    """SAC whose warm-up holds the residual at zero; ``actor_delay`` critic-only gradient steps."""
+
+    def __init__(self, *args: Any, actor_delay: int = 0, **kwargs: Any) -> None:
+        self.actor_delay = int(actor_delay)
+        super().__init__(*args, **kwargs)
+
+
+class ResidualTD3(_ZeroWarmup, TD3):
+    """TD3 whose warm-up holds the residual at zero; ``actor_delay`` critic-only gradient steps."""
+
+    def __init__(self, *args: Any, actor_delay: int = 0, **kwargs: Any) -> None:
+        self.actor_delay = int(actor_delay)
+        super().__init__(*args, **kwargs)
+
+
+def init_residual(model: Any, algo: str, log_std_init: float | None = None) -> None:
+    """Make ``model``'s deterministic action exactly zero, so the residual policy starts at the expert.
+
+    SAC: the actor's ``mu`` layer zero, and its ``log_std`` layer zero with bias ``log_std_init``
+    (a state-independent exploration std to start). TD3: the last linear layer of the actor
+    zero, copied to the target actor. PPO: ``action_net`` zero (``log_std_init`` is a policy
+    argument there).
+    """
+    with torch.no_grad():
+        if algo == "sac":
+            actor = model.actor
+            actor.mu.weight.zero_()
+            actor.mu.bias.zero_()
+            if log_std_init is not None and isinstance(actor.log_std, torch.nn.Linear):
+                actor.log_std.weight.zero_()
+                actor.log_std.bias.fill_(float(log_std_init))
+        elif algo == "td3":
+            last = [m for m in model.actor.mu if isinstance(m, torch.nn.Linear)][-1]
+            last.weight.zero_()
+            last.bias.zero_()
+            model.actor_target.load_state_dict(model.actor.state_dict())
+        else:
+            net = model.policy.action_net
+            net.weight.zero_()
+            net.bias.zero_()
+
+
+class NonFiniteGuard(BaseCallback):
+    """Stop training at the first NaN or infinity in an observation or a reward, naming the step.
+
+    Raised before the transition reaches the replay buffer, so the last checkpoint stays good.
+    """
+
+    def _on_step(self) -> bool:
+        from chainedform.agents.training import NonFiniteError
+
+        for name in ("new_obs", "rewards"):
+            value = self.locals.get(name)
+            if value is None:
+                continue
+            arr = np.asarray(value, dtype=np.float64)
+            if not np.all(np.isfinite(arr)):
+                bad = np.argwhere(~np.isfinite(arr))[0].tolist()
+                what = "observation" if name == "new_obs" else "reward"
+                raise NonFiniteError(
+                    f"non-finite {what} at step {self.num_timesteps} (index {bad}): training stopped, "
+                    "the last good checkpoint is kept"
+                )
+        return True
+
+
+class CheckpointLast(BaseCallback):
+    """Every ``freq`` env steps, save the model, the replay buffer and the step count to ``path``.
+
+    The previous checkpoint is replaced file by file with ``os.replace``, so an interruption
+    never leaves a half-written file.
+    """
+
+    def __init__(self, path: Path, freq: int, wall_before: float, start: float) -> None:
+        super().__init__()
+        self.path, self.freq = Path(path), max(int(freq), 1)
+        self.wall_before, self.start = wall_before, start
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps % self.freq < self.training_env.num_envs:
+            self.save()
+        return True
+
+    def save(self) -> None:
+        """Write the checkpoint now."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        tmp = self.path / "tmp"
+        tmp.mkdir(exist_ok=True)
+        self.model.save(tmp / "model.zip")
+        files = ["model.zip"]
+        if hasattr(self.model, "replay_buffer") and self.model.replay_buffer is not None:
+            self.model.save_replay_buffer(tmp / "replay_buffer.pkl")
+            files.append("replay_buffer.pkl")
+        state = {"num_timesteps": int(self.num_timesteps),
+                 "wall_time_s": round(self.wall_before + time.time() - self.start, 1)}
+        (tmp / "state.json").write_text(json.dumps(state) + "\n")
+        files.append("state.json")
+        for f in files:
+            os.replace(tmp / f, self.path / f)

@@ -1,0 +1,135 @@
+"""Compare policies on the same held-out episodes.
+
+One table, error distributions, trajectories, learning curves.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from chainedform.agents.evaluation import (
+    EVAL_SEED,
+    evaluate_episodes,
+    make_runner,
+    parse_policy,
+    resolve_model,
+    run_episode,
+    summarize,
+)
+
+__all__ = ["COMPARE_FILES", "compare", "learning_curves", "markdown_table"]
+
+COMPARE_FILES = ("comparison.json", "comparison.md", "errors.png", "episode.png", "learning_curves.png")
+
+
+def markdown_table(policies: dict[str, dict[str, Any]], reference: str | None = None) -> str:
+    """The comparison as a markdown table; ``reference`` (e.g. ``"expert"``) adds a ratio column."""
+    ref = policies.get(reference or "", {}).get("terminal_position_error", {}).get("median")
+    head = ["policy", "median pos. err", "p95 pos. err", "max pos. err", "median vel. err", "success", "effort",
+            "return"]
+    if ref:
+        head.insert(2, f"÷ {reference}")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, s in policies.items():
+        p, v = s["terminal_position_error"], s["terminal_velocity_error"]
+        row = [f"`{name}`", f"{p['median']:.2e}", f"{p['p95']:.2e}", f"{p['max']:.2e}", f"{v['median']:.2e}",
+               f"{100 * s['success_rate']:.0f} %", f"{s['effort']:.1f}", f"{s['return']:.2f}"]
+        if ref:
+            row.insert(2, f"{ref / p['median']:.1f}×" if p["median"] > 0 else "∞")
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def learning_curves(spec: str) -> list[tuple[list[float], list[list[float]]]]:
+    """The validation curves of an agent's training seeds.
+
+    ``learning_curves`` in its metadata (the shipped agents), else ``evaluations.npz`` in its run
+    folder and in sibling folders that differ only by the seed suffix ``_s<N>``.
+    """
+    kind, arg = parse_policy(spec)
+    if arg is None:
+        return []
+    path = resolve_model(arg)
+    meta_path = path.with_suffix(".json")
+    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    if meta.get("learning_curves"):
+        return [(c["timesteps"], c["results"]) for c in meta["learning_curves"]]
+    run = path.parent
+    m = re.fullmatch(r"(.*_s)\d+", run.name)
+    dirs = sorted(run.parent.glob(f"{m.group(1)}*")) if m else [run]
+    out = []
+    for d in dirs:
+        f = d / "evaluations.npz"
+        if f.is_file():
+            with np.load(f) as z:
+                out.append((z["timesteps"].tolist(), z["results"].tolist()))
+    return out
+
+
+def compare(
+    env_id: str,
+    scenario: str,
+    policies: Sequence[str],
+    out: str | Path,
+    episodes: int = 100,
+    seed: int = EVAL_SEED,
+    force: bool = False,
+    progress_bar: bool = True,
+) -> dict[str, Any]:
+    """Evaluate every policy on episodes ``seed .. seed + episodes − 1`` and write :data:`COMPARE_FILES`.
+
+    Returns the JSON written to ``comparison.json``: ``env``, ``scenario``, ``seed``, ``episodes``,
+    ``policies`` (summary per policy, keyed as written) and ``per_episode`` terminal position errors.
+
+    Raises:
+        ValueError: a bad policy, or existing outputs without ``force``.
+    """
+    import gymnasium as gym
+
+    from chainedform.agents.figures import plot_episode, plot_error_distributions, plot_learning_curves
+    from chainedform.agents.training import check_env_id
+    from chainedform.envs import get_scenario
+
+    env_id = check_env_id(env_id)
+    scenario = get_scenario(scenario).name
+    policies = list(dict.fromkeys(policies))
+    if not policies:
+        raise ValueError("policies must name at least one policy")
+    for spec in policies:
+        parse_policy(spec)
+    out = Path(out)
+    existing = [out / f for f in COMPARE_FILES if (out / f).exists()]
+    if existing and not force:
+        raise ValueError(f"{', '.join(map(str, existing))} already exist: pass --force to overwrite, or another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    results = {spec: evaluate_episodes(env_id, spec, scenario, episodes, seed, progress_bar=progress_bar)
+               for spec in policies}
+    summary = {spec: summarize(r) for spec, r in results.items()}
+    record: dict[str, Any] = {
+        "env": env_id,
+        "scenario": scenario,
+        "seed": seed,
+        "episodes": episodes,
+        "policies": summary,
+        "per_episode": {spec: [r["terminal_position_error"] for r in rs] for spec, rs in results.items()},
+    }
+    (out / "comparison.json").write_text(json.dumps(record, indent=2) + "\n")
+    title = f"{env_id.split('/')[-1]}, {scenario}, {episodes} episodes from seed {seed}"
+    reference = "expert" if "expert" in summary else None
+    (out / "comparison.md").write_text(f"{title}\n\n{markdown_table(summary, reference)}")
+    plot_error_distributions(record["per_episode"], out / "errors.png", title)
+    shown = {}
+    specs = (["expert"] if "expert" not in policies else []) + policies
+    for spec in specs:
+        env = gym.make(env_id, scenario=scenario)
+        shown[spec] = run_episode(make_runner(spec, env), seed, record=True)
+    plot_episode(shown, out / "episode.png", f"{title}: episode of seed {seed}")
+    curves = {spec: learning_curves(spec) for spec in policies}
+    plot_learning_curves(curves, out / "learning_curves.png", f"{env_id.split('/')[-1]}, {scenario}: validation")
+    return record

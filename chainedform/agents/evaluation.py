@@ -1,0 +1,303 @@
+"""Evaluate policies on held-out episodes: the expert, its θ-aware variant, residual and scratch agents.
+
+Policy specs (as written on the command line):
+
+* ``expert``: the paper's law (:class:`~chainedform.agents.ExpertPolicy`);
+* ``expert-theta``: the θ-aware variant (same on ChainedForm-v0);
+* ``residual:PATH_OR_NAME``: a residual agent on the expert (a ``.zip`` written by ``train``, or
+  the name of a shipped agent, the file stem in ``chainedform/zoo/``);
+* ``scratch:PATH_OR_NAME``: an agent trained from scratch on the plain env.
+
+Seeds: episode ``j`` is reset with ``seed + j``. Evaluation seeds start at
+:data:`EVAL_SEED` = 10000 by default, disjoint from training (``[0, 5000)``) and validation
+(``5000 + j``) seeds (see :mod:`chainedform.agents.training`).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from chainedform.agents.expert_policy import ExpertPolicy
+from chainedform.agents.residual import ResidualWrapper, observation_layout
+from chainedform.envs import get_scenario
+
+__all__ = [
+    "EVAL_SEED",
+    "POLICY_KINDS",
+    "Runner",
+    "evaluate",
+    "evaluate_episodes",
+    "load_agent",
+    "make_runner",
+    "parse_policy",
+    "resolve_model",
+    "run_episode",
+    "shipped_agents",
+    "summarize",
+]
+
+EVAL_SEED = 10_000
+POLICY_KINDS = ("expert", "expert-theta", "residual", "scratch")
+
+
+def parse_policy(spec: str) -> tuple[str, str | None]:
+    """``"residual:PATH"`` → ``("residual", "PATH")``; ``"expert"`` → ``("expert", None)``."""
+    kind, sep, arg = str(spec).strip().partition(":")
+    if kind not in POLICY_KINDS:
+        raise ValueError(
+            f"unknown policy {spec!r}: allowed expert, expert-theta, residual:PATH_OR_NAME, scratch:PATH_OR_NAME"
+        )
+    if kind in ("expert", "expert-theta"):
+        if sep:
+            raise ValueError(f"policy {kind!r} takes no argument, got {spec!r}")
+        return kind, None
+    if not arg:
+        raise ValueError(f"policy {kind!r} needs a model: {kind}:PATH_OR_NAME, got {spec!r}")
+    return kind, arg
+
+
+def shipped_agents() -> list[str]:
+    """Names of the agents shipped in ``chainedform/zoo/``."""
+    zoo = resources.files("chainedform.zoo")
+    return sorted(p.name[:-4] for p in zoo.iterdir() if p.name.endswith(".zip"))
+
+
+def resolve_model(arg: str) -> Path:
+    """The model file for ``PATH_OR_NAME``: an existing path, or a shipped agent's name."""
+    p = Path(arg)
+    if p.is_file():
+        return p
+    if p.suffix != ".zip" and p.with_suffix(".zip").is_file():
+        return p.with_suffix(".zip")
+    if p.is_dir() and (p / "best_model.zip").is_file():
+        return p / "best_model.zip"
+    if "/" not in arg and p.suffix == "":
+        zoo = Path(str(resources.files("chainedform.zoo")))
+        if (zoo / f"{arg}.zip").is_file():
+            return zoo / f"{arg}.zip"
+        raise ValueError(
+            f"model {arg!r}: no such file and no shipped agent of that name; shipped: "
+            f"{', '.join(shipped_agents()) or 'none'}"
+        )
+    raise ValueError(f"model file {arg} does not exist")
+
+
+def _metadata(path: Path) -> dict[str, Any]:
+    meta_path = path.with_suffix(".json")
+    if not meta_path.is_file():
+        raise ValueError(
+            f"model {path}: its metadata {meta_path} is missing (train writes it beside the model; it says "
+            "which env, scenario and observation layout the model was trained for)"
+        )
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"model {path}: metadata {meta_path} is not valid JSON ({e})") from None
+    missing = {"env", "algo", "kind", "observation_size"} - set(meta)
+    if missing:
+        raise ValueError(f"model {path}: metadata {meta_path} lacks {sorted(missing)}")
+    return dict(meta)
+
+
+def load_agent(path: str | Path, env_id: str | None = None, kind: str | None = None) -> tuple[Any, dict[str, Any]]:
+    """Load an SB3 model written by ``train``, and its metadata, checking it fits.
+
+    Args:
+        path: the ``.zip`` file.
+        env_id: the env it must have been trained for (None: any).
+        kind: ``"residual"`` or ``"scratch"``, what it must be (None: any).
+
+    Raises:
+        ValueError: the file is missing or corrupt, its metadata is missing, or it was trained for
+            another env, kind or observation layout; the message says which and why.
+    """
+    from stable_baselines3 import PPO, SAC, TD3
+
+    from chainedform.agents.training import check_env_id
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"model file {path} does not exist")
+    meta = _metadata(path)
+    if env_id is not None and meta["env"] != check_env_id(env_id):
+        raise ValueError(f"model {path} was trained for env {meta['env']}, not {check_env_id(env_id)}")
+    if kind is not None and meta["kind"] != kind:
+        raise ValueError(
+            f"model {path} is a {meta['kind']} agent, not {kind}: use the policy spec {meta['kind']}:{path}"
+        )
+    expected = len(observation_layout()) if meta["kind"] == "residual" else 15
+    layout = meta.get("observation_layout")
+    if meta["observation_size"] != expected or (
+        meta["kind"] == "residual" and layout is not None and layout != observation_layout()
+    ):
+        raise ValueError(
+            f"model {path} was trained for an observation layout of size {meta['observation_size']}, but a "
+            f"{meta['kind']} agent of this version sees {expected} entries (see residual.observation_layout)"
+        )
+    cls = {"sac": SAC, "td3": TD3, "ppo": PPO}.get(meta["algo"])
+    if cls is None:
+        raise ValueError(f"model {path}: unknown algo {meta['algo']!r} in its metadata")
+    try:
+        model = cls.load(path, device="cpu")
+    except Exception as e:  # a zip that SB3 cannot read: truncated, not a zip, another format
+        raise ValueError(
+            f"model file {path} is corrupt or not a stable-baselines3 {meta['algo']} model ({e})"
+        ) from None
+    shape = tuple(model.observation_space.shape)
+    if shape != (expected,):
+        raise ValueError(f"model {path} expects observations of shape {shape}, this env gives ({expected},)")
+    return model, meta
+
+
+class Runner:
+    """A policy ready to act: step ``env`` (possibly wrapped) with ``predict(obs)``.
+
+    Attributes:
+        env: the env to step.
+        spec: the policy as written.
+        meta: the agent's metadata (empty for the experts).
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], predict: Any, spec: str, meta: dict[str, Any] | None = None) -> None:
+        self.env = env
+        self._predict = predict
+        self.spec = spec
+        self.meta = meta or {}
+
+    def predict(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        """The action for ``obs``, an observation of :attr:`env`."""
+        return np.asarray(self._predict(obs), dtype=np.float64)
+
+
+def make_runner(spec: str, env: gym.Env[Any, Any]) -> Runner:
+    """A :class:`Runner` of the policy ``spec`` on ``env`` (a plain chainedform env)."""
+    kind, arg = parse_policy(spec)
+    if kind in ("expert", "expert-theta"):
+        pol = ExpertPolicy(env, theta_aware=kind == "expert-theta")
+        return Runner(env, lambda o: pol.predict(o)[0], spec)
+    assert arg is not None
+    env_id = env.spec.id if env.spec is not None else None
+    model, meta = load_agent(resolve_model(arg), env_id, kind)
+    if kind == "residual":
+        env = ResidualWrapper(env, scale=meta.get("scale"), theta_aware=bool(meta.get("theta_aware", False)),
+                              reward=meta.get("reward", "tracking"))
+    return Runner(env, lambda o: model.predict(o, deterministic=True)[0], spec, meta)
+
+
+def run_episode(runner: Runner, seed: int, record: bool = False) -> dict[str, Any]:
+    """One episode reset with ``seed``: terminal errors, success, effort, return (the env's reward).
+
+    With ``record``, also ``time``, ``state`` (measured, ``(K+1, 6)``), ``action`` (applied and
+    clipped, ``(K, 2)``) and ``reference`` (the expert's plan in the env's coordinates).
+    """
+    env = runner.env
+    base = env.unwrapped
+    obs, info = env.reset(seed=seed)
+    lo, hi = np.array(base.cfg.action_low), np.array(base.cfg.action_high)
+    effort = 0.0
+    ret = 0.0
+    states = [base.measured_state]
+    actions = []
+    done = False
+    while not done:
+        a = runner.predict(obs)
+        obs, r, terminated, truncated, info = env.step(a)
+        applied = np.clip(info.get("applied_action", a), lo, hi)
+        effort += float(applied @ applied) * base.cfg.dt
+        ret += float(info.get("env_reward", r))
+        done = terminated or truncated
+        if record:
+            states.append(base.measured_state)
+            actions.append(applied)
+    out: dict[str, Any] = {
+        "seed": seed,
+        "terminal_position_error": float(np.max(np.abs(info["position_error"]))),
+        "terminal_velocity_error": float(np.max(np.abs(info["velocity_error"]))),
+        "success": bool(info["is_success"]),
+        "effort": effort,
+        "return": ret,
+        "failed": bool(terminated),
+    }
+    if record:
+        out["time"] = np.arange(len(states)) * base.cfg.dt
+        out["state"] = np.array(states)
+        out["action"] = np.array(actions)
+        out["reference"] = _reference(base)
+        out["target"] = np.array(base.target)
+        out["coordinates"] = base.coordinates
+    return out
+
+
+def _reference(base: Any) -> NDArray[np.float64]:
+    from chainedform.dynamics.maps import xi_to_chi
+
+    expert = base.make_expert()
+    sp = expert.chained.sampled if hasattr(expert, "chained") else expert.sampled
+    return xi_to_chi(sp.x, base.params) if base.system == "manipulator" else np.array(sp.x)
+
+
+def evaluate_episodes(
+    env_id: str,
+    spec: str,
+    scenario: str = "nominal",
+    episodes: int = 100,
+    seed: int = EVAL_SEED,
+    env_kwargs: dict[str, Any] | None = None,
+    progress_bar: bool = True,
+) -> list[dict[str, Any]]:
+    """Per-episode results of ``spec`` (see :func:`run_episode`); episode ``j`` is reset with ``seed + j``."""
+    from chainedform.agents.training import check_env_id
+
+    if not (isinstance(episodes, int) and episodes > 0):
+        raise ValueError(f"episodes must be an integer > 0, got {episodes!r}")
+    if not (isinstance(seed, int) and seed >= 0):
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    env = gym.make(check_env_id(env_id), scenario=get_scenario(scenario).name, **(env_kwargs or {}))
+    runner = make_runner(spec, env)
+    seeds: Sequence[int] = range(seed, seed + episodes)
+    if progress_bar:
+        from tqdm.auto import tqdm
+
+        seeds = tqdm(seeds, desc=spec, leave=False, unit="ep")
+    results = [run_episode(runner, s) for s in seeds]
+    runner.env.close()
+    return results
+
+
+def _stats(values: Sequence[float]) -> dict[str, float]:
+    v = np.asarray(values, dtype=np.float64)
+    return {"median": float(np.median(v)), "mean": float(np.mean(v)), "p95": float(np.percentile(v, 95)),
+            "max": float(np.max(v))}
+
+
+def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The per-policy summary: error statistics, success rate, mean effort and return, episodes."""
+    return {
+        "terminal_position_error": _stats([r["terminal_position_error"] for r in results]),
+        "terminal_velocity_error": _stats([r["terminal_velocity_error"] for r in results]),
+        "success_rate": float(np.mean([r["success"] for r in results])),
+        "effort": float(np.mean([r["effort"] for r in results])),
+        "return": float(np.mean([r["return"] for r in results])),
+        "episodes": len(results),
+    }
+
+
+def evaluate(
+    env_id: str,
+    spec: str,
+    scenario: str = "nominal",
+    episodes: int = 100,
+    seed: int = EVAL_SEED,
+    env_kwargs: dict[str, Any] | None = None,
+    progress_bar: bool = True,
+) -> dict[str, Any]:
+    """The summary of ``spec`` over ``episodes`` held-out episodes (see :func:`summarize`)."""
+    return summarize(evaluate_episodes(env_id, spec, scenario, episodes, seed, env_kwargs, progress_bar))

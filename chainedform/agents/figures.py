@@ -1,0 +1,119 @@
+"""Figures of evaluations and comparisons (matplotlib, Agg backend, imported lazily)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["plot_episode", "plot_error_distributions", "plot_learning_curves"]
+
+_LABELS = {"manipulator": ("x [m]", "y [m]", "θ [rad]"), "chained": ("ξ1", "ξ2", "ξ3")}
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_episode(episodes: Mapping[str, dict[str, Any]], path: str | Path, title: str = "") -> Path:
+    """States and actions vs time of one episode per policy; writes ``path`` (PNG).
+
+    ``episodes`` maps labels to ``run_episode(..., record=True)`` results; the expert's reference
+    and the target are dashed.
+    """
+    plt = _pyplot()
+    first = next(iter(episodes.values()))
+    names = first["coordinates"]
+    fig, axes = plt.subplots(3, 3, figsize=(13, 9), sharex=True)
+    t = first["time"]
+    for i in range(3):
+        ax_p, ax_v = axes[0, i], axes[1, i]
+        ax_p.plot(t, first["reference"][:, i], "k--", lw=1, label="expert's reference")
+        ax_p.axhline(first["target"][i], color="grey", ls=":", lw=1, label="target")
+        ax_v.plot(t, first["reference"][:, 3 + i], "k--", lw=1)
+        for label, ep in episodes.items():
+            ax_p.plot(ep["time"], ep["state"][:, i], lw=1.2, label=label)
+            ax_v.plot(ep["time"], ep["state"][:, 3 + i], lw=1.2)
+        ax_p.set_ylabel(names[i])
+        ax_v.set_ylabel(f"d{names[i]}/dt")
+    for j in range(2):
+        ax = axes[2, j]
+        for label, ep in episodes.items():
+            ax.step(ep["time"][:-1], ep["action"][:, j], where="post", lw=1, label=label)
+        ax.set_ylabel(f"action {j + 1}")
+        ax.set_xlabel("t [s]")
+    ax = axes[2, 2]
+    for label, ep in episodes.items():
+        err = np.abs(ep["state"][:, :3] - ep["target"]).max(axis=1)
+        ax.semilogy(ep["time"], np.maximum(err, 1e-12), lw=1, label=label)
+    ax.set_ylabel("max |position − target|")
+    ax.set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_error_distributions(errors: Mapping[str, Sequence[float]], path: str | Path, title: str = "") -> Path:
+    """Box plots (log scale) of terminal position errors per policy."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(errors), 4.5))
+    data = [np.maximum(np.asarray(v, dtype=float), 1e-12) for v in errors.values()]
+    ax.boxplot(data, showfliers=True)
+    ax.set_xticks(range(1, len(errors) + 1), [str(k) for k in errors], rotation=15, fontsize=8)
+    ax.set_yscale("log")
+    ax.set_ylabel("terminal position error (max-abs)")
+    ax.set_title(title)
+    ax.grid(True, which="both", axis="y", alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_learning_curves(
+    curves: Mapping[str, Sequence[tuple[Sequence[float], Sequence[Sequence[float]]]]], path: str | Path, title: str = ""
+) -> Path | None:
+    """Validation return vs env steps, per policy the median over training seeds and a min–max band.
+
+    ``curves[label]`` is a list of ``(timesteps, results)`` pairs, one per training seed, as in an
+    EvalCallback ``evaluations.npz`` (``results`` has one row of episode returns per evaluation).
+    Returns None (and writes nothing) when there is no curve.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    drawn = False
+    for label, runs in curves.items():
+        if not runs:
+            continue
+        n = min(len(t) for t, _ in runs)
+        steps = np.asarray(runs[0][0][:n])
+        values = np.array([np.asarray(r, dtype=float)[:n].mean(axis=1) for _, r in runs])
+        ax.plot(steps, np.median(values, axis=0), label=f"{label} ({len(runs)} seed{'s' * (len(runs) > 1)})")
+        if len(runs) > 1:
+            ax.fill_between(steps, values.min(axis=0), values.max(axis=0), alpha=0.25)
+        drawn = True
+    if not drawn:
+        plt.close(fig)
+        return None
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("validation return (mean over episodes)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

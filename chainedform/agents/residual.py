@@ -1,0 +1,242 @@
+"""Residual RL on top of the paper's expert: ``u = u_expert + s ⊙ a``.
+
+The agent does not learn the motion, only a correction to the state-transition expert: its action
+``a ∈ [−1, 1]²`` is scaled per input by ``s`` and added to the expert's held input, then the env
+clips the sum to its action bounds. With ``a = 0`` the wrapped env replays the expert's episode
+bit for bit, so a residual policy whose output layer starts at zero starts *at* the expert.
+
+Why a residual can beat the expert (SPEC §3, "known weakness"): the plan is made from the nominal
+start, and each step corrects only its active coordinate with ``k_p = k_d = 1``. On
+``theta-error`` the arm starts with ξ2 = tan θ off the plan by up to ≈0.19; the PD of step 1
+leaves most of it (``ë + ė + e = 0`` decays by only ≈e^{−1/2} in one period) and that error
+then scales the ξ3 displacement of step 2 and drifts while ξ2 is inactive. A correction that
+drives the tracking error of the active coordinate to zero within a fraction of a period needs
+about ``k_p e ≈ 25 × 0.19 ≈ 5`` [rad/s² or m/s²] at the start of an episode and much less
+afterwards, which sets the default scale below.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from chainedform.controllers.planner import N_STEPS
+from chainedform.dynamics.maps import chi_to_xi_components
+
+__all__ = [
+    "DEFAULT_SCALE_FRACTION",
+    "ERROR_GAIN",
+    "REWARDS",
+    "ResidualWrapper",
+    "default_scale",
+    "observation_layout",
+]
+
+DEFAULT_SCALE_FRACTION = 1.0 / 6.0
+"""Default ``s`` as a fraction of each input's half-range: 5 m/s², 5 rad/s² on Manipulator-v0
+(bound 30), 3.3 on ChainedForm-v0 (bound 20) — the size of a high-gain correction of the
+worst start error of ``theta-error`` (module docstring), a sixth of what the actuators allow."""
+
+ERROR_GAIN = 10.0
+"""The tracking error enters the observation multiplied by this, so that the errors that matter
+(1e-3 … 0.2) are not lost against O(1) features."""
+
+REWARDS = ("tracking", "env")
+"""``tracking``: ``Φ = −log(D_track + δ)`` shaping on the distance to the expert's reference
+(aligned with the terminal error at every time, since the reference ends at the target);
+``env``: the env's own reward (distance to the target, which a discounted learner would
+rather reduce early, off the plan)."""
+
+_BASE = (
+    ["state[0]", "state[1]", "state[2]", "state[3]", "state[4]", "state[5]"]
+    + ["target[0]", "target[1]", "target[2]", "nominal_start[0]", "nominal_start[1]", "nominal_start[2]"]
+    + ["t/5T", "sin(wt)", "cos(wt)"]
+)
+
+
+def observation_layout() -> list[str]:
+    """Names of the entries of the residual observation, in order (35 entries)."""
+    return (
+        _BASE
+        + [f"xi_ref[{i}]" for i in range(6)]
+        + [f"{ERROR_GAIN:g}*(xi-xi_ref)[{i}]" for i in range(6)]
+        + ["u_expert[0]/b", "u_expert[1]/b"]
+        + [f"step=={i + 1}" for i in range(N_STEPS)]
+        + ["tau/T"]
+    )
+
+
+OBS_SIZE = len(observation_layout())
+
+
+def default_scale(env: gym.Env[Any, Any]) -> NDArray[np.float64]:
+    """``s = DEFAULT_SCALE_FRACTION × (high − low) / 2`` per input of ``env``'s action space."""
+    space = env.action_space
+    assert isinstance(space, gym.spaces.Box)
+    return DEFAULT_SCALE_FRACTION * (space.high.astype(np.float64) - space.low.astype(np.float64)) / 2
+
+
+class _ResidualCore:
+    """What the residual adds for one (sub-)env.
+
+    The expert of the episode, its reference, the features and the tracking distance.
+    """
+
+    def __init__(self, view: Any, theta_aware: bool, action_half_range: NDArray[np.float64]) -> None:
+        self.view = view
+        self.theta_aware = theta_aware
+        self.half = action_half_range
+        self.L_cop = float(view.params.L_cop) if getattr(view, "system", "") == "manipulator" else None
+        self.expert: Any = None
+        self.episode = -2
+
+    def replan(self) -> None:
+        """Re-plan if the view started a new episode."""
+        if self.view.episode_id != self.episode:
+            self.expert = self.view.make_expert(self.theta_aware)
+            self.episode = self.view.episode_id
+            sp = self.expert.chained.sampled if hasattr(self.expert, "chained") else self.expert.sampled
+            self.ref = sp.x  # (K + 1, 6), ξ
+            self.step_of = sp.step
+            self.npp = sp.n_samples // N_STEPS
+
+    def xi(self, m: Sequence[float]) -> tuple[float, ...]:
+        return tuple(m) if self.L_cop is None else chi_to_xi_components(*m[:6], self.L_cop)
+
+    def features(self, k: int, m: Sequence[float]) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+        """``(extra observation (20,), expert input (2,), tracking distance)`` at sample ``k``."""
+        K = len(self.step_of)
+        kk = min(k, K)
+        ref = self.ref[kk]
+        e = np.subtract(self.xi(m), ref)
+        u = np.array(self.expert.input_at(k, m), dtype=np.float64)
+        onehot = np.zeros(N_STEPS)
+        if k < K:
+            onehot[int(self.step_of[k]) - 1] = 1.0
+        phase = (k % self.npp) / self.npp if k < K else 0.0
+        extra = np.concatenate([ref, ERROR_GAIN * e, u / self.half, onehot, [phase]])
+        d = math.sqrt(float(e[:3] @ e[:3]) + self.view.cfg.velocity_weight * float(e[3:] @ e[3:]))
+        return extra, u, d
+
+
+class ResidualWrapper(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]):
+    """A chainedform env whose action is a correction to the expert's.
+
+    The law::
+
+        u = clip(u_expert(k, x_k) + s ⊙ a, low, high),   a ∈ [−1, 1]²
+
+    ``u_expert`` is the paper's sampled-data expert (or the θ-aware variant), planned at every
+    reset from the nominal start, reading the measured state in full precision.
+
+    Observation (``Box((35,), float32)``, see :func:`observation_layout`): the env's 15 entries;
+    the expert's reference ``ξ_ref[k]`` (6, the sampled plan in ξ coordinates — equal to the
+    state on ChainedForm-v0); the tracking error ``ERROR_GAIN · (ξ − ξ_ref[k])`` (6); the expert's
+    input divided by the action half-range (2); the plan step, one-hot (5, all zero after
+    ``5T``); the phase ``τ/T`` in the step (1).
+
+    Reward (``reward="tracking"``, the default): with ``D = sqrt(|e_pos|² + w_v |e_vel|²)`` of the
+    tracking error in ξ, ``r = log(D_k + δ) − log(D_{k+1} + δ) − β |u|² dt`` (the env's ``δ``,
+    ``β``, ``w_v``, failure penalty). After ``5T`` the reference is the target at rest, so the
+    undiscounted return is the log of the terminal error, as with the env's reward. ``"env"``
+    passes the env's reward through. ``info`` gains ``expert_action``, ``applied_action``
+    (before the env's clipping) and ``env_reward`` (the env's own reward).
+
+    Args:
+        env: a chainedform env (``ChainedForm-v0`` or ``Manipulator-v0``, wrapped or not).
+        scale: ``s``, a number or one per input, > 0 (default :func:`default_scale`).
+        theta_aware: on the manipulator, correct the θ-aware expert instead of the paper's law.
+        reward: one of :data:`REWARDS`.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        scale: float | Sequence[float] | None = None,
+        theta_aware: bool = False,
+        reward: str = "tracking",
+    ) -> None:
+        super().__init__(env)
+        base = env.unwrapped
+        if not hasattr(base, "make_expert"):
+            raise ValueError(f"ResidualWrapper needs a chainedform env, got {type(base).__name__}")
+        if reward not in REWARDS:
+            raise ValueError(f"reward must be one of {', '.join(REWARDS)}, got {reward!r}")
+        self.scale = check_scale(scale, default_scale(env))
+        self.theta_aware = bool(theta_aware)
+        self.reward_mode = reward
+        space = env.action_space
+        assert isinstance(space, gym.spaces.Box)
+        half = (space.high.astype(np.float64) - space.low.astype(np.float64)) / 2
+        self._core = _ResidualCore(base, self.theta_aware, half)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.observation_space = augmented_space(env.observation_space)
+        self._u = np.zeros(2)
+        self._d = 0.0
+
+    def _augment(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        core = self._core
+        core.replan()
+        view = core.view
+        extra, self._u, self._d = core.features(view.sample_index, view.measured_state)
+        return np.concatenate([obs, extra.astype(np.float32)])
+
+    def reset(self, **kwargs: Any) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Reset the env and re-plan the expert."""
+        obs, info = self.env.reset(**kwargs)
+        return self._augment(obs), info
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """Apply ``u_expert + s ⊙ clip(action, −1, 1)``; see the class docstring."""
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        u_expert = self._u
+        u = u_expert + self.scale * a
+        d_prev = self._d
+        obs, reward, terminated, truncated, info = self.env.step(u)
+        reward_env = float(reward)
+        out = self._augment(obs)
+        if self.reward_mode == "tracking":
+            reward = tracking_reward(self._core.view.cfg, d_prev, self._d, u, terminated)
+        info["env_reward"] = reward_env
+        info["expert_action"] = u_expert
+        info["applied_action"] = u
+        return out, float(reward), terminated, truncated, info
+
+
+def tracking_reward(cfg: Any, d_prev: float, d: float, u: NDArray[np.float64], failed: bool) -> float:
+    """``log(D_prev + δ) − log(D + δ) − β |u|² dt``, or ``−failure_penalty`` on a failure."""
+    if failed or not math.isfinite(d):
+        return -float(cfg.failure_penalty)
+    lo, hi = cfg.action_low, cfg.action_high
+    u1 = min(max(float(u[0]), lo[0]), hi[0])
+    u2 = min(max(float(u[1]), lo[1]), hi[1])
+    delta = cfg.error_floor
+    return math.log(d_prev + delta) - math.log(d + delta) - cfg.effort_weight * (u1 * u1 + u2 * u2) * cfg.dt
+
+
+def augmented_space(space: gym.Space[Any]) -> gym.spaces.Box:
+    """The residual observation space: ``space`` (the env's 15 entries) and the 20 features."""
+    assert isinstance(space, gym.spaces.Box)
+    n = OBS_SIZE - space.shape[0]
+    big = np.full(n, np.inf, dtype=np.float32)
+    return gym.spaces.Box(np.concatenate([space.low, -big]), np.concatenate([space.high, big]), dtype=np.float32)
+
+
+def check_scale(scale: float | Sequence[float] | None, default: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Validate ``scale``: None (``default``), a number or a pair, all finite and > 0."""
+    if scale is None:
+        return default.copy()
+    try:
+        s = np.array(np.broadcast_to(np.asarray(scale, dtype=np.float64), (2,))) if np.ndim(scale) == 0 else (
+            np.asarray(scale, dtype=np.float64)
+        )
+    except (TypeError, ValueError):
+        s = np.full(1, np.nan)
+    if s.shape != (2,) or not np.all(np.isfinite(s)) or not np.all(s > 0):
+        raise ValueError(f"scale must be a number or a pair of numbers, finite and > 0, got {scale!r}")
+    return s

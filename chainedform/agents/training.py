@@ -1,0 +1,373 @@
+"""Train residual (or from-scratch) agents with stable-baselines3.
+
+Seeds (the rule that keeps training and evaluation apart):
+
+* training seed ``S`` in ``[0, 5000)``: the training env is seeded once with ``S`` and its later
+  episodes continue that stream;
+* periodic evaluation during training (the :class:`~stable_baselines3.common.callbacks.EvalCallback`
+  that keeps the best model) replays the same validation episodes every time, reset with seeds
+  ``5000 + j``, ``j < n_eval_episodes``;
+* held-out evaluation (``chainedform evaluate`` / ``compare``) resets episode ``j`` with
+  ``seed + j``, ``seed ≥ 10000`` by default.
+
+Output folder of a run (``--out``): ``model.zip`` (final), ``model.json`` (metadata),
+``best_model.zip`` (best on the validation episodes), ``evaluations.npz`` (the learning curve),
+``checkpoint/`` (last model, replay buffer, step count: what ``--resume`` continues from),
+``tb/`` (TensorBoard, when tensorboard is installed).
+"""
+
+from __future__ import annotations
+
+import copy
+import inspect
+import json
+import math
+import os
+import platform
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from chainedform.agents.residual import ResidualWrapper, observation_layout
+from chainedform.envs import ENV_IDS, get_scenario
+
+__all__ = [
+    "ALGOS",
+    "EXTRA_KEYS",
+    "TRAIN_SEED_LIMIT",
+    "VALIDATION_SEED",
+    "NonFiniteError",
+    "load_config",
+    "make_env",
+    "train",
+]
+
+ALGOS = ("sac", "td3", "ppo")
+TRAIN_SEED_LIMIT = 5000
+VALIDATION_SEED = 5000
+EXTRA_KEYS = {
+    "n_timesteps": "training budget (env steps)",
+    "residual_scale": "s of the residual, a number or a pair (default: residual.default_scale)",
+    "theta_aware": "correct the θ-aware expert instead of the paper's law",
+    "reward": "residual reward, 'tracking' or 'env'",
+    "eval_freq": "env steps between two validation evaluations",
+    "n_eval_episodes": "validation episodes per evaluation",
+    "checkpoint_freq": "env steps between two checkpoints",
+    "log_std_init": "initial log std of the residual's exploration (SAC, PPO)",
+    "action_noise_std": "TD3 Gaussian action noise std (of the [-1, 1] action)",
+    "actor_delay": "SAC/TD3: critic-only gradient steps after learning_starts (the actor stays at zero)",
+}
+CONFIG_FILES = {"chainedform/ChainedForm-v0": "chained_form.yaml", "chainedform/Manipulator-v0": "manipulator.yaml"}
+ENV_SHORT = {"chainedform/ChainedForm-v0": "ChainedForm-v0", "chainedform/Manipulator-v0": "Manipulator-v0"}
+
+
+class NonFiniteError(ValueError):
+    """Training met a NaN or infinity; the message names the step and the cause.
+
+    A ValueError, so that the CLI reports it in one line.
+    """
+
+
+def _algo_class(algo: str) -> Any:
+    from stable_baselines3 import PPO, SAC, TD3
+
+    from chainedform.agents._sb3 import ResidualSAC, ResidualTD3
+
+    return {"sac": ResidualSAC, "td3": ResidualTD3, "ppo": PPO}[algo], {"sac": SAC, "td3": TD3, "ppo": PPO}[algo]
+
+
+def check_env_id(env_id: str) -> str:
+    """The full env id for ``env_id`` (``Manipulator-v0`` is accepted for the full id)."""
+    for full, short in ENV_SHORT.items():
+        if env_id in (full, short):
+            return full
+    raise ValueError(f"unknown env {env_id!r}: allowed {', '.join(ENV_IDS)}")
+
+
+def check_algo(algo: str) -> str:
+    """``algo`` lower-cased, if it is one of :data:`ALGOS`."""
+    a = str(algo).lower()
+    if a not in ALGOS:
+        raise ValueError(f"unknown algo {algo!r}: allowed {', '.join(ALGOS)}")
+    return a
+
+
+def load_config(env_id: str, algo: str, path: str | Path | None = None) -> dict[str, Any]:
+    """Hyperparameters for ``algo`` on ``env_id``: the shipped YAML, overridden key by key by ``path``.
+
+    A file at ``path`` may hold the algorithm's block (``sac: {...}``) or the keys directly.
+
+    Raises:
+        ValueError: an unknown env, algo or key (the message lists the allowed keys).
+    """
+    import yaml
+
+    env_id, algo = check_env_id(env_id), check_algo(algo)
+    text = resources.files("chainedform.configs").joinpath(CONFIG_FILES[env_id]).read_text()
+    config = dict(yaml.safe_load(text)[algo])
+    if path is not None:
+        p = Path(path)
+        if not p.is_file():
+            raise ValueError(f"config file {p} does not exist")
+        try:
+            user = yaml.safe_load(p.read_text()) or {}
+        except yaml.YAMLError as e:
+            raise ValueError(f"config file {p} is not valid YAML: {e}") from None
+        if not isinstance(user, dict):
+            raise ValueError(f"config file {p} must hold a mapping of hyperparameters")
+        if algo in user:
+            user = user[algo]
+        elif set(user) & set(ALGOS):
+            raise ValueError(f"config file {p} has blocks {sorted(set(user) & set(ALGOS))} but none for {algo!r}")
+        config.update(user)
+    _check_keys(algo, config)
+    return config
+
+
+def _check_keys(algo: str, config: dict[str, Any]) -> None:
+    cls = _algo_class(algo)[1]
+    internal = {"self", "env", "seed", "verbose", "device", "_init_setup_model"}
+    allowed = set(inspect.signature(cls.__init__).parameters) - internal
+    allowed |= set(EXTRA_KEYS)
+    unknown = sorted(set(config) - allowed)
+    if unknown:
+        raise ValueError(f"unknown config key(s) {unknown} for {algo}: allowed {', '.join(sorted(allowed))}")
+
+
+def make_env(
+    env_id: str,
+    scenario: str,
+    residual: bool = True,
+    scale: Any = None,
+    theta_aware: bool = False,
+    reward: str = "tracking",
+    env_kwargs: dict[str, Any] | None = None,
+) -> gym.Env[Any, Any]:
+    """One env of a run: ``gym.make(env_id, scenario=...)``, in a :class:`ResidualWrapper` if ``residual``."""
+    env = gym.make(check_env_id(env_id), scenario=scenario, **(env_kwargs or {}))
+    if residual:
+        env = ResidualWrapper(env, scale=scale, theta_aware=theta_aware, reward=reward)
+    return env
+
+
+class _SeedCycle(gym.Wrapper[Any, Any, Any, Any]):
+    """Resets with ``seed0 + j mod n`` at its ``j``-th unseeded reset.
+
+    So every periodic evaluation replays the same validation episodes.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], seed0: int, n: int) -> None:
+        super().__init__(env)
+        self.seed0, self.n, self.j = seed0, n, 0
+
+    def reset(self, **kwargs: Any) -> Any:
+        kwargs["seed"] = self.seed0 + self.j % self.n
+        self.j += 1
+        return self.env.reset(**kwargs)
+
+
+def _machine() -> str:
+    return f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, {platform.system()}".replace(
+        "  ", " "
+    )
+
+
+def train(
+    env_id: str,
+    scenario: str,
+    algo: str,
+    out: str | Path,
+    timesteps: int | None = None,
+    seed: int = 0,
+    config: str | Path | None = None,
+    residual: bool = True,
+    force: bool = False,
+    resume: bool = False,
+    progress_bar: bool = True,
+    overrides: dict[str, Any] | None = None,
+    command: Sequence[str] | None = None,
+) -> dict[str, Any]:
+    """Train one agent and save it in ``out`` (see the module docstring for the files).
+
+    Args:
+        env_id: ``chainedform/Manipulator-v0`` or ``chainedform/ChainedForm-v0``.
+        scenario: a scenario name (see :func:`chainedform.envs.get_scenario`).
+        algo: one of :data:`ALGOS`.
+        out: output folder.
+        timesteps: training budget (default: the config's ``n_timesteps``).
+        seed: training seed in ``[0, TRAIN_SEED_LIMIT)``.
+        config: a YAML file overriding the shipped hyperparameters.
+        residual: learn a residual on the expert (False: from scratch on the plain env).
+        force: overwrite an existing run in ``out``.
+        resume: continue the run in ``out`` from its last checkpoint.
+        progress_bar: show a progress bar.
+        overrides: hyperparameters applied after ``config`` (tests use ``net_arch=[16]``).
+        command: the command line recorded in the metadata.
+
+    Returns:
+        The metadata written to ``out/model.json``.
+
+    Raises:
+        ValueError: bad input, or ``out`` holds a run and neither ``force`` nor ``resume``.
+        NonFiniteError: a NaN or infinity in an observation, reward or action.
+    """
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from chainedform.agents._sb3 import CheckpointLast, NonFiniteGuard, init_residual
+
+    env_id, algo = check_env_id(env_id), check_algo(algo)
+    scenario = get_scenario(scenario).name
+    if not (isinstance(seed, int) and 0 <= seed < TRAIN_SEED_LIMIT):
+        raise ValueError(
+            f"seed must be an integer in [0, {TRAIN_SEED_LIMIT}) (evaluation seeds are >= 10000), got {seed!r}"
+        )
+    cfg = load_config(env_id, algo, config)
+    cfg.update(copy.deepcopy(overrides or {}))  # SB3 writes into policy_kwargs: never share the caller's
+    _check_keys(algo, cfg)
+    n_timesteps = int(timesteps if timesteps is not None else cfg.pop("n_timesteps", 100_000))
+    cfg.pop("n_timesteps", None)
+    if n_timesteps <= 0:
+        raise ValueError(f"timesteps must be > 0, got {n_timesteps}")
+    scale = cfg.pop("residual_scale", None)
+    theta_aware = bool(cfg.pop("theta_aware", False))
+    reward = cfg.pop("reward", "tracking")
+    eval_freq = int(cfg.pop("eval_freq", 10_000))
+    n_eval = int(cfg.pop("n_eval_episodes", 20))
+    ckpt_freq = int(cfg.pop("checkpoint_freq", 25_000))
+    log_std_init = cfg.pop("log_std_init", None)
+    noise_std = cfg.pop("action_noise_std", 0.1)
+    actor_delay = int(cfg.pop("actor_delay", 0))
+    if residual and algo != "ppo":
+        cfg["actor_delay"] = actor_delay
+
+    out = Path(out)
+    ckpt = out / "checkpoint"
+    if resume and force:
+        raise ValueError("--resume and --force exclude each other")
+    if resume and not (ckpt / "model.zip").is_file():
+        raise ValueError(f"nothing to resume in {out}: {ckpt / 'model.zip'} does not exist")
+    if not resume and not force and out.exists() and any(out.iterdir()):
+        raise ValueError(
+            f"{out} already holds files: pass --force to overwrite, --resume to continue, or another --out"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+
+    torch.set_num_threads(1)
+
+    def factory(validation: bool) -> Any:
+        def make() -> gym.Env[Any, Any]:
+            # validation scores the env's own return (a function of the terminal distance, the same for
+            # residual and scratch agents): comparable learning curves, best model by terminal error
+            env = make_env(env_id, scenario, residual, scale, theta_aware, "env" if validation else reward)
+            if validation:
+                env = _SeedCycle(env, VALIDATION_SEED, n_eval)
+            return Monitor(env)
+
+        return make
+
+    venv = DummyVecEnv([factory(False)])
+    eval_env = DummyVecEnv([factory(True)])
+    probe = venv.envs[0]
+    obs_size = int(probe.observation_space.shape[0])
+    scale_used = np.asarray(probe.get_wrapper_attr("scale")).tolist() if residual else None
+    cls, base_cls = _algo_class(algo)
+    if not residual:
+        cls = base_cls
+    tb = None
+    try:
+        import tensorboard  # noqa: F401
+
+        tb = str(out / "tb")
+    except ImportError:
+        pass
+
+    if algo == "td3":
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        cfg["action_noise"] = NormalActionNoise(np.zeros(2), noise_std * np.ones(2))
+    if algo == "ppo" and log_std_init is not None:
+        cfg["policy_kwargs"] = {**cfg.get("policy_kwargs", {}), "log_std_init": float(log_std_init)}
+    policy = cfg.pop("policy", "MlpPolicy")
+    start = time.time()
+    done_before = 0
+    wall_before = 0.0
+    if resume:
+        state = json.loads((ckpt / "state.json").read_text())
+        model = cls.load(ckpt / "model.zip", env=venv, tensorboard_log=tb)
+        if algo != "ppo" and (ckpt / "replay_buffer.pkl").is_file():
+            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+        done_before = int(model.num_timesteps)
+        wall_before = float(state.get("wall_time_s", 0.0))
+    else:
+        model = cls(policy, venv, seed=seed, verbose=0, tensorboard_log=tb, **cfg)
+        if residual:
+            init_residual(model, algo, log_std_init)
+    eval_env.seed(VALIDATION_SEED)
+    callbacks = CallbackList([
+        NonFiniteGuard(),
+        EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=eval_freq, best_model_save_path=str(out),
+                     log_path=str(out), deterministic=True, verbose=0),
+        CheckpointLast(ckpt, ckpt_freq, wall_before, start),
+    ])
+    remaining = n_timesteps - done_before
+    meta: dict[str, Any] = {
+        "env": env_id,
+        "scenario": scenario,
+        "algo": algo,
+        "kind": "residual" if residual else "scratch",
+        "observation_size": obs_size,
+        "observation_layout": observation_layout() if residual else observation_layout()[:obs_size],
+        "scale": scale_used,
+        "theta_aware": theta_aware,
+        "reward": reward if residual else "env",
+        "timesteps": n_timesteps,
+        "seed": seed,
+        "hyperparameters": _jsonable({**cfg, "policy": policy, "log_std_init": log_std_init}),
+        "machine": _machine(),
+        "torch_threads": 1,
+        "command": " ".join(shlex.quote(c) for c in (command if command is not None else sys.argv)),
+    }
+    # written now so that best_model.zip (saved by the EvalCallback during the run) is loadable at once
+    (out / "best_model.json").write_text(json.dumps({**meta, "selected": "best on validation"}, indent=2) + "\n")
+    try:
+        if remaining > 0:
+            model.learn(remaining, callback=callbacks, progress_bar=progress_bar, reset_num_timesteps=not resume)
+    except NonFiniteError:
+        raise
+    except ValueError as e:
+        if "must be finite" in str(e):
+            raise NonFiniteError(
+                f"non-finite action at step {model.num_timesteps}: {e}; last good checkpoint in {ckpt}"
+            ) from None
+        raise
+    meta["wall_time_s"] = round(wall_before + time.time() - start, 1)
+    meta["timesteps_done"] = int(model.num_timesteps)
+    model.save(out / "model.zip")
+    (out / "model.json").write_text(json.dumps(meta, indent=2) + "\n")
+    if (out / "best_model.zip").is_file():
+        (out / "best_model.json").write_text(json.dumps({**meta, "selected": "best on validation"}, indent=2) + "\n")
+    venv.close()
+    eval_env.close()
+    return meta
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, (int, float, str, bool, type(None))):
+            out[k] = v if not (isinstance(v, float) and not math.isfinite(v)) else str(v)
+        elif isinstance(v, (list, tuple, dict)):
+            out[k] = json.loads(json.dumps(v, default=str))
+        else:
+            out[k] = repr(v)
+    return out

@@ -1,0 +1,1 @@
+"""Hyperparameters per env and algorithm (YAML, rl-baselines3-zoo style)."""

@@ -1,0 +1,1 @@
+"""Shipped agents: SB3 zip files and their metadata JSON, loadable by name (the file stem)."""

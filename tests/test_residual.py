@@ -1,0 +1,151 @@
+"""The residual wrapper: its arithmetic, the zero-residual identity, the zero start of policies."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import chainedform  # noqa: F401
+from chainedform.agents import ExpertPolicy
+from chainedform.agents.residual import (
+    DEFAULT_SCALE_FRACTION,
+    ResidualWrapper,
+    default_scale,
+    observation_layout,
+)
+
+ENVS = ["chainedform/Manipulator-v0", "chainedform/ChainedForm-v0"]
+
+
+def _expert_episode(env_id, scenario, seed, theta_aware=False):
+    env = gym.make(env_id, scenario=scenario)
+    pol = ExpertPolicy(env, theta_aware=theta_aware)
+    obs, _ = env.reset(seed=seed)
+    rows, infos, done = [obs], [], False
+    while not done:
+        a, _ = pol.predict(obs)
+        obs, r, te, tr, info = env.step(a)
+        rows.append(obs)
+        infos.append((r, info["position_error"].copy()))
+        done = te or tr
+    return np.array(rows), infos
+
+
+@pytest.mark.parametrize("env_id", ENVS)
+@pytest.mark.parametrize("scenario", ["theta-error", "mismatch", "damping", "noisy+impulse"])
+def test_zero_residual_replays_the_expert_bit_for_bit(env_id, scenario):
+    ref, ref_infos = _expert_episode(env_id, scenario, seed=7)
+    env = ResidualWrapper(gym.make(env_id, scenario=scenario), reward="env")
+    obs, _ = env.reset(seed=7)
+    rows, infos, done = [obs[:15]], [], False
+    while not done:
+        obs, r, te, tr, info = env.step(np.zeros(2, np.float32))
+        rows.append(obs[:15])
+        infos.append((r, info["position_error"].copy()))
+        done = te or tr
+    assert np.array_equal(np.array(rows), ref)
+    for (r1, e1), (r2, e2) in zip(infos, ref_infos, strict=True):
+        assert r1 == r2
+        assert np.array_equal(e1, e2)
+
+
+def test_zero_residual_on_the_theta_aware_expert():
+    ref, _ = _expert_episode(ENVS[0], "theta-error:0.1", seed=0, theta_aware=True)
+    env = ResidualWrapper(gym.make(ENVS[0], scenario="theta-error:0.1"), theta_aware=True)
+    obs, _ = env.reset(seed=0)
+    rows, done = [obs[:15]], False
+    while not done:
+        obs, _, te, tr, _ = env.step(np.zeros(2))
+        rows.append(obs[:15])
+        done = te or tr
+    assert np.array_equal(np.array(rows), ref)
+
+
+@pytest.mark.parametrize("env_id", ENVS)
+def test_action_is_expert_plus_scaled_residual(env_id):
+    env = ResidualWrapper(gym.make(env_id, scenario="theta-error"))
+    base = env.unwrapped
+    b = base.cfg.action_high[0]
+    assert np.allclose(env.scale, DEFAULT_SCALE_FRACTION * b)
+    obs, _ = env.reset(seed=1)
+    expert = base.make_expert()
+    for a in ([0.5, -0.25], [3.0, -7.0]):  # the second is clipped to [-1, 1]
+        k, m = base.sample_index, base.measured_state
+        u_e = np.array(expert.input_at(k, m))
+        _, _, _, _, info = env.step(np.array(a))
+        assert np.array_equal(info["expert_action"], u_e)
+        assert np.allclose(info["applied_action"], u_e + env.scale * np.clip(a, -1, 1), rtol=0, atol=1e-12)
+
+
+def test_observation_layout_and_features():
+    env = ResidualWrapper(gym.make(ENVS[0], scenario="theta-error:0.3"))
+    obs, _ = env.reset(seed=0)
+    names = observation_layout()
+    assert obs.shape == (len(names),) == env.observation_space.shape
+    assert obs.dtype == np.float32
+    f = dict(zip(names, obs.tolist(), strict=True))
+    assert f["step==1"] == 1 and f["step==2"] == 0 and f["tau/T"] == 0
+    # θ starts 30 % high: ξ2 = tan θ is above the plan's start by tan(0.598) − tan(0.46)
+    e2 = f["10*(xi-xi_ref)[1]"] / 10
+    assert e2 == pytest.approx(np.tan(0.46 * 1.3) - np.tan(0.46), rel=1e-5)
+    assert f["10*(xi-xi_ref)[0]"] == pytest.approx(0, abs=1e-6)
+
+
+def test_tracking_reward_telescopes_to_the_terminal_tracking_error():
+    env = ResidualWrapper(gym.make(ENVS[1], scenario="theta-error:0.2", effort_weight=0))
+    obs, _ = env.reset(seed=0)
+    e0 = obs[21:27] / 10
+    ret, done = 0.0, False
+    while not done:
+        obs, r, te, tr, info = env.step(np.zeros(2))
+        ret += r
+        done = te or tr
+    eK = obs[21:27] / 10
+    d = lambda e: np.sqrt(e[:3] @ e[:3] + e[3:] @ e[3:]) + 1e-3  # noqa: E731
+    assert ret == pytest.approx(np.log(d(e0)) - np.log(d(eK)), rel=1e-4)
+
+
+@pytest.mark.parametrize("scale", [0, -1, [1, 2, 3], np.nan, "big"])
+def test_bad_scale(scale):
+    with pytest.raises(ValueError, match="scale"):
+        ResidualWrapper(gym.make(ENVS[0]), scale=scale)
+
+
+def test_bad_reward_and_env():
+    with pytest.raises(ValueError, match="reward must be one of"):
+        ResidualWrapper(gym.make(ENVS[0]), reward="other")
+    with pytest.raises(ValueError, match="chainedform env"):
+        ResidualWrapper(gym.make("Pendulum-v1"))
+
+
+def test_default_scale_is_a_fraction_of_the_bound():
+    env = gym.make(ENVS[0], action_bound=(12, 6))
+    assert np.allclose(default_scale(env), [12 / 6, 6 / 6])
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_residual_policy_starts_at_the_expert(algo):
+    from stable_baselines3 import PPO
+
+    from chainedform.agents._sb3 import ResidualSAC, ResidualTD3, init_residual
+
+    env = ResidualWrapper(gym.make(ENVS[0], scenario="theta-error"))
+    cls = {"sac": ResidualSAC, "td3": ResidualTD3, "ppo": PPO}[algo]
+    model = cls("MlpPolicy", env, policy_kwargs={"net_arch": [16]}, seed=0)
+    init_residual(model, algo, -3.0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(20):
+        a, _ = model.predict(obs, deterministic=True)
+        assert np.all(a == 0)
+        obs, *_ = env.step(a)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_off_policy_warm_up_holds_the_residual_at_zero(algo):
+    from chainedform.agents._sb3 import ResidualSAC, ResidualTD3
+
+    env = ResidualWrapper(gym.make(ENVS[1], scenario="theta-error"))
+    cls = {"sac": ResidualSAC, "td3": ResidualTD3}[algo]
+    model = cls("MlpPolicy", env, policy_kwargs={"net_arch": [16]}, learning_starts=150, seed=0)
+    model.learn(150)
+    assert model.replay_buffer.pos == 150
+    assert np.all(model.replay_buffer.actions[:150] == 0)

@@ -1,0 +1,155 @@
+"""Training: tiny-budget smoke runs, determinism, resume, refusal to overwrite, bad input, NaN guard."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from chainedform.agents import training
+from chainedform.agents.evaluation import load_agent
+from chainedform.agents.training import NonFiniteError, load_config, train
+from chainedform.cli import main
+
+TINY = {"policy_kwargs": {"net_arch": [16]}, "learning_starts": 100, "eval_freq": 150, "n_eval_episodes": 1,
+        "checkpoint_freq": 100, "buffer_size": 1000, "batch_size": 32}
+TINY_PPO = {"policy_kwargs": {"net_arch": [16]}, "n_steps": 64, "batch_size": 32, "n_epochs": 1, "eval_freq": 150,
+            "n_eval_episodes": 1, "checkpoint_freq": 100}
+
+
+def tiny(algo):
+    return TINY_PPO if algo == "ppo" else TINY
+
+
+@pytest.mark.parametrize("env_id", ["Manipulator-v0", "ChainedForm-v0"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_smoke_training_saves_a_loadable_agent(tmp_path, env_id, algo):
+    meta = train(env_id, "theta-error", algo, tmp_path, timesteps=200, progress_bar=False, overrides=tiny(algo))
+    assert meta["timesteps_done"] >= 200
+    assert meta["kind"] == "residual" and meta["observation_size"] == 35
+    files = ("model.zip", "model.json", "best_model.zip", "best_model.json", "evaluations.npz", "checkpoint/model.zip")
+    for f in files:
+        assert (tmp_path / f).is_file(), f
+    saved = json.loads((tmp_path / "model.json").read_text())
+    for key in ("env", "scenario", "algo", "kind", "observation_layout", "scale", "timesteps", "seed", "wall_time_s",
+                "machine", "command"):
+        assert key in saved
+    model, _ = load_agent(tmp_path / "model.zip", env_id, "residual")
+    obs = np.zeros(35, np.float32)
+    assert model.predict(obs, deterministic=True)[0].shape == (2,)
+
+
+def test_save_load_same_actions(tmp_path):
+    from chainedform.agents.evaluation import make_runner
+
+    train("Manipulator-v0", "theta-error", "sac", tmp_path, timesteps=300, progress_bar=False,
+          overrides={**TINY, "learning_starts": 50})
+    env = gym.make("chainedform/Manipulator-v0", scenario="theta-error")
+    runner = make_runner(f"residual:{tmp_path / 'model.zip'}", env)
+    model = training._algo_class("sac")[1].load(tmp_path / "model.zip")
+    obs, _ = runner.env.reset(seed=3)
+    for _ in range(50):
+        a = runner.predict(obs)
+        assert np.array_equal(a, model.predict(obs, deterministic=True)[0])
+        obs, *_ = runner.env.step(a)
+
+
+def test_same_seed_same_model(tmp_path):
+    params = []
+    for name in ("a", "b"):
+        train("ChainedForm-v0", "theta-error", "sac", tmp_path / name, timesteps=250, seed=3, progress_bar=False,
+              overrides={**TINY, "learning_starts": 50})
+        model = training._algo_class("sac")[1].load(tmp_path / name / "model.zip")
+        params.append(np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()]))
+    assert np.array_equal(params[0], params[1])
+
+
+def test_scratch_trains_on_the_plain_env(tmp_path):
+    meta = train("Manipulator-v0", "mismatch", "td3", tmp_path, timesteps=150, residual=False, progress_bar=False,
+                 overrides=TINY)
+    assert meta["kind"] == "scratch" and meta["observation_size"] == 15 and meta["scale"] is None
+
+
+def test_refuses_to_overwrite_and_resumes(tmp_path):
+    train("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=200, progress_bar=False, overrides=TINY)
+    with pytest.raises(ValueError, match="already holds files.*--force"):
+        train("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=200, progress_bar=False, overrides=TINY)
+    meta = train("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=400, resume=True, progress_bar=False,
+                 overrides=TINY)
+    assert meta["timesteps_done"] == 400
+    model = training._algo_class("sac")[1].load(tmp_path / "model.zip")
+    assert model.num_timesteps == 400
+    train("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=100, force=True, progress_bar=False,
+          overrides=TINY)
+
+
+def test_resume_needs_a_checkpoint(tmp_path):
+    with pytest.raises(ValueError, match="nothing to resume"):
+        train("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=100, resume=True)
+
+
+def test_cli_train_refuses_to_overwrite(tmp_path, capsys):
+    (tmp_path / "model.zip").write_text("x")
+    code = main(["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", "sac", "--timesteps", "10",
+                 "--out", str(tmp_path)])
+    assert code == 2
+    assert "--force" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"algo": "a2c"}, "unknown algo 'a2c': allowed sac, td3, ppo"),
+        ({"scenario": "windy"}, "unknown scenario 'windy': allowed nominal, theta-error"),
+        ({"env_id": "CartPole-v1"}, "unknown env 'CartPole-v1': allowed chainedform/ChainedForm-v0"),
+        ({"overrides": {"learning_rat": 1e-3}}, r"unknown config key\(s\) \['learning_rat'\] for sac: allowed"),
+        ({"seed": 10_000}, r"seed must be an integer in \[0, 5000\)"),
+    ],
+)
+def test_bad_input(tmp_path, kwargs, message):
+    args = {"env_id": "Manipulator-v0", "scenario": "nominal", "algo": "sac", "out": tmp_path, "timesteps": 10,
+            **kwargs}
+    with pytest.raises(ValueError, match=message):
+        train(**args)
+
+
+def test_config_file(tmp_path):
+    f = tmp_path / "c.yaml"
+    f.write_text("sac:\n  gamma: 0.995\n")
+    assert load_config("Manipulator-v0", "sac", f)["gamma"] == 0.995
+    f.write_text("td3:\n  gamma: 0.995\n")
+    with pytest.raises(ValueError, match="none for 'sac'"):
+        load_config("Manipulator-v0", "sac", f)
+    f.write_text("gama: 1\n")
+    with pytest.raises(ValueError, match=r"unknown config key\(s\) \['gama'\]"):
+        load_config("Manipulator-v0", "sac", f)
+    with pytest.raises(ValueError, match="does not exist"):
+        load_config("Manipulator-v0", "sac", tmp_path / "none.yaml")
+
+
+@pytest.mark.parametrize("algo", ["sac", "ppo"])
+def test_shipped_configs_are_valid(algo):
+    for env_id in ("Manipulator-v0", "ChainedForm-v0"):
+        assert load_config(env_id, algo)["n_timesteps"] > 0
+
+
+class _NaNAfter(gym.Wrapper):
+    def __init__(self, env, n):
+        super().__init__(env)
+        self.n, self.k = n, 0
+
+    def step(self, action):
+        obs, r, te, tr, info = self.env.step(action)
+        self.k += 1
+        return obs, (float("nan") if self.k == self.n else r), te, tr, info
+
+
+def test_nan_guard_stops_with_the_step_and_keeps_the_checkpoint(tmp_path, monkeypatch):
+    make = training.make_env
+    monkeypatch.setattr(training, "make_env", lambda *a, **k: _NaNAfter(make(*a, **k), 250))
+    with pytest.raises(NonFiniteError, match="non-finite reward at step 250"):
+        train("Manipulator-v0", "nominal", "sac", tmp_path, timesteps=1000, progress_bar=False,
+              overrides={**TINY, "eval_freq": 10_000})
+    state = json.loads((tmp_path / "checkpoint" / "state.json").read_text())
+    assert state["num_timesteps"] == 200
+    assert not (tmp_path / "model.zip").exists()
