@@ -14,12 +14,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from chainedform.dynamics._batch import nonzero
+
 __all__ = ["NOMINAL_CHAINED", "ChainedParams", "chained_f", "chained_zoh", "chained_zoh_step"]
 
 
 @dataclass(frozen=True)
 class ChainedParams:
     """Unmodelled effects of a true chained-form plant (all zero for the nominal model).
+
+    A field may also be an array over a batch of plants (shape ``(...)`` of the state's batch),
+    as the vector environment uses it.
 
     Attributes:
         viscous: viscous damping on each velocity, ``ξ̈ -= viscous · ξ̇`` [1/s].
@@ -36,7 +41,7 @@ class ChainedParams:
     @property
     def is_frictionless(self) -> bool:
         """True without damping or friction, so :func:`chained_zoh` (with the gains) is exact."""
-        return self.viscous == 0.0 and self.coulomb == 0.0
+        return not nonzero(self.viscous, self.coulomb)
 
 
 NOMINAL_CHAINED = ChainedParams()
@@ -62,8 +67,10 @@ def chained_f(
     u2 = u[..., 1] * params.input_gain[1]
     v = x[..., 3:6]
     acc = np.stack(np.broadcast_arrays(u1, u2, x[..., 1] * u1), axis=-1)
-    if params.viscous or params.coulomb:
-        acc = acc - params.viscous * v - params.coulomb * np.tanh(v / params.coulomb_speed)
+    if nonzero(params.viscous, params.coulomb):
+        b = np.expand_dims(params.viscous, -1)  # per plant of a batch, or a scalar
+        c = np.expand_dims(params.coulomb, -1)
+        acc = acc - b * v - c * np.tanh(v / params.coulomb_speed)
     pos_dot = np.broadcast_to(v, acc.shape)
     return np.concatenate([pos_dot, acc], axis=-1)
 

@@ -17,16 +17,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from chainedform.dynamics._batch import nonzero
+
 __all__ = ["NOMINAL_MANIPULATOR", "ManipulatorParams", "manipulator_f", "manipulator_zoh", "manipulator_zoh_step"]
 
 
-def _positive(name: str, value: float) -> None:
-    if not (np.isfinite(value) and value > 0):
+def _positive(name: str, value: Any) -> None:
+    if not np.all(np.isfinite(value) & (np.asarray(value) > 0)):
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
 
 
-def _non_negative(name: str, value: float) -> None:
-    if not (np.isfinite(value) and value >= 0):
+def _non_negative(name: str, value: Any) -> None:
+    if not np.all(np.isfinite(value) & (np.asarray(value) >= 0)):
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
 
 
@@ -35,7 +37,8 @@ class ManipulatorParams:
     """Link-3 parameters and the unmodelled effects of a true plant.
 
     The nominal model the expert uses and the true plant an environment simulates are two
-    instances of this class, so model mismatch is a parameter, not a code path.
+    instances of this class, so model mismatch is a parameter, not a code path. A field may also
+    be an array over a batch of plants (the vector environment's per-sub-env plants).
 
     Attributes:
         m3: mass of link 3 [kg].
@@ -70,12 +73,13 @@ class ManipulatorParams:
             if len(value) != 2:
                 raise ValueError(f"{name} must have 2 entries (translational, angular), got {value!r}")
             for v in value:
-                (_positive if name == "input_gain" else _non_negative)(name, float(v))
+                v = v if isinstance(v, np.ndarray) else float(v)  # an array: per plant of a batch
+                (_positive if name == "input_gain" else _non_negative)(name, v)
 
     @property
     def is_frictionless(self) -> bool:
         """True when there is no damping or friction, so :func:`manipulator_zoh` is exact."""
-        return not (any(self.viscous) or any(self.coulomb))
+        return not nonzero(*self.viscous, *self.coulomb)
 
     @property
     def L_cop(self) -> float:
@@ -109,9 +113,9 @@ def manipulator_f(
     v = x[..., 3:6]
     b_lin, b_ang = params.viscous
     f_lin, f_ang = params.coulomb
-    if b_lin or b_ang or f_lin or f_ang:
-        b = np.array([b_lin, b_lin, b_ang])
-        f = np.array([f_lin, f_lin, f_ang])
+    if nonzero(b_lin, b_ang, f_lin, f_ang):
+        b = np.stack(np.broadcast_arrays(b_lin, b_lin, b_ang), axis=-1)  # (3,) or per plant (..., 3)
+        f = np.stack(np.broadcast_arrays(f_lin, f_lin, f_ang), axis=-1)
         acc = acc - b * v - f * np.tanh(v / params.coulomb_speed)
     return np.concatenate([np.broadcast_to(v, acc.shape), acc], axis=-1)
 
@@ -132,7 +136,7 @@ def manipulator_zoh(
     a1: Any,
     a2: Any,
     dt: Any,
-    centripetal: float = 0.0,
+    centripetal: Any = 0.0,
 ) -> tuple[Any, Any, Any, Any, Any, Any]:
     """State of the frictionless reduced model after holding ``(α1, α2)`` for ``dt``, component-wise.
 
@@ -154,23 +158,27 @@ def manipulator_zoh(
     else:
         cos, sin = math.cos, math.sin
     ic = is_ = mc = ms = 0.0
+    centripetal_on = centripetal.any() if isinstance(centripetal, np.ndarray) else centripetal  # δ per plant?
+    ha2 = 0.5 * a2
     for s, w in zip(_GL_NODES, _GL_WEIGHTS):
         h = s * dt
-        th = theta + thetad * h + 0.5 * a2 * h * h
+        th = theta + thetad * h + ha2 * h * h
         acc = a1
-        if centripetal:
+        if centripetal_on:
             wd = thetad + a2 * h
             acc = a1 + centripetal * wd * wd
-        c, sn = w * acc * cos(th), w * acc * sin(th)
-        ic = ic + c
-        is_ = is_ + sn
-        mc = mc + (1.0 - s) * c
-        ms = ms + (1.0 - s) * sn
+        wa = w * acc
+        c, sn = wa * cos(th), wa * sin(th)
+        # in place once they are arrays: the same sums, without a new array per term
+        ic += c
+        is_ += sn
+        mc += (1.0 - s) * c
+        ms += (1.0 - s) * sn
     dt2 = dt * dt
     return (
         x + xd * dt + mc * dt2,
         y + yd * dt + ms * dt2,
-        theta + thetad * dt + 0.5 * a2 * dt2,
+        theta + thetad * dt + ha2 * dt2,
         xd + ic * dt,
         yd + is_ * dt,
         thetad + a2 * dt,
