@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from chainedform.controllers import PDGains, SampledChainedExpert, plan_rest_to_rest
-from chainedform.dynamics import ChainedParams, chained_f, chained_zoh, rk4_hold
-from chainedform.envs.rest_to_rest import RestToRestEnv
+from chainedform.dynamics import NOMINAL_CHAINED, ChainedParams, chained_f, chained_zoh
+from chainedform.envs.rest_to_rest import RestToRestEnv, TaskConfig, rk4_components
 from chainedform.envs.scenarios import Perturbation
 
 __all__ = ["ChainedFormEnv"]
@@ -116,26 +117,43 @@ class ChainedFormEnv(RestToRestEnv):
     POSITION_LIMIT = (10.0, 10.0, 10.0)
     VELOCITY_LIMIT = (20.0, 20.0, 20.0)
 
-    def _make_plant(self, p: Perturbation) -> ChainedParams:
+    params = NOMINAL_CHAINED
+
+    @staticmethod
+    def make_plant(p: Perturbation, params: ChainedParams) -> ChainedParams:
+        """The true plant: damping and friction of ``p``, input gains ``g (1 + ρ)``."""
         g = p.input_gain
-        return ChainedParams(
+        return replace(
+            params,
             viscous=p.viscous,
             coulomb=p.coulomb,
             input_gain=(g[0] * (1 + p.model_error), g[1] * (1 + p.model_error)),
         )
 
-    def _plant_step(self, state: Sequence[float], u1: float, u2: float) -> Sequence[float]:
-        plant: ChainedParams = self._plant
-        if plant.is_frictionless:
-            return chained_zoh(*state, plant.input_gain[0] * u1, plant.input_gain[1] * u2, self.cfg.dt)
-        return rk4_hold(chained_f, 0.0, np.array(state), np.array((u1, u2)), self.cfg.dt, plant).tolist()
+    @staticmethod
+    def plant_step(
+        state: Sequence[Any], u1: Any, u2: Any, plant: ChainedParams, frictionless: bool, dt: float
+    ) -> Sequence[Any]:
+        """Exact under the hold when frictionless (:func:`chained_zoh`), RK4 otherwise."""
+        if frictionless:
+            return chained_zoh(*state, plant.input_gain[0] * u1, plant.input_gain[1] * u2, dt)
+        return rk4_components(chained_f, state, u1, u2, plant, dt)
 
-    def _true_start(self, start: tuple[float, float, float], p: Perturbation) -> list[float]:
-        xi2 = math.tan((1 + p.theta_error) * math.atan(start[1]))
+    @staticmethod
+    def true_start(start: Sequence[Any], p: Perturbation, plant: ChainedParams) -> list[Any]:
+        """``ξ(0)``: ``ξ2 = tan((1 + ε) arctan ξ2_0)`` (the θ error), plus the start offset, at rest."""
+        batch = isinstance(p.theta_error, np.ndarray)
+        tan, atan = (np.tan, np.arctan) if batch else (math.tan, math.atan)
+        xi2 = tan((1 + p.theta_error) * atan(start[1]))
         o = p.start_offset
-        return [start[0] + o[0], xi2 + o[1], start[2] + o[2], 0.0, 0.0, 0.0]
+        zero = np.zeros_like(xi2) if batch else 0.0
+        return [start[0] + o[0], xi2 + o[1], start[2] + o[2], zero, zero, zero]
 
-    def make_expert(self, theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0) -> Any:
-        """The sampled-data expert (exact under the hold), planned from the nominal start."""
-        plan = plan_rest_to_rest(self.nominal_start, self.target, self.cfg.T, c)
-        return SampledChainedExpert(plan.sampled(self.cfg.dt), PDGains(kp, kd))
+    @staticmethod
+    def expert_for(
+        nominal_start: Sequence[float], target: Sequence[float], cfg: TaskConfig, params: ChainedParams,
+        theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0,
+    ) -> SampledChainedExpert:
+        """The sampled-data expert (exact under the hold); ``theta_aware`` has no effect here."""
+        plan = plan_rest_to_rest(nominal_start, target, cfg.T, c)
+        return SampledChainedExpert(plan.sampled(cfg.dt), PDGains(kp, kd))

@@ -11,8 +11,9 @@ import numpy as np
 
 from chainedform import _validation as check
 from chainedform.controllers import PDGains, SampledManipulatorExpert, manipulator_plan
-from chainedform.dynamics import NOMINAL_MANIPULATOR, ManipulatorParams, manipulator_f, manipulator_zoh, rk4_hold
-from chainedform.envs.rest_to_rest import RestToRestEnv
+from chainedform.dynamics import NOMINAL_MANIPULATOR, ManipulatorParams, manipulator_f, manipulator_zoh
+from chainedform.dynamics._batch import nonzero
+from chainedform.envs.rest_to_rest import RestToRestEnv, TaskConfig, rk4_components
 from chainedform.envs.scenarios import Perturbation
 
 __all__ = ["ManipulatorEnv"]
@@ -134,42 +135,61 @@ class ManipulatorEnv(RestToRestEnv):
         self.params = params
         super().__init__(*args, **kwargs)
 
-    def _make_plant(self, p: Perturbation) -> ManipulatorParams:
-        nom = self.params
+    @staticmethod
+    def make_plant(p: Perturbation, params: ManipulatorParams) -> ManipulatorParams:
+        """The true link: ``L_CoP`` scaled by ``1 + ρ``, with damping, friction and gains.
+
+        The CoP offset ``δ = L_model − L_true`` enters as the centripetal term, and
+        ``θ̈ = (L_model / L_true) α2``.
+        """
         r = 1 + p.model_error
-        true = replace(nom, d3=nom.d3 * r, I3=nom.I3 * r * r)  # L_CoP scales by r
-        self._delta = nom.L_cop - true.L_cop
+        true = replace(params, d3=params.d3 * r, I3=params.I3 * r * r)  # L_CoP scales by r
         g = p.input_gain
         return replace(
             true,
             viscous=(p.viscous, p.viscous),
             coulomb=(p.coulomb, p.coulomb),
-            input_gain=(g[0], g[1] * nom.L_cop / true.L_cop),
-            centripetal=self._delta,
+            input_gain=(g[0], g[1] * params.L_cop / true.L_cop),
+            centripetal=params.L_cop - true.L_cop,
         )
 
-    def _plant_step(self, state: Sequence[float], u1: float, u2: float) -> Sequence[float]:
-        plant: ManipulatorParams = self._plant
-        if plant.is_frictionless:
+    @staticmethod
+    def plant_step(
+        state: Sequence[Any], u1: Any, u2: Any, plant: ManipulatorParams, frictionless: bool, dt: float
+    ) -> Sequence[Any]:
+        """Exact under the hold when frictionless (:func:`manipulator_zoh`), RK4 otherwise."""
+        if frictionless:
             g = plant.input_gain
-            return manipulator_zoh(*state, g[0] * u1, g[1] * u2, self.cfg.dt, centripetal=plant.centripetal)
-        return rk4_hold(manipulator_f, 0.0, np.array(state), np.array((u1, u2)), self.cfg.dt, plant).tolist()
+            return manipulator_zoh(*state, g[0] * u1, g[1] * u2, dt, centripetal=plant.centripetal)
+        return rk4_components(manipulator_f, state, u1, u2, plant, dt)
 
-    def _measure(self, state: Sequence[float]) -> Sequence[float]:
-        d = self._delta
-        if not d:
+    @staticmethod
+    def measure(state: Sequence[Any], plant: ManipulatorParams) -> Sequence[Any]:
+        """What the arm measures: the model's CoP, ``δ`` along link 3 from the true one."""
+        d = plant.centripetal
+        if not nonzero(d):
             return state
         x, y, th, xd, yd, thd = state
-        c, s = math.cos(th), math.sin(th)
+        cos, sin = (np.cos, np.sin) if isinstance(th, np.ndarray) else (math.cos, math.sin)
+        c, s = cos(th), sin(th)
         return (x + d * c, y + d * s, th, xd - d * s * thd, yd + d * c * thd, thd)
 
-    def _true_start(self, start: tuple[float, float, float], p: Perturbation) -> list[float]:
+    @staticmethod
+    def true_start(start: Sequence[Any], p: Perturbation, plant: ManipulatorParams) -> list[Any]:
+        """``χ(0)``: ``θ0 (1 + ε)`` plus the start offset, the true CoP ``δ`` behind the measured one."""
         o = p.start_offset
         th = start[2] * (1 + p.theta_error) + o[2]
-        d = self._delta
-        return [start[0] + o[0] - d * math.cos(th), start[1] + o[1] - d * math.sin(th), th, 0.0, 0.0, 0.0]
+        d = plant.centripetal
+        batch = isinstance(th, np.ndarray)
+        cos, sin = (np.cos, np.sin) if batch else (math.cos, math.sin)
+        zero = np.zeros_like(th) if batch else 0.0
+        return [start[0] + o[0] - d * cos(th), start[1] + o[1] - d * sin(th), th, zero, zero, zero]
 
-    def make_expert(self, theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0) -> Any:
-        """The expert for this episode: the paper's law at the samples, or the θ-aware variant."""
-        plan = manipulator_plan(self.nominal_start, self.target, self.cfg.T, c, self.params)
-        return SampledManipulatorExpert.from_plan(plan, self.cfg.dt, PDGains(kp, kd), self.params, theta_aware)
+    @staticmethod
+    def expert_for(
+        nominal_start: Sequence[float], target: Sequence[float], cfg: TaskConfig, params: ManipulatorParams,
+        theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0,
+    ) -> SampledManipulatorExpert:
+        """The paper's law at the samples, or the θ-aware variant (planned with the nominal link)."""
+        plan = manipulator_plan(nominal_start, target, cfg.T, c, params)
+        return SampledManipulatorExpert.from_plan(plan, cfg.dt, PDGains(kp, kd), params, theta_aware)

@@ -1,8 +1,10 @@
 """The rest-to-rest task shared by both environments: episode, reward, perturbations.
 
-Each system (chained form, manipulator) supplies a :class:`System`: its plant step, coordinate
-maps and bounds. The single environment runs it on Python floats (fast for one env); the vector
-environment runs the very same functions on arrays over the batch.
+Each system (chained form, manipulator) supplies its plant, plant step, start state, measurement
+map, bounds and expert as static hooks on its env class. The hooks and the task functions of this
+module (:func:`error_distance`, :func:`is_failure`, :func:`reward_terms`, ...) are component-wise:
+the single environment runs them on Python floats (fast for one env); the vector environment
+(:mod:`chainedform.envs.vector`) runs the very same functions on arrays over the batch.
 """
 
 from __future__ import annotations
@@ -17,12 +19,28 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform import _validation as check
+from chainedform.dynamics import rk4_hold
 from chainedform.envs.scenarios import Perturbation, Scenario, get_scenario
 
-__all__ = ["RestToRestEnv", "TaskConfig", "reward_terms"]
+__all__ = [
+    "RestToRestEnv",
+    "TaskConfig",
+    "draw_episode",
+    "error_distance",
+    "is_failure",
+    "kick",
+    "noisy_input",
+    "phase_features",
+    "plan_step",
+    "potential",
+    "reward_terms",
+    "rk4_components",
+    "within_tolerance",
+]
 
 N_STEPS = 5
 OBS_SIZE = 15
+Point = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -59,13 +77,132 @@ class TaskConfig:
         return N_STEPS * check.steps_per_period(self.T, self.dt)
 
 
-def reward_terms(distance: Any, previous: Any, effort: Any, cfg: TaskConfig) -> Any:
-    """The shaped reward ``r = Φ(s') − Φ(s) − β |u|² dt`` with ``Φ = −log(D + δ)``.
-
-    Works on floats (single env) and arrays (vector env).
-    """
+def potential(distance: Any, cfg: TaskConfig) -> Any:
+    """The potential ``Φ = −log(D + δ)`` of the distance ``D`` to the target at rest (floats or arrays)."""
     log = np.log if isinstance(distance, np.ndarray) else math.log
-    return log(previous + cfg.error_floor) - log(distance + cfg.error_floor) - cfg.effort_weight * effort * cfg.dt
+    return -log(distance + cfg.error_floor)
+
+
+def reward_terms(phi: Any, phi_previous: Any, effort: Any, cfg: TaskConfig) -> Any:
+    """The shaped reward ``r = Φ(s') − Φ(s) − β |a|² dt`` from the potentials (floats or arrays).
+
+    Summed over an episode it telescopes: the return is ``log(D_0 + δ) − log(D_K + δ) − β Σ|a|² dt``.
+
+    Args:
+        phi: ``Φ(s')`` after the step.
+        phi_previous: ``Φ(s)`` before it.
+        effort: ``|a|²`` of the (clipped) action.
+        cfg: the task (``β = effort_weight``, ``dt``).
+    """
+    return phi - phi_previous - cfg.effort_weight * effort * cfg.dt
+
+
+def error_distance(dp: Sequence[Any], dv: Sequence[Any], velocity_weight: float) -> Any:
+    """The distance to the target at rest, ``D = sqrt(|Δp|² + w_v |v|²)`` (floats or arrays).
+
+    Args:
+        dp: position error, 3 components.
+        dv: velocity (the target is at rest), 3 components.
+        velocity_weight: ``w_v``.
+    """
+    sqrt = np.sqrt if isinstance(dp[0], np.ndarray) else math.sqrt
+    return sqrt(
+        dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2]
+        + velocity_weight * (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
+    )
+
+
+def is_failure(distance: Any, m: Sequence[Any], plim: Sequence[float], vlim: Sequence[float]) -> Any:
+    """Termination: the state is non-finite, or a measured component leaves its bound.
+
+    Floats or arrays. ``distance`` is non-finite with the state; bounds ``|m_i| ≤ plim_i``
+    (positions), ``≤ vlim_i`` (velocities).
+    """
+    return (
+        (distance != distance) | (distance == math.inf)
+        | (abs(m[0]) > plim[0]) | (abs(m[1]) > plim[1]) | (abs(m[2]) > plim[2])
+        | (abs(m[3]) > vlim[0]) | (abs(m[4]) > vlim[1]) | (abs(m[5]) > vlim[2])
+    )
+
+
+def within_tolerance(dp: Sequence[Any], dv: Sequence[Any], tol_p: float, tol_v: float) -> Any:
+    """Success test: every ``|position error| ≤ tol_p`` and ``|velocity error| ≤ tol_v``."""
+    return (
+        (abs(dp[0]) <= tol_p) & (abs(dp[1]) <= tol_p) & (abs(dp[2]) <= tol_p)
+        & (abs(dv[0]) <= tol_v) & (abs(dv[1]) <= tol_v) & (abs(dv[2]) <= tol_v)
+    )
+
+
+def plan_step(k: Any, samples_per_period: int) -> Any:
+    """The plan step (1..5) that sample ``k`` belongs to; 6 once the plan is over."""
+    minimum = np.minimum if isinstance(k, np.ndarray) else min
+    return minimum(k // samples_per_period + 1, N_STEPS + 1)
+
+
+def phase_features(k: int, cfg: TaskConfig) -> tuple[float, float, float]:
+    """The time features of the observation at sample ``k``: ``(t / 5T, sin ωt, cos ωt)``, ``t = k dt``."""
+    t = k * cfg.dt
+    ph = 2 * math.pi / cfg.T * t
+    return (t / (N_STEPS * cfg.T), math.sin(ph), math.cos(ph))
+
+
+def noisy_input(u: Any, std: Any, low: float, high: float, n: Any) -> Any:
+    """Actuator noise: ``u + std · (high − low)/2 · n`` for a standard normal draw ``n``."""
+    return u + std * (high - low) / 2 * n
+
+
+def kick(state: Sequence[Any], impulse: Sequence[Any]) -> tuple[Any, ...]:
+    """The state after a velocity impulse (3 components added to the velocities)."""
+    return (*state[:3], state[3] + impulse[0], state[4] + impulse[1], state[5] + impulse[2])
+
+
+def rk4_components(f: Any, state: Sequence[Any], u1: Any, u2: Any, params: Any, dt: float) -> Sequence[Any]:
+    """:func:`~chainedform.dynamics.rk4_hold` of ``f`` on a component-wise state.
+
+    The state is 6 floats (returns a list) or 6 arrays over the batch (returns a tuple of 6
+    contiguous arrays).
+    """
+    if isinstance(state[0], np.ndarray):
+        x = np.stack(state, axis=-1)
+        u = np.stack(np.broadcast_arrays(u1, u2), axis=-1)
+        return tuple(rk4_hold(f, 0.0, x, u, dt, params).T.copy())
+    return rk4_hold(f, 0.0, np.array(state), np.array((u1, u2)), dt, params).tolist()  # type: ignore[no-any-return]
+
+
+def _draw(arg: Any, box: Any, rng: np.random.Generator) -> tuple[float, float, float]:
+    if arg == "random":
+        return tuple(float(v) for v in rng.uniform(box[0], box[1]))  # type: ignore[return-value]
+    return arg  # type: ignore[no-any-return]
+
+
+def draw_episode(
+    rng: np.random.Generator,
+    start: Any,
+    target: Any,
+    nominal_start: Any,
+    start_range: Any,
+    target_range: Any,
+) -> tuple[Point, Point, Point, list[float], list[float]]:
+    """Everything an episode draws from the env's generator at reset, in this order.
+
+    Args:
+        rng: the (sub-)env's generator.
+        start: the plant's start, 3 numbers or ``"random"`` (drawn uniformly from ``start_range``).
+        target: 3 numbers or ``"random"`` (from ``target_range``).
+        nominal_start: where the expert believes the plant starts: ``None`` (= ``start``), 3 numbers
+            or ``"random"``.
+        start_range: ``(low, high)`` of the random start.
+        target_range: ``(low, high)`` of the random target.
+
+    Returns:
+        ``(start, target, nominal_start, u, g)``, with ``u, g`` the raw scenario draws of
+        :meth:`Scenario.draw`.
+    """
+    s = _draw(start, start_range, rng)
+    g = _draw(target, target_range, rng)
+    nominal = s if nominal_start is None else _draw(nominal_start, start_range, rng)
+    u, n = Scenario.draw(rng)
+    return s, g, nominal, u, n
 
 
 def _bounds(name: str, value: Any) -> tuple[float, float]:
@@ -90,6 +227,7 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     POSITION_LIMIT: ClassVar[tuple[float, float, float]]
     VELOCITY_LIMIT: ClassVar[tuple[float, float, float]]
     DEFAULT_ACTION_BOUND: ClassVar[float] = 20.0
+    params: Any = None  # the nominal model the expert uses (and the plant's unperturbed parameters)
 
     def __init__(
         self,
@@ -157,7 +295,9 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._vlim = tuple(float(v) for v in vlim)
         self._n = self.cfg.n_samples
         self._npp = self._n // N_STEPS
-        self._omega = 2 * math.pi / T
+        # per sample k: the observation's time features and the info's (plan step, time)
+        self._phase = [phase_features(k, self.cfg) for k in range(self._n + 1)]
+        self._clock = [(plan_step(k, self._npp), k * dt) for k in range(self._n + 1)]
         self._k: int | None = None
         self._renderer: Any = None
 
@@ -182,25 +322,40 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     START_LIMIT: ClassVar[tuple[float, float, float]]
 
-    def _make_plant(self, p: Perturbation) -> Any:
+    # System hooks: static and component-wise (floats here, arrays over the batch in the vector
+    # env), so that both envs run the same code.
+    @staticmethod
+    def make_plant(p: Perturbation, params: Any) -> Any:
+        """The true plant of an episode under perturbation ``p``, from the nominal ``params``."""
         raise NotImplementedError
 
-    def _plant_step(self, state: Sequence[float], u1: float, u2: float) -> Sequence[float]:
+    @staticmethod
+    def plant_step(
+        state: Sequence[Any], u1: Any, u2: Any, plant: Any, frictionless: bool, dt: float
+    ) -> Sequence[Any]:
+        """The plant's true state after holding the input ``(u1, u2)`` for ``dt``.
+
+        ``frictionless`` is ``plant.is_frictionless``, evaluated once per episode.
+        """
         raise NotImplementedError
 
-    def _true_start(self, start: tuple[float, float, float], p: Perturbation) -> list[float]:
+    @staticmethod
+    def true_start(start: Sequence[Any], p: Perturbation, plant: Any) -> Sequence[Any]:
+        """The plant's true state at ``t = 0`` (at rest), from the episode's start and ``p``."""
         raise NotImplementedError
 
-    def _measure(self, state: Sequence[float]) -> Sequence[float]:
-        """Measured state in the env's coordinates, from the plant's true state."""
+    @staticmethod
+    def measure(state: Sequence[Any], plant: Any) -> Sequence[Any]:
+        """The measured state in the env's coordinates, from the plant's true state."""
         return state
 
-    def _out_of_bounds(self, m: Sequence[float]) -> bool:
-        pl, vl = self._plim, self._vlim
-        return not (
-            abs(m[0]) <= pl[0] and abs(m[1]) <= pl[1] and abs(m[2]) <= pl[2]
-            and abs(m[3]) <= vl[0] and abs(m[4]) <= vl[1] and abs(m[5]) <= vl[2]
-        )
+    @staticmethod
+    def expert_for(
+        nominal_start: Sequence[float], target: Sequence[float], cfg: TaskConfig, params: Any,
+        theta_aware: bool, kp: float, kd: float, c: float,
+    ) -> Any:
+        """The sampled-data expert of an episode, planned from ``nominal_start`` to ``target``."""
+        raise NotImplementedError
 
     # ------------------------------------------------------------------ API
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
@@ -210,7 +365,8 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         a = np.asarray(action)
         if a.shape != (2,) or a.dtype.kind not in "fiu":
             raise ValueError(f"action must be a real array of shape (2,), got shape {a.shape} and dtype {a.dtype}")
-        a1, a2 = float(a[0]), float(a[1])
+        a1, a2 = a.tolist()
+        a1, a2 = float(a1), float(a2)
         if not (math.isfinite(a1) and math.isfinite(a2)):
             raise ValueError(f"action must be finite, got {a.tolist()}; the state is unchanged")
         lo, hi = self.cfg.action_low, self.cfg.action_high
@@ -220,33 +376,31 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         pert = self._pert
         if pert.actuator_noise:
             n = self.np_random.standard_normal(2)
-            u1 += pert.actuator_noise * (hi[0] - lo[0]) / 2 * float(n[0])
-            u2 += pert.actuator_noise * (hi[1] - lo[1]) / 2 * float(n[1])
-        state = self._plant_step(self._state, u1, u2)
+            u1 = noisy_input(u1, pert.actuator_noise, lo[0], hi[0], float(n[0]))
+            u2 = noisy_input(u2, pert.actuator_noise, lo[1], hi[1], float(n[1]))
+        state = self.plant_step(self._state, u1, u2, self._plant, self._frictionless, self.cfg.dt)
         self._k += 1
         if self._k == pert.impulse_step:
-            state = list(state)
-            for i in range(3):
-                state[3 + i] += pert.impulse[i]
+            state = kick(state, pert.impulse)
         self._state = state
-        self._path.append(self._measure(state)[:3])
-        return self._finish_step(a1 * a1 + a2 * a2)
+        m = self.measure(state, self._plant)
+        self._path.append(m[:3])
+        return self._finish_step(m, a1 * a1 + a2 * a2)
 
-    def _finish_step(self, effort: float) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        m = self._measure(self._state)
+    def _finish_step(
+        self, m: Sequence[float], effort: float
+    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         g = self._target
         dp = (m[0] - g[0], m[1] - g[1], m[2] - g[2])
         dv = (m[3], m[4], m[5])
-        d = math.sqrt(
-            dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2]
-            + self.cfg.velocity_weight * (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
-        )
-        failed = not math.isfinite(d) or self._out_of_bounds(m)
+        d = error_distance(dp, dv, self.cfg.velocity_weight)
+        failed = is_failure(d, m, self._plim, self._vlim)
         if failed:
             reward = -self.cfg.failure_penalty
         else:
-            reward = reward_terms(d, self._distance, effort, self.cfg)
-            self._distance = d
+            phi = potential(d, self.cfg)
+            reward = reward_terms(phi, self._phi, effort, self.cfg)
+            self._phi = phi
         truncated = self._k >= self._n and not failed
         return self._observation(m, failed), reward, failed, truncated, self._info(dp, dv, failed)
 
@@ -262,6 +416,31 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 episode only) is where the expert believes the plant starts (default: ``start``).
         """
         super().reset(seed=seed)
+        nominal_arg = self._apply_options(options)
+        start, target, nominal, u, g = draw_episode(
+            self.np_random, self._start_arg, self._target_arg, nominal_arg, self.START_RANGE, self.TARGET_RANGE
+        )
+        self._pert = self.scenario.perturbation(u, g, self._n, self._npp)
+        self._plant = self.make_plant(self._pert, self.params)
+        self._frictionless = self._plant.is_frictionless
+        self._nominal = nominal
+        self._target = target
+        # the expert plans from the nominal start; the plant starts at `start` (then perturbed)
+        self._state = self.true_start(start, self._pert, self._plant)
+        m = self.measure(self._state, self._plant)
+        dp = (m[0] - target[0], m[1] - target[1], m[2] - target[2])
+        dv = (m[3], m[4], m[5])
+        d = error_distance(dp, dv, self.cfg.velocity_weight)
+        if is_failure(d, m, self._plim, self._vlim):
+            raise ValueError(f"the scenario {self.scenario.name!r} put the start {list(m[:3])} outside the workspace")
+        self._phi = potential(d, self.cfg)
+        self._k = 0
+        self._episode_id = getattr(self, "_episode_id", -1) + 1
+        self._path = [m[:3]]
+        return self._observation(m, False), self._info(dp, dv, False)
+
+    def _apply_options(self, options: dict[str, Any] | None) -> Any:
+        """Validate and apply reset options; returns the episode's ``nominal_start`` argument."""
         opts = dict(options or {})
         unknown = set(opts) - {"start", "target", "nominal_start", "scenario"}
         if unknown:
@@ -274,65 +453,34 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self._start_arg = self._check_point("start", opts["start"], self.DEFAULT_START)
         if "target" in opts:
             self._target_arg = self._check_point("target", opts["target"], self.DEFAULT_TARGET)
-        rng = self.np_random
-        start = self._draw(self._start_arg, self.START_RANGE, rng)
-        target = self._draw(self._target_arg, self.TARGET_RANGE, rng)
-        # the expert plans from the nominal start; the plant starts at `start` (then perturbed)
-        nominal = start
-        if opts.get("nominal_start") is not None:
-            nominal = self._draw(self._check_point("nominal_start", opts["nominal_start"], start), self.START_RANGE, rng)
-        self._pert = self.scenario.sample(rng, self._n, self._npp)
-        self._plant = self._make_plant(self._pert)
-        self._nominal = nominal
-        self._target = target
-        self._state = self._true_start(start, self._pert)
-        m = self._measure(self._state)
-        if self._out_of_bounds(m) or not all(math.isfinite(v) for v in m):
-            raise ValueError(f"the scenario {self.scenario.name!r} put the start {list(m[:3])} outside the workspace")
-        self._k = 0
-        self._episode_id = getattr(self, "_episode_id", -1) + 1
-        self._path = [m[:3]]
-        dp = tuple(m[i] - target[i] for i in range(3))
-        dv = tuple(m[3:6])
-        self._distance = math.sqrt(sum(v * v for v in dp) + self.cfg.velocity_weight * sum(v * v for v in dv))
-        return self._observation(m, False), self._info(dp, dv, False)
-
-    @staticmethod
-    def _draw(arg: Any, box: Any, rng: np.random.Generator) -> tuple[float, float, float]:
-        if arg == "random":
-            return tuple(float(v) for v in rng.uniform(box[0], box[1]))  # type: ignore[return-value]
-        return arg  # type: ignore[no-any-return]
+        if opts.get("nominal_start") is None:
+            return None
+        return self._check_point("nominal_start", opts["nominal_start"], self.DEFAULT_START)
 
     def _observation(self, m: Sequence[float], clip: bool) -> NDArray[np.float32]:
         pert = self._pert
         if pert.obs_noise:
             m = [v + pert.obs_noise * float(n) for v, n in zip(m, self.np_random.standard_normal(6))]
         self._measured = tuple(m)
-        t = self._k * self.cfg.dt
-        ph = self._omega * t
+        k = self._k
+        ph = self._phase[k] if k < len(self._phase) else phase_features(k, self.cfg)
         g, s = self._target, self._nominal
-        obs = np.array(
-            [*m, g[0], g[1], g[2], s[0], s[1], s[2], t / (N_STEPS * self.cfg.T), math.sin(ph), math.cos(ph)],
-            dtype=np.float32,
-        )
+        obs = np.array([*m, g[0], g[1], g[2], s[0], s[1], s[2], *ph], dtype=np.float32)
         if clip or pert.obs_noise:
             np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
             np.nan_to_num(obs, copy=False)
         return obs
 
     def _info(self, dp: Sequence[float], dv: Sequence[float], failed: bool) -> dict[str, Any]:
-        tol_p, tol_v = self.cfg.position_tolerance, self.cfg.velocity_tolerance
-        success = (
-            not failed
-            and abs(dp[0]) <= tol_p and abs(dp[1]) <= tol_p and abs(dp[2]) <= tol_p
-            and abs(dv[0]) <= tol_v and abs(dv[1]) <= tol_v and abs(dv[2]) <= tol_v
-        )
+        success = not failed and within_tolerance(dp, dv, self.cfg.position_tolerance, self.cfg.velocity_tolerance)
+        k = self._k
+        step, time = self._clock[k] if k < len(self._clock) else (plan_step(k, self._npp), k * self.cfg.dt)
         return {
             "position_error": np.array(dp),
             "velocity_error": np.array(dv),
             "is_success": success,
-            "step": min(self._k // self._npp, N_STEPS - 1) + 1 if self._k < self._n else N_STEPS + 1,
-            "time": self._k * self.cfg.dt,
+            "step": step,
+            "time": time,
         }
 
     # ------------------------------------------------------------------ expert access
@@ -369,8 +517,15 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return self._pert
 
     def make_expert(self, theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0) -> Any:
-        """The sampled-data expert for this episode, planned from the nominal start."""
-        raise NotImplementedError
+        """The sampled-data expert for this episode, planned from the nominal start.
+
+        Args:
+            theta_aware: on the manipulator, the variant that accounts for the hold on ``α``.
+            kp: PD proportional gain.
+            kd: PD derivative gain.
+            c: transition value of the plan.
+        """
+        return self.expert_for(self.nominal_start, self.target, self.cfg, self.params, theta_aware, kp, kd, c)
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> NDArray[np.uint8] | None:

@@ -9,7 +9,9 @@ one :class:`Perturbation` from it with its own ``np_random``. Scenarios compose 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
 import numpy as np
 
@@ -21,6 +23,9 @@ Range = tuple[float, float]
 @dataclass(frozen=True)
 class Perturbation:
     """The perturbation of one episode, drawn from a :class:`Scenario`.
+
+    The fields are floats for one episode, or arrays over the sub-envs of a vector env (tuples of
+    such arrays for the vector-valued ones), as :meth:`Scenario.perturbation` makes them.
 
     Attributes:
         theta_error: relative error ε of the start angle: the plant starts at ``θ0 (1 + ε)``
@@ -116,25 +121,53 @@ class Scenario:
             n_samples: samples in an episode (``5T / dt``).
             steps_per_period: samples per period ``T / dt``.
         """
-        u = rng.uniform(size=5)
-        g = rng.standard_normal(size=6)
+        u, g = self.draw(rng)
+        return self.perturbation(u, g, n_samples, steps_per_period)
 
-        def draw(r: Range, v: float) -> float:
-            return float(r[0] + (r[1] - r[0]) * v)
+    @staticmethod
+    def draw(rng: np.random.Generator) -> tuple[list[float], list[float]]:
+        """The raw draws of one episode, whatever the scenario: 5 uniforms on [0, 1), then 6 normals.
 
-        direction = g[3:] / max(float(np.linalg.norm(g[3:])), 1e-12)
-        k_imp = int(steps_per_period + u[4] * (min(4 * steps_per_period, n_samples) - steps_per_period))
+        Drawing the same numbers for every scenario keeps the rest of an episode's draws (and those
+        of later episodes) independent of the scenario.
+        """
+        return rng.uniform(size=5).tolist(), rng.standard_normal(size=6).tolist()
+
+    def perturbation(self, u: Sequence[Any], g: Sequence[Any], n_samples: int, steps_per_period: int) -> Perturbation:
+        """The perturbation that the raw draws ``u`` (5 uniforms) and ``g`` (6 normals) give.
+
+        Component-wise: each ``u[i]``, ``g[i]`` is a float (one episode; the fields are floats) or an
+        array over a batch of sub-envs (the vector env; every field is then an array of that shape).
+
+        Args:
+            u: uniform draws; 0: θ error, 1: model error, 2-3: gain errors, 4: impulse time.
+            g: normal draws; 0-2: start offset, 3-5: impulse direction.
+            n_samples: samples in an episode (``5T / dt``).
+            steps_per_period: samples per period ``T / dt``.
+        """
+        batch = isinstance(u[0], np.ndarray)
+        sqrt, maximum = (np.sqrt, np.maximum) if batch else (math.sqrt, max)
+
+        def draw(r: Range, v: Any) -> Any:
+            return r[0] + (r[1] - r[0]) * v
+
+        def full(value: Any) -> Any:  # a scenario constant, per sub-env in a batch
+            return np.full(np.shape(u[0]), value) if batch else value
+
+        norm = maximum(sqrt(g[3] * g[3] + g[4] * g[4] + g[5] * g[5]), 1e-12)
+        k_imp = steps_per_period + u[4] * (min(4 * steps_per_period, n_samples) - steps_per_period)
+        k_imp = k_imp.astype(np.int64) if batch else int(k_imp)  # both truncate toward zero
         return Perturbation(
             theta_error=draw(self.theta_error, u[0]),
-            start_offset=tuple(float(v) for v in self.start_noise * g[:3]),  # type: ignore[arg-type]
+            start_offset=(self.start_noise * g[0], self.start_noise * g[1], self.start_noise * g[2]),
             model_error=draw(self.model_error, u[1]),
-            viscous=self.viscous,
-            coulomb=self.coulomb,
+            viscous=full(self.viscous),
+            coulomb=full(self.coulomb),
             input_gain=(1.0 + draw(self.gain_error, u[2]), 1.0 + draw(self.gain_error, u[3])),
-            actuator_noise=self.actuator_noise,
-            obs_noise=self.obs_noise,
-            impulse_step=k_imp if self.impulse > 0 else -1,
-            impulse=tuple(float(v) for v in self.impulse * direction),  # type: ignore[arg-type]
+            actuator_noise=full(self.actuator_noise),
+            obs_noise=full(self.obs_noise),
+            impulse_step=k_imp if self.impulse > 0 else full(-1),
+            impulse=(self.impulse * (g[3] / norm), self.impulse * (g[4] / norm), self.impulse * (g[5] / norm)),
         )
 
     @property
