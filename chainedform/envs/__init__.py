@@ -7,12 +7,15 @@ from gymnasium.envs.registration import register, registry
 from chainedform.envs.chained_form import ChainedFormEnv
 from chainedform.envs.manipulator import ManipulatorEnv
 from chainedform.envs.scenarios import SCENARIOS, Perturbation, Scenario, describe_scenarios, get_scenario
+from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv
 
 __all__ = [
     "ENV_IDS",
     "SCENARIOS",
     "ChainedFormEnv",
+    "ChainedFormVectorEnv",
     "ManipulatorEnv",
+    "ManipulatorVectorEnv",
     "Perturbation",
     "Scenario",
     "describe_scenarios",

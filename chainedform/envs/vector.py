@@ -1,0 +1,415 @@
+"""Native vector environments: N sub-envs as arrays over the batch, in one process.
+
+``ChainedFormVectorEnv`` and ``ManipulatorVectorEnv`` run the hooks of the single envs
+(:class:`~chainedform.envs.ChainedFormEnv`, :class:`~chainedform.envs.ManipulatorEnv`) and the task
+functions of :mod:`chainedform.envs.rest_to_rest` on arrays of shape ``(N,)``: the same plant step,
+reward, perturbation sampling, measurement map, termination and info as the single env, not a copy.
+Sub-env ``i`` has its own generator, seeded as a single env reset with ``seed + i`` and drawing in
+the same order, so the vector env equals N single envs under the same seeds (a Gymnasium
+``SyncVectorEnv`` of them), episode after episode with autoreset.
+
+```python
+import gymnasium as gym
+import chainedform
+envs = gym.make_vec("chainedform/ChainedForm-v0", num_envs=4096, vectorization_mode="vector_entry_point")
+```
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from chainedform.dynamics._batch import nonzero
+from chainedform.envs.chained_form import ChainedFormEnv
+from chainedform.envs.manipulator import ManipulatorEnv
+from chainedform.envs.rest_to_rest import (
+    RestToRestEnv,
+    draw_episode,
+    error_distance,
+    is_failure,
+    kick,
+    noisy_input,
+    potential,
+    reward_terms,
+    within_tolerance,
+)
+
+__all__ = ["ChainedFormVectorEnv", "ExpertView", "ManipulatorVectorEnv", "RestToRestVectorEnv"]
+
+_INFO_KEYS = ("position_error", "velocity_error", "is_success", "step", "time")
+
+
+def _assign(full: Any, idx: NDArray[np.intp], part: Any) -> None:
+    """Write the batch dataclass ``part`` (over sub-envs ``idx``) into ``full`` (over all sub-envs)."""
+    for f in fields(full):
+        a, b = getattr(full, f.name), getattr(part, f.name)
+        if isinstance(a, tuple):
+            for aa, bb in zip(a, b):
+                aa[idx] = bb
+        elif isinstance(a, np.ndarray):
+            a[idx] = b
+
+
+class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
+    """N sub-envs of a :class:`~chainedform.envs.rest_to_rest.RestToRestEnv` subclass, as arrays.
+
+    Observations ``(N, 15)`` float32, actions ``(N, 2)``, rewards ``(N,)`` float64, ``terminated`` and
+    ``truncated`` ``(N,)`` bool; spaces ``single_observation_space``/``single_action_space`` (those of
+    the single env) batched by :func:`gymnasium.vector.utils.batch_space`. Autoreset ``NEXT_STEP``
+    (Gymnasium's default): the step after a sub-env's episode ended resets it, ignoring its action,
+    with reward 0 and both flags ``False``. ``reset(options={"reset_mask": mask})`` resets only the
+    sub-envs of a boolean ``(N,)`` mask (as Gymnasium's ``SyncVectorEnv``).
+
+    ``info`` follows Gymnasium's vector convention, a dict of arrays each with a ``_key`` mask:
+    ``position_error`` ``(N, 3)``, ``velocity_error`` ``(N, 3)``, ``is_success``, ``step``, ``time`` ``(N,)``.
+
+    Args:
+        num_envs: number of sub-envs N.
+        **kwargs: the single env's arguments (``scenario``, ``start``, ``target``, ``T``, ``dt``, ...),
+            validated by it; ``render_mode`` must be ``None`` (render a single env instead).
+    """
+
+    env_class: ClassVar[type[RestToRestEnv]]
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if kwargs.get("render_mode") is not None:
+            raise ValueError(
+                f"render_mode must be None for the vector env, got {kwargs['render_mode']!r}: render a single "
+                "env (gym.make(..., render_mode='rgb_array')) instead"
+            )
+        self.env = self.env_class(**kwargs)  # validates the arguments, holds the task config and options
+        env = self.env
+        self.num_envs = n = int(num_envs)
+        self.render_mode = None
+        self.cfg = env.cfg
+        self.single_observation_space = env.observation_space
+        self.single_action_space = env.action_space
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        self._n, self._npp = env._n, env._npp
+        # the single env's per-sample tables, as arrays indexed by k
+        self._phase = np.array(env._phase, dtype=np.float32).T.copy()  # (3, n + 1)
+        self._plan_step = np.array([c[0] for c in env._clock], dtype=np.int64)
+        self._time = np.array([c[1] for c in env._clock], dtype=np.float64)
+        lo, hi = self.cfg.action_low, self.cfg.action_high
+        self._lo = np.array(lo, dtype=np.float64)[:, None]
+        self._hi = np.array(hi, dtype=np.float64)[:, None]
+        self._obs_lo = env.observation_space.low[:, None]
+        self._obs_hi = env.observation_space.high[:, None]
+        self._u = np.empty((2, n))
+        self._obs = np.zeros((15, n), dtype=np.float32)  # transposed: rows are contiguous
+        self._k = np.zeros(n, dtype=np.int64)
+        self._episode_id = np.full(n, -1, dtype=np.int64)
+        self._phi = np.zeros(n)  # the potential Φ(s) of the current state
+        self._target = np.zeros((3, n))
+        self._nominal = np.zeros((3, n))
+        self._prev_done = np.zeros(n, dtype=bool)
+        self._rngs: list[np.random.Generator] | None = None
+        self._x: tuple[NDArray[np.float64], ...] = ()
+        self._m: tuple[NDArray[np.float64], ...] = ()
+        self._pert: Any = None
+        self._plant: Any = None
+
+    # ------------------------------------------------------------------ API
+    def step(
+        self, actions: Any
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        """Hold each sub-env's action (clipped to the bounds) for ``dt``; autoreset the ended ones."""
+        if self._rngs is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs, 2) or a.dtype.kind not in "fiu":
+            raise ValueError(
+                f"actions must be a real array of shape ({self.num_envs}, 2), got shape {a.shape} and dtype {a.dtype}"
+            )
+        if not np.isfinite(a).all():
+            bad = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
+            raise ValueError(f"actions must be finite, got {a[bad].tolist()} for sub-env {bad}; the state is unchanged")
+        u = self._u
+        u[:] = a.T  # contiguous rows: faster to clip and to compute with than columns of `a`
+        np.clip(u, self._lo, self._hi, out=u)
+        a1, a2 = u[0], u[1]
+        effort = a1 * a1 + a2 * a2
+        env, cfg, pert = self.env, self.cfg, self._pert
+        reset = self._prev_done
+        if self._actuator_noise:
+            n = np.zeros((2, self.num_envs))
+            for i in np.flatnonzero(~reset).tolist():
+                n[:, i] = self._rngs[i].standard_normal(2)
+            lo, hi = cfg.action_low, cfg.action_high
+            a1 = noisy_input(a1, pert.actuator_noise, lo[0], hi[0], n[0])
+            a2 = noisy_input(a2, pert.actuator_noise, lo[1], hi[1], n[1])
+        x = env.plant_step(self._x, a1, a2, self._plant, self._frictionless, cfg.dt)
+        k = self._k
+        k += 1
+        if self._impulse:
+            hit = k == pert.impulse_step
+            if hit.any():
+                x = kick(x, tuple(c * hit for c in pert.impulse))
+        self._x = tuple(x)
+        any_reset = reset.any()
+        if any_reset:
+            self._reset_subset(np.flatnonzero(reset), None)
+        pe, ve = self._observe(None)
+        dp, dv = (pe[0], pe[1], pe[2]), (ve[0], ve[1], ve[2])
+        d = error_distance(dp, dv, cfg.velocity_weight)
+        failed = is_failure(d, self._m_true, env._plim, env._vlim)
+        phi = potential(d, cfg)
+        reward = reward_terms(phi, self._phi, effort, cfg)
+        np.copyto(self._phi, phi, where=~failed)
+        if failed.any():
+            reward[failed] = -cfg.failure_penalty
+            np.clip(self._obs, self._obs_lo, self._obs_hi, out=self._obs)
+            np.nan_to_num(self._obs, copy=False)
+        if any_reset:
+            reward[reset] = 0.0
+        truncated = (k >= self._n) & ~failed
+        info = self._info(None, pe, ve, failed)
+        self._prev_done = failed | truncated
+        return self._obs.copy().T, reward, failed, truncated, info
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Reset all sub-envs, or those of ``options["reset_mask"]``.
+
+        Args:
+            seed: ``None``, an int (sub-env ``i`` is seeded with ``seed + i``) or a list of N seeds.
+            options: as the single env's (``start``, ``target``, ``scenario``: for every sub-env, now
+                and after; ``nominal_start``: this reset only), or ``reset_mask``, a boolean ``(N,)``
+                array of the sub-envs to reset (alone: the other options apply to all sub-envs).
+        """
+        n = self.num_envs
+        super().reset(seed=seed if isinstance(seed, int) else None)
+        opts = dict(options or {})
+        mask = opts.pop("reset_mask", None)
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed as a list must have num_envs={n} entries, got {len(seeds)}")
+        if mask is not None:
+            if not isinstance(mask, np.ndarray) or mask.shape != (n,) or mask.dtype != np.bool_:
+                raise ValueError(f"options['reset_mask'] must be a boolean numpy array of shape ({n},), got {mask!r}")
+            if not mask.any():
+                raise ValueError("options['reset_mask'] must select at least one sub-env")
+            if opts:
+                raise ValueError(
+                    f"options['reset_mask'] cannot be combined with {sorted(opts)}: these apply to every sub-env"
+                )
+            if self._rngs is None:
+                raise gym.error.ResetNeeded("call reset() without reset_mask first")
+            idx = np.flatnonzero(mask)
+        else:
+            idx = np.arange(n)
+        nominal_arg = self.env._apply_options(opts)
+        if self._rngs is None:
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        else:
+            for i in idx.tolist():
+                if seeds[i] is not None:
+                    self._rngs[i] = seeding.np_random(seeds[i])[0]
+        self._reset_subset(idx, nominal_arg)
+        self._prev_done[idx] = False
+        pe, ve = self._observe(None if mask is None else idx)
+        info = self._info(None if mask is None else idx, pe, ve, np.zeros(n, dtype=bool))
+        return self._obs.copy().T, info
+
+    # ------------------------------------------------------------------ internals
+    def _reset_subset(self, idx: NDArray[np.intp], nominal_arg: Any) -> None:
+        """Start new episodes in sub-envs ``idx``: the single env's reset, vectorised over them."""
+        env, n = self.env, self.num_envs
+        rngs = self._rngs
+        assert rngs is not None
+        draws = [
+            draw_episode(rngs[i], env._start_arg, env._target_arg, nominal_arg, env.START_RANGE, env.TARGET_RANGE)
+            for i in idx.tolist()
+        ]
+        start, target, nominal, u, g = (np.array(c, dtype=np.float64).T.copy() for c in zip(*draws))
+        pert = env.scenario.perturbation(tuple(u), tuple(g), self._n, self._npp)
+        plant = env.make_plant(pert, env.params)
+        x0 = env.true_start(tuple(start), pert, plant)
+        m = env.measure(x0, plant)
+        dp = (m[0] - target[0], m[1] - target[1], m[2] - target[2])
+        dv = (m[3], m[4], m[5])
+        d = error_distance(dp, dv, self.cfg.velocity_weight)
+        bad = is_failure(d, m, env._plim, env._vlim)
+        if bad.any():
+            j = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"the scenario {env.scenario.name!r} put the start {[float(c[j]) for c in m[:3]]} of sub-env "
+                f"{int(idx[j])} outside the workspace"
+            )
+        if len(idx) == n:  # all sub-envs: the batch arrays are these
+            self._x = tuple(np.array(c, dtype=np.float64) for c in x0)
+            self._pert, self._plant = pert, plant
+            self._k[:] = 0
+        else:
+            for c, c0 in zip(self._x, x0):
+                c[idx] = c0
+            _assign(self._pert, idx, pert)
+            _assign(self._plant, idx, plant)
+            self._k[idx] = 0
+        self._frictionless = self._plant.is_frictionless
+        self._actuator_noise = nonzero(self._pert.actuator_noise)
+        self._obs_noise = nonzero(self._pert.obs_noise)
+        self._impulse = bool((self._pert.impulse_step >= 0).any())
+        self._target[:, idx] = target
+        self._nominal[:, idx] = nominal
+        self._obs[6:9, idx] = target
+        self._obs[9:12, idx] = nominal
+        self._phi[idx] = potential(d, self.cfg)
+        self._episode_id[idx] += 1
+
+    def _observe(self, rows: NDArray[np.intp] | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Measure every sub-env and write the observations of ``rows`` (``None``: all).
+
+        Obs noise is drawn for each sub-env observed. Returns the position and velocity errors
+        ``(3, N)`` of the true (noise-free) measurement.
+        """
+        env = self.env
+        m = env.measure(self._x, self._plant)
+        self._m_true = m
+        if self._obs_noise:
+            assert self._rngs is not None
+            n = np.zeros((6, self.num_envs))
+            for i in range(self.num_envs) if rows is None else rows.tolist():
+                n[:, i] = self._rngs[i].standard_normal(6)
+            noisy = tuple(v + self._pert.obs_noise * z for v, z in zip(m, n))
+            if rows is None:
+                self._m = noisy
+            else:
+                self._m = tuple(c.copy() for c in self._m)
+                for c, v in zip(self._m, noisy):
+                    c[rows] = v[rows]
+        else:
+            self._m = tuple(m)
+        obs, k = self._obs, self._k
+        if rows is None:
+            for j in range(6):
+                obs[j] = self._m[j]
+            for j in range(3):
+                obs[12 + j] = self._phase[j][k]
+        else:
+            for j in range(6):
+                obs[j, rows] = self._m[j][rows]
+            for j in range(3):
+                obs[12 + j, rows] = self._phase[j][k[rows]]
+        if self._obs_noise:
+            np.clip(obs, self._obs_lo, self._obs_hi, out=obs)
+            np.nan_to_num(obs, copy=False)
+        g = self._target
+        pe = np.empty((3, self.num_envs))  # fresh: the info hands them out as (N, 3) views
+        for j in range(3):
+            np.subtract(m[j], g[j], out=pe[j])
+        return pe, np.stack(m[3:6])
+
+    def _info(
+        self, rows: NDArray[np.intp] | None, pe: NDArray[np.float64], ve: NDArray[np.float64], failed: NDArray[np.bool_]
+    ) -> dict[str, Any]:
+        """The vector info of ``rows`` (``None``: all) from the errors ``(3, N)``."""
+        cfg, k = self.cfg, self._k
+        success = within_tolerance(pe, ve, cfg.position_tolerance, cfg.velocity_tolerance) & ~failed
+        values = (pe.T, ve.T, success, self._plan_step[k], self._time[k])
+        info: dict[str, Any] = {}
+        if rows is None:
+            for key, v in zip(_INFO_KEYS, values):
+                info[key] = v
+                info[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
+            return info
+        mask = np.zeros(self.num_envs, dtype=bool)
+        mask[rows] = True
+        for key, v in zip(_INFO_KEYS, values):
+            out = np.zeros_like(v)
+            out[rows] = v[rows]
+            info[key] = out
+            info[f"_{key}"] = mask.copy()
+        return info
+
+    # ------------------------------------------------------------------ expert access
+    def expert_views(self) -> list[ExpertView]:
+        """One view per sub-env with what :class:`~chainedform.agents.ExpertPolicy` reads."""
+        return [ExpertView(self, i) for i in range(self.num_envs)]
+
+    @property
+    def sample_index(self) -> NDArray[np.int64]:
+        """Samples taken in each sub-env's episode ``(N,)``."""
+        return self._k.copy()
+
+    @property
+    def measured_state(self) -> NDArray[np.float64]:
+        """The measured states ``(N, 6)`` in full precision (the observations' first 6 columns)."""
+        return np.stack(self._m, axis=1)
+
+
+class ExpertView:
+    """Sub-env ``i`` of a vector env, seen as the single env's expert interface.
+
+    Attributes:
+        vec: the vector env.
+        i: the sub-env's index.
+    """
+
+    __slots__ = ("i", "vec")
+
+    def __init__(self, vec: RestToRestVectorEnv, i: int) -> None:
+        self.vec = vec
+        self.i = i
+
+    @property
+    def sample_index(self) -> int:
+        """Samples taken in this sub-env's episode (``t = k dt``)."""
+        return int(self.vec._k[self.i])
+
+    @property
+    def measured_state(self) -> tuple[float, ...]:
+        """The measured state, 6 floats in full precision."""
+        i = self.i
+        return tuple(float(c[i]) for c in self.vec._m)
+
+    @property
+    def episode_id(self) -> int:
+        """Counts this sub-env's resets."""
+        return int(self.vec._episode_id[self.i])
+
+    @property
+    def nominal_start(self) -> tuple[float, float, float]:
+        """Where the expert believes the episode started."""
+        return tuple(float(v) for v in self.vec._nominal[:, self.i])  # type: ignore[return-value]
+
+    @property
+    def target(self) -> tuple[float, float, float]:
+        """The episode's target."""
+        return tuple(float(v) for v in self.vec._target[:, self.i])  # type: ignore[return-value]
+
+    def make_expert(self, theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0) -> Any:
+        """The single env's expert for this sub-env's episode (see ``RestToRestEnv.make_expert``)."""
+        env = self.vec.env
+        return env.expert_for(self.nominal_start, self.target, env.cfg, env.params, theta_aware, kp, kd, c)
+
+
+class ChainedFormVectorEnv(RestToRestVectorEnv):
+    """``chainedform/ChainedForm-v0`` as a native vector env (see :class:`RestToRestVectorEnv`)."""
+
+    env_class = ChainedFormEnv
+
+
+class ManipulatorVectorEnv(RestToRestVectorEnv):
+    """``chainedform/Manipulator-v0`` as a native vector env (see :class:`RestToRestVectorEnv`)."""
+
+    env_class = ManipulatorEnv
+

@@ -1,0 +1,205 @@
+"""The native vector envs against N single envs (the oracle), and the SB3 adapter."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import chainedform  # noqa: F401  (registers the ids)
+from chainedform.agents import ExpertPolicy
+from chainedform.envs import SCENARIOS
+from chainedform.envs.sb3 import NativeVecEnvAdapter
+from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv
+
+IDS = ["chainedform/ChainedForm-v0", "chainedform/Manipulator-v0"]
+SCENARIO_NAMES = [*SCENARIOS, "theta-error+noisy+impulse+mismatch", "damping+actuator"]
+
+
+def make_vec(env_id, n, **kwargs):
+    return gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+
+
+def make_sync(env_id, n, **kwargs):
+    return gym.vector.SyncVectorEnv([lambda: gym.make(env_id, **kwargs) for _ in range(n)])
+
+
+def assert_same(a, b, what):
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape and a.dtype == b.dtype, (what, a.shape, b.shape, a.dtype, b.dtype)
+    if a.dtype.kind in "biu":
+        np.testing.assert_array_equal(a, b, err_msg=what)
+    elif a.dtype == np.float32:  # a 1e-16 difference may round the other way to float32
+        np.testing.assert_allclose(a, b, rtol=2.4e-7, atol=1e-12, err_msg=what)
+    else:
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=what)
+
+
+def assert_same_step(r1, r2, t):
+    for x, y, name in zip(r1[:-1], r2[:-1], ("obs", "reward", "terminated", "truncated")):
+        assert_same(x, y, f"{name} at step {t}")
+    assert r1[-1].keys() == r2[-1].keys()
+    for key in r1[-1]:
+        assert_same(r1[-1][key], r2[-1][key], f"info[{key!r}] at step {t}")
+
+
+def test_make_vec_gives_the_native_vector_env():
+    for env_id, cls in zip(IDS, (ChainedFormVectorEnv, ManipulatorVectorEnv)):
+        env = make_vec(env_id, 5)
+        assert type(env) is cls and env.num_envs == 5
+        assert env.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+        single = gym.make(env_id)
+        assert env.single_observation_space == single.observation_space
+        assert env.single_action_space == single.action_space
+        assert env.observation_space.shape == (5, 15) and env.action_space.shape == (5, 2)
+        obs, info = env.reset(seed=0)
+        assert obs.shape == (5, 15) and obs.dtype == np.float32 and env.observation_space.contains(obs)
+        assert info["position_error"].shape == (5, 3) and info["velocity_error"].shape == (5, 3)
+        assert info["is_success"].shape == (5,) and info["_is_success"].all()
+
+
+@pytest.mark.parametrize("scenario", SCENARIO_NAMES)
+@pytest.mark.parametrize("env_id", IDS, ids=["chained", "manipulator"])
+def test_vector_env_equals_single_envs(env_id, scenario):
+    """Whole episodes with autoreset (truncations and terminations), random start and target."""
+    n = 3
+    kwargs = dict(scenario=scenario, start="random", target="random", dt=0.05)
+    vec, ref = make_vec(env_id, n, **kwargs), make_sync(env_id, n, **kwargs)
+    r1, r2 = vec.reset(seed=11), ref.reset(seed=11)
+    assert_same_step((*r1[:1], r1[1]), (*r2[:1], r2[1]), "reset")
+    rng = np.random.default_rng(0)
+    bound = vec.single_action_space.high
+    ended = np.zeros(n, dtype=int)
+    for t in range(260):
+        a = rng.uniform(-1.3, 1.3, (n, 2)) * bound  # out of bounds too: clipped alike
+        a[0] = bound  # sub-env 0 pushes until it leaves the workspace: terminations
+        a = a.astype(np.float32)
+        s1, s2 = vec.step(a), ref.step(a)
+        assert_same_step(s1, s2, t)
+        ended += s1[2] | s1[3]
+        np.testing.assert_allclose(vec.measured_state, [e.unwrapped.measured_state for e in ref.envs], rtol=1e-12,
+                                   atol=1e-12)
+    assert ended[0] >= 3 and ended[1:].min() >= 2  # several episodes each, with autoreset
+
+
+def test_reset_mask_seed_list_and_options():
+    env_id = IDS[1]
+    vec, ref = make_vec(env_id, 3, start="random"), make_sync(env_id, 3, start="random")
+    assert_same(vec.reset(seed=[4, 7, 9])[0], ref.reset(seed=[4, 7, 9])[0], "seed list")
+    a = np.zeros((3, 2), np.float32)
+    for _ in range(5):
+        vec.step(a), ref.step(a)
+    mask = np.array([False, True, False])
+    o1, i1 = vec.reset(options={"reset_mask": mask})
+    o2, i2 = ref.reset(options={"reset_mask": mask})
+    assert_same(o1, o2, "masked reset obs")
+    for key in i2:
+        assert_same(i1[key], i2[key], key)
+    for _ in range(3):
+        assert_same_step(vec.step(a), ref.step(a), "after masked reset")
+    o1, _ = vec.reset(seed=1, options={"target": (1.2, 0.1, 0.6), "scenario": "theta-error:0.1"})
+    o2, _ = ref.reset(seed=1, options={"target": (1.2, 0.1, 0.6), "scenario": "theta-error:0.1"})
+    assert_same(o1, o2, "options")
+    with pytest.raises(ValueError, match="reset_mask"):
+        vec.reset(options={"reset_mask": mask, "start": "random"})
+    with pytest.raises(ValueError, match="reset_mask"):
+        vec.reset(options={"reset_mask": np.zeros(3, bool)})
+
+
+def test_invalid_actions_and_arguments():
+    vec = make_vec(IDS[0], 2)
+    with pytest.raises(gym.error.ResetNeeded):
+        vec.step(np.zeros((2, 2)))
+    vec.reset(seed=0)
+    before = vec.measured_state.copy()
+    with pytest.raises(ValueError, match="finite"):
+        vec.step(np.array([[0.0, 0.0], [np.nan, 1.0]]))
+    with pytest.raises(ValueError, match="shape"):
+        vec.step(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="dtype"):
+        vec.step(np.zeros((2, 2), dtype=complex))
+    np.testing.assert_array_equal(vec.measured_state, before)
+    assert vec.sample_index.tolist() == [0, 0]
+    with pytest.raises(ValueError, match="num_envs"):
+        make_vec(IDS[0], 0)
+    with pytest.raises(ValueError, match="scenario"):
+        make_vec(IDS[0], 2, scenario="nope")
+    with pytest.raises(ValueError, match="render_mode"):
+        make_vec(IDS[0], 2, render_mode="rgb_array")
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs"),
+    [(IDS[0], {}), (IDS[1], {}), (IDS[1], {"theta_aware": True}), (IDS[1], {"scenario": "theta-error"})],
+    ids=["chained", "manipulator", "manipulator-theta-aware", "manipulator-theta-error"],
+)
+def test_expert_on_vector_env_equals_single_envs(env_id, kwargs):
+    kwargs = dict(kwargs)
+    theta_aware = kwargs.pop("theta_aware", False)
+    n = 3
+    vec, ref = make_vec(env_id, n, **kwargs), make_sync(env_id, n, **kwargs)
+    o1, _ = vec.reset(seed=2)
+    o2, _ = ref.reset(seed=2)
+    p1, p2 = ExpertPolicy(vec, theta_aware=theta_aware), ExpertPolicy(ref, theta_aware=theta_aware)
+    terminal = []
+    for t in range(2 * 501):  # two episodes, with the autoreset step between
+        a1, a2 = p1.predict(o1)[0], p2.predict(o2)[0]
+        np.testing.assert_allclose(a1, a2, rtol=1e-12, atol=1e-12, err_msg=f"action at step {t}")
+        s1, s2 = vec.step(a1), ref.step(a2)
+        assert_same_step(s1, s2, t)
+        o1, o2 = s1[0], s2[0]
+        if s1[3].any():
+            info = s1[4]
+            terminal.append(np.abs(np.concatenate([info["position_error"], info["velocity_error"]], axis=1)))
+    assert len(terminal) == 2
+    if env_id == IDS[0] and not kwargs:
+        assert max(e.max() for e in terminal) <= 1e-9  # the chained form steps exactly
+
+
+def test_sb3_adapter_equals_dummy_vec_env():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    env_id, n = IDS[1], 3
+    kwargs = dict(start="random", dt=0.05)
+    adapter = NativeVecEnvAdapter(make_vec(env_id, n, **kwargs))
+    dummy = DummyVecEnv([lambda: gym.make(env_id, **kwargs) for _ in range(n)])
+    adapter.seed(3)
+    dummy.seed(3)
+    assert_same(adapter.reset(), dummy.reset(), "reset")
+    assert adapter.reset_infos[0].keys() == dummy.reset_infos[0].keys()
+    rng = np.random.default_rng(1)
+    dones = 0
+    for t in range(250):
+        a = (rng.uniform(-1, 1, (n, 2)) * adapter.action_space.high).astype(np.float32)
+        a[0] = adapter.action_space.high
+        o1, r1, d1, i1 = adapter.step(a)
+        o2, r2, d2, i2 = dummy.step(a)
+        assert_same(o1, o2, f"obs {t}")
+        assert_same(r1, r2, f"reward {t}")
+        assert_same(d1, d2, f"done {t}")
+        dones += int(d1.sum())
+        for x, y in zip(i1, i2):
+            assert x.keys() == y.keys(), (x.keys(), y.keys())
+            for key in x:
+                np.testing.assert_allclose(x[key], y[key], rtol=2.4e-7, atol=1e-12, err_msg=f"{key} at {t}")
+        for x, y in zip(adapter.reset_infos, dummy.reset_infos):
+            assert x.keys() == y.keys()
+    assert dones >= 5
+    assert adapter.get_attr("num_envs") == [n] * n
+    assert adapter.env_is_wrapped(gym.Wrapper) == [False] * n
+    assert len(adapter.env_method("expert_views", indices=[0])) == 1
+    adapter.close()
+
+
+def test_sb3_ppo_and_evaluate_policy_on_the_adapter():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    adapter = NativeVecEnvAdapter(make_vec(IDS[0], 2, dt=0.05))
+    PPO("MlpPolicy", adapter, n_steps=64, batch_size=64, policy_kwargs=dict(net_arch=[16]), seed=0).learn(128)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Evaluation environment is not wrapped with a ``Monitor``")
+        mean, std = evaluate_policy(ExpertPolicy(adapter), adapter, n_eval_episodes=4)
+    d0 = np.linalg.norm(np.subtract((3.0, 0.5, 1.0), (1.0, 1.0, 0.0)))
+    assert mean > np.log(d0 + 1e-3) - np.log(2e-3)  # the expert ends within ~1e-3 of the target
