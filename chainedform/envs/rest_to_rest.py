@@ -9,6 +9,7 @@ the single environment runs them on Python floats (fast for one env); the vector
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -244,7 +245,16 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         position_tolerance: float = 1e-2,
         velocity_tolerance: float = 1e-2,
         render_mode: str | None = None,
+        **unknown: Any,
     ) -> None:
+        if unknown:  # a ValueError naming the argument, as for a bad value
+            skip = ("self", "args", "kwargs", "unknown")
+            allowed = [p for c in (type(self), RestToRestEnv) for p in inspect.signature(c.__init__).parameters]
+            allowed = [p for p in allowed if p not in skip]
+            raise ValueError(
+                f"unknown argument(s) {sorted(unknown)} for {type(self).__name__}: "
+                f"allowed {', '.join(dict.fromkeys(allowed))}"
+            )
         T = check.positive("T", T)
         dt = check.positive("dt", dt)
         check.steps_per_period(T, dt)
