@@ -23,12 +23,20 @@ __all__ = ["NOMINAL_MANIPULATOR", "ManipulatorParams", "manipulator_f", "manipul
 
 
 def _positive(name: str, value: Any) -> None:
-    if not np.all(np.isfinite(value) & (np.asarray(value) > 0)):
+    if isinstance(value, np.ndarray):  # one per plant of a batch
+        ok = np.isfinite(value).all() and (value > 0).all()
+    else:
+        ok = math.isfinite(value) and value > 0
+    if not ok:
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
 
 
 def _non_negative(name: str, value: Any) -> None:
-    if not np.all(np.isfinite(value) & (np.asarray(value) >= 0)):
+    if isinstance(value, np.ndarray):
+        ok = np.isfinite(value).all() and (value >= 0).all()
+    else:
+        ok = math.isfinite(value) and value >= 0
+    if not ok:
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
 
 

@@ -107,10 +107,14 @@ def error_distance(dp: Sequence[Any], dv: Sequence[Any], velocity_weight: float)
         velocity_weight: ``w_v``.
     """
     sqrt = np.sqrt if isinstance(dp[0], np.ndarray) else math.sqrt
-    return sqrt(
-        dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2]
-        + velocity_weight * (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
-    )
+    p2 = dp[0] * dp[0]
+    p2 += dp[1] * dp[1]  # in place on arrays; the same sums as written out
+    p2 += dp[2] * dp[2]
+    v2 = dv[0] * dv[0]
+    v2 += dv[1] * dv[1]
+    v2 += dv[2] * dv[2]
+    p2 += velocity_weight * v2
+    return sqrt(p2)
 
 
 def is_failure(distance: Any, m: Sequence[Any], plim: Sequence[float], vlim: Sequence[float]) -> Any:
@@ -171,8 +175,10 @@ def rk4_components(f: Any, state: Sequence[Any], u1: Any, u2: Any, params: Any, 
 
 
 def _draw(arg: Any, box: Any, rng: np.random.Generator) -> tuple[float, float, float]:
-    if arg == "random":
-        return tuple(float(v) for v in rng.uniform(box[0], box[1]))  # type: ignore[return-value]
+    if arg == "random":  # rng.uniform(low, high) as low + (high − low) U, the same numbers, faster
+        u = rng.random(3).tolist()
+        return (box[0][0] + (box[1][0] - box[0][0]) * u[0], box[0][1] + (box[1][1] - box[0][1]) * u[1],
+                box[0][2] + (box[1][2] - box[0][2]) * u[2])
     return arg  # type: ignore[no-any-return]
 
 

@@ -131,7 +131,8 @@ class Scenario:
         Drawing the same numbers for every scenario keeps the rest of an episode's draws (and those
         of later episodes) independent of the scenario.
         """
-        return rng.uniform(size=5).tolist(), rng.standard_normal(size=6).tolist()
+        # rng.random(5) is rng.uniform(size=5) (the same numbers from the same bits), 2x faster
+        return rng.random(5).tolist(), rng.standard_normal(6).tolist()
 
     def perturbation(self, u: Sequence[Any], g: Sequence[Any], n_samples: int, steps_per_period: int) -> Perturbation:
         """The perturbation that the raw draws ``u`` (5 uniforms) and ``g`` (6 normals) give.

@@ -170,8 +170,9 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         np.copyto(self._phi, phi, where=~failed)
         if failed.any():
             reward[failed] = -cfg.failure_penalty
-            np.clip(self._obs, self._obs_lo, self._obs_hi, out=self._obs)
-            np.nan_to_num(self._obs, copy=False)
+            rows = np.flatnonzero(failed)  # as the single env, clip the observation of a failed state
+            block = np.clip(self._obs[:, rows], self._obs_lo, self._obs_hi)
+            self._obs[:, rows] = np.nan_to_num(block, copy=False)
         if any_reset:
             reward[reset] = 0.0
         truncated = (k >= self._n) & ~failed
@@ -235,11 +236,13 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         env, n = self.env, self.num_envs
         rngs = self._rngs
         assert rngs is not None
-        draws = [
-            draw_episode(rngs[i], env._start_arg, env._target_arg, nominal_arg, env.START_RANGE, env.TARGET_RANGE)
-            for i in idx.tolist()
-        ]
-        start, target, nominal, u, g = (np.array(c, dtype=np.float64).T.copy() for c in zip(*draws))
+        args = (env._start_arg, env._target_arg, nominal_arg, env.START_RANGE, env.TARGET_RANGE)
+        rows = []  # per sub-env: start (3), target (3), nominal start (3), the scenario's draws (5 + 6)
+        for i in idx.tolist():
+            s, g, nom, u, z = draw_episode(rngs[i], *args)
+            rows.append((*s, *g, *nom, *u, *z))
+        cols = np.array(rows, dtype=np.float64).T.copy()
+        start, target, nominal, u, g = cols[0:3], cols[3:6], cols[6:9], cols[9:14], cols[14:20]
         pert = env.scenario.perturbation(tuple(u), tuple(g), self._n, self._npp)
         plant = env.make_plant(pert, env.params)
         x0 = env.true_start(tuple(start), pert, plant)
@@ -258,16 +261,22 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             self._x = tuple(np.array(c, dtype=np.float64) for c in x0)
             self._pert, self._plant = pert, plant
             self._k[:] = 0
+            # which code paths run; partial resets below may switch one on
+            self._frictionless = plant.is_frictionless
+            self._actuator_noise = nonzero(pert.actuator_noise)
+            self._obs_noise = nonzero(pert.obs_noise)
+            self._impulse = bool((pert.impulse_step >= 0).any())
         else:
             for c, c0 in zip(self._x, x0):
                 c[idx] = c0
             _assign(self._pert, idx, pert)
             _assign(self._plant, idx, plant)
             self._k[idx] = 0
-        self._frictionless = self._plant.is_frictionless
-        self._actuator_noise = nonzero(self._pert.actuator_noise)
-        self._obs_noise = nonzero(self._pert.obs_noise)
-        self._impulse = bool((self._pert.impulse_step >= 0).any())
+            # a code path, once on, stays on: it is exact for sub-envs that do not need it
+            self._frictionless = self._frictionless and plant.is_frictionless
+            self._actuator_noise = self._actuator_noise or nonzero(pert.actuator_noise)
+            self._obs_noise = self._obs_noise or nonzero(pert.obs_noise)
+            self._impulse = self._impulse or bool((pert.impulse_step >= 0).any())
         self._target[:, idx] = target
         self._nominal[:, idx] = nominal
         self._obs[6:9, idx] = target
