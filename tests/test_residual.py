@@ -68,12 +68,21 @@ def test_action_is_expert_plus_scaled_residual(env_id):
     assert np.allclose(env.scale, DEFAULT_SCALE_FRACTION * b)
     obs, _ = env.reset(seed=1)
     expert = base.make_expert()
-    for a in ([0.5, -0.25], [3.0, -7.0]):  # the second is clipped to [-1, 1]
+    for _ in range(150):  # into step 2: the gate moves from u2 to u1
         k, m = base.sample_index, base.measured_state
+        a = env.np_random.uniform(-2, 2, 2)  # clipped to [-1, 1]
         u_e = np.array(expert.input_at(k, m))
-        _, _, _, _, info = env.step(np.array(a))
+        g = np.array([0.0, 1.0]) if k < 100 else np.array([1.0, 0.0])
+        _, _, _, _, info = env.step(a)
         assert np.array_equal(info["expert_action"], u_e)
-        assert np.allclose(info["applied_action"], u_e + env.scale * np.clip(a, -1, 1), rtol=0, atol=1e-12)
+        assert np.allclose(info["applied_action"], u_e + g * env.scale * np.clip(a, -1, 1), rtol=0, atol=1e-12)
+
+
+def test_ungated_residual_acts_on_both_inputs():
+    env = ResidualWrapper(gym.make(ENVS[0], scenario="nominal"), gate="none", scale=(1.0, 2.0))
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([0.5, 0.5]))
+    assert np.allclose(info["applied_action"] - info["expert_action"], [0.5, 1.0])
 
 
 def test_observation_layout_and_features():
@@ -113,13 +122,15 @@ def test_bad_scale(scale):
 def test_bad_reward_and_env():
     with pytest.raises(ValueError, match="reward must be one of"):
         ResidualWrapper(gym.make(ENVS[0]), reward="other")
+    with pytest.raises(ValueError, match="gate must be one of active, none"):
+        ResidualWrapper(gym.make(ENVS[0]), gate="step")
     with pytest.raises(ValueError, match="chainedform env"):
         ResidualWrapper(gym.make("Pendulum-v1"))
 
 
 def test_default_scale_is_a_fraction_of_the_bound():
     env = gym.make(ENVS[0], action_bound=(12, 6))
-    assert np.allclose(default_scale(env), [12 / 6, 6 / 6])
+    assert np.allclose(default_scale(env), [1.2, 0.6])
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
@@ -149,3 +160,37 @@ def test_off_policy_warm_up_holds_the_residual_at_zero(algo):
     model.learn(150)
     assert model.replay_buffer.pos == 150
     assert np.all(model.replay_buffer.actions[:150] == 0)
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_vector_residual_matches_the_single_wrapper(native):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from chainedform.agents.residual_vec import ResidualVecEnv
+    from chainedform.envs.sb3 import NativeVecEnvAdapter
+
+    n, env_id = 3, ENVS[0]
+    if native:
+        vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", scenario="theta-error")
+        venv = ResidualVecEnv(NativeVecEnvAdapter(vec))
+    else:
+        venv = ResidualVecEnv(DummyVecEnv([lambda: gym.make(env_id, scenario="theta-error")] * n))
+    venv.seed(0)
+    obs = venv.reset()
+    singles = [ResidualWrapper(gym.make(env_id, scenario="theta-error")) for _ in range(n)]
+    assert np.array_equal(obs, np.stack([s.reset(seed=i)[0] for i, s in enumerate(singles)]))
+    rng = np.random.default_rng(0)
+    for _ in range(600):  # past the end of the first episodes: autoreset and terminal observations
+        a = rng.uniform(-0.1, 0.1, (n, 2)).astype(np.float32)
+        obs, r, done, infos = venv.step(a)
+        for i, s in enumerate(singles):
+            o, ri, te, tr, info = s.step(a[i])
+            assert np.array_equal(infos[i]["applied_action"], info["applied_action"])
+            if te or tr:
+                assert done[i]
+                assert np.allclose(infos[i]["terminal_observation"], o, rtol=0, atol=1e-5)
+                assert r[i] == pytest.approx(ri, abs=1e-5)
+                o, _ = s.reset()
+            else:
+                assert r[i] == np.float32(ri)
+            assert np.array_equal(obs[i], o)

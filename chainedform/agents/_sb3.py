@@ -27,19 +27,22 @@ class _ZeroWarmup:
     random actions, so the replay buffer starts with the expert's own episodes. After that, for
     ``actor_delay`` gradient steps, only the critic learns (the actor's learning rate is held at
     zero) while the policy explores around zero: an actor following the gradient of a critic
-    that has only seen ``a = 0`` would walk away from the expert.
+    that has only seen ``a = 0`` would walk away from the expert. A slow actor
+    (``actor_learning_rate`` below the critic's) keeps it inside the region the critic knows.
     """
 
     num_timesteps: int
     action_space: Any
     _n_updates: int
     actor_delay: int = 0
+    actor_learning_rate: float | None = None
 
     def _update_learning_rate(self, optimizers: Any) -> None:
         super()._update_learning_rate(optimizers)  # type: ignore[misc]
-        if self._n_updates < self.actor_delay:
+        lr = 0.0 if self._n_updates < self.actor_delay else self.actor_learning_rate
+        if lr is not None:
             for group in self.actor.optimizer.param_groups:  # type: ignore[attr-defined]
-                group["lr"] = 0.0
+                group["lr"] = lr
 
     def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> tuple[Any, Any]:
         if self.num_timesteps < learning_starts:
@@ -49,18 +52,26 @@ class _ZeroWarmup:
 
 
 class ResidualSAC(_ZeroWarmup, SAC):
-    """SAC whose warm-up holds the residual at zero; ``actor_delay`` critic-only gradient steps."""
+    """SAC whose warm-up holds the residual at zero; ``actor_delay`` critic-only gradient steps, then
+    the actor at ``actor_learning_rate`` (None: the critic's)."""
 
-    def __init__(self, *args: Any, actor_delay: int = 0, **kwargs: Any) -> None:
+    def __init__(
+        self, *args: Any, actor_delay: int = 0, actor_learning_rate: float | None = None, **kwargs: Any
+    ) -> None:
         self.actor_delay = int(actor_delay)
+        self.actor_learning_rate = actor_learning_rate
         super().__init__(*args, **kwargs)
 
 
 class ResidualTD3(_ZeroWarmup, TD3):
-    """TD3 whose warm-up holds the residual at zero; ``actor_delay`` critic-only gradient steps."""
+    """TD3 whose warm-up holds the residual at zero; ``actor_delay`` critic-only gradient steps, then
+    the actor at ``actor_learning_rate`` (None: the critic's)."""
 
-    def __init__(self, *args: Any, actor_delay: int = 0, **kwargs: Any) -> None:
+    def __init__(
+        self, *args: Any, actor_delay: int = 0, actor_learning_rate: float | None = None, **kwargs: Any
+    ) -> None:
         self.actor_delay = int(actor_delay)
+        self.actor_learning_rate = actor_learning_rate
         super().__init__(*args, **kwargs)
 
 

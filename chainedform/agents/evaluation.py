@@ -188,7 +188,7 @@ def make_runner(spec: str, env: gym.Env[Any, Any]) -> Runner:
     model, meta = load_agent(resolve_model(arg), env_id, kind)
     if kind == "residual":
         env = ResidualWrapper(env, scale=meta.get("scale"), theta_aware=bool(meta.get("theta_aware", False)),
-                              reward=meta.get("reward", "tracking"))
+                              reward=meta.get("reward", "tracking"), gate=meta.get("gate") or "active")
     return Runner(env, lambda o: model.predict(o, deterministic=True)[0], spec, meta)
 
 

@@ -1,9 +1,10 @@
-"""Residual RL on top of the paper's expert: ``u = u_expert + s ⊙ a``.
+"""Residual RL on top of the paper's expert: ``u = u_expert + g_k ⊙ s ⊙ a``.
 
 The agent does not learn the motion, only a correction to the state-transition expert: its action
-``a ∈ [−1, 1]²`` is scaled per input by ``s`` and added to the expert's held input, then the env
-clips the sum to its action bounds. With ``a = 0`` the wrapped env replays the expert's episode
-bit for bit, so a residual policy whose output layer starts at zero starts *at* the expert.
+``a ∈ [−1, 1]²`` is scaled per input by ``s``, gated by the plan step (``g_k``, below) and added to
+the expert's held input, then the env clips the sum to its action bounds. With ``a = 0`` the
+wrapped env replays the expert's episode bit for bit, so a residual policy whose output layer
+starts at zero starts *at* the expert.
 
 Why a residual can beat the expert (SPEC §3, "known weakness"): the plan is made from the nominal
 start, and each step corrects only its active coordinate with ``k_p = k_d = 1``. On
@@ -11,8 +12,13 @@ start, and each step corrects only its active coordinate with ``k_p = k_d = 1``.
 leaves most of it (``ë + ė + e = 0`` decays by only ≈e^{−1/2} in one period) and that error
 then scales the ξ3 displacement of step 2 and drifts while ξ2 is inactive. A correction that
 drives the tracking error of the active coordinate to zero within a fraction of a period needs
-about ``k_p e ≈ 25 × 0.19 ≈ 5`` [rad/s² or m/s²] at the start of an episode and much less
-afterwards, which sets the default scale below.
+at most 3.0 rad/s² on α2 (step 1, ε = +30 %) and 1.1 m/s² on α1 (step 4): that is the
+difference between the paper's PD (``k_p = k_d = 1``) and one of ``k_p = 25, k_d = 10``, which
+ends within 5e-3 over the whole ε range. It acts only on the input of the active coordinate of
+each step; a correction on the other input (α1 in steps 1, 3, 5 moves the arm along the link)
+is what the plan's structure rules out, and exploring it costs far more terminal error than it
+can buy. Hence the gate ``g_k`` (``gate="active"``: the active input of step k only; after
+``5T`` nothing) and the default scale ``s`` = a tenth of the action bound (3 on Manipulator-v0).
 """
 
 from __future__ import annotations
@@ -25,22 +31,27 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from chainedform.controllers.planner import N_STEPS
+from chainedform.controllers.planner import _INPUT_OF_STEP, N_STEPS
 from chainedform.dynamics.maps import chi_to_xi_components
 
 __all__ = [
     "DEFAULT_SCALE_FRACTION",
     "ERROR_GAIN",
+    "GATES",
     "REWARDS",
     "ResidualWrapper",
     "default_scale",
     "observation_layout",
 ]
 
-DEFAULT_SCALE_FRACTION = 1.0 / 6.0
-"""Default ``s`` as a fraction of each input's half-range: 5 m/s², 5 rad/s² on Manipulator-v0
-(bound 30), 3.3 on ChainedForm-v0 (bound 20) — the size of a high-gain correction of the
-worst start error of ``theta-error`` (module docstring), a sixth of what the actuators allow."""
+DEFAULT_SCALE_FRACTION = 0.1
+"""Default ``s`` as a fraction of each input's half-range: 3 m/s², 3 rad/s² on Manipulator-v0
+(bound 30), 2 on ChainedForm-v0 (bound 20): the size of a high-gain correction of the worst
+start error of ``theta-error`` (module docstring)."""
+
+GATES = ("active", "none")
+"""``active``: the residual acts on the input of the step's active coordinate only (u2 in steps
+1, 3, 5; u1 in steps 2, 4; nothing after ``5T``); ``none``: on both inputs at all times."""
 
 ERROR_GAIN = 10.0
 """The tracking error enters the observation multiplied by this, so that the errors that matter
@@ -87,11 +98,17 @@ class _ResidualCore:
     The expert of the episode, its reference, the features and the tracking distance.
     """
 
-    def __init__(self, view: Any, theta_aware: bool, action_half_range: NDArray[np.float64]) -> None:
-        self.view = view
+    def __init__(self, view: Any, env: Any, theta_aware: bool, gate: str, scale: NDArray[np.float64]) -> None:
+        self.view = view  # sample_index, measured_state, episode_id, make_expert
+        self.cfg = env.cfg  # the task config of the (single) env: bounds, reward constants
         self.theta_aware = theta_aware
-        self.half = action_half_range
-        self.L_cop = float(view.params.L_cop) if getattr(view, "system", "") == "manipulator" else None
+        self.gated = gate == "active"
+        self.scale = scale
+        self.u = np.zeros(2)  # the expert's input at the current sample
+        self.g = np.ones(2)  # the gate at the current sample
+        self.d = 0.0  # the tracking distance at the current sample
+        self.half = (np.array(env.cfg.action_high) - np.array(env.cfg.action_low)) / 2
+        self.L_cop = float(env.params.L_cop) if env.system == "manipulator" else None
         self.expert: Any = None
         self.episode = -2
 
@@ -108,6 +125,30 @@ class _ResidualCore:
     def xi(self, m: Sequence[float]) -> tuple[float, ...]:
         return tuple(m) if self.L_cop is None else chi_to_xi_components(*m[:6], self.L_cop)
 
+    def observe(self) -> NDArray[np.float32]:
+        """Re-plan if needed, then the 20 extra features of the view's current sample.
+
+        Keeps the expert's input, the gate and the tracking distance for the next step.
+        """
+        self.replan()
+        k = self.view.sample_index
+        extra, self.u, self.d = self.features(k, self.view.measured_state)
+        if self.gated:
+            self.g = self.gate(k)
+        return extra.astype(np.float32)
+
+    def action(self, a: Any) -> NDArray[np.float64]:
+        """``u_expert + g ⊙ s ⊙ clip(a, −1, 1)`` for the current sample."""
+        a = np.clip(np.asarray(a, dtype=np.float64).reshape(2), -1.0, 1.0)
+        return self.u + self.g * self.scale * a  # type: ignore[no-any-return]
+
+    def gate(self, k: int) -> NDArray[np.float64]:
+        """``g_k``: 1 on the input of step k's active coordinate, 0 elsewhere (all 0 after ``5T``)."""
+        g = np.zeros(2)
+        if k < len(self.step_of):
+            g[_INPUT_OF_STEP[int(self.step_of[k]) - 1]] = 1.0
+        return g
+
     def features(self, k: int, m: Sequence[float]) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
         """``(extra observation (20,), expert input (2,), tracking distance)`` at sample ``k``."""
         K = len(self.step_of)
@@ -120,7 +161,7 @@ class _ResidualCore:
             onehot[int(self.step_of[k]) - 1] = 1.0
         phase = (k % self.npp) / self.npp if k < K else 0.0
         extra = np.concatenate([ref, ERROR_GAIN * e, u / self.half, onehot, [phase]])
-        d = math.sqrt(float(e[:3] @ e[:3]) + self.view.cfg.velocity_weight * float(e[3:] @ e[3:]))
+        d = math.sqrt(float(e[:3] @ e[:3]) + self.cfg.velocity_weight * float(e[3:] @ e[3:]))
         return extra, u, d
 
 
@@ -129,10 +170,11 @@ class ResidualWrapper(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDAr
 
     The law::
 
-        u = clip(u_expert(k, x_k) + s ⊙ a, low, high),   a ∈ [−1, 1]²
+        u = clip(u_expert(k, x_k) + g_k ⊙ s ⊙ a, low, high),   a ∈ [−1, 1]²
 
     ``u_expert`` is the paper's sampled-data expert (or the θ-aware variant), planned at every
-    reset from the nominal start, reading the measured state in full precision.
+    reset from the nominal start, reading the measured state in full precision; ``g_k`` is the
+    gate (see :data:`GATES`).
 
     Observation (``Box((35,), float32)``, see :func:`observation_layout`): the env's 15 entries;
     the expert's reference ``ξ_ref[k]`` (6, the sampled plan in ξ coordinates — equal to the
@@ -152,6 +194,7 @@ class ResidualWrapper(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDAr
         scale: ``s``, a number or one per input, > 0 (default :func:`default_scale`).
         theta_aware: on the manipulator, correct the θ-aware expert instead of the paper's law.
         reward: one of :data:`REWARDS`.
+        gate: one of :data:`GATES`.
     """
 
     def __init__(
@@ -160,6 +203,7 @@ class ResidualWrapper(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDAr
         scale: float | Sequence[float] | None = None,
         theta_aware: bool = False,
         reward: str = "tracking",
+        gate: str = "active",
     ) -> None:
         super().__init__(env)
         base = env.unwrapped
@@ -167,41 +211,31 @@ class ResidualWrapper(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDAr
             raise ValueError(f"ResidualWrapper needs a chainedform env, got {type(base).__name__}")
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {', '.join(REWARDS)}, got {reward!r}")
+        if gate not in GATES:
+            raise ValueError(f"gate must be one of {', '.join(GATES)}, got {gate!r}")
+        self.gate = gate
         self.scale = check_scale(scale, default_scale(env))
         self.theta_aware = bool(theta_aware)
         self.reward_mode = reward
-        space = env.action_space
-        assert isinstance(space, gym.spaces.Box)
-        half = (space.high.astype(np.float64) - space.low.astype(np.float64)) / 2
-        self._core = _ResidualCore(base, self.theta_aware, half)
+        self._core = _ResidualCore(base, base, self.theta_aware, gate, self.scale)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.observation_space = augmented_space(env.observation_space)
-        self._u = np.zeros(2)
-        self._d = 0.0
-
-    def _augment(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        core = self._core
-        core.replan()
-        view = core.view
-        extra, self._u, self._d = core.features(view.sample_index, view.measured_state)
-        return np.concatenate([obs, extra.astype(np.float32)])
 
     def reset(self, **kwargs: Any) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Reset the env and re-plan the expert."""
         obs, info = self.env.reset(**kwargs)
-        return self._augment(obs), info
+        return np.concatenate([obs, self._core.observe()]), info
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        """Apply ``u_expert + s ⊙ clip(action, −1, 1)``; see the class docstring."""
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
-        u_expert = self._u
-        u = u_expert + self.scale * a
-        d_prev = self._d
+        """Apply ``u_expert + g ⊙ s ⊙ clip(action, −1, 1)``; see the class docstring."""
+        core = self._core
+        u_expert, d_prev = core.u, core.d
+        u = core.action(action)
         obs, reward, terminated, truncated, info = self.env.step(u)
         reward_env = float(reward)
-        out = self._augment(obs)
+        out = np.concatenate([obs, core.observe()])
         if self.reward_mode == "tracking":
-            reward = tracking_reward(self._core.view.cfg, d_prev, self._d, u, terminated)
+            reward = tracking_reward(core.cfg, d_prev, core.d, u, terminated)
         info["env_reward"] = reward_env
         info["expert_action"] = u_expert
         info["applied_action"] = u

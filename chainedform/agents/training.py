@@ -57,12 +57,14 @@ EXTRA_KEYS = {
     "residual_scale": "s of the residual, a number or a pair (default: residual.default_scale)",
     "theta_aware": "correct the θ-aware expert instead of the paper's law",
     "reward": "residual reward, 'tracking' or 'env'",
+    "residual_gate": "which inputs the residual corrects, 'active' (the step's active input) or 'none' (both)",
     "eval_freq": "env steps between two validation evaluations",
     "n_eval_episodes": "validation episodes per evaluation",
     "checkpoint_freq": "env steps between two checkpoints",
     "log_std_init": "initial log std of the residual's exploration (SAC, PPO)",
     "action_noise_std": "TD3 Gaussian action noise std (of the [-1, 1] action)",
     "actor_delay": "SAC/TD3: critic-only gradient steps after learning_starts (the actor stays at zero)",
+    "actor_learning_rate": "SAC/TD3: the actor's learning rate (default: learning_rate)",
 }
 CONFIG_FILES = {"chainedform/ChainedForm-v0": "chained_form.yaml", "chainedform/Manipulator-v0": "manipulator.yaml"}
 ENV_SHORT = {"chainedform/ChainedForm-v0": "ChainedForm-v0", "chainedform/Manipulator-v0": "Manipulator-v0"}
@@ -127,8 +129,19 @@ def load_config(env_id: str, algo: str, path: str | Path | None = None) -> dict[
         elif set(user) & set(ALGOS):
             raise ValueError(f"config file {p} has blocks {sorted(set(user) & set(ALGOS))} but none for {algo!r}")
         config.update(user)
+    _numbers(config)
     _check_keys(algo, config)
     return config
+
+
+def _numbers(config: dict[str, Any]) -> None:
+    """YAML 1.1 reads ``1e-4`` (no dot) as a string: take such strings as the numbers they spell."""
+    for k, v in config.items():
+        if isinstance(v, str):
+            try:
+                config[k] = float(v)
+            except ValueError:
+                pass
 
 
 def _check_keys(algo: str, config: dict[str, Any]) -> None:
@@ -149,11 +162,12 @@ def make_env(
     theta_aware: bool = False,
     reward: str = "tracking",
     env_kwargs: dict[str, Any] | None = None,
+    gate: str = "active",
 ) -> gym.Env[Any, Any]:
     """One env of a run: ``gym.make(env_id, scenario=...)``, in a :class:`ResidualWrapper` if ``residual``."""
     env = gym.make(check_env_id(env_id), scenario=scenario, **(env_kwargs or {}))
     if residual:
-        env = ResidualWrapper(env, scale=scale, theta_aware=theta_aware, reward=reward)
+        env = ResidualWrapper(env, scale=scale, theta_aware=theta_aware, reward=reward, gate=gate)
     return env
 
 
@@ -241,14 +255,17 @@ def train(
     scale = cfg.pop("residual_scale", None)
     theta_aware = bool(cfg.pop("theta_aware", False))
     reward = cfg.pop("reward", "tracking")
+    gate = cfg.pop("residual_gate", "active")
     eval_freq = int(cfg.pop("eval_freq", 10_000))
     n_eval = int(cfg.pop("n_eval_episodes", 20))
     ckpt_freq = int(cfg.pop("checkpoint_freq", 25_000))
     log_std_init = cfg.pop("log_std_init", None)
     noise_std = cfg.pop("action_noise_std", 0.1)
     actor_delay = int(cfg.pop("actor_delay", 0))
+    actor_lr = cfg.pop("actor_learning_rate", None)
     if residual and algo != "ppo":
         cfg["actor_delay"] = actor_delay
+        cfg["actor_learning_rate"] = None if actor_lr is None else float(actor_lr)
 
     out = Path(out)
     ckpt = out / "checkpoint"
@@ -268,7 +285,7 @@ def train(
         def make() -> gym.Env[Any, Any]:
             # validation scores the env's own return (a function of the terminal distance, the same for
             # residual and scratch agents): comparable learning curves, best model by terminal error
-            env = make_env(env_id, scenario, residual, scale, theta_aware, "env" if validation else reward)
+            env = make_env(env_id, scenario, residual, scale, theta_aware, "env" if validation else reward, gate=gate)
             if validation:
                 env = _SeedCycle(env, VALIDATION_SEED, n_eval)
             return Monitor(env)
@@ -329,6 +346,7 @@ def train(
         "observation_layout": observation_layout() if residual else observation_layout()[:obs_size],
         "scale": scale_used,
         "theta_aware": theta_aware,
+        "gate": gate if residual else None,
         "reward": reward if residual else "env",
         "timesteps": n_timesteps,
         "seed": seed,
