@@ -1,5 +1,7 @@
 """Plant models (SPEC §1, §4) and their exact zero-order-hold steps (SPEC §5) against integrators."""
 
+from functools import partial
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -41,8 +43,7 @@ def test_manipulator_f_is_the_reduced_model():
 @pytest.mark.parametrize("k", range(5))
 def test_chained_zoh_step_equals_solve_ivp(k):
     x, u, dt = _random()
-    sol = solve_ivp(lambda t, y: chained_f(t, y, u[k]), (0, dt[k]), x[k], method="DOP853",
-                    rtol=1e-13, atol=1e-14)
+    sol = solve_ivp(lambda t, y: chained_f(t, y, u[k]), (0, dt[k]), x[k], method="DOP853", rtol=1e-13, atol=1e-14)
     np.testing.assert_allclose(chained_zoh_step(x[k], u[k], dt[k]), sol.y[:, -1], rtol=0, atol=1e-10)
 
 
@@ -65,7 +66,8 @@ def test_manipulator_zoh_step_equals_rk4(centripetal):
 
 
 @pytest.mark.parametrize(
-    ("step", "zoh"), [(chained_zoh_step, chained_zoh), (manipulator_zoh_step, manipulator_zoh)],
+    ("step", "zoh"),
+    [(chained_zoh_step, chained_zoh), (manipulator_zoh_step, manipulator_zoh)],
     ids=["chained", "manipulator"],
 )
 def test_scalar_components_equal_arrays(step, zoh):
@@ -109,8 +111,105 @@ def test_f_batch_shape(f):
 def test_params():
     assert ChainedParams().is_frictionless and not ChainedParams(viscous=0.1).is_frictionless
     assert NOMINAL_MANIPULATOR.is_frictionless and not ManipulatorParams(viscous=(0.1, 0.0)).is_frictionless
-    for bad in ({"m3": 0.0}, {"d3": -1.0}, {"I3": np.nan}, {"viscous": (1.0,)}, {"coulomb": (-1.0, 0.0)},
-                {"input_gain": (0.0, 1.0)}):
+    for bad in (
+        {"m3": 0.0},
+        {"d3": -1.0},
+        {"I3": np.nan},
+        {"viscous": (1.0,)},
+        {"coulomb": (-1.0, 0.0)},
+        {"input_gain": (0.0, 1.0)},
+    ):
         name = next(iter(bad))
         with pytest.raises(ValueError, match=name):
             ManipulatorParams(**bad)
+
+
+def _quadrature_part(zoh, theta, thetad, a1, a2, dt, centripetal=0.0):
+    """(ẋ, ẏ, x, y) after one hold from x = y = ẋ = ẏ = 0: the four integrals of the step, as computed."""
+    z = 0.0 * theta
+    x, y, _, xd, yd, _ = zoh(z, z, theta, z, z, thetad, a1, a2, dt, centripetal=centripetal)
+    return np.array([xd, yd, x, y])
+
+
+def _floats_loop(theta, thetad, a1, a2, dt, centripetal=0.0):
+    out = [
+        _quadrature_part(manipulator_zoh, *(float(v) for v in args), centripetal=centripetal)
+        for args in np.broadcast(theta, thetad, a1, a2, dt)
+    ]
+    return np.array(out).T
+
+
+@pytest.mark.parametrize(
+    ("dt", "thetad_max", "centripetal"),
+    [(0.01, 10.0, 0.0), (0.01, 50.0, 0.0), (0.05, 20.0, 0.02), (0.2, 50.0, 0.0)],
+)
+def test_manipulator_zoh_batch_equals_floats_at_machine_precision(dt, thetad_max, centripetal):
+    """The batch path (cos, sin from tan(θ/2), nodes as one product) against the floats' math.cos loop."""
+    n = 2000
+    theta = rng.uniform(-3.5, 3.5, n)  # any angle: past ±π/2 and ±π as well
+    thetad = rng.uniform(-thetad_max, thetad_max, n)
+    a1, a2 = rng.uniform(-30, 30, (2, n))
+    batch = _quadrature_part(manipulator_zoh, theta, thetad, a1, a2, dt, centripetal)
+    floats = _floats_loop(theta, thetad, a1, a2, dt, centripetal)
+    acc = np.abs(a1) + abs(centripetal) * (np.abs(thetad) + 30 * dt) ** 2  # bounds |α1 + δ θ̇(s)²|
+    scale = acc * np.array([[dt], [dt], [dt * dt], [dt * dt]])
+    assert np.max(np.abs(batch - floats) / scale) < 2e-15
+
+
+def test_manipulator_zoh_batch_per_plant_dt_and_angles_far_out():
+    n = 500
+    theta = np.concatenate([rng.uniform(-100, 100, n - 4), [np.pi, -np.pi, np.pi / 2, 0.0]])
+    thetad = rng.uniform(-5, 5, n)
+    a1, a2 = rng.uniform(-20, 20, (2, n))
+    dt = rng.uniform(1e-3, 0.05, n)  # one sample time per plant
+    batch = _quadrature_part(manipulator_zoh, theta, thetad, a1, a2, dt)
+    floats = _floats_loop(theta, thetad, a1, a2, dt)
+    scale = np.abs(a1) * np.stack([dt, dt, dt * dt, dt * dt])
+    # θ(s) itself is rounded to ulp(θ), differently on the two paths: cos θ(s) is that uncertain
+    assert np.all(np.abs(batch - floats) / scale < 2e-15 + 4 * np.spacing(np.abs(theta)))
+
+
+def _integrand(angle, trig, weigh, dt, s):
+    """``trig θ(s)``, times ``dt − s`` if ``weigh``."""
+    value = trig(angle[0] + angle[1] * s + angle[2] * s * s)
+    return (dt - s) * value if weigh else value
+
+
+def test_manipulator_zoh_integrals_equal_high_precision_quadrature():
+    """Both paths against the 4-point rule and the integrals themselves, evaluated at 30 digits (mpmath).
+
+    The rule's own error is below 1e-16 for |θ̇| dt <= 0.05 and |α2| dt² <= 1e-3, and grows as
+    (θ̇ dt)⁸ past them (6e-15 at θ̇ dt = 0.1, |α2| dt² = 4e-3): there only the rule is the oracle.
+    """
+    mp = pytest.importorskip("mpmath")
+    with mp.workdps(30):
+        r = mp.sqrt(mp.mpf(6) / 5)
+        xs = [mp.sqrt(mp.mpf(3) / 7 + 2 * r / 7), mp.sqrt(mp.mpf(3) / 7 - 2 * r / 7)]
+        nodes = [(1 - xs[0]) / 2, (1 - xs[1]) / 2, (1 + xs[1]) / 2, (1 + xs[0]) / 2]
+        weights = [(18 - mp.sqrt(30)) / 72, (18 + mp.sqrt(30)) / 72, (18 + mp.sqrt(30)) / 72, (18 - mp.sqrt(30)) / 72]
+        dt = 0.01
+        # θ, θ̇, α1, α2; the last two beyond the range where the rule is exact to 1e-16
+        cases = np.array(
+            [
+                [0.46, 0.0, 3.0, -2.0],
+                [1.3, 4.0, -30.0, 10.0],
+                [-1.2, -5.0, 25.0, 7.0],
+                [2.9, 3.0, 1.0, -10.0],
+                [1.3, 8.0, -30.0, 30.0],
+                [-0.7, 50.0, 20.0, -30.0],
+            ]
+        )
+        theta, thetad, a1, a2 = cases.T
+        paths = (_quadrature_part(manipulator_zoh, theta, thetad, a1, a2, dt), _floats_loop(theta, thetad, a1, a2, dt))
+        for k, (th, w, u1, u2) in enumerate(cases):
+            angle = mp.mpf(th), mp.mpf(w), mp.mpf(u2) / 2  # θ(s) = θ + θ̇ s + α2 s²/2
+            integrands = [
+                partial(_integrand, angle, trig, weigh, dt) for weigh in (False, True) for trig in (mp.cos, mp.sin)
+            ]
+            rule = [u1 * dt * sum(c * f(dt * s) for s, c in zip(nodes, weights)) for f in integrands]
+            exact = [u1 * mp.quad(f, [0, dt]) for f in integrands]
+            scale = abs(u1) * np.array([dt, dt, dt * dt, dt * dt])
+            for got in paths:
+                np.testing.assert_array_less(np.abs(got[:, k] - np.array(rule, dtype=float)) / scale, 1e-15)
+                if abs(w) * dt <= 0.05 and abs(u2) * dt * dt <= 1e-3:
+                    np.testing.assert_array_less(np.abs(got[:, k] - np.array(exact, dtype=float)) / scale, 1e-15)

@@ -132,6 +132,10 @@ def manipulator_f(
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
 _GL_NODES = tuple(float(v) for v in (_GL_X + 1) / 2)
 _GL_WEIGHTS = tuple(float(v) for v in _GL_W / 2)
+# The batch path sums over the nodes as one product: row 0 weighs the velocity integral ∫ f,
+# row 1 the position integral ∫ (1 − s) f (on [0, 1]).
+_GL_SUMS = np.array([_GL_WEIGHTS, [w * (1.0 - s) for s, w in zip(_GL_NODES, _GL_WEIGHTS)]])
+_GL_COLUMN = np.array(_GL_NODES)
 
 
 def manipulator_zoh(
@@ -154,17 +158,23 @@ def manipulator_zoh(
         ẋ(dt) = ẋ + α1 ∫₀^dt cos θ(s) ds,   x(dt) = x + ẋ dt + α1 ∫₀^dt (dt − s) cos θ(s) ds
 
     (likewise ``y`` with ``sin``; with ``centripetal = δ ≠ 0``, ``α1`` becomes ``α1 + δ θ̇(s)²``
-    inside the integrals; input gains are applied by the caller), evaluated by 4-point Gauss-Legendre quadrature, whose error is
-    ``O((θ̇ dt)⁸)``: at machine precision for any sample time an environment uses.
+    inside the integrals; input gains are applied by the caller), evaluated by 4-point
+    Gauss-Legendre quadrature. Its error, relative to ``|α1| dt`` (``|α1| dt²`` for the position), is
+    below 1e-16 for ``|θ̇| dt <= 0.05`` and ``|α2| dt² <= 1e-3`` and grows as ``(θ̇ dt)⁸`` beyond:
+    4e-16 at ``|θ̇| dt = 0.1``, 4e-14 at 0.2, 3e-11 at 0.5 (θ̇ = 50 rad/s at dt = 0.01 s).
     The components may be Python floats or arrays of one batch shape.
+
+    On arrays the nodes are one ``(4, ...)`` batch, and ``cos``, ``sin`` come from the half angle,
+    ``t = tan(θ/2)``: ``cos θ = (1 − t²)/(1 + t²)``, ``sin θ = 2t/(1 + t²)``, within 2.3e-16 of
+    ``np.cos``, ``np.sin`` for any θ (numpy's ``tan`` is vectorised; its ``cos`` and ``sin`` are
+    five times slower); floats take ``math.cos``, ``math.sin`` at the nodes.
 
     Returns:
         ``(x, y, θ, ẋ, ẏ, θ̇)`` at ``t + dt``.
     """
     if any(isinstance(v, np.ndarray) for v in (theta, thetad, a2, dt)):  # θ(s) is an array
-        cos, sin = np.cos, np.sin
-    else:
-        cos, sin = math.cos, math.sin
+        return _zoh_batch(x, y, theta, xd, yd, thetad, a1, a2, dt, centripetal)
+    cos, sin = math.cos, math.sin
     ic = is_ = mc = ms = 0.0
     centripetal_on = centripetal.any() if isinstance(centripetal, np.ndarray) else centripetal  # δ per plant?
     ha2 = 0.5 * a2
@@ -189,6 +199,45 @@ def manipulator_zoh(
         theta + thetad * dt + ha2 * dt2,
         xd + ic * dt,
         yd + is_ * dt,
+        thetad + a2 * dt,
+    )
+
+
+def _zoh_batch(
+    x: Any, y: Any, theta: Any, xd: Any, yd: Any, thetad: Any, a1: Any, a2: Any, dt: Any, centripetal: Any
+) -> tuple[Any, Any, Any, Any, Any, Any]:
+    """:func:`manipulator_zoh` when ``θ(s)`` is an array: the 4 nodes as one batch, trigonometry by ``tan``."""
+    shape = np.broadcast_shapes(np.shape(theta), np.shape(thetad), np.shape(a2), np.shape(dt))
+    h = _GL_COLUMN.reshape((4,) + (1,) * len(shape)) * dt  # the node times, (4, ...)
+    cs = np.empty((2, 4, *shape))  # cos θ(s), sin θ(s) at the nodes
+    c, t = cs
+    # t = tan(θ(s)/2), θ(s)/2 = (α2/4 s + θ̇/2) s + θ/2 (halves and quarters are exact)
+    np.multiply(0.25 * a2, h, out=t)
+    t += 0.5 * thetad
+    t *= h
+    t += 0.5 * theta
+    np.tan(t, out=t)
+    np.multiply(t, t, out=c)
+    den = c + 1.0
+    np.subtract(1.0, c, out=c)
+    c /= den
+    t += t
+    t /= den
+    if nonzero(centripetal):  # α1 + δ θ̇(s)² inside the integrals
+        w = thetad + a2 * h
+        cs *= a1 + centripetal * (w * w)
+        adt = dt
+    else:  # α1 outside
+        adt = a1 * dt
+    # (∫ cos, ∫ (1 − s) cos), (∫ sin, ∫ (1 − s) sin) on [0, 1]
+    (ic, mc), (is_, ms) = (_GL_SUMS @ cs.reshape(2, 4, -1)).reshape(2, 2, *shape)
+    adt2 = adt * dt
+    return (
+        x + xd * dt + mc * adt2,
+        y + yd * dt + ms * adt2,
+        theta + thetad * dt + 0.5 * a2 * (dt * dt),
+        xd + ic * adt,
+        yd + is_ * adt,
         thetad + a2 * dt,
     )
 
