@@ -109,7 +109,7 @@ def test_tracking_reward_telescopes_to_the_terminal_tracking_error():
         ret += r
         done = te or tr
     eK = obs[21:27] / 10
-    d = lambda e: np.sqrt(e[:3] @ e[:3] + e[3:] @ e[3:]) + 1e-3  # noqa: E731
+    d = lambda e: np.sqrt(e[:3] @ e[:3] + (e[3:] + 5 * e[:3]) @ (e[3:] + 5 * e[:3])) + 1e-3  # noqa: E731
     assert ret == pytest.approx(np.log(d(e0)) - np.log(d(eK)), rel=1e-4)
 
 

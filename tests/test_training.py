@@ -26,7 +26,7 @@ def tiny(algo):
 def test_smoke_training_saves_a_loadable_agent(tmp_path, env_id, algo):
     meta = train(env_id, "theta-error", algo, tmp_path, timesteps=200, progress_bar=False, overrides=tiny(algo))
     assert meta["timesteps_done"] >= 200
-    assert meta["kind"] == "residual" and meta["observation_size"] == 35
+    assert meta["kind"] == "residual" and meta["observation_size"] == 37
     files = ("model.zip", "model.json", "best_model.zip", "best_model.json", "evaluations.npz", "checkpoint/model.zip")
     for f in files:
         assert (tmp_path / f).is_file(), f
@@ -35,8 +35,21 @@ def test_smoke_training_saves_a_loadable_agent(tmp_path, env_id, algo):
                 "machine", "command"):
         assert key in saved
     model, _ = load_agent(tmp_path / "model.zip", env_id, "residual")
-    obs = np.zeros(35, np.float32)
+    obs = np.zeros(37, np.float32)
     assert model.predict(obs, deterministic=True)[0].shape == (2,)
+
+
+@pytest.mark.parametrize("residual", [True, False])
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_training_on_the_native_vector_env(tmp_path, algo, residual):
+    meta = train("Manipulator-v0", "theta-error", algo, tmp_path, timesteps=256, residual=residual, progress_bar=False,
+                 overrides={**tiny(algo), "n_envs": 4})
+    assert meta["timesteps_done"] >= 256
+    assert meta["observation_size"] == (37 if residual else 15)
+    data = np.load(tmp_path / "evaluations.npz")
+    assert len(data["timesteps"]) >= 1  # eval_freq counts env steps, not vector steps
+    with pytest.raises(ValueError, match="n_envs must be an integer >= 1"):
+        train("Manipulator-v0", "theta-error", algo, tmp_path / "x", timesteps=64, overrides={"n_envs": 0})
 
 
 def test_save_load_same_actions(tmp_path):

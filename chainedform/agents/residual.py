@@ -31,12 +31,13 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from chainedform.controllers.planner import _INPUT_OF_STEP, N_STEPS
+from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
 from chainedform.dynamics.maps import chi_to_xi_components
 
 __all__ = [
     "DEFAULT_SCALE_FRACTION",
     "ERROR_GAIN",
+    "TRACKING_RATE",
     "GATES",
     "REWARDS",
     "ResidualWrapper",
@@ -52,6 +53,16 @@ start error of ``theta-error`` (module docstring)."""
 GATES = ("active", "none")
 """``active``: the residual acts on the input of the step's active coordinate only (u2 in steps
 1, 3, 5; u1 in steps 2, 4; nothing after ``5T``); ``none``: on both inputs at all times."""
+
+TRACKING_RATE = 5.0
+"""``λ`` [1/s] of the tracking distance ``D = sqrt(|e|² + w_v |ė + λ e|²)`` (e = ξ − ξ_ref).
+
+Not ``|e|² + w_v |ė|²``: under that one the greedy correction kills the velocity error first,
+which fights the expert's pull on the position (an agent learns ``a ∝ +e``). Along
+``σ = ė + λ e`` the greedy correction is the PD ``ë = −(ė + λ e)·gain`` that drives ``σ``, then
+``e``, to zero at the rate λ (a critically damped ``k_p = λ², k_d = 2λ`` for λ = 5: the high-gain
+correction of the module docstring). ``D`` is zero iff ``e = ė = 0``, so the return still
+telescopes to the terminal error."""
 
 ERROR_GAIN = 10.0
 """The tracking error enters the observation multiplied by this, so that the errors that matter
@@ -71,7 +82,7 @@ _BASE = (
 
 
 def observation_layout() -> list[str]:
-    """Names of the entries of the residual observation, in order (35 entries)."""
+    """Names of the entries of the residual observation, in order (37 entries)."""
     return (
         _BASE
         + [f"xi_ref[{i}]" for i in range(6)]
@@ -79,6 +90,7 @@ def observation_layout() -> list[str]:
         + ["u_expert[0]/b", "u_expert[1]/b"]
         + [f"step=={i + 1}" for i in range(N_STEPS)]
         + ["tau/T"]
+        + [f"{ERROR_GAIN:g}*e_active", f"{ERROR_GAIN:g}*de_active"]
     )
 
 
@@ -126,7 +138,7 @@ class _ResidualCore:
         return tuple(m) if self.L_cop is None else chi_to_xi_components(*m[:6], self.L_cop)
 
     def observe(self) -> NDArray[np.float32]:
-        """Re-plan if needed, then the 20 extra features of the view's current sample.
+        """Re-plan if needed, then the 22 extra features of the view's current sample.
 
         Keeps the expert's input, the gate and the tracking distance for the next step.
         """
@@ -150,18 +162,23 @@ class _ResidualCore:
         return g
 
     def features(self, k: int, m: Sequence[float]) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
-        """``(extra observation (20,), expert input (2,), tracking distance)`` at sample ``k``."""
+        """``(extra observation (22,), expert input (2,), tracking distance)`` at sample ``k``."""
         K = len(self.step_of)
         kk = min(k, K)
         ref = self.ref[kk]
         e = np.subtract(self.xi(m), ref)
         u = np.array(self.expert.input_at(k, m), dtype=np.float64)
         onehot = np.zeros(N_STEPS)
+        active = np.zeros(2)  # the tracking error of the step's active coordinate (what its PD acts on)
         if k < K:
-            onehot[int(self.step_of[k]) - 1] = 1.0
+            step = int(self.step_of[k])
+            onehot[step - 1] = 1.0
+            i = ACTIVE[step - 1]
+            active[:] = e[i], e[3 + i]
         phase = (k % self.npp) / self.npp if k < K else 0.0
-        extra = np.concatenate([ref, ERROR_GAIN * e, u / self.half, onehot, [phase]])
-        d = math.sqrt(float(e[:3] @ e[:3]) + self.cfg.velocity_weight * float(e[3:] @ e[3:]))
+        extra = np.concatenate([ref, ERROR_GAIN * e, u / self.half, onehot, [phase], ERROR_GAIN * active])
+        sigma = e[3:] + TRACKING_RATE * e[:3]
+        d = math.sqrt(float(e[:3] @ e[:3]) + self.cfg.velocity_weight * float(sigma @ sigma))
         return extra, u, d
 
 
@@ -176,14 +193,16 @@ class ResidualWrapper(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDAr
     reset from the nominal start, reading the measured state in full precision; ``g_k`` is the
     gate (see :data:`GATES`).
 
-    Observation (``Box((35,), float32)``, see :func:`observation_layout`): the env's 15 entries;
+    Observation (``Box((37,), float32)``, see :func:`observation_layout`): the env's 15 entries;
     the expert's reference ``ξ_ref[k]`` (6, the sampled plan in ξ coordinates — equal to the
     state on ChainedForm-v0); the tracking error ``ERROR_GAIN · (ξ − ξ_ref[k])`` (6); the expert's
     input divided by the action half-range (2); the plan step, one-hot (5, all zero after
-    ``5T``); the phase ``τ/T`` in the step (1).
+    ``5T``); the phase ``τ/T`` in the step (1); the tracking error of the step's active
+    coordinate and of its velocity, times ``ERROR_GAIN`` (2, zero after ``5T``): what the step's
+    PD acts on, so that a high-gain correction is linear in two entries.
 
-    Reward (``reward="tracking"``, the default): with ``D = sqrt(|e_pos|² + w_v |e_vel|²)`` of the
-    tracking error in ξ, ``r = log(D_k + δ) − log(D_{k+1} + δ) − β |u|² dt`` (the env's ``δ``,
+    Reward (``reward="tracking"``, the default): with ``D = sqrt(|e|² + w_v |ė + λ e|²)`` of the
+    tracking error ``e = ξ − ξ_ref`` (λ = :data:`TRACKING_RATE`), ``r = log(D_k + δ) − log(D_{k+1} + δ) − β |u|² dt`` (the env's ``δ``,
     ``β``, ``w_v``, failure penalty). After ``5T`` the reference is the target at rest, so the
     undiscounted return is the log of the terminal error, as with the env's reward. ``"env"``
     passes the env's reward through. ``info`` gains ``expert_action``, ``applied_action``

@@ -65,6 +65,7 @@ EXTRA_KEYS = {
     "action_noise_std": "TD3 Gaussian action noise std (of the [-1, 1] action)",
     "actor_delay": "SAC/TD3: critic-only gradient steps after learning_starts (the actor stays at zero)",
     "actor_learning_rate": "SAC/TD3: the actor's learning rate (default: learning_rate)",
+    "n_envs": "training sub-envs, stepped together in the env's native vector env (default 1)",
 }
 CONFIG_FILES = {"chainedform/ChainedForm-v0": "chained_form.yaml", "chainedform/Manipulator-v0": "manipulator.yaml"}
 ENV_SHORT = {"chainedform/ChainedForm-v0": "ChainedForm-v0", "chainedform/Manipulator-v0": "Manipulator-v0"}
@@ -187,6 +188,22 @@ class _SeedCycle(gym.Wrapper[Any, Any, Any, Any]):
         return self.env.reset(**kwargs)
 
 
+def _native_venv(
+    env_id: str, scenario: str, n: int, residual: bool, scale: Any, theta_aware: bool, reward: str, gate: str
+) -> Any:
+    """``n`` training sub-envs in the env's native vector env, as an SB3 ``VecEnv`` (with episode stats)."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from chainedform.agents.residual_vec import ResidualVecEnv
+    from chainedform.envs.sb3 import NativeVecEnvAdapter
+
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", scenario=scenario)
+    venv: Any = NativeVecEnvAdapter(vec)
+    if residual:
+        venv = ResidualVecEnv(venv, scale=scale, theta_aware=theta_aware, reward=reward, gate=gate)
+    return VecMonitor(venv)
+
+
 def _machine() -> str:
     return f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, {platform.system()}".replace(
         "  ", " "
@@ -263,6 +280,9 @@ def train(
     noise_std = cfg.pop("action_noise_std", 0.1)
     actor_delay = int(cfg.pop("actor_delay", 0))
     actor_lr = cfg.pop("actor_learning_rate", None)
+    n_envs = cfg.pop("n_envs", 1)
+    if not (isinstance(n_envs, int) and not isinstance(n_envs, bool) and n_envs >= 1):
+        raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
     if residual and algo != "ppo":
         cfg["actor_delay"] = actor_delay
         cfg["actor_learning_rate"] = None if actor_lr is None else float(actor_lr)
@@ -288,13 +308,21 @@ def train(
             env = make_env(env_id, scenario, residual, scale, theta_aware, "env" if validation else reward, gate=gate)
             if validation:
                 env = _SeedCycle(env, VALIDATION_SEED, n_eval)
+                if n_envs > 1:  # a VecMonitor keeps its statistics, as on the training env
+                    return env
             return Monitor(env)
 
         return make
 
-    venv = DummyVecEnv([factory(False)])
+    venv = DummyVecEnv([factory(False)]) if n_envs == 1 else _native_venv(
+        env_id, scenario, n_envs, residual, scale, theta_aware, reward, gate
+    )
     eval_env = DummyVecEnv([factory(True)])
-    probe = venv.envs[0]
+    probe = eval_env.envs[0]
+    if n_envs > 1:  # the same VecEnv type as the training env, as EvalCallback expects
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        eval_env = VecMonitor(eval_env)
     obs_size = int(probe.observation_space.shape[0])
     scale_used = np.asarray(probe.get_wrapper_attr("scale")).tolist() if residual else None
     cls, base_cls = _algo_class(algo)
@@ -332,7 +360,7 @@ def train(
     eval_env.seed(VALIDATION_SEED)
     callbacks = CallbackList([
         NonFiniteGuard(),
-        EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=eval_freq, best_model_save_path=str(out),
+        EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=max(1, eval_freq // n_envs), best_model_save_path=str(out),
                      log_path=str(out), deterministic=True, verbose=0),
         CheckpointLast(ckpt, ckpt_freq, wall_before, start),
     ])
