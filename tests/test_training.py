@@ -52,6 +52,25 @@ def test_training_on_the_native_vector_env(tmp_path, algo, residual):
         train("Manipulator-v0", "theta-error", algo, tmp_path / "x", timesteps=64, overrides={"n_envs": 0})
 
 
+def test_normalize_stores_expert_statistics_in_the_model(tmp_path):
+    from chainedform.agents._sb3 import Standardize
+
+    train("Manipulator-v0", "theta-error", "td3", tmp_path, timesteps=200, progress_bar=False,
+          overrides={**TINY, "normalize": True, "normalize_episodes": 2})
+    model, meta = load_agent(tmp_path / "model.zip", "Manipulator-v0", "residual")
+    assert meta["normalize"] is True
+    fe = model.policy.actor.features_extractor
+    assert isinstance(fe, Standardize)
+    inv = fe.inv_std.numpy()
+    # theta-error keeps target (6-8) and nominal start (9-11) fixed: those entries are ignored
+    assert np.all(inv[6:12] == 0) and np.all(inv[:6] > 0)
+    env = training.make_env("Manipulator-v0", "theta-error", True)
+    obs, _ = env.reset(seed=3)
+    z = fe(__import__("torch").as_tensor(obs[None])).numpy()[0]
+    expected = np.clip((obs - fe.mean.numpy()) * inv, -10, 10)
+    assert np.allclose(z, expected, atol=1e-5)
+
+
 def test_save_load_same_actions(tmp_path):
     from chainedform.agents.evaluation import make_runner
 

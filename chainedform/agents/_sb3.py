@@ -1,7 +1,7 @@
 """stable-baselines3 pieces of residual training.
 
-Zero-warm-up algorithms, the zero initialisation of a residual policy, the NaN guard and the
-last-checkpoint callback.
+Zero-warm-up algorithms, the zero initialisation of a residual policy, the standardising
+features extractor, the NaN guard and the last-checkpoint callback.
 """
 
 from __future__ import annotations
@@ -16,8 +16,72 @@ import numpy as np
 import torch
 from stable_baselines3 import SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-__all__ = ["CheckpointLast", "NonFiniteGuard", "ResidualSAC", "ResidualTD3", "init_residual"]
+__all__ = [
+    "CheckpointLast",
+    "NonFiniteGuard",
+    "ResidualSAC",
+    "ResidualTD3",
+    "Standardize",
+    "init_residual",
+    "observation_statistics",
+]
+
+STANDARDIZED_CLIP = 10.0
+"""Standardised entries are clipped to ±this (a state far outside the training distribution)."""
+
+
+class Standardize(BaseFeaturesExtractor):
+    """Features ``clip((obs − mean) / std, ±10)``, with fixed statistics stored in the model.
+
+    An entry that did not vary when the statistics were taken (``std < 1e-6``: the target and
+    nominal start of a fixed-case scenario) is mapped to 0: with Adam, every weight of the first
+    layer moves by about the learning rate per step whatever its input's size, so a constant
+    input of size 3 would act as a bias learning three times too fast, pushing a residual that
+    should stay small off the expert.
+
+    Args:
+        observation_space: a flat ``Box``.
+        mean: per-entry mean.
+        std: per-entry standard deviation.
+    """
+
+    def __init__(self, observation_space: Any, mean: Any, std: Any) -> None:
+        n = int(observation_space.shape[0])
+        super().__init__(observation_space, features_dim=n)
+        m = torch.as_tensor(np.asarray(mean, dtype=np.float32).reshape(n))
+        sd = np.asarray(std, dtype=np.float64).reshape(n)
+        inv = np.where(sd < 1e-6, 0.0, 1.0 / np.maximum(sd, 1e-6)).astype(np.float32)
+        self.register_buffer("mean", m)
+        self.register_buffer("inv_std", torch.as_tensor(inv))
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        """The standardised observations ``(batch, n)``."""
+        z = (observations.flatten(1) - self.mean) * self.inv_std
+        return z.clamp(-STANDARDIZED_CLIP, STANDARDIZED_CLIP)
+
+
+def observation_statistics(env: Any, act: Any, episodes: int, seed: int) -> tuple[list[float], list[float]]:
+    """Mean and std of the observations of ``episodes`` episodes of ``env`` (reset with ``seed + j``).
+
+    Args:
+        env: a Gymnasium env (the training env, before any agent acts).
+        act: ``act(obs) -> action`` for the episodes (a zero residual: the expert's own motion).
+        episodes: how many episodes.
+        seed: seed of the first.
+    """
+    rows = []
+    for j in range(episodes):
+        obs, _ = env.reset(seed=seed + j)
+        rows.append(obs)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, _ = env.step(act(obs))
+            rows.append(obs)
+            done = terminated or truncated
+    data = np.asarray(rows, dtype=np.float64)
+    return data.mean(axis=0).tolist(), data.std(axis=0).tolist()
 
 
 class _ZeroWarmup:

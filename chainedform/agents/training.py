@@ -66,6 +66,8 @@ EXTRA_KEYS = {
     "actor_delay": "SAC/TD3: critic-only gradient steps after learning_starts (the actor stays at zero)",
     "actor_learning_rate": "SAC/TD3: the actor's learning rate (default: learning_rate)",
     "n_envs": "training sub-envs, stepped together in the env's native vector env (default 1)",
+    "normalize": "standardise the observations with statistics of expert episodes, stored in the model",
+    "normalize_episodes": "expert episodes the statistics are taken from (default 10)",
 }
 CONFIG_FILES = {"chainedform/ChainedForm-v0": "chained_form.yaml", "chainedform/Manipulator-v0": "manipulator.yaml"}
 ENV_SHORT = {"chainedform/ChainedForm-v0": "ChainedForm-v0", "chainedform/Manipulator-v0": "Manipulator-v0"}
@@ -188,6 +190,26 @@ class _SeedCycle(gym.Wrapper[Any, Any, Any, Any]):
         return self.env.reset(**kwargs)
 
 
+def _standardize_kwargs(env: gym.Env[Any, Any], residual: bool, episodes: int, seed: int) -> dict[str, Any]:
+    """``policy_kwargs`` of a :class:`~chainedform.agents._sb3.Standardize` extractor for ``env``.
+
+    The statistics come from the expert's motion: a zero residual, or the expert acting on the
+    plain env for an agent learning from scratch.
+    """
+    from chainedform.agents._sb3 import Standardize, observation_statistics
+    from chainedform.agents.expert_policy import ExpertPolicy
+
+    if residual:
+        zero = np.zeros(2, dtype=np.float32)
+        act: Any = lambda obs: zero  # noqa: E731
+    else:
+        expert = ExpertPolicy(env)
+        act = lambda obs: expert.predict(obs)[0]  # noqa: E731
+    mean, std = observation_statistics(env, act, episodes, seed)
+    env.close()
+    return {"features_extractor_class": Standardize, "features_extractor_kwargs": {"mean": mean, "std": std}}
+
+
 def _native_venv(
     env_id: str, scenario: str, n: int, residual: bool, scale: Any, theta_aware: bool, reward: str, gate: str
 ) -> Any:
@@ -281,6 +303,10 @@ def train(
     actor_delay = int(cfg.pop("actor_delay", 0))
     actor_lr = cfg.pop("actor_learning_rate", None)
     n_envs = cfg.pop("n_envs", 1)
+    normalize = bool(cfg.pop("normalize", False))
+    normalize_episodes = int(cfg.pop("normalize_episodes", 10))
+    if normalize_episodes < 1:
+        raise ValueError(f"normalize_episodes must be >= 1, got {normalize_episodes}")
     if not (isinstance(n_envs, int) and not isinstance(n_envs, bool) and n_envs >= 1):
         raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
     if residual and algo != "ppo":
@@ -343,6 +369,11 @@ def train(
     if algo == "ppo" and log_std_init is not None:
         cfg["policy_kwargs"] = {**cfg.get("policy_kwargs", {}), "log_std_init": float(log_std_init)}
     policy = cfg.pop("policy", "MlpPolicy")
+    if normalize and not resume:
+        cfg["policy_kwargs"] = {**cfg.get("policy_kwargs", {}), **_standardize_kwargs(
+            make_env(env_id, scenario, residual, scale, theta_aware, reward, gate=gate), residual, normalize_episodes,
+            seed,
+        )}
     start = time.time()
     done_before = 0
     wall_before = 0.0
@@ -375,6 +406,7 @@ def train(
         "scale": scale_used,
         "theta_aware": theta_aware,
         "gate": gate if residual else None,
+        "normalize": normalize,
         "reward": reward if residual else "env",
         "timesteps": n_timesteps,
         "seed": seed,
