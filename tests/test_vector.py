@@ -10,6 +10,7 @@ from gymnasium.vector import AutoresetMode
 import chainedform  # noqa: F401  (registers the ids)
 from chainedform.agents import ExpertPolicy
 from chainedform.envs import SCENARIOS
+from chainedform.envs.rest_to_rest import draw_episode, draw_episodes, error_distance, is_failure, within_tolerance
 from chainedform.envs.sb3 import NativeVecEnvAdapter
 from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv
 
@@ -78,8 +79,9 @@ def test_vector_env_equals_single_envs(env_id, scenario):
         s1, s2 = vec.step(a), ref.step(a)
         assert_same_step(s1, s2, t)
         ended += s1[2] | s1[3]
-        np.testing.assert_allclose(vec.measured_state, [e.unwrapped.measured_state for e in ref.envs], rtol=1e-12,
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            vec.measured_state, [e.unwrapped.measured_state for e in ref.envs], rtol=1e-12, atol=1e-12
+        )
     assert ended[0] >= 3 and ended[1:].min() >= 2  # several episodes each, with autoreset
 
 
@@ -203,3 +205,83 @@ def test_sb3_ppo_and_evaluate_policy_on_the_adapter():
         mean, std = evaluate_policy(ExpertPolicy(adapter), adapter, n_eval_episodes=4)
     d0 = np.linalg.norm(np.subtract((3.0, 0.5, 1.0), (1.0, 1.0, 0.0)))
     assert mean > np.log(d0 + 1e-3) - np.log(2e-3)  # the expert ends within ~1e-3 of the target
+
+
+POINTS = [("random", "random", "random"), ("random", None, None), (None, "random", "random"), (None, None, None)]
+
+
+@pytest.mark.parametrize(("start", "target", "nominal"), POINTS)
+def test_draw_episodes_equals_draw_episode_per_generator(start, target, nominal):
+    """The batch draws: bit for bit those of the single env's draw_episode, and the generators end alike."""
+    env = gym.make(IDS[1]).unwrapped
+    start = env.DEFAULT_START if start is None else start
+    target = env.DEFAULT_TARGET if target is None else target
+    ranges = (env.START_RANGE, env.TARGET_RANGE)
+    seeds = [3, 17, 2**40, 5]
+    batch_rngs = [np.random.default_rng(s) for s in seeds]
+    single_rngs = [np.random.default_rng(s) for s in seeds]
+    for _ in range(3):  # episode after episode
+        s, g, nom, u, z = draw_episodes(batch_rngs, start, target, nominal, *ranges)
+        assert s.shape == g.shape == nom.shape == (3, len(seeds)) and u.shape == (5, 4) and z.shape == (6, 4)
+        for i, rng in enumerate(single_rngs):
+            expected = draw_episode(rng, start, target, nominal, *ranges)
+            for got, want in zip((s, g, nom, u, z), expected):
+                np.testing.assert_array_equal(got[:, i], np.asarray(want, dtype=float))
+    assert [r.random() for r in batch_rngs] == [r.random() for r in single_rngs]
+
+
+def test_stacked_checks_equal_component_checks():
+    """error_distance, is_failure, within_tolerance on (3|6, N) arrays: the component-wise results."""
+    rng = np.random.default_rng(4)
+    m = rng.uniform(-12, 12, (6, 40)) * rng.choice([1e-3, 1.0], (6, 40))
+    m[:, :8] = [[10.0, -10.0, np.nan, np.inf, -np.inf, -0.0, 9.999999999999998, 10.000000000000002]] * 6
+    m[3:, 8:12] = 20.0
+    goal = rng.uniform(-1, 1, (3, 1))
+    dp, dv = m[:3] - goal, m[3:]
+    plim, vlim = (10.0, 10.0, 1.4), (20.0, 20.0, 50.0)
+    with np.errstate(invalid="ignore"):
+        d = error_distance(dp, dv, 0.7)
+        np.testing.assert_array_equal(d, error_distance(tuple(dp), tuple(dv), 0.7))
+        assert_same(is_failure(d, m, plim, vlim), is_failure(d, tuple(m), plim, vlim), "is_failure")
+        for tol in (1e-2, 5.0):
+            got = within_tolerance(dp, dv, tol, 2 * tol)
+            assert_same(got, within_tolerance(tuple(dp), tuple(dv), tol, 2 * tol), "within_tolerance")
+
+
+@pytest.mark.parametrize(
+    ("env_id", "scenario"), list(zip(IDS, ["start-error:5", "start-error:0.8"])), ids=["chained", "manipulator"]
+)
+def test_start_outside_the_workspace_is_an_error_as_in_the_single_envs(env_id, scenario):
+    """At reset and at an autoreset: the same ValueError, at the same call, as N single envs."""
+    n, raised = 4, {"reset": 0, "step": 0}
+    for seed in range(0, 400, n):
+        if raised["reset"] and raised["step"]:
+            break
+        vec, ref = make_vec(env_id, n, scenario=scenario, dt=0.05), make_sync(env_id, n, scenario=scenario, dt=0.05)
+        outcomes = []
+        for env in (vec, ref):
+            try:
+                env.reset(seed=seed)
+                outcomes.append(None)
+            except ValueError as err:
+                outcomes.append(str(err))
+        assert (outcomes[0] is None) == (outcomes[1] is None), outcomes
+        if outcomes[0] is not None:
+            assert "outside the workspace" in outcomes[0]
+            raised["reset"] += 1
+            continue
+        a = np.tile(vec.single_action_space.high, (n, 1))  # every sub-env leaves the workspace: autoresets
+        for t in range(150):
+            outcomes = []
+            for env in (vec, ref):
+                try:
+                    env.step(a)
+                    outcomes.append(None)
+                except ValueError as err:
+                    outcomes.append(str(err))
+            assert (outcomes[0] is None) == (outcomes[1] is None), (t, outcomes)
+            if outcomes[0] is not None:
+                assert "outside the workspace" in outcomes[0]
+                raised["step"] += 1
+                break
+    assert raised["reset"] and raised["step"], raised

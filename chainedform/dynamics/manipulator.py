@@ -10,6 +10,7 @@ and angular acceleration about the CoP [rad/s²] (Yoshikawa et al.)::
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,22 +23,31 @@ from chainedform.dynamics._batch import nonzero
 __all__ = ["NOMINAL_MANIPULATOR", "ManipulatorParams", "manipulator_f", "manipulator_zoh", "manipulator_zoh_step"]
 
 
-def _positive(name: str, value: Any) -> None:
-    if isinstance(value, np.ndarray):  # one per plant of a batch
-        ok = np.isfinite(value).all() and (value > 0).all()
+def _check(name: str, value: Any, positive: bool) -> None:
+    if isinstance(value, np.ndarray):  # one per plant of a batch: its extremes (NaN propagates to both)
+        if value.size == 0:
+            return
+        lo, hi = value.min(), value.max()
     else:
-        ok = math.isfinite(value) and value > 0
-    if not ok:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        lo = hi = value
+    if not ((lo > 0 if positive else lo >= 0) and hi < math.inf):  # False for NaN
+        raise ValueError(f"{name} must be a finite number {'>' if positive else '>='} 0, got {value!r}")
 
 
-def _non_negative(name: str, value: Any) -> None:
-    if isinstance(value, np.ndarray):
-        ok = np.isfinite(value).all() and (value >= 0).all()
-    else:
-        ok = math.isfinite(value) and value >= 0
-    if not ok:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+def _check_all(named: list[tuple[str, Any]], positive: bool) -> None:
+    """:func:`_check` each ``(name, value)``; the arrays (a batch of plants) in one pass."""
+    arrays = []
+    for name, value in named:
+        if isinstance(value, np.ndarray):
+            arrays.append(value.ravel())
+        else:
+            _check(name, value, positive)
+    if arrays:
+        try:
+            _check("", np.concatenate(arrays), positive)
+        except ValueError:  # name the culprit
+            for name, value in named:
+                _check(name, value, positive)
 
 
 @dataclass(frozen=True)
@@ -72,17 +82,17 @@ class ManipulatorParams:
     centripetal: float = 0.0
 
     def __post_init__(self) -> None:
-        _positive("m3", self.m3)
-        _positive("d3", self.d3)
-        _positive("I3", self.I3)
-        _positive("coulomb_speed", self.coulomb_speed)
+        positive: list[tuple[str, Any]] = [("m3", self.m3), ("d3", self.d3), ("I3", self.I3)]
+        positive.append(("coulomb_speed", self.coulomb_speed))
+        non_negative: list[tuple[str, Any]] = []
         for name in ("viscous", "coulomb", "input_gain"):
             value = getattr(self, name)
             if len(value) != 2:
                 raise ValueError(f"{name} must have 2 entries (translational, angular), got {value!r}")
-            for v in value:
-                v = v if isinstance(v, np.ndarray) else float(v)  # an array: per plant of a batch
-                (_positive if name == "input_gain" else _non_negative)(name, v)
+            checks = positive if name == "input_gain" else non_negative
+            checks += [(name, v if isinstance(v, np.ndarray) else float(v)) for v in value]  # arrays: per plant
+        _check_all(positive, True)
+        _check_all(non_negative, False)
 
     @property
     def is_frictionless(self) -> bool:
@@ -207,15 +217,22 @@ def _zoh_batch(
     x: Any, y: Any, theta: Any, xd: Any, yd: Any, thetad: Any, a1: Any, a2: Any, dt: Any, centripetal: Any
 ) -> tuple[Any, Any, Any, Any, Any, Any]:
     """:func:`manipulator_zoh` when ``θ(s)`` is an array: the 4 nodes as one batch, trigonometry by ``tan``."""
-    shape = np.broadcast_shapes(np.shape(theta), np.shape(thetad), np.shape(a2), np.shape(dt))
-    h = _GL_COLUMN.reshape((4,) + (1,) * len(shape)) * dt  # the node times, (4, ...)
+    shape = np.broadcast(theta, thetad, a2, dt).shape
     cs = np.empty((2, 4, *shape))  # cos θ(s), sin θ(s) at the nodes
     c, t = cs
-    # t = tan(θ(s)/2), θ(s)/2 = (α2/4 s + θ̇/2) s + θ/2 (halves and quarters are exact)
-    np.multiply(0.25 * a2, h, out=t)
-    t += 0.5 * thetad
-    t *= h
-    t += 0.5 * theta
+    # t = tan(θ(s)/2), θ(s)/2 = θ/2 + (θ̇/2) s + (α2/4) s² (the halves and quarters are exact)
+    coef = np.empty((3, *shape))
+    coef[0] = theta
+    coef[1] = thetad
+    coef[2] = a2
+    if np.ndim(dt) == 0:  # one sample time: the quadratic at the nodes is one product (4, 3) @ (3, n)
+        np.matmul(_node_powers(float(dt)), coef.reshape(3, -1), out=t.reshape(4, -1))
+    else:  # per plant
+        h = _GL_COLUMN.reshape((4,) + (1,) * len(shape)) * dt
+        np.multiply(coef[2], 0.25 * h, out=t)
+        t += 0.5 * coef[1]
+        t *= h
+        t += 0.5 * coef[0]
     np.tan(t, out=t)
     np.multiply(t, t, out=c)
     den = c + 1.0
@@ -224,7 +241,7 @@ def _zoh_batch(
     t += t
     t /= den
     if nonzero(centripetal):  # α1 + δ θ̇(s)² inside the integrals
-        w = thetad + a2 * h
+        w = thetad + a2 * (_GL_COLUMN.reshape((4,) + (1,) * len(shape)) * dt)
         cs *= a1 + centripetal * (w * w)
         adt = dt
     else:  # α1 outside
@@ -235,11 +252,20 @@ def _zoh_batch(
     return (
         x + xd * dt + mc * adt2,
         y + yd * dt + ms * adt2,
-        theta + thetad * dt + 0.5 * a2 * (dt * dt),
+        theta + thetad * dt + a2 * (0.5 * (dt * dt)),  # = (α2/2) dt², as the floats' path
         xd + ic * adt,
         yd + is_ * adt,
         thetad + a2 * dt,
     )
+
+
+@functools.lru_cache(maxsize=8)
+def _node_powers(dt: float) -> NDArray[np.float64]:
+    """``(1/2, s/2, s²/4)`` at the node times ``s = σ_j dt``, ``(4, 3)``, read-only."""
+    h = _GL_COLUMN * dt
+    out = np.stack([np.full(4, 0.5), 0.5 * h, 0.25 * (h * h)], axis=1)
+    out.flags.writeable = False
+    return out
 
 
 def manipulator_zoh_step(x: ArrayLike, alpha: ArrayLike, dt: float | ArrayLike) -> NDArray[np.float64]:

@@ -9,6 +9,7 @@ the single environment runs them on Python floats (fast for one env); the vector
 
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 from collections.abc import Sequence
@@ -27,6 +28,7 @@ __all__ = [
     "RestToRestEnv",
     "TaskConfig",
     "draw_episode",
+    "draw_episodes",
     "error_distance",
     "is_failure",
     "kick",
@@ -102,10 +104,20 @@ def error_distance(dp: Sequence[Any], dv: Sequence[Any], velocity_weight: float)
     """The distance to the target at rest, ``D = sqrt(|Δp|² + w_v |v|²)`` (floats or arrays).
 
     Args:
-        dp: position error, 3 components.
-        dv: velocity (the target is at rest), 3 components.
+        dp: position error, 3 components (or stacked as a ``(3, N)`` array).
+        dv: velocity (the target is at rest), 3 components (or ``(3, N)``).
         velocity_weight: ``w_v``.
     """
+    if isinstance(dp, np.ndarray) and dp.ndim == 2:  # stacked (3, N): the same sums, fewer calls
+        p = dp * dp
+        v = dv * dv
+        p2 = p[0] + p[1]
+        p2 += p[2]
+        v2 = v[0] + v[1]
+        v2 += v[2]
+        v2 *= velocity_weight
+        p2 += v2
+        return np.sqrt(p2, out=p2)
     sqrt = np.sqrt if isinstance(dp[0], np.ndarray) else math.sqrt
     p2 = dp[0] * dp[0]
     p2 += dp[1] * dp[1]  # in place on arrays; the same sums as written out
@@ -120,22 +132,52 @@ def error_distance(dp: Sequence[Any], dv: Sequence[Any], velocity_weight: float)
 def is_failure(distance: Any, m: Sequence[Any], plim: Sequence[float], vlim: Sequence[float]) -> Any:
     """Termination: the state is non-finite, or a measured component leaves its bound.
 
-    Floats or arrays. ``distance`` is non-finite with the state; bounds ``|m_i| ≤ plim_i``
-    (positions), ``≤ vlim_i`` (velocities).
+    Floats or arrays; ``m`` may also be the 6 components stacked as one ``(6, N)`` array (one
+    pass over them, the same result). ``distance`` is non-finite with the state; bounds
+    ``|m_i| ≤ plim_i`` (positions), ``≤ vlim_i`` (velocities).
     """
+    if isinstance(m, np.ndarray) and m.ndim == 2:
+        out = (np.abs(m) > _limits((*plim, *vlim), m.shape[1])).any(axis=0)
+        out |= distance != distance
+        out |= distance == math.inf
+        return out
     return (
-        (distance != distance) | (distance == math.inf)
-        | (abs(m[0]) > plim[0]) | (abs(m[1]) > plim[1]) | (abs(m[2]) > plim[2])
-        | (abs(m[3]) > vlim[0]) | (abs(m[4]) > vlim[1]) | (abs(m[5]) > vlim[2])
+        (distance != distance)
+        | (distance == math.inf)
+        | (abs(m[0]) > plim[0])
+        | (abs(m[1]) > plim[1])
+        | (abs(m[2]) > plim[2])
+        | (abs(m[3]) > vlim[0])
+        | (abs(m[4]) > vlim[1])
+        | (abs(m[5]) > vlim[2])
     )
 
 
 def within_tolerance(dp: Sequence[Any], dv: Sequence[Any], tol_p: float, tol_v: float) -> Any:
-    """Success test: every ``|position error| ≤ tol_p`` and ``|velocity error| ≤ tol_v``."""
+    """Success test: every ``|position error| ≤ tol_p`` and ``|velocity error| ≤ tol_v``.
+
+    Floats or arrays; ``dp``, ``dv`` may also be stacked as ``(3, N)`` arrays.
+    """
+    if isinstance(dp, np.ndarray) and dp.ndim == 2:
+        out = (np.abs(dp) <= tol_p).all(axis=0)
+        out &= (np.abs(dv) <= tol_v).all(axis=0)
+        return out
     return (
-        (abs(dp[0]) <= tol_p) & (abs(dp[1]) <= tol_p) & (abs(dp[2]) <= tol_p)
-        & (abs(dv[0]) <= tol_v) & (abs(dv[1]) <= tol_v) & (abs(dv[2]) <= tol_v)
+        (abs(dp[0]) <= tol_p)
+        & (abs(dp[1]) <= tol_p)
+        & (abs(dp[2]) <= tol_p)
+        & (abs(dv[0]) <= tol_v)
+        & (abs(dv[1]) <= tol_v)
+        & (abs(dv[2]) <= tol_v)
     )
+
+
+@functools.lru_cache(maxsize=16)
+def _limits(values: tuple[float, ...], n: int) -> NDArray[np.float64]:
+    """``values`` as the read-only columns of a ``(len, n)`` array: compares twice as fast as a ``(len, 1)``."""
+    out = np.repeat(np.array(values, dtype=np.float64)[:, None], n, axis=1)
+    out.flags.writeable = False
+    return out
 
 
 def plan_step(k: Any, samples_per_period: int) -> Any:
@@ -177,8 +219,11 @@ def rk4_components(f: Any, state: Sequence[Any], u1: Any, u2: Any, params: Any, 
 def _draw(arg: Any, box: Any, rng: np.random.Generator) -> tuple[float, float, float]:
     if arg == "random":  # rng.uniform(low, high) as low + (high − low) U, the same numbers, faster
         u = rng.random(3).tolist()
-        return (box[0][0] + (box[1][0] - box[0][0]) * u[0], box[0][1] + (box[1][1] - box[0][1]) * u[1],
-                box[0][2] + (box[1][2] - box[0][2]) * u[2])
+        return (
+            box[0][0] + (box[1][0] - box[0][0]) * u[0],
+            box[0][1] + (box[1][1] - box[0][1]) * u[1],
+            box[0][2] + (box[1][2] - box[0][2]) * u[2],
+        )
     return arg  # type: ignore[no-any-return]
 
 
@@ -210,6 +255,51 @@ def draw_episode(
     nominal = s if nominal_start is None else _draw(nominal_start, start_range, rng)
     u, n = Scenario.draw(rng)
     return s, g, nominal, u, n
+
+
+# Scenario.draw's raw draws of one episode: 5 uniforms on [0, 1), then 6 standard normals
+_SCENARIO_UNIFORMS, _SCENARIO_NORMALS = 5, 6
+
+
+def draw_episodes(
+    rngs: Sequence[np.random.Generator],
+    start: Any,
+    target: Any,
+    nominal_start: Any,
+    start_range: Any,
+    target_range: Any,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`draw_episode` for each generator of ``rngs``: the same numbers, as arrays over them.
+
+    Each generator fills its uniforms in one call (consecutive ``random`` calls give the numbers
+    of one longer call, in order), then the scenario's normals in another: two calls per episode,
+    the least a generator of its own allows.
+
+    Returns:
+        ``(start, target, nominal_start, u, g)``: the points ``(3, K)`` and the raw scenario draws
+        ``u`` ``(5, K)`` and ``g`` ``(6, K)``, for ``K = len(rngs)``.
+    """
+    drawn = [arg == "random" for arg in (start, target, nominal_start)]
+    n_u = 3 * sum(drawn) + _SCENARIO_UNIFORMS
+    uniforms = np.empty((len(rngs), n_u))
+    normals = np.empty((len(rngs), _SCENARIO_NORMALS))
+    for rng, u_row, g_row in zip(rngs, uniforms, normals):
+        rng.random(out=u_row)
+        rng.standard_normal(out=g_row)
+    u = uniforms.T
+    rows = iter(range(0, n_u, 3))
+
+    def point(arg: Any, box: Any) -> NDArray[np.float64]:  # (3, K)
+        if arg != "random":  # the same point in every sub-env
+            return np.repeat(np.array(arg, dtype=np.float64)[:, None], len(rngs), axis=1)
+        j = next(rows)  # as _draw: low + (high − low) U, component by component
+        low, high = np.array(box, dtype=np.float64)[:, :, None]
+        return low + (high - low) * u[j : j + 3]
+
+    s = point(start, start_range)
+    g = point(target, target_range)
+    nominal = s if nominal_start is None else point(nominal_start, start_range)
+    return s, g, nominal, u[n_u - _SCENARIO_UNIFORMS :], normals.T
 
 
 def _bounds(name: str, value: Any) -> tuple[float, float]:
@@ -289,7 +379,9 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             action_high=high,
             velocity_weight=check.positive("velocity_weight", velocity_weight),
             error_floor=check.positive("error_floor", error_floor),
-            effort_weight=float(effort_weight) if effort_weight == 0 else check.positive("effort_weight", effort_weight),
+            effort_weight=float(effort_weight)
+            if effort_weight == 0
+            else check.positive("effort_weight", effort_weight),
             failure_penalty=check.finite("failure_penalty", failure_penalty),
             position_tolerance=check.positive("position_tolerance", position_tolerance),
             velocity_tolerance=check.positive("velocity_tolerance", velocity_tolerance),
@@ -346,9 +438,7 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         raise NotImplementedError
 
     @staticmethod
-    def plant_step(
-        state: Sequence[Any], u1: Any, u2: Any, plant: Any, frictionless: bool, dt: float
-    ) -> Sequence[Any]:
+    def plant_step(state: Sequence[Any], u1: Any, u2: Any, plant: Any, frictionless: bool, dt: float) -> Sequence[Any]:
         """The plant's true state after holding the input ``(u1, u2)`` for ``dt``.
 
         ``frictionless`` is ``plant.is_frictionless``, evaluated once per episode.
@@ -367,8 +457,14 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     @staticmethod
     def expert_for(
-        nominal_start: Sequence[float], target: Sequence[float], cfg: TaskConfig, params: Any,
-        theta_aware: bool, kp: float, kd: float, c: float,
+        nominal_start: Sequence[float],
+        target: Sequence[float],
+        cfg: TaskConfig,
+        params: Any,
+        theta_aware: bool,
+        kp: float,
+        kd: float,
+        c: float,
     ) -> Any:
         """The sampled-data expert of an episode, planned from ``nominal_start`` to ``target``."""
         raise NotImplementedError

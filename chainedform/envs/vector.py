@@ -32,7 +32,7 @@ from chainedform.envs.chained_form import ChainedFormEnv
 from chainedform.envs.manipulator import ManipulatorEnv
 from chainedform.envs.rest_to_rest import (
     RestToRestEnv,
-    draw_episode,
+    draw_episodes,
     error_distance,
     is_failure,
     kick,
@@ -108,16 +108,21 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._obs_lo = env.observation_space.low[:, None]
         self._obs_hi = env.observation_space.high[:, None]
         self._u = np.empty((2, n))
-        self._obs = np.zeros((15, n), dtype=np.float32)  # transposed: rows are contiguous
+        # the last observation, transposed (rows are contiguous); a step writes a new one, which it
+        # hands out as its (N, 15) view, so this array is never written once handed out
+        self._obs = np.zeros((15, n), dtype=np.float32)
+        self._obs_goal = np.zeros((6, n), dtype=np.float32)  # its rows 6-11: target, nominal start
         self._k = np.zeros(n, dtype=np.int64)
         self._episode_id = np.full(n, -1, dtype=np.int64)
         self._phi = np.zeros(n)  # the potential Φ(s) of the current state
-        self._target = np.zeros((3, n))
+        self._goal = np.zeros((6, n))  # the target at rest: the errors are the measurement minus this
+        self._target = self._goal[:3]
         self._nominal = np.zeros((3, n))
         self._prev_done = np.zeros(n, dtype=bool)
         self._rngs: list[np.random.Generator] | None = None
-        self._x: tuple[NDArray[np.float64], ...] = ()
-        self._m: tuple[NDArray[np.float64], ...] = ()
+        # the plant's state, its measurement and what the observation shows (noise added), each (6, N)
+        self._x = np.zeros((6, n))
+        self._m_true = self._m = self._x
         self._pert: Any = None
         self._plant: Any = None
 
@@ -140,45 +145,53 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         u[:] = a.T  # contiguous rows: faster to clip and to compute with than columns of `a`
         np.clip(u, self._lo, self._hi, out=u)
         a1, a2 = u[0], u[1]
-        effort = a1 * a1 + a2 * a2
+        effort = a1 * a1
+        effort += a2 * a2
         env, cfg, pert = self.env, self.cfg, self._pert
         reset = self._prev_done
         if self._actuator_noise:
-            n = np.zeros((2, self.num_envs))
+            z = np.zeros((self.num_envs, 2))
             for i in np.flatnonzero(~reset).tolist():
-                n[:, i] = self._rngs[i].standard_normal(2)
+                self._rngs[i].standard_normal(out=z[i])
             lo, hi = cfg.action_low, cfg.action_high
-            a1 = noisy_input(a1, pert.actuator_noise, lo[0], hi[0], n[0])
-            a2 = noisy_input(a2, pert.actuator_noise, lo[1], hi[1], n[1])
-        x = env.plant_step(self._x, a1, a2, self._plant, self._frictionless, cfg.dt)
+            a1 = noisy_input(a1, pert.actuator_noise, lo[0], hi[0], z[:, 0])
+            a2 = noisy_input(a2, pert.actuator_noise, lo[1], hi[1], z[:, 1])
+        x = np.array(env.plant_step(self._x, a1, a2, self._plant, self._frictionless, cfg.dt))
         k = self._k
         k += 1
         if self._impulse:
             hit = k == pert.impulse_step
             if hit.any():
-                x = kick(x, tuple(c * hit for c in pert.impulse))
-        self._x = tuple(x)
-        any_reset = reset.any()
-        if any_reset:
-            self._reset_subset(np.flatnonzero(reset), None)
-        pe, ve = self._observe(None)
-        dp, dv = (pe[0], pe[1], pe[2]), (ve[0], ve[1], ve[2])
-        d = error_distance(dp, dv, cfg.velocity_weight)
+                x = np.array(kick(x, tuple(c * hit for c in pert.impulse)))
+        self._x = x
+        restarted = np.flatnonzero(reset) if reset.any() else None
+        if restarted is not None:
+            self._reset_subset(restarted, None)
+        obs = np.empty_like(self._obs)
+        obs[6:12] = self._obs_goal
+        e = self._observe(obs, None)
+        d = error_distance(e[:3], e[3:], cfg.velocity_weight)
         failed = is_failure(d, self._m_true, env._plim, env._vlim)
+        if restarted is not None:  # their Φ is that of the start: this phi, their reward 0
+            self._check_starts(restarted, failed)
         phi = potential(d, cfg)
         reward = reward_terms(phi, self._phi, effort, cfg)
-        np.copyto(self._phi, phi, where=~failed)
         if failed.any():
-            reward[failed] = -cfg.failure_penalty
-            rows = np.flatnonzero(failed)  # as the single env, clip the observation of a failed state
-            block = np.clip(self._obs[:, rows], self._obs_lo, self._obs_hi)
-            self._obs[:, rows] = np.nan_to_num(block, copy=False)
-        if any_reset:
-            reward[reset] = 0.0
-        truncated = (k >= self._n) & ~failed
-        info = self._info(None, pe, ve, failed)
+            rows = np.flatnonzero(failed)
+            reward[rows] = -cfg.failure_penalty
+            phi[rows] = self._phi[rows]  # Φ stays that of the last state before the failure
+            # as the single env, clip the observation of a failed state (np.clip keeps NaN: then 0)
+            block = np.clip(obs[:, rows], self._obs_lo, self._obs_hi)
+            block[block != block] = 0.0
+            obs[:, rows] = block
+        self._phi = phi
+        if restarted is not None:
+            reward[restarted] = 0.0
+        truncated = k >= self._n
+        truncated &= ~failed
+        info = self._info(None, e, failed)
         self._prev_done = failed | truncated
-        return self._obs.copy().T, reward, failed, truncated, info
+        return obs.T, reward, failed, truncated, info
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -226,9 +239,15 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
                     self._rngs[i] = seeding.np_random(seeds[i])[0]
         self._reset_subset(idx, nominal_arg)
         self._prev_done[idx] = False
-        pe, ve = self._observe(None if mask is None else idx)
-        info = self._info(None if mask is None else idx, pe, ve, np.zeros(n, dtype=bool))
-        return self._obs.copy().T, info
+        rows = None if mask is None else idx
+        obs = self._obs.copy()  # the sub-envs not reset keep their last observation
+        obs[6:12, idx] = self._obs_goal[:, idx]
+        e = self._observe(obs, rows)
+        d = error_distance(e[:3], e[3:], self.cfg.velocity_weight)
+        self._check_starts(idx, is_failure(d, self._m_true, self.env._plim, self.env._vlim))
+        self._phi[idx] = potential(d[idx], self.cfg)
+        info = self._info(rows, e, np.zeros(n, dtype=bool))
+        return obs.T, info
 
     # ------------------------------------------------------------------ internals
     def _reset_subset(self, idx: NDArray[np.intp], nominal_arg: Any) -> None:
@@ -236,29 +255,23 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         env, n = self.env, self.num_envs
         rngs = self._rngs
         assert rngs is not None
-        args = (env._start_arg, env._target_arg, nominal_arg, env.START_RANGE, env.TARGET_RANGE)
-        rows = []  # per sub-env: start (3), target (3), nominal start (3), the scenario's draws (5 + 6)
-        for i in idx.tolist():
-            s, g, nom, u, z = draw_episode(rngs[i], *args)
-            rows.append((*s, *g, *nom, *u, *z))
-        cols = np.array(rows, dtype=np.float64).T.copy()
-        start, target, nominal, u, g = cols[0:3], cols[3:6], cols[6:9], cols[9:14], cols[14:20]
-        pert = env.scenario.perturbation(tuple(u), tuple(g), self._n, self._npp)
+        full = len(idx) == n  # all sub-envs: the batch arrays are these
+        start, target, nominal, u, g = draw_episodes(
+            rngs if full else [rngs[i] for i in idx.tolist()],
+            env._start_arg,
+            env._target_arg,
+            nominal_arg,
+            env.START_RANGE,
+            env.TARGET_RANGE,
+        )
+        pert = env.scenario.perturbation(u, g, self._n, self._npp)
         plant = env.make_plant(pert, env.params)
-        x0 = env.true_start(tuple(start), pert, plant)
-        m = env.measure(x0, plant)
-        dp = (m[0] - target[0], m[1] - target[1], m[2] - target[2])
-        dv = (m[3], m[4], m[5])
-        d = error_distance(dp, dv, self.cfg.velocity_weight)
-        bad = is_failure(d, m, env._plim, env._vlim)
-        if bad.any():
-            j = int(np.flatnonzero(bad)[0])
-            raise ValueError(
-                f"the scenario {env.scenario.name!r} put the start {[float(c[j]) for c in m[:3]]} of sub-env "
-                f"{int(idx[j])} outside the workspace"
-            )
-        if len(idx) == n:  # all sub-envs: the batch arrays are these
-            self._x = tuple(np.array(c, dtype=np.float64) for c in x0)
+        x0 = env.true_start(start, pert, plant)
+        x = np.array(x0, dtype=np.float64)
+        # the start's potential and the check that it is in the workspace: the caller's, once it
+        # has measured every sub-env
+        if full:
+            self._x = x
             self._pert, self._plant = pert, plant
             self._k[:] = 0
             # which code paths run; partial resets below may switch one on
@@ -267,8 +280,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             self._obs_noise = nonzero(pert.obs_noise)
             self._impulse = bool((pert.impulse_step >= 0).any())
         else:
-            for c, c0 in zip(self._x, x0):
-                c[idx] = c0
+            self._x[:, idx] = x
             _assign(self._pert, idx, pert)
             _assign(self._plant, idx, plant)
             self._k[idx] = 0
@@ -279,61 +291,64 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             self._impulse = self._impulse or bool((pert.impulse_step >= 0).any())
         self._target[:, idx] = target
         self._nominal[:, idx] = nominal
-        self._obs[6:9, idx] = target
-        self._obs[9:12, idx] = nominal
-        self._phi[idx] = potential(d, self.cfg)
+        self._obs_goal[:3, idx] = target
+        self._obs_goal[3:, idx] = nominal
         self._episode_id[idx] += 1
 
-    def _observe(self, rows: NDArray[np.intp] | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Measure every sub-env and write the observations of ``rows`` (``None``: all).
+    def _check_starts(self, idx: NDArray[np.intp], failed: NDArray[np.bool_]) -> None:
+        """As the single env's reset: a start outside the workspace (``failed`` there) is an error."""
+        bad = np.flatnonzero(failed[idx])
+        if bad.size:
+            j = int(idx[bad[0]])
+            raise ValueError(
+                f"the scenario {self.env.scenario.name!r} put the start {self._m_true[:3, j].tolist()} of sub-env "
+                f"{j} outside the workspace"
+            )
 
-        Obs noise is drawn for each sub-env observed. Returns the position and velocity errors
-        ``(3, N)`` of the true (noise-free) measurement.
+    def _observe(self, obs: NDArray[np.float32], rows: NDArray[np.intp] | None) -> NDArray[np.float64]:
+        """Measure every sub-env and write rows 0-5 and 12-14 of the observations ``obs`` of ``rows`` (``None``: all).
+
+        Obs noise is drawn for each sub-env observed. Returns the errors ``(6, N)`` of the true
+        (noise-free) measurement: position minus target, then velocity (the target is at rest).
         """
         env = self.env
         m = env.measure(self._x, self._plant)
+        if m is not self._x:
+            m = np.array(m)
         self._m_true = m
         if self._obs_noise:
             assert self._rngs is not None
-            n = np.zeros((6, self.num_envs))
+            z = np.zeros((self.num_envs, 6))
             for i in range(self.num_envs) if rows is None else rows.tolist():
-                n[:, i] = self._rngs[i].standard_normal(6)
-            noisy = tuple(v + self._pert.obs_noise * z for v, z in zip(m, n))
+                self._rngs[i].standard_normal(out=z[i])
+            noisy = m + self._pert.obs_noise * z.T
             if rows is None:
                 self._m = noisy
             else:
-                self._m = tuple(c.copy() for c in self._m)
-                for c, v in zip(self._m, noisy):
-                    c[rows] = v[rows]
+                self._m = self._m.copy()
+                self._m[:, rows] = noisy[:, rows]
         else:
-            self._m = tuple(m)
-        obs, k = self._obs, self._k
+            self._m = m
+        k = self._k
         if rows is None:
-            for j in range(6):
-                obs[j] = self._m[j]
-            for j in range(3):
-                obs[12 + j] = self._phase[j][k]
+            obs[:6] = self._m
+            for j in range(3):  # a 1-d table per row: faster than one 2-d take
+                self._phase[j].take(k, out=obs[12 + j], mode="clip")
         else:
-            for j in range(6):
-                obs[j, rows] = self._m[j][rows]
-            for j in range(3):
-                obs[12 + j, rows] = self._phase[j][k[rows]]
+            obs[:6, rows] = self._m[:, rows]
+            obs[12:, rows] = self._phase[:, k[rows]]
         if self._obs_noise:
             np.clip(obs, self._obs_lo, self._obs_hi, out=obs)
             np.nan_to_num(obs, copy=False)
-        g = self._target
-        pe = np.empty((3, self.num_envs))  # fresh: the info hands them out as (N, 3) views
-        for j in range(3):
-            np.subtract(m[j], g[j], out=pe[j])
-        return pe, np.stack(m[3:6])
+        self._obs = obs
+        return np.subtract(m, self._goal)  # fresh: the info hands out its rows as (N, 3) views
 
-    def _info(
-        self, rows: NDArray[np.intp] | None, pe: NDArray[np.float64], ve: NDArray[np.float64], failed: NDArray[np.bool_]
-    ) -> dict[str, Any]:
-        """The vector info of ``rows`` (``None``: all) from the errors ``(3, N)``."""
+    def _info(self, rows: NDArray[np.intp] | None, e: NDArray[np.float64], failed: NDArray[np.bool_]) -> dict[str, Any]:
+        """The vector info of ``rows`` (``None``: all) from the errors ``(6, N)``."""
         cfg, k = self.cfg, self._k
-        success = within_tolerance(pe, ve, cfg.position_tolerance, cfg.velocity_tolerance) & ~failed
-        values = (pe.T, ve.T, success, self._plan_step[k], self._time[k])
+        success = within_tolerance(e[:3], e[3:], cfg.position_tolerance, cfg.velocity_tolerance)
+        success &= ~failed
+        values = (e[:3].T, e[3:].T, success, self._plan_step.take(k, mode="clip"), self._time.take(k, mode="clip"))
         info: dict[str, Any] = {}
         if rows is None:
             for key, v in zip(_INFO_KEYS, values):
@@ -362,7 +377,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     @property
     def measured_state(self) -> NDArray[np.float64]:
         """The measured states ``(N, 6)`` in full precision (the observations' first 6 columns)."""
-        return np.stack(self._m, axis=1)
+        return self._m.T.copy()
 
 
 class ExpertView:
@@ -421,4 +436,3 @@ class ManipulatorVectorEnv(RestToRestVectorEnv):
     """``chainedform/Manipulator-v0`` as a native vector env (see :class:`RestToRestVectorEnv`)."""
 
     env_class = ManipulatorEnv
-
