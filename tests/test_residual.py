@@ -179,18 +179,20 @@ def test_vector_residual_matches_the_single_wrapper(native):
     obs = venv.reset()
     singles = [ResidualWrapper(gym.make(env_id, scenario="theta-error")) for _ in range(n)]
     assert np.array_equal(obs, np.stack([s.reset(seed=i)[0] for i, s in enumerate(singles)]))
+    # the native vector env steps the manipulator by array arithmetic, within 1e-12 of the single env's floats
+    tol = 1e-9 if native else 0.0
     rng = np.random.default_rng(0)
     for _ in range(600):  # past the end of the first episodes: autoreset and terminal observations
         a = rng.uniform(-0.1, 0.1, (n, 2)).astype(np.float32)
         obs, r, done, infos = venv.step(a)
         for i, s in enumerate(singles):
             o, ri, te, tr, info = s.step(a[i])
-            assert np.array_equal(infos[i]["applied_action"], info["applied_action"])
+            np.testing.assert_allclose(infos[i]["applied_action"], info["applied_action"], rtol=0, atol=tol)
             if te or tr:
                 assert done[i]
                 assert np.allclose(infos[i]["terminal_observation"], o, rtol=0, atol=1e-5)
                 assert r[i] == pytest.approx(ri, abs=1e-5)
                 o, _ = s.reset()
             else:
-                assert r[i] == np.float32(ri)
-            assert np.array_equal(obs[i], o)
+                assert r[i] == pytest.approx(np.float32(ri), abs=tol * 1e3)
+            np.testing.assert_allclose(obs[i], o, rtol=0, atol=tol * 1e3)
