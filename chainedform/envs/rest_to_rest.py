@@ -115,7 +115,8 @@ def error_distance(dp: Sequence[Any], dv: Sequence[Any], velocity_weight: float)
         p2 += p[2]
         v2 = v[0] + v[1]
         v2 += v[2]
-        v2 *= velocity_weight
+        if velocity_weight != 1.0:  # w_v v² is v² for w_v = 1
+            v2 *= velocity_weight
         p2 += v2
         return np.sqrt(p2, out=p2)
     sqrt = np.sqrt if isinstance(dp[0], np.ndarray) else math.sqrt

@@ -17,7 +17,7 @@ envs = gym.make_vec("chainedform/ChainedForm-v0", num_envs=4096, vectorization_m
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, replace
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -56,6 +56,18 @@ def _assign(full: Any, idx: NDArray[np.intp], part: Any) -> None:
                 aa[idx] = bb
         elif isinstance(a, np.ndarray):
             a[idx] = b
+
+
+def _head(full: Any, k: int) -> Any:
+    """The batch dataclass ``full`` over its first ``k`` sub-envs (views)."""
+    part = {}
+    for f in fields(full):
+        a = getattr(full, f.name)
+        if isinstance(a, tuple):
+            part[f.name] = tuple(aa[:k] for aa in a)
+        elif isinstance(a, np.ndarray):
+            part[f.name] = a[:k]
+    return replace(full, **part)
 
 
 class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
@@ -125,6 +137,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._m_true = self._m = self._x
         self._pert: Any = None
         self._plant: Any = None
+        self._same_plant = False  # partial resets keep the perturbation and plant in place
+        self._heads: dict[int, tuple[Any, Any]] = {}  # those of the first K sub-envs, by K
 
     # ------------------------------------------------------------------ API
     def step(
@@ -180,10 +194,11 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             rows = np.flatnonzero(failed)
             reward[rows] = -cfg.failure_penalty
             phi[rows] = self._phi[rows]  # Φ stays that of the last state before the failure
-            # as the single env, clip the observation of a failed state (np.clip keeps NaN: then 0)
-            block = np.clip(obs[:, rows], self._obs_lo, self._obs_hi)
-            block[block != block] = 0.0
-            obs[:, rows] = block
+            # as the single env, clip the observation of a failed state and NaN to 0 (only its
+            # measurement can be out of bounds: the target, start and time features are within)
+            block = np.clip(obs[:6, rows], self._obs_lo[:6], self._obs_hi[:6])
+            np.copyto(block, 0.0, where=block != block)
+            obs[:6, rows] = block
         self._phi = phi
         if restarted is not None:
             reward[restarted] = 0.0
@@ -264,8 +279,13 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             env.START_RANGE,
             env.TARGET_RANGE,
         )
-        pert = env.scenario.perturbation(u, g, self._n, self._npp)
-        plant = env.make_plant(pert, env.params)
+        if full or not self._same_plant:
+            pert = env.scenario.perturbation(u, g, self._n, self._npp)
+            plant = env.make_plant(pert, env.params)
+        else:  # the perturbation and plant of every episode are those in place: take K of them
+            pert, plant = self._heads.get(len(idx)) or self._heads.setdefault(
+                len(idx), (_head(self._pert, len(idx)), _head(self._plant, len(idx)))
+            )
         x0 = env.true_start(start, pert, plant)
         x = np.array(x0, dtype=np.float64)
         # the start's potential and the check that it is in the workspace: the caller's, once it
@@ -279,6 +299,14 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             self._actuator_noise = nonzero(pert.actuator_noise)
             self._obs_noise = nonzero(pert.obs_noise)
             self._impulse = bool((pert.impulse_step >= 0).any())
+            # A scenario that perturbs nothing draws the default perturbation whatever its raw
+            # draws (up to the sign of its zero start offset and impulse: start + (-0.0) is start),
+            # so its partial resets need not make the perturbation and the plant anew.
+            self._same_plant = env.scenario.is_nominal
+            self._heads = {}
+        elif self._same_plant:
+            self._x[:, idx] = x
+            self._k[idx] = 0
         else:
             self._x[:, idx] = x
             _assign(self._pert, idx, pert)
@@ -339,7 +367,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             obs[12:, rows] = self._phase[:, k[rows]]
         if self._obs_noise:
             np.clip(obs, self._obs_lo, self._obs_hi, out=obs)
-            np.nan_to_num(obs, copy=False)
+            np.copyto(obs, 0.0, where=obs != obs)  # np.nan_to_num once clipped, 5x faster
         self._obs = obs
         return np.subtract(m, self._goal)  # fresh: the info hands out its rows as (N, 3) views
 
