@@ -283,9 +283,10 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             pert = env.scenario.perturbation(u, g, self._n, self._npp)
             plant = env.make_plant(pert, env.params)
         else:  # the perturbation and plant of every episode are those in place: take K of them
-            pert, plant = self._heads.get(len(idx)) or self._heads.setdefault(
-                len(idx), (_head(self._pert, len(idx)), _head(self._plant, len(idx)))
-            )
+            heads = self._heads.get(len(idx))
+            if heads is None:
+                heads = self._heads[len(idx)] = (_head(self._pert, len(idx)), _head(self._plant, len(idx)))
+            pert, plant = heads
         x0 = env.true_start(start, pert, plant)
         x = np.array(x0, dtype=np.float64)
         # the start's potential and the check that it is in the workspace: the caller's, once it
@@ -334,10 +335,11 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             )
 
     def _observe(self, obs: NDArray[np.float32], rows: NDArray[np.intp] | None) -> NDArray[np.float64]:
-        """Measure every sub-env and write rows 0-5 and 12-14 of the observations ``obs`` of ``rows`` (``None``: all).
+        """Measure every sub-env; write the measurement and time features of ``rows`` (``None``: all) into ``obs``.
 
-        Obs noise is drawn for each sub-env observed. Returns the errors ``(6, N)`` of the true
-        (noise-free) measurement: position minus target, then velocity (the target is at rest).
+        ``obs`` ``(15, N)`` becomes the last observation. Obs noise is drawn for each sub-env
+        observed. Returns the errors ``(6, N)`` of the true (noise-free) measurement: position minus
+        target, then velocity (the target is at rest).
         """
         env = self.env
         m = env.measure(self._x, self._plant)
