@@ -173,3 +173,20 @@ def test_shipped_agents_load_by_name():
         _, meta = load_agent(path)
         s = evaluate(meta["env"], f"{meta['kind']}:{name}", meta["scenario"], episodes=1, progress_bar=False)
         assert np.isfinite(s["terminal_position_error"]["median"])
+
+
+THETA_AGENT = "manipulator-theta-error-ppo"
+
+
+@pytest.mark.skipif(THETA_AGENT not in shipped_agents(), reason="the theta-error agent is not shipped")
+def test_shipped_theta_error_agent_meets_the_bar():
+    """The issue's bar: ≥ 5x cut of the expert's median over 100 held-out episodes; better at every fixed ε."""
+    env_id, spec = "Manipulator-v0", f"residual:{THETA_AGENT}"
+    expert = evaluate(env_id, "expert", "theta-error", episodes=100, progress_bar=False)
+    agent = evaluate(env_id, spec, "theta-error", episodes=100, progress_bar=False)
+    ratio = expert["terminal_position_error"]["median"] / agent["terminal_position_error"]["median"]
+    assert ratio >= 5.0, ratio
+    for eps in (-0.3, -0.1, -0.01, 0.01, 0.1, 0.3):
+        e = evaluate(env_id, "expert", f"theta-error:{eps}", episodes=1, progress_bar=False)
+        a = evaluate(env_id, spec, f"theta-error:{eps}", episodes=1, progress_bar=False)
+        assert a["terminal_position_error"]["max"] < e["terminal_position_error"]["max"], eps

@@ -1,57 +1,69 @@
 # Hyperparameters for chainedform/ChainedForm-v0, in the rl-baselines3-zoo style: one block per
 # algorithm; the keys are the algorithm's constructor arguments plus the chainedform ones listed in
-# chainedform.agents.training.EXTRA_KEYS (n_timesteps, residual_scale, theta_aware, reward,
-# eval_freq, n_eval_episodes, checkpoint_freq, log_std_init). `chainedform train --config FILE`
+# chainedform.agents.training.EXTRA_KEYS (n_timesteps, n_envs, normalize, residual_scale,
+# theta_aware, reward, actor_delay, eval_freq, ...). `chainedform train --config FILE`
 # overrides them key by key.
-sac:
+sac:                       # off-policy blocks: see README (Residual RL) for what they reach in 30 min
   n_timesteps: 300000
   policy: MlpPolicy
-  learning_rate: 3.0e-4
+  learning_rate: 1.0e-3
+  actor_learning_rate: 1.0e-4
+  actor_delay: 10000       # critic-only gradient steps after the warm-up: the residual stays at zero
   buffer_size: 300000
   batch_size: 256
-  gamma: 0.99
+  gamma: 0.9
   tau: 0.005
   train_freq: 1
   gradient_steps: 1
-  learning_starts: 10000   # 20 expert episodes with the residual held at zero (critic warm-up)
-  ent_coef: auto_0.01      # the shaped reward is ~1e-3 per step: an entropy weight of 1 would drown it
+  learning_starts: 10000   # 20 expert episodes with the residual held at zero
+  ent_coef: auto_0.01      # the shaped reward is ~1e-2 per step: an entropy weight of 1 would drown it
   policy_kwargs:
-    net_arch: [256, 256]
-  log_std_init: -1.0       # residual exploration std ≈ 0.37 s at the start
+    net_arch: [64, 64]
+  log_std_init: -2.0
+  normalize: true
   eval_freq: 10000
-  n_eval_episodes: 20
+  n_eval_episodes: 10
   checkpoint_freq: 25000
 td3:
   n_timesteps: 300000
   policy: MlpPolicy
-  learning_rate: 3.0e-4
+  learning_rate: 1.0e-3
+  actor_learning_rate: 1.0e-4
+  actor_delay: 10000
   buffer_size: 300000
   batch_size: 256
-  gamma: 0.99
+  gamma: 0.9
   tau: 0.005
   train_freq: 1
   gradient_steps: 1
   learning_starts: 10000
-  action_noise_std: 0.2
+  action_noise_std: 0.1
+  target_policy_noise: 0.05  # SB3's 0.2 smears Q over residuals far larger than the useful ones
+  target_noise_clip: 0.1
   policy_kwargs:
-    net_arch: [256, 256]
+    net_arch: [64, 64]
+  normalize: true
   eval_freq: 10000
-  n_eval_episodes: 20
+  n_eval_episodes: 10
   checkpoint_freq: 25000
-ppo:
-  n_timesteps: 500000
+ppo:                       # the shipped residual agents: 16 sub-envs of the native vector env
+  n_timesteps: 3000000
+  n_envs: 16
   policy: MlpPolicy
-  n_steps: 2000
-  batch_size: 250
-  n_epochs: 10
-  learning_rate: 3.0e-4
-  gamma: 0.99
-  gae_lambda: 0.95
+  n_steps: 500             # one episode per sub-env per update: 8000 steps
+  batch_size: 2000
+  n_epochs: 5
+  learning_rate: 1.0e-4
+  gamma: 0.9               # the tracking reward is dense: a 10-step horizon is enough, and less noisy
+  gae_lambda: 0.9
   clip_range: 0.2
   ent_coef: 0.0
-  log_std_init: -1.5
+  log_std_init: -2.0       # residual exploration std ≈ 0.14 s
   policy_kwargs:
-    net_arch: [128, 128]
-  eval_freq: 10000
-  n_eval_episodes: 20
-  checkpoint_freq: 25000
+    net_arch:
+      pi: [64, 64]
+      vf: [64, 64]
+  normalize: true          # standardised observations (expert-episode statistics, stored in the model)
+  eval_freq: 80000
+  n_eval_episodes: 10
+  checkpoint_freq: 200000
