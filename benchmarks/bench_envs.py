@@ -22,7 +22,6 @@ import statistics
 import time
 
 import gymnasium as gym
-import numpy as np
 
 import chainedform  # noqa: F401  (registers the ids)
 from chainedform.agents import ExpertPolicy

@@ -1,5 +1,7 @@
-"""chainedform: the second-order chained form, the underactuated manipulator it models, the
-Nakayama & Ito state-transition expert, Gymnasium environments and residual RL."""
+"""chainedform: the second-order chained form and the underactuated manipulator it models.
+
+With the Nakayama & Ito state-transition expert, Gymnasium environments and residual RL.
+"""
 
 from chainedform.controllers import (
     ChainedExpert,
@@ -12,8 +14,8 @@ from chainedform.controllers import (
     plan_rest_to_rest,
 )
 from chainedform.dynamics import ChainedParams, ManipulatorParams, SingularityError
-from chainedform.simulation import Trajectory, run_expert, simulate
 from chainedform.envs import register_envs
+from chainedform.simulation import Trajectory, run_expert, simulate
 
 register_envs()
 

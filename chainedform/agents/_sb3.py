@@ -116,8 +116,11 @@ class _ZeroWarmup:
 
 
 class ResidualSAC(_ZeroWarmup, SAC):
-    """SAC whose warm-up holds the residual at zero; ``actor_delay`` critic-only gradient steps, then
-    the actor at ``actor_learning_rate`` (None: the critic's)."""
+    """SAC whose warm-up holds the residual at zero.
+
+    Then ``actor_delay`` critic-only gradient steps, then the actor at ``actor_learning_rate``
+    (None: the critic's).
+    """
 
     def __init__(
         self, *args: Any, actor_delay: int = 0, actor_learning_rate: float | None = None, **kwargs: Any
@@ -128,8 +131,11 @@ class ResidualSAC(_ZeroWarmup, SAC):
 
 
 class ResidualTD3(_ZeroWarmup, TD3):
-    """TD3 whose warm-up holds the residual at zero; ``actor_delay`` critic-only gradient steps, then
-    the actor at ``actor_learning_rate`` (None: the critic's)."""
+    """TD3 whose warm-up holds the residual at zero.
+
+    Then ``actor_delay`` critic-only gradient steps, then the actor at ``actor_learning_rate``
+    (None: the critic's).
+    """
 
     def __init__(
         self, *args: Any, actor_delay: int = 0, actor_learning_rate: float | None = None, **kwargs: Any

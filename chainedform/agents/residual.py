@@ -202,7 +202,8 @@ class ResidualWrapper(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDAr
     PD acts on, so that a high-gain correction is linear in two entries.
 
     Reward (``reward="tracking"``, the default): with ``D = sqrt(|e|² + w_v |ė + λ e|²)`` of the
-    tracking error ``e = ξ − ξ_ref`` (λ = :data:`TRACKING_RATE`), ``r = log(D_k + δ) − log(D_{k+1} + δ) − β |u|² dt`` (the env's ``δ``,
+    tracking error ``e = ξ − ξ_ref`` (λ = :data:`TRACKING_RATE`),
+    ``r = log(D_k + δ) − log(D_{k+1} + δ) − β |u|² dt`` (the env's ``δ``,
     ``β``, ``w_v``, failure penalty). After ``5T`` the reference is the target at rest, so the
     undiscounted return is the log of the terminal error, as with the env's reward. ``"env"``
     passes the env's reward through. ``info`` gains ``expert_action``, ``applied_action``

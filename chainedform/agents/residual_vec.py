@@ -25,8 +25,10 @@ __all__ = ["ResidualVecEnv"]
 
 
 def _task_env(view: Any) -> Any:
-    """The object holding ``cfg``, ``system`` and ``params`` for a view: the single env itself, or
-    the single env a native vector env keeps for its configuration."""
+    """The object holding ``cfg``, ``system`` and ``params`` for a view.
+
+    The single env itself, or the single env a native vector env keeps for its configuration.
+    """
     vec = getattr(view, "vec", None)
     return vec.env if vec is not None else view
 

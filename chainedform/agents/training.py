@@ -391,8 +391,8 @@ def train(
     eval_env.seed(VALIDATION_SEED)
     callbacks = CallbackList([
         NonFiniteGuard(),
-        EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=max(1, eval_freq // n_envs), best_model_save_path=str(out),
-                     log_path=str(out), deterministic=True, verbose=0),
+        EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=max(1, eval_freq // n_envs),
+                     best_model_save_path=str(out), log_path=str(out), deterministic=True, verbose=0),
         CheckpointLast(ckpt, ckpt_freq, wall_before, start),
     ])
     remaining = n_timesteps - done_before

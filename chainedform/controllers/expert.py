@@ -63,8 +63,10 @@ class ChainedExpert:
         _check_c_for_pd(self.plan)
 
     def __call__(self, t: ArrayLike, x: ArrayLike, step: ArrayLike | None = None) -> NDArray[np.float64]:
-        """Input ``u`` ``(..., 2)`` at time ``t`` and state ``x`` ``(..., 6)``; ``step`` as in
-        :meth:`Plan.evaluate`."""
+        """Input ``u`` ``(..., 2)`` at time ``t`` and state ``x`` ``(..., 6)``.
+
+        ``step`` as in :meth:`Plan.evaluate`.
+        """
         ref = self.plan.evaluate(t, step)
         return pd_input(ref.q, ref.xi, ref.xi_dot, x, ref.step, self.gains)
 
@@ -100,8 +102,10 @@ class SampledChainedExpert:
         object.__setattr__(self, "_table", _pd_table(self.sampled))
 
     def input_at(self, k: int, x: Sequence[float]) -> tuple[float, float]:
-        """Held input ``(u1, u2)`` at sample ``k`` for one state ``x`` (6 floats): the fast path
-        of a single environment, same law as :meth:`__call__`."""
+        """Held input ``(u1, u2)`` at sample ``k`` for one state ``x`` (6 floats).
+
+        The fast path of a single environment, same law as :meth:`__call__`.
+        """
         if k >= len(self._table):  # type: ignore[attr-defined]
             return (0.0, 0.0)
         j, i, q_ref, r, r_dot = self._table[k]  # type: ignore[attr-defined]
@@ -120,7 +124,8 @@ class SampledChainedExpert:
 
 @dataclass(frozen=True)
 class ManipulatorExpert:
-    """Continuous-time expert for the manipulator: the chained-form expert through the maps,
+    """Continuous-time expert for the manipulator: the chained-form expert through the maps.
+
     ``α(t, χ) = u_to_alpha(u(t, chi_to_xi(χ)), χ)`` (SPEC §4).
 
     Attributes:
@@ -216,11 +221,12 @@ class SampledManipulatorExpert:
         cls,
         plan: Plan,
         dt: float,
-        gains: PDGains = PDGains(),
+        gains: PDGains | None = None,
         params: ManipulatorParams = NOMINAL_MANIPULATOR,
         theta_aware: bool = False,
     ) -> SampledManipulatorExpert:
-        """Build both laws from the ξ plan at sample time ``dt``."""
+        """Build both laws from the ξ plan at sample time ``dt`` (``gains`` None: ``k_p = k_d = 1``)."""
+        gains = PDGains() if gains is None else gains
         w = plan.waypoints
         theta_plan = plan_rest_to_rest(
             (w[0, 0], np.arctan(w[0, 1]), w[0, 2]), (w[5, 0], np.arctan(w[5, 1]), w[5, 2]), plan.T,

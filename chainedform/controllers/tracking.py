@@ -55,7 +55,9 @@ def pd_input(
     step: ArrayLike,
     gains: PDGains,
 ) -> NDArray[np.float64]:
-    """The chained-form input of the PD law on the step's active coordinate ``i``::
+    """The chained-form input of the PD law on the step's active coordinate ``i``.
+
+    The law::
 
         q_i = q_ref,i + k_p (ξ_ref,i − ξ_i) + k_d (ξ̇_ref,i − ξ̇_i)
 

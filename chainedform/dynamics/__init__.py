@@ -16,8 +16,8 @@ from chainedform.dynamics.maps import (
     check_theta,
     chi_to_xi,
     chi_to_xi_components,
-    u_to_alpha_components,
     u_to_alpha,
+    u_to_alpha_components,
     xi_to_chi,
 )
 

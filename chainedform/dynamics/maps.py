@@ -1,4 +1,6 @@
-"""The change of coordinates and inputs from the manipulator to the chained form (SPEC §4)::
+"""The change of coordinates and inputs from the manipulator to the chained form (SPEC §4).
+
+The maps::
 
     ξ1 = x − L_CoP      ξ̇1 = ẋ
     ξ2 = tan θ          ξ̇2 = θ̇ sec²θ
@@ -13,7 +15,8 @@ when ``|θ| > π/2 − margin`` (or θ is not finite) instead of returning inf o
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray

@@ -27,8 +27,11 @@ ENV_IDS = ("chainedform/ChainedForm-v0", "chainedform/Manipulator-v0")
 
 
 def register_envs() -> None:
-    """Register both env ids with Gymnasium (idempotent). The episode limit (``5T / dt`` steps)
-    is counted by the envs themselves, since ``T`` and ``dt`` are arguments."""
+    """Register both env ids with Gymnasium (idempotent).
+
+    The episode limit (``5T / dt`` steps) is counted by the envs themselves, since ``T`` and
+    ``dt`` are arguments.
+    """
     entries = {
         "chainedform/ChainedForm-v0": ("chainedform.envs.chained_form:ChainedFormEnv", "ChainedFormVectorEnv"),
         "chainedform/Manipulator-v0": ("chainedform.envs.manipulator:ManipulatorEnv", "ManipulatorVectorEnv"),
