@@ -101,6 +101,13 @@ class _ZeroWarmup:
     actor_delay: int = 0
     actor_learning_rate: float | None = None
 
+    def __init__(
+        self, *args: Any, actor_delay: int = 0, actor_learning_rate: float | None = None, **kwargs: Any
+    ) -> None:
+        self.actor_delay = int(actor_delay)
+        self.actor_learning_rate = actor_learning_rate
+        super().__init__(*args, **kwargs)
+
     def _update_learning_rate(self, optimizers: Any) -> None:
         super()._update_learning_rate(optimizers)  # type: ignore[misc]
         lr = 0.0 if self._n_updates < self.actor_delay else self.actor_learning_rate
@@ -122,13 +129,6 @@ class ResidualSAC(_ZeroWarmup, SAC):
     (None: the critic's).
     """
 
-    def __init__(
-        self, *args: Any, actor_delay: int = 0, actor_learning_rate: float | None = None, **kwargs: Any
-    ) -> None:
-        self.actor_delay = int(actor_delay)
-        self.actor_learning_rate = actor_learning_rate
-        super().__init__(*args, **kwargs)
-
 
 class ResidualTD3(_ZeroWarmup, TD3):
     """TD3 whose warm-up holds the residual at zero.
@@ -136,13 +136,6 @@ class ResidualTD3(_ZeroWarmup, TD3):
     Then ``actor_delay`` critic-only gradient steps, then the actor at ``actor_learning_rate``
     (None: the critic's).
     """
-
-    def __init__(
-        self, *args: Any, actor_delay: int = 0, actor_learning_rate: float | None = None, **kwargs: Any
-    ) -> None:
-        self.actor_delay = int(actor_delay)
-        self.actor_learning_rate = actor_learning_rate
-        super().__init__(*args, **kwargs)
 
 
 def init_residual(model: Any, algo: str, log_std_init: float | None = None) -> None:
