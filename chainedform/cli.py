@@ -275,7 +275,8 @@ def _add_train(subparsers: Any) -> None:
     p.add_argument("--timesteps", type=int, metavar="N", help="budget in env steps (default: the config's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="training seed in [0, 5000) (default 0)")
     p.add_argument("--config", type=Path, metavar="YAML", help="hyperparameters overriding the shipped ones")
-    p.add_argument("--out", type=Path, metavar="DIR", help="output folder (default runs/<env>_<scenario>_<algo>_<residual|scratch>_s<S>)")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="output folder (default runs/<env>_<scenario>_<algo>_<residual|scratch>_s<S>)")
     p.add_argument("--no-residual", action="store_true", help="learn from scratch on the plain env")
     p.add_argument("--force", action="store_true", help="overwrite a run already in --out")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
