@@ -13,3 +13,26 @@ def nonzero(*values: Any) -> bool:
         if v.any() if isinstance(v, np.ndarray) else v:
             return True
     return False
+
+
+class StackedRows(tuple):  # type: ignore[type-arg]
+    """The rows of one array ``(k, ...)`` as a tuple of ``k`` views, which keeps that array as ``array``.
+
+    A batch function that returns components (a state as 6 arrays) returns them so: a caller that
+    wants the stacked array takes ``array`` instead of copying the rows with ``np.array``.
+    """
+
+    array: np.ndarray[Any, Any]
+
+    def __new__(cls, array: np.ndarray[Any, Any], rows: Any = None) -> StackedRows:
+        """The rows of ``array`` (``rows``, if given, are they)."""
+        self = super().__new__(cls, array if rows is None else rows)
+        self.array = array
+        return self
+
+
+def stacked(components: Any) -> np.ndarray[Any, Any]:
+    """``components`` (a sequence of equal-shape arrays) as one array: that of :class:`StackedRows`, else a copy."""
+    if isinstance(components, StackedRows):
+        return components.array
+    return np.array(components)

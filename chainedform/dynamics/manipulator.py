@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from chainedform.dynamics._batch import nonzero
+from chainedform.dynamics._batch import StackedRows, nonzero
 
 __all__ = ["NOMINAL_MANIPULATOR", "ManipulatorParams", "manipulator_f", "manipulator_zoh", "manipulator_zoh_step"]
 
@@ -225,7 +225,7 @@ def _zoh_batch(
     coef[0] = theta
     coef[1] = thetad
     coef[2] = a2
-    if np.ndim(dt) == 0:  # one sample time: the quadratic at the nodes is one product (4, 3) @ (3, n)
+    if not isinstance(dt, np.ndarray) or dt.ndim == 0:  # one dt: the quadratic at the nodes is one (4, 3) @ (3, n)
         np.matmul(_node_powers(float(dt)), coef.reshape(3, -1), out=t.reshape(4, -1))
     else:  # per plant
         h = _GL_COLUMN.reshape((4,) + (1,) * len(shape)) * dt
@@ -249,14 +249,22 @@ def _zoh_batch(
     # (∫ cos, ∫ (1 − s) cos), (∫ sin, ∫ (1 − s) sin) on [0, 1]
     (ic, mc), (is_, ms) = (_GL_SUMS @ cs.reshape(2, 4, -1)).reshape(2, 2, *shape)
     adt2 = adt * dt
-    return (
-        x + xd * dt + mc * adt2,
-        y + yd * dt + ms * adt2,
-        theta + thetad * dt + a2 * (0.5 * (dt * dt)),  # = (α2/2) dt², as the floats' path
-        xd + ic * adt,
-        yd + is_ * adt,
-        thetad + a2 * dt,
-    )
+    # the new state as the rows of one array, in place: the same operations as the floats' path
+    out = np.empty((6, *np.broadcast(x, y, theta, xd, yd, thetad, a1, a2, dt).shape))
+    r = [out[i, ...] for i in range(6)]  # arrays, also when 0-d
+    for row, p, v, m in ((r[0], x, xd, mc), (r[1], y, yd, ms)):  # p + v dt + m α1 dt²
+        np.multiply(v, dt, out=row)
+        np.add(p, row, out=row)
+        row += m * adt2
+    np.multiply(thetad, dt, out=r[2])
+    np.add(theta, r[2], out=r[2])
+    r[2] += a2 * (0.5 * (dt * dt))  # = (α2/2) dt², as the floats' path
+    for row, v, i in ((r[3], xd, ic), (r[4], yd, is_)):  # v + i α1 dt
+        np.multiply(i, adt, out=row)
+        np.add(v, row, out=row)
+    np.multiply(a2, dt, out=r[5])
+    np.add(thetad, r[5], out=r[5])
+    return StackedRows(out, r)
 
 
 @functools.lru_cache(maxsize=8)

@@ -137,11 +137,10 @@ def is_failure(distance: Any, m: Sequence[Any], plim: Sequence[float], vlim: Seq
     pass over them, the same result). ``distance`` is non-finite with the state; bounds
     ``|m_i| ≤ plim_i`` (positions), ``≤ vlim_i`` (velocities).
     """
-    if isinstance(m, np.ndarray) and m.ndim == 2:
-        out = (np.abs(m) > _limits((*plim, *vlim), m.shape[1])).any(axis=0)
-        out |= distance != distance
-        out |= distance == math.inf
-        return out
+    if isinstance(m, np.ndarray) and m.ndim == 2:  # not (every |m_i| <= its bound and D finite): NaN fails both
+        ok = (np.abs(m) <= _limits((*plim, *vlim), m.shape[1])).all(axis=0)
+        ok &= distance < math.inf
+        return np.logical_not(ok, out=ok)
     return (
         (distance != distance)
         | (distance == math.inf)
@@ -294,13 +293,22 @@ def draw_episodes(
         if arg != "random":  # the same point in every sub-env
             return np.repeat(np.array(arg, dtype=np.float64)[:, None], len(rngs), axis=1)
         j = next(rows)  # as _draw: low + (high − low) U, component by component
-        low, high = np.array(box, dtype=np.float64)[:, :, None]
-        return low + (high - low) * u[j : j + 3]
+        low, width = _box_columns(tuple(tuple(b) for b in box))
+        return low + width * u[j : j + 3]
 
     s = point(start, start_range)
     g = point(target, target_range)
     nominal = s if nominal_start is None else point(nominal_start, start_range)
     return s, g, nominal, u[n_u - _SCENARIO_UNIFORMS :], normals.T
+
+
+@functools.lru_cache(maxsize=16)
+def _box_columns(box: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(low, high − low)`` of the box ``(low, high)`` as read-only ``(3, 1)`` columns."""
+    low, high = np.array(box, dtype=np.float64)[:, :, None]
+    width = high - low
+    low.flags.writeable = width.flags.writeable = False
+    return low, width
 
 
 def _bounds(name: str, value: Any) -> tuple[float, float]:

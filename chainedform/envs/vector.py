@@ -17,7 +17,8 @@ envs = gym.make_vec("chainedform/ChainedForm-v0", num_envs=4096, vectorization_m
 
 from __future__ import annotations
 
-from dataclasses import fields, replace
+import copy
+from dataclasses import fields
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -27,7 +28,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from chainedform.dynamics._batch import nonzero
+from chainedform.dynamics._batch import nonzero, stacked
 from chainedform.envs.chained_form import ChainedFormEnv
 from chainedform.envs.manipulator import ManipulatorEnv
 from chainedform.envs.rest_to_rest import (
@@ -59,15 +60,18 @@ def _assign(full: Any, idx: NDArray[np.intp], part: Any) -> None:
 
 
 def _head(full: Any, k: int) -> Any:
-    """The batch dataclass ``full`` over its first ``k`` sub-envs (views)."""
-    part = {}
+    """The batch dataclass ``full`` over its first ``k`` sub-envs (views).
+
+    A copy with its array fields sliced: views of validated values, so not validated again.
+    """
+    part = copy.copy(full)
     for f in fields(full):
         a = getattr(full, f.name)
         if isinstance(a, tuple):
-            part[f.name] = tuple(aa[:k] for aa in a)
+            object.__setattr__(part, f.name, tuple(aa[:k] if isinstance(aa, np.ndarray) else aa for aa in a))
         elif isinstance(a, np.ndarray):
-            part[f.name] = a[:k]
-    return replace(full, **part)
+            object.__setattr__(part, f.name, a[:k])
+    return part
 
 
 class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
@@ -115,8 +119,9 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._plan_step = np.array([c[0] for c in env._clock], dtype=np.int64)
         self._time = np.array([c[1] for c in env._clock], dtype=np.float64)
         lo, hi = self.cfg.action_low, self.cfg.action_high
-        self._lo = np.array(lo, dtype=np.float64)[:, None]
-        self._hi = np.array(hi, dtype=np.float64)[:, None]
+        # the bounds as full (2, N) arrays: faster to compare with than (2, 1) columns
+        self._lo = np.repeat(np.array(lo, dtype=np.float64)[:, None], n, axis=1)
+        self._hi = np.repeat(np.array(hi, dtype=np.float64)[:, None], n, axis=1)
         self._obs_lo = env.observation_space.low[:, None]
         self._obs_hi = env.observation_space.high[:, None]
         self._u = np.empty((2, n))
@@ -131,6 +136,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._target = self._goal[:3]
         self._nominal = np.zeros((3, n))
         self._prev_done = np.zeros(n, dtype=bool)
+        self._all = np.ones(n, dtype=bool)  # copied for the info's masks
         self._rngs: list[np.random.Generator] | None = None
         # the plant's state, its measurement and what the observation shows (noise added), each (6, N)
         self._x = np.zeros((6, n))
@@ -157,7 +163,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             raise ValueError(f"actions must be finite, got {a[bad].tolist()} for sub-env {bad}; the state is unchanged")
         u = self._u
         u[:] = a.T  # contiguous rows: faster to clip and to compute with than columns of `a`
-        np.clip(u, self._lo, self._hi, out=u)
+        np.maximum(u, self._lo, out=u)  # np.clip, without its wrapper's overhead
+        np.minimum(u, self._hi, out=u)
         a1, a2 = u[0], u[1]
         effort = a1 * a1
         effort += a2 * a2
@@ -170,7 +177,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             lo, hi = cfg.action_low, cfg.action_high
             a1 = noisy_input(a1, pert.actuator_noise, lo[0], hi[0], z[:, 0])
             a2 = noisy_input(a2, pert.actuator_noise, lo[1], hi[1], z[:, 1])
-        x = np.array(env.plant_step(self._x, a1, a2, self._plant, self._frictionless, cfg.dt))
+        x = stacked(env.plant_step(self._x, a1, a2, self._plant, self._frictionless, cfg.dt))
         k = self._k
         k += 1
         if self._impulse:
@@ -191,9 +198,9 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         phi = potential(d, cfg)
         reward = reward_terms(phi, self._phi, effort, cfg)
         if failed.any():
+            np.copyto(reward, -cfg.failure_penalty, where=failed)
+            np.copyto(phi, self._phi, where=failed)  # Φ stays that of the last state before the failure
             rows = np.flatnonzero(failed)
-            reward[rows] = -cfg.failure_penalty
-            phi[rows] = self._phi[rows]  # Φ stays that of the last state before the failure
             # as the single env, clip the observation of a failed state and NaN to 0 (only its
             # measurement can be out of bounds: the target, start and time features are within)
             block = np.clip(obs[:6, rows], self._obs_lo[:6], self._obs_hi[:6])
@@ -383,7 +390,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         if rows is None:
             for key, v in zip(_INFO_KEYS, values):
                 info[key] = v
-                info[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
+                info[f"_{key}"] = self._all.copy()
             return info
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[rows] = True
