@@ -242,10 +242,13 @@ def test_stacked_checks_equal_component_checks():
     with np.errstate(invalid="ignore"):
         d = error_distance(dp, dv, 0.7)
         np.testing.assert_array_equal(d, error_distance(tuple(dp), tuple(dv), 0.7))
+        e = np.concatenate([dp, dv])  # both errors as one (6, N) array
+        np.testing.assert_array_equal(error_distance(e, None, 0.7), d)
         assert_same(is_failure(d, m, plim, vlim), is_failure(d, tuple(m), plim, vlim), "is_failure")
         for tol in (1e-2, 5.0):
             got = within_tolerance(dp, dv, tol, 2 * tol)
             assert_same(got, within_tolerance(tuple(dp), tuple(dv), tol, 2 * tol), "within_tolerance")
+            assert_same(within_tolerance(e, None, tol, 2 * tol), got, "within_tolerance (6, N)")
 
 
 @pytest.mark.parametrize(

@@ -100,17 +100,18 @@ def reward_terms(phi: Any, phi_previous: Any, effort: Any, cfg: TaskConfig) -> A
     return phi - phi_previous - cfg.effort_weight * effort * cfg.dt
 
 
-def error_distance(dp: Sequence[Any], dv: Sequence[Any], velocity_weight: float) -> Any:
+def error_distance(dp: Sequence[Any], dv: Sequence[Any] | None, velocity_weight: float) -> Any:
     """The distance to the target at rest, ``D = sqrt(|Δp|² + w_v |v|²)`` (floats or arrays).
 
     Args:
-        dp: position error, 3 components (or stacked as a ``(3, N)`` array).
+        dp: position error, 3 components (or stacked as a ``(3, N)`` array); or, with ``dv`` ``None``,
+            both errors stacked as a ``(6, N)`` array.
         dv: velocity (the target is at rest), 3 components (or ``(3, N)``).
         velocity_weight: ``w_v``.
     """
     if isinstance(dp, np.ndarray) and dp.ndim == 2:  # stacked (3, N): the same sums, fewer calls
         p = dp * dp
-        v = dv * dv
+        v = p[3:] if dv is None else dv * dv  # (6, N): one product
         p2 = p[0] + p[1]
         p2 += p[2]
         v2 = v[0] + v[1]
@@ -153,12 +154,15 @@ def is_failure(distance: Any, m: Sequence[Any], plim: Sequence[float], vlim: Seq
     )
 
 
-def within_tolerance(dp: Sequence[Any], dv: Sequence[Any], tol_p: float, tol_v: float) -> Any:
+def within_tolerance(dp: Sequence[Any], dv: Sequence[Any] | None, tol_p: float, tol_v: float) -> Any:
     """Success test: every ``|position error| ≤ tol_p`` and ``|velocity error| ≤ tol_v``.
 
-    Floats or arrays; ``dp``, ``dv`` may also be stacked as ``(3, N)`` arrays.
+    Floats or arrays; ``dp``, ``dv`` may also be stacked as ``(3, N)`` arrays, or both errors as one
+    ``(6, N)`` array ``dp`` with ``dv`` ``None``.
     """
     if isinstance(dp, np.ndarray) and dp.ndim == 2:
+        if dv is None:  # (6, N): one test against the tolerances' columns
+            return (np.abs(dp) <= _limits((tol_p, tol_p, tol_p, tol_v, tol_v, tol_v), dp.shape[1])).all(axis=0)
         out = (np.abs(dp) <= tol_p).all(axis=0)
         out &= (np.abs(dv) <= tol_v).all(axis=0)
         return out

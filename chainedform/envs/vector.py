@@ -137,7 +137,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._nominal = np.zeros((3, n))
         self._prev_done = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)  # copied for the info's masks
-        self._rngs: list[np.random.Generator] | None = None
+        # one generator per sub-env, as an object array: a fancy index picks those of a partial reset
+        self._rngs: NDArray[np.object_] | None = None
         # the plant's state, its measurement and what the observation shows (noise added), each (6, N)
         self._x = np.zeros((6, n))
         self._m_true = self._m = self._x
@@ -191,7 +192,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         obs = np.empty_like(self._obs)
         obs[6:12] = self._obs_goal
         e = self._observe(obs, None)
-        d = error_distance(e[:3], e[3:], cfg.velocity_weight)
+        d = error_distance(e, None, cfg.velocity_weight)
         failed = is_failure(d, self._m_true, env._plim, env._vlim)
         if restarted is not None:  # their Φ is that of the start: this phi, their reward 0
             self._check_starts(restarted, failed)
@@ -209,8 +210,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._phi = phi
         if restarted is not None:
             reward[restarted] = 0.0
-        truncated = k >= self._n
-        truncated &= ~failed
+        truncated = np.greater(k >= self._n, failed)  # and not failed
         info = self._info(None, e, failed)
         self._prev_done = failed | truncated
         return obs.T, reward, failed, truncated, info
@@ -254,7 +254,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             idx = np.arange(n)
         nominal_arg = self.env._apply_options(opts)
         if self._rngs is None:
-            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+            self._rngs = np.empty(n, dtype=object)
+            self._rngs[:] = [seeding.np_random(s)[0] for s in seeds]
         else:
             for i in idx.tolist():
                 if seeds[i] is not None:
@@ -265,7 +266,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         obs = self._obs.copy()  # the sub-envs not reset keep their last observation
         obs[6:12, idx] = self._obs_goal[:, idx]
         e = self._observe(obs, rows)
-        d = error_distance(e[:3], e[3:], self.cfg.velocity_weight)
+        d = error_distance(e, None, self.cfg.velocity_weight)
         self._check_starts(idx, is_failure(d, self._m_true, self.env._plim, self.env._vlim))
         self._phi[idx] = potential(d[idx], self.cfg)
         info = self._info(rows, e, np.zeros(n, dtype=bool))
@@ -279,7 +280,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         assert rngs is not None
         full = len(idx) == n  # all sub-envs: the batch arrays are these
         start, target, nominal, u, g = draw_episodes(
-            rngs if full else [rngs[i] for i in idx.tolist()],
+            rngs if full else rngs[idx],
             env._start_arg,
             env._target_arg,
             nominal_arg,
@@ -383,8 +384,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     def _info(self, rows: NDArray[np.intp] | None, e: NDArray[np.float64], failed: NDArray[np.bool_]) -> dict[str, Any]:
         """The vector info of ``rows`` (``None``: all) from the errors ``(6, N)``."""
         cfg, k = self.cfg, self._k
-        success = within_tolerance(e[:3], e[3:], cfg.position_tolerance, cfg.velocity_tolerance)
-        success &= ~failed
+        success = within_tolerance(e, None, cfg.position_tolerance, cfg.velocity_tolerance)
+        np.greater(success, failed, out=success)  # and not failed
         values = (e[:3].T, e[3:].T, success, self._plan_step.take(k, mode="clip"), self._time.take(k, mode="clip"))
         info: dict[str, Any] = {}
         if rows is None:
