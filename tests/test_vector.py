@@ -288,3 +288,28 @@ def test_start_outside_the_workspace_is_an_error_as_in_the_single_envs(env_id, s
                 raised["step"] += 1
                 break
     assert raised["reset"] and raised["step"], raised
+
+
+@pytest.mark.parametrize("env_id", IDS, ids=["chained", "manipulator"])
+def test_nothing_random_draws_nothing_and_still_equals_single_envs(env_id):
+    """Nominal scenario, fixed start and target: a reset leaves the generator untouched, on both envs."""
+    single = gym.make(env_id)
+    single.reset(seed=5)
+    state = single.unwrapped.np_random.bit_generator.state
+    single.reset()
+    assert single.unwrapped.np_random.bit_generator.state == state
+    single.reset(options={"scenario": "theta-error"})  # a random scenario draws again
+    assert single.unwrapped.np_random.bit_generator.state != state
+    n = 3
+    vec, ref = make_vec(env_id, n), make_sync(env_id, n)
+    r1, r2 = vec.reset(seed=2), ref.reset(seed=2)
+    assert_same_step((*r1[:1], r1[1]), (*r2[:1], r2[1]), "reset")
+    rng = np.random.default_rng(1)
+    bound = vec.single_action_space.high
+    ended = 0
+    for t in range(520):  # random actions: terminations, truncations and autoresets, as in the benchmark
+        a = (rng.uniform(-1, 1, (n, 2)) * bound).astype(np.float32)
+        s1, s2 = vec.step(a), ref.step(a)
+        assert_same_step(s1, s2, t)
+        ended += int((s1[2] | s1[3]).sum())
+    assert ended >= n

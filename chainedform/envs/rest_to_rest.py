@@ -238,6 +238,7 @@ def draw_episode(
     nominal_start: Any,
     start_range: Any,
     target_range: Any,
+    scenario_draws: bool = True,
 ) -> tuple[Point, Point, Point, list[float], list[float]]:
     """Everything an episode draws from the env's generator at reset, in this order.
 
@@ -249,6 +250,7 @@ def draw_episode(
             or ``"random"``.
         start_range: ``(low, high)`` of the random start.
         target_range: ``(low, high)`` of the random target.
+        scenario_draws: draw the scenario's numbers (see :func:`needs_draws`); False: zeros.
 
     Returns:
         ``(start, target, nominal_start, u, g)``, with ``u, g`` the raw scenario draws of
@@ -257,8 +259,22 @@ def draw_episode(
     s = _draw(start, start_range, rng)
     g = _draw(target, target_range, rng)
     nominal = s if nominal_start is None else _draw(nominal_start, start_range, rng)
+    if not scenario_draws:
+        return s, g, nominal, [0.0] * _SCENARIO_UNIFORMS, [0.0] * _SCENARIO_NORMALS
     u, n = Scenario.draw(rng)
     return s, g, nominal, u, n
+
+
+def needs_draws(scenario: Scenario, start: Any, target: Any, nominal_start: Any) -> bool:
+    """Whether a reset draws the scenario's numbers from the generator.
+
+    Always, except when nothing of the episode is random: the ``nominal`` scenario with a fixed
+    start, target and nominal start. Then no draw could change the episode, and skipping them
+    keeps the generator untouched (which is what makes mass resets of a vector env cheap). In
+    every other case the scenario's numbers are drawn whatever the scenario, so episodes of two
+    scenarios under one seed share their random starts.
+    """
+    return not (scenario.is_nominal and "random" not in (start, target, nominal_start))
 
 
 # Scenario.draw's raw draws of one episode: 5 uniforms on [0, 1), then 6 standard normals
@@ -272,6 +288,7 @@ def draw_episodes(
     nominal_start: Any,
     start_range: Any,
     target_range: Any,
+    scenario_draws: bool = True,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """:func:`draw_episode` for each generator of ``rngs``: the same numbers, as arrays over them.
 
@@ -285,11 +302,15 @@ def draw_episodes(
     """
     drawn = [arg == "random" for arg in (start, target, nominal_start)]
     n_u = 3 * sum(drawn) + _SCENARIO_UNIFORMS
-    uniforms = np.empty((len(rngs), n_u))
-    normals = np.empty((len(rngs), _SCENARIO_NORMALS))
-    for rng, u_row, g_row in zip(rngs, uniforms, normals):
-        rng.random(out=u_row)
-        rng.standard_normal(out=g_row)
+    if scenario_draws:
+        uniforms = np.empty((len(rngs), n_u))
+        normals = np.empty((len(rngs), _SCENARIO_NORMALS))
+        for rng, u_row, g_row in zip(rngs, uniforms, normals):
+            rng.random(out=u_row)
+            rng.standard_normal(out=g_row)
+    else:  # nothing random (needs_draws): the generators stay untouched
+        uniforms = np.zeros((len(rngs), n_u))
+        normals = np.zeros((len(rngs), _SCENARIO_NORMALS))
     u = uniforms.T
     rows = iter(range(0, n_u, 3))
 
@@ -543,7 +564,8 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         super().reset(seed=seed)
         nominal_arg = self._apply_options(options)
         start, target, nominal, u, g = draw_episode(
-            self.np_random, self._start_arg, self._target_arg, nominal_arg, self.START_RANGE, self.TARGET_RANGE
+            self.np_random, self._start_arg, self._target_arg, nominal_arg, self.START_RANGE, self.TARGET_RANGE,
+            needs_draws(self.scenario, self._start_arg, self._target_arg, nominal_arg),
         )
         self._pert = self.scenario.perturbation(u, g, self._n, self._npp)
         self._plant = self.make_plant(self._pert, self.params)
