@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from chainedform import _validation as check
 from chainedform.dynamics import rk4_hold
-from chainedform.envs.scenarios import Perturbation, Scenario, get_scenario
+from chainedform.envs.scenarios import DRAW_NORMALS, DRAW_UNIFORMS, Perturbation, Scenario, get_scenario
 
 __all__ = [
     "RestToRestEnv",
@@ -238,7 +238,7 @@ def draw_episode(
     nominal_start: Any,
     start_range: Any,
     target_range: Any,
-    scenario_draws: bool = True,
+    scenario: Scenario | None = None,
 ) -> tuple[Point, Point, Point, list[float], list[float]]:
     """Everything an episode draws from the env's generator at reset, in this order.
 
@@ -250,7 +250,8 @@ def draw_episode(
             or ``"random"``.
         start_range: ``(low, high)`` of the random start.
         target_range: ``(low, high)`` of the random target.
-        scenario_draws: draw the scenario's numbers (see :func:`needs_draws`); False: zeros.
+        scenario: the episode's scenario; its numbers are drawn unless :func:`needs_draws` says
+            no (then zeros). None: always drawn.
 
     Returns:
         ``(start, target, nominal_start, u, g)``, with ``u, g`` the raw scenario draws of
@@ -259,8 +260,8 @@ def draw_episode(
     s = _draw(start, start_range, rng)
     g = _draw(target, target_range, rng)
     nominal = s if nominal_start is None else _draw(nominal_start, start_range, rng)
-    if not scenario_draws:
-        return s, g, nominal, [0.0] * _SCENARIO_UNIFORMS, [0.0] * _SCENARIO_NORMALS
+    if scenario is not None and not needs_draws(scenario, start, target, nominal_start):
+        return s, g, nominal, [0.0] * DRAW_UNIFORMS, [0.0] * DRAW_NORMALS
     u, n = Scenario.draw(rng)
     return s, g, nominal, u, n
 
@@ -277,10 +278,6 @@ def needs_draws(scenario: Scenario, start: Any, target: Any, nominal_start: Any)
     return not (scenario.is_nominal and "random" not in (start, target, nominal_start))
 
 
-# Scenario.draw's raw draws of one episode: 5 uniforms on [0, 1), then 6 standard normals
-_SCENARIO_UNIFORMS, _SCENARIO_NORMALS = 5, 6
-
-
 def draw_episodes(
     rngs: Sequence[np.random.Generator],
     start: Any,
@@ -288,7 +285,7 @@ def draw_episodes(
     nominal_start: Any,
     start_range: Any,
     target_range: Any,
-    scenario_draws: bool = True,
+    scenario: Scenario | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """:func:`draw_episode` for each generator of ``rngs``: the same numbers, as arrays over them.
 
@@ -301,16 +298,16 @@ def draw_episodes(
         ``u`` ``(5, K)`` and ``g`` ``(6, K)``, for ``K = len(rngs)``.
     """
     drawn = [arg == "random" for arg in (start, target, nominal_start)]
-    n_u = 3 * sum(drawn) + _SCENARIO_UNIFORMS
-    if scenario_draws:
+    n_u = 3 * sum(drawn) + DRAW_UNIFORMS
+    if scenario is None or needs_draws(scenario, start, target, nominal_start):
         uniforms = np.empty((len(rngs), n_u))
-        normals = np.empty((len(rngs), _SCENARIO_NORMALS))
+        normals = np.empty((len(rngs), DRAW_NORMALS))
         for rng, u_row, g_row in zip(rngs, uniforms, normals):
             rng.random(out=u_row)
             rng.standard_normal(out=g_row)
     else:  # nothing random (needs_draws): the generators stay untouched
         uniforms = np.zeros((len(rngs), n_u))
-        normals = np.zeros((len(rngs), _SCENARIO_NORMALS))
+        normals = np.zeros((len(rngs), DRAW_NORMALS))
     u = uniforms.T
     rows = iter(range(0, n_u, 3))
 
@@ -324,7 +321,7 @@ def draw_episodes(
     s = point(start, start_range)
     g = point(target, target_range)
     nominal = s if nominal_start is None else point(nominal_start, start_range)
-    return s, g, nominal, u[n_u - _SCENARIO_UNIFORMS :], normals.T
+    return s, g, nominal, u[n_u - DRAW_UNIFORMS :], normals.T
 
 
 @functools.lru_cache(maxsize=16)
@@ -565,7 +562,7 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         nominal_arg = self._apply_options(options)
         start, target, nominal, u, g = draw_episode(
             self.np_random, self._start_arg, self._target_arg, nominal_arg, self.START_RANGE, self.TARGET_RANGE,
-            needs_draws(self.scenario, self._start_arg, self._target_arg, nominal_arg),
+            self.scenario,
         )
         self._pert = self.scenario.perturbation(u, g, self._n, self._npp)
         self._plant = self.make_plant(self._pert, self.params)

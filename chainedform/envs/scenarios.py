@@ -19,6 +19,9 @@ __all__ = ["SCENARIOS", "Perturbation", "Scenario", "describe_scenarios", "get_s
 
 Range = tuple[float, float]
 
+DRAW_UNIFORMS, DRAW_NORMALS = 5, 6
+"""How many uniforms, then standard normals, :meth:`Scenario.draw` takes from the generator."""
+
 
 @dataclass(frozen=True)
 class Perturbation:
@@ -131,8 +134,8 @@ class Scenario:
         Drawing the same numbers for every scenario keeps the rest of an episode's draws (and those
         of later episodes) independent of the scenario.
         """
-        # rng.random(5) is rng.uniform(size=5) (the same numbers from the same bits), 2x faster
-        return rng.random(5).tolist(), rng.standard_normal(6).tolist()
+        # rng.random(n) is rng.uniform(size=n) (the same numbers from the same bits), 2x faster
+        return rng.random(DRAW_UNIFORMS).tolist(), rng.standard_normal(DRAW_NORMALS).tolist()
 
     def perturbation(self, u: Sequence[Any], g: Sequence[Any], n_samples: int, steps_per_period: int) -> Perturbation:
         """The perturbation that the raw draws ``u`` (5 uniforms) and ``g`` (6 normals) give.

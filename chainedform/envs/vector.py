@@ -37,7 +37,6 @@ from chainedform.envs.rest_to_rest import (
     error_distance,
     is_failure,
     kick,
-    needs_draws,
     noisy_input,
     potential,
     reward_terms,
@@ -287,7 +286,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             nominal_arg,
             env.START_RANGE,
             env.TARGET_RANGE,
-            needs_draws(env.scenario, env._start_arg, env._target_arg, nominal_arg),
+            env.scenario,
         )
         if full or not self._same_plant:
             pert = env.scenario.perturbation(u, g, self._n, self._npp)
