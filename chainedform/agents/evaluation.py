@@ -237,11 +237,7 @@ def run_episode(runner: Runner, seed: int, record: bool = False) -> dict[str, An
 
 
 def _reference(base: Any) -> NDArray[np.float64]:
-    from chainedform.dynamics.maps import xi_to_chi
-
-    expert = base.make_expert()
-    sp = expert.chained.sampled if hasattr(expert, "chained") else expert.sampled
-    return xi_to_chi(sp.x, base.params) if base.system == "manipulator" else np.array(sp.x)
+    return base.system.reference(base.make_expert(), base.params)
 
 
 def evaluate_episodes(

@@ -32,7 +32,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
-from chainedform.dynamics.maps import chi_to_xi_components
 
 __all__ = [
     "DEFAULT_SCALE_FRACTION",
@@ -120,7 +119,7 @@ class _ResidualCore:
         self.g = np.ones(2)  # the gate at the current sample
         self.d = 0.0  # the tracking distance at the current sample
         self.half = (np.array(env.cfg.action_high) - np.array(env.cfg.action_low)) / 2
-        self.L_cop = float(env.params.L_cop) if env.system == "manipulator" else None
+        self.system, self.params = env.system, env.params
         self.expert: Any = None
         self.episode = -2
 
@@ -129,13 +128,12 @@ class _ResidualCore:
         if self.view.episode_id != self.episode:
             self.expert = self.view.make_expert(self.theta_aware)
             self.episode = self.view.episode_id
-            sp = self.expert.chained.sampled if hasattr(self.expert, "chained") else self.expert.sampled
-            self.ref = sp.x  # (K + 1, 6), ξ
-            self.step_of = sp.step
-            self.npp = sp.n_samples // N_STEPS
+            self.ref = self.expert.reference_xi  # (K + 1, 6), ξ
+            self.step_of = self.expert.plan_steps
+            self.npp = (len(self.ref) - 1) // N_STEPS
 
     def xi(self, m: Sequence[float]) -> tuple[float, ...]:
-        return tuple(m) if self.L_cop is None else chi_to_xi_components(*m[:6], self.L_cop)
+        return tuple(self.system.chained_components(*m[:6], self.params))
 
     def observe(self) -> NDArray[np.float32]:
         """Re-plan if needed, then the 22 extra features of the view's current sample.

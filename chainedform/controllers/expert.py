@@ -101,6 +101,16 @@ class SampledChainedExpert:
         _check_c_for_pd(self.sampled.plan)
         object.__setattr__(self, "_table", _pd_table(self.sampled))
 
+    @property
+    def reference_xi(self) -> NDArray[np.float64]:
+        """The discrete trajectory it tracks, ``(K + 1, 6)`` in ξ."""
+        return self.sampled.x
+
+    @property
+    def plan_steps(self) -> NDArray[np.int64]:
+        """The plan step (1..5) of each sample, ``(K,)``."""
+        return self.sampled.step
+
     def input_at(self, k: int, x: Sequence[float]) -> tuple[float, float]:
         """Held input ``(u1, u2)`` at sample ``k`` for one state ``x`` (6 floats).
 
@@ -243,6 +253,16 @@ class SampledManipulatorExpert:
     def plan(self) -> Plan:
         """The plan in ξ."""
         return self.chained.sampled.plan
+
+    @property
+    def reference_xi(self) -> NDArray[np.float64]:
+        """The discrete trajectory of the ξ plan, ``(K + 1, 6)`` (the θ-aware law reaches the same waypoints)."""
+        return self.chained.sampled.x
+
+    @property
+    def plan_steps(self) -> NDArray[np.int64]:
+        """The plan step (1..5) of each sample, ``(K,)``."""
+        return self.chained.sampled.step
 
     def input_at(self, k: int, chi: Sequence[float]) -> tuple[float, float]:
         """Held ``α = (α1, α2)`` at sample ``k`` for one manipulator state ``chi`` (6 floats)."""

@@ -8,13 +8,100 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from chainedform.controllers import PDGains, SampledChainedExpert, plan_rest_to_rest
-from chainedform.dynamics import NOMINAL_CHAINED, ChainedParams, chained_f, chained_zoh
-from chainedform.envs.rest_to_rest import RestToRestEnv, TaskConfig, rk4_components
+from chainedform.dynamics import NOMINAL_CHAINED, ChainedParams, chained_f, chained_zoh, chained_zoh_step
+from chainedform.envs.rest_to_rest import RestToRestEnv, rk4_components
 from chainedform.envs.scenarios import Perturbation
+from chainedform.systems import System, register_system
 
-__all__ = ["ChainedFormEnv"]
+__all__ = ["CHAINED", "ChainedFormEnv"]
+
+
+def make_plant(p: Perturbation, params: ChainedParams) -> ChainedParams:
+    """The true plant: damping and friction of ``p``, input gains ``g (1 + ρ)``."""
+    g = p.input_gain
+    return replace(
+        params,
+        viscous=p.viscous,
+        coulomb=p.coulomb,
+        input_gain=(g[0] * (1 + p.model_error), g[1] * (1 + p.model_error)),
+    )
+
+
+def plant_step(
+    state: Sequence[Any], u1: Any, u2: Any, plant: ChainedParams, frictionless: bool, dt: float
+) -> Sequence[Any]:
+    """Exact under the hold when frictionless (:func:`chained_zoh`), RK4 otherwise."""
+    if frictionless:
+        return chained_zoh(*state, plant.input_gain[0] * u1, plant.input_gain[1] * u2, dt)
+    return rk4_components(chained_f, state, u1, u2, plant, dt)
+
+
+def true_start(start: Sequence[Any], p: Perturbation, plant: ChainedParams) -> list[Any]:
+    """``ξ(0)``: ``ξ2 = tan((1 + ε) arctan ξ2_0)`` (the θ error), plus the start offset, at rest."""
+    batch = isinstance(p.theta_error, np.ndarray)
+    tan, atan = (np.tan, np.arctan) if batch else (math.tan, math.atan)
+    xi2 = tan((1 + p.theta_error) * atan(start[1]))
+    o = p.start_offset
+    zero = np.zeros_like(xi2) if batch else 0.0
+    return [start[0] + o[0], xi2 + o[1], start[2] + o[2], zero, zero, zero]
+
+
+def measure(state: Sequence[Any], plant: ChainedParams) -> Sequence[Any]:
+    """The chained form is measured as it is."""
+    return state
+
+
+def expert(
+    start: Sequence[float], target: Sequence[float], T: float, dt: float, params: ChainedParams,
+    theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0,
+) -> SampledChainedExpert:
+    """The sampled-data expert (exact under the hold); ``theta_aware`` has no effect here."""
+    plan = plan_rest_to_rest(start, target, T, c)
+    return SampledChainedExpert(plan.sampled(dt), PDGains(kp, kd))
+
+
+def _identity(x: Any, params: Any = None) -> NDArray[np.float64]:
+    return np.asarray(x, dtype=np.float64)
+
+
+def _identity_components(*state_and_params: Any) -> tuple[Any, ...]:
+    return state_and_params[:6]
+
+
+CHAINED = register_system(
+    System(
+        name="chained",
+        env_id="chainedform/ChainedForm-v0",
+        coordinates=("xi1", "xi2", "xi3"),
+        symbols=("ξ1", "ξ2", "ξ3"),
+        units=("", "", ""),
+        inputs=("u1", "u2"),
+        params=NOMINAL_CHAINED,
+        f=chained_f,
+        nominal_step=chained_zoh_step,
+        to_chained=_identity,
+        from_chained=_identity,
+        chained_components=_identity_components,
+        expert=expert,
+        make_plant=make_plant,
+        plant_step=plant_step,
+        true_start=true_start,
+        measure=measure,
+        config="chained_form.yaml",
+        default_start=(3.0, 0.5, 1.0),
+        default_target=(1.0, 1.0, 0.0),
+        start_range=((1.0, -1.0, -1.5), (4.0, 1.0, 1.5)),
+        target_range=((-1.0, -1.0, -1.5), (2.0, 1.0, 1.5)),
+        start_limit=(5.0, 5.0, 5.0),
+        position_limit=(10.0, 10.0, 10.0),
+        velocity_limit=(20.0, 20.0, 20.0),
+        action_bound=20.0,
+        drawing="heading",
+    )
+)
 
 
 class ChainedFormEnv(RestToRestEnv):
@@ -107,53 +194,4 @@ class ChainedFormEnv(RestToRestEnv):
     Yoshikawa et al., the underactuated manipulator's reduced model.
     """
 
-    system = "chained"
-    coordinates = ("xi1", "xi2", "xi3")
-    DEFAULT_START = (3.0, 0.5, 1.0)
-    DEFAULT_TARGET = (1.0, 1.0, 0.0)
-    START_RANGE = ((1.0, -1.0, -1.5), (4.0, 1.0, 1.5))
-    TARGET_RANGE = ((-1.0, -1.0, -1.5), (2.0, 1.0, 1.5))
-    START_LIMIT = (5.0, 5.0, 5.0)
-    POSITION_LIMIT = (10.0, 10.0, 10.0)
-    VELOCITY_LIMIT = (20.0, 20.0, 20.0)
-
-    params = NOMINAL_CHAINED
-
-    @staticmethod
-    def make_plant(p: Perturbation, params: ChainedParams) -> ChainedParams:
-        """The true plant: damping and friction of ``p``, input gains ``g (1 + ρ)``."""
-        g = p.input_gain
-        return replace(
-            params,
-            viscous=p.viscous,
-            coulomb=p.coulomb,
-            input_gain=(g[0] * (1 + p.model_error), g[1] * (1 + p.model_error)),
-        )
-
-    @staticmethod
-    def plant_step(
-        state: Sequence[Any], u1: Any, u2: Any, plant: ChainedParams, frictionless: bool, dt: float
-    ) -> Sequence[Any]:
-        """Exact under the hold when frictionless (:func:`chained_zoh`), RK4 otherwise."""
-        if frictionless:
-            return chained_zoh(*state, plant.input_gain[0] * u1, plant.input_gain[1] * u2, dt)
-        return rk4_components(chained_f, state, u1, u2, plant, dt)
-
-    @staticmethod
-    def true_start(start: Sequence[Any], p: Perturbation, plant: ChainedParams) -> list[Any]:
-        """``ξ(0)``: ``ξ2 = tan((1 + ε) arctan ξ2_0)`` (the θ error), plus the start offset, at rest."""
-        batch = isinstance(p.theta_error, np.ndarray)
-        tan, atan = (np.tan, np.arctan) if batch else (math.tan, math.atan)
-        xi2 = tan((1 + p.theta_error) * atan(start[1]))
-        o = p.start_offset
-        zero = np.zeros_like(xi2) if batch else 0.0
-        return [start[0] + o[0], xi2 + o[1], start[2] + o[2], zero, zero, zero]
-
-    @staticmethod
-    def expert_for(
-        nominal_start: Sequence[float], target: Sequence[float], cfg: TaskConfig, params: ChainedParams,
-        theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0,
-    ) -> SampledChainedExpert:
-        """The sampled-data expert (exact under the hold); ``theta_aware`` has no effect here."""
-        plan = plan_rest_to_rest(nominal_start, target, cfg.T, c)
-        return SampledChainedExpert(plan.sampled(cfg.dt), PDGains(kp, kd))
+    system = CHAINED

@@ -11,12 +11,118 @@ import numpy as np
 
 from chainedform import _validation as check
 from chainedform.controllers import PDGains, SampledManipulatorExpert, manipulator_plan
-from chainedform.dynamics import NOMINAL_MANIPULATOR, ManipulatorParams, manipulator_f, manipulator_zoh
+from chainedform.dynamics import (
+    NOMINAL_MANIPULATOR,
+    ManipulatorParams,
+    chi_to_xi,
+    chi_to_xi_components,
+    manipulator_f,
+    manipulator_zoh,
+    manipulator_zoh_step,
+    xi_to_chi,
+)
 from chainedform.dynamics._batch import nonzero
-from chainedform.envs.rest_to_rest import RestToRestEnv, TaskConfig, rk4_components
+from chainedform.envs.rest_to_rest import RestToRestEnv, rk4_components
 from chainedform.envs.scenarios import Perturbation
+from chainedform.systems import System, register_system
 
-__all__ = ["ManipulatorEnv"]
+__all__ = ["MANIPULATOR", "ManipulatorEnv"]
+
+
+def make_plant(p: Perturbation, params: ManipulatorParams) -> ManipulatorParams:
+    """The true link: ``L_CoP`` scaled by ``1 + ρ``, with damping, friction and gains.
+
+    The CoP offset ``δ = L_model − L_true`` enters as the centripetal term, and
+    ``θ̈ = (L_model / L_true) α2``.
+    """
+    r = 1 + p.model_error
+    true = replace(params, d3=params.d3 * r, I3=params.I3 * r * r)  # L_CoP scales by r
+    g = p.input_gain
+    return replace(
+        true,
+        viscous=(p.viscous, p.viscous),
+        coulomb=(p.coulomb, p.coulomb),
+        input_gain=(g[0], g[1] * params.L_cop / true.L_cop),
+        centripetal=params.L_cop - true.L_cop,
+    )
+
+
+def plant_step(
+    state: Sequence[Any], u1: Any, u2: Any, plant: ManipulatorParams, frictionless: bool, dt: float
+) -> Sequence[Any]:
+    """Exact under the hold when frictionless (:func:`manipulator_zoh`), RK4 otherwise."""
+    if frictionless:
+        g = plant.input_gain
+        return manipulator_zoh(*state, g[0] * u1, g[1] * u2, dt, centripetal=plant.centripetal)
+    return rk4_components(manipulator_f, state, u1, u2, plant, dt)
+
+
+def measure(state: Sequence[Any], plant: ManipulatorParams) -> Sequence[Any]:
+    """What the arm measures: the model's CoP, ``δ`` along link 3 from the true one."""
+    d = plant.centripetal
+    if not nonzero(d):
+        return state
+    x, y, th, xd, yd, thd = state
+    cos, sin = (np.cos, np.sin) if isinstance(th, np.ndarray) else (math.cos, math.sin)
+    c, s = cos(th), sin(th)
+    return (x + d * c, y + d * s, th, xd - d * s * thd, yd + d * c * thd, thd)
+
+
+def true_start(start: Sequence[Any], p: Perturbation, plant: ManipulatorParams) -> list[Any]:
+    """``χ(0)``: ``θ0 (1 + ε)`` plus the start offset, the true CoP ``δ`` behind the measured one."""
+    o = p.start_offset
+    th = start[2] * (1 + p.theta_error) + o[2]
+    d = plant.centripetal
+    batch = isinstance(th, np.ndarray)
+    cos, sin = (np.cos, np.sin) if batch else (math.cos, math.sin)
+    zero = np.zeros_like(th) if batch else 0.0
+    return [start[0] + o[0] - d * cos(th), start[1] + o[1] - d * sin(th), th, zero, zero, zero]
+
+
+def expert(
+    start: Sequence[float], target: Sequence[float], T: float, dt: float, params: ManipulatorParams,
+    theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0,
+) -> SampledManipulatorExpert:
+    """The paper's law at the samples, or the θ-aware variant (planned with the nominal link)."""
+    plan = manipulator_plan(start, target, T, c, params)
+    return SampledManipulatorExpert.from_plan(plan, dt, PDGains(kp, kd), params, theta_aware)
+
+
+def _chi_to_xi_components(x: Any, y: Any, th: Any, xd: Any, yd: Any, thd: Any, params: ManipulatorParams) -> Any:
+    return chi_to_xi_components(x, y, th, xd, yd, thd, params.L_cop)
+
+
+MANIPULATOR = register_system(
+    System(
+        name="manipulator",
+        env_id="chainedform/Manipulator-v0",
+        coordinates=("x", "y", "theta"),
+        symbols=("x", "y", "θ"),
+        units=("m", "m", "rad"),
+        inputs=("alpha1", "alpha2"),
+        params=NOMINAL_MANIPULATOR,
+        f=manipulator_f,
+        nominal_step=manipulator_zoh_step,
+        to_chained=chi_to_xi,
+        from_chained=xi_to_chi,
+        chained_components=_chi_to_xi_components,
+        expert=expert,
+        make_plant=make_plant,
+        plant_step=plant_step,
+        true_start=true_start,
+        measure=measure,
+        config="manipulator.yaml",
+        default_start=(3.33, 1.0, 0.46),
+        default_target=(1.33, 0.0, 0.78),
+        start_range=((2.5, 0.5, 0.2), (3.5, 1.5, 0.6)),
+        target_range=((1.0, -0.3, 0.5), (1.6, 0.3, 0.9)),
+        start_limit=(5.0, 5.0, 1.2),
+        position_limit=(10.0, 10.0, 1.4),
+        velocity_limit=(20.0, 20.0, 50.0),
+        action_bound=30.0,
+        drawing="link",
+    )
+)
 
 
 class ManipulatorEnv(RestToRestEnv):
@@ -108,15 +214,7 @@ class ManipulatorEnv(RestToRestEnv):
     Nakayama & Ito (state-transition control); Yoshikawa et al. (reduced model at the CoP).
     """
 
-    system = "manipulator"
-    coordinates = ("x", "y", "theta")
-    DEFAULT_START = (3.33, 1.0, 0.46)
-    DEFAULT_TARGET = (1.33, 0.0, 0.78)
-    START_RANGE = ((2.5, 0.5, 0.2), (3.5, 1.5, 0.6))
-    TARGET_RANGE = ((1.0, -0.3, 0.5), (1.6, 0.3, 0.9))
-    START_LIMIT = (5.0, 5.0, 1.2)
-    VELOCITY_LIMIT = (20.0, 20.0, 50.0)
-    DEFAULT_ACTION_BOUND = 30.0
+    system = MANIPULATOR
 
     def __init__(
         self,
@@ -134,62 +232,3 @@ class ManipulatorEnv(RestToRestEnv):
         self.START_LIMIT = (5.0, 5.0, min(1.2, theta_limit - 0.1))  # type: ignore[misc]
         self.params = params
         super().__init__(*args, **kwargs)
-
-    @staticmethod
-    def make_plant(p: Perturbation, params: ManipulatorParams) -> ManipulatorParams:
-        """The true link: ``L_CoP`` scaled by ``1 + ρ``, with damping, friction and gains.
-
-        The CoP offset ``δ = L_model − L_true`` enters as the centripetal term, and
-        ``θ̈ = (L_model / L_true) α2``.
-        """
-        r = 1 + p.model_error
-        true = replace(params, d3=params.d3 * r, I3=params.I3 * r * r)  # L_CoP scales by r
-        g = p.input_gain
-        return replace(
-            true,
-            viscous=(p.viscous, p.viscous),
-            coulomb=(p.coulomb, p.coulomb),
-            input_gain=(g[0], g[1] * params.L_cop / true.L_cop),
-            centripetal=params.L_cop - true.L_cop,
-        )
-
-    @staticmethod
-    def plant_step(
-        state: Sequence[Any], u1: Any, u2: Any, plant: ManipulatorParams, frictionless: bool, dt: float
-    ) -> Sequence[Any]:
-        """Exact under the hold when frictionless (:func:`manipulator_zoh`), RK4 otherwise."""
-        if frictionless:
-            g = plant.input_gain
-            return manipulator_zoh(*state, g[0] * u1, g[1] * u2, dt, centripetal=plant.centripetal)
-        return rk4_components(manipulator_f, state, u1, u2, plant, dt)
-
-    @staticmethod
-    def measure(state: Sequence[Any], plant: ManipulatorParams) -> Sequence[Any]:
-        """What the arm measures: the model's CoP, ``δ`` along link 3 from the true one."""
-        d = plant.centripetal
-        if not nonzero(d):
-            return state
-        x, y, th, xd, yd, thd = state
-        cos, sin = (np.cos, np.sin) if isinstance(th, np.ndarray) else (math.cos, math.sin)
-        c, s = cos(th), sin(th)
-        return (x + d * c, y + d * s, th, xd - d * s * thd, yd + d * c * thd, thd)
-
-    @staticmethod
-    def true_start(start: Sequence[Any], p: Perturbation, plant: ManipulatorParams) -> list[Any]:
-        """``χ(0)``: ``θ0 (1 + ε)`` plus the start offset, the true CoP ``δ`` behind the measured one."""
-        o = p.start_offset
-        th = start[2] * (1 + p.theta_error) + o[2]
-        d = plant.centripetal
-        batch = isinstance(th, np.ndarray)
-        cos, sin = (np.cos, np.sin) if batch else (math.cos, math.sin)
-        zero = np.zeros_like(th) if batch else 0.0
-        return [start[0] + o[0] - d * cos(th), start[1] + o[1] - d * sin(th), th, zero, zero, zero]
-
-    @staticmethod
-    def expert_for(
-        nominal_start: Sequence[float], target: Sequence[float], cfg: TaskConfig, params: ManipulatorParams,
-        theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0,
-    ) -> SampledManipulatorExpert:
-        """The paper's law at the samples, or the θ-aware variant (planned with the nominal link)."""
-        plan = manipulator_plan(nominal_start, target, cfg.T, c, params)
-        return SampledManipulatorExpert.from_plan(plan, cfg.dt, PDGains(kp, kd), params, theta_aware)

@@ -57,7 +57,7 @@ class Renderer:
 
     def __init__(self, env: Any, human: bool = False) -> None:
         self.human = human
-        self.manipulator = env.system == "manipulator"
+        self.manipulator = env.system.drawing == "link"
         w, h = FRAME_SIZE
         if human:
             import matplotlib

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from chainedform import _validation as check
 from chainedform.dynamics import rk4_hold
+from chainedform.systems import System
 from chainedform.envs.scenarios import DRAW_NORMALS, DRAW_UNIFORMS, Perturbation, Scenario, get_scenario
 
 __all__ = [
@@ -345,16 +346,7 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
-    # set by the subclasses
-    system: ClassVar[str]
-    coordinates: ClassVar[tuple[str, str, str]]
-    DEFAULT_START: ClassVar[tuple[float, float, float]]
-    DEFAULT_TARGET: ClassVar[tuple[float, float, float]]
-    START_RANGE: ClassVar[tuple[tuple[float, float, float], tuple[float, float, float]]]
-    TARGET_RANGE: ClassVar[tuple[tuple[float, float, float], tuple[float, float, float]]]
-    POSITION_LIMIT: ClassVar[tuple[float, float, float]]
-    VELOCITY_LIMIT: ClassVar[tuple[float, float, float]]
-    DEFAULT_ACTION_BOUND: ClassVar[float] = 20.0
+    system: ClassVar[System]  # set by the subclasses: the plant of the registry
     params: Any = None  # the nominal model the expert uses (and the plant's unperturbed parameters)
 
     def __init__(
@@ -382,10 +374,19 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 f"unknown argument(s) {sorted(unknown)} for {type(self).__name__}: "
                 f"allowed {', '.join(dict.fromkeys(allowed))}"
             )
+        system = self.system
+        self.coordinates = system.coordinates
+        self.DEFAULT_START, self.DEFAULT_TARGET = system.default_start, system.default_target
+        self.START_RANGE, self.TARGET_RANGE = system.start_range, system.target_range
+        self.POSITION_LIMIT = getattr(self, "POSITION_LIMIT", system.position_limit)
+        self.START_LIMIT = getattr(self, "START_LIMIT", system.start_limit)
+        self.VELOCITY_LIMIT = system.velocity_limit
+        if self.params is None:
+            self.params = system.params
         T = check.positive("T", T)
         dt = check.positive("dt", dt)
         check.steps_per_period(T, dt)
-        bound = self.DEFAULT_ACTION_BOUND if action_bound is None else action_bound
+        bound = system.action_bound if action_bound is None else action_bound
         if np.ndim(bound) == 0:
             b = check.positive("action_bound", bound)
             low, high = (-b, -b), (b, b)
@@ -459,47 +460,6 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 f"{name} = {p.tolist()} is outside the allowed region |{', '.join(self.coordinates)}| <= {list(lim)}"
             )
 
-    START_LIMIT: ClassVar[tuple[float, float, float]]
-
-    # System hooks: static and component-wise (floats here, arrays over the batch in the vector
-    # env), so that both envs run the same code.
-    @staticmethod
-    def make_plant(p: Perturbation, params: Any) -> Any:
-        """The true plant of an episode under perturbation ``p``, from the nominal ``params``."""
-        raise NotImplementedError
-
-    @staticmethod
-    def plant_step(state: Sequence[Any], u1: Any, u2: Any, plant: Any, frictionless: bool, dt: float) -> Sequence[Any]:
-        """The plant's true state after holding the input ``(u1, u2)`` for ``dt``.
-
-        ``frictionless`` is ``plant.is_frictionless``, evaluated once per episode.
-        """
-        raise NotImplementedError
-
-    @staticmethod
-    def true_start(start: Sequence[Any], p: Perturbation, plant: Any) -> Sequence[Any]:
-        """The plant's true state at ``t = 0`` (at rest), from the episode's start and ``p``."""
-        raise NotImplementedError
-
-    @staticmethod
-    def measure(state: Sequence[Any], plant: Any) -> Sequence[Any]:
-        """The measured state in the env's coordinates, from the plant's true state."""
-        return state
-
-    @staticmethod
-    def expert_for(
-        nominal_start: Sequence[float],
-        target: Sequence[float],
-        cfg: TaskConfig,
-        params: Any,
-        theta_aware: bool,
-        kp: float,
-        kd: float,
-        c: float,
-    ) -> Any:
-        """The sampled-data expert of an episode, planned from ``nominal_start`` to ``target``."""
-        raise NotImplementedError
-
     # ------------------------------------------------------------------ API
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         """Hold ``action`` (clipped to the bounds) for ``dt``; see the class docstring."""
@@ -521,12 +481,12 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             n = self.np_random.standard_normal(2)
             u1 = noisy_input(u1, pert.actuator_noise, lo[0], hi[0], float(n[0]))
             u2 = noisy_input(u2, pert.actuator_noise, lo[1], hi[1], float(n[1]))
-        state = self.plant_step(self._state, u1, u2, self._plant, self._frictionless, self.cfg.dt)
+        state = self.system.plant_step(self._state, u1, u2, self._plant, self._frictionless, self.cfg.dt)
         self._k += 1
         if self._k == pert.impulse_step:
             state = kick(state, pert.impulse)
         self._state = state
-        m = self.measure(state, self._plant)
+        m = self.system.measure(state, self._plant)
         self._path.append(m[:3])
         return self._finish_step(m, a1 * a1 + a2 * a2)
 
@@ -565,13 +525,13 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self.scenario,
         )
         self._pert = self.scenario.perturbation(u, g, self._n, self._npp)
-        self._plant = self.make_plant(self._pert, self.params)
+        self._plant = self.system.make_plant(self._pert, self.params)
         self._frictionless = self._plant.is_frictionless
         self._nominal = nominal
         self._target = target
         # the expert plans from the nominal start; the plant starts at `start` (then perturbed)
-        self._state = self.true_start(start, self._pert, self._plant)
-        m = self.measure(self._state, self._plant)
+        self._state = self.system.true_start(start, self._pert, self._plant)
+        m = self.system.measure(self._state, self._plant)
         dp = (m[0] - target[0], m[1] - target[1], m[2] - target[2])
         dv = (m[3], m[4], m[5])
         d = error_distance(dp, dv, self.cfg.velocity_weight)
@@ -660,16 +620,25 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """This episode's draw from the scenario."""
         return self._pert
 
-    def make_expert(self, theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0) -> Any:
-        """The sampled-data expert for this episode, planned from the nominal start.
+    def make_expert(
+        self,
+        theta_aware: bool = False,
+        kp: float = 1.0,
+        kd: float = 1.0,
+        c: float = 1.0,
+        start: Sequence[float] | None = None,
+    ) -> Any:
+        """The sampled-data expert for this episode (see :attr:`System.expert`).
 
         Args:
             theta_aware: on the manipulator, the variant that accounts for the hold on ``α``.
             kp: PD proportional gain.
             kd: PD derivative gain.
             c: transition value of the plan.
+            start: the positions to plan from; None: the nominal start (the paper's expert).
         """
-        return self.expert_for(self.nominal_start, self.target, self.cfg, self.params, theta_aware, kp, kd, c)
+        s = self.nominal_start if start is None else start
+        return self.system.expert(s, self.target, self.cfg.T, self.cfg.dt, self.params, theta_aware, kp, kd, c)
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> NDArray[np.uint8] | None:

@@ -178,7 +178,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             lo, hi = cfg.action_low, cfg.action_high
             a1 = noisy_input(a1, pert.actuator_noise, lo[0], hi[0], z[:, 0])
             a2 = noisy_input(a2, pert.actuator_noise, lo[1], hi[1], z[:, 1])
-        x = stacked(env.plant_step(self._x, a1, a2, self._plant, self._frictionless, cfg.dt))
+        x = stacked(env.system.plant_step(self._x, a1, a2, self._plant, self._frictionless, cfg.dt))
         k = self._k
         k += 1
         if self._impulse:
@@ -290,13 +290,13 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         )
         if full or not self._same_plant:
             pert = env.scenario.perturbation(u, g, self._n, self._npp)
-            plant = env.make_plant(pert, env.params)
+            plant = env.system.make_plant(pert, env.params)
         else:  # the perturbation and plant of every episode are those in place: take K of them
             heads = self._heads.get(len(idx))
             if heads is None:
                 heads = self._heads[len(idx)] = (_head(self._pert, len(idx)), _head(self._plant, len(idx)))
             pert, plant = heads
-        x0 = env.true_start(start, pert, plant)
+        x0 = env.system.true_start(start, pert, plant)
         x = np.array(x0, dtype=np.float64)
         # the start's potential and the check that it is in the workspace: the caller's, once it
         # has measured every sub-env
@@ -351,7 +351,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         target, then velocity (the target is at rest).
         """
         env = self.env
-        m = env.measure(self._x, self._plant)
+        m = env.system.measure(self._x, self._plant)
         if m is not self._x:
             m = np.array(m)
         self._m_true = m
@@ -459,10 +459,18 @@ class ExpertView:
         """The episode's target."""
         return tuple(float(v) for v in self.vec._target[:, self.i])  # type: ignore[return-value]
 
-    def make_expert(self, theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0) -> Any:
+    def make_expert(
+        self,
+        theta_aware: bool = False,
+        kp: float = 1.0,
+        kd: float = 1.0,
+        c: float = 1.0,
+        start: Any = None,
+    ) -> Any:
         """The single env's expert for this sub-env's episode (see ``RestToRestEnv.make_expert``)."""
         env = self.vec.env
-        return env.expert_for(self.nominal_start, self.target, env.cfg, env.params, theta_aware, kp, kd, c)
+        s = self.nominal_start if start is None else start
+        return env.system.expert(s, self.target, env.cfg.T, env.cfg.dt, env.params, theta_aware, kp, kd, c)
 
 
 class ChainedFormVectorEnv(RestToRestVectorEnv):

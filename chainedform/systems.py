@@ -1,0 +1,141 @@
+"""The system registry: one entry per plant, everything the rest of the library needs to know of it.
+
+A :class:`System` carries what used to be spread over the package as ``system == "manipulator"``
+checks: the nominal parameters, the right-hand side and the exact held-input step, the coordinate
+and input names with their units, the map to the chained form ``ξ``, the expert factory, the
+shipped training config, the default start, target and random ranges, the bounds, the hooks by
+which a scenario's perturbation makes the true plant, and how a frame is drawn.
+
+A plant is its own module that builds one :class:`System` and calls :func:`register_system`; the
+envs, the vector envs, the policies and the CLI read the registry and nothing else (see README,
+"Adding a system", and ``examples/new_system.py``).
+
+The plant hooks are component-wise: each state component is a Python float (the single env's
+fast path) or an array over a batch of sub-envs (the vector env), so both run the same code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["SYSTEMS", "System", "get_system", "register_system", "system_names"]
+
+Point = tuple[float, float, float]
+Box = tuple[Point, Point]
+
+
+@dataclass(frozen=True)
+class System:
+    """One plant of the registry.
+
+    State: 3 positions then their 3 velocities, in the system's own coordinates; input: 2 numbers
+    held over a sample (zero-order hold).
+
+    Attributes:
+        name: the registry key (``"chained"``, ``"manipulator"``, ...).
+        env_id: the Gymnasium id of its rest-to-rest env.
+        coordinates: names of the 3 positions (ASCII, as in JSON files).
+        symbols: the same for plots and tables (``"ξ1"``, ``"θ"``).
+        units: unit of each position (``""`` for none).
+        inputs: names of the 2 inputs.
+        params: the nominal model (the expert's; the plant's unperturbed parameters).
+        f: right-hand side ``f(t, x (..., 6), u (..., 2), params) -> ẋ (..., 6)``.
+        nominal_step: the nominal model's exact held-input step ``(x (..., 6), u (..., 2), dt) ->
+            x' (..., 6)`` (arrays), which the baselines linearise.
+        to_chained: ``(x (..., 6), params) -> ξ (..., 6)``, the map to the chained form.
+        from_chained: ``(ξ (..., 6), params) -> x (..., 6)``, its inverse.
+        chained_components: ``(x1, ..., x6, params) -> (ξ1, ..., ξ̇3)``, :attr:`to_chained` on
+            floats (or arrays), the fast path of a per-step feature.
+        expert: ``(start, target, T, dt, params, theta_aware, kp, kd, c) -> expert`` the sampled-data
+            expert planned from ``start`` to ``target`` (positions, at rest); the expert has
+            ``input_at(k, x)`` (see :class:`chainedform.types.SampledExpert`).
+        make_plant: ``(perturbation, params) -> plant``: the true plant of an episode.
+        plant_step: ``(state, u1, u2, plant, frictionless, dt) -> state``: the true plant's state
+            after holding ``(u1, u2)`` for ``dt`` (component-wise); ``frictionless`` is
+            ``plant.is_frictionless``, evaluated once per episode.
+        true_start: ``(start, perturbation, plant) -> state``: the plant's true state at ``t = 0``.
+        measure: ``(state, plant) -> state``: what the env measures, in its coordinates.
+        config: file name of the shipped training config in ``chainedform/configs``.
+        default_start: start positions of the default episode.
+        default_target: target positions of the default episode.
+        start_range: ``(low, high)`` box of a ``"random"`` start.
+        target_range: ``(low, high)`` box of a ``"random"`` target.
+        start_limit: ``|start_i| ≤`` this for a start or target given by the user.
+        position_limit: observation bound (and termination) of the positions.
+        velocity_limit: observation bound (and termination) of the velocities.
+        action_bound: default ``b`` of the action box ``[−b, b]²``.
+        drawing: how :mod:`chainedform.envs.rendering` draws a pose: ``"link"`` (a link to scale,
+            its pose ``(x, y, θ)`` and ``params.L_cop``) or ``"heading"`` (an arrow at
+            ``(p1, p3)`` heading ``arctan p2``).
+    """
+
+    name: str
+    env_id: str
+    coordinates: tuple[str, str, str]
+    symbols: tuple[str, str, str]
+    units: tuple[str, str, str]
+    inputs: tuple[str, str]
+    params: Any
+    f: Callable[..., NDArray[np.float64]]
+    nominal_step: Callable[..., NDArray[np.float64]]
+    to_chained: Callable[..., NDArray[np.float64]]
+    from_chained: Callable[..., NDArray[np.float64]]
+    chained_components: Callable[..., tuple[Any, ...]]
+    expert: Callable[..., Any]
+    make_plant: Callable[..., Any]
+    plant_step: Callable[..., Sequence[Any]]
+    true_start: Callable[..., Sequence[Any]]
+    measure: Callable[..., Sequence[Any]]
+    config: str
+    default_start: Point
+    default_target: Point
+    start_range: Box
+    target_range: Box
+    start_limit: Point
+    position_limit: Point
+    velocity_limit: Point
+    action_bound: float = 20.0
+    drawing: str = "heading"
+
+    def reference(self, expert: Any, params: Any = None) -> NDArray[np.float64]:
+        """The expert's sampled plan ``(K + 1, 6)`` in this system's coordinates (``params``: the model's)."""
+        p = self.params if params is None else params
+        return np.asarray(self.from_chained(np.asarray(expert.reference_xi), p), dtype=np.float64)
+
+
+SYSTEMS: dict[str, System] = {}
+"""The registered systems by name, in registration order."""
+
+
+def register_system(system: System, *, replace: bool = False) -> System:
+    """Add ``system`` to the registry (once; ``replace`` to redefine it) and return it."""
+    if not isinstance(system, System):
+        raise TypeError(f"register_system takes a System, got {type(system).__name__}")
+    if system.name in SYSTEMS and not replace and SYSTEMS[system.name] is not system:
+        raise ValueError(f"system {system.name!r} is registered already (pass replace=True to redefine it)")
+    SYSTEMS[system.name] = system
+    return system
+
+
+def system_names() -> list[str]:
+    """The registered systems' names."""
+    return list(SYSTEMS)
+
+
+def get_system(name: str | System) -> System:
+    """The registered system ``name`` (a :class:`System` is returned as is).
+
+    Raises:
+        ValueError: no system of that name; the message lists the registered ones.
+    """
+    if isinstance(name, System):
+        return name
+    try:
+        return SYSTEMS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown system {name!r}: allowed {', '.join(SYSTEMS) or 'none registered'}") from None
