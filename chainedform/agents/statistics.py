@@ -1,0 +1,243 @@
+"""Statistics of a benchmark: robust point estimates with bootstrap confidence intervals.
+
+The methodology is rliable's (Agarwal et al., "Deep Reinforcement Learning at the Edge of the
+Statistical Precipice", NeurIPS 2021): report the median and the interquartile mean (IQM) with
+percentile-bootstrap confidence intervals, and performance profiles instead of a single number.
+Here the measure is an error (lower is better) instead of a score, so a profile counts the
+episodes with error ≤ τ.
+
+The bootstrap is :func:`scipy.stats.bootstrap` with ``method="percentile"``, rliable's choice:
+
+* the median is a non-smooth statistic (an order statistic), and BCa's acceleration is estimated
+  by the jackknife, which is inconsistent for the median: BCa's second-order correction does not
+  hold there, while the percentile interval is transformation-respecting and range-preserving
+  (never below 0 for an error);
+* it needs only the resampled statistics, computed vectorised, and no jackknife pass of ``n``
+  extra evaluations; results are comparable with rliable's published intervals.
+
+Every interval is deterministic under ``seed`` (a :class:`numpy.random.Generator` is drawn from
+it). A sample whose values are all equal has the interval ``[v, v]`` without any resampling.
+"""
+
+from __future__ import annotations
+
+import inspect
+import numbers
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import stats
+
+__all__ = ["MIN_EPISODES", "N_RESAMPLES", "iqm", "performance_profile", "ratio_ci", "summarize_errors"]
+
+MIN_EPISODES = 10
+"""Fewest episodes a confidence interval is computed from.
+
+With ``n`` episodes the widest distribution-free interval of the median, ``[x_(1), x_(n)]``,
+covers it with probability ``1 − 2^(1−n)``: below 6 episodes no interval drawn from the data
+reaches 95 % at all, and the percentile bootstrap, narrower than the range, undercovers even
+more. At 10 episodes the exact order-statistic interval ``[x_(2), x_(9)]`` covers 97.9 %, and the
+IQM averages 6 values (2 trimmed at each end) instead of degenerating into a plain mean.
+"""
+
+N_RESAMPLES = 10_000
+"""Default bootstrap resamples: the Monte-Carlo error of a 2.5 % percentile is then ≈ 0.16 % in
+probability, well below the sampling error of 100 episodes, at ≈ 0.1 s per summary."""
+
+_BATCH_ELEMENTS = 2**22
+"""Resampled values held in memory at once (32 MiB of float64), whatever the sample size."""
+
+_RNG_KEYWORD = "rng" if "rng" in inspect.signature(stats.bootstrap).parameters else "random_state"
+"""scipy ≥ 1.15 takes the Generator as ``rng``; earlier versions as ``random_state``."""
+
+
+def _sample(name: str, values: ArrayLike) -> NDArray[np.float64]:
+    try:
+        v = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a 1-D sequence of finite numbers, got {values!r}") from None
+    if v.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D sequence of finite numbers, got shape {v.shape}")
+    if v.size == 0:
+        raise ValueError(f"{name} must not be empty")
+    if not np.all(np.isfinite(v)):
+        bad = int(np.count_nonzero(~np.isfinite(v)))
+        raise ValueError(f"{name} must be finite, got {bad} non-finite value(s) among {v.size}")
+    return v
+
+
+def _interval_sample(name: str, values: ArrayLike) -> NDArray[np.float64]:
+    v = _sample(name, values)
+    if v.size < MIN_EPISODES:
+        raise ValueError(
+            f"episodes must be at least {MIN_EPISODES} for a confidence interval, got {v.size} ({name})"
+        )
+    return v
+
+
+def _bootstrap_options(confidence: Any, n_resamples: Any, seed: Any) -> dict[str, Any]:
+    if not (isinstance(confidence, numbers.Real) and not isinstance(confidence, bool) and 0 < confidence < 1):
+        raise ValueError(f"confidence must be a number in (0, 1), got {confidence!r}")
+    if not (isinstance(n_resamples, numbers.Integral) and not isinstance(n_resamples, bool) and n_resamples >= 1):
+        raise ValueError(f"n_resamples must be an integer >= 1, got {n_resamples!r}")
+    if not (isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and seed >= 0):
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    return {"confidence_level": float(confidence), "n_resamples": int(n_resamples),
+            _RNG_KEYWORD: np.random.default_rng(int(seed))}
+
+
+def _iqm(x: NDArray[np.float64], axis: int = -1) -> NDArray[np.float64]:
+    return np.asarray(stats.trim_mean(x, 0.25, axis=axis))
+
+
+def _median(x: NDArray[np.float64], axis: int = -1) -> NDArray[np.float64]:
+    return np.asarray(np.median(x, axis=axis))
+
+
+def _percentile_interval(
+    data: tuple[NDArray[np.float64], ...],
+    statistic: Callable[..., NDArray[np.float64]],
+    options: dict[str, Any],
+) -> list[float]:
+    n = max(x.size for x in data)
+    res = stats.bootstrap(data, statistic, method="percentile", vectorized=True, paired=False,
+                          batch=max(1, _BATCH_ELEMENTS // n), **options)
+    return [float(res.confidence_interval.low), float(res.confidence_interval.high)]
+
+
+def iqm(values: ArrayLike) -> float:
+    """The interquartile mean: the mean of the middle 50 % of ``values``.
+
+    As rliable and ``scipy.stats.trim_mean(values, 0.25)``: ``⌊n/4⌋`` values are trimmed from each
+    end (none for ``n < 4``, where the IQM is the mean).
+
+    Args:
+        values: a 1-D sample of finite numbers, not empty.
+
+    Returns:
+        The IQM; exactly ``v`` if every value is ``v``.
+
+    Raises:
+        ValueError: ``values`` is empty, not 1-D, or not finite.
+    """
+    v = _sample("values", values)
+    if v.min() == v.max():
+        # the mean of n copies of v is not always v in floating point (3 × 0.1 / 3 ≠ 0.1)
+        return float(v[0])
+    return float(_iqm(v))
+
+
+def summarize_errors(
+    values: ArrayLike,
+    *,
+    confidence: float = 0.95,
+    n_resamples: int = N_RESAMPLES,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Point estimates of an error sample and percentile-bootstrap intervals of its median and IQM.
+
+    Args:
+        values: one error per episode, at least :data:`MIN_EPISODES` finite numbers.
+        confidence: the confidence level of both intervals; the keys stay ``ci95_*`` (the schema
+            of a benchmark result), so change it only knowingly.
+        n_resamples: bootstrap resamples.
+        seed: seeds the resampling; the same seed gives the same intervals.
+
+    Returns:
+        ``{"median", "iqm", "mean", "p95", "max": float, "ci95_median", "ci95_iqm": [lo, hi]}``,
+        plain Python floats, JSON-ready. If every value is ``v``, every entry is ``v``.
+
+    Raises:
+        ValueError: fewer than :data:`MIN_EPISODES` values, a non-finite value, or an invalid
+            ``confidence``, ``n_resamples`` or ``seed``.
+    """
+    v = _interval_sample("values", values)
+    options = _bootstrap_options(confidence, n_resamples, seed)
+    if v.min() == v.max():
+        c = float(v[0])
+        return {"median": c, "iqm": c, "mean": c, "p95": c, "max": c, "ci95_median": [c, c], "ci95_iqm": [c, c]}
+    return {
+        "median": float(np.median(v)),
+        "iqm": float(_iqm(v)),
+        "mean": float(np.mean(v)),
+        "p95": float(np.percentile(v, 95)),
+        "max": float(np.max(v)),
+        "ci95_median": _percentile_interval((v,), _median, options),
+        "ci95_iqm": _percentile_interval((v,), _iqm, options),
+    }
+
+
+def ratio_ci(
+    base_values: ArrayLike,
+    other_values: ArrayLike,
+    *,
+    confidence: float = 0.95,
+    n_resamples: int = N_RESAMPLES,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """The ratio of medians ``median(base) / median(other)`` with a percentile-bootstrap interval.
+
+    "``other`` cuts ``base``'s median error ``ratio``× (CI lo–hi)". The two samples are resampled
+    independently (``paired=False``): they are different policies' episodes, and their sizes may
+    differ.
+
+    Args:
+        base_values: the reference policy's errors, at least :data:`MIN_EPISODES` finite numbers.
+        other_values: the compared policy's errors, at least :data:`MIN_EPISODES` finite numbers,
+            all > 0: a resampled median is one of the sample's values, so this is exactly what keeps
+            every resampled denominator positive.
+        confidence: the confidence level of the interval.
+        n_resamples: bootstrap resamples.
+        seed: seeds the resampling; the same seed gives the same interval.
+
+    Returns:
+        ``{"ratio": float, "ci95": [lo, hi]}``, plain Python floats, JSON-ready; ``[r, r]`` if both
+        samples are constant.
+
+    Raises:
+        ValueError: too few or non-finite values, a value of ``other_values`` ≤ 0, or an invalid
+            ``confidence``, ``n_resamples`` or ``seed``.
+    """
+    b = _interval_sample("base_values", base_values)
+    o = _interval_sample("other_values", other_values)
+    if o.min() <= 0:
+        raise ValueError(f"other_values must all be > 0 (the denominator of the ratio), got min {o.min()!r}")
+    options = _bootstrap_options(confidence, n_resamples, seed)
+    ratio = float(np.median(b) / np.median(o))
+    if b.min() == b.max() and o.min() == o.max():
+        return {"ratio": ratio, "ci95": [ratio, ratio]}
+
+    def statistic(x: NDArray[np.float64], y: NDArray[np.float64], axis: int = -1) -> NDArray[np.float64]:
+        return _median(x, axis) / _median(y, axis)
+
+    return {"ratio": ratio, "ci95": _percentile_interval((b, o), statistic, options)}
+
+
+def performance_profile(
+    values_by_policy: Mapping[str, ArrayLike],
+    thresholds: ArrayLike,
+) -> dict[str, list[float]]:
+    """The performance profile of rliable on an error: the fraction of episodes with error ≤ τ.
+
+    ``P(τ) = #{i : e_i ≤ τ} / n`` for each threshold τ, a non-decreasing step function of τ.
+
+    Args:
+        values_by_policy: each policy's errors, one per episode (finite, not empty).
+        thresholds: the τ at which the profile is evaluated (finite, not empty), any order.
+
+    Returns:
+        For each policy, ``P(τ)`` at each threshold, in the order of ``thresholds``.
+
+    Raises:
+        ValueError: no policy, or an empty or non-finite sample or ``thresholds``.
+    """
+    if not values_by_policy:
+        raise ValueError("values_by_policy must name at least one policy")
+    tau = _sample("thresholds", thresholds)
+    profile = {}
+    for name, values in values_by_policy.items():
+        e = np.sort(_sample(f"values_by_policy[{name!r}]", values))
+        profile[name] = (np.searchsorted(e, tau, side="right") / e.size).tolist()
+    return profile
