@@ -336,9 +336,67 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- benchmark
+
+
+def _add_benchmark(subparsers: Any) -> None:
+    from chainedform.agents.benchmark import COMPOSED
+    from chainedform.agents.policies import model_free_policies
+
+    p = subparsers.add_parser(
+        "benchmark",
+        help="every policy on every scenario: a table with 95 %% confidence intervals",
+        description="Run every --policies entry on every --scenarios entry for --episodes held-out "
+        "episodes (episode j reset with seed S + j, the same episodes for every policy) and write "
+        "benchmark.json, benchmark.md (scenarios x policies, the best per row in bold) and "
+        "benchmark.png into --out. Per cell: the terminal position error's median, IQM, mean, p95, "
+        "max, 95 %% bootstrap intervals of the median and the IQM, success rate, effort. Defaults: "
+        f"policies {','.join(model_free_policies())}; scenarios: every scenario and {COMPOSED}.",
+    )
+    p.add_argument("--env", required=True, metavar="ID",
+                   help="chainedform/Manipulator-v0 or chainedform/ChainedForm-v0")
+    p.add_argument("--policies", metavar="P,...", help="policy specs, comma-separated")
+    p.add_argument("--scenarios", metavar="S,...", help="scenario names, comma-separated")
+    p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes per cell (default 100)")
+    p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder of the three files")
+    p.add_argument("--force", action="store_true", help="replace an earlier benchmark in --out")
+    p.set_defaults(func=_benchmark)
+
+
+def _benchmark(args: argparse.Namespace) -> int:
+    from chainedform.agents.benchmark import benchmark
+    from chainedform.agents.report import BENCHMARK_FILES, markdown_table, write_benchmark
+
+    if not args.force:  # before the run, not after it
+        _refuse_overwrite([args.out / f for f in BENCHMARK_FILES if (args.out / f).exists()],
+                          "pass --force to overwrite, or choose another --out")
+    if args.out.exists() and not args.out.is_dir():
+        raise ValueError(f"argument --out: {args.out} exists and is not a folder")
+    try:
+        result = benchmark(args.env, args.policies, args.scenarios, args.episodes, args.seed)
+    except ValueError as e:
+        raise ValueError(f"argument --{_benchmark_argument(str(e))}: {e}") from None
+    print(markdown_table(result))
+    for path in write_benchmark(result, args.out, force=args.force):
+        print(f"wrote {path}")
+    return 0
+
+
+def _benchmark_argument(message: str) -> str:
+    """The option a library error of :func:`~chainedform.agents.benchmark.benchmark` is about."""
+    for word, option in (("polic", "policies"), ("scenario", "scenarios"), ("episodes", "episodes"),
+                         ("seed", "seed"), ("env", "env")):
+        if message.lower().startswith(("unknown " + word, word)) or f" {word}" in message.split(":")[0]:
+            return option
+    return "env"
+
+
 # --------------------------------------------------------------------------- main
 
-_COMMANDS: list[Callable[[Any], None]] = [_add_reproduce, _add_simulate, _add_evaluate, _add_train, _add_compare]
+_COMMANDS: list[Callable[[Any], None]] = [
+    _add_reproduce, _add_simulate, _add_evaluate, _add_train, _add_compare, _add_benchmark,
+]
 """Functions that register one subcommand each (see the module docstring)."""
 
 

@@ -69,6 +69,8 @@ class System:
         position_limit: observation bound (and termination) of the positions.
         velocity_limit: observation bound (and termination) of the velocities.
         action_bound: default ``b`` of the action box ``[−b, b]²``.
+        lqr_weights: ``(Q, R, Q_f)`` of the ``tvlqr`` baseline on this system (numbers, diagonals
+            or matrices; chosen on validation episodes).
         drawing: how :mod:`chainedform.envs.rendering` draws a pose: ``"link"`` (a link to scale,
             its pose ``(x, y, θ)`` and ``params.L_cop``) or ``"heading"`` (an arrow at
             ``(p1, p3)`` heading ``arctan p2``).
@@ -100,6 +102,7 @@ class System:
     position_limit: Point
     velocity_limit: Point
     action_bound: float = 20.0
+    lqr_weights: tuple[Any, Any, Any] = (1.0, 0.1, 100.0)
     drawing: str = "heading"
 
     def reference(self, expert: Any, params: Any = None) -> NDArray[np.float64]:

@@ -72,7 +72,7 @@ def test_a_zero_residual_agent_is_the_expert(agents):
     # 100 steps, all of the warm-up: the residual is exactly zero, so the episodes are the expert's
     spec = f"residual:{agents['Manipulator-v0', True]}"
     assert evaluate("Manipulator-v0", spec, "theta-error", episodes=3, progress_bar=False) == evaluate(
-        "Manipulator-v0", "expert", "theta-error", episodes=3, progress_bar=False
+        "Manipulator-v0", "expert", "theta-error", episodes=3, progress_bar=False, vectorized=False
     )
 
 

@@ -25,13 +25,13 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from chainedform.agents.expert_policy import ExpertPolicy
-from chainedform.agents.residual import ResidualWrapper, observation_layout
+from chainedform.agents.policies import POLICIES, Runner, make_runner, parse_policy
+from chainedform.agents.residual import observation_layout
 from chainedform.envs import get_scenario
 
 __all__ = [
     "EVAL_SEED",
-    "POLICY_KINDS",
+    "POLICIES",
     "Runner",
     "evaluate",
     "evaluate_episodes",
@@ -45,23 +45,6 @@ __all__ = [
 ]
 
 EVAL_SEED = 10_000
-POLICY_KINDS = ("expert", "expert-theta", "residual", "scratch")
-
-
-def parse_policy(spec: str) -> tuple[str, str | None]:
-    """``"residual:PATH"`` → ``("residual", "PATH")``; ``"expert"`` → ``("expert", None)``."""
-    kind, sep, arg = str(spec).strip().partition(":")
-    if kind not in POLICY_KINDS:
-        raise ValueError(
-            f"unknown policy {spec!r}: allowed expert, expert-theta, residual:PATH_OR_NAME, scratch:PATH_OR_NAME"
-        )
-    if kind in ("expert", "expert-theta"):
-        if sep:
-            raise ValueError(f"policy {kind!r} takes no argument, got {spec!r}")
-        return kind, None
-    if not arg:
-        raise ValueError(f"policy {kind!r} needs a model: {kind}:PATH_OR_NAME, got {spec!r}")
-    return kind, arg
 
 
 def shipped_agents() -> list[str]:
@@ -157,41 +140,6 @@ def load_agent(path: str | Path, env_id: str | None = None, kind: str | None = N
     return model, meta
 
 
-class Runner:
-    """A policy ready to act: step ``env`` (possibly wrapped) with ``predict(obs)``.
-
-    Attributes:
-        env: the env to step.
-        spec: the policy as written.
-        meta: the agent's metadata (empty for the experts).
-    """
-
-    def __init__(self, env: gym.Env[Any, Any], predict: Any, spec: str, meta: dict[str, Any] | None = None) -> None:
-        self.env = env
-        self._predict = predict
-        self.spec = spec
-        self.meta = meta or {}
-
-    def predict(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
-        """The action for ``obs``, an observation of :attr:`env`."""
-        return np.asarray(self._predict(obs), dtype=np.float64)
-
-
-def make_runner(spec: str, env: gym.Env[Any, Any]) -> Runner:
-    """A :class:`Runner` of the policy ``spec`` on ``env`` (a plain chainedform env)."""
-    kind, arg = parse_policy(spec)
-    if kind in ("expert", "expert-theta"):
-        pol = ExpertPolicy(env, theta_aware=kind == "expert-theta")
-        return Runner(env, lambda o: pol.predict(o)[0], spec)
-    assert arg is not None
-    env_id = env.spec.id if env.spec is not None else None
-    model, meta = load_agent(resolve_model(arg), env_id, kind)
-    if kind == "residual":
-        env = ResidualWrapper(env, scale=meta.get("scale"), theta_aware=bool(meta.get("theta_aware", False)),
-                              reward=meta.get("reward", "tracking"), gate=meta.get("gate") or "active")
-    return Runner(env, lambda o: model.predict(o, deterministic=True)[0], spec, meta)
-
-
 def run_episode(runner: Runner, seed: int, record: bool = False) -> dict[str, Any]:
     """One episode reset with ``seed``: terminal errors, success, effort, return (the env's reward).
 
@@ -248,15 +196,39 @@ def evaluate_episodes(
     seed: int = EVAL_SEED,
     env_kwargs: dict[str, Any] | None = None,
     progress_bar: bool = True,
+    vectorized: bool | None = None,
 ) -> list[dict[str, Any]]:
-    """Per-episode results of ``spec`` (see :func:`run_episode`); episode ``j`` is reset with ``seed + j``."""
+    """Per-episode results of ``spec`` (see :func:`run_episode`); episode ``j`` is reset with ``seed + j``.
+
+    Args:
+        env_id: the env.
+        spec: the policy as written (see :mod:`chainedform.agents.policies`).
+        scenario: the scenario's name.
+        episodes: how many episodes.
+        seed: the first episode's seed.
+        env_kwargs: more arguments of the env.
+        progress_bar: show one.
+        vectorized: run all episodes at once on the native vector env (sub-env ``j`` seeded
+            ``seed + j``: the same episodes, to 1e-12); None: where the policy kind can.
+    """
     from chainedform.agents.training import check_env_id
 
-    if not (isinstance(episodes, int) and episodes > 0):
+    if not (isinstance(episodes, int) and not isinstance(episodes, bool) and episodes > 0):
         raise ValueError(f"episodes must be an integer > 0, got {episodes!r}")
-    if not (isinstance(seed, int) and seed >= 0):
+    if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-    env = gym.make(check_env_id(env_id), scenario=get_scenario(scenario).name, **(env_kwargs or {}))
+    env_id = check_env_id(env_id)
+    kind = POLICIES[parse_policy(spec)[0]]
+    name = get_scenario(scenario).name
+    if kind.vector if vectorized is None else vectorized:
+        if not kind.vector:
+            raise ValueError(f"policy {spec!r} does not act on a vector env: pass vectorized=False")
+        out: list[dict[str, Any]] = []
+        for start in range(0, episodes, VECTOR_CHUNK):
+            n = min(VECTOR_CHUNK, episodes - start)
+            out += _vector_episodes(env_id, spec, name, n, seed + start, env_kwargs, progress_bar)
+        return out
+    env = gym.make(env_id, scenario=name, **(env_kwargs or {}))
     runner = make_runner(spec, env)
     seeds: Sequence[int] = range(seed, seed + episodes)
     if progress_bar:
@@ -266,6 +238,65 @@ def evaluate_episodes(
     results = [run_episode(runner, s) for s in seeds]
     runner.env.close()
     return results
+
+
+VECTOR_CHUNK = 1000
+"""Episodes run at once on one native vector env (bounds the memory of per-episode controllers)."""
+
+
+def _vector_episodes(
+    env_id: str, spec: str, scenario: str, episodes: int, seed: int, env_kwargs: dict[str, Any] | None,
+    progress_bar: bool,
+) -> list[dict[str, Any]]:
+    """:func:`run_episode` for ``episodes`` sub-envs of a native vector env at once (one ``predict`` a step)."""
+    vec = gym.make_vec(env_id, num_envs=episodes, vectorization_mode="vector_entry_point", scenario=scenario,
+                       **(env_kwargs or {}))
+    cfg = vec.unwrapped.cfg
+    lo, hi = np.array(cfg.action_low), np.array(cfg.action_high)
+    obs, _ = vec.reset(seed=seed)
+    runner = make_runner(spec, vec)
+    effort = np.zeros(episodes)
+    ret = np.zeros(episodes)
+    done = np.zeros(episodes, dtype=bool)
+    terminal = np.zeros((episodes, 2))
+    success = np.zeros(episodes, dtype=bool)
+    failed = np.zeros(episodes, dtype=bool)
+    bar = None
+    if progress_bar:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=cfg.n_samples, desc=spec, leave=False, unit="step")
+    while not done.all():
+        a = runner.predict(obs)
+        applied = np.clip(a, lo, hi)
+        live = ~done
+        effort[live] += np.einsum("ij,ij->i", applied[live], applied[live]) * cfg.dt
+        obs, r, term, trunc, info = vec.step(a)
+        ret[live] += r[live]
+        ended = (term | trunc) & live
+        if ended.any():
+            terminal[ended, 0] = np.max(np.abs(info["position_error"][ended]), axis=1)
+            terminal[ended, 1] = np.max(np.abs(info["velocity_error"][ended]), axis=1)
+            success[ended] = info["is_success"][ended]
+            failed[ended] = term[ended]
+            done |= ended
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    vec.close()
+    return [
+        {
+            "seed": seed + j,
+            "terminal_position_error": float(terminal[j, 0]),
+            "terminal_velocity_error": float(terminal[j, 1]),
+            "success": bool(success[j]),
+            "effort": float(effort[j]),
+            "return": float(ret[j]),
+            "failed": bool(failed[j]),
+        }
+        for j in range(episodes)
+    ]
 
 
 def _stats(values: Sequence[float]) -> dict[str, float]:
@@ -294,6 +325,7 @@ def evaluate(
     seed: int = EVAL_SEED,
     env_kwargs: dict[str, Any] | None = None,
     progress_bar: bool = True,
+    vectorized: bool | None = None,
 ) -> dict[str, Any]:
-    """The summary of ``spec`` over ``episodes`` held-out episodes (see :func:`summarize`)."""
-    return summarize(evaluate_episodes(env_id, spec, scenario, episodes, seed, env_kwargs, progress_bar))
+    """The summary of ``spec`` over ``episodes`` held-out episodes (:func:`summarize` of :func:`evaluate_episodes`)."""
+    return summarize(evaluate_episodes(env_id, spec, scenario, episodes, seed, env_kwargs, progress_bar, vectorized))

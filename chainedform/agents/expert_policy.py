@@ -7,7 +7,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ExpertPolicy", "expert_views"]
+from chainedform.envs.rest_to_rest import OBS_SIZE
+from chainedform.types import SampledController
+
+__all__ = ["ExpertPolicy", "ViewPolicy", "expert_views"]
 
 
 def expert_views(env: Any) -> list[Any]:
@@ -34,42 +37,42 @@ def expert_views(env: Any) -> list[Any]:
     return [base]
 
 
-class ExpertPolicy:
-    """The state-transition plan with PD tracking, acting on chainedform envs.
+class ViewPolicy:
+    """A model-based policy on chainedform envs: one controller per sub-env episode, SB3's ``predict``.
 
-    It re-plans for each sub-env whenever that sub-env starts an episode, from what the env
-    exposes at reset (nominal start, target, ``T``, ``dt``), and reads the measured state in full
-    precision (the float32 observation would cost the expert its 1e-9 accuracy). So it acts on
-    the env it was built from: ``predict`` must be given that env's current observation.
+    It builds a controller for each sub-env whenever that sub-env starts an episode (the hook
+    :meth:`_make`, from what the env exposes: start, target, ``T``, ``dt``, the nominal model), and
+    reads the measured state in full precision (the float32 observation would cost a model-based
+    controller its 1e-9 accuracy). So it acts on the env it was built from: ``predict`` must be
+    given that env's current observation.
 
     Args:
         env: the env (see :func:`expert_views`).
-        theta_aware: on the manipulator, the sampled-data-aware variant instead of the paper's law.
-        kp: PD proportional gain.
-        kd: PD derivative gain.
-        c: transition value of the plan.
     """
 
-    def __init__(self, env: Any, theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0):
+    def __init__(self, env: Any) -> None:
         self.env = env
         self.views = expert_views(env)
-        self.theta_aware = bool(theta_aware)
-        self.kp, self.kd, self.c = kp, kd, c
-        self._experts: list[Any] = [None] * len(self.views)
+        self._controllers: list[Any] = [None] * len(self.views)
         self._episodes: list[int] = [-2] * len(self.views)
 
-    def _expert(self, i: int) -> Any:
+    def _make(self, view: Any) -> SampledController:
+        """The controller of ``view``'s current episode (called once per episode)."""
+        raise NotImplementedError
+
+    def controller(self, i: int = 0) -> SampledController:
+        """The controller of sub-env ``i``'s current episode."""
         view = self.views[i]
         eid = view.episode_id
         if eid != self._episodes[i]:
-            self._experts[i] = view.make_expert(self.theta_aware, self.kp, self.kd, self.c)
+            self._controllers[i] = self._make(view)
             self._episodes[i] = eid
-        return self._experts[i]
+        return self._controllers[i]  # type: ignore[no-any-return]
 
     def action(self, i: int = 0) -> tuple[float, float]:
-        """The expert's held input for sub-env ``i`` now."""
+        """The held input for sub-env ``i`` now."""
         view = self.views[i]
-        return self._expert(i).input_at(view.sample_index, view.measured_state)  # type: ignore[no-any-return]
+        return self.controller(i).input_at(view.sample_index, view.measured_state)
 
     def predict(
         self,
@@ -84,7 +87,7 @@ class ExpertPolicy:
             observation: ``(15,)`` for a single env or ``(n_envs, 15)``.
             state: unused (no recurrent state).
             episode_start: unused (episodes are detected from the env).
-            deterministic: unused (the expert is deterministic).
+            deterministic: unused (the policy is deterministic).
 
         Returns:
             ``(actions, None)``; actions are float64 ``(2,)`` or ``(n_envs, 2)``.
@@ -92,9 +95,10 @@ class ExpertPolicy:
         obs = np.asarray(observation)
         single = obs.ndim == 1
         n = 1 if single else obs.shape[0]
-        if n != len(self.views) or obs.shape[-1] != 15:
+        if n != len(self.views) or obs.shape[-1] != OBS_SIZE:
             raise ValueError(
-                f"observation must have shape (15,) or ({len(self.views)}, 15) for this env, got {obs.shape}"
+                f"observation must have shape ({OBS_SIZE},) or ({len(self.views)}, {OBS_SIZE}) for this env, "
+                f"got {obs.shape}"
             )
         rows = obs[None] if single else obs
         out = np.empty((n, 2))
@@ -103,8 +107,28 @@ class ExpertPolicy:
             m = view.measured_state
             if abs(float(rows[i, 0]) - m[0]) > 1e-5 * (1 + abs(m[0])):
                 raise ValueError(
-                    f"observation of sub-env {i} does not match that env's state: ExpertPolicy acts on the "
-                    "env it was built from, and predict needs that env's current observation"
+                    f"observation of sub-env {i} does not match that env's state: {type(self).__name__} acts on "
+                    "the env it was built from, and predict needs that env's current observation"
                 )
-            out[i] = self._expert(i).input_at(view.sample_index, m)
+            out[i] = self.controller(i).input_at(view.sample_index, m)
         return (out[0] if single else out), None
+
+
+class ExpertPolicy(ViewPolicy):
+    """The state-transition plan with PD tracking (the paper's expert), planned from the nominal start.
+
+    Args:
+        env: the env (see :func:`expert_views`).
+        theta_aware: on the manipulator, the sampled-data-aware variant instead of the paper's law.
+        kp: PD proportional gain.
+        kd: PD derivative gain.
+        c: transition value of the plan.
+    """
+
+    def __init__(self, env: Any, theta_aware: bool = False, kp: float = 1.0, kd: float = 1.0, c: float = 1.0):
+        super().__init__(env)
+        self.theta_aware = bool(theta_aware)
+        self.kp, self.kd, self.c = kp, kd, c
+
+    def _make(self, view: Any) -> SampledController:
+        return view.make_expert(self.theta_aware, self.kp, self.kd, self.c)  # type: ignore[no-any-return]

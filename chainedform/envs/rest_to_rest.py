@@ -22,8 +22,8 @@ from numpy.typing import NDArray
 
 from chainedform import _validation as check
 from chainedform.dynamics import rk4_hold
-from chainedform.systems import System
 from chainedform.envs.scenarios import DRAW_NORMALS, DRAW_UNIFORMS, Perturbation, Scenario, get_scenario
+from chainedform.systems import System
 
 __all__ = [
     "RestToRestEnv",

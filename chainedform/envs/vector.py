@@ -434,6 +434,21 @@ class ExpertView:
         self.i = i
 
     @property
+    def cfg(self) -> Any:
+        """The task config (shared by every sub-env)."""
+        return self.vec.env.cfg
+
+    @property
+    def params(self) -> Any:
+        """The nominal model the experts use."""
+        return self.vec.env.params
+
+    @property
+    def system(self) -> Any:
+        """The system entry of the registry."""
+        return self.vec.env.system
+
+    @property
     def sample_index(self) -> int:
         """Samples taken in this sub-env's episode (``t = k dt``)."""
         return int(self.vec._k[self.i])

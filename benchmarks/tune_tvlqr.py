@@ -1,0 +1,65 @@
+"""Choose the tvlqr weights (Q, R, Q_f) on validation episodes (seeds 5000 + j), never evaluation ones.
+
+Q = q I6, R = r I2, Q_f = qf I6 on a grid; the objective is the geometric mean, over the scenarios
+where the model is wrong, of the median terminal position error (the benchmark's headline number).
+Prints JSON: every configuration's medians and the chosen one per env.
+
+    python benchmarks/tune_tvlqr.py [--episodes 16]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import time
+
+import numpy as np
+
+import chainedform  # noqa: F401  (registers the envs)
+from chainedform.agents.baselines import TVLQRPolicy
+from chainedform.agents.benchmark import COMPOSED
+from chainedform.agents.evaluation import evaluate_episodes
+from chainedform.agents.policies import PolicyKind, Runner, register_policy
+
+VALIDATION_SEED = 5000
+SCENARIOS = ["mismatch", "damping", "actuator", "noisy", "impulse", COMPOSED]
+GRID = {"q": [1.0, 10.0, 100.0, 1000.0], "r": [1e-2, 1e-3, 1e-4, 1e-5], "qf": [100.0]}
+
+
+def _register(name: str, q: float, r: float, qf: float) -> str:
+    def build(env, arg):
+        pol = TVLQRPolicy(env, Q=q, R=r, Qf=qf)
+        return Runner(env, lambda o: pol.predict(o)[0], name)
+
+    register_policy(PolicyKind(name, "tuning candidate", build, vector=True))
+    return name
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--episodes", type=int, default=16)
+    ap.add_argument("--envs", default="chainedform/ChainedForm-v0,chainedform/Manipulator-v0")
+    args = ap.parse_args()
+    out = {"seed": VALIDATION_SEED, "episodes": args.episodes, "scenarios": SCENARIOS, "grid": GRID, "envs": {}}
+    for env_id in args.envs.split(","):
+        rows = []
+        for q, r, qf in itertools.product(GRID["q"], GRID["r"], GRID["qf"]):
+            name = _register(f"tvlqr-{env_id[-6:]}-{q:g}-{r:g}-{qf:g}", q, r, qf)
+            t = time.perf_counter()
+            med = {}
+            for s in SCENARIOS:
+                eps = evaluate_episodes(env_id, name, s, args.episodes, VALIDATION_SEED, progress_bar=False)
+                med[s] = float(np.median([e["terminal_position_error"] for e in eps]))
+            score = math.exp(float(np.mean([math.log(v) for v in med.values()])))
+            rows.append({"Q": q, "R": r, "Q_f": qf, "geomean_median": score, "medians": med,
+                         "seconds": time.perf_counter() - t})
+            print(json.dumps(rows[-1]), flush=True)
+        best = min(rows, key=lambda row: row["geomean_median"])
+        out["envs"][env_id] = {"configs": rows, "chosen": {k: best[k] for k in ("Q", "R", "Q_f", "geomean_median")}}
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,208 @@
+"""The policy registry: every policy kind a user can name on the command line, in one place.
+
+A policy is written ``KIND`` or ``KIND:ARG`` (``expert``, ``tvlqr``, ``residual:PATH_OR_NAME``).
+Each :class:`PolicyKind` says how it is built on an env, whether it needs a model file, whether it
+acts on a native vector env as it does on a single one, and its one-line help; ``evaluate``,
+``compare``, ``benchmark``, ``train`` and the CLI's help read :data:`POLICIES`. A new kind is one
+:func:`register_policy` call.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "POLICIES",
+    "PolicyKind",
+    "Runner",
+    "describe_policies",
+    "get_policy_kind",
+    "make_runner",
+    "model_free_policies",
+    "parse_policy",
+    "register_policy",
+]
+
+
+class Runner:
+    """A policy ready to act: step ``env`` (possibly wrapped) with ``predict(obs)``.
+
+    Attributes:
+        env: the env to step (a single env, or a native vector env for kinds that act on one).
+        spec: the policy as written.
+        meta: the agent's metadata (empty for model-based policies).
+    """
+
+    def __init__(self, env: Any, predict: Callable[[Any], Any], spec: str, meta: dict[str, Any] | None = None) -> None:
+        self.env = env
+        self._predict = predict
+        self.spec = spec
+        self.meta = meta or {}
+
+    def predict(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        """The action(s) for ``obs``, an observation of :attr:`env`."""
+        return np.asarray(self._predict(obs), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class PolicyKind:
+    """One kind of policy.
+
+    Attributes:
+        name: the kind as written (``expert``, ``residual``, ...).
+        help: one line for ``--help`` and error messages.
+        build: ``(env, arg) -> Runner``: the policy on ``env`` (``arg`` is the text after ``:``, or None).
+        needs_model: the kind takes ``:PATH_OR_NAME`` (an SB3 model written by ``train`` or shipped).
+        vector: ``build`` also takes a native vector env (one ``predict`` for all sub-envs).
+    """
+
+    name: str
+    help: str
+    build: Callable[[Any, str | None], Runner]
+    needs_model: bool = False
+    vector: bool = False
+
+    @property
+    def usage(self) -> str:
+        """How the kind is written: ``NAME`` or ``NAME:PATH_OR_NAME``."""
+        return f"{self.name}:PATH_OR_NAME" if self.needs_model else self.name
+
+
+POLICIES: dict[str, PolicyKind] = {}
+"""The registered policy kinds by name, in registration order."""
+
+
+def register_policy(kind: PolicyKind) -> PolicyKind:
+    """Add ``kind`` to :data:`POLICIES` (a name is registered once) and return it."""
+    if kind.name in POLICIES and POLICIES[kind.name] is not kind:
+        raise ValueError(f"policy kind {kind.name!r} is registered already")
+    POLICIES[kind.name] = kind
+    return kind
+
+
+def _allowed() -> str:
+    return ", ".join(k.usage for k in POLICIES.values())
+
+
+def get_policy_kind(name: str) -> PolicyKind:
+    """The registered kind ``name``; an unknown one is a ``ValueError`` listing the allowed."""
+    try:
+        return POLICIES[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown policy {name!r}: allowed {_allowed()}") from None
+
+
+def parse_policy(spec: str) -> tuple[str, str | None]:
+    """``"residual:PATH"`` → ``("residual", "PATH")``; ``"expert"`` → ``("expert", None)``.
+
+    Raises:
+        ValueError: an unknown kind (the allowed ones listed), an argument to a kind that takes
+            none, or none to a kind that needs a model.
+    """
+    kind_name, sep, arg = str(spec).strip().partition(":")
+    if kind_name not in POLICIES:
+        raise ValueError(f"unknown policy {spec!r}: allowed {_allowed()}")
+    kind = POLICIES[kind_name]
+    if not kind.needs_model:
+        if sep:
+            raise ValueError(f"policy {kind_name!r} takes no argument, got {spec!r}")
+        return kind_name, None
+    if not arg:
+        raise ValueError(f"policy {kind_name!r} needs a model: {kind.usage}, got {spec!r}")
+    return kind_name, arg
+
+
+def make_runner(spec: str, env: Any) -> Runner:
+    """A :class:`Runner` of the policy ``spec`` on ``env`` (a plain chainedform env, or a native
+    vector env for a kind with ``vector``).
+    """
+    name, arg = parse_policy(spec)
+    runner = POLICIES[name].build(env, arg)
+    runner.spec = spec
+    return runner
+
+
+def model_free_policies() -> list[str]:
+    """The kinds that need no model file (the benchmark's default policies)."""
+    return [k.name for k in POLICIES.values() if not k.needs_model]
+
+
+def describe_policies() -> str:
+    """One line per kind: its usage and help (for the CLI's ``--help``)."""
+    return "\n".join(f"{k.usage}: {k.help}" for k in POLICIES.values())
+
+
+# ---------------------------------------------------------------------------------------------- the kinds
+def _view_policy(make: Callable[[Any], Any]) -> Callable[[Any, str | None], Runner]:
+    def build(env: Any, arg: str | None) -> Runner:
+        pol = make(env)
+        return Runner(env, lambda o: pol.predict(o)[0], "")
+
+    return build
+
+
+def _expert(env: Any) -> Any:
+    from chainedform.agents.expert_policy import ExpertPolicy
+
+    return ExpertPolicy(env)
+
+
+def _expert_theta(env: Any) -> Any:
+    from chainedform.agents.expert_policy import ExpertPolicy
+
+    return ExpertPolicy(env, theta_aware=True)
+
+
+def _replan(env: Any) -> Any:
+    from chainedform.agents.baselines import ReplanPolicy
+
+    return ReplanPolicy(env)
+
+
+def _tvlqr(env: Any) -> Any:
+    from chainedform.agents.baselines import TVLQRPolicy
+
+    return TVLQRPolicy(env)
+
+
+def _agent(kind: str) -> Callable[[Any, str | None], Runner]:
+    def build(env: Any, arg: str | None) -> Runner:
+        from chainedform.agents.evaluation import load_agent, resolve_model
+        from chainedform.agents.residual import ResidualWrapper
+
+        assert arg is not None
+        env_id = env.spec.id if env.spec is not None else None
+        model, meta = load_agent(resolve_model(arg), env_id, kind)
+        if kind == "residual":
+            env = ResidualWrapper(
+                env, scale=meta.get("scale"), theta_aware=bool(meta.get("theta_aware", False)),
+                reward=meta.get("reward", "tracking"), gate=meta.get("gate") or "active",
+            )
+        return Runner(env, lambda o: model.predict(o, deterministic=True)[0], "", meta)
+
+    return build
+
+
+register_policy(PolicyKind(
+    "expert", "the paper's expert: the plan from the nominal start, tracked by PD (SPEC §3)",
+    _view_policy(_expert), vector=True))
+register_policy(PolicyKind(
+    "expert-theta", "the paper's expert with the sampled-data-aware law on the manipulator (SPEC §5)",
+    _view_policy(_expert_theta), vector=True))
+register_policy(PolicyKind(
+    "replan", "the sampled-data-aware expert planned from the measured start at reset (SPEC §6)",
+    _view_policy(_replan), vector=True))
+register_policy(PolicyKind(
+    "tvlqr", "time-varying LQR along the re-planned expert's nominal rollout (SPEC §6)",
+    _view_policy(_tvlqr), vector=True))
+register_policy(PolicyKind(
+    "residual", "a residual agent on the expert: a model written by train, or a shipped agent's name",
+    _agent("residual"), needs_model=True))
+register_policy(PolicyKind(
+    "scratch", "an agent trained from scratch on the plain env: a model file, or a shipped agent's name",
+    _agent("scratch"), needs_model=True))

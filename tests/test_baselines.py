@@ -1,0 +1,116 @@
+"""The model-based baselines (replan, tvlqr) and the policy registry that names them."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from chainedform.agents.baselines import ReplanPolicy, TVLQRPolicy
+from chainedform.agents.evaluation import evaluate_episodes
+from chainedform.agents.expert_policy import ExpertPolicy
+from chainedform.agents.policies import POLICIES, make_runner, model_free_policies, parse_policy
+from chainedform.envs import ENV_IDS
+
+VALIDATION = 5000  # seeds of validation episodes: these tests never look at evaluation seeds
+
+
+def _run(env, policy, seed, scenario=None):
+    obs, _ = env.reset(seed=seed, options=None if scenario is None else {"scenario": scenario})
+    pol = policy(env)
+    actions = []
+    done = False
+    while not done:
+        a, _ = pol.predict(obs)
+        actions.append(a)
+        obs, _, terminated, truncated, info = env.step(a)
+        done = terminated or truncated
+    return float(np.max(np.abs(info["position_error"]))), np.array(actions)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("scenario", ["theta-error", "start-error"])
+def test_replan_is_exact_when_only_the_start_is_wrong(env_id, scenario):
+    env = gym.make(env_id, scenario=scenario)
+    for j in range(3):
+        expert_error, _ = _run(env, ExpertPolicy, VALIDATION + j)
+        replan_error, _ = _run(env, ReplanPolicy, VALIDATION + j)
+        assert expert_error > 1e-3  # the scenario does perturb the paper's expert
+        assert replan_error < 1e-12
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_tvlqr_on_the_nominal_plant_adds_no_feedback(env_id):
+    """Zero deviation from the reference → zero feedback: the same inputs as replan, to round-off."""
+    env = gym.make(env_id, start="random", target="random")
+    for j in range(2):
+        e_replan, a_replan = _run(env, ReplanPolicy, VALIDATION + j)
+        e_tvlqr, a_tvlqr = _run(env, TVLQRPolicy, VALIDATION + j)
+        assert e_tvlqr < 1e-12 and e_replan < 1e-12
+        np.testing.assert_allclose(a_tvlqr, a_replan, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("scenario", ["damping", "impulse", "actuator"])
+def test_tvlqr_corrects_what_the_experts_cannot(env_id, scenario):
+    """Where the model is wrong, re-planning cannot help but feedback on every coordinate does."""
+    kw = dict(scenario=scenario, episodes=10, seed=VALIDATION, progress_bar=False)
+    med = {p: np.median([r["terminal_position_error"] for r in evaluate_episodes(env_id, p, **kw)])
+           for p in ("expert", "replan", "tvlqr")}
+    assert med["tvlqr"] < med["expert"] / 3
+    assert med["tvlqr"] < med["replan"] / 3
+
+
+@pytest.mark.parametrize("spec", ["expert", "replan", "tvlqr"])
+@pytest.mark.parametrize("scenario", ["noisy", "theta-error+damping"])
+def test_vector_evaluation_equals_single_env_evaluation(spec, scenario):
+    kw = dict(scenario=scenario, episodes=4, seed=VALIDATION, progress_bar=False)
+    vec = evaluate_episodes("chainedform/Manipulator-v0", spec, vectorized=True, **kw)
+    one = evaluate_episodes("chainedform/Manipulator-v0", spec, vectorized=False, **kw)
+    assert [r["seed"] for r in vec] == [r["seed"] for r in one] == list(range(VALIDATION, VALIDATION + 4))
+    for a, b in zip(vec, one):
+        for key in ("terminal_position_error", "terminal_velocity_error", "effort", "return"):
+            assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-12), key
+        assert a["success"] == b["success"] and a["failed"] == b["failed"]
+
+
+def test_baselines_act_on_a_native_vector_env_like_on_single_envs():
+    vec = gym.make_vec("chainedform/ChainedForm-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                       scenario="start-error")
+    obs, _ = vec.reset(seed=VALIDATION)
+    pol = ReplanPolicy(vec)
+    for _ in range(500):
+        obs, _, _, truncated, info = vec.step(pol.predict(obs)[0])
+    assert truncated.all()
+    assert np.abs(info["position_error"]).max() < 1e-12
+
+
+def test_replan_refuses_to_start_mid_episode():
+    env = gym.make("chainedform/ChainedForm-v0")
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(np.zeros(2))
+    with pytest.raises(ValueError, match="first step of an episode"):
+        ReplanPolicy(env).predict(obs)
+
+
+@pytest.mark.parametrize(("kwargs", "name"), [
+    ({"Q": -1.0}, "Q"), ({"R": 0.0}, "R"), ({"R": [[1.0, 1.0], [1.0, 1.0]]}, "R"), ({"Qf": np.nan}, "Q_f"),
+    ({"Q": np.ones(5)}, "Q"),
+])
+def test_tvlqr_refuses_bad_weights_when_built(kwargs, name):
+    env = gym.make("chainedform/ChainedForm-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=rf"\b{name}\b"):
+        TVLQRPolicy(env, **kwargs)
+
+
+def test_registry_names_every_kind_once():
+    assert {"expert", "expert-theta", "replan", "tvlqr", "residual", "scratch"} <= set(POLICIES)
+    assert model_free_policies()[:4] == ["expert", "expert-theta", "replan", "tvlqr"]
+    with pytest.raises(ValueError) as e:
+        parse_policy("lqr")
+    assert all(k in str(e.value) for k in POLICIES)
+    with pytest.raises(ValueError, match="takes no argument"):
+        parse_policy("tvlqr:x")
+    with pytest.raises(ValueError, match="needs a model"):
+        parse_policy("residual")
+    env = gym.make("chainedform/Manipulator-v0")
+    assert make_runner("tvlqr", env).spec == "tvlqr"

@@ -1,0 +1,72 @@
+"""``chainedform benchmark``: the table of policies × scenarios, its JSON, files and refusals."""
+
+import json
+
+import numpy as np
+import pytest
+
+from chainedform.agents.benchmark import COMPOSED, benchmark, default_policies, default_scenarios
+from chainedform.agents.evaluation import evaluate_episodes
+from chainedform.agents.statistics import MIN_EPISODES
+from chainedform.cli import main
+
+STATS = {"median", "iqm", "mean", "p95", "max", "ci95_median", "ci95_iqm"}
+
+
+def test_defaults_are_every_model_free_policy_and_every_scenario():
+    assert default_policies() == ["expert", "expert-theta", "replan", "tvlqr"]
+    assert default_scenarios()[-1] == COMPOSED and "nominal" in default_scenarios()
+
+
+def test_result_has_the_documented_shape_and_the_episodes_numbers():
+    r = benchmark("ChainedForm-v0", "expert,replan", "start-error,impulse", episodes=MIN_EPISODES, seed=5000,
+                  progress_bar=False)
+    assert set(r) == {"env", "seed", "episodes", "results"}
+    assert r["env"] == "chainedform/ChainedForm-v0" and r["seed"] == 5000 and r["episodes"] == MIN_EPISODES
+    assert list(r["results"]) == ["start-error", "impulse"]
+    for cells in r["results"].values():
+        assert list(cells) == ["expert", "replan"]
+        for cell in cells.values():
+            assert set(cell) == {"terminal_position_error", "success_rate", "effort"}
+            assert set(cell["terminal_position_error"]) == STATS
+    eps = evaluate_episodes("ChainedForm-v0", "expert", "impulse", MIN_EPISODES, 5000, progress_bar=False)
+    errors = [e["terminal_position_error"] for e in eps]
+    cell = r["results"]["impulse"]["expert"]
+    assert cell["terminal_position_error"]["median"] == pytest.approx(np.median(errors), rel=1e-9)
+    assert cell["terminal_position_error"]["max"] == pytest.approx(max(errors), rel=1e-9)
+    assert cell["success_rate"] == np.mean([e["success"] for e in eps])
+    lo, hi = cell["terminal_position_error"]["ci95_median"]
+    assert lo <= cell["terminal_position_error"]["median"] <= hi
+
+
+def test_cli_writes_three_files_and_refuses_to_overwrite(tmp_path, capsys):
+    out = tmp_path / "b"
+    argv = ["benchmark", "--env", "ChainedForm-v0", "--policies", "replan", "--scenarios", "theta-error",
+            "--episodes", "10", "--seed", "5000", "--out", str(out)]
+    assert main(argv) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["benchmark.json", "benchmark.md", "benchmark.png"]
+    record = json.loads((out / "benchmark.json").read_text())
+    assert record["results"]["theta-error"]["replan"]["terminal_position_error"]["median"] < 1e-12
+    assert "**" in (out / "benchmark.md").read_text()
+    capsys.readouterr()
+    before = (out / "benchmark.json").read_bytes()
+    assert main(argv) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "--force" in err[0]
+    assert (out / "benchmark.json").read_bytes() == before
+    assert main([*argv, "--force"]) == 0
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--policies", "lqr"], "--policies"),
+    (["--scenarios", "windy"], "--scenarios"),
+    (["--episodes", "3"], "--episodes"),
+    (["--env", "Pendulum-v1"], "--env"),
+    (["--seed", "-1"], "--seed"),
+])
+def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys, args, needle):
+    argv = ["benchmark", "--env", "ChainedForm-v0", "--out", str(tmp_path / "b"), *args]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and needle in err[0], err
+    assert not (tmp_path / "b").exists()
