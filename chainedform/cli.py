@@ -360,6 +360,8 @@ def _add_benchmark(subparsers: Any) -> None:
     p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes per cell (default 100)")
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder of the three files")
+    p.add_argument("--with-shipped", action="store_true",
+                   help="add every shipped agent of --env, on the scenario it was trained on")
     p.add_argument("--force", action="store_true", help="replace an earlier benchmark in --out")
     p.set_defaults(func=_benchmark)
 
@@ -374,7 +376,7 @@ def _benchmark(args: argparse.Namespace) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise ValueError(f"argument --out: {args.out} exists and is not a folder")
     try:
-        result = benchmark(args.env, args.policies, args.scenarios, args.episodes, args.seed)
+        result = benchmark(args.env, args.policies, args.scenarios, args.episodes, args.seed, shipped=args.with_shipped)
     except ValueError as e:
         raise ValueError(f"argument --{_benchmark_argument(str(e))}: {e}") from None
     print(markdown_table(result))

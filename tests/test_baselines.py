@@ -109,7 +109,7 @@ def test_registry_names_every_kind_once():
         parse_policy("lqr")
     assert all(k in str(e.value) for k in POLICIES)
     with pytest.raises(ValueError, match="takes no argument"):
-        parse_policy("tvlqr:x")
+        parse_policy("expert:x")
     with pytest.raises(ValueError, match="needs a model"):
         parse_policy("residual")
     env = gym.make("chainedform/Manipulator-v0")

@@ -63,6 +63,10 @@ def test_cli_writes_three_files_and_refuses_to_overwrite(tmp_path, capsys):
     (["--episodes", "3"], "--episodes"),
     (["--env", "Pendulum-v1"], "--env"),
     (["--seed", "-1"], "--seed"),
+    (["--policies", "tvlqr:R=0"], "R"),
+    (["--policies", "tvlqr:Q=-1"], "Q"),
+    (["--policies", "tvlqr:Qf=nan"], "Q_f"),
+    (["--policies", "tvlqr:R=1e-3:Z=2"], "KEY one of Q, R, Qf"),
 ])
 def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys, args, needle):
     argv = ["benchmark", "--env", "ChainedForm-v0", "--out", str(tmp_path / "b"), *args]
@@ -70,3 +74,23 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys, args, needle):
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and needle in err[0], err
     assert not (tmp_path / "b").exists()
+
+
+def test_tvlqr_weights_from_the_command_line_are_used(tmp_path):
+    out = tmp_path / "b"
+    argv = ["benchmark", "--env", "ChainedForm-v0", "--policies", "tvlqr,tvlqr:R=1", "--scenarios", "impulse",
+            "--episodes", "10", "--seed", "5000", "--out", str(out)]
+    assert main(argv) == 0
+    cells = json.loads((out / "benchmark.json").read_text())["results"]["impulse"]
+    assert list(cells) == ["tvlqr", "tvlqr:R=1"]
+    # a costlier input is a softer feedback: the impulse is corrected less
+    assert cells["tvlqr:R=1"]["terminal_position_error"]["median"] > 2 * cells["tvlqr"]["terminal_position_error"]["median"]
+
+
+def test_shipped_agents_join_on_their_own_scenario():
+    from chainedform.agents.benchmark import shipped_cells
+
+    cells = shipped_cells("chainedform/Manipulator-v0")
+    assert ("theta-error", "residual:manipulator-theta-error-ppo") in cells
+    assert ("damping", "residual:manipulator-damping-ppo") in cells
+    assert shipped_cells("chainedform/ChainedForm-v0") == []

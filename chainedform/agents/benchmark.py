@@ -23,7 +23,9 @@ from chainedform.agents.report import write_benchmark
 from chainedform.agents.statistics import MIN_EPISODES, summarize_errors
 from chainedform.envs import SCENARIOS, get_scenario
 
-__all__ = ["COMPOSED", "benchmark", "default_policies", "default_scenarios", "write_benchmark"]
+__all__ = [
+    "COMPOSED", "benchmark", "default_policies", "default_scenarios", "shipped_cells", "write_benchmark",
+]
 
 COMPOSED = "theta-error+damping+mismatch+noisy"
 """The composed scenario of the default benchmark: every kind of model error at once."""
@@ -37,6 +39,18 @@ def default_scenarios() -> list[str]:
 def default_policies() -> list[str]:
     """Every policy kind that needs no model file."""
     return model_free_policies()
+
+
+def shipped_cells(env_id: str) -> list[tuple[str, str]]:
+    """``(scenario, policy spec)`` of every agent shipped for ``env_id``, on the scenario it was trained on."""
+    from chainedform.agents.evaluation import agent_metadata, resolve_model, shipped_agents
+
+    cells = []
+    for name in shipped_agents():
+        meta = agent_metadata(resolve_model(name))
+        if meta["env"] == env_id:
+            cells.append((get_scenario(meta.get("scenario", "nominal")).name, f"{meta['kind']}:{name}"))
+    return cells
 
 
 def _names(kind: str, values: Sequence[str] | str | None, default: list[str]) -> list[str]:
@@ -58,6 +72,7 @@ def benchmark(
     seed: int = EVAL_SEED,
     env_kwargs: dict[str, Any] | None = None,
     progress_bar: bool = True,
+    shipped: bool = False,
 ) -> dict[str, Any]:
     """Run every policy on every scenario and summarise (the JSON of ``chainedform benchmark``).
 
@@ -69,6 +84,7 @@ def benchmark(
         seed: episode ``j`` is reset with ``seed + j``.
         env_kwargs: more arguments of the env.
         progress_bar: one bar over the cells (and one per cell's episodes).
+        shipped: add every shipped agent of this env, on its own scenario only (:func:`shipped_cells`).
 
     Returns:
         ``{"env", "seed", "episodes", "results": {SCENARIO: {POLICY: {"terminal_position_error":
@@ -95,6 +111,10 @@ def benchmark(
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
     cells = [(s, p) for s in scens for p in pols]
+    if shipped:
+        extra = shipped_cells(env_id)
+        scens += [s for s, _ in extra if s not in scens]
+        cells += extra
     if progress_bar:
         from tqdm.auto import tqdm
 

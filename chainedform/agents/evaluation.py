@@ -31,6 +31,7 @@ from chainedform.envs import get_scenario
 
 __all__ = [
     "EVAL_SEED",
+    "agent_metadata",
     "POLICIES",
     "Runner",
     "evaluate",
@@ -73,7 +74,8 @@ def resolve_model(arg: str) -> Path:
     raise ValueError(f"model file {arg} does not exist")
 
 
-def _metadata(path: Path) -> dict[str, Any]:
+def agent_metadata(path: Path) -> dict[str, Any]:
+    """The metadata ``train`` wrote beside the model ``path`` (env, scenario, algo, kind, layout, ...)."""
     meta_path = path.with_suffix(".json")
     if not meta_path.is_file():
         raise ValueError(
@@ -109,7 +111,7 @@ def load_agent(path: str | Path, env_id: str | None = None, kind: str | None = N
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"model file {path} does not exist")
-    meta = _metadata(path)
+    meta = agent_metadata(path)
     if env_id is not None and meta["env"] != check_env_id(env_id):
         raise ValueError(f"model {path} was trained for env {meta['env']}, not {check_env_id(env_id)}")
     if kind is not None and meta["kind"] != kind:

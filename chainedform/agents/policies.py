@@ -25,6 +25,7 @@ __all__ = [
     "make_runner",
     "model_free_policies",
     "parse_policy",
+    "parse_settings",
     "register_policy",
 ]
 
@@ -59,6 +60,9 @@ class PolicyKind:
         build: ``(env, arg) -> Runner``: the policy on ``env`` (``arg`` is the text after ``:``, or None).
         needs_model: the kind takes ``:PATH_OR_NAME`` (an SB3 model written by ``train`` or shipped).
         vector: ``build`` also takes a native vector env (one ``predict`` for all sub-envs).
+        options: the names of the kind's optional numeric settings, written ``NAME:KEY=V:KEY=V``;
+            ``check`` validates them.
+        check: ``(settings) -> None``, raising ``ValueError`` for a bad setting (named).
     """
 
     name: str
@@ -66,11 +70,17 @@ class PolicyKind:
     build: Callable[[Any, str | None], Runner]
     needs_model: bool = False
     vector: bool = False
+    options: tuple[str, ...] = ()
+    check: Callable[[dict[str, float]], None] | None = None
 
     @property
     def usage(self) -> str:
-        """How the kind is written: ``NAME`` or ``NAME:PATH_OR_NAME``."""
-        return f"{self.name}:PATH_OR_NAME" if self.needs_model else self.name
+        """How the kind is written: ``NAME``, ``NAME:PATH_OR_NAME`` or ``NAME[:KEY=V,...]``."""
+        if self.needs_model:
+            return f"{self.name}:PATH_OR_NAME"
+        if self.options:
+            return self.name + "".join(f"[:{key}=V]" for key in self.options)
+        return self.name
 
 
 POLICIES: dict[str, PolicyKind] = {}
@@ -109,17 +119,46 @@ def parse_policy(spec: str) -> tuple[str, str | None]:
         raise ValueError(f"unknown policy {spec!r}: allowed {_allowed()}")
     kind = POLICIES[kind_name]
     if not kind.needs_model:
-        if sep:
+        if sep and not kind.options:
             raise ValueError(f"policy {kind_name!r} takes no argument, got {spec!r}")
+        if sep:
+            settings = parse_settings(kind, arg)
+            if kind.check is not None:
+                kind.check(settings)
+            return kind_name, arg
         return kind_name, None
     if not arg:
         raise ValueError(f"policy {kind_name!r} needs a model: {kind.usage}, got {spec!r}")
     return kind_name, arg
 
 
+def parse_settings(kind: PolicyKind, text: str | None) -> dict[str, float]:
+    """``"Q=10:R=1e-4"`` as ``{"Q": 10.0, "R": 1e-4}`` for ``kind``; unknown keys and non-numbers refused.
+
+    Settings are separated by ``:``, so that a policy with settings still fits a comma-separated list.
+    """
+    out: dict[str, float] = {}
+    if text is None:
+        return out
+    for item in text.split(":"):
+        key, eq, value = item.partition("=")
+        key = key.strip()
+        if key not in kind.options or not eq:
+            raise ValueError(f"policy {kind.name!r}: setting {item!r} is not KEY=NUMBER with KEY one of "
+                             f"{', '.join(kind.options)}")
+        if key in out:
+            raise ValueError(f"policy {kind.name!r}: setting {key} given twice")
+        try:
+            out[key] = float(value)
+        except ValueError:
+            raise ValueError(f"policy {kind.name!r}: setting {key} must be a number, got {value!r}") from None
+    return out
+
+
 def make_runner(spec: str, env: Any) -> Runner:
-    """A :class:`Runner` of the policy ``spec`` on ``env`` (a plain chainedform env, or a native
-    vector env for a kind with ``vector``).
+    """A :class:`Runner` of the policy ``spec`` on ``env``.
+
+    ``env`` is a plain chainedform env, or a native vector env for a kind with ``vector``.
     """
     name, arg = parse_policy(spec)
     runner = POLICIES[name].build(env, arg)
@@ -164,10 +203,17 @@ def _replan(env: Any) -> Any:
     return ReplanPolicy(env)
 
 
-def _tvlqr(env: Any) -> Any:
+def _tvlqr(env: Any, arg: str | None) -> Runner:
     from chainedform.agents.baselines import TVLQRPolicy
 
-    return TVLQRPolicy(env)
+    pol = TVLQRPolicy(env, **parse_settings(POLICIES["tvlqr"], arg))  # type: ignore[arg-type]
+    return Runner(env, lambda o: pol.predict(o)[0], "")
+
+
+def _check_tvlqr(settings: dict[str, float]) -> None:
+    from chainedform.controllers.tvlqr import DEFAULT_Q, DEFAULT_QF, DEFAULT_R, check_weights
+
+    check_weights(settings.get("Q", DEFAULT_Q), settings.get("R", DEFAULT_R), settings.get("Qf", DEFAULT_QF))
 
 
 def _agent(kind: str) -> Callable[[Any, str | None], Runner]:
@@ -198,8 +244,9 @@ register_policy(PolicyKind(
     "replan", "the sampled-data-aware expert planned from the measured start at reset (SPEC §6)",
     _view_policy(_replan), vector=True))
 register_policy(PolicyKind(
-    "tvlqr", "time-varying LQR along the re-planned expert's nominal rollout (SPEC §6)",
-    _view_policy(_tvlqr), vector=True))
+    "tvlqr", "time-varying LQR along the re-planned expert's nominal rollout (SPEC §6); weights Q, R, Qf "
+    "(multiples of the identity) default to the system's",
+    _tvlqr, vector=True, options=("Q", "R", "Qf"), check=_check_tvlqr))
 register_policy(PolicyKind(
     "residual", "a residual agent on the expert: a model written by train, or a shipped agent's name",
     _agent("residual"), needs_model=True))

@@ -372,7 +372,7 @@ def _weight(name: str, value: Any, n: int, definite: bool) -> NDArray[np.float64
     if w.ndim == 1:
         bad = w <= 0 if definite else w < 0
         if bad.any():
-            raise fail(f"the entry {w[bad][0]!r}")
+            raise fail(f"the entry {float(w[bad][0]):g}")
         return np.diag(w)
     scale = float(np.abs(w).max())
     if float(np.abs(w - w.T).max()) > 1e-10 * scale:
