@@ -84,7 +84,8 @@ def test_tvlqr_weights_from_the_command_line_are_used(tmp_path):
     cells = json.loads((out / "benchmark.json").read_text())["results"]["impulse"]
     assert list(cells) == ["tvlqr", "tvlqr:R=1"]
     # a costlier input is a softer feedback: the impulse is corrected less
-    assert cells["tvlqr:R=1"]["terminal_position_error"]["median"] > 2 * cells["tvlqr"]["terminal_position_error"]["median"]
+    soft, default = (cells[p]["terminal_position_error"]["median"] for p in ("tvlqr:R=1", "tvlqr"))
+    assert soft > 2 * default
 
 
 def test_shipped_agents_join_on_their_own_scenario():
