@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
+
+import gymnasium as gym
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +40,43 @@ def expert_views(env: Any) -> list[Any]:
     return [base]
 
 
+def action_map(env: Any, policy: str = "the policy") -> Callable[[NDArray[np.float64]], NDArray[np.float64]] | None:
+    """How a physical input reaches ``env`` through its action wrappers, or None if it needs no map.
+
+    A model-based policy computes the input in the env's own units; an action wrapper between it
+    and the env would transform it again. ``RescaleAction`` is inverted (the affine map between
+    the wrapper's box and the wrapped env's), ``ClipAction`` passes an in-bounds input unchanged;
+    any other action wrapper is refused, since the policy cannot know what it does.
+
+    Raises:
+        ValueError: an action wrapper other than those two sits on ``env``.
+    """
+    from gymnasium.wrappers import ClipAction, RescaleAction
+
+    maps = []
+    e = env
+    while isinstance(e, gym.Wrapper):
+        if isinstance(e, RescaleAction):
+            lo_w, hi_w = e.action_space.low.astype(np.float64), e.action_space.high.astype(np.float64)
+            lo, hi = e.env.action_space.low.astype(np.float64), e.env.action_space.high.astype(np.float64)
+            maps.append((lo_w, (hi_w - lo_w) / (hi - lo), lo))
+        elif isinstance(e, gym.ActionWrapper) and not isinstance(e, ClipAction):
+            raise ValueError(
+                f"{policy} cannot act through the action wrapper {type(e).__name__}: it computes the input in the "
+                "env's units and cannot undo an unknown transform; allowed action wrappers: RescaleAction, ClipAction"
+            )
+        e = e.env
+    if not maps:
+        return None
+
+    def to_action(u: NDArray[np.float64]) -> NDArray[np.float64]:
+        for lo_w, scale, lo in reversed(maps):  # innermost wrapper first
+            u = lo_w + scale * (u - lo)
+        return u
+
+    return to_action
+
+
 class ViewPolicy:
     """A model-based policy on chainedform envs: one controller per sub-env episode, SB3's ``predict``.
 
@@ -53,6 +93,7 @@ class ViewPolicy:
     def __init__(self, env: Any) -> None:
         self.env = env
         self.views = expert_views(env)
+        self._to_action = action_map(env, type(self).__name__)
         self._controllers: list[Any] = [None] * len(self.views)
         self._episodes: list[int] = [-2] * len(self.views)
 
@@ -111,6 +152,8 @@ class ViewPolicy:
                     "the env it was built from, and predict needs that env's current observation"
                 )
             out[i] = self.controller(i).input_at(view.sample_index, m)
+        if self._to_action is not None:
+            out = self._to_action(out)
         return (out[0] if single else out), None
 
 
