@@ -6,7 +6,6 @@ from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
-
 import numpy as np
 from numpy.typing import NDArray
 
