@@ -2,9 +2,9 @@
 
 Q = q I6, R = r I2, Q_f = qf I6 on a grid; the objective is the geometric mean, over the scenarios
 where the model is wrong, of the median terminal position error (the benchmark's headline number).
-Prints JSON: every configuration's medians and the chosen one per env.
+Prints JSON: every configuration's medians and the chosen one per env (docs/tune_tvlqr.json).
 
-    python benchmarks/tune_tvlqr.py [--episodes 16]
+    python benchmarks/tune_tvlqr.py [--episodes 16] [--q 1,100] [--r 1e-3,1e-5] [--qf 1e2,1e4,1e6]
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ from chainedform.agents.policies import PolicyKind, Runner, register_policy
 
 VALIDATION_SEED = 5000
 SCENARIOS = ["mismatch", "damping", "actuator", "noisy", "impulse", COMPOSED]
-GRID = {"q": [1.0, 10.0, 100.0, 1000.0], "r": [1e-2, 1e-3, 1e-4, 1e-5], "qf": [100.0]}
+GRID = {"q": [1.0, 100.0], "r": [1e-3, 1e-5], "qf": [1e2, 1e3, 1e4, 1e5, 1e6]}
+"""The grid of the first pass; a second pass extended Q_f (--qf 1e6,1e7,1e8) around the best Q, R."""
 
 
 def _register(name: str, q: float, r: float, qf: float) -> str:
@@ -41,11 +42,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--episodes", type=int, default=16)
     ap.add_argument("--envs", default="chainedform/ChainedForm-v0,chainedform/Manipulator-v0")
+    for key, values in GRID.items():
+        ap.add_argument(f"--{key}", default=",".join(f"{v:g}" for v in values))
     args = ap.parse_args()
-    out = {"seed": VALIDATION_SEED, "episodes": args.episodes, "scenarios": SCENARIOS, "grid": GRID, "envs": {}}
+    grid = {key: [float(v) for v in getattr(args, key).split(",")] for key in GRID}
+    out = {"seed": VALIDATION_SEED, "episodes": args.episodes, "scenarios": SCENARIOS, "grid": grid, "envs": {}}
     for env_id in args.envs.split(","):
         rows = []
-        for q, r, qf in itertools.product(GRID["q"], GRID["r"], GRID["qf"]):
+        for q, r, qf in itertools.product(grid["q"], grid["r"], grid["qf"]):
             name = _register(f"tvlqr-{env_id[-6:]}-{q:g}-{r:g}-{qf:g}", q, r, qf)
             t = time.perf_counter()
             med = {}

@@ -120,7 +120,7 @@ MANIPULATOR = register_system(
         position_limit=(10.0, 10.0, 1.4),
         velocity_limit=(20.0, 20.0, 50.0),
         action_bound=30.0,
-        lqr_weights=(1.0, 1e-5, 100.0),  # benchmarks/tune_tvlqr.py, validation seeds 5000 + j
+        lqr_weights=(1.0, 1e-3, 1e6),  # docs/tune_tvlqr.json: chosen on validation seeds 5000 + j
         drawing="link",
     )
 )
