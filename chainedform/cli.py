@@ -258,7 +258,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _add_train(subparsers: Any) -> None:
-    from chainedform.agents.training import ALGOS
+    from chainedform.agents.algos import algo_names
 
     p = subparsers.add_parser(
         "train",
@@ -271,7 +271,7 @@ def _add_train(subparsers: Any) -> None:
     p.add_argument("--env", required=True, metavar="ID",
                    help="chainedform/Manipulator-v0 or chainedform/ChainedForm-v0")
     p.add_argument("--scenario", required=True, metavar="NAME", help="perturbation scenario to train on")
-    p.add_argument("--algo", required=True, choices=ALGOS, type=str.lower)
+    p.add_argument("--algo", required=True, choices=algo_names(), type=str.lower)
     p.add_argument("--timesteps", type=int, metavar="N", help="budget in env steps (default: the config's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="training seed in [0, 5000) (default 0)")
     p.add_argument("--config", type=Path, metavar="YAML", help="hyperparameters overriding the shipped ones")

@@ -133,16 +133,14 @@ def test_default_scale_is_a_fraction_of_the_bound():
     assert np.allclose(default_scale(env), [1.2, 0.6])
 
 
-@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "a2c", "tqc"])
 def test_residual_policy_starts_at_the_expert(algo):
-    from stable_baselines3 import PPO
-
-    from chainedform.agents._sb3 import ResidualSAC, ResidualTD3, init_residual
+    from chainedform.agents.algos import get_algo
 
     env = ResidualWrapper(gym.make(ENVS[0], scenario="theta-error"))
-    cls = {"sac": ResidualSAC, "td3": ResidualTD3, "ppo": PPO}[algo]
-    model = cls("MlpPolicy", env, policy_kwargs={"net_arch": [16]}, seed=0)
-    init_residual(model, algo, -3.0)
+    entry = get_algo(algo)
+    model = entry.model_class(residual=True)("MlpPolicy", env, policy_kwargs={"net_arch": [16]}, seed=0)
+    entry.init_residual(model, -3.0)
     obs, _ = env.reset(seed=0)
     for _ in range(20):
         a, _ = model.predict(obs, deterministic=True)
@@ -167,7 +165,7 @@ def test_vector_residual_matches_the_single_wrapper(native):
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from chainedform.agents.residual_vec import ResidualVecEnv
-    from chainedform.envs.sb3 import NativeVecEnvAdapter
+    from chainedform.agents.vec_adapter import NativeVecEnvAdapter
 
     n, env_id = 3, ENVS[0]
     if native:

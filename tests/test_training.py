@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from chainedform.agents import training
+from chainedform.agents.algos import load_model
 from chainedform.agents.evaluation import load_agent
 from chainedform.agents.training import NonFiniteError, load_config, train
 from chainedform.cli import main
@@ -17,12 +18,16 @@ TINY_PPO = {"policy_kwargs": {"net_arch": [16]}, "n_steps": 64, "batch_size": 32
             "n_eval_episodes": 1, "checkpoint_freq": 100}
 
 
+TINY_A2C = {"policy_kwargs": {"net_arch": [16]}, "n_steps": 8, "n_envs": 1, "eval_freq": 150, "n_eval_episodes": 1,
+            "checkpoint_freq": 100}
+
+
 def tiny(algo):
-    return TINY_PPO if algo == "ppo" else TINY
+    return {"ppo": TINY_PPO, "a2c": TINY_A2C}.get(algo, TINY)
 
 
 @pytest.mark.parametrize("env_id", ["Manipulator-v0", "ChainedForm-v0"])
-@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "a2c", "tqc"])
 def test_smoke_training_saves_a_loadable_agent(tmp_path, env_id, algo):
     meta = train(env_id, "theta-error", algo, tmp_path, timesteps=200, progress_bar=False, overrides=tiny(algo))
     assert meta["timesteps_done"] >= 200
@@ -78,7 +83,7 @@ def test_save_load_same_actions(tmp_path):
           overrides={**TINY, "learning_starts": 50})
     env = gym.make("chainedform/Manipulator-v0", scenario="theta-error")
     runner = make_runner(f"residual:{tmp_path / 'model.zip'}", env)
-    model = training._algo_class("sac")[1].load(tmp_path / "model.zip")
+    model = load_model(tmp_path / "model.zip", "sac")
     obs, _ = runner.env.reset(seed=3)
     for _ in range(50):
         a = runner.predict(obs)
@@ -91,7 +96,7 @@ def test_same_seed_same_model(tmp_path):
     for name in ("a", "b"):
         train("ChainedForm-v0", "theta-error", "sac", tmp_path / name, timesteps=250, seed=3, progress_bar=False,
               overrides={**TINY, "learning_starts": 50})
-        model = training._algo_class("sac")[1].load(tmp_path / name / "model.zip")
+        model = load_model(tmp_path / name / "model.zip", "sac")
         params.append(np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()]))
     assert np.array_equal(params[0], params[1])
 
@@ -109,7 +114,7 @@ def test_refuses_to_overwrite_and_resumes(tmp_path):
     meta = train("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=400, resume=True, progress_bar=False,
                  overrides=TINY)
     assert meta["timesteps_done"] == 400
-    model = training._algo_class("sac")[1].load(tmp_path / "model.zip")
+    model = load_model(tmp_path / "model.zip", "sac")
     assert model.num_timesteps == 400
     train("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=100, force=True, progress_bar=False,
           overrides=TINY)
@@ -131,7 +136,7 @@ def test_cli_train_refuses_to_overwrite(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"algo": "a2c"}, "unknown algo 'a2c': allowed sac, td3, ppo"),
+        ({"algo": "ddpg"}, "unknown algo 'ddpg': allowed sac, td3, ppo, a2c, tqc"),
         ({"scenario": "windy"}, "unknown scenario 'windy': allowed nominal, theta-error"),
         ({"env_id": "CartPole-v1"}, "unknown env 'CartPole-v1': allowed chainedform/ChainedForm-v0"),
         ({"overrides": {"learning_rat": 1e-3}}, r"unknown config key\(s\) \['learning_rat'\] for sac: allowed"),
@@ -159,7 +164,7 @@ def test_config_file(tmp_path):
         load_config("Manipulator-v0", "sac", tmp_path / "none.yaml")
 
 
-@pytest.mark.parametrize("algo", ["sac", "ppo"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "a2c", "tqc"])
 def test_shipped_configs_are_valid(algo):
     for env_id in ("Manipulator-v0", "ChainedForm-v0"):
         assert load_config(env_id, algo)["n_timesteps"] > 0

@@ -9,9 +9,9 @@ from gymnasium.vector import AutoresetMode
 
 import chainedform  # noqa: F401  (registers the ids)
 from chainedform.agents import ExpertPolicy
+from chainedform.agents.vec_adapter import NativeVecEnvAdapter
 from chainedform.envs import SCENARIOS
 from chainedform.envs.rest_to_rest import draw_episode, draw_episodes, error_distance, is_failure, within_tolerance
-from chainedform.envs.sb3 import NativeVecEnvAdapter
 from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv
 
 IDS = ["chainedform/ChainedForm-v0", "chainedform/Manipulator-v0"]

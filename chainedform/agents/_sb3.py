@@ -1,6 +1,7 @@
 """stable-baselines3 pieces of residual training.
 
-Zero-warm-up algorithms, the zero initialisation of a residual policy, the standardising
+Zero-warm-up algorithms, the zero initialisations of a residual policy (one per policy family;
+:mod:`chainedform.agents.algos` says which algorithm uses which), the standardising
 features extractor, the NaN guard and the last-checkpoint callback.
 """
 
@@ -14,18 +15,24 @@ from typing import Any
 
 import numpy as np
 import torch
+from sb3_contrib import TQC
 from stable_baselines3 import SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+from chainedform.agents.errors import NonFiniteError
 
 __all__ = [
     "CheckpointLast",
     "NonFiniteGuard",
     "ResidualSAC",
     "ResidualTD3",
+    "ResidualTQC",
     "Standardize",
-    "init_residual",
     "observation_statistics",
+    "zero_action_net",
+    "zero_deterministic_actor",
+    "zero_squashed_gaussian_actor",
 ]
 
 STANDARDIZED_CLIP = 10.0
@@ -138,31 +145,43 @@ class ResidualTD3(_ZeroWarmup, TD3):
     """
 
 
-def init_residual(model: Any, algo: str, log_std_init: float | None = None) -> None:
-    """Make ``model``'s deterministic action exactly zero, so the residual policy starts at the expert.
+class ResidualTQC(_ZeroWarmup, TQC):
+    """TQC whose warm-up holds the residual at zero.
 
-    SAC: the actor's ``mu`` layer zero, and its ``log_std`` layer zero with bias ``log_std_init``
-    (a state-independent exploration std to start). TD3: the last linear layer of the actor
-    zero, copied to the target actor. PPO: ``action_net`` zero (``log_std_init`` is a policy
-    argument there).
+    Then ``actor_delay`` critic-only gradient steps, then the actor at ``actor_learning_rate``
+    (None: the critic's).
+    """
+
+
+def zero_squashed_gaussian_actor(model: Any, log_std_init: float | None = None) -> None:
+    """SAC, TQC: the actor's ``mu`` layer zero, and its ``log_std`` layer zero with bias ``log_std_init``.
+
+    So the deterministic action is exactly zero, with a state-independent exploration std to start.
     """
     with torch.no_grad():
-        if algo == "sac":
-            actor = model.actor
-            actor.mu.weight.zero_()
-            actor.mu.bias.zero_()
-            if log_std_init is not None and isinstance(actor.log_std, torch.nn.Linear):
-                actor.log_std.weight.zero_()
-                actor.log_std.bias.fill_(float(log_std_init))
-        elif algo == "td3":
-            last = [m for m in model.actor.mu if isinstance(m, torch.nn.Linear)][-1]
-            last.weight.zero_()
-            last.bias.zero_()
-            model.actor_target.load_state_dict(model.actor.state_dict())
-        else:
-            net = model.policy.action_net
-            net.weight.zero_()
-            net.bias.zero_()
+        actor = model.actor
+        actor.mu.weight.zero_()
+        actor.mu.bias.zero_()
+        if log_std_init is not None and isinstance(actor.log_std, torch.nn.Linear):
+            actor.log_std.weight.zero_()
+            actor.log_std.bias.fill_(float(log_std_init))
+
+
+def zero_deterministic_actor(model: Any, log_std_init: float | None = None) -> None:
+    """TD3: the actor's last linear layer zero, copied to the target actor (``log_std_init`` unused)."""
+    with torch.no_grad():
+        last = [m for m in model.actor.mu if isinstance(m, torch.nn.Linear)][-1]
+        last.weight.zero_()
+        last.bias.zero_()
+        model.actor_target.load_state_dict(model.actor.state_dict())
+
+
+def zero_action_net(model: Any, log_std_init: float | None = None) -> None:
+    """PPO, A2C: the policy's ``action_net`` zero (``log_std_init`` is a policy argument there)."""
+    with torch.no_grad():
+        net = model.policy.action_net
+        net.weight.zero_()
+        net.bias.zero_()
 
 
 class NonFiniteGuard(BaseCallback):
@@ -172,8 +191,6 @@ class NonFiniteGuard(BaseCallback):
     """
 
     def _on_step(self) -> bool:
-        from chainedform.agents.training import NonFiniteError
-
         for name in ("new_obs", "rewards"):
             value = self.locals.get(name)
             if value is None:

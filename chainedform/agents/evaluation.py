@@ -119,8 +119,7 @@ def load_agent(path: str | Path, env_id: str | None = None, kind: str | None = N
         ValueError: the file is missing or corrupt, its metadata is missing, or it was trained for
             another env, kind or observation layout; the message says which and why.
     """
-    from stable_baselines3 import PPO, SAC, TD3
-
+    from chainedform.agents.algos import ALGOS, load_model
     from chainedform.agents.training import check_env_id
 
     path = Path(path)
@@ -142,11 +141,11 @@ def load_agent(path: str | Path, env_id: str | None = None, kind: str | None = N
             f"model {path} was trained for an observation layout of size {meta['observation_size']}, but a "
             f"{meta['kind']} agent of this version sees {expected} entries (see residual.observation_layout)"
         )
-    cls = {"sac": SAC, "td3": TD3, "ppo": PPO}.get(meta["algo"])
-    if cls is None:
+    algo = ALGOS.get(meta["algo"])
+    if algo is None:
         raise ValueError(f"model {path}: unknown algo {meta['algo']!r} in its metadata")
     try:
-        model = cls.load(path, device="cpu")
+        model = load_model(path, algo, device="cpu")
     except Exception as e:  # a zip that SB3 cannot read: truncated, not a zip, another format
         raise ValueError(
             f"model file {path} is corrupt or not a stable-baselines3 {meta['algo']} model ({e})"

@@ -27,7 +27,8 @@ import platform
 import shlex
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from chainedform.agents.algos import ALGOS, Algo, get_algo
+from chainedform.agents.errors import NonFiniteError
 from chainedform.agents.residual import ResidualWrapper, observation_layout
 from chainedform.envs import ENV_IDS, get_scenario
 
@@ -44,12 +47,12 @@ __all__ = [
     "TRAIN_SEED_LIMIT",
     "VALIDATION_SEED",
     "NonFiniteError",
+    "RunConfig",
     "load_config",
     "make_env",
     "train",
 ]
 
-ALGOS = ("sac", "td3", "ppo")
 TRAIN_SEED_LIMIT = 5000
 VALIDATION_SEED = 5000
 EXTRA_KEYS = {
@@ -73,35 +76,12 @@ CONFIG_FILES = {"chainedform/ChainedForm-v0": "chained_form.yaml", "chainedform/
 ENV_SHORT = {"chainedform/ChainedForm-v0": "ChainedForm-v0", "chainedform/Manipulator-v0": "Manipulator-v0"}
 
 
-class NonFiniteError(ValueError):
-    """Training met a NaN or infinity; the message names the step and the cause.
-
-    A ValueError, so that the CLI reports it in one line.
-    """
-
-
-def _algo_class(algo: str) -> Any:
-    from stable_baselines3 import PPO, SAC, TD3
-
-    from chainedform.agents._sb3 import ResidualSAC, ResidualTD3
-
-    return {"sac": ResidualSAC, "td3": ResidualTD3, "ppo": PPO}[algo], {"sac": SAC, "td3": TD3, "ppo": PPO}[algo]
-
-
 def check_env_id(env_id: str) -> str:
     """The full env id for ``env_id`` (``Manipulator-v0`` is accepted for the full id)."""
     for full, short in ENV_SHORT.items():
         if env_id in (full, short):
             return full
     raise ValueError(f"unknown env {env_id!r}: allowed {', '.join(ENV_IDS)}")
-
-
-def check_algo(algo: str) -> str:
-    """``algo`` lower-cased, if it is one of :data:`ALGOS`."""
-    a = str(algo).lower()
-    if a not in ALGOS:
-        raise ValueError(f"unknown algo {algo!r}: allowed {', '.join(ALGOS)}")
-    return a
 
 
 def load_config(env_id: str, algo: str, path: str | Path | None = None) -> dict[str, Any]:
@@ -114,9 +94,10 @@ def load_config(env_id: str, algo: str, path: str | Path | None = None) -> dict[
     """
     import yaml
 
-    env_id, algo = check_env_id(env_id), check_algo(algo)
+    env_id, entry = check_env_id(env_id), get_algo(algo)
+    section = entry.config_section
     text = resources.files("chainedform.configs").joinpath(CONFIG_FILES[env_id]).read_text()
-    config = dict(yaml.safe_load(text)[algo])
+    config = dict(yaml.safe_load(text)[section])
     if path is not None:
         p = Path(path)
         if not p.is_file():
@@ -127,13 +108,13 @@ def load_config(env_id: str, algo: str, path: str | Path | None = None) -> dict[
             raise ValueError(f"config file {p} is not valid YAML: {e}") from None
         if not isinstance(user, dict):
             raise ValueError(f"config file {p} must hold a mapping of hyperparameters")
-        if algo in user:
-            user = user[algo]
+        if section in user:
+            user = user[section]
         elif set(user) & set(ALGOS):
-            raise ValueError(f"config file {p} has blocks {sorted(set(user) & set(ALGOS))} but none for {algo!r}")
+            raise ValueError(f"config file {p} has blocks {sorted(set(user) & set(ALGOS))} but none for {section!r}")
         config.update(user)
     _numbers(config)
-    _check_keys(algo, config)
+    _check_keys(entry.name, config)
     return config
 
 
@@ -148,7 +129,7 @@ def _numbers(config: dict[str, Any]) -> None:
 
 
 def _check_keys(algo: str, config: dict[str, Any]) -> None:
-    cls = _algo_class(algo)[1]
+    cls = get_algo(algo).sb3_class
     internal = {"self", "env", "seed", "verbose", "device", "_init_setup_model"}
     allowed = set(inspect.signature(cls.__init__).parameters) - internal
     allowed |= set(EXTRA_KEYS)
@@ -217,7 +198,7 @@ def _native_venv(
     from stable_baselines3.common.vec_env import VecMonitor
 
     from chainedform.agents.residual_vec import ResidualVecEnv
-    from chainedform.envs.sb3 import NativeVecEnvAdapter
+    from chainedform.agents.vec_adapter import NativeVecEnvAdapter
 
     vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", scenario=scenario)
     venv: Any = NativeVecEnvAdapter(vec)
@@ -230,6 +211,255 @@ def _machine() -> str:
     return f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, {platform.system()}".replace(
         "  ", " "
     )
+
+
+@dataclass
+class RunConfig:
+    """Everything one training run is made of, validated: the arguments of :func:`train` and its config.
+
+    Built by :meth:`from_arguments`; the chainedform keys of the config (see :data:`EXTRA_KEYS`) are
+    attributes, and :attr:`hyperparameters` holds the algorithm's constructor arguments.
+
+    Attributes:
+        env_id: the full env id.
+        scenario: the scenario name.
+        algo: the registry entry.
+        out: output folder.
+        n_timesteps: training budget (env steps), counting the steps of a resumed run.
+        seed: training seed.
+        residual: learn a residual on the expert (False: from scratch).
+        force: overwrite an existing run.
+        resume: continue the run in :attr:`out`.
+        progress_bar: show a progress bar.
+        command: the command line recorded in the metadata.
+        scale: the residual's ``s`` (None: the wrapper's default).
+        theta_aware: correct the θ-aware expert.
+        reward: the residual reward, ``"tracking"`` or ``"env"``.
+        gate: which inputs the residual corrects.
+        eval_freq: env steps between two validation evaluations.
+        n_eval: validation episodes per evaluation.
+        checkpoint_freq: env steps between two checkpoints.
+        log_std_init: initial log std of the exploration (None: the algorithm's default).
+        n_envs: training sub-envs.
+        normalize: standardise the observations with expert-episode statistics.
+        normalize_episodes: expert episodes the statistics are taken from.
+        policy: the SB3 policy name.
+        hyperparameters: the algorithm's constructor arguments.
+    """
+
+    env_id: str
+    scenario: str
+    algo: Algo
+    out: Path
+    n_timesteps: int
+    seed: int
+    residual: bool
+    force: bool
+    resume: bool
+    progress_bar: bool
+    command: str
+    scale: Any
+    theta_aware: bool
+    reward: str
+    gate: str
+    eval_freq: int
+    n_eval: int
+    checkpoint_freq: int
+    log_std_init: Any
+    n_envs: int
+    normalize: bool
+    normalize_episodes: int
+    policy: str
+    hyperparameters: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_arguments(
+        cls,
+        env_id: str,
+        scenario: str,
+        algo: str,
+        out: str | Path,
+        timesteps: int | None = None,
+        seed: int = 0,
+        config: str | Path | None = None,
+        residual: bool = True,
+        force: bool = False,
+        resume: bool = False,
+        progress_bar: bool = True,
+        overrides: dict[str, Any] | None = None,
+        command: Sequence[str] | None = None,
+    ) -> RunConfig:
+        """Validate the arguments of :func:`train` and read the config (the shipped YAML, ``config``, ``overrides``).
+
+        Raises:
+            ValueError: an unknown env, algorithm, scenario or config key, or a value out of range.
+        """
+        env_id, entry = check_env_id(env_id), get_algo(algo)
+        scenario = get_scenario(scenario).name
+        if not (isinstance(seed, int) and 0 <= seed < TRAIN_SEED_LIMIT):
+            raise ValueError(
+                f"seed must be an integer in [0, {TRAIN_SEED_LIMIT}) (evaluation seeds are >= 10000), got {seed!r}"
+            )
+        cfg = load_config(env_id, entry.name, config)
+        cfg.update(copy.deepcopy(overrides or {}))  # SB3 writes into policy_kwargs: never share the caller's
+        _check_keys(entry.name, cfg)
+        n_timesteps = int(timesteps if timesteps is not None else cfg.pop("n_timesteps", 100_000))
+        cfg.pop("n_timesteps", None)
+        if n_timesteps <= 0:
+            raise ValueError(f"timesteps must be > 0, got {n_timesteps}")
+        scale = cfg.pop("residual_scale", None)
+        theta_aware = bool(cfg.pop("theta_aware", False))
+        reward = cfg.pop("reward", "tracking")
+        gate = cfg.pop("residual_gate", "active")
+        eval_freq = int(cfg.pop("eval_freq", 10_000))
+        n_eval = int(cfg.pop("n_eval_episodes", 20))
+        checkpoint_freq = int(cfg.pop("checkpoint_freq", 25_000))
+        log_std_init = cfg.pop("log_std_init", None)
+        noise_std = cfg.pop("action_noise_std", 0.1)
+        actor_delay = int(cfg.pop("actor_delay", 0))
+        actor_lr = cfg.pop("actor_learning_rate", None)
+        n_envs = cfg.pop("n_envs", 1)
+        normalize = bool(cfg.pop("normalize", False))
+        normalize_episodes = int(cfg.pop("normalize_episodes", 10))
+        if normalize_episodes < 1:
+            raise ValueError(f"normalize_episodes must be >= 1, got {normalize_episodes}")
+        if not (isinstance(n_envs, int) and not isinstance(n_envs, bool) and n_envs >= 1):
+            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+        if resume and force:
+            raise ValueError("--resume and --force exclude each other")
+        cfg = entry.hyperparameters(cfg, residual=residual, log_std_init=log_std_init, action_noise_std=noise_std,
+                                    actor_delay=actor_delay, actor_learning_rate=actor_lr)
+        policy = cfg.pop("policy", "MlpPolicy")
+        return cls(
+            env_id=env_id, scenario=scenario, algo=entry, out=Path(out), n_timesteps=n_timesteps, seed=seed,
+            residual=residual, force=force, resume=resume, progress_bar=progress_bar,
+            command=" ".join(shlex.quote(c) for c in (command if command is not None else sys.argv)),
+            scale=scale, theta_aware=theta_aware, reward=reward, gate=gate, eval_freq=eval_freq, n_eval=n_eval,
+            checkpoint_freq=checkpoint_freq, log_std_init=log_std_init, n_envs=n_envs, normalize=normalize,
+            normalize_episodes=normalize_episodes, policy=policy, hyperparameters=cfg,
+        )
+
+    @property
+    def checkpoint(self) -> Path:
+        """The folder of the last checkpoint (what a resumed run continues from)."""
+        return self.out / "checkpoint"
+
+    def make_env(self, reward: str | None = None) -> gym.Env[Any, Any]:
+        """One env of the run (with the run's residual reward, or ``reward``)."""
+        return make_env(self.env_id, self.scenario, self.residual, self.scale, self.theta_aware,
+                        self.reward if reward is None else reward, gate=self.gate)
+
+
+def _prepare_folder(run: RunConfig) -> None:
+    """Check that ``run.out`` may be written (or resumed from) and create it."""
+    out, ckpt = run.out, run.checkpoint
+    if run.resume and not (ckpt / "model.zip").is_file():
+        raise ValueError(f"nothing to resume in {out}: {ckpt / 'model.zip'} does not exist")
+    if not run.resume and not run.force and out.exists() and any(out.iterdir()):
+        raise ValueError(
+            f"{out} already holds files: pass --force to overwrite, --resume to continue, or another --out"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+
+
+def _environments(run: RunConfig) -> tuple[Any, Any, gym.Env[Any, Any]]:
+    """The training ``VecEnv``, the validation ``VecEnv`` and the validation env itself (to read its spaces)."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    def factory(validation: bool) -> Callable[[], gym.Env[Any, Any]]:
+        def make() -> gym.Env[Any, Any]:
+            # validation scores the env's own return (a function of the terminal distance, the same for
+            # residual and scratch agents): comparable learning curves, best model by terminal error
+            env = run.make_env("env" if validation else None)
+            if validation:
+                env = _SeedCycle(env, VALIDATION_SEED, run.n_eval)
+                if run.n_envs > 1:  # a VecMonitor keeps its statistics, as on the training env
+                    return env
+            return Monitor(env)
+
+        return make
+
+    venv = DummyVecEnv([factory(False)]) if run.n_envs == 1 else _native_venv(
+        run.env_id, run.scenario, run.n_envs, run.residual, run.scale, run.theta_aware, run.reward, run.gate
+    )
+    eval_env = DummyVecEnv([factory(True)])
+    probe = eval_env.envs[0]
+    if run.n_envs > 1:  # the same VecEnv type as the training env, as EvalCallback expects
+        eval_env = VecMonitor(eval_env)
+    return venv, eval_env, probe
+
+
+def _tensorboard_log(run: RunConfig) -> str | None:
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        return None
+    return str(run.out / "tb")
+
+
+def _model(run: RunConfig, venv: Any, tb: str | None) -> tuple[Any, int, float]:
+    """The model to train, new or resumed, with the steps and wall time it has already had."""
+    cls = run.algo.model_class(run.residual)
+    if run.resume:
+        ckpt = run.checkpoint
+        state = json.loads((ckpt / "state.json").read_text())
+        model = cls.load(ckpt / "model.zip", env=venv, tensorboard_log=tb)
+        if run.algo.off_policy and (ckpt / "replay_buffer.pkl").is_file():
+            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+        return model, int(model.num_timesteps), float(state.get("wall_time_s", 0.0))
+    model = cls(run.policy, venv, seed=run.seed, verbose=0, tensorboard_log=tb, **run.hyperparameters)
+    if run.residual:
+        run.algo.init_residual(model, run.log_std_init)
+    return model, 0, 0.0
+
+
+def _metadata(run: RunConfig, probe: gym.Env[Any, Any]) -> dict[str, Any]:
+    """The run's ``model.json`` before training (the wall time and steps done are added after)."""
+    obs_size = int(probe.observation_space.shape[0])  # type: ignore[index]
+    return {
+        "env": run.env_id,
+        "scenario": run.scenario,
+        "algo": run.algo.name,
+        "kind": "residual" if run.residual else "scratch",
+        "observation_size": obs_size,
+        "observation_layout": observation_layout() if run.residual else observation_layout()[:obs_size],
+        "scale": np.asarray(probe.get_wrapper_attr("scale")).tolist() if run.residual else None,
+        "theta_aware": run.theta_aware,
+        "gate": run.gate if run.residual else None,
+        "normalize": run.normalize,
+        "reward": run.reward if run.residual else "env",
+        "timesteps": run.n_timesteps,
+        "seed": run.seed,
+        "hyperparameters": _jsonable({**run.hyperparameters, "policy": run.policy, "log_std_init": run.log_std_init}),
+        "machine": _machine(),
+        "torch_threads": 1,
+        "command": run.command,
+    }
+
+
+def _learn(run: RunConfig, model: Any, callbacks: Any, remaining: int) -> None:
+    """``model.learn`` for the ``remaining`` steps; SB3's "must be finite" becomes a :class:`NonFiniteError`."""
+    try:
+        if remaining > 0:
+            model.learn(remaining, callback=callbacks, progress_bar=run.progress_bar,
+                        reset_num_timesteps=not run.resume)
+    except NonFiniteError:
+        raise
+    except ValueError as e:
+        if "must be finite" in str(e):
+            raise NonFiniteError(
+                f"non-finite action at step {model.num_timesteps}: {e}; last good checkpoint in {run.checkpoint}"
+            ) from None
+        raise
+
+
+def _write_metadata(out: Path, meta: dict[str, Any], *, final: bool) -> None:
+    """``model.json`` (``final``: the run is done) and ``best_model.json`` (while ``best_model.zip`` may appear)."""
+    if final:
+        (out / "model.json").write_text(json.dumps(meta, indent=2) + "\n")
+    if not final or (out / "best_model.zip").is_file():
+        (out / "best_model.json").write_text(json.dumps({**meta, "selected": "best on validation"}, indent=2) + "\n")
 
 
 def train(
@@ -249,10 +479,13 @@ def train(
 ) -> dict[str, Any]:
     """Train one agent and save it in ``out`` (see the module docstring for the files).
 
+    The steps: :meth:`RunConfig.from_arguments` (validate, read the config), the run folder, the
+    envs and the model (new or resumed), the metadata, learning, and the files of the finished run.
+
     Args:
         env_id: ``chainedform/Manipulator-v0`` or ``chainedform/ChainedForm-v0``.
         scenario: a scenario name (see :func:`chainedform.envs.get_scenario`).
-        algo: one of :data:`ALGOS`.
+        algo: a name of :data:`~chainedform.agents.algos.ALGOS`.
         out: output folder.
         timesteps: training budget (default: the config's ``n_timesteps``).
         seed: training seed in ``[0, TRAIN_SEED_LIMIT)``.
@@ -273,167 +506,36 @@ def train(
     """
     import torch
     from stable_baselines3.common.callbacks import CallbackList, EvalCallback
-    from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from chainedform.agents._sb3 import CheckpointLast, NonFiniteGuard, init_residual
+    from chainedform.agents._sb3 import CheckpointLast, NonFiniteGuard
 
-    env_id, algo = check_env_id(env_id), check_algo(algo)
-    scenario = get_scenario(scenario).name
-    if not (isinstance(seed, int) and 0 <= seed < TRAIN_SEED_LIMIT):
-        raise ValueError(
-            f"seed must be an integer in [0, {TRAIN_SEED_LIMIT}) (evaluation seeds are >= 10000), got {seed!r}"
-        )
-    cfg = load_config(env_id, algo, config)
-    cfg.update(copy.deepcopy(overrides or {}))  # SB3 writes into policy_kwargs: never share the caller's
-    _check_keys(algo, cfg)
-    n_timesteps = int(timesteps if timesteps is not None else cfg.pop("n_timesteps", 100_000))
-    cfg.pop("n_timesteps", None)
-    if n_timesteps <= 0:
-        raise ValueError(f"timesteps must be > 0, got {n_timesteps}")
-    scale = cfg.pop("residual_scale", None)
-    theta_aware = bool(cfg.pop("theta_aware", False))
-    reward = cfg.pop("reward", "tracking")
-    gate = cfg.pop("residual_gate", "active")
-    eval_freq = int(cfg.pop("eval_freq", 10_000))
-    n_eval = int(cfg.pop("n_eval_episodes", 20))
-    ckpt_freq = int(cfg.pop("checkpoint_freq", 25_000))
-    log_std_init = cfg.pop("log_std_init", None)
-    noise_std = cfg.pop("action_noise_std", 0.1)
-    actor_delay = int(cfg.pop("actor_delay", 0))
-    actor_lr = cfg.pop("actor_learning_rate", None)
-    n_envs = cfg.pop("n_envs", 1)
-    normalize = bool(cfg.pop("normalize", False))
-    normalize_episodes = int(cfg.pop("normalize_episodes", 10))
-    if normalize_episodes < 1:
-        raise ValueError(f"normalize_episodes must be >= 1, got {normalize_episodes}")
-    if not (isinstance(n_envs, int) and not isinstance(n_envs, bool) and n_envs >= 1):
-        raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
-    if residual and algo != "ppo":
-        cfg["actor_delay"] = actor_delay
-        cfg["actor_learning_rate"] = None if actor_lr is None else float(actor_lr)
-
-    out = Path(out)
-    ckpt = out / "checkpoint"
-    if resume and force:
-        raise ValueError("--resume and --force exclude each other")
-    if resume and not (ckpt / "model.zip").is_file():
-        raise ValueError(f"nothing to resume in {out}: {ckpt / 'model.zip'} does not exist")
-    if not resume and not force and out.exists() and any(out.iterdir()):
-        raise ValueError(
-            f"{out} already holds files: pass --force to overwrite, --resume to continue, or another --out"
-        )
-    out.mkdir(parents=True, exist_ok=True)
-
+    run = RunConfig.from_arguments(env_id, scenario, algo, out, timesteps, seed, config, residual, force, resume,
+                                   progress_bar, overrides, command)
+    _prepare_folder(run)
     torch.set_num_threads(1)
-
-    def factory(validation: bool) -> Any:
-        def make() -> gym.Env[Any, Any]:
-            # validation scores the env's own return (a function of the terminal distance, the same for
-            # residual and scratch agents): comparable learning curves, best model by terminal error
-            env = make_env(env_id, scenario, residual, scale, theta_aware, "env" if validation else reward, gate=gate)
-            if validation:
-                env = _SeedCycle(env, VALIDATION_SEED, n_eval)
-                if n_envs > 1:  # a VecMonitor keeps its statistics, as on the training env
-                    return env
-            return Monitor(env)
-
-        return make
-
-    venv = DummyVecEnv([factory(False)]) if n_envs == 1 else _native_venv(
-        env_id, scenario, n_envs, residual, scale, theta_aware, reward, gate
-    )
-    eval_env = DummyVecEnv([factory(True)])
-    probe = eval_env.envs[0]
-    if n_envs > 1:  # the same VecEnv type as the training env, as EvalCallback expects
-        from stable_baselines3.common.vec_env import VecMonitor
-
-        eval_env = VecMonitor(eval_env)
-    obs_size = int(probe.observation_space.shape[0])
-    scale_used = np.asarray(probe.get_wrapper_attr("scale")).tolist() if residual else None
-    cls, base_cls = _algo_class(algo)
-    if not residual:
-        cls = base_cls
-    tb = None
-    try:
-        import tensorboard  # noqa: F401
-
-        tb = str(out / "tb")
-    except ImportError:
-        pass
-
-    if algo == "td3":
-        from stable_baselines3.common.noise import NormalActionNoise
-
-        cfg["action_noise"] = NormalActionNoise(np.zeros(2), noise_std * np.ones(2))
-    if algo == "ppo" and log_std_init is not None:
-        cfg["policy_kwargs"] = {**cfg.get("policy_kwargs", {}), "log_std_init": float(log_std_init)}
-    policy = cfg.pop("policy", "MlpPolicy")
-    if normalize and not resume:
-        cfg["policy_kwargs"] = {**cfg.get("policy_kwargs", {}), **_standardize_kwargs(
-            make_env(env_id, scenario, residual, scale, theta_aware, reward, gate=gate), residual, normalize_episodes,
-            seed,
+    venv, eval_env, probe = _environments(run)
+    tb = _tensorboard_log(run)
+    if run.normalize and not run.resume:
+        run.hyperparameters["policy_kwargs"] = {**run.hyperparameters.get("policy_kwargs", {}), **_standardize_kwargs(
+            run.make_env(), run.residual, run.normalize_episodes, run.seed
         )}
     start = time.time()
-    done_before = 0
-    wall_before = 0.0
-    if resume:
-        state = json.loads((ckpt / "state.json").read_text())
-        model = cls.load(ckpt / "model.zip", env=venv, tensorboard_log=tb)
-        if algo != "ppo" and (ckpt / "replay_buffer.pkl").is_file():
-            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
-        done_before = int(model.num_timesteps)
-        wall_before = float(state.get("wall_time_s", 0.0))
-    else:
-        model = cls(policy, venv, seed=seed, verbose=0, tensorboard_log=tb, **cfg)
-        if residual:
-            init_residual(model, algo, log_std_init)
+    model, done_before, wall_before = _model(run, venv, tb)
     eval_env.seed(VALIDATION_SEED)
     callbacks = CallbackList([
         NonFiniteGuard(),
-        EvalCallback(eval_env, n_eval_episodes=n_eval, eval_freq=max(1, eval_freq // n_envs),
-                     best_model_save_path=str(out), log_path=str(out), deterministic=True, verbose=0),
-        CheckpointLast(ckpt, ckpt_freq, wall_before, start),
+        EvalCallback(eval_env, n_eval_episodes=run.n_eval, eval_freq=max(1, run.eval_freq // run.n_envs),
+                     best_model_save_path=str(run.out), log_path=str(run.out), deterministic=True, verbose=0),
+        CheckpointLast(run.checkpoint, run.checkpoint_freq, wall_before, start),
     ])
-    remaining = n_timesteps - done_before
-    meta: dict[str, Any] = {
-        "env": env_id,
-        "scenario": scenario,
-        "algo": algo,
-        "kind": "residual" if residual else "scratch",
-        "observation_size": obs_size,
-        "observation_layout": observation_layout() if residual else observation_layout()[:obs_size],
-        "scale": scale_used,
-        "theta_aware": theta_aware,
-        "gate": gate if residual else None,
-        "normalize": normalize,
-        "reward": reward if residual else "env",
-        "timesteps": n_timesteps,
-        "seed": seed,
-        "hyperparameters": _jsonable({**cfg, "policy": policy, "log_std_init": log_std_init}),
-        "machine": _machine(),
-        "torch_threads": 1,
-        "command": " ".join(shlex.quote(c) for c in (command if command is not None else sys.argv)),
-    }
+    meta = _metadata(run, probe)
     # written now so that best_model.zip (saved by the EvalCallback during the run) is loadable at once
-    (out / "best_model.json").write_text(json.dumps({**meta, "selected": "best on validation"}, indent=2) + "\n")
-    try:
-        if remaining > 0:
-            model.learn(remaining, callback=callbacks, progress_bar=progress_bar, reset_num_timesteps=not resume)
-    except NonFiniteError:
-        raise
-    except ValueError as e:
-        if "must be finite" in str(e):
-            raise NonFiniteError(
-                f"non-finite action at step {model.num_timesteps}: {e}; last good checkpoint in {ckpt}"
-            ) from None
-        raise
+    _write_metadata(run.out, meta, final=False)
+    _learn(run, model, callbacks, run.n_timesteps - done_before)
     meta["wall_time_s"] = round(wall_before + time.time() - start, 1)
     meta["timesteps_done"] = int(model.num_timesteps)
-    model.save(out / "model.zip")
-    (out / "model.json").write_text(json.dumps(meta, indent=2) + "\n")
-    if (out / "best_model.zip").is_file():
-        (out / "best_model.json").write_text(json.dumps({**meta, "selected": "best on validation"}, indent=2) + "\n")
+    model.save(run.out / "model.zip")
+    _write_metadata(run.out, meta, final=True)
     venv.close()
     eval_env.close()
     return meta

@@ -1,8 +1,8 @@
 # Hyperparameters for chainedform/Manipulator-v0, in the rl-baselines3-zoo style: one block per
-# algorithm; the keys are the algorithm's constructor arguments plus the chainedform ones listed in
-# chainedform.agents.training.EXTRA_KEYS (n_timesteps, n_envs, normalize, residual_scale,
-# theta_aware, reward, actor_delay, eval_freq, ...). `chainedform train --config FILE`
-# overrides them key by key.
+# algorithm of chainedform.agents.algos.ALGOS; the keys are the algorithm's constructor arguments
+# plus the chainedform ones listed in chainedform.agents.training.EXTRA_KEYS (n_timesteps, n_envs,
+# normalize, residual_scale, theta_aware, reward, actor_delay, eval_freq, ...).
+# `chainedform train --config FILE` overrides them key by key.
 sac:                       # off-policy blocks: see README (Residual RL) for what they reach in 30 min
   n_timesteps: 300000
   policy: MlpPolicy
@@ -67,3 +67,44 @@ ppo:                       # the shipped residual agents: 16 sub-envs of the nat
   eval_freq: 80000
   n_eval_episodes: 10
   checkpoint_freq: 200000
+a2c:                       # untuned: the PPO block's settings where A2C has them (n_envs · n_steps = 8000)
+  n_timesteps: 3000000
+  n_envs: 16
+  policy: MlpPolicy
+  n_steps: 500
+  learning_rate: 1.0e-4
+  gamma: 0.9
+  gae_lambda: 0.9
+  ent_coef: 0.0
+  log_std_init: -2.0
+  policy_kwargs:
+    net_arch:
+      pi: [64, 64]
+      vf: [64, 64]
+  normalize: true
+  eval_freq: 80000
+  n_eval_episodes: 10
+  checkpoint_freq: 200000
+tqc:                       # untuned: the SAC block (sb3-contrib's TQC), with its default quantiles
+  n_timesteps: 300000
+  policy: MlpPolicy
+  learning_rate: 1.0e-3
+  actor_learning_rate: 1.0e-4
+  actor_delay: 10000
+  buffer_size: 300000
+  batch_size: 256
+  gamma: 0.9
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 1
+  learning_starts: 10000
+  ent_coef: auto_0.01
+  top_quantiles_to_drop_per_net: 2
+  policy_kwargs:
+    net_arch: [64, 64]
+    n_quantiles: 25
+  log_std_init: -2.0
+  normalize: true
+  eval_freq: 10000
+  n_eval_episodes: 10
+  checkpoint_freq: 25000

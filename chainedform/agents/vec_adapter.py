@@ -4,7 +4,7 @@
 import gymnasium as gym
 from stable_baselines3 import PPO
 import chainedform
-from chainedform.envs.sb3 import NativeVecEnvAdapter
+from chainedform.agents.vec_adapter import NativeVecEnvAdapter
 
 vec_env = gym.make_vec("chainedform/ChainedForm-v0", num_envs=64, vectorization_mode="vector_entry_point")
 venv = NativeVecEnvAdapter(vec_env)
