@@ -15,7 +15,7 @@ from chainedform.controllers import (
 )
 from chainedform.dynamics import ChainedParams, ManipulatorParams, SingularityError
 from chainedform.envs import register_envs
-from chainedform.simulation import Trajectory, run_expert, simulate
+from chainedform.paper.simulation import Trajectory, run_expert, simulate
 
 register_envs()
 

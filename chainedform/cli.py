@@ -105,7 +105,7 @@ def _add_reproduce(subparsers: Any) -> None:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from chainedform import experiments
+    from chainedform.paper import experiments
 
     if not args.force:
         _refuse_overwrite(experiments.existing_results(args.out),
@@ -124,7 +124,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _add_simulate(subparsers: Any) -> None:
-    from chainedform.simulation import SYSTEMS
+    from chainedform.paper.simulation import SYSTEMS
 
     p = subparsers.add_parser(
         "simulate",
@@ -151,30 +151,20 @@ def _add_simulate(subparsers: Any) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from chainedform.dynamics.maps import SingularityError, check_theta
-    from chainedform.experiments import COORDINATES, Case, write_json
+    from chainedform._io import write_json
+    from chainedform.paper import experiments
 
-    if args.system == "manipulator":
-        for option in ("start", "target", "nominal_start"):
-            value = getattr(args, option)
-            try:
-                if value is not None:
-                    check_theta(value[2], name="θ")
-            except SingularityError as e:
-                raise ValueError(f"argument --{option.replace('_', '-')}: {e}") from None
+    experiments.check_positions(args.system, {f"argument --{option.replace('_', '-')}": getattr(args, option)
+                                              for option in ("start", "target", "nominal_start")})
     if args.json is not None and not args.force:
         _refuse_overwrite([args.json] if args.json.exists() else [],
                           "pass --force to overwrite it, or choose another --json")
-    case = Case("simulate", args.system, args.start, args.target, args.nominal_start,
-                T=args.period, c=args.transition_value, kp=args.kp, kd=args.kd)
-    result = case.run(rtol=args.rtol)
-    record = result.to_dict()
-    names = COORDINATES[args.system]
-    rows = [[n, f"{e:+.3e}", f"{v:+.3e}"]
-            for n, e, v in zip(names, record["terminal_error"], record["terminal_velocity"], strict=True)]
-    _print_table(f"{args.system} at t = 5T = {5 * args.period:g} s", ["coord", "error", "velocity"], rows)
+    result = experiments.simulate_case(args.system, args.start, args.target, args.nominal_start, T=args.period,
+                                       c=args.transition_value, kp=args.kp, kd=args.kd, rtol=args.rtol)
+    _print_table(f"{args.system} at t = 5T = {5 * args.period:g} s", experiments.TERMINAL_COLUMNS,
+                 experiments.terminal_rows(result))
     if args.json is not None:
-        write_json(args.json, record, overwrite=True)
+        write_json(args.json, result.to_dict(), overwrite=True)
         print(f"wrote {args.json}")
     return 0
 
@@ -204,52 +194,23 @@ def _add_evaluate(subparsers: Any) -> None:
     p.set_defaults(func=_evaluate)
 
 
-def _summary_rows(policies: dict[str, Any]) -> list[list[str]]:
-    rows = []
-    for name, s in policies.items():
-        pe, ve = s["terminal_position_error"], s["terminal_velocity_error"]
-        rows.append([name, f"{pe['median']:.2e}", f"{pe['p95']:.2e}", f"{pe['max']:.2e}", f"{ve['median']:.2e}",
-                     f"{100 * s['success_rate']:.0f} %", f"{s['effort']:.1f}", f"{s['return']:.2f}"])
-    return rows
-
-
-_SUMMARY_COLUMNS = ["policy", "median pos. err", "p95 pos. err", "max pos. err", "median vel. err", "success",
-                    "effort", "return"]
-
-
 def _evaluate(args: argparse.Namespace) -> int:
-    import gymnasium as gym
+    from chainedform._io import write_json
+    from chainedform.agents.summary import SUMMARY_COLUMNS, Evaluation, summary_rows
 
-    from chainedform.agents import evaluation
-    from chainedform.agents.figures import plot_episode
-    from chainedform.agents.training import check_env_id
-    from chainedform.envs import get_scenario
-    from chainedform.experiments import write_json
-
-    env_id = check_env_id(args.env)
-    scenario = get_scenario(args.scenario).name
-    if args.episodes <= 0:
-        raise ValueError(f"argument --episodes: must be > 0, got {args.episodes}")
-    if args.seed < 0:
-        raise ValueError(f"argument --seed: must be >= 0, got {args.seed}")
-    for spec in args.policy:
-        evaluation.parse_policy(spec)
-    plot_file = None if args.plot is None else args.plot / f"episode_{env_id.split('/')[-1]}_{scenario}_{args.seed}.png"
+    request = Evaluation.checked(args.env, args.policy, args.scenario, args.episodes, args.seed)
+    plot_file = None if args.plot is None else request.plot_file(args.plot)
     if not args.force:
         existing = [p for p in (args.json, plot_file) if p is not None and p.exists()]
         _refuse_overwrite(existing, "pass --force to overwrite, or choose another path")
-    policies = {spec: evaluation.evaluate(env_id, spec, scenario, args.episodes, args.seed) for spec in args.policy}
-    record = {"env": env_id, "scenario": scenario, "seed": args.seed, "episodes": args.episodes, "policies": policies}
-    _print_table(f"{env_id}, {scenario}: {args.episodes} episodes from seed {args.seed}", _SUMMARY_COLUMNS,
-                 _summary_rows(policies))
+    record = request.run()
+    _print_table(f"{request.env_id}, {request.scenario}: {args.episodes} episodes from seed {args.seed}",
+                 SUMMARY_COLUMNS, summary_rows(record["policies"]))
     if args.json is not None:
         write_json(args.json, record, overwrite=True)
         print(f"wrote {args.json}")
     if plot_file is not None:
-        plot_file.parent.mkdir(parents=True, exist_ok=True)
-        shown = {spec: evaluation.run_episode(evaluation.make_runner(spec, gym.make(env_id, scenario=scenario)),
-                                              args.seed, record=True) for spec in args.policy}
-        plot_episode(shown, plot_file, f"{env_id}, {scenario}, seed {args.seed}")
+        request.plot_first_episode(plot_file)
         print(f"wrote {plot_file}")
     return 0
 
@@ -325,13 +286,14 @@ def _add_compare(subparsers: Any) -> None:
 
 def _compare(args: argparse.Namespace) -> int:
     from chainedform.agents.comparison import compare
+    from chainedform.agents.summary import SUMMARY_COLUMNS, summary_rows
 
     if args.episodes <= 0:
         raise ValueError(f"argument --episodes: must be > 0, got {args.episodes}")
     policies = [s.strip() for s in args.policies.split(",") if s.strip()]
     record = compare(args.env, args.scenario, policies, args.out, args.episodes, args.seed, args.force)
     _print_table(f"{record['env']}, {record['scenario']}: {args.episodes} episodes from seed {args.seed}",
-                 _SUMMARY_COLUMNS, _summary_rows(record["policies"]))
+                 SUMMARY_COLUMNS, summary_rows(record["policies"]))
     print(f"wrote {args.out}")
     return 0
 

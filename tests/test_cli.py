@@ -9,7 +9,7 @@ import pytest
 
 from chainedform import run_expert
 from chainedform.cli import main
-from chainedform.experiments import FIGURES, RESULT_FILES, paper_cases
+from chainedform.paper.experiments import FIGURES, RESULT_FILES, paper_cases
 
 SIMULATE_KEYS = {
     "system", "start", "target", "nominal_start", "period", "kp", "kd", "transition_value", "rtol",

@@ -17,7 +17,7 @@ from chainedform.dynamics import (
     u_to_alpha_components,
     xi_to_chi,
 )
-from chainedform.simulation import simulate
+from chainedform.paper.simulation import simulate
 
 rng = np.random.default_rng(42)
 

@@ -5,7 +5,7 @@ import pytest
 
 from chainedform.controllers import ACTIVE, plan_rest_to_rest
 from chainedform.dynamics import chained_f
-from chainedform.simulation import simulate
+from chainedform.paper.simulation import simulate
 
 REFERENCE = ((3.0, 0.5, 1.0), (1.0, 1.0, 0.0))
 

@@ -14,8 +14,8 @@ from chainedform.controllers import (
     plan_rest_to_rest,
 )
 from chainedform.dynamics import chained_f
-from chainedform.experiments import paper_cases
-from chainedform.simulation import simulate
+from chainedform.paper.experiments import paper_cases
+from chainedform.paper.simulation import simulate
 
 XI0, XI_TARGET = np.array([3.0, 0.5, 1.0]), np.array([1.0, 1.0, 0.0])
 CHI0, CHI_TARGET = np.array([3.33, 1.0, 0.46]), np.array([1.0, 0.0, 0.0])

@@ -1,4 +1,4 @@
-"""Figures of evaluations and comparisons (matplotlib, Agg backend, imported lazily)."""
+"""Figures of evaluations and comparisons, drawn with the helpers of :mod:`chainedform.figures`."""
 
 from __future__ import annotations
 
@@ -8,18 +8,10 @@ from typing import Any
 
 import numpy as np
 
+from chainedform.figures import pyplot as _pyplot
+from chainedform.figures import save_figure
+
 __all__ = ["plot_episode", "plot_error_distributions", "plot_learning_curves"]
-
-_LABELS = {"manipulator": ("x [m]", "y [m]", "θ [rad]"), "chained": ("ξ1", "ξ2", "ξ3")}
-
-
-def _pyplot() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def plot_episode(episodes: Mapping[str, dict[str, Any]], path: str | Path, title: str = "") -> Path:
@@ -58,10 +50,7 @@ def plot_episode(episodes: Mapping[str, dict[str, Any]], path: str | Path, title
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_error_distributions(errors: Mapping[str, Sequence[float]], path: str | Path, title: str = "") -> Path:
@@ -76,10 +65,7 @@ def plot_error_distributions(errors: Mapping[str, Sequence[float]], path: str | 
     ax.set_title(title)
     ax.grid(True, which="both", axis="y", alpha=0.3)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_learning_curves(
@@ -113,7 +99,4 @@ def plot_learning_curves(
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

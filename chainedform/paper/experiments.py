@@ -1,41 +1,46 @@
 """The paper's experiments (SPEC §2–§4), run in continuous time, with their result files.
 
 A :class:`Case` is one rest-to-rest run of the expert; :meth:`Case.run` simulates it with
-:func:`chainedform.simulation.run_expert` and returns a :class:`Result` whose
-:meth:`Result.to_dict` is the JSON record that ``chainedform simulate --json`` writes.
+:func:`chainedform.paper.simulation.run_expert` and returns a :class:`~chainedform.paper.results.Result`
+whose :meth:`~chainedform.paper.results.Result.to_dict` is the JSON record that
+``chainedform simulate --json`` writes (:func:`simulate_case` builds and runs that case).
 :func:`reproduce` runs :func:`paper_cases` and writes figures, a markdown table and a JSON file::
 
-    from chainedform.experiments import reproduce
+    from chainedform.paper.experiments import reproduce
     summary = reproduce("results/reproduce")
     summary["runs"][0]["terminal_error"]   # χ(5T) − χ* of the chained reference case
 """
 
 from __future__ import annotations
 
-import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from chainedform.controllers.expert import ChainedExpert, ManipulatorExpert
-from chainedform.dynamics.maps import u_to_alpha, xi_to_chi
-from chainedform.simulation import System, Trajectory, run_expert
+from chainedform._io import write_json
+from chainedform.dynamics.maps import SingularityError
+from chainedform.paper.results import Result
+from chainedform.paper.simulation import run_expert
+from chainedform.systems import get_system
 
 __all__ = [
     "FIGURES",
     "RESULT_FILES",
     "THETA_ERRORS",
     "Case",
-    "Result",
     "existing_results",
     "paper_cases",
     "reproduce",
     "TABLE_COLUMNS",
+    "check_positions",
     "results_table",
+    "simulate_case",
     "table_rows",
+    "terminal_rows",
+    "TERMINAL_COLUMNS",
     "write_json",
 ]
 
@@ -54,17 +59,14 @@ FIGURES = {
 RESULT_FILES: tuple[str, ...] = ("results.json", "results.md", *FIGURES.values())
 """The files :func:`reproduce` writes into its output folder."""
 
-COORDINATES = {"chained": ("ξ1", "ξ2", "ξ3"), "manipulator": ("x", "y", "θ")}
-"""Names of the three positions of each system, in the order of its state."""
-
-
 @dataclass(frozen=True)
 class Case:
     """One rest-to-rest run of the paper's expert, in the system's own coordinates.
 
     Attributes:
         name: identifier of the run (a key in the result files).
-        system: ``"chained"`` (ξ) or ``"manipulator"`` (``χ = (x, y, θ)`` [m, m, rad]).
+        system: a system with a continuous-time expert (:data:`chainedform.paper.simulation.SYSTEMS`):
+            ``"chained"`` (ξ) or ``"manipulator"`` (``χ = (x, y, θ)`` [m, m, rad]).
         start: where the plant starts, at rest.
         target: the target, at rest.
         nominal_start: where the planner believes the plant starts (``None``: at ``start``).
@@ -77,7 +79,7 @@ class Case:
     """
 
     name: str
-    system: System
+    system: str
     start: Vector3
     target: Vector3
     nominal_start: Vector3 | None = None
@@ -109,67 +111,6 @@ class Case:
             rtol=rtol,
         )
         return Result(self, rtol, trajectory, expert)
-
-
-@dataclass(frozen=True)
-class Result:
-    """A simulated :class:`Case`.
-
-    Attributes:
-        case: what was run.
-        rtol: the integrator's relative tolerance.
-        trajectory: the motion over ``[0, 5T]``.
-        expert: the controller (its plan gives the references).
-    """
-
-    case: Case
-    rtol: float
-    trajectory: Trajectory
-    expert: ChainedExpert | ManipulatorExpert
-
-    @property
-    def terminal_error(self) -> NDArray[np.float64]:
-        """Positions at ``5T`` minus the target, ``(3,)``."""
-        return self.trajectory.final[:3] - np.asarray(self.case.target, dtype=float)
-
-    @property
-    def terminal_velocity(self) -> NDArray[np.float64]:
-        """Velocities at ``5T``, ``(3,)`` (the target is at rest)."""
-        return self.trajectory.final[3:]
-
-    def reference(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The plan's references at the trajectory's times, in the system's coordinates.
-
-        Returns:
-            ``(x_ref, u_ref)``: reference states ``(n, 6)`` and feedforward inputs ``(n, 2)``
-            (``α`` for the manipulator, through the maps at the reference state).
-        """
-        traj = self.trajectory
-        ref = self.expert.plan.evaluate(traj.t, traj.step)
-        xi = np.concatenate([ref.xi, ref.xi_dot], axis=-1)
-        if isinstance(self.expert, ChainedExpert):
-            return xi, ref.u
-        chi = xi_to_chi(xi, self.expert.params)
-        return chi, u_to_alpha(ref.u, chi)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON record of the run (the schema of ``chainedform simulate --json``)."""
-        case = self.case
-        nominal = case.start if case.nominal_start is None else case.nominal_start
-        return {
-            "system": case.system,
-            "start": [float(v) for v in case.start],
-            "target": [float(v) for v in case.target],
-            "nominal_start": [float(v) for v in nominal],
-            "period": float(case.T),
-            "kp": float(case.kp),
-            "kd": float(case.kd),
-            "transition_value": float(case.c),
-            "rtol": float(self.rtol),
-            "terminal_error": self.terminal_error.tolist(),
-            "terminal_velocity": self.terminal_velocity.tolist(),
-            "final_state": self.trajectory.final.tolist(),
-        }
 
 
 def paper_cases() -> list[Case]:
@@ -207,27 +148,13 @@ def existing_results(out_dir: str | Path) -> list[Path]:
     return [out / name for name in RESULT_FILES if (out / name).exists()]
 
 
-def write_json(path: str | Path, data: Any, *, overwrite: bool = False) -> Path:
-    """Write ``data`` as indented JSON to ``path``, creating its folder.
-
-    Raises:
-        FileExistsError: ``path`` exists and ``overwrite`` is false.
-    """
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; not overwriting it")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2) + "\n")
-    return path
-
-
 def _row(result: Result) -> dict[str, Any]:
     case = result.case
     return {
         "name": case.name,
         "experiment": case.experiment,
         "epsilon": case.epsilon,
-        "coordinates": list(COORDINATES[case.system]),
+        "coordinates": list(get_system(case.system).symbols),
         **result.to_dict(),
     }
 
@@ -289,7 +216,7 @@ def reproduce(
     """
     from tqdm.auto import tqdm
 
-    from chainedform import plotting
+    from chainedform.paper import figures
 
     out = Path(out_dir)
     existing = existing_results(out)
@@ -302,11 +229,66 @@ def reproduce(
     for result in results:
         by_experiment.setdefault(result.case.experiment, []).append(result)
 
-    plotting.plot_run(by_experiment["chained"][0], out / FIGURES["chained"])
-    plotting.plot_run(by_experiment["manipulator"][0], out / FIGURES["manipulator"])
-    plotting.plot_theta_error(by_experiment["theta_error"], out / FIGURES["theta_error"])
+    figures.plot_run(by_experiment["chained"][0], out / FIGURES["chained"])
+    figures.plot_run(by_experiment["manipulator"][0], out / FIGURES["manipulator"])
+    figures.plot_theta_error(by_experiment["theta_error"], out / FIGURES["theta_error"])
     runs = [_row(result) for result in results]
     (out / "results.md").write_text(results_table(runs))
     summary = {"rtol": rtol, "runs": runs, "files": [str(out / name) for name in RESULT_FILES]}
     write_json(out / "results.json", summary, overwrite=True)
     return summary
+
+
+def check_positions(system: str, positions: Mapping[str, Sequence[float] | None]) -> None:
+    """Check that each position (at rest) lies in the domain of ``system``'s map to the chained form.
+
+    Args:
+        system: a registered system.
+        positions: ``{label: (p1, p2, p3) or None}``; the label names the position in the message
+            (the CLI passes its option names).
+
+    Raises:
+        ValueError: a position is outside the domain (for the manipulator, ``θ`` too close to
+            ``±π/2``); the message starts with the position's label.
+    """
+    entry = get_system(system)
+    for label, value in positions.items():
+        if value is None:
+            continue
+        try:
+            entry.to_chained(np.concatenate([np.asarray(value, dtype=float), np.zeros(3)]), entry.params)
+        except SingularityError as e:
+            raise ValueError(f"{label}: {e}") from None
+
+
+def simulate_case(
+    system: str,
+    start: Sequence[float],
+    target: Sequence[float],
+    nominal_start: Sequence[float] | None = None,
+    *,
+    T: float = 1.0,
+    c: float = 1.0,
+    kp: float = 1.0,
+    kd: float = 1.0,
+    rtol: float = 1e-10,
+) -> Result:
+    """One continuous-time run of the expert from ``start`` to ``target`` (what ``chainedform simulate`` runs).
+
+    Arguments as the attributes of :class:`Case`; ``rtol`` as in :meth:`Case.run`.
+    """
+    point = lambda v: tuple(float(x) for x in v)  # noqa: E731
+    case = Case("simulate", system, point(start), point(target), None if nominal_start is None else point(nominal_start),
+                T=T, c=c, kp=kp, kd=kd)
+    return case.run(rtol=rtol)
+
+
+TERMINAL_COLUMNS = ("coord", "error", "velocity")
+"""Columns of :func:`terminal_rows`."""
+
+
+def terminal_rows(result: Result) -> list[list[str]]:
+    """Rows of formatted cells (columns :data:`TERMINAL_COLUMNS`): each coordinate's terminal error and velocity."""
+    names = get_system(result.case.system).symbols
+    return [[n, f"{e:+.3e}", f"{v:+.3e}"]
+            for n, e, v in zip(names, result.terminal_error, result.terminal_velocity, strict=True)]

@@ -1,7 +1,7 @@
 """Figures of the paper's experiments: states and inputs vs time (matplotlib, headless).
 
-matplotlib is imported inside the functions, with the Agg backend, so that importing this
-module costs nothing and works without a screen.
+Drawn with the helpers of :mod:`chainedform.figures` (matplotlib imported when a figure is
+drawn); axis names and units come from the system registry.
 """
 
 from __future__ import annotations
@@ -12,26 +12,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from chainedform.experiments import COORDINATES, Result
+from chainedform.figures import axis_label, pyplot, save_figure
+from chainedform.paper.results import Result
+from chainedform.systems import get_system
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
 __all__ = ["plot_run", "plot_theta_error"]
 
-_UNITS = {"chained": ("", "", ""), "manipulator": (" [m]", " [m]", " [rad]")}
 # Drawn over the solid state line: where tracking is exact the dashes sit on it.
 _REF_STYLE = {"color": "k", "linestyle": (0, (3, 3)), "linewidth": 0.8, "alpha": 0.8}
-_INPUTS = {"chained": ("u1", "u2"), "manipulator": ("α1 [m/s²]", "α2 [rad/s²]")}
-
-
-def _pyplot() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _step_boundaries(ax: Axes, T: float, label_steps: bool = False) -> None:
@@ -46,9 +37,14 @@ def _step_boundaries(ax: Axes, T: float, label_steps: bool = False) -> None:
     ax.grid(True, alpha=0.3)
 
 
-def _velocity_names(system: str) -> tuple[str, ...]:
-    names = COORDINATES[system]
-    return tuple(f"d{n}/dt" for n in names) if system == "chained" else ("ẋ", "ẏ", "θ̇")
+def _position_labels(system: str) -> list[str]:
+    entry = get_system(system)
+    return [axis_label(n, u) for n, u in zip(entry.symbols, entry.units, strict=True)]
+
+
+def _velocity_labels(system: str) -> list[str]:
+    entry = get_system(system)
+    return [axis_label(f"d{n}/dt", f"{u}/s" if u else "") for n, u in zip(entry.symbols, entry.units, strict=True)]
 
 
 def plot_run(result: Result, path: str | Path, title: str | None = None) -> Path:
@@ -62,14 +58,13 @@ def plot_run(result: Result, path: str | Path, title: str | None = None) -> Path
     Returns:
         ``path``.
     """
-    plt = _pyplot()
+    plt = pyplot()
     case, traj = result.case, result.trajectory
     x_ref, u_ref = result.reference()
-    names, units = COORDINATES[case.system], _UNITS[case.system]
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
     groups = (
-        ("positions", [n + u for n, u in zip(names, units, strict=True)], slice(0, 3)),
-        ("velocities", list(_velocity_names(case.system)), slice(3, 6)),
+        ("positions", _position_labels(case.system), slice(0, 3)),
+        ("velocities", _velocity_labels(case.system), slice(3, 6)),
     )
     for ax, (ylabel, labels, cols) in zip(axes[:2], groups, strict=True):
         for j, label in enumerate(labels):
@@ -77,7 +72,7 @@ def plot_run(result: Result, path: str | Path, title: str | None = None) -> Path
             ax.plot(traj.t, traj.x[:, cols][:, j], color=color, label=label)
             ax.plot(traj.t, x_ref[:, cols][:, j], **_REF_STYLE)
         ax.set_ylabel(ylabel)
-    for j, label in enumerate(_INPUTS[case.system]):
+    for j, label in enumerate(get_system(case.system).inputs):
         axes[2].plot(traj.t, traj.u[:, j], color=f"C{j}", label=label)
         axes[2].plot(traj.t, u_ref[:, j], **_REF_STYLE)
     axes[2].set_ylabel("inputs")
@@ -89,7 +84,7 @@ def plot_run(result: Result, path: str | Path, title: str | None = None) -> Path
     start = ", ".join(f"{v:g}" for v in case.start)
     target = ", ".join(f"{v:g}" for v in case.target)
     fig.suptitle(title or f"{case.system}: ({start}) → ({target}), PD k_p = {case.kp:g}, k_d = {case.kd:g}")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_theta_error(results: Sequence[Result], path: str | Path) -> Path:
@@ -105,15 +100,11 @@ def plot_theta_error(results: Sequence[Result], path: str | Path) -> Path:
     Returns:
         ``path``.
     """
-    plt = _pyplot()
+    plt = pyplot()
     system = results[0].case.system
     T = results[0].case.T
-    names, units = COORDINATES[system], _UNITS[system]
-    ylabels = [
-        *(n + u for n, u in zip(names, units, strict=True)),
-        *_velocity_names(system),
-        *_INPUTS[system],
-    ]
+    names = get_system(system).symbols
+    ylabels = [*_position_labels(system), *_velocity_labels(system), *get_system(system).inputs]
     fig, axes = plt.subplots(3, 3, figsize=(13, 8.5), constrained_layout=True)
     cmap = plt.get_cmap("coolwarm")
     eps_max = max(abs(r.case.epsilon or 0.0) for r in results) or 1.0
@@ -141,7 +132,7 @@ def plot_theta_error(results: Sequence[Result], path: str | Path) -> Path:
         f"({', '.join(f'{v:g}' for v in case.target)}): planned from θ0 = {case.nominal_start[2]:g}"
         if case.nominal_start is not None else "θ error"
     )
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _terminal_error_bars(ax: Axes, results: Sequence[Result], names: Sequence[str]) -> None:
@@ -157,13 +148,3 @@ def _terminal_error_bars(ax: Axes, results: Sequence[Result], names: Sequence[st
     ax.set_ylabel("|χ(5T) − χ*|")
     ax.legend(fontsize=7)
     ax.grid(True, axis="y", alpha=0.3)
-
-
-def _save(fig: Any, path: str | Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path

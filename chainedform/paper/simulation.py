@@ -9,22 +9,32 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
+import chainedform.envs  # noqa: F401  (registers the systems this module reads)
 from chainedform import _validation as check
 from chainedform.controllers.expert import ChainedExpert, ManipulatorExpert, chained_expert, manipulator_expert
 from chainedform.controllers.planner import N_STEPS
-from chainedform.dynamics.chained import NOMINAL_CHAINED, ChainedParams, chained_f
-from chainedform.dynamics.manipulator import NOMINAL_MANIPULATOR, ManipulatorParams, manipulator_f
+from chainedform.dynamics.chained import ChainedParams
+from chainedform.dynamics.manipulator import ManipulatorParams
+from chainedform.dynamics.maps import SingularityError
+from chainedform.systems import get_system
 
-__all__ = ["SYSTEMS", "Trajectory", "run_expert", "simulate"]
+__all__ = ["CONTINUOUS_EXPERTS", "SYSTEMS", "Trajectory", "run_expert", "simulate"]
 
-System = Literal["chained", "manipulator"]
-SYSTEMS: tuple[str, ...] = ("chained", "manipulator")
+CONTINUOUS_EXPERTS: dict[str, Callable[..., ChainedExpert | ManipulatorExpert]] = {
+    "chained": lambda start, target, T, c, kp, kd, model: chained_expert(start, target, T, c, kp, kd),
+    "manipulator": manipulator_expert,
+}
+"""The paper's continuous-time expert of each registered system it has one for:
+``(start, target, T, c, kp, kd, model) -> expert``, ``model`` the parameters the expert believes."""
+
+SYSTEMS: tuple[str, ...] = tuple(CONTINUOUS_EXPERTS)
+"""The systems :func:`run_expert` simulates (names of :func:`chainedform.systems.get_system`)."""
 METHODS: tuple[str, ...] = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 Controller = Callable[[float, NDArray[np.float64], int], NDArray[np.float64]]
@@ -114,7 +124,7 @@ def simulate(
 
 
 def run_expert(
-    system: System,
+    system: str,
     start: ArrayLike,
     target: ArrayLike,
     *,
@@ -124,7 +134,7 @@ def run_expert(
     kp: float = 1.0,
     kd: float = 1.0,
     plant: ChainedParams | ManipulatorParams | None = None,
-    model: ManipulatorParams = NOMINAL_MANIPULATOR,
+    model: ManipulatorParams | None = None,
     method: str = "RK45",
     rtol: float = 1e-10,
     atol: float | None = None,
@@ -132,7 +142,8 @@ def run_expert(
     """One continuous-time run of the paper's expert, rest to rest, over ``[0, 5T]``.
 
     Args:
-        system: ``"chained"`` (coordinates ξ) or ``"manipulator"`` (coordinates ``χ = (x, y, θ)``).
+        system: a name of :data:`SYSTEMS`: ``"chained"`` (coordinates ξ) or ``"manipulator"``
+            (coordinates ``χ = (x, y, θ)``).
         start: where the plant starts, at rest, ``(3,)`` in the system's coordinates.
         target: the target, at rest, ``(3,)``.
         nominal_start: what the planner believes the start is (default: ``start``).
@@ -140,8 +151,9 @@ def run_expert(
         c: transition value.
         kp: PD proportional gain.
         kd: PD derivative gain.
-        plant: the true plant's parameters (default: nominal).
-        model: the manipulator parameters the expert believes (for ``L_CoP``).
+        plant: the true plant's parameters (default: the system's nominal ones).
+        model: the parameters the expert believes (default: the system's nominal ones; the
+            manipulator's expert reads ``L_CoP``).
         method: solve_ivp method.
         rtol: relative tolerance.
         atol: absolute tolerance (default ``rtol · 1e-2``).
@@ -149,21 +161,18 @@ def run_expert(
     Returns:
         The trajectory and the expert.
     """
-    if system not in SYSTEMS:
+    if system not in CONTINUOUS_EXPERTS:
         raise ValueError(f"system must be one of {', '.join(SYSTEMS)}, got {system!r}")
+    entry = get_system(system)
     start = check.vector("start", start, 3)
     nominal = start if nominal_start is None else check.vector("nominal_start", nominal_start, 3)
-    expert: ChainedExpert | ManipulatorExpert
-    if system == "chained":
-        expert = chained_expert(nominal, target, T, c, kp, kd)
-        f, params = chained_f, plant or NOMINAL_CHAINED
-    else:
-        expert = manipulator_expert(nominal, target, T, c, kp, kd, model)
-        f, params = manipulator_f, plant or NOMINAL_MANIPULATOR
-        if system == "manipulator":
-            from chainedform.dynamics.maps import check_theta
-
-            check_theta(start[2], name="start theta")
+    model = entry.params if model is None else model
+    expert = CONTINUOUS_EXPERTS[system](nominal, target, T, c, kp, kd, model)
+    try:  # the start must lie in the domain of the map to the chained form
+        entry.to_chained(np.concatenate([start, np.zeros(3)]), entry.params)
+    except SingularityError as e:
+        raise SingularityError(f"start: {e}") from None
+    f, params = entry.f, plant or entry.params
     x0 = np.concatenate([start, np.zeros(3)])
     traj = simulate(
         f,

@@ -1,0 +1,102 @@
+"""What ``chainedform evaluate`` does, one call away: a checked request, its record, its plot and table rows.
+
+.. code-block:: python
+
+    from chainedform.agents.summary import Evaluation, summary_rows
+    request = Evaluation.checked("Manipulator-v0", ["expert", "residual:manipulator-theta-error-ppo"],
+                                 "theta-error", episodes=100)
+    record = request.run()               # {"env", "scenario", "seed", "episodes", "policies": {spec: summary}}
+    rows = summary_rows(record["policies"])   # columns SUMMARY_COLUMNS
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["SUMMARY_COLUMNS", "Evaluation", "summary_rows"]
+
+SUMMARY_COLUMNS = ("policy", "median pos. err", "p95 pos. err", "max pos. err", "median vel. err", "success",
+                   "effort", "return")
+"""Columns of :func:`summary_rows`."""
+
+
+def summary_rows(policies: Mapping[str, Mapping[str, Any]]) -> list[list[str]]:
+    """Rows of formatted cells (columns :data:`SUMMARY_COLUMNS`), one per policy of an evaluation summary."""
+    rows = []
+    for name, s in policies.items():
+        pe, ve = s["terminal_position_error"], s["terminal_velocity_error"]
+        rows.append([name, f"{pe['median']:.2e}", f"{pe['p95']:.2e}", f"{pe['max']:.2e}", f"{ve['median']:.2e}",
+                     f"{100 * s['success_rate']:.0f} %", f"{s['effort']:.1f}", f"{s['return']:.2f}"])
+    return rows
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Policies to evaluate on the same held-out episodes (episode ``j`` reset with ``seed + j``).
+
+    Build it with :meth:`checked`, which validates the request where it enters.
+
+    Attributes:
+        env_id: the full env id.
+        policies: policy specs (see :mod:`chainedform.agents.evaluation`).
+        scenario: the scenario name.
+        episodes: episodes per policy, > 0.
+        seed: seed of episode 0, >= 0.
+    """
+
+    env_id: str
+    policies: tuple[str, ...]
+    scenario: str
+    episodes: int
+    seed: int
+
+    @classmethod
+    def checked(cls, env_id: str, policies: Sequence[str], scenario: str = "nominal", episodes: int = 100,
+                seed: int = 10_000) -> Evaluation:
+        """The request, validated.
+
+        Raises:
+            ValueError: an unknown env, scenario or policy spec, ``episodes <= 0`` or ``seed < 0``;
+                the message names the argument.
+        """
+        from chainedform.agents.evaluation import parse_policy
+        from chainedform.agents.training import check_env_id
+        from chainedform.envs import get_scenario
+
+        env_id = check_env_id(env_id)
+        scenario = get_scenario(scenario).name
+        if episodes <= 0:
+            raise ValueError(f"episodes must be > 0, got {episodes}")
+        if seed < 0:
+            raise ValueError(f"seed must be >= 0, got {seed}")
+        for spec in policies:
+            parse_policy(spec)
+        return cls(env_id, tuple(policies), scenario, int(episodes), int(seed))
+
+    def plot_file(self, folder: str | Path) -> Path:
+        """Where :meth:`plot_first_episode` writes in ``folder``: ``episode_<env>_<scenario>_<seed>.png``."""
+        return Path(folder) / f"episode_{self.env_id.split('/')[-1]}_{self.scenario}_{self.seed}.png"
+
+    def run(self) -> dict[str, Any]:
+        """Evaluate every policy: ``{"env", "scenario", "seed", "episodes", "policies": {spec: summary}}``."""
+        from chainedform.agents.evaluation import evaluate
+
+        policies = {spec: evaluate(self.env_id, spec, self.scenario, self.episodes, self.seed)
+                    for spec in self.policies}
+        return {"env": self.env_id, "scenario": self.scenario, "seed": self.seed, "episodes": self.episodes,
+                "policies": policies}
+
+    def plot_first_episode(self, path: str | Path) -> Path:
+        """States and actions of episode 0 of every policy, overlaid (PNG at ``path``)."""
+        import gymnasium as gym
+
+        from chainedform.agents import evaluation
+        from chainedform.agents.figures import plot_episode
+
+        shown = {spec: evaluation.run_episode(evaluation.make_runner(spec, gym.make(self.env_id,
+                                                                                    scenario=self.scenario)),
+                                              self.seed, record=True) for spec in self.policies}
+        return plot_episode(shown, path, f"{self.env_id}, {self.scenario}, seed {self.seed}")

@@ -1,0 +1,39 @@
+"""The pyplot helpers every figure of the package uses (matplotlib, Agg backend, imported lazily).
+
+matplotlib is imported inside :func:`pyplot`, with the Agg backend, so that importing a figures
+module costs nothing and works without a screen. The paper's figures
+(:mod:`chainedform.paper.figures`) and those of evaluations (:mod:`chainedform.agents.figures`)
+both draw with these.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+__all__ = ["axis_label", "pyplot", "save_figure"]
+
+
+def pyplot() -> Any:
+    """``matplotlib.pyplot``, on the Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def axis_label(name: str, unit: str) -> str:
+    """``"x [m]"``, or ``name`` alone when it has no unit."""
+    return f"{name} [{unit}]" if unit else name
+
+
+def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:
+    """Write ``fig`` to ``path`` (PNG, its folder created), close it, and return ``path``."""
+    plt = pyplot()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
