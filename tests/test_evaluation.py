@@ -178,6 +178,7 @@ def test_shipped_agents_load_by_name():
 THETA_AGENT = "manipulator-theta-error-ppo"
 
 
+@pytest.mark.shipped
 @pytest.mark.skipif(THETA_AGENT not in shipped_agents(), reason="the theta-error agent is not shipped")
 def test_shipped_theta_error_agent_meets_the_bar():
     """The issue's bar: ≥ 5x cut of the expert's median over 100 held-out episodes; better at every fixed ε."""

@@ -1,4 +1,7 @@
-"""Training: tiny-budget smoke runs, determinism, resume, refusal to overwrite, bad input, NaN guard."""
+"""Training: tiny-budget smoke runs, determinism, resume, refusal to overwrite, bad input, NaN guard.
+
+The runs that learn are marked ``training`` (``pytest -m training``; CI runs them as a tier of their own).
+"""
 
 import json
 
@@ -26,6 +29,7 @@ def tiny(algo):
     return {"ppo": TINY_PPO, "a2c": TINY_A2C}.get(algo, TINY)
 
 
+@pytest.mark.training
 @pytest.mark.parametrize("env_id", ["Manipulator-v0", "ChainedForm-v0"])
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "a2c", "tqc"])
 def test_smoke_training_saves_a_loadable_agent(tmp_path, env_id, algo):
@@ -44,6 +48,7 @@ def test_smoke_training_saves_a_loadable_agent(tmp_path, env_id, algo):
     assert model.predict(obs, deterministic=True)[0].shape == (2,)
 
 
+@pytest.mark.training
 @pytest.mark.parametrize("residual", [True, False])
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_training_on_the_native_vector_env(tmp_path, algo, residual):
@@ -57,6 +62,7 @@ def test_training_on_the_native_vector_env(tmp_path, algo, residual):
         train("Manipulator-v0", "theta-error", algo, tmp_path / "x", timesteps=64, overrides={"n_envs": 0})
 
 
+@pytest.mark.training
 def test_normalize_stores_expert_statistics_in_the_model(tmp_path):
     from chainedform.agents._sb3 import Standardize
 
@@ -76,6 +82,7 @@ def test_normalize_stores_expert_statistics_in_the_model(tmp_path):
     assert np.allclose(z, expected, atol=1e-5)
 
 
+@pytest.mark.training
 def test_save_load_same_actions(tmp_path):
     from chainedform.agents.evaluation import make_runner
 
@@ -91,6 +98,7 @@ def test_save_load_same_actions(tmp_path):
         obs, *_ = runner.env.step(a)
 
 
+@pytest.mark.training
 def test_same_seed_same_model(tmp_path):
     params = []
     for name in ("a", "b"):
@@ -101,12 +109,14 @@ def test_same_seed_same_model(tmp_path):
     assert np.array_equal(params[0], params[1])
 
 
+@pytest.mark.training
 def test_scratch_trains_on_the_plain_env(tmp_path):
     meta = train("Manipulator-v0", "mismatch", "td3", tmp_path, timesteps=150, residual=False, progress_bar=False,
                  overrides=TINY)
     assert meta["kind"] == "scratch" and meta["observation_size"] == 15 and meta["scale"] is None
 
 
+@pytest.mark.training
 def test_refuses_to_overwrite_and_resumes(tmp_path):
     train("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=200, progress_bar=False, overrides=TINY)
     with pytest.raises(ValueError, match="already holds files.*--force"):
@@ -181,6 +191,7 @@ class _NaNAfter(gym.Wrapper):
         return obs, (float("nan") if self.k == self.n else r), te, tr, info
 
 
+@pytest.mark.training
 def test_nan_guard_stops_with_the_step_and_keeps_the_checkpoint(tmp_path, monkeypatch):
     make = training.make_env
     monkeypatch.setattr(training, "make_env", lambda *a, **k: _NaNAfter(make(*a, **k), 250))

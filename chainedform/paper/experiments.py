@@ -277,10 +277,13 @@ def simulate_case(
 
     Arguments as the attributes of :class:`Case`; ``rtol`` as in :meth:`Case.run`.
     """
-    point = lambda v: tuple(float(x) for x in v)  # noqa: E731
-    case = Case("simulate", system, point(start), point(target), None if nominal_start is None else point(nominal_start),
-                T=T, c=c, kp=kp, kd=kd)
-    return case.run(rtol=rtol)
+    nominal = None if nominal_start is None else _point(nominal_start)
+    return Case("simulate", system, _point(start), _point(target), nominal, T=T, c=c, kp=kp, kd=kd).run(rtol=rtol)
+
+
+def _point(value: Sequence[float]) -> Vector3:
+    x, y, z = (float(v) for v in value)
+    return (x, y, z)
 
 
 TERMINAL_COLUMNS = ("coord", "error", "velocity")

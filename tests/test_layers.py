@@ -1,0 +1,161 @@
+"""The package's layers point one way: dynamics ← controllers ← systems ← envs ← paper ← package ← agents ← cli.
+
+Every import of every module (module level or inside a function, not under ``if TYPE_CHECKING:``)
+is read with :mod:`ast`: no cycle between modules, no import of a higher layer, and no
+stable-baselines3 or torch below ``agents``; then a fresh interpreter checks the last point for
+real.
+"""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import chainedform
+
+ROOT = Path(chainedform.__file__).parent
+
+LAYERS: list[set[str]] = [
+    {"_validation", "_io", "figures", "configs", "zoo"},  # helpers and data, no chainedform imports
+    {"dynamics"},
+    {"controllers"},
+    {"systems"},
+    {"envs"},
+    {"paper"},
+    {""},  # the package itself: chainedform/__init__.py re-exports the layers below it, never agents
+    {"agents"},
+    {"cli"},
+    {"__main__"},
+]
+"""Units of the package (the first name after ``chainedform.``; ``""``: ``chainedform/__init__.py``), lowest first.
+A module may import its own unit and the units of lower layers only."""
+
+RANK = {unit: rank for rank, units in enumerate(LAYERS) for unit in units}
+ML = ("torch", "stable_baselines3", "sb3_contrib")
+ML_FREE = {unit for unit, rank in RANK.items() if rank < RANK["agents"]}
+
+
+def _module_name(path: Path) -> str:
+    parts = ("chainedform", *path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = {_module_name(p): p for p in sorted(ROOT.rglob("*.py"))}
+
+
+def _unit(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else ""
+
+
+def _type_checking_nodes(tree: ast.AST) -> set[int]:
+    skipped: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            skipped |= {id(n) for stmt in node.body for n in ast.walk(stmt)}
+    return skipped
+
+
+def _imports(module: str) -> set[str]:
+    """Every module ``module`` imports: chainedform modules by their full name, others by their top name."""
+    path = MODULES[module]
+    tree = ast.parse(path.read_text(), str(path))
+    skipped = _type_checking_nodes(tree)
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if id(node) in skipped:
+            continue
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # relative: "from . import x" in package p is p.x
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*parts, base] if base else parts)
+            # "from chainedform import _validation": the submodule when there is one, else the package
+            names = [f"{base}.{a.name}" if f"{base}.{a.name}" in MODULES else base for a in node.names]
+        else:
+            continue
+        for name in names:
+            if name.split(".")[0] != "chainedform":
+                found.add(name.split(".")[0])
+                continue
+            while name not in MODULES:  # "import chainedform.envs.vector" of a package: the nearest module
+                name = name.rpartition(".")[0]
+            found.add(name)
+    found.discard(module)
+    return found
+
+
+GRAPH = {m: {i for i in _imports(m) if i in MODULES} for m in MODULES}
+
+
+def test_every_unit_has_a_layer():
+    missing = sorted({_unit(m) for m in MODULES} - set(RANK))
+    assert not missing, f"add {missing} to LAYERS in tests/test_layers.py"
+
+
+def test_no_import_cycle():
+    # Tarjan's strongly connected components: a component of two or more modules is a cycle
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in GRAPH[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for v in MODULES:
+        if v not in index:
+            visit(v)
+    assert not cycles, f"import cycles: {cycles}"
+
+
+def test_imports_point_down_the_layers():
+    wrong = [
+        f"{m} ({_unit(m) or 'chainedform'}) imports {i} ({_unit(i) or 'chainedform'})"
+        for m, imported in GRAPH.items()
+        for i in imported
+        if _unit(m) != _unit(i) and RANK.get(_unit(i), -1) >= RANK.get(_unit(m), -1)
+    ]
+    assert not wrong, "\n".join(sorted(wrong))
+
+
+def test_no_torch_or_sb3_below_agents():
+    wrong = [f"{m} imports {lib}" for m in MODULES if _unit(m) in ML_FREE for lib in _imports(m) if lib in ML]
+    assert not wrong, "\n".join(sorted(wrong))
+
+
+@pytest.mark.parametrize(
+    "modules", ["chainedform.envs, chainedform.controllers, chainedform.dynamics, chainedform.systems",
+                "chainedform, chainedform.paper"]
+)
+def test_importing_the_lower_layers_leaves_torch_and_sb3_out(modules):
+    code = f"import sys, {modules}; print(sorted(m for m in {ML!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_the_scanner_sees_lazy_imports():
+    # training imports stable-baselines3 inside train(): the scan must see it, or the checks above prove nothing
+    assert "stable_baselines3" in _imports("chainedform.agents.training")
+    assert "chainedform.agents._sb3" in GRAPH["chainedform.agents.training"]
