@@ -124,14 +124,13 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _add_simulate(subparsers: Any) -> None:
-    from chainedform.paper.simulation import SYSTEMS
+    from chainedform.paper.simulation import SYSTEMS, describe_coordinates
 
     p = subparsers.add_parser(
         "simulate",
         help="one continuous-time run of the expert, rest to rest",
         description="Simulate the paper's expert (state-transition plan + PD) over [0, 5T] in "
-        "continuous time. Coordinates are the system's own: ξ for chained, (x, y, θ) [m, m, rad] "
-        "for manipulator.",
+        f"continuous time. Coordinates are the system's own: {describe_coordinates()}.",
     )
     p.add_argument("--system", choices=SYSTEMS, required=True)
     p.add_argument("--start", type=_triple, required=True, metavar="A,B,C", help="start, at rest")
@@ -245,13 +244,10 @@ def _add_train(subparsers: Any) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from chainedform.agents.training import check_env_id, train
+    from chainedform.agents.training import check_env_id, default_out, train
 
     env_id = check_env_id(args.env)
-    out = args.out
-    if out is None:
-        kind = "scratch" if args.no_residual else "residual"
-        out = Path("runs") / f"{env_id.split('/')[-1]}_{args.scenario}_{args.algo}_{kind}_s{args.seed}"
+    out = args.out or default_out(env_id, args.scenario, args.algo, not args.no_residual, args.seed)
     meta = train(env_id, args.scenario, args.algo, out, timesteps=args.timesteps, seed=args.seed, config=args.config,
                  residual=not args.no_residual, force=args.force, resume=args.resume,
                  command=[PROG, *sys.argv[1:]])

@@ -48,6 +48,7 @@ __all__ = [
     "VALIDATION_SEED",
     "NonFiniteError",
     "RunConfig",
+    "default_out",
     "load_config",
     "make_env",
     "train",
@@ -348,6 +349,15 @@ class RunConfig:
         """One env of the run (with the run's residual reward, or ``reward``)."""
         return make_env(self.env_id, self.scenario, self.residual, self.scale, self.theta_aware,
                         self.reward if reward is None else reward, gate=self.gate)
+
+
+def default_out(env_id: str, scenario: str, algo: str, residual: bool, seed: int) -> Path:
+    """The run folder ``chainedform train`` writes when no ``--out`` is given.
+
+    ``runs/<env>_<scenario>_<algo>_<residual|scratch>_s<seed>``, ``<env>`` the id without its namespace.
+    """
+    kind = "residual" if residual else "scratch"
+    return Path("runs") / f"{check_env_id(env_id).split('/')[-1]}_{scenario}_{algo}_{kind}_s{seed}"
 
 
 def _prepare_folder(run: RunConfig) -> None:

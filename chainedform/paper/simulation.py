@@ -24,7 +24,7 @@ from chainedform.dynamics.manipulator import ManipulatorParams
 from chainedform.dynamics.maps import SingularityError
 from chainedform.systems import get_system
 
-__all__ = ["CONTINUOUS_EXPERTS", "SYSTEMS", "Trajectory", "run_expert", "simulate"]
+__all__ = ["CONTINUOUS_EXPERTS", "SYSTEMS", "Trajectory", "describe_coordinates", "run_expert", "simulate"]
 
 CONTINUOUS_EXPERTS: dict[str, Callable[..., ChainedExpert | ManipulatorExpert]] = {
     "chained": lambda start, target, T, c, kp, kd, model: chained_expert(start, target, T, c, kp, kd),
@@ -35,6 +35,18 @@ CONTINUOUS_EXPERTS: dict[str, Callable[..., ChainedExpert | ManipulatorExpert]] 
 
 SYSTEMS: tuple[str, ...] = tuple(CONTINUOUS_EXPERTS)
 """The systems :func:`run_expert` simulates (names of :func:`chainedform.systems.get_system`)."""
+
+
+def describe_coordinates() -> str:
+    """``"(ξ1, ξ2, ξ3) for chained, (x, y, θ) [m, m, rad] for manipulator"``, from the system registry."""
+    parts = []
+    for name in SYSTEMS:
+        entry = get_system(name)
+        units = f" [{', '.join(entry.units)}]" if any(entry.units) else ""
+        parts.append(f"({', '.join(entry.symbols)}){units} for {name}")
+    return ", ".join(parts)
+
+
 METHODS: tuple[str, ...] = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 Controller = Callable[[float, NDArray[np.float64], int], NDArray[np.float64]]
