@@ -23,6 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+
 __all__ = ["ALGOS", "Algo", "algo_names", "get_algo", "load_model", "register_algo"]
 
 
@@ -96,7 +98,6 @@ class Algo:
             out["actor_delay"] = actor_delay
             out["actor_learning_rate"] = None if actor_learning_rate is None else float(actor_learning_rate)
         if self.action_noise:
-            import numpy as np
             from stable_baselines3.common.noise import NormalActionNoise
 
             out["action_noise"] = NormalActionNoise(np.zeros(2), action_noise_std * np.ones(2))

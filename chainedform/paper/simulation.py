@@ -37,16 +37,6 @@ SYSTEMS: tuple[str, ...] = tuple(CONTINUOUS_EXPERTS)
 """The systems :func:`run_expert` simulates (names of :func:`chainedform.systems.get_system`)."""
 
 
-def describe_coordinates() -> str:
-    """``"(ξ1, ξ2, ξ3) for chained, (x, y, θ) [m, m, rad] for manipulator"``, from the system registry."""
-    parts = []
-    for name in SYSTEMS:
-        entry = get_system(name)
-        units = f" [{', '.join(entry.units)}]" if any(entry.units) else ""
-        parts.append(f"({', '.join(entry.symbols)}){units} for {name}")
-    return ", ".join(parts)
-
-
 METHODS: tuple[str, ...] = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 Controller = Callable[[float, NDArray[np.float64], int], NDArray[np.float64]]
@@ -133,6 +123,16 @@ def simulate(
     return Trajectory(
         t=np.concatenate(ts), x=np.concatenate(xs), u=np.concatenate(us), step=np.concatenate(steps)
     )
+
+
+def describe_coordinates() -> str:
+    """``"(ξ1, ξ2, ξ3) for chained, (x, y, θ) [m, m, rad] for manipulator"``, from the system registry."""
+    parts = []
+    for name in SYSTEMS:
+        entry = get_system(name)
+        units = f" [{', '.join(entry.units)}]" if any(entry.units) else ""
+        parts.append(f"({', '.join(entry.symbols)}){units} for {name}")
+    return ", ".join(parts)
 
 
 def run_expert(
