@@ -18,7 +18,7 @@ import chainedform
 ROOT = Path(chainedform.__file__).parent
 
 LAYERS: list[set[str]] = [
-    {"_validation", "_io", "figures", "configs", "zoo"},  # helpers and data, no chainedform imports
+    {"_validation", "_io", "figures", "types", "configs", "zoo"},  # helpers, protocols and data, no chainedform imports
     {"dynamics"},
     {"controllers"},
     {"systems"},

@@ -43,7 +43,7 @@ def default_policies() -> list[str]:
 
 def shipped_cells(env_id: str) -> list[tuple[str, str]]:
     """``(scenario, policy spec)`` of every agent shipped for ``env_id``, on the scenario it was trained on."""
-    from chainedform.agents.evaluation import agent_metadata, resolve_model, shipped_agents
+    from chainedform.agents.models import agent_metadata, resolve_model, shipped_agents
 
     cells = []
     for name in shipped_agents():

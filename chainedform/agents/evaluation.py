@@ -15,18 +15,15 @@ Seeds: episode ``j`` is reset with ``seed + j``. Evaluation seeds start at
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from chainedform.agents.models import agent_metadata, load_agent, resolve_model, shipped_agents
 from chainedform.agents.policies import POLICIES, Runner, make_runner, parse_policy
-from chainedform.agents.residual import observation_layout
 from chainedform.envs import get_scenario
 
 __all__ = [
@@ -46,99 +43,6 @@ __all__ = [
 ]
 
 EVAL_SEED = 10_000
-
-
-def shipped_agents() -> list[str]:
-    """Names of the agents shipped in ``chainedform/zoo/``."""
-    zoo = resources.files("chainedform.zoo")
-    return sorted(p.name[:-4] for p in zoo.iterdir() if p.name.endswith(".zip"))
-
-
-def resolve_model(arg: str) -> Path:
-    """The model file for ``PATH_OR_NAME``: an existing path, or a shipped agent's name."""
-    p = Path(arg)
-    if p.is_file():
-        return p
-    if p.suffix != ".zip" and p.with_suffix(".zip").is_file():
-        return p.with_suffix(".zip")
-    if p.is_dir() and (p / "best_model.zip").is_file():
-        return p / "best_model.zip"
-    if "/" not in arg and p.suffix == "":
-        zoo = Path(str(resources.files("chainedform.zoo")))
-        if (zoo / f"{arg}.zip").is_file():
-            return zoo / f"{arg}.zip"
-        raise ValueError(
-            f"model {arg!r}: no such file and no shipped agent of that name; shipped: "
-            f"{', '.join(shipped_agents()) or 'none'}"
-        )
-    raise ValueError(f"model file {arg} does not exist")
-
-
-def agent_metadata(path: Path) -> dict[str, Any]:
-    """The metadata ``train`` wrote beside the model ``path`` (env, scenario, algo, kind, layout, ...)."""
-    meta_path = path.with_suffix(".json")
-    if not meta_path.is_file():
-        raise ValueError(
-            f"model {path}: its metadata {meta_path} is missing (train writes it beside the model; it says "
-            "which env, scenario and observation layout the model was trained for)"
-        )
-    try:
-        meta = json.loads(meta_path.read_text())
-    except json.JSONDecodeError as e:
-        raise ValueError(f"model {path}: metadata {meta_path} is not valid JSON ({e})") from None
-    missing = {"env", "algo", "kind", "observation_size"} - set(meta)
-    if missing:
-        raise ValueError(f"model {path}: metadata {meta_path} lacks {sorted(missing)}")
-    return dict(meta)
-
-
-def load_agent(path: str | Path, env_id: str | None = None, kind: str | None = None) -> tuple[Any, dict[str, Any]]:
-    """Load an SB3 model written by ``train``, and its metadata, checking it fits.
-
-    Args:
-        path: the ``.zip`` file.
-        env_id: the env it must have been trained for (None: any).
-        kind: ``"residual"`` or ``"scratch"``, what it must be (None: any).
-
-    Raises:
-        ValueError: the file is missing or corrupt, its metadata is missing, or it was trained for
-            another env, kind or observation layout; the message says which and why.
-    """
-    from chainedform.agents.algos import ALGOS, load_model
-    from chainedform.agents.training import check_env_id
-
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"model file {path} does not exist")
-    meta = agent_metadata(path)
-    if env_id is not None and meta["env"] != check_env_id(env_id):
-        raise ValueError(f"model {path} was trained for env {meta['env']}, not {check_env_id(env_id)}")
-    if kind is not None and meta["kind"] != kind:
-        raise ValueError(
-            f"model {path} is a {meta['kind']} agent, not {kind}: use the policy spec {meta['kind']}:{path}"
-        )
-    expected = len(observation_layout()) if meta["kind"] == "residual" else 15
-    layout = meta.get("observation_layout")
-    if meta["observation_size"] != expected or (
-        meta["kind"] == "residual" and layout is not None and layout != observation_layout()
-    ):
-        raise ValueError(
-            f"model {path} was trained for an observation layout of size {meta['observation_size']}, but a "
-            f"{meta['kind']} agent of this version sees {expected} entries (see residual.observation_layout)"
-        )
-    algo = ALGOS.get(meta["algo"])
-    if algo is None:
-        raise ValueError(f"model {path}: unknown algo {meta['algo']!r} in its metadata")
-    try:
-        model = load_model(path, algo, device="cpu")
-    except Exception as e:  # a zip that SB3 cannot read: truncated, not a zip, another format
-        raise ValueError(
-            f"model file {path} is corrupt or not a stable-baselines3 {meta['algo']} model ({e})"
-        ) from None
-    shape = tuple(model.observation_space.shape)
-    if shape != (expected,):
-        raise ValueError(f"model {path} expects observations of shape {shape}, this env gives ({expected},)")
-    return model, meta
 
 
 def run_episode(runner: Runner, seed: int, record: bool = False) -> dict[str, Any]:

@@ -218,7 +218,7 @@ def _check_tvlqr(settings: dict[str, float]) -> None:
 
 def _agent(kind: str) -> Callable[[Any, str | None], Runner]:
     def build(env: Any, arg: str | None) -> Runner:
-        from chainedform.agents.evaluation import load_agent, resolve_model
+        from chainedform.agents.models import load_agent, resolve_model
         from chainedform.agents.residual import ResidualWrapper
 
         assert arg is not None
