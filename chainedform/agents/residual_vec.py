@@ -27,10 +27,10 @@ __all__ = ["ResidualVecEnv"]
 def _task_env(view: Any) -> Any:
     """The object holding ``cfg``, ``system`` and ``params`` for a view.
 
-    The single env itself, or the single env a native vector env keeps for its configuration.
+    The single env itself, or the native vector env of a view (it has all three).
     """
     vec = getattr(view, "vec", None)
-    return vec.env if vec is not None else view
+    return vec if vec is not None else view
 
 
 class ResidualVecEnv(VecEnvWrapper):

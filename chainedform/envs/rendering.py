@@ -18,7 +18,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["FRAME_SIZE", "Renderer", "render_env"]
+from chainedform.envs.task import N_STEPS, plan_step
+
+__all__ = ["FRAME_SIZE", "Renderer"]
 
 FRAME_SIZE = (480, 480)
 """Frame width and height [px] (multiples of 16, as video encoders want)."""
@@ -27,30 +29,13 @@ _DPI = 80
 _LINK_BEYOND = 0.25  # how far link 3 extends past the CoP, as a fraction of L_CoP
 
 
-def render_env(env: Any) -> NDArray[np.uint8] | None:
-    """Draw ``env``'s current frame in its ``render_mode`` (the body of ``RestToRestEnv.render``).
-
-    Returns:
-        ``rgb_array``: the frame, ``(480, 480, 3)`` uint8. ``human``: ``None`` (shown in a window).
-
-    Raises:
-        gymnasium.error.ResetNeeded: before the first ``reset``.
-        RuntimeError: ``human`` without a display (matplotlib has no interactive backend).
-    """
-    import gymnasium as gym
-
-    if getattr(env, "_k", None) is None:
-        raise gym.error.ResetNeeded("call reset() before render()")
-    if env._renderer is None:
-        env._renderer = Renderer(env, human=env.render_mode == "human")
-    return env._renderer.draw(env)
-
-
 class Renderer:
     """The figure of one env; redraws the static part when an episode starts.
 
     Args:
-        env: a :class:`~chainedform.envs.rest_to_rest.RestToRestEnv` (after ``reset``).
+        env: a :class:`~chainedform.envs.rest_to_rest.RestToRestEnv` (after ``reset``); the renderer
+            reads its public members (``path``, ``target``, ``nominal_start``, ``sample_index``,
+            ``env_params``, ``episode_id``, ``system``, ``params``).
         human: show the figure in a window (pyplot, interactive backend) instead of rendering
             off screen.
     """
@@ -150,7 +135,7 @@ class Renderer:
 
     def draw(self, env: Any) -> NDArray[np.uint8] | None:
         """The frame of ``env`` now."""
-        path = np.asarray(env._path, dtype=float)
+        path = np.asarray(env.path, dtype=float)
         px, py = (path[:, 0], path[:, 1]) if self.manipulator else (path[:, 0], path[:, 2])
         box = self.box
         outside = box is None or not (
@@ -172,7 +157,8 @@ class Renderer:
             moving = (self.path, self.arrow, self.cop, self.text)
         self.cop.set_data([px[-1]], [py[-1]])
         k = env.sample_index
-        step = f"step {min(k // env._npp + 1, 5)}/5" if k < env._n else "plan over"
+        p = env.env_params
+        step = f"step {plan_step(k, p.samples_per_period)}/{N_STEPS}" if k < p.n_samples else "plan over"
         self.text.set_text(f"t = {k * env.cfg.dt:5.2f} s   {step}")
         for artist in moving:
             self.ax.draw_artist(artist)

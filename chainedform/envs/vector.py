@@ -1,9 +1,9 @@
 """Native vector environments: N sub-envs as arrays over the batch, in one process.
 
-``ChainedFormVectorEnv`` and ``ManipulatorVectorEnv`` run the hooks of the single envs
-(:class:`~chainedform.envs.ChainedFormEnv`, :class:`~chainedform.envs.ManipulatorEnv`) and the task
-functions of :mod:`chainedform.envs.rest_to_rest` on arrays of shape ``(N,)``: the same plant step,
-reward, perturbation sampling, measurement map, termination and info as the single env, not a copy.
+``ChainedFormVectorEnv`` and ``ManipulatorVectorEnv`` run the episode transition of the single envs
+(:mod:`chainedform.envs.transition`) on arrays over the sub-envs: the same plant step, reward,
+perturbation sampling, measurement map, termination and info, the same code. What is the vector
+env's own is here: autoreset, partial resets and one generator per sub-env.
 Sub-env ``i`` has its own generator, seeded as a single env reset with ``seed + i`` and drawing in
 the same order, so the vector env equals N single envs under the same seeds (a Gymnasium
 ``SyncVectorEnv`` of them), episode after episode with autoreset.
@@ -18,7 +18,7 @@ envs = gym.make_vec("chainedform/ChainedForm-v0", num_envs=4096, vectorization_m
 from __future__ import annotations
 
 import copy
-from dataclasses import fields
+from dataclasses import fields, replace
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -28,25 +28,23 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from chainedform.dynamics._batch import nonzero, stacked
 from chainedform.envs.chained_form import ChainedFormEnv
+from chainedform.envs.episodes import EpisodeOptions
 from chainedform.envs.manipulator import ManipulatorEnv
-from chainedform.envs.rest_to_rest import (
-    RestToRestEnv,
-    draw_episodes,
-    error_distance,
-    is_failure,
-    kick,
-    noisy_input,
-    potential,
-    reward_terms,
-    within_tolerance,
+from chainedform.envs.rest_to_rest import RestToRestEnv
+from chainedform.envs.task import TaskConfig
+from chainedform.envs.transition import (
+    INFO_KEYS,
+    EnvParams,
+    EpisodeState,
+    advance,
+    clip_action,
+    observe,
+    start_episode,
 )
+from chainedform.systems import System
 
 __all__ = ["ChainedFormVectorEnv", "ExpertView", "ManipulatorVectorEnv", "RestToRestVectorEnv"]
-
-_INFO_KEYS = ("position_error", "velocity_error", "is_success", "step", "time")
-
 
 def _assign(full: Any, idx: NDArray[np.intp], part: Any) -> None:
     """Write the batch dataclass ``part`` (over sub-envs ``idx``) into ``full`` (over all sub-envs)."""
@@ -87,6 +85,9 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     ``info`` follows Gymnasium's vector convention, a dict of arrays each with a ``_key`` mask:
     ``position_error`` ``(N, 3)``, ``velocity_error`` ``(N, 3)``, ``is_success``, ``step``, ``time`` ``(N,)``.
 
+    The episodes are those of :mod:`chainedform.envs.transition` over an :class:`EpisodeState` of
+    arrays; this class adds what is its own: autoreset, partial resets, one generator per sub-env.
+
     Args:
         num_envs: number of sub-envs N.
         **kwargs: the single env's arguments (``scenario``, ``start``, ``target``, ``T``, ``dt``, ...),
@@ -104,55 +105,57 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
                 f"render_mode must be None for the vector env, got {kwargs['render_mode']!r}: render a single "
                 "env (gym.make(..., render_mode='rgb_array')) instead"
             )
-        self.env = self.env_class(**kwargs)  # validates the arguments, holds the task config and options
-        env = self.env
+        env = self.env_class(**kwargs)  # validates the arguments once; read through its public members, not kept
+        self.env_params: EnvParams = env.env_params
+        self.options: EpisodeOptions = env.options
         self.num_envs = n = int(num_envs)
         self.render_mode = None
-        self.cfg = env.cfg
         self.single_observation_space = env.observation_space
         self.single_action_space = env.action_space
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
-        self._n, self._npp = env._n, env._npp
-        # the single env's per-sample tables, as arrays indexed by k
-        self._phase = np.array(env._phase, dtype=np.float32).T.copy()  # (3, n + 1)
-        self._plan_step = np.array([c[0] for c in env._clock], dtype=np.int64)
-        self._time = np.array([c[1] for c in env._clock], dtype=np.float64)
-        lo, hi = self.cfg.action_low, self.cfg.action_high
-        # the bounds as full (2, N) arrays: faster to compare with than (2, 1) columns
-        self._lo = np.repeat(np.array(lo, dtype=np.float64)[:, None], n, axis=1)
-        self._hi = np.repeat(np.array(hi, dtype=np.float64)[:, None], n, axis=1)
-        self._obs_lo = env.observation_space.low[:, None]
-        self._obs_hi = env.observation_space.high[:, None]
+        env.close()
         self._u = np.empty((2, n))
-        # the last observation, transposed (rows are contiguous); a step writes a new one, which it
+        # the last observation, transposed (rows are contiguous); a step makes a new one, which it
         # hands out as its (N, 15) view, so this array is never written once handed out
         self._obs = np.zeros((15, n), dtype=np.float32)
-        self._obs_goal = np.zeros((6, n), dtype=np.float32)  # its rows 6-11: target, nominal start
-        self._k = np.zeros(n, dtype=np.int64)
-        self._episode_id = np.full(n, -1, dtype=np.int64)
-        self._phi = np.zeros(n)  # the potential Φ(s) of the current state
-        self._goal = np.zeros((6, n))  # the target at rest: the errors are the measurement minus this
-        self._target = self._goal[:3]
-        self._nominal = np.zeros((3, n))
         self._prev_done = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)  # copied for the info's masks
         # one generator per sub-env, as an object array: a fancy index picks those of a partial reset
         self._rngs: NDArray[np.object_] | None = None
-        # the plant's state, its measurement and what the observation shows (noise added), each (6, N)
-        self._x = np.zeros((6, n))
-        self._m_true = self._m = self._x
-        self._pert: Any = None
-        self._plant: Any = None
+        self._state: EpisodeState | None = None
         self._same_plant = False  # partial resets keep the perturbation and plant in place
         self._heads: dict[int, tuple[Any, Any]] = {}  # those of the first K sub-envs, by K
+
+    @property
+    def cfg(self) -> TaskConfig:
+        """The task (the single env's ``cfg``)."""
+        return self.env_params.cfg
+
+    @property
+    def system(self) -> System:
+        """The plant's registry entry."""
+        return self.env_params.system
+
+    @property
+    def params(self) -> Any:
+        """The nominal model (the expert's)."""
+        return self.env_params.params
+
+    @property
+    def episode_state(self) -> EpisodeState:
+        """The sub-envs' episode state, arrays over them (read only)."""
+        if self._state is None:
+            raise gym.error.ResetNeeded("call reset() first")
+        return self._state
 
     # ------------------------------------------------------------------ API
     def step(
         self, actions: Any
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         """Hold each sub-env's action (clipped to the bounds) for ``dt``; autoreset the ended ones."""
-        if self._rngs is None:
+        s = self._state
+        if s is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         a = np.asarray(actions)
         if a.shape != (self.num_envs, 2) or a.dtype.kind not in "fiu":
@@ -162,58 +165,27 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         if not np.isfinite(a).all():
             bad = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
             raise ValueError(f"actions must be finite, got {a[bad].tolist()} for sub-env {bad}; the state is unchanged")
+        p = self.env_params
         u = self._u
         u[:] = a.T  # contiguous rows: faster to clip and to compute with than columns of `a`
-        np.maximum(u, self._lo, out=u)  # np.clip, without its wrapper's overhead
-        np.minimum(u, self._hi, out=u)
-        a1, a2 = u[0], u[1]
+        a1, a2 = clip_action(p, u[0], u[1])
         effort = a1 * a1
         effort += a2 * a2
-        env, cfg, pert = self.env, self.cfg, self._pert
         reset = self._prev_done
-        if self._actuator_noise:
-            z = np.zeros((self.num_envs, 2))
-            for i in np.flatnonzero(~reset).tolist():
-                self._rngs[i].standard_normal(out=z[i])
-            lo, hi = cfg.action_low, cfg.action_high
-            a1 = noisy_input(a1, pert.actuator_noise, lo[0], hi[0], z[:, 0])
-            a2 = noisy_input(a2, pert.actuator_noise, lo[1], hi[1], z[:, 1])
-        x = stacked(env.system.plant_step(self._x, a1, a2, self._plant, self._frictionless, cfg.dt))
-        k = self._k
-        k += 1
-        if self._impulse:
-            hit = k == pert.impulse_step
-            if hit.any():
-                x = np.array(kick(x, tuple(c * hit for c in pert.impulse)))
-        self._x = x
         restarted = np.flatnonzero(reset) if reset.any() else None
+        # the draws, per generator in the single env's order: actuator noise (not for a sub-env
+        # being reset: it ignores the action), the reset's draws, then the observation noise
+        z = self._normals(2, np.flatnonzero(~reset)) if s.actuator_noise else None
+        s = advance(p, s, a1, a2, z)
         if restarted is not None:
-            self._reset_subset(restarted, None)
-        obs = np.empty_like(self._obs)
-        obs[6:12] = self._obs_goal
-        e = self._observe(obs, None)
-        d = error_distance(e, None, cfg.velocity_weight)
-        failed = is_failure(d, self._m_true, env._plim, env._vlim)
-        if restarted is not None:  # their Φ is that of the start: this phi, their reward 0
-            self._check_starts(restarted, failed)
-        phi = potential(d, cfg)
-        reward = reward_terms(phi, self._phi, effort, cfg)
-        if failed.any():
-            np.copyto(reward, -cfg.failure_penalty, where=failed)
-            np.copyto(phi, self._phi, where=failed)  # Φ stays that of the last state before the failure
-            rows = np.flatnonzero(failed)
-            # as the single env, clip the observation of a failed state and NaN to 0 (only its
-            # measurement can be out of bounds: the target, start and time features are within)
-            block = np.clip(obs[:6, rows], self._obs_lo[:6], self._obs_hi[:6])
-            np.copyto(block, 0.0, where=block != block)
-            obs[:6, rows] = block
-        self._phi = phi
-        if restarted is not None:
-            reward[restarted] = 0.0
-        truncated = np.greater(k >= self._n, failed)  # and not failed
-        info = self._info(None, e, failed)
-        self._prev_done = failed | truncated
-        return obs.T, reward, failed, truncated, info
+            s = self._merge(s, restarted, self._start(s, restarted, None))
+        z = self._normals(6, None) if s.obs_noise else None
+        obs, s, reward, terminated, truncated, values = observe(
+            p, s, effort, z, fresh=reset if restarted is not None else False
+        )
+        self._state, self._obs = s, obs
+        self._prev_done = terminated | truncated
+        return obs.T, reward, terminated, truncated, self._info(values, None)
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -252,7 +224,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             idx = np.flatnonzero(mask)
         else:
             idx = np.arange(n)
-        nominal_arg = self.env._apply_options(opts)
+        nominal_arg = self.options.apply(opts)
         if self._rngs is None:
             self._rngs = np.empty(n, dtype=object)
             self._rngs[:] = [seeding.np_random(s)[0] for s in seeds]
@@ -260,145 +232,101 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             for i in idx.tolist():
                 if seeds[i] is not None:
                     self._rngs[i] = seeding.np_random(seeds[i])[0]
-        self._reset_subset(idx, nominal_arg)
+        part = self._start(self._state, idx, nominal_arg)
+        z = self._normals(6, idx)[:, idx] if part.obs_noise else None
+        obs_part, part, _, _, _, values = observe(
+            self.env_params, part, 0.0, z, fresh=np.ones(len(idx), dtype=bool), sub_envs=idx
+        )
         self._prev_done[idx] = False
-        rows = None if mask is None else idx
-        obs = self._obs.copy()  # the sub-envs not reset keep their last observation
-        obs[6:12, idx] = self._obs_goal[:, idx]
-        e = self._observe(obs, rows)
-        d = error_distance(e, None, self.cfg.velocity_weight)
-        self._check_starts(idx, is_failure(d, self._m_true, self.env._plim, self.env._vlim))
-        self._phi[idx] = potential(d[idx], self.cfg)
-        info = self._info(rows, e, np.zeros(n, dtype=bool))
-        return obs.T, info
+        if len(idx) == n:  # all sub-envs: the batch is these episodes
+            self._state, self._obs = part, obs_part
+            # a scenario that perturbs nothing draws the default perturbation whatever its raw draws
+            # (up to the sign of its zero start offset and impulse: start + (-0.0) is start), so its
+            # partial resets need not make the perturbation and the plant anew
+            self._same_plant = self.options.scenario.is_nominal
+            self._heads = {}
+        else:
+            s = self._state
+            assert s is not None
+            s = replace(s, x=s.x.copy(), k=s.k.copy(), phi=s.phi.copy(), target=s.target.copy(),
+                        nominal=s.nominal.copy(), measurement=s.measurement.copy(), measured=s.measured.copy(),
+                        episode_id=s.episode_id.copy())  # fmt: skip
+            s = self._merge(s, idx, part)
+            s.phi[idx] = part.phi
+            s.measurement[:, idx] = part.measurement
+            s.measured[:, idx] = part.measured
+            obs = self._obs.copy()  # the sub-envs not reset keep their last observation
+            obs[:, idx] = obs_part
+            self._state, self._obs = s, obs
+        return self._obs.T, self._info(values, None if mask is None else idx)
 
     # ------------------------------------------------------------------ internals
-    def _reset_subset(self, idx: NDArray[np.intp], nominal_arg: Any) -> None:
-        """Start new episodes in sub-envs ``idx``: the single env's reset, vectorised over them."""
-        env, n = self.env, self.num_envs
+    def _normals(self, k: int, rows: NDArray[np.intp] | None) -> NDArray[np.float64]:
+        """``k`` standard normals from the generator of each sub-env of ``rows`` (``None``: all), ``(k, N)``.
+
+        Zeros for the other sub-envs; one call per generator.
+        """
+        assert self._rngs is not None
+        z = np.zeros((self.num_envs, k))
+        for i in range(self.num_envs) if rows is None else rows.tolist():
+            self._rngs[i].standard_normal(out=z[i])
+        return z.T
+
+    def _start(self, s: EpisodeState | None, idx: NDArray[np.intp], nominal_arg: Any) -> EpisodeState:
+        """New episodes in sub-envs ``idx``: their draws and :func:`start_episode`, a state over them."""
         rngs = self._rngs
         assert rngs is not None
-        full = len(idx) == n  # all sub-envs: the batch arrays are these
-        start, target, nominal, u, g = draw_episodes(
-            rngs if full else rngs[idx],
-            env._start_arg,
-            env._target_arg,
-            nominal_arg,
-            env.START_RANGE,
-            env.TARGET_RANGE,
-            env.scenario,
-        )
-        if full or not self._same_plant:
-            pert = env.scenario.perturbation(u, g, self._n, self._npp)
-            plant = env.system.make_plant(pert, env.params)
-        else:  # the perturbation and plant of every episode are those in place: take K of them
+        full = len(idx) == self.num_envs
+        start, target, nominal, u, g = self.options.draw_batch(rngs if full else rngs[idx], nominal_arg)
+        pert = plant = None
+        if not full and self._same_plant and s is not None:  # the perturbation and plant in place: K of them
             heads = self._heads.get(len(idx))
             if heads is None:
-                heads = self._heads[len(idx)] = (_head(self._pert, len(idx)), _head(self._plant, len(idx)))
+                heads = self._heads[len(idx)] = (_head(s.pert, len(idx)), _head(s.plant, len(idx)))
             pert, plant = heads
-        x0 = env.system.true_start(start, pert, plant)
-        x = np.array(x0, dtype=np.float64)
-        # the start's potential and the check that it is in the workspace: the caller's, once it
-        # has measured every sub-env
-        if full:
-            self._x = x
-            self._pert, self._plant = pert, plant
-            self._k[:] = 0
-            # which code paths run; partial resets below may switch one on
-            self._frictionless = plant.is_frictionless
-            self._actuator_noise = nonzero(pert.actuator_noise)
-            self._obs_noise = nonzero(pert.obs_noise)
-            self._impulse = bool((pert.impulse_step >= 0).any())
-            # A scenario that perturbs nothing draws the default perturbation whatever its raw
-            # draws (up to the sign of its zero start offset and impulse: start + (-0.0) is start),
-            # so its partial resets need not make the perturbation and the plant anew.
-            self._same_plant = env.scenario.is_nominal
-            self._heads = {}
-        elif self._same_plant:
-            self._x[:, idx] = x
-            self._k[idx] = 0
-        else:
-            self._x[:, idx] = x
-            _assign(self._pert, idx, pert)
-            _assign(self._plant, idx, plant)
-            self._k[idx] = 0
-            # a code path, once on, stays on: it is exact for sub-envs that do not need it
-            self._frictionless = self._frictionless and plant.is_frictionless
-            self._actuator_noise = self._actuator_noise or nonzero(pert.actuator_noise)
-            self._obs_noise = self._obs_noise or nonzero(pert.obs_noise)
-            self._impulse = self._impulse or bool((pert.impulse_step >= 0).any())
-        self._target[:, idx] = target
-        self._nominal[:, idx] = nominal
-        self._obs_goal[:3, idx] = target
-        self._obs_goal[3:, idx] = nominal
-        self._episode_id[idx] += 1
+        ids = (-1 if s is None else s.episode_id[idx]) + np.ones(len(idx), dtype=np.int64)
+        return start_episode(self.env_params, self.options.scenario, start, target, nominal, u, g, ids, pert, plant)
 
-    def _check_starts(self, idx: NDArray[np.intp], failed: NDArray[np.bool_]) -> None:
-        """As the single env's reset: a start outside the workspace (``failed`` there) is an error."""
-        bad = np.flatnonzero(failed[idx])
-        if bad.size:
-            j = int(idx[bad[0]])
-            raise ValueError(
-                f"the scenario {self.env.scenario.name!r} put the start {self._m_true[:3, j].tolist()} of sub-env "
-                f"{j} outside the workspace"
-            )
+    def _merge(self, s: EpisodeState, idx: NDArray[np.intp], part: EpisodeState) -> EpisodeState:
+        """``s`` with the new episodes ``part`` in sub-envs ``idx``, written into ``s``'s arrays.
 
-    def _observe(self, obs: NDArray[np.float32], rows: NDArray[np.intp] | None) -> NDArray[np.float64]:
-        """Measure every sub-env; write the measurement and time features of ``rows`` (``None``: all) into ``obs``.
-
-        ``obs`` ``(15, N)`` becomes the last observation. Obs noise is drawn for each sub-env
-        observed. Returns the errors ``(6, N)`` of the true (noise-free) measurement: position minus
-        target, then velocity (the target is at rest).
+        The caller owns those arrays (a step's are new; a reset copies them). ``Φ`` and the
+        measurement are ``observe``'s to set. A code path, once on, stays on: it is exact for
+        sub-envs that do not need it.
         """
-        env = self.env
-        m = env.system.measure(self._x, self._plant)
-        if m is not self._x:
-            m = np.array(m)
-        self._m_true = m
-        if self._obs_noise:
-            assert self._rngs is not None
-            z = np.zeros((self.num_envs, 6))
-            for i in range(self.num_envs) if rows is None else rows.tolist():
-                self._rngs[i].standard_normal(out=z[i])
-            noisy = m + self._pert.obs_noise * z.T
-            if rows is None:
-                self._m = noisy
-            else:
-                self._m = self._m.copy()
-                self._m[:, rows] = noisy[:, rows]
-        else:
-            self._m = m
-        k = self._k
-        if rows is None:
-            obs[:6] = self._m
-            for j in range(3):  # a 1-d table per row: faster than one 2-d take
-                self._phase[j].take(k, out=obs[12 + j], mode="clip")
-        else:
-            obs[:6, rows] = self._m[:, rows]
-            obs[12:, rows] = self._phase[:, k[rows]]
-        if self._obs_noise:
-            np.clip(obs, self._obs_lo, self._obs_hi, out=obs)
-            np.copyto(obs, 0.0, where=obs != obs)  # np.nan_to_num once clipped, 5x faster
-        self._obs = obs
-        return np.subtract(m, self._goal)  # fresh: the info hands out its rows as (N, 3) views
+        s.x[:, idx] = part.x
+        s.k[idx] = part.k
+        s.target[:, idx] = part.target
+        s.nominal[:, idx] = part.nominal
+        s.episode_id[idx] = part.episode_id
+        if part.pert is not s.pert and not self._same_plant:
+            _assign(s.pert, idx, part.pert)
+            _assign(s.plant, idx, part.plant)
+        return replace(
+            s,
+            frictionless=s.frictionless and part.frictionless,
+            actuator_noise=s.actuator_noise or part.actuator_noise,
+            obs_noise=s.obs_noise or part.obs_noise,
+            impulse=s.impulse or part.impulse,
+        )
 
-    def _info(self, rows: NDArray[np.intp] | None, e: NDArray[np.float64], failed: NDArray[np.bool_]) -> dict[str, Any]:
-        """The vector info of ``rows`` (``None``: all) from the errors ``(6, N)``."""
-        cfg, k = self.cfg, self._k
-        success = within_tolerance(e, None, cfg.position_tolerance, cfg.velocity_tolerance)
-        np.greater(success, failed, out=success)  # and not failed
-        values = (e[:3].T, e[3:].T, success, self._plan_step.take(k, mode="clip"), self._time.take(k, mode="clip"))
+    def _info(self, values: dict[str, Any], rows: NDArray[np.intp] | None) -> dict[str, Any]:
+        """The vector info (Gymnasium's convention, each key with a ``_key`` mask) from ``values``.
+
+        ``values`` are over all sub-envs, or (``rows`` given) over those of ``rows``: zeros elsewhere.
+        """
         info: dict[str, Any] = {}
         if rows is None:
-            for key, v in zip(_INFO_KEYS, values):
-                info[key] = v
+            for key in INFO_KEYS:
+                info[key] = values[key]
                 info[f"_{key}"] = self._all.copy()
             return info
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[rows] = True
-        for key, v in zip(_INFO_KEYS, values):
-            out = np.zeros_like(v)
-            out[rows] = v[rows]
+        for key in INFO_KEYS:
+            v = values[key]
+            out = np.zeros((self.num_envs, *v.shape[1:]), dtype=v.dtype)
+            out[rows] = v
             info[key] = out
             info[f"_{key}"] = mask.copy()
         return info
@@ -411,12 +339,12 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     @property
     def sample_index(self) -> NDArray[np.int64]:
         """Samples taken in each sub-env's episode ``(N,)``."""
-        return self._k.copy()
+        return self.episode_state.k.copy()  # type: ignore[no-any-return]
 
     @property
     def measured_state(self) -> NDArray[np.float64]:
         """The measured states ``(N, 6)`` in full precision (the observations' first 6 columns)."""
-        return self._m.T.copy()
+        return self.episode_state.measured.T.copy()  # type: ignore[no-any-return]
 
 
 class ExpertView:
@@ -434,30 +362,45 @@ class ExpertView:
         self.i = i
 
     @property
+    def cfg(self) -> TaskConfig:
+        """The task."""
+        return self.vec.cfg
+
+    @property
+    def system(self) -> System:
+        """The plant's registry entry."""
+        return self.vec.system
+
+    @property
+    def params(self) -> Any:
+        """The nominal model (the expert's)."""
+        return self.vec.params
+
+    @property
     def sample_index(self) -> int:
         """Samples taken in this sub-env's episode (``t = k dt``)."""
-        return int(self.vec._k[self.i])
+        return int(self.vec.episode_state.k[self.i])
 
     @property
     def measured_state(self) -> tuple[float, ...]:
         """The measured state, 6 floats in full precision."""
         i = self.i
-        return tuple(float(c[i]) for c in self.vec._m)
+        return tuple(float(c[i]) for c in self.vec.episode_state.measured)
 
     @property
     def episode_id(self) -> int:
         """Counts this sub-env's resets."""
-        return int(self.vec._episode_id[self.i])
+        return int(self.vec.episode_state.episode_id[self.i])
 
     @property
     def nominal_start(self) -> tuple[float, float, float]:
         """Where the expert believes the episode started."""
-        return tuple(float(v) for v in self.vec._nominal[:, self.i])  # type: ignore[return-value]
+        return tuple(float(v) for v in self.vec.episode_state.nominal[:, self.i])  # type: ignore[return-value]
 
     @property
     def target(self) -> tuple[float, float, float]:
         """The episode's target."""
-        return tuple(float(v) for v in self.vec._target[:, self.i])  # type: ignore[return-value]
+        return tuple(float(v) for v in self.vec.episode_state.target[:, self.i])  # type: ignore[return-value]
 
     def make_expert(
         self,
@@ -468,9 +411,9 @@ class ExpertView:
         start: Any = None,
     ) -> Any:
         """The single env's expert for this sub-env's episode (see ``RestToRestEnv.make_expert``)."""
-        env = self.vec.env
         s = self.nominal_start if start is None else start
-        return env.system.expert(s, self.target, env.cfg.T, env.cfg.dt, env.params, theta_aware, kp, kd, c)
+        cfg = self.cfg
+        return self.system.expert(s, self.target, cfg.T, cfg.dt, self.params, theta_aware, kp, kd, c)
 
 
 class ChainedFormVectorEnv(RestToRestVectorEnv):

@@ -1,0 +1,222 @@
+"""Episode draws: what a reset takes from a (sub-)env's generator, and in which order.
+
+:func:`draw_episode` is one env's reset; :func:`draw_episodes` the same numbers for a batch of
+generators (one per sub-env of a vector env), as arrays over them.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from chainedform import _validation as check
+from chainedform.envs.scenarios import DRAW_NORMALS, DRAW_UNIFORMS, Scenario, get_scenario
+from chainedform.envs.task import Point
+
+__all__ = ["EpisodeOptions", "draw_episode", "draw_episodes", "needs_draws"]
+
+RESET_OPTIONS = ("start", "target", "nominal_start", "scenario")
+
+
+class EpisodeOptions:
+    """What the next episodes are drawn from: scenario, start and target, validated.
+
+    Set by the env's constructor and changed by ``reset(options=...)`` (:meth:`apply`); the single
+    env and the vector env each own one.
+
+    Args:
+        scenario: a scenario or its name (:func:`~chainedform.envs.get_scenario`).
+        start: the plant's start, 3 numbers, ``"random"`` or None (``default_start``).
+        target: likewise (``default_target``).
+        coordinates: the names of the 3 positions (for the messages).
+        start_limit: ``|p_i| ≤`` this for a start or target given by the user.
+        default_start: the start when none is given.
+        default_target: the target when none is given.
+        start_range: ``(low, high)`` of a random start.
+        target_range: ``(low, high)`` of a random target.
+    """
+
+    def __init__(
+        self,
+        scenario: str | Scenario,
+        start: Any,
+        target: Any,
+        coordinates: Sequence[str],
+        start_limit: Point,
+        default_start: Point,
+        default_target: Point,
+        start_range: Any,
+        target_range: Any,
+    ) -> None:
+        self.coordinates = tuple(coordinates)
+        self.start_limit = tuple(start_limit)
+        self.default_start, self.default_target = tuple(default_start), tuple(default_target)
+        self.start_range, self.target_range = start_range, target_range
+        self.scenario = get_scenario(scenario)
+        self.start = self.check_point("start", start, self.default_start)
+        self.target = self.check_point("target", target, self.default_target)
+
+    def check_point(self, name: str, value: Any, default: Any) -> Any:
+        """``value`` validated: None (``default``), ``"random"``, or 3 numbers within the start limit."""
+        if value is None:
+            return tuple(default)
+        if isinstance(value, str):
+            if value != "random":
+                raise ValueError(f"{name} must be 3 numbers or 'random', got {value!r}")
+            return "random"
+        p = check.vector(name, value, 3)
+        lim = np.array(self.start_limit)
+        if np.any(np.abs(p) > lim):
+            raise ValueError(
+                f"{name} = {p.tolist()} is outside the allowed region |{', '.join(self.coordinates)}| <= {list(lim)}"
+            )
+        return tuple(float(v) for v in p)
+
+    def apply(self, options: dict[str, Any] | None) -> Any:
+        """Validate and apply reset options; returns the episode's ``nominal_start`` argument.
+
+        ``start``, ``target`` and ``scenario`` hold for this and later episodes; ``nominal_start``
+        for this one only (None: the start).
+        """
+        opts = dict(options or {})
+        unknown = set(opts) - set(RESET_OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}: allowed {', '.join(RESET_OPTIONS)}")
+        if "scenario" in opts:
+            self.scenario = get_scenario(opts["scenario"])
+        if "start" in opts:
+            self.start = self.check_point("start", opts["start"], self.default_start)
+        if "target" in opts:
+            self.target = self.check_point("target", opts["target"], self.default_target)
+        if opts.get("nominal_start") is None:
+            return None
+        return self.check_point("nominal_start", opts["nominal_start"], self.default_start)
+
+    def draw(self, rng: np.random.Generator, nominal_start: Any) -> tuple[Point, Point, Point, list[float], list[float]]:  # noqa: E501
+        """:func:`draw_episode` from these options."""
+        return draw_episode(
+            rng, self.start, self.target, nominal_start, self.start_range, self.target_range, self.scenario
+        )
+
+    def draw_batch(self, rngs: Sequence[np.random.Generator], nominal_start: Any) -> tuple[NDArray[np.float64], ...]:
+        """:func:`draw_episodes` from these options."""
+        return draw_episodes(
+            rngs, self.start, self.target, nominal_start, self.start_range, self.target_range, self.scenario
+        )
+
+
+def _draw(arg: Any, box: Any, rng: np.random.Generator) -> tuple[float, float, float]:
+    if arg == "random":  # rng.uniform(low, high) as low + (high − low) U, the same numbers, faster
+        u = rng.random(3).tolist()
+        return (
+            box[0][0] + (box[1][0] - box[0][0]) * u[0],
+            box[0][1] + (box[1][1] - box[0][1]) * u[1],
+            box[0][2] + (box[1][2] - box[0][2]) * u[2],
+        )
+    return arg  # type: ignore[no-any-return]
+
+
+def draw_episode(
+    rng: np.random.Generator,
+    start: Any,
+    target: Any,
+    nominal_start: Any,
+    start_range: Any,
+    target_range: Any,
+    scenario: Scenario | None = None,
+) -> tuple[Point, Point, Point, list[float], list[float]]:
+    """Everything an episode draws from the env's generator at reset, in this order.
+
+    Args:
+        rng: the (sub-)env's generator.
+        start: the plant's start, 3 numbers or ``"random"`` (drawn uniformly from ``start_range``).
+        target: 3 numbers or ``"random"`` (from ``target_range``).
+        nominal_start: where the expert believes the plant starts: ``None`` (= ``start``), 3 numbers
+            or ``"random"``.
+        start_range: ``(low, high)`` of the random start.
+        target_range: ``(low, high)`` of the random target.
+        scenario: the episode's scenario; its numbers are drawn unless :func:`needs_draws` says
+            no (then zeros). None: always drawn.
+
+    Returns:
+        ``(start, target, nominal_start, u, g)``, with ``u, g`` the raw scenario draws of
+        :meth:`Scenario.draw`.
+    """
+    s = _draw(start, start_range, rng)
+    g = _draw(target, target_range, rng)
+    nominal = s if nominal_start is None else _draw(nominal_start, start_range, rng)
+    if scenario is not None and not needs_draws(scenario, start, target, nominal_start):
+        return s, g, nominal, [0.0] * DRAW_UNIFORMS, [0.0] * DRAW_NORMALS
+    u, n = Scenario.draw(rng)
+    return s, g, nominal, u, n
+
+
+def needs_draws(scenario: Scenario, start: Any, target: Any, nominal_start: Any) -> bool:
+    """Whether a reset draws the scenario's numbers from the generator.
+
+    Always, except when nothing of the episode is random: the ``nominal`` scenario with a fixed
+    start, target and nominal start. Then no draw could change the episode, and skipping them
+    keeps the generator untouched (which is what makes mass resets of a vector env cheap). In
+    every other case the scenario's numbers are drawn whatever the scenario, so episodes of two
+    scenarios under one seed share their random starts.
+    """
+    return not (scenario.is_nominal and "random" not in (start, target, nominal_start))
+
+
+def draw_episodes(
+    rngs: Sequence[np.random.Generator],
+    start: Any,
+    target: Any,
+    nominal_start: Any,
+    start_range: Any,
+    target_range: Any,
+    scenario: Scenario | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`draw_episode` for each generator of ``rngs``: the same numbers, as arrays over them.
+
+    Each generator fills its uniforms in one call (consecutive ``random`` calls give the numbers
+    of one longer call, in order), then the scenario's normals in another: two calls per episode,
+    the least a generator of its own allows.
+
+    Returns:
+        ``(start, target, nominal_start, u, g)``: the points ``(3, K)`` and the raw scenario draws
+        ``u`` ``(5, K)`` and ``g`` ``(6, K)``, for ``K = len(rngs)``.
+    """
+    drawn = [arg == "random" for arg in (start, target, nominal_start)]
+    n_u = 3 * sum(drawn) + DRAW_UNIFORMS
+    if scenario is None or needs_draws(scenario, start, target, nominal_start):
+        uniforms = np.empty((len(rngs), n_u))
+        normals = np.empty((len(rngs), DRAW_NORMALS))
+        for rng, u_row, g_row in zip(rngs, uniforms, normals):
+            rng.random(out=u_row)
+            rng.standard_normal(out=g_row)
+    else:  # nothing random (needs_draws): the generators stay untouched
+        uniforms = np.zeros((len(rngs), n_u))
+        normals = np.zeros((len(rngs), DRAW_NORMALS))
+    u = uniforms.T
+    rows = iter(range(0, n_u, 3))
+
+    def point(arg: Any, box: Any) -> NDArray[np.float64]:  # (3, K)
+        if arg != "random":  # the same point in every sub-env
+            return np.repeat(np.array(arg, dtype=np.float64)[:, None], len(rngs), axis=1)
+        j = next(rows)  # as _draw: low + (high − low) U, component by component
+        low, width = _box_columns(tuple(tuple(b) for b in box))
+        return low + width * u[j : j + 3]
+
+    s = point(start, start_range)
+    g = point(target, target_range)
+    nominal = s if nominal_start is None else point(nominal_start, start_range)
+    return s, g, nominal, u[n_u - DRAW_UNIFORMS :], normals.T
+
+
+@functools.lru_cache(maxsize=16)
+def _box_columns(box: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(low, high − low)`` of the box ``(low, high)`` as read-only ``(3, 1)`` columns."""
+    low, high = np.array(box, dtype=np.float64)[:, :, None]
+    width = high - low
+    low.flags.writeable = width.flags.writeable = False
+    return low, width

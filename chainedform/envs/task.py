@@ -1,0 +1,235 @@
+"""The rest-to-rest task: its configuration, reward, distance, termination, success and time features.
+
+## Rewards
+
+With the distance to the target at rest ``D = sqrt(|p − p*|² + w_v |ṗ|²)`` (:func:`error_distance`,
+in the system's own coordinates) and the potential ``Φ = −log(D + δ)`` (:func:`potential`)::
+
+    r_k = Φ(s_{k+1}) − Φ(s_k) − β |a_k|² dt            (:func:`reward_terms`)
+
+so the undiscounted return is ``log(D_0 + δ) − log(D_K + δ) − β Σ|a|² dt``: a monotone function of
+how close the motion ends to the target at rest, up to effort (``a`` the clipped action). A
+terminating step (:func:`is_failure`) gives ``−failure_penalty`` instead, and ``Φ`` stays that of the
+last state before it. Defaults (:class:`TaskConfig`): ``w_v = 1``, ``δ = 1e-3``, ``β = 1e-3``,
+penalty 10. This is the one statement of the reward; the env manuals refer to it.
+
+Every function here is component-wise: Python floats (one env, the fast path) or arrays over a
+batch of sub-envs (the vector env), dispatching on the type, so both envs run the same code.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from chainedform import _validation as check
+from chainedform.dynamics import rk4_hold
+
+__all__ = [
+    "N_STEPS",
+    "OBS_SIZE",
+    "TaskConfig",
+    "error_distance",
+    "is_failure",
+    "kick",
+    "noisy_input",
+    "phase_features",
+    "plan_step",
+    "potential",
+    "reward_terms",
+    "rk4_components",
+    "within_tolerance",
+]
+
+N_STEPS = 5
+"""Steps of the plan; an episode lasts ``N_STEPS · T``."""
+OBS_SIZE = 15
+"""Entries of an observation: measured state (6), target (3), nominal start (3), time features (3)."""
+Point = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Everything that defines the task apart from the system; validated once in the env.
+
+    Attributes:
+        T: period of one plan step [s]; the episode lasts ``5T``.
+        dt: sample time [s]; ``T`` must be a whole multiple of it.
+        action_low: lower action bound ``(2,)``.
+        action_high: upper action bound ``(2,)``.
+        velocity_weight: weight ``w_v`` of the velocity error in the distance ``D``.
+        error_floor: ``δ`` in the potential ``Φ = −log(D + δ)``.
+        effort_weight: ``β`` of the effort term ``β |u|² dt``.
+        failure_penalty: reward on termination.
+        position_tolerance: success when every ``|position error| ≤`` this.
+        velocity_tolerance: and every ``|velocity error| ≤`` this.
+    """
+
+    T: float = 1.0
+    dt: float = 0.01
+    action_low: tuple[float, float] = (-20.0, -20.0)
+    action_high: tuple[float, float] = (20.0, 20.0)
+    velocity_weight: float = 1.0
+    error_floor: float = 1e-3
+    effort_weight: float = 1e-3
+    failure_penalty: float = 10.0
+    position_tolerance: float = 1e-2
+    velocity_tolerance: float = 1e-2
+
+    @property
+    def n_samples(self) -> int:
+        """Samples in an episode, ``5T / dt``."""
+        return N_STEPS * check.steps_per_period(self.T, self.dt)
+
+
+def potential(distance: Any, cfg: TaskConfig) -> Any:
+    """The potential ``Φ = −log(D + δ)`` of the distance ``D`` to the target at rest (floats or arrays)."""
+    log = np.log if isinstance(distance, np.ndarray) else math.log
+    return -log(distance + cfg.error_floor)
+
+
+def reward_terms(phi: Any, phi_previous: Any, effort: Any, cfg: TaskConfig) -> Any:
+    """The shaped reward ``r = Φ(s') − Φ(s) − β |a|² dt`` from the potentials (floats or arrays).
+
+    Summed over an episode it telescopes: the return is ``log(D_0 + δ) − log(D_K + δ) − β Σ|a|² dt``.
+
+    Args:
+        phi: ``Φ(s')`` after the step.
+        phi_previous: ``Φ(s)`` before it.
+        effort: ``|a|²`` of the (clipped) action.
+        cfg: the task (``β = effort_weight``, ``dt``).
+    """
+    return phi - phi_previous - cfg.effort_weight * effort * cfg.dt
+
+
+def error_distance(dp: Sequence[Any], dv: Sequence[Any] | None, velocity_weight: float) -> Any:
+    """The distance to the target at rest, ``D = sqrt(|Δp|² + w_v |v|²)`` (floats or arrays).
+
+    Args:
+        dp: position error, 3 components (or stacked as a ``(3, N)`` array); or, with ``dv`` ``None``,
+            both errors stacked as a ``(6, N)`` array.
+        dv: velocity (the target is at rest), 3 components (or ``(3, N)``).
+        velocity_weight: ``w_v``.
+    """
+    if isinstance(dp, np.ndarray) and dp.ndim == 2:  # stacked (3, N): the same sums, fewer calls
+        p = dp * dp
+        v = p[3:] if dv is None else dv * dv  # (6, N): one product
+        p2 = p[0] + p[1]
+        p2 += p[2]
+        v2 = v[0] + v[1]
+        v2 += v[2]
+        if velocity_weight != 1.0:  # w_v v² is v² for w_v = 1
+            v2 *= velocity_weight
+        p2 += v2
+        return np.sqrt(p2, out=p2)
+    sqrt = np.sqrt if isinstance(dp[0], np.ndarray) else math.sqrt
+    p2 = dp[0] * dp[0]
+    p2 += dp[1] * dp[1]  # in place on arrays; the same sums as written out
+    p2 += dp[2] * dp[2]
+    v2 = dv[0] * dv[0]
+    v2 += dv[1] * dv[1]
+    v2 += dv[2] * dv[2]
+    p2 += velocity_weight * v2
+    return sqrt(p2)
+
+
+def is_failure(distance: Any, m: Sequence[Any], plim: Sequence[float], vlim: Sequence[float]) -> Any:
+    """Termination: the state is non-finite, or a measured component leaves its bound.
+
+    Floats or arrays; ``m`` may also be the 6 components stacked as one ``(6, N)`` array (one
+    pass over them, the same result). ``distance`` is non-finite with the state; bounds
+    ``|m_i| ≤ plim_i`` (positions), ``≤ vlim_i`` (velocities).
+    """
+    if isinstance(m, np.ndarray) and m.ndim == 2:  # not (every |m_i| <= its bound and D finite): NaN fails both
+        ok = (np.abs(m) <= _limits((*plim, *vlim), m.shape[1])).all(axis=0)
+        ok &= distance < math.inf
+        return np.logical_not(ok, out=ok)
+    return (
+        (distance != distance)
+        | (distance == math.inf)
+        | (abs(m[0]) > plim[0])
+        | (abs(m[1]) > plim[1])
+        | (abs(m[2]) > plim[2])
+        | (abs(m[3]) > vlim[0])
+        | (abs(m[4]) > vlim[1])
+        | (abs(m[5]) > vlim[2])
+    )
+
+
+def within_tolerance(dp: Sequence[Any], dv: Sequence[Any] | None, tol_p: float, tol_v: float) -> Any:
+    """Success test: every ``|position error| ≤ tol_p`` and ``|velocity error| ≤ tol_v``.
+
+    Floats or arrays; ``dp``, ``dv`` may also be stacked as ``(3, N)`` arrays, or both errors as one
+    ``(6, N)`` array ``dp`` with ``dv`` ``None``.
+    """
+    if isinstance(dp, np.ndarray) and dp.ndim == 2:
+        if dv is None:  # (6, N): one test against the tolerances' columns
+            return (np.abs(dp) <= _limits((tol_p, tol_p, tol_p, tol_v, tol_v, tol_v), dp.shape[1])).all(axis=0)
+        out = (np.abs(dp) <= tol_p).all(axis=0)
+        out &= (np.abs(dv) <= tol_v).all(axis=0)
+        return out
+    return (
+        (abs(dp[0]) <= tol_p)
+        & (abs(dp[1]) <= tol_p)
+        & (abs(dp[2]) <= tol_p)
+        & (abs(dv[0]) <= tol_v)
+        & (abs(dv[1]) <= tol_v)
+        & (abs(dv[2]) <= tol_v)
+    )
+
+
+@functools.lru_cache(maxsize=16)
+def _limits(values: tuple[float, ...], n: int) -> NDArray[np.float64]:
+    """``values`` as the read-only columns of a ``(len, n)`` array: compares twice as fast as a ``(len, 1)``."""
+    out = np.repeat(np.array(values, dtype=np.float64)[:, None], n, axis=1)
+    out.flags.writeable = False
+    return out
+
+
+def plan_step(k: Any, samples_per_period: int) -> Any:
+    """The plan step (1..5) that sample ``k`` belongs to; 6 once the plan is over."""
+    minimum = np.minimum if isinstance(k, np.ndarray) else min
+    return minimum(k // samples_per_period + 1, N_STEPS + 1)
+
+
+def phase_features(k: int, cfg: TaskConfig) -> tuple[float, float, float]:
+    """The time features of the observation at sample ``k``: ``(t / 5T, sin ωt, cos ωt)``, ``t = k dt``."""
+    t = k * cfg.dt
+    ph = 2 * math.pi / cfg.T * t
+    return (t / (N_STEPS * cfg.T), math.sin(ph), math.cos(ph))
+
+
+def noisy_input(u: Any, std: Any, low: float, high: float, n: Any) -> Any:
+    """Actuator noise: ``u + std · (high − low)/2 · n`` for a standard normal draw ``n``."""
+    return u + std * (high - low) / 2 * n
+
+
+def kick(state: Sequence[Any], impulse: Sequence[Any]) -> tuple[Any, ...]:
+    """The state after a velocity impulse (3 components added to the velocities)."""
+    return (*state[:3], state[3] + impulse[0], state[4] + impulse[1], state[5] + impulse[2])
+
+
+def rk4_components(f: Any, state: Sequence[Any], u1: Any, u2: Any, params: Any, dt: float) -> Sequence[Any]:
+    """:func:`~chainedform.dynamics.rk4_hold` of ``f`` on a component-wise state.
+
+    The state is 6 floats (returns a list) or 6 arrays over the batch (returns a tuple of 6
+    contiguous arrays).
+    """
+    if isinstance(state[0], np.ndarray):
+        x = np.stack(state, axis=-1)
+        u = np.stack(np.broadcast_arrays(u1, u2), axis=-1)
+        return tuple(rk4_hold(f, 0.0, x, u, dt, params).T.copy())
+    return rk4_hold(f, 0.0, np.array(state), np.array((u1, u2)), dt, params).tolist()  # type: ignore[no-any-return]
+
+
+def _bounds(name: str, value: Any) -> tuple[float, float]:
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (2,)) if np.ndim(value) == 0 else check.vector(name, value, 2)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return float(arr[0]), float(arr[1])

@@ -1,0 +1,386 @@
+"""The episode transition of the rest-to-rest task, written once for the single and the vector env.
+
+As gymnax's ``reset_env`` / ``step_env``: functions of frozen parameters (:class:`EnvParams`), an
+explicit episode state (:class:`EpisodeState`) and the random numbers drawn for them, which
+return a new state and never change the one they are given. The shells draw the numbers (the
+single env from its ``np_random``; the vector env from each sub-env's generator, in the same order
+per generator) and keep what is theirs: validation, autoreset, the rendering path.
+
+Component-wise: the state's fields are Python floats for one env (the fast path), or arrays over
+the sub-envs of a vector env (positions ``(3, N)``, the plant's state ``(6, N)``), through the same
+code; only the few lines that build arrays differ, side by side below. A step is::
+
+    advance:  actuator noise → plant step (the held, clipped action) → k + 1 → impulse
+    observe:  measurement → observation noise → distance D → failure → reward, Φ → truncation
+              → observation, info
+
+and a reset is :func:`start_episode` (perturbation, true plant, true start) then :func:`observe`.
+The reward and the termination are those of :mod:`chainedform.envs.task`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from chainedform.dynamics._batch import nonzero, stacked
+from chainedform.envs.scenarios import Perturbation, Scenario
+from chainedform.envs.task import (
+    N_STEPS,
+    OBS_SIZE,
+    Point,
+    TaskConfig,
+    error_distance,
+    is_failure,
+    kick,
+    noisy_input,
+    phase_features,
+    plan_step,
+    potential,
+    reward_terms,
+    within_tolerance,
+)
+from chainedform.systems import System
+
+__all__ = ["INFO_KEYS", "EnvParams", "EpisodeState", "advance", "clip_action", "observe", "start_episode"]
+
+INFO_KEYS = ("position_error", "velocity_error", "is_success", "step", "time")
+"""The keys of a step's ``info``, in order."""
+
+
+@dataclass(frozen=True)
+class EnvParams:
+    """What an env fixes at construction: the system, its nominal model, the task and the bounds.
+
+    Attributes:
+        system: the plant's registry entry.
+        params: the nominal model (the expert's; the plant's unperturbed parameters).
+        cfg: the task.
+        position_limit: ``|p_i| ≤`` this, else the episode terminates (and the observation bound).
+        velocity_limit: the same for the velocities.
+        obs_low: the observation space's lower bound ``(15,)`` float32.
+        obs_high: its upper bound.
+    """
+
+    system: System
+    params: Any
+    cfg: TaskConfig
+    position_limit: Point
+    velocity_limit: Point
+    obs_low: NDArray[np.float32]
+    obs_high: NDArray[np.float32]
+
+    @cached_property
+    def n_samples(self) -> int:
+        """Samples in an episode, ``5T / dt``: it is truncated after them."""
+        return self.cfg.n_samples
+
+    @cached_property
+    def samples_per_period(self) -> int:
+        """Samples per plan step, ``T / dt``."""
+        return self.n_samples // N_STEPS
+
+    @cached_property
+    def phase(self) -> list[tuple[float, float, float]]:
+        """The observation's time features at each sample ``k = 0..K`` (:func:`phase_features`)."""
+        return [phase_features(k, self.cfg) for k in range(self.n_samples + 1)]
+
+    @cached_property
+    def clock(self) -> list[tuple[int, float]]:
+        """The info's ``(plan step, time)`` at each sample ``k = 0..K``."""
+        return [(plan_step(k, self.samples_per_period), k * self.cfg.dt) for k in range(self.n_samples + 1)]
+
+    @cached_property
+    def tables(self) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float64]]:
+        """:attr:`phase` ``(3, K + 1)`` float32 and :attr:`clock` as arrays indexed by ``k`` (the batch path)."""
+        return (
+            np.array(self.phase, dtype=np.float32).T.copy(),
+            np.array([c[0] for c in self.clock], dtype=np.int64),
+            np.array([c[1] for c in self.clock], dtype=np.float64),
+        )
+
+    @cached_property
+    def obs_columns(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """The observation bounds as ``(15, 1)`` columns (the batch path's observations are ``(15, N)``)."""
+        return self.obs_low[:, None], self.obs_high[:, None]
+
+
+@dataclass(slots=True)
+class EpisodeState:
+    """Where an episode is: everything a step reads and writes (floats, or arrays over the batch).
+
+    Attributes:
+        x: the plant's true state, 6 components (a ``(6, N)`` array in a batch).
+        k: samples taken (``t = k dt``).
+        phi: the potential ``Φ`` of the last state that did not fail.
+        target: the target positions (at rest), 3 components.
+        nominal: where the expert believes the episode started, 3 components.
+        measurement: what the measurement map gives of ``x`` (no noise), 6 components.
+        measured: what the observation shows: :attr:`measurement` plus the observation noise.
+        pert: the episode's perturbation.
+        plant: the true plant (:attr:`System.make_plant` of the perturbation).
+        scenario: the scenario the perturbation was drawn from.
+        episode_id: counts the (sub-)env's resets.
+        frictionless: ``plant.is_frictionless`` (in a batch: of every sub-env), which selects the
+            exact plant step.
+        actuator_noise: whether the actuator noise is on (in a batch: in some sub-env).
+        obs_noise: whether the observation noise is on (likewise).
+        impulse: whether an impulse is to come (likewise).
+    """
+
+    x: Any
+    k: Any
+    phi: Any
+    target: Any
+    nominal: Any
+    measurement: Any
+    measured: Any
+    pert: Perturbation
+    plant: Any
+    scenario: Scenario
+    episode_id: Any
+    frictionless: bool
+    actuator_noise: bool
+    obs_noise: bool
+    impulse: bool
+
+
+def clip_action(p: EnvParams, a1: Any, a2: Any) -> tuple[Any, Any]:
+    """The action clipped to the task's bounds (floats, or arrays over the batch)."""
+    lo, hi = p.cfg.action_low, p.cfg.action_high
+    if isinstance(a1, np.ndarray):  # np.maximum/np.minimum: np.clip without its wrapper's overhead
+        return np.minimum(np.maximum(a1, lo[0]), hi[0]), np.minimum(np.maximum(a2, lo[1]), hi[1])
+    a1 = lo[0] if a1 < lo[0] else hi[0] if a1 > hi[0] else a1
+    a2 = lo[1] if a2 < lo[1] else hi[1] if a2 > hi[1] else a2
+    return a1, a2
+
+
+def start_episode(
+    p: EnvParams,
+    scenario: Scenario,
+    start: Any,
+    target: Any,
+    nominal: Any,
+    u: Any,
+    g: Any,
+    episode_id: Any,
+    pert: Perturbation | None = None,
+    plant: Any = None,
+) -> EpisodeState:
+    """A new episode from its draws (:func:`~chainedform.envs.episodes.draw_episode`), not yet measured.
+
+    The perturbation that the raw draws ``u, g`` give, the true plant it makes, and the plant's
+    true start; :func:`observe` with ``fresh`` then measures and checks it.
+
+    Args:
+        p: the env's parameters.
+        scenario: the episode's scenario.
+        start: the plant's nominal start positions (the scenario moves the true one).
+        target: the target positions.
+        nominal: where the expert believes the plant starts.
+        u: the scenario's uniform draws.
+        g: its normal draws.
+        episode_id: the new episode's id.
+        pert: the perturbation, if known already (then ``plant`` too): a batch of episodes of a
+            scenario that perturbs nothing has the default one whatever its draws.
+        plant: the true plant that goes with ``pert``.
+    """
+    if pert is None:
+        pert = scenario.perturbation(u, g, p.n_samples, p.samples_per_period)
+        plant = p.system.make_plant(pert, p.params)
+    x = p.system.true_start(start, pert, plant)
+    if isinstance(pert.impulse_step, np.ndarray):  # a batch
+        x = np.array(x, dtype=np.float64)
+        k: Any = np.zeros(x.shape[1], dtype=np.int64)
+        phi: Any = np.zeros(x.shape[1])
+        impulse = bool((pert.impulse_step >= 0).any())
+    else:
+        k, phi, impulse = 0, 0.0, pert.impulse_step >= 0
+    return EpisodeState(
+        x=x,
+        k=k,
+        phi=phi,
+        target=target,
+        nominal=nominal,
+        measurement=None,
+        measured=None,
+        pert=pert,
+        plant=plant,
+        scenario=scenario,
+        episode_id=episode_id,
+        frictionless=plant.is_frictionless,
+        actuator_noise=nonzero(pert.actuator_noise),
+        obs_noise=nonzero(pert.obs_noise),
+        impulse=impulse,
+    )
+
+
+def advance(p: EnvParams, s: EpisodeState, u1: Any, u2: Any, z: Any) -> EpisodeState:
+    """Hold the clipped action ``(u1, u2)`` for ``dt``: actuator noise, plant step, ``k + 1``, impulse.
+
+    Args:
+        p: the env's parameters.
+        s: the state.
+        u1: the first input, clipped (:func:`clip_action`).
+        u2: the second.
+        z: with :attr:`EpisodeState.actuator_noise`, two standard normals per (sub-)env (``(2, N)``
+            in a batch); else unused.
+    """
+    pert = s.pert
+    if s.actuator_noise:
+        lo, hi = p.cfg.action_low, p.cfg.action_high
+        u1 = noisy_input(u1, pert.actuator_noise, lo[0], hi[0], z[0])
+        u2 = noisy_input(u2, pert.actuator_noise, lo[1], hi[1], z[1])
+    x = p.system.plant_step(s.x, u1, u2, s.plant, s.frictionless, p.cfg.dt)
+    k = s.k + 1
+    batch = isinstance(k, np.ndarray)
+    if batch:
+        x = stacked(x)
+    if s.impulse:
+        if batch:
+            hit = k == pert.impulse_step
+            if hit.any():
+                x = np.array(kick(x, tuple(c * hit for c in pert.impulse)))
+        elif k == pert.impulse_step:
+            x = kick(x, pert.impulse)
+    return EpisodeState(
+        x, k, s.phi, s.target, s.nominal, s.measurement, s.measured, pert, s.plant, s.scenario, s.episode_id,
+        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse,
+    )  # fmt: skip
+
+
+def observe(
+    p: EnvParams,
+    s: EpisodeState,
+    effort: Any,
+    z: Any,
+    fresh: Any = False,
+    sub_envs: NDArray[np.intp] | None = None,
+) -> tuple[Any, EpisodeState, Any, Any, Any, dict[str, Any]]:
+    """Measure the state reached; the observation, reward, termination, truncation and info there.
+
+    Args:
+        p: the env's parameters.
+        s: the state after :func:`advance` (or :func:`start_episode`).
+        effort: ``|a|²`` of the clipped action (the reward's effort term).
+        z: with :attr:`EpisodeState.obs_noise`, six standard normals per (sub-)env (``(6, N)`` in
+            a batch); else unused.
+        fresh: the episode has just started (a batch: a boolean mask of those sub-envs): its
+            ``Φ`` is that of the start, its reward 0, and a start outside the workspace raises.
+        sub_envs: the sub-envs' indices in the vector env, for the error message (``None``: ``0..N-1``).
+
+    Returns:
+        ``(obs, state, reward, terminated, truncated, info)``; in a batch, the observation is
+        ``(15, N)`` (its transpose is the vector env's) and ``info`` a dict of arrays over the
+        batch, of :data:`INFO_KEYS`.
+
+    Raises:
+        ValueError: a fresh episode's start is outside the workspace (the scenario put it there).
+    """
+    cfg, pert = p.cfg, s.pert
+    m = p.system.measure(s.x, s.plant)
+    batch = isinstance(s.k, np.ndarray)
+    # the errors: position minus target, and the velocity (the target is at rest)
+    if batch:
+        if m is not s.x:
+            m = np.array(m)
+        e = np.array(m)  # (6, N), fresh: the info hands out its rows as (N, 3) views
+        e[:3] -= s.target
+        dp, dv = e, None  # both errors as one (6, N) array: the task functions take it so
+        d = error_distance(e, None, cfg.velocity_weight)
+        failed = is_failure(d, m, p.position_limit, p.velocity_limit)
+    else:
+        g = s.target
+        dp = (m[0] - g[0], m[1] - g[1], m[2] - g[2])
+        dv = (m[3], m[4], m[5])
+        d = error_distance(dp, dv, cfg.velocity_weight)
+        failed = is_failure(d, m, p.position_limit, p.velocity_limit)
+    if s.obs_noise:
+        measured = m + pert.obs_noise * z if batch else tuple(v + pert.obs_noise * n for v, n in zip(m, z))
+    else:
+        measured = m if batch else tuple(m)
+    if (failed & fresh).any() if batch else fresh and failed:
+        j = int(np.flatnonzero(failed & fresh)[0]) if batch else 0
+        start = m[:3, j].tolist() if batch else list(m[:3])
+        which = f" of sub-env {j if sub_envs is None else int(sub_envs[j])}" if batch else ""
+        raise ValueError(f"the scenario {s.scenario.name!r} put the start {start}{which} outside the workspace")
+    # the reward (task.reward_terms) and Φ; a failed step: the penalty, and Φ stays
+    if batch:
+        phi = potential(d, cfg)
+        reward = reward_terms(phi, s.phi, effort, cfg)
+        if failed.any():
+            np.copyto(reward, -cfg.failure_penalty, where=failed)
+            np.copyto(phi, s.phi, where=failed)
+        if fresh is not False:
+            reward[fresh] = 0.0
+        truncated = np.greater(s.k >= p.n_samples, failed)  # and not failed
+    else:
+        if failed:
+            reward, phi = -cfg.failure_penalty, s.phi
+        else:
+            phi = potential(d, cfg)
+            reward = 0.0 if fresh else reward_terms(phi, s.phi, effort, cfg)
+        truncated = s.k >= p.n_samples and not failed
+    obs = _observation(p, s, measured, failed)
+    info = _info(p, s.k, dp, dv, failed)
+    state = EpisodeState(
+        s.x, s.k, phi, s.target, s.nominal, m, measured, pert, s.plant, s.scenario, s.episode_id,
+        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse,
+    )  # fmt: skip
+    return obs, state, reward, failed, truncated, info
+
+
+def _observation(p: EnvParams, s: EpisodeState, m: Any, failed: Any) -> Any:
+    """The observation: measured state, target, nominal start, time features (float32).
+
+    A failed state's, and a noisy one's, is clipped to the bounds with NaN as 0 (only the
+    measurement can be out of them: the target, the start and the time features are within).
+    """
+    k = s.k
+    if isinstance(k, np.ndarray):
+        phase = p.tables[0]
+        obs = np.empty((OBS_SIZE, len(k)), dtype=np.float32)
+        obs[:6] = m
+        obs[6:9] = s.target
+        obs[9:12] = s.nominal
+        for j in range(3):  # a 1-d table per row: faster than one 2-d take
+            phase[j].take(k, out=obs[12 + j], mode="clip")
+        lo, hi = p.obs_columns
+        if s.obs_noise:
+            np.clip(obs, lo, hi, out=obs)
+            np.copyto(obs, 0.0, where=obs != obs)  # np.nan_to_num once clipped, 5x faster
+        elif failed.any():
+            rows = np.flatnonzero(failed)
+            block = np.clip(obs[:6, rows], lo[:6], hi[:6])
+            np.copyto(block, 0.0, where=block != block)
+            obs[:6, rows] = block
+        return obs
+    ph = p.phase[k] if k < len(p.phase) else phase_features(k, p.cfg)
+    g, s0 = s.target, s.nominal
+    obs = np.array([*m, g[0], g[1], g[2], s0[0], s0[1], s0[2], *ph], dtype=np.float32)
+    if failed or s.obs_noise:
+        np.clip(obs, p.obs_low, p.obs_high, out=obs)
+        np.nan_to_num(obs, copy=False)
+    return obs
+
+
+def _info(p: EnvParams, k: Any, dp: Any, dv: Any, failed: Any) -> dict[str, Any]:
+    """The step's info (:data:`INFO_KEYS`): the errors, success, plan step and time.
+
+    In a batch, ``dp`` is both errors ``(6, N)`` and ``dv`` None.
+    """
+    cfg = p.cfg
+    if isinstance(k, np.ndarray):
+        success = within_tolerance(dp, None, cfg.position_tolerance, cfg.velocity_tolerance)
+        np.greater(success, failed, out=success)  # and not failed
+        _, steps, times = p.tables
+        values = (dp[:3].T, dp[3:].T, success, steps.take(k, mode="clip"), times.take(k, mode="clip"))
+        return dict(zip(INFO_KEYS, values))
+    success = not failed and within_tolerance(dp, dv, cfg.position_tolerance, cfg.velocity_tolerance)
+    step, time = p.clock[k] if k < len(p.clock) else (plan_step(k, p.samples_per_period), k * cfg.dt)
+    return {"position_error": np.array(dp), "velocity_error": np.array(dv), "is_success": success, "step": step,
+            "time": time}  # fmt: skip
