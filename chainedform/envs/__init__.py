@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from gymnasium.envs.registration import register, registry
 
 from chainedform.envs.chained_form import ChainedFormEnv
 from chainedform.envs.manipulator import ManipulatorEnv
+from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.envs.scenarios import SCENARIOS, Perturbation, Scenario, describe_scenarios, get_scenario
-from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv
+from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv, RestToRestVectorEnv
+from chainedform.systems import System, register_system
 
 __all__ = [
     "ENV_IDS",
@@ -17,10 +21,13 @@ __all__ = [
     "ManipulatorEnv",
     "ManipulatorVectorEnv",
     "Perturbation",
+    "RestToRestEnv",
+    "RestToRestVectorEnv",
     "Scenario",
     "describe_scenarios",
     "get_scenario",
     "register_envs",
+    "register_system_env",
 ]
 
 ENV_IDS = ("chainedform/ChainedForm-v0", "chainedform/Manipulator-v0")
@@ -39,3 +46,40 @@ def register_envs() -> None:
     for env_id, (entry, vector) in entries.items():
         if env_id not in registry:
             register(id=env_id, entry_point=entry, vector_entry_point=f"chainedform.envs.vector:{vector}")
+
+
+def register_system_env(
+    system: System, env_id: str | None = None, *, replace: bool = False
+) -> tuple[type[RestToRestEnv], type[RestToRestVectorEnv]]:
+    """Register ``system`` (:func:`~chainedform.systems.register_system`) and give it a Gymnasium id.
+
+    The id's env is the rest-to-rest task on that plant (a :class:`RestToRestEnv` whose ``system``
+    is this entry), with its native vector env as the ``vector_entry_point``: ``gym.make(env_id)``
+    and ``gym.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point")`` then work as for
+    the built-in ids.
+
+    Args:
+        system: the plant's registry entry.
+        env_id: the Gymnasium id; default ``system.env_id``.
+        replace: redefine a system (and id) registered already.
+
+    Returns:
+        The env class and the vector env class made for it.
+
+    Raises:
+        ValueError: the system or the id is registered already (and not ``replace``).
+    """
+    env_id = system.env_id if env_id is None else env_id
+    if env_id in registry and not replace:
+        raise ValueError(f"env id {env_id!r} is registered already (pass replace=True to redefine it)")
+    register_system(system, replace=replace)
+    name = "".join(part.capitalize() for part in system.name.replace("-", "_").split("_"))
+    doc = f"The rest-to-rest task on the system {system.name!r} (``{env_id}``); see :class:`RestToRestEnv`."
+    env_class: Any = type(f"{name}Env", (RestToRestEnv,), {"system": system, "__doc__": doc})
+    vector_class: Any = type(
+        f"{name}VectorEnv", (RestToRestVectorEnv,), {"env_class": env_class, "__doc__": f"``{env_id}`` as arrays."}
+    )
+    if env_id in registry:
+        del registry[env_id]
+    register(id=env_id, entry_point=env_class, vector_entry_point=vector_class)
+    return env_class, vector_class

@@ -12,8 +12,9 @@ from numpy.typing import NDArray
 
 from chainedform.controllers import PDGains, SampledChainedExpert, plan_rest_to_rest
 from chainedform.dynamics import NOMINAL_CHAINED, ChainedParams, chained_f, chained_zoh, chained_zoh_step
-from chainedform.envs.rest_to_rest import RestToRestEnv, rk4_components
+from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.envs.scenarios import Perturbation
+from chainedform.envs.task import rk4_components
 from chainedform.systems import System, register_system
 
 __all__ = ["CHAINED", "ChainedFormEnv"]
@@ -145,13 +146,9 @@ class ChainedFormEnv(RestToRestEnv):
 
     ## Rewards
 
-    With ``D = sqrt(|ξ − ξ*|² + w_v |ξ̇|²)`` and the potential ``Φ = −log(D + δ)``::
-
-        r_k = Φ(s_{k+1}) − Φ(s_k) − β |a_k|² dt
-
-    so the undiscounted return is ``log(D_0 + δ) − log(D_K + δ) − β Σ|a|² dt``: a monotone function
-    of how close the motion ends to the target at rest, up to effort. A terminating step gives
-    ``−failure_penalty`` instead. Defaults ``w_v = 1``, ``δ = 1e-3``, ``β = 1e-3``, penalty 10.
+    The task's shaped reward ``r_k = Φ(s_{k+1}) − Φ(s_k) − β |a_k|² dt``, ``Φ = −log(D + δ)`` of the
+    distance ``D`` to the target at rest in ``ξ``, ``−failure_penalty`` on termination: stated once,
+    with its telescoping return and defaults, in :mod:`chainedform.envs.task` ("Rewards").
 
     ## Starting State
 

@@ -22,8 +22,9 @@ from chainedform.dynamics import (
     xi_to_chi,
 )
 from chainedform.dynamics._batch import nonzero
-from chainedform.envs.rest_to_rest import RestToRestEnv, rk4_components
+from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.envs.scenarios import Perturbation
+from chainedform.envs.task import rk4_components
 from chainedform.systems import System, register_system
 
 __all__ = ["MANIPULATOR", "ManipulatorEnv"]
@@ -166,13 +167,10 @@ class ManipulatorEnv(RestToRestEnv):
 
     ## Rewards
 
-    With ``D = sqrt(|χ − χ*|² + w_v |χ̇|²)`` (metres and radians) and ``Φ = −log(D + δ)``::
-
-        r_k = Φ(s_{k+1}) − Φ(s_k) − β |a_k|² dt
-
-    so the undiscounted return is ``log(D_0 + δ) − log(D_K + δ) − β Σ|a|² dt``, a monotone function
-    of the terminal error up to effort; a terminating step gives ``−failure_penalty``.
-    Defaults ``w_v = 1``, ``δ = 1e-3``, ``β = 1e-3``, penalty 10.
+    The task's shaped reward ``r_k = Φ(s_{k+1}) − Φ(s_k) − β |a_k|² dt``, ``Φ = −log(D + δ)`` of the
+    distance ``D`` to the target at rest in ``χ`` (metres and radians), ``−failure_penalty`` on
+    termination: stated once, with its telescoping return and defaults, in
+    :mod:`chainedform.envs.task` ("Rewards").
 
     ## Starting State
 
