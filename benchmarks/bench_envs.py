@@ -11,6 +11,9 @@ ours is interleaved with the reference's, repeated, and the median taken.
 - ``expert``: ``ExpertPolicy.predict`` on one env vs one step of that env; ``ratio`` = predict /
   step (target <= 1.0).
 
+The vector envs run on both batch paths (``chainedform.dynamics._kernels``): ``numba`` (the
+default when installed) and ``numpy``; the ratios are reported for each.
+
 Run: ``python benchmarks/bench_envs.py [--quick]``.
 """
 
@@ -25,6 +28,7 @@ import gymnasium as gym
 
 import chainedform  # noqa: F401  (registers the ids)
 from chainedform.agents import ExpertPolicy
+from chainedform.dynamics._kernels import kernels, set_kernels
 
 IDS = ("chainedform/ChainedForm-v0", "chainedform/Manipulator-v0")
 
@@ -97,13 +101,17 @@ def main() -> None:
     vector_steps = 60 if args.quick else 510  # >= one whole episode (500 steps): its mass autoreset counts
 
     single: dict[str, list[float]] = {k: [] for k in ("Pendulum-v1", *IDS)}
-    vector: dict[str, list[float]] = {k: [] for k in ("CartPole-v1", *IDS)}
+    paths = ["numba", "numpy"] if kernels() == "numba" else ["numpy"]
+    vector: dict[str, list[float]] = {k: [] for k in ("CartPole-v1", *(f"{p}:{i}" for p in paths for i in IDS))}
     expert: dict[str, list[tuple[float, float]]] = {k: [] for k in IDS}
     for _ in range(reps):  # interleaved: ours and the reference see the same machine load
         for env_id in single:
             single[env_id].append(time_single(env_id, single_steps))
-        for env_id in vector:
-            vector[env_id].append(time_vector(env_id, args.num_envs, vector_steps))
+        for key in vector:
+            path, _, env_id = key.rpartition(":")
+            set_kernels(path or paths[0])
+            vector[key].append(time_vector(env_id, args.num_envs, vector_steps))
+        set_kernels(paths[0])
         for env_id in expert:
             expert[env_id].append(time_expert(env_id, single_steps // 2))
 
@@ -115,7 +123,7 @@ def main() -> None:
         "single_targets": {IDS[0]: "<= 1.0", IDS[1]: "<= 1.5"},
         "vector_num_envs": args.num_envs,
         "vector_env_steps_per_s": {k: round(v) for k, v in vmed.items()},
-        "vector_ratio_vs_cartpole": {k: round(vmed[k] / vmed["CartPole-v1"], 3) for k in IDS},
+        "vector_ratio_vs_cartpole": {k: round(v / vmed["CartPole-v1"], 3) for k, v in vmed.items() if ":" in k},
         "vector_target": ">= 0.5",
         "expert_predict_us": {k: round(statistics.median(p for p, _ in v) * 1e6, 3) for k, v in expert.items()},
         "expert_ratio_predict_vs_step": {

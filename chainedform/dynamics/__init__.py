@@ -1,6 +1,13 @@
 """Plant models and coordinate maps (numpy only: no gymnasium, no torch)."""
 
-from chainedform.dynamics.chained import NOMINAL_CHAINED, ChainedParams, chained_f, chained_zoh, chained_zoh_step
+from chainedform.dynamics.chained import (
+    NOMINAL_CHAINED,
+    ChainedParams,
+    chained_f,
+    chained_zoh,
+    chained_zoh_rows,
+    chained_zoh_step,
+)
 from chainedform.dynamics.integrate import rk4_hold
 from chainedform.dynamics.manipulator import (
     NOMINAL_MANIPULATOR,
@@ -31,6 +38,7 @@ __all__ = [
     "alpha_to_u",
     "chained_f",
     "chained_zoh",
+    "chained_zoh_rows",
     "chained_zoh_step",
     "check_theta",
     "chi_to_xi",

@@ -14,9 +14,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from chainedform.dynamics._batch import nonzero
+from chainedform.dynamics._batch import StackedRows, nonzero
+from chainedform.dynamics._kernels import jit, kernels
 
-__all__ = ["NOMINAL_CHAINED", "ChainedParams", "chained_f", "chained_zoh", "chained_zoh_step"]
+__all__ = ["NOMINAL_CHAINED", "ChainedParams", "chained_f", "chained_zoh", "chained_zoh_rows", "chained_zoh_step"]
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,31 @@ def chained_zoh(
         v2 + u2 * dt,
         v3 + u1 * (p2 * dt + v2 * dt2 / 2 + u2 * dt3 / 6),
     )
+
+
+_chained_zoh_compiled = jit(chained_zoh)
+
+
+@jit
+def _zoh_rows_kernel(x: Any, u1: Any, u2: Any, dt: float, out: Any) -> None:  # pragma: no cover  (compiled)
+    for i in range(x.shape[1]):
+        r = _chained_zoh_compiled(x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], u1[i], u2[i], dt)
+        for j in range(6):
+            out[j, i] = r[j]
+
+
+def chained_zoh_rows(x: NDArray[np.float64], u1: NDArray[np.float64], u2: NDArray[np.float64], dt: float) -> Any:
+    """:func:`chained_zoh` over a batch: the state ``(6, N)``, inputs ``(N,)``; returns the rows of a ``(6, N)``.
+
+    With the numba kernels (:mod:`chainedform.dynamics._kernels`), :func:`chained_zoh` compiled, in
+    a loop over the plants (the same operations, the same numbers); else numpy on the rows.
+    """
+    if kernels() == "numba" and x.ndim == 2 and x.dtype == np.float64 and np.ndim(dt) == 0:
+        out = np.empty(x.shape)
+        u1, u2 = np.broadcast_to(u1, x.shape[1:]), np.broadcast_to(u2, x.shape[1:])
+        _zoh_rows_kernel(x, np.asarray(u1, dtype=np.float64), np.asarray(u2, dtype=np.float64), float(dt), out)
+        return StackedRows(out, list(out))
+    return chained_zoh(*x, u1, u2, dt)
 
 
 def chained_zoh_step(x: ArrayLike, u: ArrayLike, dt: float | ArrayLike) -> NDArray[np.float64]:

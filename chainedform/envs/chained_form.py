@@ -11,7 +11,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform.controllers import PDGains, SampledChainedExpert, plan_rest_to_rest
-from chainedform.dynamics import NOMINAL_CHAINED, ChainedParams, chained_f, chained_zoh, chained_zoh_step
+from chainedform.dynamics import (
+    NOMINAL_CHAINED,
+    ChainedParams,
+    chained_f,
+    chained_zoh,
+    chained_zoh_rows,
+    chained_zoh_step,
+)
 from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.envs.scenarios import Perturbation
 from chainedform.envs.task import rk4_components
@@ -36,6 +43,8 @@ def plant_step(
 ) -> Sequence[Any]:
     """Exact under the hold when frictionless (:func:`chained_zoh`), RK4 otherwise."""
     if frictionless:
+        if isinstance(state, np.ndarray):  # a batch (6, N): one loop over it
+            return chained_zoh_rows(state, plant.input_gain[0] * u1, plant.input_gain[1] * u2, dt)
         return chained_zoh(*state, plant.input_gain[0] * u1, plant.input_gain[1] * u2, dt)
     return rk4_components(chained_f, state, u1, u2, plant, dt)
 

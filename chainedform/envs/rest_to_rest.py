@@ -185,10 +185,11 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ValueError(f"action must be finite, got {a.tolist()}; the state is unchanged")
         p = self.env_params
         a1, a2 = clip_action(p, a1, a2)
-        rng = self.np_random
-        s = advance(p, s, a1, a2, rng.standard_normal(2).tolist() if s.actuator_noise else None)
-        z = rng.standard_normal(6).tolist() if s.obs_noise else None
-        obs, s, reward, terminated, truncated, info = observe(p, s, a1 * a1 + a2 * a2, z)
+        # the draws in the order of the sequence: actuator noise, then observation noise
+        z_act = self.np_random.standard_normal(2).tolist() if s.actuator_noise else None
+        z_obs = self.np_random.standard_normal(6).tolist() if s.obs_noise else None
+        x, k = advance(p, s, a1, a2, z_act)
+        obs, s, reward, terminated, truncated, info = observe(p, s, x, k, a1 * a1 + a2 * a2, z_obs)
         self._state = s
         self._path.append(s.measurement[:3])
         return obs, reward, terminated, truncated, info
@@ -212,7 +213,7 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         p = self.env_params
         s = start_episode(p, self.options.scenario, start, target, nominal, u, g, episode_id + 1)
         z = rng.standard_normal(6).tolist() if s.obs_noise else None
-        obs, s, _, _, _, info = observe(p, s, 0.0, z, fresh=True)
+        obs, s, _, _, _, info = observe(p, s, s.x, s.k, 0.0, z, fresh=True)
         self._state = s
         self._path = [s.measurement[:3]]
         return obs, info

@@ -219,8 +219,11 @@ def start_episode(
     )
 
 
-def advance(p: EnvParams, s: EpisodeState, u1: Any, u2: Any, z: Any) -> EpisodeState:
+def advance(p: EnvParams, s: EpisodeState, u1: Any, u2: Any, z: Any) -> tuple[Any, Any]:
     """Hold the clipped action ``(u1, u2)`` for ``dt``: actuator noise, plant step, ``k + 1``, impulse.
+
+    Returns the plant's new state and sample count ``(x, k)``, which :func:`observe` measures (the
+    rest of the state is unchanged until then).
 
     Args:
         p: the env's parameters.
@@ -247,15 +250,14 @@ def advance(p: EnvParams, s: EpisodeState, u1: Any, u2: Any, z: Any) -> EpisodeS
                 x = np.array(kick(x, tuple(c * hit for c in pert.impulse)))
         elif k == pert.impulse_step:
             x = kick(x, pert.impulse)
-    return EpisodeState(
-        x, k, s.phi, s.target, s.nominal, s.measurement, s.measured, pert, s.plant, s.scenario, s.episode_id,
-        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse,
-    )  # fmt: skip
+    return x, k
 
 
 def observe(
     p: EnvParams,
     s: EpisodeState,
+    x: Any,
+    k: Any,
     effort: Any,
     z: Any,
     fresh: Any = False,
@@ -265,7 +267,9 @@ def observe(
 
     Args:
         p: the env's parameters.
-        s: the state after :func:`advance` (or :func:`start_episode`).
+        s: the state before :func:`advance` (or that of :func:`start_episode`).
+        x: the plant's state reached (:func:`advance`'s, or ``s.x``).
+        k: the samples taken then.
         effort: ``|a|²`` of the clipped action (the reward's effort term).
         z: with :attr:`EpisodeState.obs_noise`, six standard normals per (sub-)env (``(6, N)`` in
             a batch); else unused.
@@ -282,11 +286,11 @@ def observe(
         ValueError: a fresh episode's start is outside the workspace (the scenario put it there).
     """
     cfg, pert = p.cfg, s.pert
-    m = p.system.measure(s.x, s.plant)
-    batch = isinstance(s.k, np.ndarray)
+    m = p.system.measure(x, s.plant)
+    batch = isinstance(k, np.ndarray)
     # the errors: position minus target, and the velocity (the target is at rest)
     if batch:
-        if m is not s.x:
+        if m is not x:
             m = np.array(m)
         e = np.array(m)  # (6, N), fresh: the info hands out its rows as (N, 3) views
         e[:3] -= s.target
@@ -317,30 +321,29 @@ def observe(
             np.copyto(phi, s.phi, where=failed)
         if fresh is not False:
             reward[fresh] = 0.0
-        truncated = np.greater(s.k >= p.n_samples, failed)  # and not failed
+        truncated = np.greater(k >= p.n_samples, failed)  # and not failed
     else:
         if failed:
             reward, phi = -cfg.failure_penalty, s.phi
         else:
             phi = potential(d, cfg)
             reward = 0.0 if fresh else reward_terms(phi, s.phi, effort, cfg)
-        truncated = s.k >= p.n_samples and not failed
-    obs = _observation(p, s, measured, failed)
-    info = _info(p, s.k, dp, dv, failed)
+        truncated = k >= p.n_samples and not failed
+    obs = _observation(p, s, k, measured, failed)
+    info = _info(p, k, dp, dv, failed)
     state = EpisodeState(
-        s.x, s.k, phi, s.target, s.nominal, m, measured, pert, s.plant, s.scenario, s.episode_id,
+        x, k, phi, s.target, s.nominal, m, measured, pert, s.plant, s.scenario, s.episode_id,
         s.frictionless, s.actuator_noise, s.obs_noise, s.impulse,
     )  # fmt: skip
     return obs, state, reward, failed, truncated, info
 
 
-def _observation(p: EnvParams, s: EpisodeState, m: Any, failed: Any) -> Any:
+def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> Any:
     """The observation: measured state, target, nominal start, time features (float32).
 
     A failed state's, and a noisy one's, is clipped to the bounds with NaN as 0 (only the
     measurement can be out of them: the target, the start and the time features are within).
     """
-    k = s.k
     if isinstance(k, np.ndarray):
         phase = p.tables[0]
         obs = np.empty((OBS_SIZE, len(k)), dtype=np.float32)

@@ -176,12 +176,13 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         # the draws, per generator in the single env's order: actuator noise (not for a sub-env
         # being reset: it ignores the action), the reset's draws, then the observation noise
         z = self._normals(2, np.flatnonzero(~reset)) if s.actuator_noise else None
-        s = advance(p, s, a1, a2, z)
+        x, k = advance(p, s, a1, a2, z)
         if restarted is not None:
-            s = self._merge(s, restarted, self._start(s, restarted, None))
+            s = self._merge(replace(s, x=x, k=k), restarted, self._start(s, restarted, None))
+            x, k = s.x, s.k
         z = self._normals(6, None) if s.obs_noise else None
         obs, s, reward, terminated, truncated, values = observe(
-            p, s, effort, z, fresh=reset if restarted is not None else False
+            p, s, x, k, effort, z, fresh=reset if restarted is not None else False
         )
         self._state, self._obs = s, obs
         self._prev_done = terminated | truncated
@@ -235,7 +236,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         part = self._start(self._state, idx, nominal_arg)
         z = self._normals(6, idx)[:, idx] if part.obs_noise else None
         obs_part, part, _, _, _, values = observe(
-            self.env_params, part, 0.0, z, fresh=np.ones(len(idx), dtype=bool), sub_envs=idx
+            self.env_params, part, part.x, part.k, 0.0, z, fresh=np.ones(len(idx), dtype=bool), sub_envs=idx
         )
         self._prev_done[idx] = False
         if len(idx) == n:  # all sub-envs: the batch is these episodes
