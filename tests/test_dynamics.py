@@ -19,11 +19,16 @@ from chainedform.dynamics import (
     rk4_hold,
 )
 
-rng = np.random.default_rng(7)
 N = 20
 
 
-def _random(n=N, theta_max=1.3):
+@pytest.fixture
+def rng():
+    """A generator seeded per test: a test's data do not depend on which tests ran before it."""
+    return np.random.default_rng(7)
+
+
+def _random(rng, n=N, theta_max=1.3):
     x = rng.uniform(-2, 2, (n, 6))
     x[:, 2] = rng.uniform(-theta_max, theta_max, n)
     return x, rng.uniform(-5, 5, (n, 2)), rng.uniform(0.001, 0.2, n)
@@ -41,21 +46,21 @@ def test_manipulator_f_is_the_reduced_model():
 
 
 @pytest.mark.parametrize("k", range(5))
-def test_chained_zoh_step_equals_solve_ivp(k):
-    x, u, dt = _random()
+def test_chained_zoh_step_equals_solve_ivp(k, rng):
+    x, u, dt = _random(rng)
     sol = solve_ivp(lambda t, y: chained_f(t, y, u[k]), (0, dt[k]), x[k], method="DOP853", rtol=1e-13, atol=1e-14)
     np.testing.assert_allclose(chained_zoh_step(x[k], u[k], dt[k]), sol.y[:, -1], rtol=0, atol=1e-10)
 
 
-def test_chained_zoh_step_equals_rk4_on_a_batch():
-    x, u, dt = _random()
+def test_chained_zoh_step_equals_rk4_on_a_batch(rng):
+    x, u, dt = _random(rng)
     fine = np.stack([rk4_hold(chained_f, 0.0, x[k], u[k], dt[k], ChainedParams(), 50) for k in range(N)])
     np.testing.assert_allclose(chained_zoh_step(x, u, dt), fine, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("centripetal", [0.0, 0.02])
-def test_manipulator_zoh_step_equals_rk4(centripetal):
-    x, alpha, dt = _random()
+def test_manipulator_zoh_step_equals_rk4(centripetal, rng):
+    x, alpha, dt = _random(rng)
     params = ManipulatorParams(centripetal=centripetal)
     fine = np.stack([rk4_hold(manipulator_f, 0.0, x[k], alpha[k], dt[k], params, 200) for k in range(N)])
     if centripetal == 0.0:
@@ -70,8 +75,8 @@ def test_manipulator_zoh_step_equals_rk4(centripetal):
     [(chained_zoh_step, chained_zoh), (manipulator_zoh_step, manipulator_zoh)],
     ids=["chained", "manipulator"],
 )
-def test_scalar_components_equal_arrays(step, zoh):
-    x, u, dt = _random()
+def test_scalar_components_equal_arrays(step, zoh, rng):
+    x, u, dt = _random(rng)
     batch = step(x, u, dt)
     for k in range(N):
         floats = zoh(*(float(v) for v in x[k]), float(u[k, 0]), float(u[k, 1]), float(dt[k]))
@@ -90,7 +95,7 @@ def test_scalar_components_equal_arrays(step, zoh):
         ((3, 6), (3, 2), (3,), (3, 6)),
     ],
 )
-def test_batch_shapes_broadcast(step, x_shape, u_shape, dt_shape, out_shape):
+def test_batch_shapes_broadcast(step, x_shape, u_shape, dt_shape, out_shape, rng):
     x = rng.uniform(-1, 1, x_shape)
     u = rng.uniform(-1, 1, u_shape)
     dt = rng.uniform(0.01, 0.1, dt_shape)
@@ -143,7 +148,7 @@ def _floats_loop(theta, thetad, a1, a2, dt, centripetal=0.0):
     ("dt", "thetad_max", "centripetal"),
     [(0.01, 10.0, 0.0), (0.01, 50.0, 0.0), (0.05, 20.0, 0.02), (0.2, 50.0, 0.0)],
 )
-def test_manipulator_zoh_batch_equals_floats_at_machine_precision(dt, thetad_max, centripetal):
+def test_manipulator_zoh_batch_equals_floats_at_machine_precision(dt, thetad_max, centripetal, rng):
     """The batch path (cos, sin from tan(θ/2), nodes as one product) against the floats' math.cos loop."""
     n = 2000
     theta = rng.uniform(-3.5, 3.5, n)  # any angle: past ±π/2 and ±π as well
@@ -156,7 +161,7 @@ def test_manipulator_zoh_batch_equals_floats_at_machine_precision(dt, thetad_max
     assert np.max(np.abs(batch - floats) / scale) < 2e-15
 
 
-def test_manipulator_zoh_batch_per_plant_dt_and_angles_far_out():
+def test_manipulator_zoh_batch_per_plant_dt_and_angles_far_out(rng):
     n = 500
     theta = np.concatenate([rng.uniform(-100, 100, n - 4), [np.pi, -np.pi, np.pi / 2, 0.0]])
     thetad = rng.uniform(-5, 5, n)

@@ -15,6 +15,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import chainedform  # noqa: F401  (registers the ids)
 from chainedform.agents import ExpertPolicy
 from chainedform.envs import SCENARIOS
+from chainedform.envs.task import N_STEPS, OBS_SIZE, TaskConfig
 
 IDS = ["chainedform/ChainedForm-v0", "chainedform/Manipulator-v0"]
 SCENARIO_NAMES = [*SCENARIOS, "theta-error+noisy+impulse+mismatch"]
@@ -53,7 +54,7 @@ def test_make_in_a_fresh_interpreter_without_import():
         "print(type(env.unwrapped).__name__, obs.shape)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
-    assert out.stdout.split() == ["ChainedFormEnv", "(15,)"]
+    assert out.stdout.split() == ["ChainedFormEnv", f"({OBS_SIZE},)"]
 
 
 def _episode(env, seed, actions_seed=0, steps=None):
@@ -104,14 +105,15 @@ def test_episodes_end_by_termination_or_truncation_in_space():
         obs, r, terminated, truncated, _ = env.step(env.action_space.high)
         if terminated:
             break
-    assert terminated and not truncated and r == -10.0 and env.observation_space.contains(obs)
+    assert terminated and not truncated and r == -TaskConfig().failure_penalty and env.observation_space.contains(obs)
     env.reset(seed=0)
     n = 0
     truncated = False
     while not truncated:
         obs, r, terminated, truncated, info = env.step(np.zeros(2, np.float32))
         n += 1
-    assert n == 100 and not terminated and info["step"] == 6  # 5T / dt samples
+    # 5T / dt samples, then the plan is over
+    assert n == env.unwrapped.cfg.n_samples == 100 and not terminated and info["step"] == N_STEPS + 1
 
 
 @pytest.mark.parametrize("env_id", IDS, ids=["chained", "manipulator"])

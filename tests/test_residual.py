@@ -8,10 +8,13 @@ import chainedform  # noqa: F401
 from chainedform.agents import ExpertPolicy
 from chainedform.agents.residual import (
     DEFAULT_SCALE_FRACTION,
+    ERROR_GAIN,
+    TRACKING_RATE,
     ResidualWrapper,
     default_scale,
     observation_layout,
 )
+from chainedform.envs.task import OBS_SIZE, TaskConfig
 
 ENVS = ["chainedform/Manipulator-v0", "chainedform/ChainedForm-v0"]
 
@@ -36,10 +39,10 @@ def test_zero_residual_replays_the_expert_bit_for_bit(env_id, scenario):
     ref, ref_infos = _expert_episode(env_id, scenario, seed=7)
     env = ResidualWrapper(gym.make(env_id, scenario=scenario), reward="env")
     obs, _ = env.reset(seed=7)
-    rows, infos, done = [obs[:15]], [], False
+    rows, infos, done = [obs[:OBS_SIZE]], [], False
     while not done:
         obs, r, te, tr, info = env.step(np.zeros(2, np.float32))
-        rows.append(obs[:15])
+        rows.append(obs[:OBS_SIZE])
         infos.append((r, info["position_error"].copy()))
         done = te or tr
     assert np.array_equal(np.array(rows), ref)
@@ -52,10 +55,10 @@ def test_zero_residual_on_the_theta_aware_expert():
     ref, _ = _expert_episode(ENVS[0], "theta-error:0.1", seed=0, theta_aware=True)
     env = ResidualWrapper(gym.make(ENVS[0], scenario="theta-error:0.1"), theta_aware=True)
     obs, _ = env.reset(seed=0)
-    rows, done = [obs[:15]], False
+    rows, done = [obs[:OBS_SIZE]], False
     while not done:
         obs, _, te, tr, _ = env.step(np.zeros(2))
-        rows.append(obs[:15])
+        rows.append(obs[:OBS_SIZE])
         done = te or tr
     assert np.array_equal(np.array(rows), ref)
 
@@ -102,14 +105,16 @@ def test_observation_layout_and_features():
 def test_tracking_reward_telescopes_to_the_terminal_tracking_error():
     env = ResidualWrapper(gym.make(ENVS[1], scenario="theta-error:0.2", effort_weight=0))
     obs, _ = env.reset(seed=0)
-    e0 = obs[21:27] / 10
+    error = slice(observation_layout().index("10*(xi-xi_ref)[0]"), observation_layout().index("10*(xi-xi_ref)[5]") + 1)
+    e0 = obs[error] / ERROR_GAIN
     ret, done = 0.0, False
     while not done:
         obs, r, te, tr, info = env.step(np.zeros(2))
         ret += r
         done = te or tr
-    eK = obs[21:27] / 10
-    d = lambda e: np.sqrt(e[:3] @ e[:3] + (e[3:] + 5 * e[:3]) @ (e[3:] + 5 * e[:3])) + 1e-3  # noqa: E731
+    eK = obs[error] / ERROR_GAIN
+    lam, delta = TRACKING_RATE, TaskConfig().error_floor
+    d = lambda e: np.sqrt(e[:3] @ e[:3] + (e[3:] + lam * e[:3]) @ (e[3:] + lam * e[:3])) + delta  # noqa: E731
     assert ret == pytest.approx(np.log(d(e0)) - np.log(d(eK)), rel=1e-4)
 
 

@@ -8,8 +8,10 @@ import pytest
 
 from chainedform.agents import training
 from chainedform.agents.evaluation import load_agent
+from chainedform.agents.residual import OBS_SIZE as RESIDUAL_OBS_SIZE
 from chainedform.agents.training import NonFiniteError, load_config, train
 from chainedform.cli import main
+from chainedform.envs.task import OBS_SIZE
 
 TINY = {"policy_kwargs": {"net_arch": [16]}, "learning_starts": 100, "eval_freq": 150, "n_eval_episodes": 1,
         "checkpoint_freq": 100, "buffer_size": 1000, "batch_size": 32}
@@ -26,7 +28,7 @@ def tiny(algo):
 def test_smoke_training_saves_a_loadable_agent(tmp_path, env_id, algo):
     meta = train(env_id, "theta-error", algo, tmp_path, timesteps=200, progress_bar=False, overrides=tiny(algo))
     assert meta["timesteps_done"] >= 200
-    assert meta["kind"] == "residual" and meta["observation_size"] == 37
+    assert meta["kind"] == "residual" and meta["observation_size"] == RESIDUAL_OBS_SIZE
     files = ("model.zip", "model.json", "best_model.zip", "best_model.json", "evaluations.npz", "checkpoint/model.zip")
     for f in files:
         assert (tmp_path / f).is_file(), f
@@ -35,7 +37,7 @@ def test_smoke_training_saves_a_loadable_agent(tmp_path, env_id, algo):
                 "machine", "command"):
         assert key in saved
     model, _ = load_agent(tmp_path / "model.zip", env_id, "residual")
-    obs = np.zeros(37, np.float32)
+    obs = np.zeros(RESIDUAL_OBS_SIZE, np.float32)
     assert model.predict(obs, deterministic=True)[0].shape == (2,)
 
 
@@ -45,7 +47,7 @@ def test_training_on_the_native_vector_env(tmp_path, algo, residual):
     meta = train("Manipulator-v0", "theta-error", algo, tmp_path, timesteps=256, residual=residual, progress_bar=False,
                  overrides={**tiny(algo), "n_envs": 4})
     assert meta["timesteps_done"] >= 256
-    assert meta["observation_size"] == (37 if residual else 15)
+    assert meta["observation_size"] == (RESIDUAL_OBS_SIZE if residual else OBS_SIZE)
     data = np.load(tmp_path / "evaluations.npz")
     assert len(data["timesteps"]) >= 1  # eval_freq counts env steps, not vector steps
     with pytest.raises(ValueError, match="n_envs must be an integer >= 1"):
@@ -99,7 +101,7 @@ def test_same_seed_same_model(tmp_path):
 def test_scratch_trains_on_the_plain_env(tmp_path):
     meta = train("Manipulator-v0", "mismatch", "td3", tmp_path, timesteps=150, residual=False, progress_bar=False,
                  overrides=TINY)
-    assert meta["kind"] == "scratch" and meta["observation_size"] == 15 and meta["scale"] is None
+    assert meta["kind"] == "scratch" and meta["observation_size"] == OBS_SIZE and meta["scale"] is None
 
 
 def test_refuses_to_overwrite_and_resumes(tmp_path):

@@ -10,8 +10,11 @@ from gymnasium.vector import AutoresetMode
 import chainedform  # noqa: F401  (registers the ids)
 from chainedform.agents import ExpertPolicy
 from chainedform.envs import SCENARIOS
-from chainedform.envs.rest_to_rest import draw_episode, draw_episodes, error_distance, is_failure, within_tolerance
+from chainedform.envs.chained_form import CHAINED
+from chainedform.envs.episodes import draw_episode, draw_episodes
+from chainedform.envs.manipulator import MANIPULATOR
 from chainedform.envs.sb3 import NativeVecEnvAdapter
+from chainedform.envs.task import OBS_SIZE, TaskConfig, error_distance, is_failure, within_tolerance
 from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv
 
 IDS = ["chainedform/ChainedForm-v0", "chainedform/Manipulator-v0"]
@@ -53,9 +56,9 @@ def test_make_vec_gives_the_native_vector_env():
         single = gym.make(env_id)
         assert env.single_observation_space == single.observation_space
         assert env.single_action_space == single.action_space
-        assert env.observation_space.shape == (5, 15) and env.action_space.shape == (5, 2)
+        assert env.observation_space.shape == (5, OBS_SIZE) and env.action_space.shape == (5, 2)
         obs, info = env.reset(seed=0)
-        assert obs.shape == (5, 15) and obs.dtype == np.float32 and env.observation_space.contains(obs)
+        assert obs.shape == (5, OBS_SIZE) and obs.dtype == np.float32 and env.observation_space.contains(obs)
         assert info["position_error"].shape == (5, 3) and info["velocity_error"].shape == (5, 3)
         assert info["is_success"].shape == (5,) and info["_is_success"].all()
 
@@ -203,8 +206,10 @@ def test_sb3_ppo_and_evaluate_policy_on_the_adapter():
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Evaluation environment is not wrapped with a ``Monitor``")
         mean, std = evaluate_policy(ExpertPolicy(adapter), adapter, n_eval_episodes=4)
-    d0 = np.linalg.norm(np.subtract((3.0, 0.5, 1.0), (1.0, 1.0, 0.0)))
-    assert mean > np.log(d0 + 1e-3) - np.log(2e-3)  # the expert ends within ~1e-3 of the target
+    # the return telescopes to log(D_0 + δ) − log(D_K + δ) − effort: the expert ends within ~δ of the target
+    d0 = np.linalg.norm(np.subtract(CHAINED.default_start, CHAINED.default_target))
+    delta = TaskConfig().error_floor
+    assert mean > np.log(d0 + delta) - np.log(2 * delta)
 
 
 POINTS = [("random", "random", "random"), ("random", None, None), (None, "random", "random"), (None, None, None)]
@@ -238,7 +243,7 @@ def test_stacked_checks_equal_component_checks():
     m[3:, 8:12] = 20.0
     goal = rng.uniform(-1, 1, (3, 1))
     dp, dv = m[:3] - goal, m[3:]
-    plim, vlim = (10.0, 10.0, 1.4), (20.0, 20.0, 50.0)
+    plim, vlim = MANIPULATOR.position_limit, MANIPULATOR.velocity_limit
     with np.errstate(invalid="ignore"):
         d = error_distance(dp, dv, 0.7)
         np.testing.assert_array_equal(d, error_distance(tuple(dp), tuple(dv), 0.7))
