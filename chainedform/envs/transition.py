@@ -306,7 +306,7 @@ def observe(
     if s.obs_noise:
         measured = m + pert.obs_noise * z if batch else tuple(v + pert.obs_noise * n for v, n in zip(m, z))
     else:
-        measured = m if batch else tuple(m)
+        measured = m if batch or type(m) is tuple else tuple(m)
     if (failed & fresh).any() if batch else fresh and failed:
         j = int(np.flatnonzero(failed & fresh)[0]) if batch else 0
         start = m[:3, j].tolist() if batch else list(m[:3])
