@@ -130,6 +130,8 @@ class EpisodeState:
         actuator_noise: whether the actuator noise is on (in a batch: in some sub-env).
         obs_noise: whether the observation noise is on (likewise).
         impulse: whether an impulse is to come (likewise).
+        goal_obs: in a batch, :attr:`target` and :attr:`nominal` as the float32 rows 6-11 of the
+            observation ``(6, N)`` (made once per episode, not per step); None for one env.
     """
 
     x: Any
@@ -147,6 +149,7 @@ class EpisodeState:
     actuator_noise: bool
     obs_noise: bool
     impulse: bool
+    goal_obs: Any = None
 
 
 def clip_action(p: EnvParams, a1: Any, a2: Any) -> tuple[Any, Any]:
@@ -170,6 +173,7 @@ def start_episode(
     episode_id: Any,
     pert: Perturbation | None = None,
     plant: Any = None,
+    flags: tuple[bool, bool, bool, bool] | None = None,
 ) -> EpisodeState:
     """A new episode from its draws (:func:`~chainedform.envs.episodes.draw_episode`), not yet measured.
 
@@ -188,35 +192,27 @@ def start_episode(
         pert: the perturbation, if known already (then ``plant`` too): a batch of episodes of a
             scenario that perturbs nothing has the default one whatever its draws.
         plant: the true plant that goes with ``pert``.
+        flags: ``(frictionless, actuator_noise, obs_noise, impulse)`` of that known ``pert`` and
+            ``plant``, if known too (else computed from them).
     """
     if pert is None:
         pert = scenario.perturbation(u, g, p.n_samples, p.samples_per_period)
         plant = p.system.make_plant(pert, p.params)
     x = p.system.true_start(start, pert, plant)
+    goal_obs = None
     if isinstance(pert.impulse_step, np.ndarray):  # a batch
         x = np.array(x, dtype=np.float64)
         k: Any = np.zeros(x.shape[1], dtype=np.int64)
         phi: Any = np.zeros(x.shape[1])
-        impulse = bool((pert.impulse_step >= 0).any())
+        goal_obs = np.concatenate([target, nominal]).astype(np.float32)
     else:
-        k, phi, impulse = 0, 0.0, pert.impulse_step >= 0
+        k, phi = 0, 0.0
+    if flags is None:
+        impulse = bool((pert.impulse_step >= 0).any()) if goal_obs is not None else pert.impulse_step >= 0
+        flags = (plant.is_frictionless, nonzero(pert.actuator_noise), nonzero(pert.obs_noise), impulse)
     return EpisodeState(
-        x=x,
-        k=k,
-        phi=phi,
-        target=target,
-        nominal=nominal,
-        measurement=None,
-        measured=None,
-        pert=pert,
-        plant=plant,
-        scenario=scenario,
-        episode_id=episode_id,
-        frictionless=plant.is_frictionless,
-        actuator_noise=nonzero(pert.actuator_noise),
-        obs_noise=nonzero(pert.obs_noise),
-        impulse=impulse,
-    )
+        x, k, phi, target, nominal, None, None, pert, plant, scenario, episode_id, *flags, goal_obs,
+    )  # fmt: skip
 
 
 def advance(p: EnvParams, s: EpisodeState, u1: Any, u2: Any, z: Any) -> tuple[Any, Any]:
@@ -333,7 +329,7 @@ def observe(
     info = _info(p, k, dp, dv, failed)
     state = EpisodeState(
         x, k, phi, s.target, s.nominal, m, measured, pert, s.plant, s.scenario, s.episode_id,
-        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse,
+        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs,
     )  # fmt: skip
     return obs, state, reward, failed, truncated, info
 
@@ -348,8 +344,7 @@ def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> 
         phase = p.tables[0]
         obs = np.empty((OBS_SIZE, len(k)), dtype=np.float32)
         obs[:6] = m
-        obs[6:9] = s.target
-        obs[9:12] = s.nominal
+        obs[6:12] = s.goal_obs
         for j in range(3):  # a 1-d table per row: faster than one 2-d take
             phase[j].take(k, out=obs[12 + j], mode="clip")
         lo, hi = p.obs_columns

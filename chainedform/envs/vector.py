@@ -72,6 +72,14 @@ def _head(full: Any, k: int) -> Any:
     return part
 
 
+def _moved(s: EpisodeState, x: Any, k: Any) -> EpisodeState:
+    """``s`` with the plant's state and sample count of :func:`advance` (a step's, before autoreset)."""
+    return EpisodeState(
+        x, k, s.phi, s.target, s.nominal, s.measurement, s.measured, s.pert, s.plant, s.scenario, s.episode_id,
+        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs,
+    )  # fmt: skip
+
+
 class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
     """N sub-envs of a :class:`~chainedform.envs.rest_to_rest.RestToRestEnv` subclass, as arrays.
 
@@ -178,7 +186,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         z = self._normals(2, np.flatnonzero(~reset)) if s.actuator_noise else None
         x, k = advance(p, s, a1, a2, z)
         if restarted is not None:
-            s = self._merge(replace(s, x=x, k=k), restarted, self._start(s, restarted, None))
+            s = self._merge(_moved(s, x, k), restarted, self._start(s, restarted, None))
             x, k = s.x, s.k
         z = self._normals(6, None) if s.obs_noise else None
         obs, s, reward, terminated, truncated, values = observe(
@@ -251,7 +259,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             assert s is not None
             s = replace(s, x=s.x.copy(), k=s.k.copy(), phi=s.phi.copy(), target=s.target.copy(),
                         nominal=s.nominal.copy(), measurement=s.measurement.copy(), measured=s.measured.copy(),
-                        episode_id=s.episode_id.copy())  # fmt: skip
+                        episode_id=s.episode_id.copy(), goal_obs=s.goal_obs.copy())  # fmt: skip
             s = self._merge(s, idx, part)
             s.phi[idx] = part.phi
             s.measurement[:, idx] = part.measurement
@@ -279,14 +287,17 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         assert rngs is not None
         full = len(idx) == self.num_envs
         start, target, nominal, u, g = self.options.draw_batch(rngs if full else rngs[idx], nominal_arg)
-        pert = plant = None
+        pert = plant = flags = None
         if not full and self._same_plant and s is not None:  # the perturbation and plant in place: K of them
             heads = self._heads.get(len(idx))
             if heads is None:
                 heads = self._heads[len(idx)] = (_head(s.pert, len(idx)), _head(s.plant, len(idx)))
             pert, plant = heads
+            flags = (s.frictionless, s.actuator_noise, s.obs_noise, s.impulse)
         ids = (-1 if s is None else s.episode_id[idx]) + np.ones(len(idx), dtype=np.int64)
-        return start_episode(self.env_params, self.options.scenario, start, target, nominal, u, g, ids, pert, plant)
+        return start_episode(
+            self.env_params, self.options.scenario, start, target, nominal, u, g, ids, pert, plant, flags
+        )
 
     def _merge(self, s: EpisodeState, idx: NDArray[np.intp], part: EpisodeState) -> EpisodeState:
         """``s`` with the new episodes ``part`` in sub-envs ``idx``, written into ``s``'s arrays.
@@ -299,17 +310,16 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         s.k[idx] = part.k
         s.target[:, idx] = part.target
         s.nominal[:, idx] = part.nominal
+        s.goal_obs[:, idx] = part.goal_obs
         s.episode_id[idx] = part.episode_id
         if part.pert is not s.pert and not self._same_plant:
             _assign(s.pert, idx, part.pert)
             _assign(s.plant, idx, part.plant)
-        return replace(
-            s,
-            frictionless=s.frictionless and part.frictionless,
-            actuator_noise=s.actuator_noise or part.actuator_noise,
-            obs_noise=s.obs_noise or part.obs_noise,
-            impulse=s.impulse or part.impulse,
-        )
+        return EpisodeState(
+            s.x, s.k, s.phi, s.target, s.nominal, s.measurement, s.measured, s.pert, s.plant, s.scenario,
+            s.episode_id, s.frictionless and part.frictionless, s.actuator_noise or part.actuator_noise,
+            s.obs_noise or part.obs_noise, s.impulse or part.impulse, s.goal_obs,
+        )  # fmt: skip
 
     def _info(self, values: dict[str, Any], rows: NDArray[np.intp] | None) -> dict[str, Any]:
         """The vector info (Gymnasium's convention, each key with a ``_key`` mask) from ``values``.
