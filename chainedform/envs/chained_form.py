@@ -11,9 +11,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform.controllers import PDGains, SampledChainedExpert, plan_rest_to_rest
-from chainedform.dynamics import NOMINAL_CHAINED, ChainedParams, chained_f, chained_zoh, chained_zoh_step
-from chainedform.envs.rest_to_rest import RestToRestEnv, rk4_components
+from chainedform.dynamics import (
+    NOMINAL_CHAINED,
+    ChainedParams,
+    chained_f,
+    chained_zoh,
+    chained_zoh_rows,
+    chained_zoh_step,
+)
+from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.envs.scenarios import Perturbation
+from chainedform.envs.task import rk4_components
 from chainedform.systems import System, register_system
 
 __all__ = ["CHAINED", "ChainedFormEnv"]
@@ -35,6 +43,8 @@ def plant_step(
 ) -> Sequence[Any]:
     """Exact under the hold when frictionless (:func:`chained_zoh`), RK4 otherwise."""
     if frictionless:
+        if isinstance(state, np.ndarray):  # a batch (6, N): one loop over it
+            return chained_zoh_rows(state, plant.input_gain[0] * u1, plant.input_gain[1] * u2, dt)
         return chained_zoh(*state, plant.input_gain[0] * u1, plant.input_gain[1] * u2, dt)
     return rk4_components(chained_f, state, u1, u2, plant, dt)
 
@@ -146,13 +156,9 @@ class ChainedFormEnv(RestToRestEnv):
 
     ## Rewards
 
-    With ``D = sqrt(|ξ − ξ*|² + w_v |ξ̇|²)`` and the potential ``Φ = −log(D + δ)``::
-
-        r_k = Φ(s_{k+1}) − Φ(s_k) − β |a_k|² dt
-
-    so the undiscounted return is ``log(D_0 + δ) − log(D_K + δ) − β Σ|a|² dt``: a monotone function
-    of how close the motion ends to the target at rest, up to effort. A terminating step gives
-    ``−failure_penalty`` instead. Defaults ``w_v = 1``, ``δ = 1e-3``, ``β = 1e-3``, penalty 10.
+    The task's shaped reward ``r_k = Φ(s_{k+1}) − Φ(s_k) − β |a_k|² dt``, ``Φ = −log(D + δ)`` of the
+    distance ``D`` to the target at rest in ``ξ``, ``−failure_penalty`` on termination: stated once,
+    with its telescoping return and defaults, in :mod:`chainedform.envs.task` ("Rewards").
 
     ## Starting State
 
