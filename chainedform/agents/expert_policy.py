@@ -21,7 +21,21 @@ def expert_views(env: Any) -> list[Any]:
     Accepts a Gymnasium env (wrapped or not), a Gymnasium vector env (native or ``SyncVectorEnv``)
     or a stable-baselines3 ``VecEnv`` (``DummyVecEnv``, or an adapter of a native vector env).
     A view has ``sample_index``, ``measured_state``, ``episode_id`` and ``make_expert(...)``.
+
+    Raises:
+        ValueError: ``env`` steps its sub-envs in other processes (Gymnasium's ``AsyncVectorEnv``,
+            SB3's ``SubprocVecEnv``): the expert reads the full-precision state and the plan's
+            sample index in-process, which a pipe to a worker does not carry.
     """
+    from gymnasium.vector import AsyncVectorEnv
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    if isinstance(env, (AsyncVectorEnv, SubprocVecEnv)):
+        raise ValueError(
+            f"an expert cannot act on a {type(env).__name__}: it reads each sub-env's state in-process, and "
+            "these sub-envs run in worker processes; use vectorization_mode='sync' (SyncVectorEnv), "
+            "'vector_entry_point' (the native vector env) or a DummyVecEnv"
+        )
     if hasattr(env, "expert_views"):
         return list(env.expert_views())
     for attr in ("envs",):  # DummyVecEnv, SyncVectorEnv

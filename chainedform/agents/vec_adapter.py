@@ -38,7 +38,9 @@ class NativeVecEnvAdapter(VecEnv):
 
     ``get_attr``, ``set_attr`` and ``env_method`` act on the vector env itself (the same value for
     every index); ``env_is_wrapped`` is ``False`` (the sub-envs are arrays, not wrapped envs).
-    ``expert_views()`` passes the vector env's through, so ``ExpertPolicy(adapter)`` works.
+    ``expert_views()`` passes the vector env's through (or a ``SyncVectorEnv``'s sub-envs), so
+    ``ExpertPolicy(adapter)`` works; not over an ``AsyncVectorEnv``, whose sub-envs the expert
+    cannot read from this process.
 
     Args:
         venv: the vector env, e.g. ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``.
@@ -128,5 +130,11 @@ class NativeVecEnvAdapter(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
     def expert_views(self) -> list[Any]:
-        """The vector env's expert views (see :class:`~chainedform.agents.ExpertPolicy`)."""
-        return list(self.venv.unwrapped.expert_views())  # type: ignore[attr-defined]
+        """The vector env's expert views (see :func:`~chainedform.agents.expert_policy.expert_views`).
+
+        A native vector env's own, or a ``SyncVectorEnv``'s sub-envs; an ``AsyncVectorEnv`` is
+        refused with a ``ValueError`` (its sub-envs live in other processes).
+        """
+        from chainedform.agents.expert_policy import expert_views
+
+        return expert_views(self.venv)
