@@ -1,7 +1,8 @@
 """Model files of trained agents: find, describe and load them.
 
-A model is a path, a run folder or a shipped agent's name; its metadata says which env, kind and
-observation layout it was trained for, and loading checks them.
+A model is a path, a run folder (of ``chainedform train`` or of rl-baselines3-zoo) or a shipped
+agent's name; its metadata says which env, kind and observation layout it was trained for, and
+loading checks them.
 """
 
 from __future__ import annotations
@@ -31,6 +32,12 @@ def resolve_model(arg: str) -> Path:
         return p.with_suffix(".zip")
     if p.is_dir() and (p / "best_model.zip").is_file():
         return p / "best_model.zip"
+    if p.is_dir():
+        from chainedform.agents.rl_zoo import load_zoo_run
+
+        zoo = load_zoo_run(p)  # an rl-baselines3-zoo run folder: its final model
+        if zoo is not None:
+            return zoo[0]
     if "/" not in arg and p.suffix == "":
         zoo = Path(str(resources.files("chainedform.zoo")))
         if (zoo / f"{arg}.zip").is_file():
@@ -43,12 +50,26 @@ def resolve_model(arg: str) -> Path:
 
 
 def agent_metadata(path: Path) -> dict[str, Any]:
-    """The metadata ``train`` wrote beside the model ``path`` (env, scenario, algo, kind, layout, ...)."""
+    """The metadata ``train`` wrote beside the model ``path`` (env, scenario, algo, kind, layout, ...).
+
+    A model that rl-baselines3-zoo wrote has none: its run folder's ``config.yml`` and ``args.yml``
+    are read instead (see :func:`~chainedform.agents.rl_zoo.load_zoo_run`), and ``vecnormalize``
+    names its observation statistics, if any.
+    """
     meta_path = path.with_suffix(".json")
     if not meta_path.is_file():
+        from chainedform.agents.rl_zoo import load_zoo_run
+
+        zoo = load_zoo_run(path)
+        if zoo is not None:
+            _, meta, stats = zoo
+            meta["observation_size"] = len(observation_layout()) if meta["kind"] == "residual" else 15
+            meta["vecnormalize"] = None if stats is None else str(stats)
+            return meta
         raise ValueError(
             f"model {path}: its metadata {meta_path} is missing (train writes it beside the model; it says "
-            "which env, scenario and observation layout the model was trained for)"
+            "which env, scenario and observation layout the model was trained for), and it is not in an "
+            "rl-baselines3-zoo run folder (whose <env>/args.yml and config.yml would say it)"
         )
     try:
         meta = json.loads(meta_path.read_text())

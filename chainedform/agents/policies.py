@@ -229,9 +229,21 @@ def _agent(kind: str) -> Callable[[Any, str | None], Runner]:
                 env, scale=meta.get("scale"), theta_aware=bool(meta.get("theta_aware", False)),
                 reward=meta.get("reward", "tracking"), gate=meta.get("gate") or "active",
             )
-        return Runner(env, lambda o: model.predict(o, deterministic=True)[0], "", meta)
+        normalize = _vecnormalize(meta.get("vecnormalize"))
+        return Runner(env, lambda o: model.predict(normalize(o), deterministic=True)[0], "", meta)
 
     return build
+
+
+def _vecnormalize(path: str | None) -> Callable[[Any], Any]:
+    """The observation map of an rl-zoo model's saved ``VecNormalize`` statistics (identity if none)."""
+    if path is None:
+        return lambda o: o
+    import pickle
+
+    with open(path, "rb") as f:
+        stats = pickle.load(f)  # a VecNormalize without its venv: normalize_obs needs only obs_rms
+    return stats.normalize_obs  # type: ignore[no-any-return]
 
 
 register_policy(PolicyKind(

@@ -1,0 +1,247 @@
+r"""rl-baselines3-zoo as a client: its hyperparameter files, its residual env wrapper, its run folders.
+
+Train, watch and score a residual agent with rl-zoo (``pip install 'chainedform[zoo]'``)::
+
+    python -m rl_zoo3.train --algo ppo --env chainedform/Manipulator-v0 --gym-packages chainedform \
+        --conf-file chainedform/configs/rl_zoo/ppo.yml
+    python -m rl_zoo3.enjoy --algo ppo --env chainedform/Manipulator-v0 --gym-packages chainedform \
+        --folder logs/ --load-best --no-render -n 5000
+    chainedform evaluate --env Manipulator-v0 --policy residual:logs/ppo/chainedform-Manipulator-v0_1
+
+The files ``chainedform/configs/rl_zoo/<algo>.yml`` are derived from ``chainedform/configs/*.yaml``
+by :func:`zoo_hyperparameters` (``python -m chainedform.agents.rl_zoo`` rewrites them; a test checks
+that they agree). What does not carry over is listed in :data:`NOT_IN_ZOO`.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from chainedform.agents.residual import ResidualWrapper
+
+__all__ = ["NOT_IN_ZOO", "ZOO_ALGOS", "load_zoo_run", "residual_env", "zoo_hyperparameters", "zoo_yaml"]
+
+ZOO_ALGOS = ("ppo", "sac", "td3")
+"""The algorithms a ``chainedform/configs/rl_zoo/<algo>.yml`` is shipped for."""
+
+WRAPPER = "chainedform.agents.rl_zoo.residual_env"
+"""rl-zoo's ``env_wrapper`` of a residual agent."""
+
+NOT_IN_ZOO = {
+    "actor_delay": "chainedform's residual SAC/TD3 classes only (rl-zoo trains SB3's own)",
+    "actor_learning_rate": "chainedform's residual SAC/TD3 classes only",
+    "eval_freq": "rl-zoo's command line: --eval-freq",
+    "n_eval_episodes": "rl-zoo's command line: --eval-episodes",
+    "checkpoint_freq": "rl-zoo's command line: --save-freq",
+    "normalize_episodes": "rl-zoo normalises with running statistics (VecNormalize), not expert episodes",
+}
+"""chainedform config keys with no rl-zoo hyperparameter, and where their role goes instead."""
+
+_WRAPPER_KEYS = {"residual_scale": "scale", "theta_aware": "theta_aware", "reward": "reward", "residual_gate": "gate"}
+
+
+def residual_env(
+    env: gym.Env[Any, Any],
+    scale: Any = None,
+    theta_aware: bool = False,
+    reward: str = "tracking",
+    gate: str = "active",
+) -> gym.Env[Any, Any]:
+    """rl-zoo's ``env_wrapper`` for a residual agent: a :class:`ResidualWrapper` *under* rl-zoo's Monitor.
+
+    rl-zoo (SB3's ``make_vec_env``) wraps each env in a ``Monitor`` first and in ``env_wrapper``
+    after, so a plain ``ResidualWrapper`` would sit above the Monitor: the training logs, the
+    ``monitor.csv`` files and the ``EvalCallback`` would report the env's own return while ``enjoy``
+    (which sums the rewards the agent gets) reports the residual's, and the two differ by the
+    log-distances at the start (3.18 against −0.65 on Manipulator-v0). Put beneath the Monitor,
+    the residual's reward is what every one of them reports: the return the agent learns. The
+    env's own reward of each step stays in ``info["env_reward"]``.
+
+    Args:
+        env: the env rl-zoo made (a ``Monitor`` over the chainedform env).
+        scale: ``s`` of the residual (see :class:`ResidualWrapper`).
+        theta_aware: correct the θ-aware expert.
+        reward: the residual's reward, ``"tracking"`` or ``"env"``.
+        gate: ``"active"`` or ``"none"``.
+    """
+    from stable_baselines3.common.monitor import Monitor
+
+    def wrap(inner: gym.Env[Any, Any]) -> ResidualWrapper:
+        return ResidualWrapper(inner, scale=scale, theta_aware=theta_aware, reward=reward, gate=gate)
+
+    if isinstance(env, Monitor):
+        env.env = wrap(env.env)
+        return env
+    return wrap(env)
+
+
+def _dict_literal(d: dict[str, Any]) -> str:
+    """``{"a": 1, "b": {"c": [2]}}`` → ``"dict(a=1, b=dict(c=[2]))"``: rl-zoo's form of ``policy_kwargs``."""
+    parts = [f"{k}={_dict_literal(v) if isinstance(v, dict) else repr(v)}" for k, v in d.items()]
+    return f"dict({', '.join(parts)})"
+
+
+def zoo_hyperparameters(algo: str) -> dict[str, dict[str, Any]]:
+    """The rl-zoo hyperparameters of ``algo`` for every env id, from chainedform's shipped config.
+
+    The algorithm's keys pass through; ``log_std_init`` goes into ``policy_kwargs`` (PPO, A2C; SAC
+    and TQC use it only with gSDE, so it is left out there); ``action_noise_std`` becomes rl-zoo's
+    ``noise_type``/``noise_std``; ``normalize`` becomes observation-only ``VecNormalize``; the residual
+    keys become the kwargs of :func:`residual_env`; the keys of :data:`NOT_IN_ZOO` are left out.
+    """
+    from chainedform.agents.algos import get_algo
+    from chainedform.agents.training import CONFIG_FILES, load_config
+
+    entry = get_algo(algo)
+    out: dict[str, dict[str, Any]] = {}
+    for env_id in CONFIG_FILES:
+        cfg = load_config(env_id, entry.name)
+        hp: dict[str, Any] = {}
+        wrapper: dict[str, Any] = {}
+        policy_kwargs = dict(cfg.pop("policy_kwargs", {}) or {})
+        log_std_init = cfg.pop("log_std_init", None)
+        if log_std_init is not None and entry.log_std == "policy":
+            policy_kwargs["log_std_init"] = float(log_std_init)
+        noise_std = cfg.pop("action_noise_std", 0.1 if entry.action_noise else None)
+        if entry.action_noise:
+            hp["noise_type"] = "normal"
+            hp["noise_std"] = float(noise_std)
+        if cfg.pop("normalize", False):
+            hp["normalize"] = "{'norm_obs': True, 'norm_reward': False}"
+        for key, value in cfg.items():
+            if key in NOT_IN_ZOO:
+                continue
+            if key in _WRAPPER_KEYS:
+                wrapper[_WRAPPER_KEYS[key]] = value
+            else:
+                hp[key] = value
+        if policy_kwargs:
+            hp["policy_kwargs"] = _dict_literal(policy_kwargs)
+        hp["env_wrapper"] = [{WRAPPER: wrapper}] if wrapper else WRAPPER
+        out[env_id] = dict(sorted(hp.items()))
+    return out
+
+
+def zoo_yaml(algo: str) -> str:
+    """The text of ``chainedform/configs/rl_zoo/<algo>.yml``."""
+    import yaml
+
+    header = (
+        f"# rl-baselines3-zoo hyperparameters of residual {algo.upper()} agents, keyed by env id:\n"
+        f"#   python -m rl_zoo3.train --algo {algo} --env chainedform/Manipulator-v0 --gym-packages chainedform \\\n"
+        f"#     --conf-file chainedform/configs/rl_zoo/{algo}.yml\n"
+        "# Derived from chainedform/configs/*.yaml by chainedform.agents.rl_zoo.zoo_hyperparameters; do not\n"
+        "# edit, rewrite with `python -m chainedform.agents.rl_zoo` (tests/test_zoo.py checks they agree).\n"
+        "# Left out (see rl_zoo.NOT_IN_ZOO): " + ", ".join(NOT_IN_ZOO) + ".\n"
+    )
+    return header + yaml.safe_dump(zoo_hyperparameters(algo), sort_keys=False, default_flow_style=False)
+
+
+def zoo_config_dir() -> Path:
+    """Where the rl-zoo files live in the package."""
+    from importlib import resources
+
+    return Path(str(resources.files("chainedform.configs"))) / "rl_zoo"
+
+
+def _zoo_loader() -> Any:
+    """A safe YAML loader that also reads the ``OrderedDict`` rl-zoo writes into ``config.yml``."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    def ordered(loader: Any, node: Any) -> dict[str, Any]:
+        pairs = loader.construct_sequence(node.value[0], deep=True) if node.value else []
+        return {k: v for k, v in pairs}
+
+    Loader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict", ordered)
+    return Loader
+
+
+def load_zoo_run(path: str | Path) -> tuple[Path, dict[str, Any], Path | None] | None:
+    """The model, metadata and ``vecnormalize.pkl`` of an rl-zoo run, or None if ``path`` is not one.
+
+    ``path`` is a run folder (``logs/ppo/chainedform-Manipulator-v0_1``: its ``best_model.zip`` if
+    there, else the final model) or a model file in one. rl-zoo's ``<env>/config.yml`` (the
+    hyperparameters) and ``<env>/args.yml`` (the command line) say the env, the algorithm and the
+    wrapper; the metadata has the keys of chainedform's (``env``, ``algo``, ``kind``, ``scale``, ...).
+
+    Raises:
+        ValueError: the run is not of a chainedform env, or its algorithm or wrapper is not one
+            chainedform can evaluate.
+    """
+    import yaml
+
+    p = Path(path)
+    run = p if p.is_dir() else p.parent
+    args_files = sorted(run.glob("*/args.yml"))
+    if not args_files:
+        return None
+    params = args_files[0].parent
+    args = yaml.load(params.joinpath("args.yml").read_text(), Loader=_zoo_loader())
+    config = yaml.load(params.joinpath("config.yml").read_text(), Loader=_zoo_loader()) or {}
+    env_id, algo = str(args.get("env", "")), str(args.get("algo", ""))
+    from chainedform.agents.algos import ALGOS
+    from chainedform.agents.training import check_env_id
+
+    try:
+        env_id = check_env_id(env_id)
+    except ValueError as e:
+        raise ValueError(f"rl-zoo run {run}: {e}") from None
+    if algo not in ALGOS:
+        raise ValueError(f"rl-zoo run {run}: algo {algo!r} is not one chainedform loads (allowed {', '.join(ALGOS)})")
+    if p.is_dir():
+        model = run / "best_model.zip"
+        if not model.is_file():
+            model = run / f"{params.name}.zip"
+        if not model.is_file():
+            raise ValueError(f"rl-zoo run {run}: no best_model.zip and no {params.name}.zip in it")
+    else:
+        model = p
+    wrappers = config.get("env_wrapper")
+    wrappers = wrappers if isinstance(wrappers, list) else [] if wrappers is None else [wrappers]
+    kwargs: dict[str, Any] = {}
+    kind = "scratch"
+    for w in wrappers:
+        name, kw = next(iter(w.items())) if isinstance(w, dict) else (w, {})
+        if name in (WRAPPER, "chainedform.agents.residual.ResidualWrapper"):
+            kind, kwargs = "residual", dict(kw or {})
+        else:
+            raise ValueError(
+                f"rl-zoo run {run}: env_wrapper {name} is not one chainedform evaluate rebuilds "
+                f"(allowed: {WRAPPER}, chainedform.agents.residual.ResidualWrapper)"
+            )
+    env_kwargs = args.get("env_kwargs") or config.get("env_kwargs") or {}
+    meta = {
+        "env": env_id,
+        "algo": algo,
+        "kind": kind,
+        "scenario": env_kwargs.get("scenario", "nominal"),
+        "scale": kwargs.get("scale"),
+        "theta_aware": bool(kwargs.get("theta_aware", False)),
+        "reward": kwargs.get("reward", "tracking"),
+        "gate": kwargs.get("gate", "active"),
+        "source": "rl-zoo",
+        "rl_zoo_run": str(run),
+    }
+    stats = params / "vecnormalize.pkl"
+    return model, meta, (stats if stats.is_file() else None)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Rewrite ``chainedform/configs/rl_zoo/<algo>.yml`` from the shipped configs."""
+    folder = zoo_config_dir()
+    folder.mkdir(exist_ok=True)
+    for algo in ZOO_ALGOS:
+        (folder / f"{algo}.yml").write_text(zoo_yaml(algo))
+        print(folder / f"{algo}.yml")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
