@@ -1,6 +1,7 @@
 """The envs and agents used the usual ways of the ecosystem (issue 11): Gymnasium's and SB3's vector
 envs, wrappers and tools; rl-baselines3-zoo is in ``test_zoo.py``."""
 
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -51,3 +52,75 @@ def test_expert_refuses_subprocess_vector_envs():
                 ExpertPolicy(env)
     finally:
         venv.close()
+
+
+def test_subproc_vec_env_needs_the_prefixed_id():
+    """Item 7: Gymnasium 1.x loads no plugins, so a forkserver worker knows the id only as ``chainedform:...``."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    kwargs = dict(n_envs=2, vec_env_cls=SubprocVecEnv, vec_env_kwargs=dict(start_method="forkserver"))
+    with pytest.raises(Exception):  # noqa: B017  (the worker's NamespaceNotFound reaches the parent as a broken pipe)
+        make_vec_env(IDS[1], **kwargs).close()
+    venv = make_vec_env(f"chainedform:{IDS[1]}", **kwargs)
+    try:
+        assert venv.reset().shape == (2, 15)
+        with pytest.raises(ValueError, match="SubprocVecEnv.*in-process"):
+            ExpertPolicy(venv)
+    finally:
+        venv.close()
+
+
+def test_evaluate_policy_on_the_adapter_in_vec_monitor():
+    """Item 7: the README's evaluate_policy example, with VecMonitor so that SB3 counts whole episodes."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    venv = VecMonitor(NativeVecEnvAdapter(gym.make_vec(IDS[0], num_envs=2, vectorization_mode="vector_entry_point")))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # no "not wrapped with a Monitor" warning
+        rewards, lengths = evaluate_policy(ExpertPolicy(venv), venv, n_eval_episodes=2, return_episode_rewards=True)
+    assert lengths == [500, 500]
+    d0 = np.linalg.norm(np.subtract((3.0, 0.5, 1.0), (1.0, 1.0, 0.0)))
+    assert min(rewards) > np.log(d0 + 1e-3) - np.log(2e-3)
+
+
+@pytest.mark.parametrize("env_id", IDS, ids=["chained", "manipulator"])
+def test_expert_acts_through_rescale_action(env_id):
+    """Item 7: SB3 asks for a [-1, 1] action box; RescaleAction gives it; the expert acts through it."""
+    from gymnasium.wrappers import RescaleAction
+    from stable_baselines3.common.env_checker import check_env
+
+    plain = gym.make(env_id)
+    scaled = RescaleAction(gym.make(env_id), -1.0, 1.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(scaled)
+    assert not [w for w in caught if "normalized Box action space" in str(w.message)]
+    finals = []
+    for env in (plain, scaled):
+        obs, _ = env.reset(seed=3)
+        policy = ExpertPolicy(env)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+            done = terminated or truncated
+        finals.append(np.concatenate([info["position_error"], info["velocity_error"]]))
+    # RescaleAction hands the env a float32 action: the rounding of the input (1e-7 of 30) is the only difference
+    np.testing.assert_allclose(finals[0], finals[1], rtol=0, atol=1e-6)
+
+
+def test_gymnasium_and_sb3_check_env_pass_on_the_envs_and_the_zoo_residual():
+    from gymnasium.utils.env_checker import check_env as gym_check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+    from stable_baselines3.common.monitor import Monitor
+
+    from chainedform.agents.residual import ResidualWrapper
+    from chainedform.agents.rl_zoo import residual_env
+
+    for env_id in IDS:
+        gym_check_env(gym.make(env_id).unwrapped, skip_render_check=True)
+        sb3_check_env(gym.make(env_id), warn=False)
+        sb3_check_env(residual_env(Monitor(gym.make(env_id))), warn=False)
+        gym_check_env(ResidualWrapper(gym.make(env_id)), skip_render_check=True)
+        assert isinstance(gym.make(ResidualWrapper(gym.make(env_id)).spec), ResidualWrapper)

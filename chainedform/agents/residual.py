@@ -180,7 +180,10 @@ class _ResidualCore:
         return extra, u, d
 
 
-class ResidualWrapper(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]):
+class ResidualWrapper(
+    gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]],
+    gym.utils.RecordConstructorArgs,
+):
     """A chainedform env whose action is a correction to the expert's.
 
     The law::
@@ -223,7 +226,9 @@ class ResidualWrapper(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDAr
         reward: str = "tracking",
         gate: str = "active",
     ) -> None:
-        super().__init__(env)
+        # recorded in env.spec, so that gym.make(env.spec) (and Gymnasium's check_env) rebuilds the wrapper
+        gym.utils.RecordConstructorArgs.__init__(self, scale=scale, theta_aware=theta_aware, reward=reward, gate=gate)
+        gym.Wrapper.__init__(self, env)
         base = env.unwrapped
         if not hasattr(base, "make_expert"):
             raise ValueError(f"ResidualWrapper needs a chainedform env, got {type(base).__name__}")
