@@ -129,3 +129,32 @@ def test_rl_zoo_trains_off_policy_residuals(algo, tmp_path):
           "-f", str(tmp_path / "logs"), "--seed", "0", "--hyperparams", "learning_starts:128", "buffer_size:1000",
           "batch_size:32"], repo)
     assert (tmp_path / "logs" / algo / "chainedform-ChainedForm-v0_1" / "chainedform-ChainedForm-v0.zip").is_file()
+
+
+def _fake_run(tmp_path, env_id="chainedform/Manipulator-v0", wrapper=WRAPPER):
+    """A run folder laid out as rl-zoo writes one (OrderedDicts dumped by yaml.dump), without a model."""
+    from collections import OrderedDict
+
+    run = tmp_path / "ppo" / f"{env_id.replace('/', '-')}_1"
+    params = run / env_id.replace("/", "-")
+    params.mkdir(parents=True)
+    params.joinpath("args.yml").write_text(yaml.dump(OrderedDict(algo="ppo", env=env_id, env_kwargs=None)))
+    params.joinpath("config.yml").write_text(yaml.dump(OrderedDict(env_wrapper=wrapper, policy="MlpPolicy")))
+    (run / "best_model.zip").write_bytes(b"")
+    return run
+
+
+def test_load_zoo_run_reads_rl_zoos_files_and_names_what_it_refuses(tmp_path):
+    from chainedform.agents.models import agent_metadata, resolve_model
+    from chainedform.agents.rl_zoo import load_zoo_run
+
+    run = _fake_run(tmp_path / "a", wrapper=[{WRAPPER: {"theta_aware": True}}])
+    model, meta, stats = load_zoo_run(run)
+    assert model == run / "best_model.zip" and stats is None
+    assert meta["env"] == "chainedform/Manipulator-v0" and meta["kind"] == "residual" and meta["theta_aware"]
+    assert agent_metadata(resolve_model(str(run)))["observation_size"] == 37
+    assert load_zoo_run(tmp_path / "nothing") is None
+    with pytest.raises(ValueError, match="env_wrapper some.Wrapper is not one chainedform evaluate rebuilds"):
+        load_zoo_run(_fake_run(tmp_path / "b", wrapper="some.Wrapper"))
+    with pytest.raises(ValueError, match="unknown env 'Pendulum-v1'"):
+        load_zoo_run(_fake_run(tmp_path / "c", env_id="Pendulum-v1"))
