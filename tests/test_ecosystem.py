@@ -59,12 +59,12 @@ def test_subproc_vec_env_needs_the_prefixed_id():
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    kwargs = dict(n_envs=2, vec_env_cls=SubprocVecEnv, vec_env_kwargs=dict(start_method="forkserver"))
-    with pytest.raises(Exception):  # noqa: B017  (the worker's NamespaceNotFound reaches the parent as a broken pipe)
+    kwargs = dict(n_envs=1, vec_env_cls=SubprocVecEnv, vec_env_kwargs=dict(start_method="forkserver"))
+    with pytest.raises((ConnectionError, EOFError)):  # the worker's NamespaceNotFound, seen through its pipe
         make_vec_env(IDS[1], **kwargs).close()
     venv = make_vec_env(f"chainedform:{IDS[1]}", **kwargs)
     try:
-        assert venv.reset().shape == (2, 15)
+        assert venv.reset().shape == (1, 15)
         with pytest.raises(ValueError, match="SubprocVecEnv.*in-process"):
             ExpertPolicy(venv)
     finally:
