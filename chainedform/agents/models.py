@@ -35,7 +35,7 @@ def resolve_model(arg: str) -> Path:
     if p.is_dir():
         from chainedform.agents.rl_zoo import load_zoo_run
 
-        zoo = load_zoo_run(p)  # an rl-baselines3-zoo run folder: its final model
+        zoo = load_zoo_run(p)  # an rl-baselines3-zoo run folder without a best model: its final one
         if zoo is not None:
             return zoo[0]
     if "/" not in arg and p.suffix == "":

@@ -242,7 +242,7 @@ def _vecnormalize(path: str | None) -> Callable[[Any], Any]:
     import pickle
 
     with open(path, "rb") as f:
-        stats = pickle.load(f)  # a VecNormalize without its venv: normalize_obs needs only obs_rms
+        stats = pickle.load(f)  # the user's own run, as trusted as its model; normalize_obs needs no venv
     return stats.normalize_obs  # type: ignore[no-any-return]
 
 
