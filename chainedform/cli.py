@@ -4,9 +4,10 @@ Thin: each subcommand parses its options, calls the library, prints. To add one,
 function ``_add_<name>(subparsers)`` that registers its parser with ``set_defaults(func=...)``
 (``func(args) -> int``, the exit status) and append it to :data:`_COMMANDS`.
 
-Errors are one line on stderr, ``chainedform: error: <message>``, exit status 2: bad options
-(from argparse), and ValueError raised by the library (SingularityError included); an output
-that cannot be written (OSError) is one line too, exit status 1.
+Errors are one line on stderr, ``chainedform: error: <message>``, exit status 2, for every
+refused input or output path: bad options (from argparse), ValueError raised by the library
+(SingularityError included), and an output that cannot be written (OSError, checked before the
+work where it can be). Ctrl-C is one line saying what was kept, exit status 130.
 """
 
 from __future__ import annotations
@@ -110,7 +111,9 @@ def _reproduce(args: argparse.Namespace) -> int:
     if not args.force:
         _refuse_overwrite(experiments.existing_results(args.out),
                           "pass --force to overwrite them, or choose another --out")
-    summary = experiments.reproduce(args.out, overwrite=True, progress_bar=True)
+    if args.out.exists() and not args.out.is_dir():
+        raise ValueError(f"argument --out: {args.out} exists and is not a folder")
+    summary = experiments.reproduce(args.out, overwrite=args.force, progress_bar=True)
     _print_table(
         "terminal error (position − target) and velocity at t = 5T",
         experiments.TABLE_COLUMNS,
@@ -150,20 +153,19 @@ def _add_simulate(subparsers: Any) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from chainedform._io import write_json
+    from chainedform._io import check_output_file, write_json
     from chainedform.paper import experiments
 
     experiments.check_positions(args.system, {f"argument --{option.replace('_', '-')}": getattr(args, option)
                                               for option in ("start", "target", "nominal_start")})
-    if args.json is not None and not args.force:
-        _refuse_overwrite([args.json] if args.json.exists() else [],
-                          "pass --force to overwrite it, or choose another --json")
+    if args.json is not None:
+        check_output_file(args.json, "--json", force=args.force)
     result = experiments.simulate_case(args.system, args.start, args.target, args.nominal_start, T=args.period,
                                        c=args.transition_value, kp=args.kp, kd=args.kd, rtol=args.rtol)
     _print_table(f"{args.system} at t = 5T = {5 * args.period:g} s", experiments.TERMINAL_COLUMNS,
                  experiments.terminal_rows(result))
     if args.json is not None:
-        write_json(args.json, result.to_dict(), overwrite=True)
+        write_json(args.json, result.to_dict(), overwrite=args.force)
         print(f"wrote {args.json}")
     return 0
 
@@ -194,19 +196,23 @@ def _add_evaluate(subparsers: Any) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from chainedform._io import write_json
+    from chainedform._io import check_output_file, write_json
     from chainedform.agents.summary import SUMMARY_COLUMNS, Evaluation, summary_rows
 
     request = Evaluation.checked(args.env, args.policy, args.scenario, args.episodes, args.seed)
+    if args.plot is not None and args.plot.exists() and not args.plot.is_dir():
+        raise ValueError(f"argument --plot: {args.plot} is a file; give a folder")
     plot_file = None if args.plot is None else request.plot_file(args.plot)
-    if not args.force:
-        existing = [p for p in (args.json, plot_file) if p is not None and p.exists()]
-        _refuse_overwrite(existing, "pass --force to overwrite, or choose another path")
+    # every output checked before the episodes run, not after
+    if args.json is not None:
+        check_output_file(args.json, "--json", force=args.force)
+    if plot_file is not None:
+        check_output_file(plot_file, "--plot", force=args.force)
     record = request.run()
     _print_table(f"{request.env_id}, {request.scenario}: {args.episodes} episodes from seed {args.seed}",
                  SUMMARY_COLUMNS, summary_rows(record["policies"]))
     if args.json is not None:
-        write_json(args.json, record, overwrite=True)
+        write_json(args.json, record, overwrite=args.force)
         print(f"wrote {args.json}")
     if plot_file is not None:
         request.plot_first_episode(plot_file)
@@ -379,15 +385,36 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``) and return the exit status."""
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        _refuse_options_before_command(parser, argv)
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version, or a bad option already reported
         return 0 if e.code is None else e.code if isinstance(e.code, int) else 2
     try:
         return int(args.func(args))
-    except (ValueError, FileExistsError) as e:
+    except KeyboardInterrupt as e:
+        kept = str(e) or "no partial file written"
+        sys.stderr.write(_error_line(f"interrupted: {kept}"))
+        return 130
+    except (ValueError, OSError) as e:  # OSError: an output that cannot be written; one line, not a traceback
         sys.stderr.write(_error_line(e))
         return 2
-    except OSError as e:  # cannot write the output: still one line, not a traceback
-        sys.stderr.write(_error_line(e))
-        return 1
+
+
+def _refuse_options_before_command(parser: argparse.ArgumentParser, argv: Sequence[str]) -> None:
+    """Name an unknown option placed before the command (argparse would only miss the command's options)."""
+    commands = set(_subcommands(parser))
+    known = {"-h", "--help", "--version"}
+    for arg in argv:
+        if arg in commands:
+            return
+        if arg.startswith("-") and arg.split("=")[0] not in known:
+            parser.error(f"unrecognized arguments: {arg} (options go after the command)")
+
+
+def _subcommands(parser: argparse.ArgumentParser) -> list[str]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return list(action.choices)
+    return []

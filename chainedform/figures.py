@@ -30,10 +30,15 @@ def axis_label(name: str, unit: str) -> str:
 
 
 def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:
-    """Write ``fig`` to ``path`` (PNG, its folder created), close it, and return ``path``."""
+    """Write ``fig`` to ``path`` (PNG, its folder created) atomically, close it, and return ``path``."""
+    from chainedform._io import atomic_path
+
     plt = pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or "png")
+    finally:
+        plt.close(fig)
     return path

@@ -87,7 +87,9 @@ def test_corrupt_model(agents, tmp_path):
     bad = tmp_path / "model.zip"
     bad.write_bytes(b"not a zip at all")
     meta = agents["Manipulator-v0", True].with_suffix(".json")
-    (tmp_path / "model.json").write_text(meta.read_text())
+    # without its sha256 (metadata of an older version): the zip itself is read and found corrupt
+    (tmp_path / "model.json").write_text(json.dumps({k: v for k, v in json.loads(meta.read_text()).items()
+                                                     if k != "model_sha256"}))
     with pytest.raises(ValueError, match="is corrupt or not a stable-baselines3 sac model"):
         load_agent(bad)
     with zipfile.ZipFile(bad, "w") as z:

@@ -17,19 +17,22 @@ import numpy as np
 import torch
 from sb3_contrib import TQC
 from stable_baselines3 import SAC, TD3
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from chainedform.agents.errors import NonFiniteError
 
 __all__ = [
+    "CHECKPOINT_FILES",
     "CheckpointLast",
     "NonFiniteGuard",
     "ResidualSAC",
     "ResidualTD3",
     "ResidualTQC",
     "Standardize",
+    "Validation",
     "observation_statistics",
+    "restore_training_state",
     "zero_action_net",
     "zero_deterministic_actor",
     "zero_squashed_gaussian_actor",
@@ -206,36 +209,146 @@ class NonFiniteGuard(BaseCallback):
         return True
 
 
-class CheckpointLast(BaseCallback):
-    """Every ``freq`` env steps, save the model, the replay buffer and the step count to ``path``.
+CHECKPOINT_FILES = ("model.zip", "replay_buffer.pkl", "training_state.pkl", "state.json")
+"""The files of ``checkpoint/``; ``state.json`` is replaced last and names the model's sha256."""
 
-    The previous checkpoint is replaced file by file with ``os.replace``, so an interruption
-    never leaves a half-written file.
+
+class CheckpointLast(BaseCallback):
+    """About every ``freq`` env steps, save the whole training state to ``path``.
+
+    Saved at the start of a rollout, after the previous rollout's update (on-policy) or the last
+    transition's store and gradient steps (off-policy), so that a run resumed from it performs the
+    same updates on the same transitions as the uninterrupted one. Besides the model (and the
+    replay buffer) the checkpoint holds the training env itself (its episodes in progress and
+    random generators) and the global random states of numpy, torch and ``random``
+    (``training_state.pkl``): a resumed run equals the uninterrupted one parameter for parameter.
+
+    Each file is written beside its destination and renamed into place, ``state.json`` last: it
+    holds the step count, the run's identity (env, scenario, algo, seed, kind: what ``--resume``
+    must match) and the sha256 of ``model.zip``.
+
+    Args:
+        path: the checkpoint folder.
+        freq: env steps between two checkpoints.
+        wall_before: wall time [s] of the run before this process (a resumed run).
+        start: ``time.time()`` when this process started training.
+        identity: the run's identity, stored in ``state.json``.
     """
 
-    def __init__(self, path: Path, freq: int, wall_before: float, start: float) -> None:
+    def __init__(self, path: Path, freq: int, wall_before: float, start: float,
+                 identity: dict[str, Any] | None = None) -> None:
         super().__init__()
         self.path, self.freq = Path(path), max(int(freq), 1)
         self.wall_before, self.start = wall_before, start
+        self.identity = dict(identity or {})
+        self.saved_at = -1
+
+    def _init_callback(self) -> None:
+        self.saved_at = int(self.model.num_timesteps)  # a resumed run does not save its own start again
+
+    def _on_rollout_start(self) -> None:
+        n = int(self.model.num_timesteps)
+        if n // self.freq > self.saved_at // self.freq:
+            self.save()
 
     def _on_step(self) -> bool:
-        if self.num_timesteps % self.freq < self.training_env.num_envs:
-            self.save()
         return True
 
     def save(self) -> None:
-        """Write the checkpoint now."""
+        """Write the checkpoint now (call it between two updates: see the class docstring)."""
+        import pickle
+        import random
+
+        from chainedform._io import atomic_write_bytes, file_sha256
+
         self.path.mkdir(parents=True, exist_ok=True)
         tmp = self.path / "tmp"
         tmp.mkdir(exist_ok=True)
         self.model.save(tmp / "model.zip")
         files = ["model.zip"]
-        if hasattr(self.model, "replay_buffer") and self.model.replay_buffer is not None:
+        if getattr(self.model, "replay_buffer", None) is not None:
             self.model.save_replay_buffer(tmp / "replay_buffer.pkl")
             files.append("replay_buffer.pkl")
-        state = {"num_timesteps": int(self.num_timesteps),
-                 "wall_time_s": round(self.wall_before + time.time() - self.start, 1)}
-        (tmp / "state.json").write_text(json.dumps(state) + "\n")
-        files.append("state.json")
+        state_blob: dict[str, Any] = {"numpy": np.random.get_state(), "torch": torch.get_rng_state(),
+                                      "random": random.getstate()}
+        try:
+            state_blob["env"] = pickle.dumps(self.model.get_env())
+        except Exception:  # an env that cannot be pickled: the resumed run starts new episodes
+            state_blob["env"] = None
+        (tmp / "training_state.pkl").write_bytes(pickle.dumps(state_blob))
+        files.append("training_state.pkl")
+        state = {"num_timesteps": int(self.model.num_timesteps),
+                 "wall_time_s": round(self.wall_before + time.time() - self.start, 1),
+                 "run": self.identity, "model_sha256": file_sha256(tmp / "model.zip")}
         for f in files:
             os.replace(tmp / f, self.path / f)
+        atomic_write_bytes(self.path / "state.json", (json.dumps(state, indent=2) + "\n").encode())
+        self.saved_at = int(self.model.num_timesteps)
+
+
+def restore_training_state(model: Any, path: Path) -> Any:
+    """The training env saved in the checkpoint ``path`` (None if it was not saved), and the random states restored."""
+    import pickle
+    import random
+
+    blob = pickle.loads((Path(path) / "training_state.pkl").read_bytes())
+    np.random.set_state(blob["numpy"])
+    torch.set_rng_state(blob["torch"])
+    random.setstate(blob["random"])
+    return None if blob.get("env") is None else pickle.loads(blob["env"])
+
+
+class Validation(EvalCallback):
+    """SB3's ``EvalCallback`` whose files are atomic, bound to their metadata, and carried over a resume.
+
+    * ``evaluations.npz`` is written beside itself and renamed into place after every evaluation;
+      on a resumed run its earlier evaluations are loaded first, so the history continues;
+    * the best score starts from the best of that history (not −inf), so a worse model never
+      replaces ``best_model.zip``;
+    * ``best_model.zip`` is saved atomically and ``on_new_best(path)`` is called after it (the
+      run writes ``best_model.json`` with the model's sha256 there);
+    * evaluations happen every ``eval_freq`` calls counted from step 0 of the run, not of this
+      process.
+
+    Args:
+        eval_env: the validation env.
+        out: the run folder.
+        on_new_best: called with the path of a new ``best_model.zip``.
+        **kwargs: passed to ``EvalCallback`` (``n_eval_episodes``, ``eval_freq``, ``deterministic``).
+    """
+
+    def __init__(self, eval_env: Any, out: Path, on_new_best: Any, **kwargs: Any) -> None:
+        super().__init__(eval_env, best_model_save_path=None, log_path=None, **kwargs)
+        self.out, self.on_new_best = Path(out), on_new_best
+        self.log_path = str(self.out / ".evaluations.tmp")  # np.savez adds ".npz"; renamed after each write
+
+    def _init_callback(self) -> None:
+        super()._init_callback()
+        done = int(self.model.num_timesteps)
+        self.n_calls = done // self.training_env.num_envs
+        history = self.out / "evaluations.npz"
+        if done > 0 and history.is_file():  # a resumed run: its evaluations up to the checkpoint continue
+            with np.load(history) as z:
+                keep = z["timesteps"] <= done  # later ones were made by the interrupted process, after the checkpoint
+                self.evaluations_timesteps = z["timesteps"][keep].tolist()
+                self.evaluations_results = z["results"][keep].tolist()
+                self.evaluations_length = z["ep_lengths"][keep].tolist()
+                if "successes" in z:
+                    self.evaluations_successes = z["successes"][keep].tolist()
+            if self.evaluations_results:
+                self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
+
+    def _on_step(self) -> bool:
+        from chainedform._io import atomic_path
+
+        best, n = self.best_mean_reward, len(self.evaluations_results)
+        self.best_model_save_path = None
+        keep_going = super()._on_step()
+        if len(self.evaluations_results) > n:
+            os.replace(self.log_path + ".npz", self.out / "evaluations.npz")
+        if self.best_mean_reward > best:
+            target = self.out / "best_model.zip"
+            with atomic_path(target) as tmp:
+                self.model.save(tmp)
+            self.on_new_best(target)
+        return keep_going

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from chainedform._io import OutputLock, publish, staging
 from chainedform.agents.evaluation import (
     EVAL_SEED,
     evaluate_episodes,
@@ -23,9 +24,11 @@ from chainedform.agents.evaluation import (
     summarize,
 )
 
-__all__ = ["COMPARE_FILES", "compare", "learning_curves", "markdown_table"]
+__all__ = ["COMPARE_FILES", "COMPARE_MANIFEST", "compare", "learning_curves", "markdown_table"]
 
 COMPARE_FILES = ("comparison.json", "comparison.md", "errors.png", "episode.png", "learning_curves.png")
+COMPARE_MANIFEST = "comparison.manifest.json"
+"""Written last by :func:`compare`: one comparison's files and their sha256 (see :func:`chainedform._io.publish`)."""
 
 
 def markdown_table(policies: dict[str, dict[str, Any]], reference: str | None = None) -> str:
@@ -104,32 +107,43 @@ def compare(
     for spec in policies:
         parse_policy(spec)
     out = Path(out)
-    existing = [out / f for f in COMPARE_FILES if (out / f).exists()]
-    if existing and not force:
-        raise ValueError(f"{', '.join(map(str, existing))} already exist: pass --force to overwrite, or another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    results = {spec: evaluate_episodes(env_id, spec, scenario, episodes, seed, progress_bar=progress_bar)
-               for spec in policies}
-    summary = {spec: summarize(r) for spec, r in results.items()}
-    record: dict[str, Any] = {
-        "env": env_id,
-        "scenario": scenario,
-        "seed": seed,
-        "episodes": episodes,
-        "policies": summary,
-        "per_episode": {spec: [r["terminal_position_error"] for r in rs] for spec, rs in results.items()},
-    }
-    (out / "comparison.json").write_text(json.dumps(record, indent=2) + "\n")
-    title = f"{env_id.split('/')[-1]}, {scenario}, {episodes} episodes from seed {seed}"
-    reference = "expert" if "expert" in summary else None
-    (out / "comparison.md").write_text(f"{title}\n\n{markdown_table(summary, reference)}")
-    plot_error_distributions(record["per_episode"], out / "errors.png", title)
-    shown = {}
-    specs = (["expert"] if "expert" not in policies else []) + policies
-    for spec in specs:
-        env = gym.make(env_id, scenario=scenario)
-        shown[spec] = run_episode(make_runner(spec, env), seed, record=True)
-    plot_episode(shown, out / "episode.png", f"{title}: episode of seed {seed}")
-    curves = {spec: learning_curves(spec) for spec in policies}
-    plot_learning_curves(curves, out / "learning_curves.png", f"{env_id.split('/')[-1]}, {scenario}: validation")
+    with OutputLock(out):  # the check and the writes agree: no other command writes here meanwhile
+        existing = [out / f for f in (*COMPARE_FILES, COMPARE_MANIFEST) if (out / f).exists()]
+        if existing and not force:
+            raise FileExistsError(
+                f"argument --out: {', '.join(map(str, existing))} already exist: pass --force to overwrite, "
+                "or another --out"
+            )
+        results = {spec: evaluate_episodes(env_id, spec, scenario, episodes, seed, progress_bar=progress_bar)
+                   for spec in policies}
+        summary = {spec: summarize(r) for spec, r in results.items()}
+        record: dict[str, Any] = {
+            "env": env_id,
+            "scenario": scenario,
+            "seed": seed,
+            "episodes": episodes,
+            "policies": summary,
+            "per_episode": {spec: [r["terminal_position_error"] for r in rs] for spec, rs in results.items()},
+        }
+        title = f"{env_id.split('/')[-1]}, {scenario}, {episodes} episodes from seed {seed}"
+        reference = "expert" if "expert" in summary else None
+        shown = {}
+        specs = (["expert"] if "expert" not in policies else []) + policies
+        for spec in specs:
+            env = gym.make(env_id, scenario=scenario)
+            shown[spec] = run_episode(make_runner(spec, env), seed, record=True)
+        curves = {spec: learning_curves(spec) for spec in policies}
+        with staging(out) as tmp:
+            files: dict[str, bytes | Path] = {
+                "comparison.json": (json.dumps(record, indent=2) + "\n").encode(),
+                "comparison.md": f"{title}\n\n{markdown_table(summary, reference)}".encode(),
+                "errors.png": plot_error_distributions(record["per_episode"], tmp / "errors.png", title),
+                "episode.png": plot_episode(shown, tmp / "episode.png", f"{title}: episode of seed {seed}"),
+            }
+            curve_file = plot_learning_curves(curves, tmp / "learning_curves.png",
+                                              f"{env_id.split('/')[-1]}, {scenario}: validation")
+            if curve_file is not None:
+                files["learning_curves.png"] = curve_file
+            # with force, the earlier comparison is replaced as a whole: a curve it had and this one lacks goes
+            publish(out, files, COMPARE_MANIFEST, stale=COMPARE_FILES)
     return record

@@ -69,9 +69,11 @@ def load_agent(path: str | Path, env_id: str | None = None, kind: str | None = N
         kind: ``"residual"`` or ``"scratch"``, what it must be (None: any).
 
     Raises:
-        ValueError: the file is missing or corrupt, its metadata is missing, or it was trained for
-            another env, kind or observation layout; the message says which and why.
+        ValueError: the file is missing or corrupt, its metadata is missing or belongs to another
+            model file (``model_sha256``), or it was trained for another env, kind or observation
+            layout; the message says which and why.
     """
+    from chainedform._io import file_sha256
     from chainedform.agents.algos import ALGOS, load_model
     from chainedform.agents.training import check_env_id
 
@@ -93,6 +95,12 @@ def load_agent(path: str | Path, env_id: str | None = None, kind: str | None = N
         raise ValueError(
             f"model {path} was trained for an observation layout of size {meta['observation_size']}, but a "
             f"{meta['kind']} agent of this version sees {expected} entries (see residual.observation_layout)"
+        )
+    sha = meta.get("model_sha256")
+    if sha is not None and sha != file_sha256(path):
+        raise ValueError(
+            f"model {path} does not match its metadata {path.with_suffix('.json')} (sha256 differs): the two "
+            "come from different runs or an interrupted write; train again, or restore the pair"
         )
     algo = ALGOS.get(meta["algo"])
     if algo is None:

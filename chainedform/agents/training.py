@@ -360,16 +360,66 @@ def default_out(env_id: str, scenario: str, algo: str, residual: bool, seed: int
     return Path("runs") / f"{check_env_id(env_id).split('/')[-1]}_{scenario}_{algo}_{kind}_s{seed}"
 
 
+RUN_FILES = ("model.zip", "model.json", "best_model.zip", "best_model.json", "evaluations.npz", "checkpoint", "tb")
+"""What a run writes into its folder; ``--force`` removes all of them first (it replaces, it does not merge)."""
+
+IDENTITY_KEYS = ("env", "scenario", "algo", "seed", "kind")
+"""What a resumed run must share with the run it continues."""
+
+
+def _identity(run: RunConfig) -> dict[str, Any]:
+    return {"env": run.env_id, "scenario": run.scenario, "algo": run.algo.name, "seed": run.seed,
+            "kind": "residual" if run.residual else "scratch"}
+
+
 def _prepare_folder(run: RunConfig) -> None:
-    """Check that ``run.out`` may be written (or resumed from) and create it."""
+    """Check that ``run.out`` may be written (or resumed from); with ``force``, remove the earlier run.
+
+    Called with the folder's lock held, so nothing appears between the check and the writes.
+    """
+    import shutil
+
+    from chainedform._io import LOCK_NAME
+
     out, ckpt = run.out, run.checkpoint
-    if run.resume and not (ckpt / "model.zip").is_file():
-        raise ValueError(f"nothing to resume in {out}: {ckpt / 'model.zip'} does not exist")
-    if not run.resume and not run.force and out.exists() and any(out.iterdir()):
-        raise ValueError(
-            f"{out} already holds files: pass --force to overwrite, --resume to continue, or another --out"
-        )
-    out.mkdir(parents=True, exist_ok=True)
+    if run.resume:
+        if not (ckpt / "model.zip").is_file():
+            raise ValueError(f"argument --resume: nothing to resume in {out}: {ckpt / 'model.zip'} does not exist")
+        _check_resume(run)
+    elif any(p.name != LOCK_NAME for p in out.iterdir()):
+        if not run.force:
+            raise ValueError(
+                f"argument --out: {out} already holds files: pass --force to overwrite, --resume to continue, "
+                "or another --out"
+            )
+        for name in RUN_FILES:
+            p = out / name
+            if p.is_dir():
+                shutil.rmtree(p)
+            else:
+                p.unlink(missing_ok=True)
+
+
+def _check_resume(run: RunConfig) -> None:
+    """Refuse to continue a run with another env, scenario, algorithm, seed or kind than its own."""
+    ckpt = run.checkpoint
+    recorded: dict[str, Any] = {}
+    try:
+        recorded = dict(json.loads((ckpt / "state.json").read_text()).get("run") or {})
+    except (OSError, json.JSONDecodeError):
+        pass
+    if not recorded:  # a checkpoint of an older version: the run's metadata says what it was
+        for name in ("model.json", "best_model.json"):
+            if (run.out / name).is_file():
+                meta = json.loads((run.out / name).read_text())
+                recorded = {k: meta.get(k) for k in IDENTITY_KEYS}
+                break
+    wanted = _identity(run)
+    diff = [f"{k} {recorded[k]!r} (asked: {wanted[k]!r})" for k in IDENTITY_KEYS
+            if recorded.get(k) is not None and recorded[k] != wanted[k]]
+    if diff:
+        raise ValueError(f"argument --resume: the run in {run.out} was trained with {', '.join(diff)}; "
+                         "resume it with its own values, or start a new run with --force or another --out")
 
 
 def _environments(run: RunConfig) -> tuple[Any, Any, gym.Env[Any, Any]]:
@@ -410,13 +460,29 @@ def _tensorboard_log(run: RunConfig) -> str | None:
 
 def _model(run: RunConfig, venv: Any, tb: str | None) -> tuple[Any, int, float]:
     """The model to train, new or resumed, with the steps and wall time it has already had."""
+    from chainedform._io import file_sha256
+    from chainedform.agents._sb3 import restore_training_state
+
     cls = run.algo.model_class(run.residual)
     if run.resume:
         ckpt = run.checkpoint
         state = json.loads((ckpt / "state.json").read_text())
-        model = cls.load(ckpt / "model.zip", env=venv, tensorboard_log=tb)
+        sha = state.get("model_sha256")
+        if sha is not None and sha != file_sha256(ckpt / "model.zip"):
+            raise ValueError(f"argument --resume: {ckpt / 'model.zip'} does not match {ckpt / 'state.json'} "
+                             "(an interrupted checkpoint); start the run again with --force")
+        saved_env = None
+        if (ckpt / "training_state.pkl").is_file():
+            saved_env = restore_training_state(None, ckpt)
+            if saved_env is not None:
+                venv.close()
+                venv = saved_env
+        # force_reset=False: continue the episodes in progress of the saved env, with the saved last observation
+        model = cls.load(ckpt / "model.zip", env=venv, tensorboard_log=tb, force_reset=saved_env is None)
         if run.algo.off_policy and (ckpt / "replay_buffer.pkl").is_file():
             model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+        if (ckpt / "training_state.pkl").is_file():  # after load, which draws from torch to build the policy
+            restore_training_state(None, ckpt)
         return model, int(model.num_timesteps), float(state.get("wall_time_s", 0.0))
     model = cls(run.policy, venv, seed=run.seed, verbose=0, tensorboard_log=tb, **run.hyperparameters)
     if run.residual:
@@ -464,12 +530,16 @@ def _learn(run: RunConfig, model: Any, callbacks: Any, remaining: int) -> None:
         raise
 
 
-def _write_metadata(out: Path, meta: dict[str, Any], *, final: bool) -> None:
-    """``model.json`` (``final``: the run is done) and ``best_model.json`` (while ``best_model.zip`` may appear)."""
-    if final:
-        (out / "model.json").write_text(json.dumps(meta, indent=2) + "\n")
-    if not final or (out / "best_model.zip").is_file():
-        (out / "best_model.json").write_text(json.dumps({**meta, "selected": "best on validation"}, indent=2) + "\n")
+def _write_metadata(model_file: Path, meta: dict[str, Any], **extra: Any) -> None:
+    """The metadata beside ``model_file`` (``model.json`` for ``model.zip``), bound to it by its sha256.
+
+    Written atomically after the model file, so a reader that finds a model and metadata of two
+    different runs (an interrupted write) is told so by :func:`~chainedform.agents.models.load_agent`.
+    """
+    from chainedform._io import file_sha256, write_json
+
+    write_json(model_file.with_suffix(".json"), {**meta, **extra, "model_sha256": file_sha256(model_file)},
+               overwrite=True)
 
 
 def train(
@@ -514,14 +584,25 @@ def train(
         ValueError: bad input, or ``out`` holds a run and neither ``force`` nor ``resume``.
         NonFiniteError: a NaN or infinity in an observation, reward or action.
     """
-    import torch
-    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
-
-    from chainedform.agents._sb3 import CheckpointLast, NonFiniteGuard
+    from chainedform._io import OutputLock
 
     run = RunConfig.from_arguments(env_id, scenario, algo, out, timesteps, seed, config, residual, force, resume,
                                    progress_bar, overrides, command)
-    _prepare_folder(run)
+    if run.out.exists() and not run.out.is_dir():
+        raise ValueError(f"argument --out: {run.out} exists and is not a folder")
+    with OutputLock(run.out):  # a second run on the same folder is refused, not mixed with this one
+        _prepare_folder(run)
+        return _train(run)
+
+
+def _train(run: RunConfig) -> dict[str, Any]:
+    """The body of :func:`train`, with the run folder held and prepared."""
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from chainedform._io import atomic_path
+    from chainedform.agents._sb3 import CheckpointLast, NonFiniteGuard, Validation
+
     torch.set_num_threads(1)
     venv, eval_env, probe = _environments(run)
     tb = _tensorboard_log(run)
@@ -531,24 +612,38 @@ def train(
         )}
     start = time.time()
     model, done_before, wall_before = _model(run, venv, tb)
+    venv = model.get_env()
     eval_env.seed(VALIDATION_SEED)
+    meta = _metadata(run, probe)
     callbacks = CallbackList([
         NonFiniteGuard(),
-        EvalCallback(eval_env, n_eval_episodes=run.n_eval, eval_freq=max(1, run.eval_freq // run.n_envs),
-                     best_model_save_path=str(run.out), log_path=str(run.out), deterministic=True, verbose=0),
-        CheckpointLast(run.checkpoint, run.checkpoint_freq, wall_before, start),
+        Validation(eval_env, run.out, lambda path: _write_metadata(path, meta, selected="best on validation"),
+                   n_eval_episodes=run.n_eval, eval_freq=max(1, run.eval_freq // run.n_envs), deterministic=True,
+                   verbose=0),
+        CheckpointLast(run.checkpoint, run.checkpoint_freq, wall_before, start, _identity(run)),
     ])
-    meta = _metadata(run, probe)
-    # written now so that best_model.zip (saved by the EvalCallback during the run) is loadable at once
-    _write_metadata(run.out, meta, final=False)
-    _learn(run, model, callbacks, run.n_timesteps - done_before)
+    try:
+        _learn(run, model, callbacks, run.n_timesteps - done_before)
+    except KeyboardInterrupt:
+        raise KeyboardInterrupt(_interrupted(run)) from None
     meta["wall_time_s"] = round(wall_before + time.time() - start, 1)
     meta["timesteps_done"] = int(model.num_timesteps)
-    model.save(run.out / "model.zip")
-    _write_metadata(run.out, meta, final=True)
+    with atomic_path(run.out / "model.zip") as tmp:
+        model.save(tmp)
+    _write_metadata(run.out / "model.zip", meta)
     venv.close()
     eval_env.close()
     return meta
+
+
+def _interrupted(run: RunConfig) -> str:
+    """What an interrupted run kept, and the command that continues it."""
+    try:
+        done = json.loads((run.checkpoint / "state.json").read_text())["num_timesteps"]
+    except (OSError, ValueError, KeyError):
+        return f"no checkpoint was reached; {run.out} holds no model of this run"
+    words = [w for w in shlex.split(run.command) if w not in ("--force", "--resume")]
+    return f"kept the checkpoint at step {done} in {run.checkpoint}; continue with: {shlex.join(words)} --resume"
 
 
 def _jsonable(d: dict[str, Any]) -> dict[str, Any]:

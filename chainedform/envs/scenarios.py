@@ -9,6 +9,7 @@ one :class:`Perturbation` from it with its own ``np_random``. Scenarios compose 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
@@ -97,7 +98,12 @@ class Scenario:
         current = getattr(self, self.main)
         new: object = (value, value) if isinstance(current, tuple) else value
         if not isinstance(current, tuple) and value < 0:
-            raise ValueError(f"scenario parameter of {self.name!r} ({self.main}) must be >= 0, got {value}")
+            raise ValueError(f"scenario parameter of {self.name!r} ({self.main}) must be >= 0, got {value:g}")
+        if isinstance(current, tuple) and not -1 < value < 1:  # a relative error: (1 + value) must stay > 0
+            raise ValueError(
+                f"scenario parameter of {self.name!r} ({self.main}, a relative error) must lie in (-1, 1), "
+                f"got {value:g}"
+            )
         return replace(self, name=f"{self.name}:{value:g}", **{self.main: new})
 
     def __add__(self, other: Scenario) -> Scenario:
@@ -246,11 +252,14 @@ def get_scenario(name: str | Scenario) -> Scenario:
     if not isinstance(name, str) or not name.strip():
         raise ValueError(f"scenario must be a name, one of {', '.join(SCENARIOS)}; got {name!r}")
     result: Scenario | None = None
-    for part in name.split("+"):
-        base, _, param = part.strip().partition(":")
+    # "+" composes scenarios only before a name: "impulse:1e+06" is one part
+    for part in re.split(r"\+(?=\s*[A-Za-z])", name):
+        base, colon, param = part.strip().partition(":")
         if base not in SCENARIOS:
             raise ValueError(f"unknown scenario {base!r}: allowed {', '.join(SCENARIOS)} (compose with '+')")
         s = SCENARIOS[base]
+        if colon and not param.strip():
+            raise ValueError(f"scenario {part.strip()!r}: a parameter after ':' is missing (or drop the ':')")
         if param:
             try:
                 value = float(param)
@@ -261,7 +270,7 @@ def get_scenario(name: str | Scenario) -> Scenario:
             s = s.with_main(value)
         result = s if result is None else result + s
     assert result is not None
-    return result
+    return replace(result, name=name.strip())  # the user's text, so the name parses back to this scenario
 
 
 def describe_scenarios() -> str:

@@ -13,6 +13,7 @@ whose :meth:`~chainedform.paper.results.Result.to_dict` is the JSON record that
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from chainedform._io import write_json
+from chainedform._io import OutputLock, publish, staging, write_json
 from chainedform.dynamics.maps import SingularityError
 from chainedform.paper.results import Result
 from chainedform.paper.simulation import run_expert
@@ -49,6 +50,8 @@ Vector3 = tuple[float, float, float]
 THETA_ERRORS: tuple[float, ...] = (-0.30, -0.10, -0.01, 0.0, 0.01, 0.10, 0.30)
 """Relative errors ``ε`` on the manipulator's initial θ (SPEC §4); 0 is the reference line."""
 
+RESULTS_MANIFEST = "results.manifest.json"
+"""Written last by :func:`reproduce`: its files and their sha256 (see :func:`chainedform._io.publish`)."""
 FIGURES = {
     "chained": "chained_reference.png",
     "manipulator": "manipulator_nominal.png",
@@ -219,23 +222,28 @@ def reproduce(
     from chainedform.paper import figures
 
     out = Path(out_dir)
-    existing = existing_results(out)
-    if existing and not overwrite:
-        raise FileExistsError(f"{out} already holds results ({', '.join(p.name for p in existing)})")
-    out.mkdir(parents=True, exist_ok=True)  # fail before the runs, not after
-    cases = paper_cases()
-    results = [case.run(rtol) for case in tqdm(cases, desc="runs", unit="run", disable=not progress_bar)]
-    by_experiment: dict[str, list[Result]] = {}
-    for result in results:
-        by_experiment.setdefault(result.case.experiment, []).append(result)
-
-    figures.plot_run(by_experiment["chained"][0], out / FIGURES["chained"])
-    figures.plot_run(by_experiment["manipulator"][0], out / FIGURES["manipulator"])
-    figures.plot_theta_error(by_experiment["theta_error"], out / FIGURES["theta_error"])
-    runs = [_row(result) for result in results]
-    (out / "results.md").write_text(results_table(runs))
-    summary = {"rtol": rtol, "runs": runs, "files": [str(out / name) for name in RESULT_FILES]}
-    write_json(out / "results.json", summary, overwrite=True)
+    with OutputLock(out):  # the check and the writes agree: no other command writes here meanwhile
+        existing = existing_results(out)
+        if existing and not overwrite:
+            names = ", ".join(p.name for p in existing)
+            raise FileExistsError(f"argument --out: {out} already holds results ({names}): pass --force to overwrite")
+        cases = paper_cases()
+        results = [case.run(rtol) for case in tqdm(cases, desc="runs", unit="run", disable=not progress_bar)]
+        by_experiment: dict[str, list[Result]] = {}
+        for result in results:
+            by_experiment.setdefault(result.case.experiment, []).append(result)
+        runs = [_row(result) for result in results]
+        summary = {"rtol": rtol, "runs": runs, "files": [str(out / name) for name in RESULT_FILES]}
+        with staging(out) as tmp:
+            files: dict[str, bytes | Path] = {
+                FIGURES["chained"]: figures.plot_run(by_experiment["chained"][0], tmp / FIGURES["chained"]),
+                FIGURES["manipulator"]: figures.plot_run(by_experiment["manipulator"][0], tmp / FIGURES["manipulator"]),
+                FIGURES["theta_error"]: figures.plot_theta_error(by_experiment["theta_error"],
+                                                                 tmp / FIGURES["theta_error"]),
+                "results.md": results_table(runs).encode(),
+                "results.json": (json.dumps(summary, indent=2, allow_nan=False) + "\n").encode(),
+            }
+            publish(out, files, RESULTS_MANIFEST, stale=RESULT_FILES)
     return summary
 
 
