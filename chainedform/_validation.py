@@ -9,12 +9,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 
+def plain(value: Any) -> str:
+    """``value`` for a message: numpy scalars and arrays as plain numbers (``5.0``, not ``np.float64(5.0)``)."""
+    if isinstance(value, (np.generic, np.ndarray)):
+        value = value.tolist()
+    return repr(value)
+
+
 def vector(name: str, value: Any, size: int) -> NDArray[np.float64]:
     """``value`` as a finite float array of shape ``(size,)``, or a ValueError naming ``name``."""
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}") from None
+        raise ValueError(f"{name} must be {size} finite numbers, got {plain(value)}") from None
     if arr.shape != (size,):
         raise ValueError(f"{name} must have shape ({size},), got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -27,9 +34,9 @@ def positive(name: str, value: Any) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}") from None
+        raise ValueError(f"{name} must be a finite number > 0, got {plain(value)}") from None
     if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        raise ValueError(f"{name} must be a finite number > 0, got {plain(value)}")
     return v
 
 
@@ -38,9 +45,9 @@ def finite(name: str, value: Any) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number, got {value!r}") from None
+        raise ValueError(f"{name} must be a finite number, got {plain(value)}") from None
     if not math.isfinite(v):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
+        raise ValueError(f"{name} must be a finite number, got {plain(value)}")
     return v
 
 
@@ -48,5 +55,5 @@ def steps_per_period(T: float, dt: float) -> int:
     """``T / dt`` as an integer, or a ValueError: a sampled plan needs whole samples per step."""
     n = round(T / dt)
     if n < 1 or abs(n * dt - T) > 1e-9 * T:
-        raise ValueError(f"period T = {T!r} s must be a whole multiple of dt = {dt!r} s")
+        raise ValueError(f"period T = {plain(T)} s must be a whole multiple of dt = {plain(dt)} s")
     return n

@@ -127,6 +127,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _add_simulate(subparsers: Any) -> None:
+    from chainedform.paper.experiments import SIMULATE_RANGES
     from chainedform.paper.simulation import SYSTEMS, describe_coordinates
 
     p = subparsers.add_parser(
@@ -136,17 +137,23 @@ def _add_simulate(subparsers: Any) -> None:
         f"continuous time. Coordinates are the system's own: {describe_coordinates()}.",
     )
     p.add_argument("--system", choices=SYSTEMS, required=True)
-    p.add_argument("--start", type=_triple, required=True, metavar="A,B,C", help="start, at rest")
-    p.add_argument("--target", type=_triple, required=True, metavar="A,B,C", help="target, at rest")
+    p.add_argument("--start", type=_triple, required=True, metavar="A,B,C",
+                   help="start, at rest (each coordinate in [-100, 100])")
+    p.add_argument("--target", type=_triple, required=True, metavar="A,B,C",
+                   help="target, at rest (each coordinate in [-100, 100])")
     p.add_argument("--nominal-start", type=_triple, metavar="A,B,C",
                    help="start the planner believes (default: --start)")
-    p.add_argument("--period", type=_positive, default=1.0, metavar="T", help="step period [s] (default 1)")
-    p.add_argument("--kp", type=_positive, default=1.0, metavar="K", help="PD proportional gain (default 1)")
-    p.add_argument("--kd", type=_positive, default=1.0, metavar="K", help="PD derivative gain (default 1)")
+    r = SIMULATE_RANGES
+    p.add_argument("--period", type=_positive, default=1.0, metavar="T",
+                   help=f"step period [s] in [{r['period'][0]:g}, {r['period'][1]:g}] (default 1)")
+    p.add_argument("--kp", type=_positive, default=1.0, metavar="K",
+                   help=f"PD proportional gain in (0, {r['kp'][1]:g}] (default 1)")
+    p.add_argument("--kd", type=_positive, default=1.0, metavar="K",
+                   help=f"PD derivative gain in (0, {r['kd'][1]:g}] (default 1)")
     p.add_argument("--transition-value", type=_positive, default=1.0, metavar="C",
-                   help="value ξ2 holds in step 2, > 0 for PD tracking (default 1)")
+                   help=f"value ξ2 holds in step 2, in (0, {r['transition_value'][1]:g}] (default 1)")
     p.add_argument("--rtol", type=_positive, default=1e-10, metavar="R",
-                   help="solve_ivp relative tolerance (default 1e-10)")
+                   help=f"solve_ivp relative tolerance in [{r['rtol'][0]:g}, {r['rtol'][1]:g}] (default 1e-10)")
     p.add_argument("--json", type=Path, metavar="PATH", help="write the result as JSON")
     p.add_argument("--force", action="store_true", help="overwrite an existing --json file")
     p.set_defaults(func=_simulate)
@@ -156,6 +163,9 @@ def _simulate(args: argparse.Namespace) -> int:
     from chainedform._io import check_output_file, write_json
     from chainedform.paper import experiments
 
+    experiments.check_simulate_arguments(start=args.start, target=args.target, nominal_start=args.nominal_start,
+                                         period=args.period, transition_value=args.transition_value, kp=args.kp,
+                                         kd=args.kd, rtol=args.rtol)
     experiments.check_positions(args.system, {f"argument --{option.replace('_', '-')}": getattr(args, option)
                                               for option in ("start", "target", "nominal_start")})
     if args.json is not None:

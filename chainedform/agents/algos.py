@@ -19,13 +19,15 @@ asked for, so that reading the registry does not import torch.
 from __future__ import annotations
 
 import importlib
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-__all__ = ["ALGOS", "Algo", "algo_names", "get_algo", "load_model", "register_algo"]
+__all__ = ["ALGOS", "COMMON_SCHEMA", "SCHEMAS", "Algo", "Param", "algo_names", "check_config", "get_algo", "load_model",
+           "register_algo"]
 
 
 def _load(entry: str) -> Any:
@@ -59,6 +61,11 @@ class Algo:
     off_policy: bool
     log_std: Literal["policy", "zero_policy", "none"] = "none"
     action_noise: bool = False
+
+    @property
+    def schema(self) -> dict[str, Param]:
+        """Types and ranges of this algorithm's own config keys (see :func:`check_config`)."""
+        return SCHEMAS.get(self.name, {})
 
     @property
     def config_section(self) -> str:
@@ -104,6 +111,178 @@ class Algo:
         if self.log_std == "policy" and log_std_init is not None:
             out["policy_kwargs"] = {**out.get("policy_kwargs", {}), "log_std_init": float(log_std_init)}
         return out
+
+
+# --------------------------------------------------------------------------- config schema
+
+
+@dataclass(frozen=True)
+class Param:
+    """The type and range of one config value.
+
+    Attributes:
+        kind: ``"int"``, ``"float"``, ``"bool"``, ``"choice"`` (one of :attr:`choices`),
+            ``"net_arch"`` (a list of layer widths, or a dict of such lists), ``"mapping"``,
+            ``"ent_coef"`` (a number ≥ 0 or ``"auto"`` / ``"auto_<x>"``), ``"train_freq"`` (an int ≥ 1
+            or ``[n, "step" | "episode"]``), ``"scale"`` (a number > 0 or a pair of them).
+        low: the least allowed value (None: unbounded).
+        high: the greatest allowed value (None: unbounded).
+        low_open: ``low`` itself is excluded.
+        choices: the allowed values of a ``"choice"``.
+        optional: None is allowed too.
+    """
+
+    kind: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    choices: tuple[Any, ...] = ()
+    optional: bool = False
+
+    def describe(self) -> str:
+        """The allowed values in words, for a message."""
+        if self.kind == "choice":
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind == "bool":
+            return "true or false"
+        if self.kind == "net_arch":
+            return "a list of integers >= 1 (or a dict of such lists)"
+        if self.kind == "mapping":
+            return "a mapping of keys to values"
+        if self.kind == "ent_coef":
+            return "a number >= 0 or 'auto'"
+        if self.kind == "train_freq":
+            return "an integer >= 1 or [n, 'step' | 'episode']"
+        if self.kind == "scale":
+            return "a number > 0 or a pair of numbers > 0"
+        what = "an integer" if self.kind == "int" else "a number"
+        lo = "" if self.low is None else f"{'>' if self.low_open else '>='} {self.low:g}"
+        hi = "" if self.high is None else f"<= {self.high:g}"
+        return f"{what} {' and '.join(x for x in (lo, hi) if x)}".strip()
+
+    def ok(self, v: Any) -> bool:
+        """Whether ``v`` is allowed."""
+        if v is None:
+            return self.optional
+        if self.kind == "bool":
+            return isinstance(v, bool)
+        if self.kind == "choice":
+            return v in self.choices
+        if self.kind == "mapping":
+            return isinstance(v, dict)
+        if self.kind == "net_arch":
+            if isinstance(v, dict):
+                return bool(v) and all(Param("net_arch").ok(x) for x in v.values())
+            return isinstance(v, list) and all(_is_int(x) and x >= 1 for x in v)
+        if self.kind == "ent_coef":
+            return (isinstance(v, str) and (v == "auto" or v.startswith("auto_"))) or Param("float", 0).ok(v)
+        if self.kind == "train_freq":
+            if isinstance(v, (list, tuple)):
+                return len(v) == 2 and _is_int(v[0]) and v[0] >= 1 and v[1] in ("step", "episode")
+            return _is_int(v) and v >= 1
+        if self.kind == "scale":
+            if isinstance(v, (list, tuple)):
+                return len(v) == 2 and all(Param("float", 0, low_open=True).ok(x) for x in v)
+            return Param("float", 0, low_open=True).ok(v)
+        if self.kind == "int" and not _is_int(v):
+            return False
+        if self.kind == "float" and not (_is_number(v) and math.isfinite(v)):
+            return False
+        if self.low is not None and (v < self.low or (self.low_open and v == self.low)):
+            return False
+        return self.high is None or v <= self.high
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+_POS_INT, _NONNEG_INT = Param("int", 1), Param("int", 0)
+_UNIT = Param("float", 0, 1)
+_POS = Param("float", 0, low_open=True)
+_LR = Param("float", 0, 1, low_open=True)
+
+COMMON_SCHEMA: dict[str, Param] = {
+    "n_timesteps": _POS_INT,
+    "residual_scale": Param("scale", optional=True),
+    "theta_aware": Param("bool"),
+    "reward": Param("choice", choices=("tracking", "env")),
+    "residual_gate": Param("choice", choices=("active", "none")),
+    "eval_freq": _POS_INT,
+    "n_eval_episodes": _POS_INT,
+    "checkpoint_freq": _POS_INT,
+    "log_std_init": Param("float", -20, 2, optional=True),
+    "n_envs": _POS_INT,
+    "normalize": Param("bool"),
+    "normalize_episodes": _POS_INT,
+    "policy": Param("choice", choices=("MlpPolicy",)),
+    "policy_kwargs": Param("mapping"),
+    "learning_rate": _LR,
+    "gamma": _UNIT,
+    "seed": Param("int", 0, optional=True),
+}
+"""Types and ranges of the keys every algorithm's config block may hold."""
+
+_OFF_POLICY_SCHEMA: dict[str, Param] = {
+    "buffer_size": _POS_INT,
+    "learning_starts": _NONNEG_INT,
+    "batch_size": _POS_INT,
+    "tau": Param("float", 0, 1, low_open=True),
+    "train_freq": Param("train_freq"),
+    "gradient_steps": Param("int", -1),
+    "actor_delay": _NONNEG_INT,
+    "actor_learning_rate": Param("float", 0, 1, optional=True),
+}
+_ON_POLICY_SCHEMA: dict[str, Param] = {
+    "n_steps": Param("int", 2),
+    "gae_lambda": _UNIT,
+    "ent_coef": Param("float", 0),
+    "vf_coef": Param("float", 0),
+    "max_grad_norm": _POS,
+}
+SCHEMAS: dict[str, dict[str, Param]] = {
+    "sac": {**_OFF_POLICY_SCHEMA, "ent_coef": Param("ent_coef"), "target_update_interval": _POS_INT},
+    "tqc": {**_OFF_POLICY_SCHEMA, "ent_coef": Param("ent_coef"), "target_update_interval": _POS_INT,
+            "top_quantiles_to_drop_per_net": _NONNEG_INT},
+    "td3": {**_OFF_POLICY_SCHEMA, "policy_delay": _POS_INT, "target_policy_noise": Param("float", 0),
+            "target_noise_clip": Param("float", 0), "action_noise_std": Param("float", 0)},
+    "ppo": {**_ON_POLICY_SCHEMA, "batch_size": Param("int", 2), "n_epochs": _POS_INT, "clip_range": Param("float", 0, 1,
+            low_open=True), "clip_range_vf": Param("float", 0, low_open=True, optional=True), "target_kl": Param(
+            "float", 0, low_open=True, optional=True)},
+    "a2c": {**_ON_POLICY_SCHEMA, "n_steps": _POS_INT, "rms_prop_eps": _POS},
+}
+"""Per algorithm, the types and ranges of its own keys (beside :data:`COMMON_SCHEMA`)."""
+
+
+def check_config(algo: str | Algo, config: dict[str, Any], source: str = "config") -> None:
+    """Check every value of ``config`` (an algorithm's block) by type and range, before anything is built.
+
+    Keys without a schema (other constructor arguments) pass through to SB3.
+
+    Raises:
+        ValueError: ``<source>: <key> must be <allowed>, got <value>`` for the first bad value.
+    """
+    entry = get_algo(algo)
+    schema = {**COMMON_SCHEMA, **entry.schema}
+    for key, value in config.items():
+        param = schema.get(key)
+        if param is not None and not param.ok(value):
+            raise ValueError(f"{source}: {key} must be {param.describe()}, got {_plain(value)}")
+    kwargs = config.get("policy_kwargs") or {}
+    if "net_arch" in kwargs and not Param("net_arch").ok(kwargs["net_arch"]):
+        raise ValueError(f"{source}: policy_kwargs.net_arch must be {Param('net_arch').describe()}, "
+                         f"got {_plain(kwargs['net_arch'])}")
+
+
+def _plain(value: Any) -> str:
+    """``value`` as the user wrote it (numpy scalars as plain numbers)."""
+    if isinstance(value, (np.generic,)):
+        value = value.item()
+    return repr(value) if isinstance(value, str) else str(value)
 
 
 ALGOS: dict[str, Algo] = {}

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from chainedform._validation import plain
 from chainedform.agents.evaluation import EVAL_SEED, evaluate_episodes
 from chainedform.agents.policies import model_free_policies, parse_policy
 from chainedform.agents.report import write_benchmark
@@ -106,10 +107,10 @@ def benchmark(
         get_scenario(s)
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < MIN_EPISODES:
         raise ValueError(
-            f"episodes must be an integer >= {MIN_EPISODES} for a 95 % confidence interval, got {episodes!r}"
+            f"episodes must be an integer >= {MIN_EPISODES} for a 95 % confidence interval, got {plain(episodes)}"
         )
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        raise ValueError(f"seed must be an integer >= 0, got {plain(seed)}")
     cells = [(s, p) for s in scens for p in pols]
     if shipped:
         extra = shipped_cells(env_id)

@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from chainedform._validation import plain
 from chainedform.agents.models import agent_metadata, load_agent, resolve_model, shipped_agents
 from chainedform.agents.policies import POLICIES, Runner, make_runner, parse_policy
 from chainedform.envs import get_scenario
@@ -119,9 +120,9 @@ def evaluate_episodes(
     from chainedform.agents.training import check_env_id
 
     if not (isinstance(episodes, int) and not isinstance(episodes, bool) and episodes > 0):
-        raise ValueError(f"episodes must be an integer > 0, got {episodes!r}")
+        raise ValueError(f"episodes must be an integer > 0, got {plain(episodes)}")
     if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        raise ValueError(f"seed must be an integer >= 0, got {plain(seed)}")
     env_id = check_env_id(env_id)
     kind = POLICIES[parse_policy(spec)[0]]
     name = get_scenario(scenario).name

@@ -144,6 +144,11 @@ class ViewPolicy:
         out = np.empty((n, 2))
         for i in range(n):
             view = self.views[i]
+            if not _has_episode(view):
+                raise RuntimeError(
+                    f"{type(self).__name__}.predict before the env's first reset: call env.reset() first "
+                    "(the policy plans from the episode's start)"
+                )
             m = view.measured_state
             if abs(float(rows[i, 0]) - m[0]) > 1e-5 * (1 + abs(m[0])):
                 raise ValueError(
@@ -154,6 +159,15 @@ class ViewPolicy:
         if self._to_action is not None:
             out = self._to_action(out)
         return (out[0] if single else out), None
+
+
+def _has_episode(view: Any) -> bool:
+    """Whether ``view`` (an env or a sub-env view) has been reset at least once."""
+    try:
+        view.episode_id  # noqa: B018
+    except AttributeError:
+        return False
+    return True
 
 
 class ExpertPolicy(ViewPolicy):

@@ -31,6 +31,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from chainedform._validation import plain
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
 
 __all__ = [
@@ -225,6 +226,11 @@ class ResidualWrapper(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDAr
     ) -> None:
         super().__init__(env)
         base = env.unwrapped
+        inner: Any = env
+        while isinstance(inner, gym.Wrapper):
+            if isinstance(inner, ResidualWrapper):
+                raise ValueError("ResidualWrapper: env is residual-wrapped already; wrap the plain env once")
+            inner = inner.env
         if not hasattr(base, "make_expert"):
             raise ValueError(f"ResidualWrapper needs a chainedform env, got {type(base).__name__}")
         if reward not in REWARDS:
@@ -247,6 +253,10 @@ class ResidualWrapper(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDAr
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         """Apply ``u_expert + g ⊙ s ⊙ clip(action, −1, 1)``; see the class docstring."""
         core = self._core
+        a = np.asarray(action)
+        if a.size != 2 or not np.issubdtype(a.dtype, np.number):
+            raise ValueError(f"ResidualWrapper.step: action must be 2 numbers (the residual), got shape {a.shape} "
+                             f"of {a.dtype}")
         u_expert, d_prev = core.u, core.d
         u = core.action(action)
         obs, reward, terminated, truncated, info = self.env.step(u)
@@ -290,5 +300,5 @@ def check_scale(scale: float | Sequence[float] | None, default: NDArray[np.float
     except (TypeError, ValueError):
         s = np.full(1, np.nan)
     if s.shape != (2,) or not np.all(np.isfinite(s)) or not np.all(s > 0):
-        raise ValueError(f"scale must be a number or a pair of numbers, finite and > 0, got {scale!r}")
+        raise ValueError(f"scale must be a number or a pair of numbers, finite and > 0, got {plain(scale)}")
     return s

@@ -30,6 +30,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
+from chainedform._validation import plain
+
 __all__ = ["MIN_EPISODES", "N_RESAMPLES", "iqm", "performance_profile", "ratio_ci", "summarize_errors"]
 
 MIN_EPISODES = 10
@@ -79,11 +81,11 @@ def _interval_sample(name: str, values: ArrayLike) -> NDArray[np.float64]:
 
 def _bootstrap_options(confidence: Any, n_resamples: Any, seed: Any) -> dict[str, Any]:
     if not (isinstance(confidence, numbers.Real) and not isinstance(confidence, bool) and 0 < confidence < 1):
-        raise ValueError(f"confidence must be a number in (0, 1), got {confidence!r}")
+        raise ValueError(f"confidence must be a number in (0, 1), got {plain(confidence)}")
     if not (isinstance(n_resamples, numbers.Integral) and not isinstance(n_resamples, bool) and n_resamples >= 1):
-        raise ValueError(f"n_resamples must be an integer >= 1, got {n_resamples!r}")
+        raise ValueError(f"n_resamples must be an integer >= 1, got {plain(n_resamples)}")
     if not (isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and seed >= 0):
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        raise ValueError(f"seed must be an integer >= 0, got {plain(seed)}")
     return {"confidence_level": float(confidence), "n_resamples": int(n_resamples),
             _RNG_KEYWORD: np.random.default_rng(int(seed))}
 
@@ -203,7 +205,7 @@ def ratio_ci(
     b = _interval_sample("base_values", base_values)
     o = _interval_sample("other_values", other_values)
     if o.min() <= 0:
-        raise ValueError(f"other_values must all be > 0 (the denominator of the ratio), got min {o.min()!r}")
+        raise ValueError(f"other_values must all be > 0 (the denominator of the ratio), got min {plain(o.min())}")
     options = _bootstrap_options(confidence, n_resamples, seed)
     ratio = float(np.median(b) / np.median(o))
     if b.min() == b.max() and o.min() == o.max():

@@ -36,7 +36,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from chainedform.agents.algos import ALGOS, Algo, get_algo
+from chainedform._validation import plain
+from chainedform.agents.algos import ALGOS, Algo, check_config, get_algo
 from chainedform.agents.errors import NonFiniteError
 from chainedform.agents.residual import ResidualWrapper, observation_layout
 from chainedform.envs import ENV_IDS, get_scenario
@@ -111,11 +112,14 @@ def load_config(env_id: str, algo: str, path: str | Path | None = None) -> dict[
             raise ValueError(f"config file {p} must hold a mapping of hyperparameters")
         if section in user:
             user = user[section]
+            if not isinstance(user, dict):
+                raise ValueError(f"config file {p}: block {section!r} is empty or not a mapping of hyperparameters")
         elif set(user) & set(ALGOS):
             raise ValueError(f"config file {p} has blocks {sorted(set(user) & set(ALGOS))} but none for {section!r}")
         config.update(user)
     _numbers(config)
     _check_keys(entry.name, config)
+    check_config(entry, config, f"config {path}" if path is not None else "config")
     return config
 
 
@@ -299,11 +303,14 @@ class RunConfig:
         scenario = get_scenario(scenario).name
         if not (isinstance(seed, int) and 0 <= seed < TRAIN_SEED_LIMIT):
             raise ValueError(
-                f"seed must be an integer in [0, {TRAIN_SEED_LIMIT}) (evaluation seeds are >= 10000), got {seed!r}"
+                f"seed must be an integer in [0, {TRAIN_SEED_LIMIT}) (evaluation seeds are >= 10000), got {plain(seed)}"
             )
         cfg = load_config(env_id, entry.name, config)
         cfg.update(copy.deepcopy(overrides or {}))  # SB3 writes into policy_kwargs: never share the caller's
         _check_keys(entry.name, cfg)
+        check_config(entry, cfg)
+        if timesteps is not None and not (isinstance(timesteps, int) and not isinstance(timesteps, bool)):
+            raise ValueError(f"timesteps must be an integer >= 1, got {timesteps}")
         n_timesteps = int(timesteps if timesteps is not None else cfg.pop("n_timesteps", 100_000))
         cfg.pop("n_timesteps", None)
         if n_timesteps <= 0:
@@ -325,7 +332,7 @@ class RunConfig:
         if normalize_episodes < 1:
             raise ValueError(f"normalize_episodes must be >= 1, got {normalize_episodes}")
         if not (isinstance(n_envs, int) and not isinstance(n_envs, bool) and n_envs >= 1):
-            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+            raise ValueError(f"n_envs must be an integer >= 1, got {plain(n_envs)}")
         if resume and force:
             raise ValueError("--resume and --force exclude each other")
         cfg = entry.hyperparameters(cfg, residual=residual, log_std_init=log_std_init, action_noise_std=noise_std,

@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from chainedform import _validation as check
+from chainedform._validation import plain
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, Plan, SampledPlan, plan_rest_to_rest
 from chainedform.controllers.tracking import PDGains, pd, pd_input
 from chainedform.dynamics.manipulator import NOMINAL_MANIPULATOR, ManipulatorParams
@@ -38,7 +39,7 @@ __all__ = [
 def _check_c_for_pd(plan: Plan) -> None:
     if plan.c <= 0:
         raise ValueError(
-            f"c (transition value) must be > 0 for PD tracking, got {plan.c!r}: in step 2 "
+            f"c (transition value) must be > 0 for PD tracking, got {plain(plan.c)}: in step 2 "
             "ξ̈3 = c·u1 with u1 = q3, so c < 0 flips the sign of the feedback"
         )
 

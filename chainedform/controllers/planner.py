@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from chainedform import _validation as check
+from chainedform._validation import plain
 from chainedform.dynamics.chained import chained_zoh
 
 __all__ = ["ACTIVE", "N_STEPS", "Plan", "PlanPoint", "SampledPlan", "plan_rest_to_rest"]
@@ -118,7 +119,7 @@ class Plan:
         """
         t = np.asarray(t, dtype=float)
         if np.any(~(t >= 0)):
-            raise ValueError(f"t must be finite and >= 0, got {t!r}")
+            raise ValueError(f"t must be finite and >= 0, got {plain(t)}")
         s = self.step_at(t) if step is None else np.broadcast_to(np.asarray(step), t.shape)
         k = s - 1
         tau = np.where(k < N_STEPS, t - np.minimum(k, N_STEPS - 1) * self.T, 0.0)

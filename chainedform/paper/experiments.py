@@ -14,6 +14,7 @@ whose :meth:`~chainedform.paper.results.Result.to_dict` is the JSON record that
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -269,6 +270,40 @@ def check_positions(system: str, positions: Mapping[str, Sequence[float] | None]
             raise ValueError(f"{label}: {e}") from None
 
 
+SIMULATE_RANGES: dict[str, tuple[float, float]] = {
+    "period": (1e-2, 1e2),
+    "kp": (1e-6, 1e2),
+    "kd": (1e-6, 1e2),
+    "transition_value": (1e-6, 1e2),
+    "rtol": (1e-13, 1e-4),
+    "position": (-1e2, 1e2),
+}
+"""Allowed ranges of :func:`simulate_case`'s arguments (the CLI's ``--period``, ``--kp``, ...).
+
+Outside them the ODE turns stiff (gains: minutes of run time), the tolerance means nothing
+(``rtol`` 10 returns a 2e-3 error silently) or the plan overflows (a period of 1e300).
+"""
+
+
+def check_simulate_arguments(**values: Any) -> None:
+    """Check each value against :data:`SIMULATE_RANGES` (positions: each coordinate of ``start``, ...).
+
+    Raises:
+        ValueError: ``argument --<name>: must be in [low, high], got <value>``.
+    """
+    for name, value in values.items():
+        if value is None:
+            continue
+        key = "position" if name in ("start", "target", "nominal_start") else name
+        low, high = SIMULATE_RANGES[key]
+        items = list(value) if key == "position" else [value]
+        for v in items:
+            if not (math.isfinite(float(v)) and low <= float(v) <= high):
+                shown = ",".join(f"{float(x):g}" for x in items)
+                raise ValueError(f"argument --{name.replace('_', '-')}: must be in [{low:g}, {high:g}]"
+                                 f"{' for each coordinate' if key == 'position' else ''}, got {shown}")
+
+
 def simulate_case(
     system: str,
     start: Sequence[float],
@@ -284,9 +319,18 @@ def simulate_case(
     """One continuous-time run of the expert from ``start`` to ``target`` (what ``chainedform simulate`` runs).
 
     Arguments as the attributes of :class:`Case`; ``rtol`` as in :meth:`Case.run`.
+
+    Raises:
+        ValueError: an argument outside :data:`SIMULATE_RANGES`, or the solver failed (one line).
     """
+    check_simulate_arguments(start=start, target=target, nominal_start=nominal_start, period=T, transition_value=c,
+                             kp=kp, kd=kd, rtol=rtol)
     nominal = None if nominal_start is None else _point(nominal_start)
-    return Case("simulate", system, _point(start), _point(target), nominal, T=T, c=c, kp=kp, kd=kd).run(rtol=rtol)
+    case = Case("simulate", system, _point(start), _point(target), nominal, T=T, c=c, kp=kp, kd=kd)
+    try:
+        return case.run(rtol=rtol)
+    except (RuntimeError, FloatingPointError, OverflowError, np.linalg.LinAlgError) as e:
+        raise ValueError(f"the simulation failed: {' '.join(str(e).split())}") from None
 
 
 def _point(value: Sequence[float]) -> Vector3:
