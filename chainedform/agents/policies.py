@@ -112,7 +112,7 @@ def parse_policy(spec: str) -> tuple[str, str | None]:
 
     Raises:
         ValueError: an unknown kind (the allowed ones listed), an argument to a kind that takes
-            none, or none to a kind that needs a model.
+            none, or none to a kind that needs a model, or a model that does not exist.
     """
     kind_name, sep, arg = str(spec).strip().partition(":")
     if kind_name not in POLICIES:
@@ -129,6 +129,9 @@ def parse_policy(spec: str) -> tuple[str, str | None]:
         return kind_name, None
     if not arg:
         raise ValueError(f"policy {kind_name!r} needs a model: {kind.usage}, got {spec!r}")
+    from chainedform.agents.models import resolve_model
+
+    resolve_model(arg)  # a missing model is refused with the other specs, before any policy runs
     return kind_name, arg
 
 
