@@ -349,13 +349,17 @@ def _benchmark(args: argparse.Namespace) -> int:
                           "pass --force to overwrite, or choose another --out")
     if args.out.exists() and not args.out.is_dir():
         raise ValueError(f"argument --out: {args.out} exists and is not a folder")
-    try:
-        result = benchmark(args.env, args.policies, args.scenarios, args.episodes, args.seed, shipped=args.with_shipped)
-    except ValueError as e:
-        raise ValueError(f"argument --{_benchmark_argument(str(e))}: {e}") from None
-    print(markdown_table(result))
-    for path in write_benchmark(result, args.out, force=args.force):
-        print(f"wrote {path}")
+    from chainedform._io import OutputLock
+
+    with OutputLock(args.out):  # no other command writes into --out between the check and the write
+        try:
+            result = benchmark(args.env, args.policies, args.scenarios, args.episodes, args.seed,
+                               shipped=args.with_shipped)
+        except ValueError as e:
+            raise ValueError(f"argument --{_benchmark_argument(str(e))}: {e}") from None
+        print(markdown_table(result))
+        for path in write_benchmark(result, args.out, force=args.force):
+            print(f"wrote {path}")
     return 0
 
 

@@ -622,17 +622,21 @@ def _train(run: RunConfig) -> dict[str, Any]:
     venv = model.get_env()
     eval_env.seed(VALIDATION_SEED)
     meta = _metadata(run, probe)
+    checkpoint = CheckpointLast(run.checkpoint, run.checkpoint_freq, wall_before, start, _identity(run))
     callbacks = CallbackList([
         NonFiniteGuard(),
         Validation(eval_env, run.out, lambda path: _write_metadata(path, meta, selected="best on validation"),
                    n_eval_episodes=run.n_eval, eval_freq=max(1, run.eval_freq // run.n_envs), deterministic=True,
                    verbose=0),
-        CheckpointLast(run.checkpoint, run.checkpoint_freq, wall_before, start, _identity(run)),
+        checkpoint,
     ])
     try:
         _learn(run, model, callbacks, run.n_timesteps - done_before)
     except KeyboardInterrupt:
         raise KeyboardInterrupt(_interrupted(run)) from None
+    if getattr(checkpoint, "model", None) is not None and checkpoint.saved_at != int(model.num_timesteps):
+        # so that --resume with a larger budget continues from the end, not from the last periodic checkpoint
+        checkpoint.save()
     meta["wall_time_s"] = round(wall_before + time.time() - start, 1)
     meta["timesteps_done"] = int(model.num_timesteps)
     with atomic_path(run.out / "model.zip") as tmp:

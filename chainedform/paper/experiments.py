@@ -222,6 +222,7 @@ def reproduce(
 
     from chainedform.paper import figures
 
+    check_simulate_arguments(rtol=rtol)
     out = Path(out_dir)
     with OutputLock(out):  # the check and the writes agree: no other command writes here meanwhile
         existing = existing_results(out)
