@@ -8,6 +8,8 @@ both draw with these.
 
 from __future__ import annotations
 
+import os
+import secrets
 from pathlib import Path
 from typing import Any
 
@@ -30,15 +32,24 @@ def axis_label(name: str, unit: str) -> str:
 
 
 def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:
-    """Write ``fig`` to ``path`` (PNG, its folder created) atomically, close it, and return ``path``."""
-    from chainedform._io import atomic_path
+    """Write ``fig`` to ``path`` (PNG, its folder created) atomically, close it, and return ``path``.
 
+    The figure is drawn into a temporary file beside ``path`` and renamed into place, so a failure
+    (a full disk) leaves the previous file whole. (The helpers' layer imports no chainedform module,
+    so this is the rename of :func:`chainedform._io.atomic_path` written out.)
+    """
     plt = pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp{path.suffix}")
     try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or "png")
+        fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or "png")
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     finally:
         plt.close(fig)
     return path

@@ -84,6 +84,22 @@ def test_compare_on_a_full_disk_leaves_the_previous_comparison(tmp_path, monkeyp
     assert {f: (out / f).read_bytes() for f in _files(out)} == before  # no temporary file, no lock either
 
 
+def test_a_figure_on_a_full_disk_keeps_the_previous_png(tmp_path, monkeypatch):
+    """1: the PNGs too are written beside themselves and renamed."""
+    from chainedform.figures import pyplot, save_figure
+
+    path = tmp_path / "f.png"
+    path.write_bytes(b"previous png")
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr("chainedform.figures.os.fsync", full)
+    with pytest.raises(OSError, match="No space"):
+        save_figure(pyplot().figure(), path)
+    assert path.read_bytes() == b"previous png" and _files(tmp_path) == ["f.png"]
+
+
 def test_publish_writes_the_manifest_last(tmp_path):
     """1: the manifest names the files of one run with their hashes."""
     publish(tmp_path, {"a.json": b"{}", "b.md": b"x"}, "m.json")
