@@ -13,6 +13,8 @@ whose :meth:`~chainedform.paper.results.Result.to_dict` is the JSON record that
 
 from __future__ import annotations
 
+import json
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from chainedform._io import write_json
+from chainedform._io import OutputLock, publish, staging, write_json
 from chainedform.dynamics.maps import SingularityError
 from chainedform.paper.results import Result
 from chainedform.paper.simulation import run_expert
@@ -49,6 +51,8 @@ Vector3 = tuple[float, float, float]
 THETA_ERRORS: tuple[float, ...] = (-0.30, -0.10, -0.01, 0.0, 0.01, 0.10, 0.30)
 """Relative errors ``ε`` on the manipulator's initial θ (SPEC §4); 0 is the reference line."""
 
+RESULTS_MANIFEST = "results.manifest.json"
+"""Written last by :func:`reproduce`: its files and their sha256 (see :func:`chainedform._io.publish`)."""
 FIGURES = {
     "chained": "chained_reference.png",
     "manipulator": "manipulator_nominal.png",
@@ -218,24 +222,30 @@ def reproduce(
 
     from chainedform.paper import figures
 
+    check_simulate_arguments(rtol=rtol)
     out = Path(out_dir)
-    existing = existing_results(out)
-    if existing and not overwrite:
-        raise FileExistsError(f"{out} already holds results ({', '.join(p.name for p in existing)})")
-    out.mkdir(parents=True, exist_ok=True)  # fail before the runs, not after
-    cases = paper_cases()
-    results = [case.run(rtol) for case in tqdm(cases, desc="runs", unit="run", disable=not progress_bar)]
-    by_experiment: dict[str, list[Result]] = {}
-    for result in results:
-        by_experiment.setdefault(result.case.experiment, []).append(result)
-
-    figures.plot_run(by_experiment["chained"][0], out / FIGURES["chained"])
-    figures.plot_run(by_experiment["manipulator"][0], out / FIGURES["manipulator"])
-    figures.plot_theta_error(by_experiment["theta_error"], out / FIGURES["theta_error"])
-    runs = [_row(result) for result in results]
-    (out / "results.md").write_text(results_table(runs))
-    summary = {"rtol": rtol, "runs": runs, "files": [str(out / name) for name in RESULT_FILES]}
-    write_json(out / "results.json", summary, overwrite=True)
+    with OutputLock(out):  # the check and the writes agree: no other command writes here meanwhile
+        existing = existing_results(out)
+        if existing and not overwrite:
+            names = ", ".join(p.name for p in existing)
+            raise FileExistsError(f"argument --out: {out} already holds results ({names}): pass --force to overwrite")
+        cases = paper_cases()
+        results = [case.run(rtol) for case in tqdm(cases, desc="runs", unit="run", disable=not progress_bar)]
+        by_experiment: dict[str, list[Result]] = {}
+        for result in results:
+            by_experiment.setdefault(result.case.experiment, []).append(result)
+        runs = [_row(result) for result in results]
+        summary = {"rtol": rtol, "runs": runs, "files": [str(out / name) for name in RESULT_FILES]}
+        with staging(out) as tmp:
+            files: dict[str, bytes | Path] = {
+                FIGURES["chained"]: figures.plot_run(by_experiment["chained"][0], tmp / FIGURES["chained"]),
+                FIGURES["manipulator"]: figures.plot_run(by_experiment["manipulator"][0], tmp / FIGURES["manipulator"]),
+                FIGURES["theta_error"]: figures.plot_theta_error(by_experiment["theta_error"],
+                                                                 tmp / FIGURES["theta_error"]),
+                "results.md": results_table(runs).encode(),
+                "results.json": (json.dumps(summary, indent=2, allow_nan=False) + "\n").encode(),
+            }
+            publish(out, files, RESULTS_MANIFEST, stale=RESULT_FILES)
     return summary
 
 
@@ -261,6 +271,40 @@ def check_positions(system: str, positions: Mapping[str, Sequence[float] | None]
             raise ValueError(f"{label}: {e}") from None
 
 
+SIMULATE_RANGES: dict[str, tuple[float, float]] = {
+    "period": (1e-2, 1e2),
+    "kp": (1e-6, 1e2),
+    "kd": (1e-6, 1e2),
+    "transition_value": (1e-6, 1e2),
+    "rtol": (1e-13, 1e-4),
+    "position": (-1e2, 1e2),
+}
+"""Allowed ranges of :func:`simulate_case`'s arguments (the CLI's ``--period``, ``--kp``, ...).
+
+Outside them the ODE turns stiff (gains: minutes of run time), the tolerance means nothing
+(``rtol`` 10 returns a 2e-3 error silently) or the plan overflows (a period of 1e300).
+"""
+
+
+def check_simulate_arguments(**values: Any) -> None:
+    """Check each value against :data:`SIMULATE_RANGES` (positions: each coordinate of ``start``, ...).
+
+    Raises:
+        ValueError: ``argument --<name>: must be in [low, high], got <value>``.
+    """
+    for name, value in values.items():
+        if value is None:
+            continue
+        key = "position" if name in ("start", "target", "nominal_start") else name
+        low, high = SIMULATE_RANGES[key]
+        items = list(value) if key == "position" else [value]
+        for v in items:
+            if not (math.isfinite(float(v)) and low <= float(v) <= high):
+                shown = ",".join(f"{float(x):g}" for x in items)
+                raise ValueError(f"argument --{name.replace('_', '-')}: must be in [{low:g}, {high:g}]"
+                                 f"{' for each coordinate' if key == 'position' else ''}, got {shown}")
+
+
 def simulate_case(
     system: str,
     start: Sequence[float],
@@ -276,9 +320,18 @@ def simulate_case(
     """One continuous-time run of the expert from ``start`` to ``target`` (what ``chainedform simulate`` runs).
 
     Arguments as the attributes of :class:`Case`; ``rtol`` as in :meth:`Case.run`.
+
+    Raises:
+        ValueError: an argument outside :data:`SIMULATE_RANGES`, or the solver failed (one line).
     """
+    check_simulate_arguments(start=start, target=target, nominal_start=nominal_start, period=T, transition_value=c,
+                             kp=kp, kd=kd, rtol=rtol)
     nominal = None if nominal_start is None else _point(nominal_start)
-    return Case("simulate", system, _point(start), _point(target), nominal, T=T, c=c, kp=kp, kd=kd).run(rtol=rtol)
+    case = Case("simulate", system, _point(start), _point(target), nominal, T=T, c=c, kp=kp, kd=kd)
+    try:
+        return case.run(rtol=rtol)
+    except (RuntimeError, FloatingPointError, OverflowError, np.linalg.LinAlgError) as e:
+        raise ValueError(f"the simulation failed: {' '.join(str(e).split())}") from None
 
 
 def _point(value: Sequence[float]) -> Vector3:
