@@ -179,7 +179,7 @@ def _has_episode(view: Any) -> bool:
     """Whether ``view`` (an env or a sub-env view) has been reset at least once."""
     try:
         view.episode_id  # noqa: B018
-    except AttributeError:
+    except (AttributeError, gym.error.ResetNeeded):
         return False
     return True
 
