@@ -183,14 +183,20 @@ def _simulate(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- evaluate
 
 
+def _policy_kinds() -> str:
+    """The policy kinds of the registry, as written on the command line."""
+    from chainedform.agents.policies import POLICIES
+
+    return ", ".join(k.usage for k in POLICIES.values())
+
+
 def _add_evaluate(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "evaluate",
-        help="evaluate policies (expert, residual or scratch agents) on held-out episodes",
+        help="evaluate policies (the expert, the baselines, residual or scratch agents) on held-out episodes",
         description="Run each --policy for --episodes episodes, episode j reset with seed S + j "
         "(evaluation seeds start at 10000, disjoint from training seeds [0, 5000) and validation "
-        "seeds 5000 + j). Policies: expert, expert-theta, residual:PATH_OR_NAME, scratch:PATH_OR_NAME "
-        "(NAME: a shipped agent in chainedform/zoo).",
+        f"seeds 5000 + j). Policies: {_policy_kinds()} (NAME: a shipped agent in chainedform/zoo).",
     )
     p.add_argument("--env", required=True, metavar="ID",
                    help="chainedform/Manipulator-v0 or chainedform/ChainedForm-v0")
@@ -287,7 +293,7 @@ def _add_compare(subparsers: Any) -> None:
     p.add_argument("--env", required=True, metavar="ID")
     p.add_argument("--scenario", required=True, metavar="NAME")
     p.add_argument("--policies", required=True, metavar="SPEC,SPEC,...",
-                   help="comma-separated policies, e.g. expert,residual:PATH,scratch:PATH")
+                   help=f"comma-separated policies: {_policy_kinds()}")
     p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes (default 100)")
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
     p.add_argument("--out", type=Path, default=Path("results/compare"), metavar="DIR",
