@@ -9,12 +9,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 
+def plain(value: Any) -> Any:
+    """``value`` for a message: a numpy scalar or array as the plain number(s) it holds.
+
+    ``5.0``, not ``np.float64(5.0)`` (numpy 2's repr).
+    """
+    if isinstance(value, (np.generic, np.ndarray)):
+        return value.tolist()
+    return value
+
+
 def vector(name: str, value: Any, size: int) -> NDArray[np.float64]:
     """``value`` as a finite float array of shape ``(size,)``, or a ValueError naming ``name``."""
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}") from None
+        raise ValueError(f"{name} must be {size} finite numbers, got {plain(value)!r}") from None
     if arr.shape != (size,):
         raise ValueError(f"{name} must have shape ({size},), got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -27,9 +37,9 @@ def positive(name: str, value: Any) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}") from None
+        raise ValueError(f"{name} must be a finite number > 0, got {plain(value)!r}") from None
     if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        raise ValueError(f"{name} must be a finite number > 0, got {plain(value)!r}")
     return v
 
 
@@ -38,9 +48,9 @@ def finite(name: str, value: Any) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number, got {value!r}") from None
+        raise ValueError(f"{name} must be a finite number, got {plain(value)!r}") from None
     if not math.isfinite(v):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
+        raise ValueError(f"{name} must be a finite number, got {plain(value)!r}")
     return v
 
 
@@ -48,5 +58,21 @@ def steps_per_period(T: float, dt: float) -> int:
     """``T / dt`` as an integer, or a ValueError: a sampled plan needs whole samples per step."""
     n = round(T / dt)
     if n < 1 or abs(n * dt - T) > 1e-9 * T:
-        raise ValueError(f"period T = {T!r} s must be a whole multiple of dt = {dt!r} s")
+        raise ValueError(f"period T = {plain(T)!r} s must be a whole multiple of dt = {plain(dt)!r} s")
     return n
+
+
+def in_range(name: str, value: Any, low: float, high: float, *, low_open: bool = False, unit: str = "") -> float:
+    """``value`` as a finite float in ``[low, high]`` (``(low, high]`` if ``low_open``), else a ValueError.
+
+    The message names ``name`` and the range (``unit`` follows it).
+    """
+    left = "(" if low_open else "["
+    allowed = f"{left}{low:g}, {high:g}]{unit}"
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number in {allowed}, got {plain(value)!r}") from None
+    if not (math.isfinite(v) and (v > low if low_open else v >= low) and v <= high):
+        raise ValueError(f"{name} must be a number in {allowed}, got {plain(value)!r}")
+    return v

@@ -10,11 +10,13 @@ from chainedform.envs.chained_form import ChainedFormEnv
 from chainedform.envs.manipulator import ManipulatorEnv
 from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.envs.scenarios import SCENARIOS, Perturbation, Scenario, describe_scenarios, get_scenario
+from chainedform.envs.task import N_STEPS, TaskConfig
 from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv, RestToRestVectorEnv
 from chainedform.systems import System, register_system
 
 __all__ = [
     "ENV_IDS",
+    "MAX_EPISODE_STEPS",
     "SCENARIOS",
     "ChainedFormEnv",
     "ChainedFormVectorEnv",
@@ -30,14 +32,19 @@ __all__ = [
     "register_system_env",
 ]
 
+MAX_EPISODE_STEPS = N_STEPS * round(TaskConfig.T / TaskConfig.dt)
+"""The registered time limit: ``5T / dt`` of the default ``T = 1`` s and ``dt = 0.01`` s, 500 steps."""
+
 ENV_IDS = ("chainedform/ChainedForm-v0", "chainedform/Manipulator-v0")
 
 
 def register_envs() -> None:
     """Register both env ids with Gymnasium (idempotent).
 
-    The episode limit (``5T / dt`` steps) is counted by the envs themselves, since ``T`` and
-    ``dt`` are arguments.
+    With ``max_episode_steps = 500`` (:data:`MAX_EPISODE_STEPS`, ``5T / dt`` of the default ``T``
+    and ``dt``): ``gym.make`` adds Gymnasium's ``TimeLimit`` and ``make_vec`` passes it to the
+    native vector env; :func:`~chainedform.envs.rest_to_rest.own_horizon` says how it and the
+    task's own end ``5T / dt`` relate when ``T`` or ``dt`` change.
     """
     entries = {
         "chainedform/ChainedForm-v0": ("chainedform.envs.chained_form:ChainedFormEnv", "ChainedFormVectorEnv"),
@@ -45,7 +52,12 @@ def register_envs() -> None:
     }
     for env_id, (entry, vector) in entries.items():
         if env_id not in registry:
-            register(id=env_id, entry_point=entry, vector_entry_point=f"chainedform.envs.vector:{vector}")
+            register(
+                id=env_id,
+                entry_point=entry,
+                vector_entry_point=f"chainedform.envs.vector:{vector}",
+                max_episode_steps=MAX_EPISODE_STEPS,
+            )
 
 
 def register_system_env(
@@ -81,5 +93,5 @@ def register_system_env(
     )
     if env_id in registry:
         del registry[env_id]
-    register(id=env_id, entry_point=env_class, vector_entry_point=vector_class)
+    register(id=env_id, entry_point=env_class, vector_entry_point=vector_class, max_episode_steps=MAX_EPISODE_STEPS)
     return env_class, vector_class

@@ -17,7 +17,7 @@ from chainedform import _validation as check
 from chainedform.envs.scenarios import DRAW_NORMALS, DRAW_UNIFORMS, Scenario, get_scenario
 from chainedform.envs.task import Point
 
-__all__ = ["EpisodeOptions", "draw_episode", "draw_episodes", "needs_draws"]
+__all__ = ["RESET_OPTIONS", "EpisodeOptions", "draw_episode", "draw_episodes", "needs_draws", "options_dict"]
 
 RESET_OPTIONS = ("start", "target", "nominal_start", "scenario")
 
@@ -61,19 +61,30 @@ class EpisodeOptions:
         self.target = self.check_point("target", target, self.default_target)
 
     def check_point(self, name: str, value: Any, default: Any) -> Any:
-        """``value`` validated: None (``default``), ``"random"``, or 3 numbers within the start limit."""
+        """``value`` validated: None (``default``), ``"random"``, or 3 numbers within the start limit.
+
+        The default point, and the box a random one is drawn from, are checked against the limit
+        too: a limit that excludes them (the manipulator's ``theta_limit``) is refused here, not
+        at a later reset.
+        """
+        lim = np.array(self.start_limit)
+        region = f"the allowed region |{', '.join(self.coordinates)}| <= {lim.tolist()}"
         if value is None:
+            if np.any(np.abs(default) > lim):
+                raise ValueError(f"the default {name} {list(default)} is outside {region}: give a {name}")
             return tuple(default)
         if isinstance(value, str):
             if value != "random":
                 raise ValueError(f"{name} must be 3 numbers or 'random', got {value!r}")
+            box = self.target_range if name == "target" else self.start_range
+            if np.any(np.abs(np.asarray(box, dtype=float)) > lim):
+                raise ValueError(
+                    f"{name}='random' draws from {np.asarray(box).tolist()}, which leaves {region}"
+                )
             return "random"
         p = check.vector(name, value, 3)
-        lim = np.array(self.start_limit)
         if np.any(np.abs(p) > lim):
-            raise ValueError(
-                f"{name} = {p.tolist()} is outside the allowed region |{', '.join(self.coordinates)}| <= {list(lim)}"
-            )
+            raise ValueError(f"{name} = {p.tolist()} is outside {region}")
         return tuple(float(v) for v in p)
 
     def apply(self, options: dict[str, Any] | None) -> Any:
@@ -82,7 +93,7 @@ class EpisodeOptions:
         ``start``, ``target`` and ``scenario`` hold for this and later episodes; ``nominal_start``
         for this one only (None: the start).
         """
-        opts = dict(options or {})
+        opts = options_dict(options)
         unknown = set(opts) - set(RESET_OPTIONS)
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}: allowed {', '.join(RESET_OPTIONS)}")
@@ -107,6 +118,17 @@ class EpisodeOptions:
         return draw_episodes(
             rngs, self.start, self.target, nominal_start, self.start_range, self.target_range, self.scenario
         )
+
+
+def options_dict(options: Any, allowed: Sequence[str] = RESET_OPTIONS) -> dict[str, Any]:
+    """``reset``'s ``options`` as a new dict (None: empty), or a ValueError naming the allowed keys."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise ValueError(
+            f"reset options must be a dict or None, got {type(options).__name__}: allowed keys {', '.join(allowed)}"
+        )
+    return dict(options)
 
 
 def _draw(arg: Any, box: Any, rng: np.random.Generator) -> tuple[float, float, float]:

@@ -230,4 +230,10 @@ class ManipulatorEnv(RestToRestEnv):
         self.POSITION_LIMIT = (10.0, 10.0, theta_limit)  # type: ignore[misc]
         self.START_LIMIT = (5.0, 5.0, min(1.2, theta_limit - 0.1))  # type: ignore[misc]
         self.params = params
-        super().__init__(*args, **kwargs)
+        try:
+            super().__init__(*args, **kwargs)
+        except ValueError as e:  # a start or target the limit excludes: say which limit
+            if "allowed region" not in str(e):
+                raise
+            allows = f"theta_limit = {theta_limit:g} rad allows |theta| <= {self.START_LIMIT[2]:g}"
+            raise ValueError(f"{e} ({allows})") from None

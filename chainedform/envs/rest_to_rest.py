@@ -11,10 +11,12 @@ from __future__ import annotations
 import inspect
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import registry
 from numpy.typing import NDArray
 
 from chainedform import _validation as check
@@ -25,6 +27,7 @@ from chainedform.envs.task import (
     OBS_SIZE,
     TaskConfig,
     _bounds,
+    check_timing,
     error_distance,
     is_failure,
     kick,
@@ -59,6 +62,43 @@ __all__ = [
     "rk4_components",
     "within_tolerance",
 ]
+
+
+UNBOUNDED = 2**62
+"""A horizon no episode reaches: the env leaves the end to Gymnasium's ``TimeLimit``."""
+
+
+def registered_limit(env_id: str | None) -> int | None:
+    """The ``max_episode_steps`` that ``env_id`` is registered with (None: unknown id or no limit)."""
+    spec = registry.get(env_id) if env_id is not None else None
+    return None if spec is None else spec.max_episode_steps
+
+
+def own_horizon(n_samples: int, limit: int | None, max_episode_steps: int | None) -> int | None:
+    """The env's own end (:attr:`EnvParams.horizon`) under a Gymnasium time limit.
+
+    The registered limit ``limit`` is ``5T/dt`` of the default ``T`` and ``dt`` (500). With the
+    task's length equal to it, the time limit ``max_episode_steps`` (the user's, or ``limit``)
+    alone ends the episode, so it may run past ``5T`` (the plan over). With ``T`` or ``dt``
+    changed, the task's own end ``5T/dt`` holds too: the episode ends after
+    ``min(5T/dt, max_episode_steps)`` steps.
+
+    Args:
+        n_samples: the task's ``5T / dt``.
+        limit: the id's registered ``max_episode_steps`` (None: not made through the registry).
+        max_episode_steps: the time limit, if the env applies it itself (the vector env); None:
+            a ``TimeLimit`` wrapper applies it (or none); ``-1``: none.
+
+    Returns:
+        The horizon; None: the task's ``5T/dt``.
+    """
+    if limit is None or n_samples != limit:
+        if max_episode_steps is None or max_episode_steps == -1:
+            return None
+        return min(n_samples, max_episode_steps)
+    if max_episode_steps is None or max_episode_steps == -1:
+        return UNBOUNDED
+    return max_episode_steps
 
 
 class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
@@ -108,9 +148,7 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.VELOCITY_LIMIT = system.velocity_limit
         if self.params is None:
             self.params = system.params
-        T = check.positive("T", T)
-        dt = check.positive("dt", dt)
-        check.steps_per_period(T, dt)
+        T, dt = check_timing(T, dt)
         bound = system.action_bound if action_bound is None else action_bound
         if np.ndim(bound) == 0:
             b = check.positive("action_bound", bound)
@@ -166,6 +204,7 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             obs_low=self.observation_space.low,
             obs_high=self.observation_space.high,
         )
+        self._spec_seen: Any = None
         self._state: EpisodeState | None = None
         self._path: list[Sequence[float]] = []  # the measured positions of the episode, for rendering
         self._renderer: Any = None
@@ -206,6 +245,9 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 episode only) is where the expert believes the plant starts (default: ``start``).
         """
         super().reset(seed=seed)
+        if self.spec is not self._spec_seen:  # made by gym.make: its TimeLimit ends the episode
+            self._spec_seen = self.spec
+            self._set_horizon()
         nominal_arg = self.options.apply(options)
         rng = self.np_random
         start, target, nominal, u, g = self.options.draw(rng, nominal_arg)
@@ -217,6 +259,20 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._state = s
         self._path = [s.measurement[:3]]
         return obs, info
+
+    def _set_horizon(self) -> None:
+        """The env's own end, from the registered time limit of its id (:func:`own_horizon`)."""
+        spec = self.spec
+        limit = registered_limit(spec.id) if spec is not None else None
+        n = self.cfg.n_samples
+        if limit is not None and n > limit:
+            gym.logger.warn(
+                f"5T/dt = {n} samples, more than the registered max_episode_steps = {limit}: pass "
+                f"gym.make(..., max_episode_steps={n}) for the whole task, or the TimeLimit cuts it"
+            )
+        horizon = own_horizon(n, limit, None)
+        if horizon != self.env_params.horizon:
+            self.env_params = replace(self.env_params, horizon=horizon)
 
     @property
     def scenario(self) -> Scenario:

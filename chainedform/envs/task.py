@@ -32,8 +32,11 @@ from chainedform import _validation as check
 from chainedform.dynamics import rk4_hold
 
 __all__ = [
+    "DT_MIN",
+    "MAX_SAMPLES",
     "N_STEPS",
     "OBS_SIZE",
+    "T_MAX",
     "TaskConfig",
     "error_distance",
     "is_failure",
@@ -52,6 +55,12 @@ N_STEPS = 5
 OBS_SIZE = 15
 """Entries of an observation: measured state (6), target (3), nominal start (3), time features (3)."""
 Point = tuple[float, float, float]
+T_MAX = 100.0
+"""The largest period ``T`` [s] an env accepts: ``T`` in ``(0, T_MAX]``."""
+DT_MIN = 1e-4
+"""The smallest sample time ``dt`` [s] an env accepts: ``dt`` in ``[DT_MIN, T]``."""
+MAX_SAMPLES = 100_000
+"""The most samples ``5T / dt`` an episode may have (the env keeps per-sample tables of them)."""
 
 
 @dataclass(frozen=True)
@@ -59,8 +68,9 @@ class TaskConfig:
     """Everything that defines the task apart from the system; validated once in the env.
 
     Attributes:
-        T: period of one plan step [s]; the episode lasts ``5T``.
-        dt: sample time [s]; ``T`` must be a whole multiple of it.
+        T: period of one plan step [s], in ``(0, T_MAX]``; the episode lasts ``5T``.
+        dt: sample time [s], in ``[DT_MIN, T]``; ``T`` must be a whole multiple of it, and
+            ``5T / dt ≤ MAX_SAMPLES``.
         action_low: lower action bound ``(2,)``.
         action_high: upper action bound ``(2,)``.
         velocity_weight: weight ``w_v`` of the velocity error in the distance ``D``.
@@ -86,6 +96,23 @@ class TaskConfig:
     def n_samples(self) -> int:
         """Samples in an episode, ``5T / dt``."""
         return N_STEPS * check.steps_per_period(self.T, self.dt)
+
+
+def check_timing(T: Any, dt: Any) -> tuple[float, float]:
+    """``(T, dt)`` validated against the documented ranges, or a ValueError naming the argument.
+
+    ``T`` in ``(0, T_MAX]`` s, ``dt`` in ``[DT_MIN, T]`` s, ``T / dt`` whole, ``5T / dt ≤ MAX_SAMPLES``:
+    the env keeps tables of ``5T / dt + 1`` entries, so an accepted value must not exhaust memory.
+    """
+    T = check.in_range("T", T, 0.0, T_MAX, low_open=True, unit=" s")
+    dt = check.in_range("dt", dt, DT_MIN, T, unit=f" s (up to T = {T:g})")
+    n = N_STEPS * check.steps_per_period(T, dt)
+    if n > MAX_SAMPLES:
+        raise ValueError(
+            f"dt = {dt:g} s gives 5T/dt = {n} samples per episode, more than {MAX_SAMPLES}: "
+            f"dt must be >= 5T/{MAX_SAMPLES} = {N_STEPS * T / MAX_SAMPLES:g} s"
+        )
+    return T, dt
 
 
 def potential(distance: Any, cfg: TaskConfig) -> Any:
@@ -231,5 +258,5 @@ def rk4_components(f: Any, state: Sequence[Any], u1: Any, u2: Any, params: Any, 
 def _bounds(name: str, value: Any) -> tuple[float, float]:
     arr = np.broadcast_to(np.asarray(value, dtype=float), (2,)) if np.ndim(value) == 0 else check.vector(name, value, 2)
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+        raise ValueError(f"{name} must be finite, got {check.plain(value)!r}")
     return float(arr[0]), float(arr[1])

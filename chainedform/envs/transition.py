@@ -64,6 +64,8 @@ class EnvParams:
         velocity_limit: the same for the velocities.
         obs_low: the observation space's lower bound ``(15,)`` float32.
         obs_high: its upper bound.
+        horizon: the env's own end: the episode is truncated after this many steps (None: after
+            :attr:`n_samples`, the task's ``5T / dt``; a larger one steps on after the plan).
     """
 
     system: System
@@ -73,6 +75,12 @@ class EnvParams:
     velocity_limit: Point
     obs_low: NDArray[np.float32]
     obs_high: NDArray[np.float32]
+    horizon: int | None = None
+
+    @cached_property
+    def end(self) -> int:
+        """Steps after which the env truncates an episode (:attr:`horizon`, or :attr:`n_samples`)."""
+        return self.n_samples if self.horizon is None else self.horizon
 
     @cached_property
     def n_samples(self) -> int:
@@ -317,14 +325,14 @@ def observe(
             np.copyto(phi, s.phi, where=failed)
         if fresh is not False:
             reward[fresh] = 0.0
-        truncated = np.greater(k >= p.n_samples, failed)  # and not failed
+        truncated = np.greater(k >= p.end, failed)  # and not failed
     else:
         if failed:
             reward, phi = -cfg.failure_penalty, s.phi
         else:
             phi = potential(d, cfg)
             reward = 0.0 if fresh else reward_terms(phi, s.phi, effort, cfg)
-        truncated = k >= p.n_samples and not failed
+        truncated = k >= p.end and not failed
     obs = _observation(p, s, k, measured, failed)
     info = _info(p, k, dp, dv, failed)
     state = EpisodeState(
@@ -357,7 +365,7 @@ def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> 
             np.copyto(block, 0.0, where=block != block)
             obs[:6, rows] = block
         return obs
-    ph = p.phase[k] if k < len(p.phase) else phase_features(k, p.cfg)
+    ph = p.phase[k] if k < len(p.phase) else p.phase[-1]  # after 5T: those of 5T (as the batch's clipped take)
     g, s0 = s.target, s.nominal
     obs = np.array([*m, g[0], g[1], g[2], s0[0], s0[1], s0[2], *ph], dtype=np.float32)
     if failed or s.obs_noise:
@@ -375,8 +383,8 @@ def _info(p: EnvParams, k: Any, dp: Any, dv: Any, failed: Any) -> dict[str, Any]
     if isinstance(k, np.ndarray):
         success = within_tolerance(dp, None, cfg.position_tolerance, cfg.velocity_tolerance)
         np.greater(success, failed, out=success)  # and not failed
-        _, steps, times = p.tables
-        values = (dp[:3].T, dp[3:].T, success, steps.take(k, mode="clip"), times.take(k, mode="clip"))
+        _, steps, _ = p.tables
+        values = (dp[:3].T, dp[3:].T, success, steps.take(k, mode="clip"), k * cfg.dt)  # the table's products
         return dict(zip(INFO_KEYS, values))
     success = not failed and within_tolerance(dp, dv, cfg.position_tolerance, cfg.velocity_tolerance)
     step, time = p.clock[k] if k < len(p.clock) else (plan_step(k, p.samples_per_period), k * cfg.dt)

@@ -28,10 +28,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from chainedform._validation import plain
 from chainedform.envs.chained_form import ChainedFormEnv
-from chainedform.envs.episodes import EpisodeOptions
+from chainedform.envs.episodes import RESET_OPTIONS, EpisodeOptions, options_dict
 from chainedform.envs.manipulator import ManipulatorEnv
-from chainedform.envs.rest_to_rest import RestToRestEnv
+from chainedform.envs.rest_to_rest import RestToRestEnv, own_horizon, registered_limit
 from chainedform.envs.task import TaskConfig
 from chainedform.envs.transition import (
     INFO_KEYS,
@@ -98,6 +99,9 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
 
     Args:
         num_envs: number of sub-envs N.
+        max_episode_steps: the time limit (``make_vec`` passes the registered 500, or the ``N``
+            it is given): each sub-env is truncated as a single env made by ``gym.make`` with it
+            (:func:`~chainedform.envs.rest_to_rest.own_horizon`). None: after ``5T / dt``.
         **kwargs: the single env's arguments (``scenario``, ``start``, ``target``, ``T``, ``dt``, ...),
             validated by it; ``render_mode`` must be ``None`` (render a single env instead).
     """
@@ -105,16 +109,27 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     env_class: ClassVar[type[RestToRestEnv]]
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None, **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+            raise ValueError(f"num_envs must be an integer >= 1, got {plain(num_envs)!r}")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, (int, np.integer))
+            or not (max_episode_steps >= 1 or max_episode_steps == -1)
+        ):
+            raise ValueError(f"max_episode_steps must be an integer >= 1, -1 or None, got {plain(max_episode_steps)!r}")
         if kwargs.get("render_mode") is not None:
             raise ValueError(
                 f"render_mode must be None for the vector env, got {kwargs['render_mode']!r}: render a single "
                 "env (gym.make(..., render_mode='rgb_array')) instead"
             )
         env = self.env_class(**kwargs)  # validates the arguments once; read through its public members, not kept
-        self.env_params: EnvParams = env.env_params
+        # the time limit is the vector env's own (make_vec passes the registered one): as a
+        # TimeLimit on the single env made by gym.make, with the same rule (own_horizon)
+        limit = registered_limit(self.env_class.system.env_id) if max_episode_steps is not None else None
+        horizon = own_horizon(env.cfg.n_samples, limit, None if max_episode_steps is None else int(max_episode_steps))
+        self.env_params: EnvParams = replace(env.env_params, horizon=horizon)
+        self.max_episode_steps = max_episode_steps
         self.options: EpisodeOptions = env.options
         self.num_envs = n = int(num_envs)
         self.render_mode = None
@@ -209,7 +224,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         """
         n = self.num_envs
         super().reset(seed=seed if isinstance(seed, int) else None)
-        opts = dict(options or {})
+        opts = options_dict(options, (*RESET_OPTIONS, "reset_mask"))
         mask = opts.pop("reset_mask", None)
         if seed is None:
             seeds: list[int | None] = [None] * n
