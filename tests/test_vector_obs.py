@@ -24,7 +24,7 @@ def test_vector_observations_are_the_callers(env_id):
     mask = np.array([True, False, False, False])
     again, _ = vec.reset(options={"reset_mask": mask})
     np.testing.assert_array_equal(again[1:], kept[1:])  # the sub-envs not reset keep their observation
-    assert again.flags.c_contiguous and again.flags.writeable and again.flags.owndata
+    assert again.flags.writeable and again.flags.owndata and again.shape == (4, 15)
     stepped, *_ = vec.step(np.zeros((4, 2)))
     stepped[:] = -99.0
     again, _ = vec.reset(options={"reset_mask": mask})

@@ -140,7 +140,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         env.close()
         self._u = np.empty((2, n))
         # the last observation, transposed (rows are contiguous); a step makes a new one and hands
-        # out an (N, 15) copy: the caller may keep or edit it, a partial reset reads this one
+        # out an (N, 15) copy (order K: a memcpy, not a transpose) the caller may keep or edit
         self._obs = np.zeros((15, n), dtype=np.float32)
         self._prev_done = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)  # copied for the info's masks
@@ -209,7 +209,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         )
         self._state, self._obs = s, obs
         self._prev_done = terminated | truncated
-        return obs.T.copy(), reward, terminated, truncated, self._info(values, None)  # the caller's to keep
+        return obs.T.copy(order="K"), reward, terminated, truncated, self._info(values, None)  # the caller's
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -282,7 +282,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             obs = self._obs.copy()  # the sub-envs not reset keep their last observation
             obs[:, idx] = obs_part
             self._state, self._obs = s, obs
-        return self._obs.T.copy(), self._info(values, None if mask is None else idx)  # the caller's to keep
+        return self._obs.T.copy(order="K"), self._info(values, None if mask is None else idx)  # the caller's
 
     # ------------------------------------------------------------------ internals
     def _normals(self, k: int, rows: NDArray[np.intp] | None) -> NDArray[np.float64]:
