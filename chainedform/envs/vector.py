@@ -107,7 +107,11 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     """
 
     env_class: ClassVar[type[RestToRestEnv]]
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 50,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None, **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
@@ -118,10 +122,11 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             or not (max_episode_steps >= 1 or max_episode_steps == -1)
         ):
             raise ValueError(f"max_episode_steps must be an integer >= 1, -1 or None, got {plain(max_episode_steps)!r}")
-        if kwargs.get("render_mode") is not None:
+        render_mode = kwargs.pop("render_mode", None)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
-                f"render_mode must be None for the vector env, got {kwargs['render_mode']!r}: render a single "
-                "env (gym.make(..., render_mode='rgb_array')) instead"
+                f"render_mode must be one of {self.metadata['render_modes']} or None for the vector env, got "
+                f"{render_mode!r}"
             )
         env = self.env_class(**kwargs)  # validates the arguments once; read through its public members, not kept
         # the time limit is the vector env's own (make_vec passes the registered one): as a
@@ -132,7 +137,10 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self.max_episode_steps = max_episode_steps
         self.options: EpisodeOptions = env.options
         self.num_envs = n = int(num_envs)
-        self.render_mode = None
+        self.render_mode = render_mode
+        # with rendering: each sub-env's measured positions this episode, and its renderer
+        self._paths: list[list[Any]] | None = None
+        self._renderers: list[Any] | None = None
         self.single_observation_space = env.observation_space
         self.single_action_space = env.action_space
         self.observation_space = batch_space(self.single_observation_space, n)
@@ -209,6 +217,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         )
         self._state, self._obs = s, obs
         self._prev_done = terminated | truncated
+        if self.render_mode is not None:
+            self._trace(None if restarted is None else restarted.tolist())
         return obs.T.copy(order="K"), reward, terminated, truncated, self._info(values, None)  # the caller's
 
     def reset(
@@ -282,7 +292,53 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             obs = self._obs.copy()  # the sub-envs not reset keep their last observation
             obs[:, idx] = obs_part
             self._state, self._obs = s, obs
+        if self.render_mode is not None:
+            self._trace(idx.tolist(), fresh_only=True)
         return self._obs.T.copy(order="K"), self._info(values, None if mask is None else idx)  # the caller's
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> list[NDArray[np.uint8]] | None:
+        """A frame of each sub-env (``rgb_array``), a list of N ``(480, 480, 3)`` arrays, as CartPole's vector env.
+
+        Each is the single env's drawing (:class:`~chainedform.envs.rendering.Renderer`) of that
+        sub-env; Gymnasium's vector ``RecordVideo`` tiles them.
+        """
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._state is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        from chainedform.envs.rendering import Renderer
+
+        views = self.expert_views()
+        if self._renderers is None:
+            self._renderers = [Renderer(v) for v in views]
+        return [r.draw(v) for r, v in zip(self._renderers, views)]
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Release the renderers."""
+        if self._renderers is not None:
+            for r in self._renderers:
+                r.close()
+            self._renderers = None
+
+    def _trace(self, restarted: list[int] | None, fresh_only: bool = False) -> None:
+        """Add the measured positions to the sub-envs' paths; a restarted sub-env's starts anew.
+
+        ``fresh_only``: only the sub-envs ``restarted`` (a partial reset; None: all) changed.
+        """
+        assert self._state is not None
+        pos = self._state.measurement[:3].T.tolist()
+        n = self.num_envs
+        if self._paths is None or (fresh_only and restarted is None) or (restarted is not None and len(restarted) == n):
+            self._paths = [[p] for p in pos]
+            return
+        new = set(restarted or ())
+        for i in range(n):
+            if i in new:
+                self._paths[i] = [pos[i]]
+            elif not fresh_only:
+                self._paths[i].append(pos[i])
 
     # ------------------------------------------------------------------ internals
     def _normals(self, k: int, rows: NDArray[np.intp] | None) -> NDArray[np.float64]:
@@ -374,7 +430,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
 
 
 class ExpertView:
-    """Sub-env ``i`` of a vector env, seen as the single env's expert interface.
+    """Sub-env ``i`` of a vector env, seen as the single env's expert interface (and its renderer's).
 
     Attributes:
         vec: the vector env.
@@ -401,6 +457,17 @@ class ExpertView:
     def params(self) -> Any:
         """The nominal model (the expert's)."""
         return self.vec.params
+
+    @property
+    def env_params(self) -> EnvParams:
+        """The env's parameters."""
+        return self.vec.env_params
+
+    @property
+    def path(self) -> list[Any]:
+        """This sub-env's measured positions this episode (with a ``render_mode``; else empty)."""
+        paths = self.vec._paths
+        return [] if paths is None else paths[self.i]
 
     @property
     def sample_index(self) -> int:
