@@ -151,7 +151,7 @@ class ChainedFormEnv(RestToRestEnv):
     | 3-5   | ξ̇1, ξ̇2, ξ̇3 (measured)           | -20  | 20  |
     | 6-8   | target ξ*                          | -10  | 10  |
     | 9-11  | nominal start (what the expert planned from) | -10 | 10 |
-    | 12    | t / 5T                             | 0    | 1   |
+    | 12    | t / 5T (1 after 5T)                | 0    | 1   |
     | 13-14 | sin ωt, cos ωt, ``ω = 2π/T``        | -1   | 1   |
 
     ## Rewards
@@ -170,8 +170,14 @@ class ChainedFormEnv(RestToRestEnv):
 
     ## Episode End
 
-    Truncated after ``5T / dt`` steps (the plan's horizon; the env counts it, so ``T`` and ``dt``
-    can change). Terminated when the state is non-finite or leaves the observation bounds
+    Truncated by Gymnasium's ``TimeLimit`` after ``max_episode_steps`` steps: registered 500,
+    ``5T / dt`` of the defaults; ``gym.make(id, max_episode_steps=N)`` sets it, also past ``5T``
+    (then the plan is over: plan step 6, the experts' inputs zero, the time features those of
+    ``5T``). With ``T`` or ``dt`` changed, the env ends the episode itself after ``5T / dt`` steps
+    (the task's definition) or ``N``, the earlier; a ``5T / dt`` over 500 needs
+    ``max_episode_steps=5T/dt`` (the env warns). The class constructed directly (no
+    ``gym.make``) ends after ``5T / dt``. The native vector env takes ``max_episode_steps`` with
+    the same rule (``make_vec`` passes it). Terminated when the state is non-finite or leaves the observation bounds
     (``|ξ| > 10`` or ``|ξ̇| > 20``), with ``−failure_penalty``.
     ``info`` at every step: ``position_error`` (ξ − ξ*, 3 values), ``velocity_error`` (ξ̇, 3),
     ``is_success`` (every ``|position error| ≤ position_tolerance`` and ``|velocity error| ≤
@@ -187,13 +193,15 @@ class ChainedFormEnv(RestToRestEnv):
 
     ``start``, ``target`` (3 numbers or ``"random"``), ``scenario`` (see
     :mod:`chainedform.envs.scenarios`; on this env ``theta-error`` perturbs ``ξ2 = tan θ``,
-    ``mismatch`` the input gains), ``T`` (1 s), ``dt`` (0.01 s; ``T`` a whole multiple),
+    ``mismatch`` the input gains), ``T`` (1 s, in ``(0, 100]``), ``dt`` (0.01 s, in
+    ``[1e-4, T]``; ``T`` a whole multiple, ``5T / dt ≤ 100000``; else a ``ValueError`` naming it),
     ``action_bound``, ``velocity_weight``, ``error_floor``, ``effort_weight``,
     ``failure_penalty``, ``position_tolerance``, ``velocity_tolerance``, ``render_mode``.
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version; registered with ``max_episode_steps=500``; ``T``, ``dt`` ranges;
+      time features held at ``5T`` after it.
 
     ## References
 

@@ -163,7 +163,7 @@ class ManipulatorEnv(RestToRestEnv):
     | 3-5   | ẋ, ẏ [m/s], θ̇ [rad/s] (measured)          | -20, -20, -50 | 20, 20, 50 |
     | 6-8   | target χ*                                | as 0-2       | as 0-2      |
     | 9-11  | nominal start (what the expert planned from) | as 0-2   | as 0-2      |
-    | 12    | t / 5T                                   | 0            | 1           |
+    | 12    | t / 5T (1 after 5T)                      | 0            | 1           |
     | 13-14 | sin ωt, cos ωt                           | -1           | 1           |
 
     ## Rewards
@@ -185,7 +185,9 @@ class ManipulatorEnv(RestToRestEnv):
 
     ## Episode End
 
-    Truncated after ``5T / dt`` steps. Terminated, with ``−failure_penalty``, when the state is
+    Truncated as on ``ChainedForm-v0``: by ``TimeLimit`` after ``max_episode_steps`` (500), and
+    with ``T`` or ``dt`` changed by the env after ``5T / dt`` steps too.
+    Terminated, with ``−failure_penalty``, when the state is
     non-finite, leaves the observation bounds, or ``|θ| > theta_limit`` (default 1.4 rad, below
     the singularity π/2). ``info``: ``position_error`` (χ − χ*), ``velocity_error`` (χ̇),
     ``is_success``, ``step``, ``time``, as on ``ChainedForm-v0``.
@@ -198,7 +200,9 @@ class ManipulatorEnv(RestToRestEnv):
     env = gym.make("chainedform/Manipulator-v0", scenario="theta-error:0.1")
     ```
 
-    As ``ChainedForm-v0``, plus ``theta_limit`` (rad, in ``(0, π/2)``) and ``params``, the
+    As ``ChainedForm-v0``, plus ``theta_limit`` (rad, in ``(0, π/2)``; starts and targets are
+    allowed within ``|θ| ≤ min(1.2, theta_limit − 0.1)``, and a limit that excludes the default,
+    given or random start or target is refused in the constructor) and ``params``, the
     *nominal* :class:`~chainedform.dynamics.ManipulatorParams` (``m3, d3, I3``); the ``mismatch``
     scenario makes the true link's ``L_CoP`` differ from it, which moves the point the arm
     controls off the true CoP: the true CoP gets ``δ θ̇²`` extra along the link and
@@ -206,7 +210,7 @@ class ManipulatorEnv(RestToRestEnv):
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version; registered with ``max_episode_steps=500``; ``T``, ``dt`` ranges.
 
     ## References
 

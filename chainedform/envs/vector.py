@@ -85,8 +85,9 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     """N sub-envs of a :class:`~chainedform.envs.rest_to_rest.RestToRestEnv` subclass, as arrays.
 
     Observations ``(N, 15)`` float32, actions ``(N, 2)``, rewards ``(N,)`` float64, ``terminated`` and
-    ``truncated`` ``(N,)`` bool; spaces ``single_observation_space``/``single_action_space`` (those of
-    the single env) batched by :func:`gymnasium.vector.utils.batch_space`. Autoreset ``NEXT_STEP``
+    ``truncated`` ``(N,)`` bool (the observations are the caller's, a copy of the env's buffer);
+    spaces ``single_observation_space``/``single_action_space`` (those of the single env) batched
+    by :func:`gymnasium.vector.utils.batch_space`. Autoreset ``NEXT_STEP``
     (Gymnasium's default): the step after a sub-env's episode ended resets it, ignoring its action,
     with reward 0 and both flags ``False``. ``reset(options={"reset_mask": mask})`` resets only the
     sub-envs of a boolean ``(N,)`` mask (as Gymnasium's ``SyncVectorEnv``).
@@ -103,7 +104,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             it is given): each sub-env is truncated as a single env made by ``gym.make`` with it
             (:func:`~chainedform.envs.rest_to_rest.own_horizon`). None: after ``5T / dt``.
         **kwargs: the single env's arguments (``scenario``, ``start``, ``target``, ``T``, ``dt``, ...),
-            validated by it; ``render_mode`` must be ``None`` (render a single env instead).
+            validated by it; ``render_mode`` ``None`` or ``"rgb_array"`` (:meth:`render`: a list of
+            the sub-envs' frames, which Gymnasium's vector ``RecordVideo`` tiles).
     """
 
     env_class: ClassVar[type[RestToRestEnv]]
