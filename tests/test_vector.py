@@ -131,7 +131,7 @@ def test_invalid_actions_and_arguments():
     with pytest.raises(ValueError, match="scenario"):
         make_vec(IDS[0], 2, scenario="nope")
     with pytest.raises(ValueError, match="render_mode"):
-        make_vec(IDS[0], 2, render_mode="rgb_array")
+        make_vec(IDS[0], 2, render_mode="human")
 
 
 @pytest.mark.parametrize(
