@@ -57,3 +57,19 @@ def steps_per_period(T: float, dt: float) -> int:
     if n < 1 or abs(n * dt - T) > 1e-9 * T:
         raise ValueError(f"period T = {plain(T)} s must be a whole multiple of dt = {plain(dt)} s")
     return n
+
+
+def in_range(name: str, value: Any, low: float, high: float, *, low_open: bool = False, unit: str = "") -> float:
+    """``value`` as a finite float in ``[low, high]`` (``(low, high]`` if ``low_open``), else a ValueError.
+
+    The message names ``name`` and the range (``unit`` follows it).
+    """
+    left = "(" if low_open else "["
+    allowed = f"{left}{low:g}, {high:g}]{unit}"
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number in {allowed}, got {plain(value)}") from None
+    if not (math.isfinite(v) and (v > low if low_open else v >= low) and v <= high):
+        raise ValueError(f"{name} must be a number in {allowed}, got {plain(value)}")
+    return v

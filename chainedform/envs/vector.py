@@ -28,10 +28,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from chainedform._validation import plain
 from chainedform.envs.chained_form import ChainedFormEnv
-from chainedform.envs.episodes import EpisodeOptions
+from chainedform.envs.episodes import RESET_OPTIONS, EpisodeOptions, options_dict
 from chainedform.envs.manipulator import ManipulatorEnv
-from chainedform.envs.rest_to_rest import RestToRestEnv
+from chainedform.envs.rest_to_rest import RestToRestEnv, own_horizon, registered_limit
 from chainedform.envs.task import TaskConfig
 from chainedform.envs.transition import (
     INFO_KEYS,
@@ -84,8 +85,9 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     """N sub-envs of a :class:`~chainedform.envs.rest_to_rest.RestToRestEnv` subclass, as arrays.
 
     Observations ``(N, 15)`` float32, actions ``(N, 2)``, rewards ``(N,)`` float64, ``terminated`` and
-    ``truncated`` ``(N,)`` bool; spaces ``single_observation_space``/``single_action_space`` (those of
-    the single env) batched by :func:`gymnasium.vector.utils.batch_space`. Autoreset ``NEXT_STEP``
+    ``truncated`` ``(N,)`` bool (the observations are the caller's, a copy of the env's buffer);
+    spaces ``single_observation_space``/``single_action_space`` (those of the single env) batched
+    by :func:`gymnasium.vector.utils.batch_space`. Autoreset ``NEXT_STEP``
     (Gymnasium's default): the step after a sub-env's episode ended resets it, ignoring its action,
     with reward 0 and both flags ``False``. ``reset(options={"reset_mask": mask})`` resets only the
     sub-envs of a boolean ``(N,)`` mask (as Gymnasium's ``SyncVectorEnv``).
@@ -98,34 +100,57 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
 
     Args:
         num_envs: number of sub-envs N.
+        max_episode_steps: the time limit (``make_vec`` passes the registered 500, or the ``N``
+            it is given): each sub-env is truncated as a single env made by ``gym.make`` with it
+            (:func:`~chainedform.envs.rest_to_rest.own_horizon`). None: after ``5T / dt``.
         **kwargs: the single env's arguments (``scenario``, ``start``, ``target``, ``T``, ``dt``, ...),
-            validated by it; ``render_mode`` must be ``None`` (render a single env instead).
+            validated by it; ``render_mode`` ``None`` or ``"rgb_array"`` (:meth:`render`: a list of
+            the sub-envs' frames, which Gymnasium's vector ``RecordVideo`` tiles).
     """
 
     env_class: ClassVar[type[RestToRestEnv]]
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 50,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
 
-    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None, **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if kwargs.get("render_mode") is not None:
+            raise ValueError(f"num_envs must be an integer >= 1, got {plain(num_envs)}")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, (int, np.integer))
+            or not (max_episode_steps >= 1 or max_episode_steps == -1)
+        ):
+            raise ValueError(f"max_episode_steps must be an integer >= 1, -1 or None, got {plain(max_episode_steps)}")
+        render_mode = kwargs.pop("render_mode", None)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
-                f"render_mode must be None for the vector env, got {kwargs['render_mode']!r}: render a single "
-                "env (gym.make(..., render_mode='rgb_array')) instead"
+                f"render_mode must be one of {self.metadata['render_modes']} or None for the vector env, got "
+                f"{render_mode!r}"
             )
         env = self.env_class(**kwargs)  # validates the arguments once; read through its public members, not kept
-        self.env_params: EnvParams = env.env_params
+        # the time limit is the vector env's own (make_vec passes the registered one): as a
+        # TimeLimit on the single env made by gym.make, with the same rule (own_horizon)
+        limit = registered_limit(self.env_class.system.env_id) if max_episode_steps is not None else None
+        horizon = own_horizon(env.cfg.n_samples, limit, None if max_episode_steps is None else int(max_episode_steps))
+        self.env_params: EnvParams = replace(env.env_params, horizon=horizon)
+        self.max_episode_steps = max_episode_steps
         self.options: EpisodeOptions = env.options
         self.num_envs = n = int(num_envs)
-        self.render_mode = None
+        self.render_mode = render_mode
+        # with rendering: each sub-env's measured positions this episode, and its renderer
+        self._paths: list[list[Any]] | None = None
+        self._renderers: list[Any] | None = None
         self.single_observation_space = env.observation_space
         self.single_action_space = env.action_space
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
         env.close()
         self._u = np.empty((2, n))
-        # the last observation, transposed (rows are contiguous); a step makes a new one, which it
-        # hands out as its (N, 15) view, so this array is never written once handed out
+        # the last observation, transposed (rows are contiguous); a step makes a new one and hands
+        # out an (N, 15) copy (order K: a memcpy, not a transpose) the caller may keep or edit
         self._obs = np.zeros((15, n), dtype=np.float32)
         self._prev_done = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)  # copied for the info's masks
@@ -194,7 +219,9 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         )
         self._state, self._obs = s, obs
         self._prev_done = terminated | truncated
-        return obs.T, reward, terminated, truncated, self._info(values, None)
+        if self.render_mode is not None:
+            self._trace(None if restarted is None else restarted.tolist())
+        return obs.T.copy(order="K"), reward, terminated, truncated, self._info(values, None)  # the caller's
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -209,7 +236,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         """
         n = self.num_envs
         super().reset(seed=seed if isinstance(seed, int) else None)
-        opts = dict(options or {})
+        opts = options_dict(options, (*RESET_OPTIONS, "reset_mask"))
         mask = opts.pop("reset_mask", None)
         if seed is None:
             seeds: list[int | None] = [None] * n
@@ -267,7 +294,53 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             obs = self._obs.copy()  # the sub-envs not reset keep their last observation
             obs[:, idx] = obs_part
             self._state, self._obs = s, obs
-        return self._obs.T, self._info(values, None if mask is None else idx)
+        if self.render_mode is not None:
+            self._trace(idx.tolist(), fresh_only=True)
+        return self._obs.T.copy(order="K"), self._info(values, None if mask is None else idx)  # the caller's
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> list[NDArray[np.uint8]] | None:
+        """A frame of each sub-env (``rgb_array``), a list of N ``(480, 480, 3)`` arrays, as CartPole's vector env.
+
+        Each is the single env's drawing (:class:`~chainedform.envs.rendering.Renderer`) of that
+        sub-env; Gymnasium's vector ``RecordVideo`` tiles them.
+        """
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._state is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        from chainedform.envs.rendering import Renderer
+
+        views = self.expert_views()
+        if self._renderers is None:
+            self._renderers = [Renderer(v) for v in views]
+        return [r.draw(v) for r, v in zip(self._renderers, views)]
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Release the renderers."""
+        if self._renderers is not None:
+            for r in self._renderers:
+                r.close()
+            self._renderers = None
+
+    def _trace(self, restarted: list[int] | None, fresh_only: bool = False) -> None:
+        """Add the measured positions to the sub-envs' paths; a restarted sub-env's starts anew.
+
+        ``fresh_only``: only the sub-envs ``restarted`` (a partial reset; None: all) changed.
+        """
+        assert self._state is not None
+        pos = self._state.measurement[:3].T.tolist()
+        n = self.num_envs
+        if self._paths is None or (fresh_only and restarted is None) or (restarted is not None and len(restarted) == n):
+            self._paths = [[p] for p in pos]
+            return
+        new = set(restarted or ())
+        for i in range(n):
+            if i in new:
+                self._paths[i] = [pos[i]]
+            elif not fresh_only:
+                self._paths[i].append(pos[i])
 
     # ------------------------------------------------------------------ internals
     def _normals(self, k: int, rows: NDArray[np.intp] | None) -> NDArray[np.float64]:
@@ -359,7 +432,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
 
 
 class ExpertView:
-    """Sub-env ``i`` of a vector env, seen as the single env's expert interface.
+    """Sub-env ``i`` of a vector env, seen as the single env's expert interface (and its renderer's).
 
     Attributes:
         vec: the vector env.
@@ -386,6 +459,17 @@ class ExpertView:
     def params(self) -> Any:
         """The nominal model (the expert's)."""
         return self.vec.params
+
+    @property
+    def env_params(self) -> EnvParams:
+        """The env's parameters."""
+        return self.vec.env_params
+
+    @property
+    def path(self) -> list[Any]:
+        """This sub-env's measured positions this episode (with a ``render_mode``; else empty)."""
+        paths = self.vec._paths
+        return [] if paths is None else paths[self.i]
 
     @property
     def sample_index(self) -> int:
