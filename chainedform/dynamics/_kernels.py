@@ -3,8 +3,11 @@
 The chained form's batch plant step (:func:`~chainedform.dynamics.chained.chained_zoh_rows`) runs
 as a numba loop over the sub-envs that calls the single env's scalar code, ``chained_zoh``,
 compiled: one implementation, the same numbers bit for bit, 2-3x faster than numpy on its rows.
-(A compiled manipulator step and a compiled observation were tried and were slower than numpy:
-scalar ``cos``/``sin``/``log`` against numpy's SIMD ones, and too many memory streams per loop.)
+The manipulator's (:func:`~chainedform.dynamics.manipulator.manipulator_zoh` on rows) is one
+vectorised loop too, with one ``tan`` per plant from numpy instead of scalar ``cos``/``sin`` at the
+four nodes (those made an earlier compiled step slower than numpy's SIMD ones): within rounding of
+the numpy step, 1.5-3x faster. (A compiled observation was tried and was slower than numpy: too
+many memory streams per loop.)
 Numba is optional (``pip install chainedform[fast]``); without it, with the environment variable
 ``CHAINEDFORM_KERNELS=numpy`` (read at import), or after ``set_kernels("numpy")``, numpy runs.
 """
@@ -20,7 +23,7 @@ try:  # optional: the numpy path is complete without it
 except ImportError:  # pragma: no cover
     numba = None
 
-__all__ = ["KERNELS", "jit", "kernels", "set_kernels"]
+__all__ = ["KERNELS", "jit", "jit_inline", "jit_loop", "kernels", "set_kernels"]
 
 KERNELS = ("numba", "numpy")
 """The paths :func:`set_kernels` takes."""
@@ -49,3 +52,21 @@ def jit(f: Callable[..., Any]) -> Callable[..., Any]:
     if numba is None:  # pragma: no cover
         return f
     return numba.njit(cache=True)(f)  # type: ignore[no-any-return]
+
+
+def jit_inline(f: Callable[..., Any]) -> Callable[..., Any]:
+    """As :func:`jit`, inlined into the kernels that call it (so that their loops vectorise)."""
+    if numba is None:  # pragma: no cover
+        return f
+    return numba.njit(cache=True, inline="always")(f)  # type: ignore[no-any-return]
+
+
+def jit_loop(f: Callable[..., Any]) -> Callable[..., Any]:
+    """As :func:`jit`, without the checks for a zero divisor (``f`` has none), which keep a loop scalar.
+
+    With them (numba's default, Python's ``ZeroDivisionError``), LLVM does not vectorise a loop
+    that divides: the manipulator's step runs 3x slower.
+    """
+    if numba is None:  # pragma: no cover
+        return f
+    return numba.njit(cache=True, error_model="numpy")(f)  # type: ignore[no-any-return]
