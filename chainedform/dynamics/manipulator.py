@@ -183,7 +183,8 @@ def manipulator_zoh(
     Returns:
         ``(x, y, θ, ẋ, ẏ, θ̇)`` at ``t + dt``.
     """
-    if any(isinstance(v, np.ndarray) for v in (theta, thetad, a2, dt)):  # θ(s) is an array
+    nd = np.ndarray  # θ(s) is an array? (an or-chain: a generator costs the single env's step 2 µs)
+    if isinstance(theta, nd) or isinstance(thetad, nd) or isinstance(a2, nd) or isinstance(dt, nd):
         if kernels() == "numba" and np.ndim(dt) == 0:
             rows = _zoh_rows(x, y, theta, xd, yd, thetad, a1, a2, float(dt), centripetal)
             if rows is not None:
