@@ -23,6 +23,10 @@ CASES = {
 }
 
 
+NATIVE_GAP = ("known gap: a resumed run on the native vector env (n_envs > 1, as the shipped PPO configs) is not "
+              "yet the uninterrupted one")
+
+
 def _kill_at(monkeypatch, step):
     guard = _sb3.NonFiniteGuard._on_step
 
@@ -41,9 +45,7 @@ def _parameters(path, algo):
 
 @pytest.mark.training
 @pytest.mark.parametrize("algo", [
-    pytest.param(a, marks=pytest.mark.xfail(strict=True, reason="known gap: a resumed run on the native vector env "
-                                            "(n_envs > 1, as the shipped PPO configs) is not yet the uninterrupted one"))
-    if a == "ppo-native-vec" else a
+    pytest.param(a, marks=pytest.mark.xfail(strict=True, reason=NATIVE_GAP)) if a == "ppo-native-vec" else a
     for a in sorted(CASES)
 ])
 def test_resumed_run_equals_the_uninterrupted_one(tmp_path, monkeypatch, algo):
