@@ -15,16 +15,13 @@ CASES = {
     # (overrides, budget, the step at which the run is killed); checkpoints every 32 / 40 steps
     "ppo": ({"policy_kwargs": {"net_arch": [16]}, "n_steps": 16, "batch_size": 16, "n_epochs": 2, "n_envs": 1,
              "eval_freq": 24, "n_eval_episodes": 1, "checkpoint_freq": 32}, 64, 40),
-    # the shipped PPO configs train on the native vector env: its state is pickled with the checkpoint
+    # the shipped PPO configs train on the native vector env: it is pickled with the checkpoint, SB3's
+    # VecEnvWrappers included (their class_attributes are not picklable: _sb3.dumps_vec_env rebuilds them)
     "ppo-native-vec": ({"policy_kwargs": {"net_arch": [16]}, "n_steps": 8, "batch_size": 16, "n_epochs": 2,
                         "n_envs": 2, "eval_freq": 24, "n_eval_episodes": 1, "checkpoint_freq": 32}, 64, 40),
     "sac": ({"policy_kwargs": {"net_arch": [16]}, "learning_starts": 20, "eval_freq": 30, "n_eval_episodes": 1,
              "checkpoint_freq": 40, "buffer_size": 1000, "batch_size": 16}, 100, 55),
 }
-
-
-NATIVE_GAP = ("known gap: a resumed run on the native vector env (n_envs > 1, as the shipped PPO configs) is not "
-              "yet the uninterrupted one")
 
 
 def _kill_at(monkeypatch, step):
@@ -44,10 +41,7 @@ def _parameters(path, algo):
 
 
 @pytest.mark.training
-@pytest.mark.parametrize("algo", [
-    pytest.param(a, marks=pytest.mark.xfail(strict=True, reason=NATIVE_GAP)) if a == "ppo-native-vec" else a
-    for a in sorted(CASES)
-])
+@pytest.mark.parametrize("algo", sorted(CASES))
 def test_resumed_run_equals_the_uninterrupted_one(tmp_path, monkeypatch, algo):
     overrides, budget, kill = CASES[algo]
     algo = algo.split("-")[0]

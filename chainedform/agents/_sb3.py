@@ -272,7 +272,7 @@ class CheckpointLast(BaseCallback):
         state_blob: dict[str, Any] = {"numpy": np.random.get_state(), "torch": torch.get_rng_state(),
                                       "random": random.getstate()}
         try:
-            state_blob["env"] = pickle.dumps(self.model.get_env())
+            state_blob["env"] = dumps_vec_env(self.model.get_env())
         except Exception:  # an env that cannot be pickled: the resumed run starts new episodes
             state_blob["env"] = None
         (tmp / "training_state.pkl").write_bytes(pickle.dumps(state_blob))
@@ -295,7 +295,46 @@ def restore_training_state(model: Any, path: Path) -> Any:
     np.random.set_state(blob["numpy"])
     torch.set_rng_state(blob["torch"])
     random.setstate(blob["random"])
-    return None if blob.get("env") is None else pickle.loads(blob["env"])
+    return None if blob.get("env") is None else loads_vec_env(blob["env"])
+
+
+def dumps_vec_env(venv: Any) -> bytes:
+    """``venv`` pickled, SB3 ``VecEnvWrapper`` chain included.
+
+    A ``VecEnvWrapper`` keeps ``class_attributes`` (its class's members: unpicklable mapping proxies and
+    ABC data); each wrapper is pickled without them and rebuilt by :func:`_rebuild_wrapper`.
+    """
+    import io
+    import pickle
+
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class _Pickler(pickle.Pickler):
+        def reducer_override(self, obj: Any) -> Any:
+            if isinstance(obj, VecEnvWrapper):
+                state = {k: v for k, v in obj.__dict__.items() if k != "class_attributes"}
+                return _rebuild_wrapper, (type(obj), state)
+            return NotImplemented
+
+    buffer = io.BytesIO()
+    _Pickler(buffer).dump(venv)
+    return buffer.getvalue()
+
+
+def _rebuild_wrapper(cls: type, state: dict[str, Any]) -> Any:
+    import inspect
+
+    obj = cls.__new__(cls)
+    obj.__dict__["class_attributes"] = dict(inspect.getmembers(cls))
+    obj.__dict__.update(state)
+    return obj
+
+
+def loads_vec_env(blob: bytes) -> Any:
+    """The ``VecEnv`` pickled by :func:`dumps_vec_env`."""
+    import pickle
+
+    return pickle.loads(blob)
 
 
 class Validation(EvalCallback):
