@@ -241,12 +241,14 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _add_train(subparsers: Any) -> None:
     from chainedform.agents.algos import algo_names
+    from chainedform.agents.residual import BASES, base_names
 
     p = subparsers.add_parser(
         "train",
-        help="train a residual agent on the expert (or one from scratch) with stable-baselines3",
-        description="Train an SB3 agent. By default it learns a residual u = u_expert + s·a on the paper's "
-        "expert; --no-residual learns from scratch on the plain env with the same budget. Hyperparameters: "
+        help="train a residual agent on a base controller (or one from scratch) with stable-baselines3",
+        description="Train an SB3 agent. By default it learns a residual u = clip(u_base + g·s·a) on the paper's "
+        "expert (--base: another base); --no-residual learns from scratch on the plain env with the same budget. "
+        "Hyperparameters: "
         "chainedform/configs/<env>.yaml, overridden by --config. Writes model.zip, model.json (metadata), "
         "best_model.zip, evaluations.npz and checkpoint/ into --out. Training seeds are in [0, 5000).",
     )
@@ -260,6 +262,10 @@ def _add_train(subparsers: Any) -> None:
     p.add_argument("--out", type=Path, metavar="DIR",
                    help="output folder (default runs/<env>_<scenario>_<algo>_<residual|scratch>_s<S>)")
     p.add_argument("--no-residual", action="store_true", help="learn from scratch on the plain env")
+    p.add_argument("--base", choices=base_names(), metavar="BASE",
+                   help="the controller the residual corrects: " + "; ".join(
+                       f"{b.name}: {b.help}" for b in BASES.values()) + " (default: the config's residual_base, "
+                   "else expert)")
     p.add_argument("--force", action="store_true", help="overwrite a run already in --out")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.set_defaults(func=_train)
@@ -269,10 +275,10 @@ def _train(args: argparse.Namespace) -> int:
     from chainedform.agents.training import check_env_id, default_out, train
 
     env_id = check_env_id(args.env)
-    out = args.out or default_out(env_id, args.scenario, args.algo, not args.no_residual, args.seed)
+    out = args.out or default_out(env_id, args.scenario, args.algo, not args.no_residual, args.seed, args.base)
     meta = train(env_id, args.scenario, args.algo, out, timesteps=args.timesteps, seed=args.seed, config=args.config,
                  residual=not args.no_residual, force=args.force, resume=args.resume,
-                 command=[PROG, *sys.argv[1:]])
+                 command=[PROG, *sys.argv[1:]], base=args.base)
     print(f"trained {meta['kind']} {meta['algo']} on {meta['env']}, {meta['scenario']}: "
           f"{meta['timesteps_done']} steps in {meta['wall_time_s']:.0f} s; wrote {out}")
     return 0

@@ -26,6 +26,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from chainedform.agents.residual import BASES, HISTORY_LIMIT
+
 __all__ = ["ALGOS", "COMMON_SCHEMA", "SCHEMAS", "Algo", "Param", "algo_names", "check_config", "get_algo", "load_model",
            "register_algo"]
 
@@ -212,6 +214,8 @@ COMMON_SCHEMA: dict[str, Param] = {
     "theta_aware": Param("bool"),
     "reward": Param("choice", choices=("tracking", "env")),
     "residual_gate": Param("choice", choices=("active", "none")),
+    "residual_base": Param("choice", choices=tuple(BASES)),
+    "residual_history": Param("int", 0, HISTORY_LIMIT),
     "eval_freq": _POS_INT,
     "n_eval_episodes": _POS_INT,
     "checkpoint_freq": _POS_INT,

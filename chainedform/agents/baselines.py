@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from chainedform.agents.expert_policy import ExpertPolicy, ViewPolicy
-from chainedform.controllers.tvlqr import held_input_model, tvlqr_for
+from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
 from chainedform.types import SampledController
 
 __all__ = ["ReplanPolicy", "TVLQRPolicy", "measured_start"]
@@ -87,11 +87,16 @@ class TVLQRPolicy(ViewPolicy):
         check_weights(self.Q, self.R, self.Qf)  # a bad weight is refused here, not at the first step
 
     def _make(self, view: Any) -> SampledController:
-        start = measured_start(view, "tvlqr")
-        cfg = view.cfg
-        expert = view.make_expert(True, start=start)
-        x0 = np.array([*start, 0.0, 0.0, 0.0])
-        return tvlqr_for(
-            expert, x0, held_input_model(view.system.nominal_step), cfg.n_samples, cfg.dt,
+        return self._make_many([view])[0]
+
+    def _make_many(self, views: list[Any]) -> list[SampledController]:
+        """The episodes' TV-LQRs, their references and Riccati recursions batched over ``views``."""
+        starts = [measured_start(v, "tvlqr") for v in views]
+        cfg = views[0].cfg
+        experts = [v.make_expert(True, start=s) for v, s in zip(views, starts, strict=True)]
+        x0 = np.array([[*s, 0.0, 0.0, 0.0] for s in starts])
+        both = tvlqr_for(
+            experts, x0, held_input_model(views[0].system.nominal_step), cfg.n_samples, cfg.dt,
             self.Q, self.R, self.Qf, np.array(cfg.action_low), np.array(cfg.action_high),
         )
+        return [TVLQR(both.x_ref[j], both.u_ref[j], both.gains[j], both.low, both.high) for j in range(len(views))]

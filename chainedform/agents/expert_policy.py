@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -114,6 +114,19 @@ class ViewPolicy:
         """The controller of ``view``'s current episode (called once per episode)."""
         raise NotImplementedError
 
+    def _make_many(self, views: list[Any]) -> list[SampledController]:
+        """The controllers of several views' current episodes (a subclass may build them at once)."""
+        return [self._make(v) for v in views]
+
+    def controllers(self, rows: Sequence[int]) -> list[SampledController]:
+        """The controllers of sub-envs ``rows``' current episodes; the new ones are built together."""
+        stale = [i for i in rows if self.views[i].episode_id != self._episodes[i]]
+        if stale:
+            for i, c in zip(stale, self._make_many([self.views[i] for i in stale]), strict=True):
+                self._controllers[i] = c
+                self._episodes[i] = self.views[i].episode_id
+        return [self._controllers[i] for i in rows]
+
     def controller(self, i: int = 0) -> SampledController:
         """The controller of sub-env ``i``'s current episode."""
         view = self.views[i]
@@ -156,6 +169,8 @@ class ViewPolicy:
             )
         rows = obs[None] if single else obs
         out = np.empty((n, 2))
+        if n > 1 and all(_has_episode(v) for v in self.views):
+            self.controllers(range(n))  # the sub-envs that started an episode, built together
         for i in range(n):
             view = self.views[i]
             if not _has_episode(view):

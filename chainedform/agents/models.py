@@ -14,7 +14,7 @@ from typing import Any
 
 from chainedform.agents.residual import observation_layout
 
-__all__ = ["agent_metadata", "load_agent", "resolve_model", "shipped_agents"]
+__all__ = ["agent_metadata", "load_agent", "model_base", "resolve_model", "shipped_agents"]
 
 
 def shipped_agents() -> list[str]:
@@ -63,7 +63,8 @@ def agent_metadata(path: Path) -> dict[str, Any]:
         zoo = load_zoo_run(path)
         if zoo is not None:
             _, meta, stats = zoo
-            meta["observation_size"] = len(observation_layout()) if meta["kind"] == "residual" else 15
+            history = int(meta.get("history") or 0)
+            meta["observation_size"] = len(observation_layout(history)) if meta["kind"] == "residual" else 15
             meta["vecnormalize"] = None if stats is None else str(stats)
             return meta
         raise ValueError(
@@ -81,13 +82,26 @@ def agent_metadata(path: Path) -> dict[str, Any]:
     return dict(meta)
 
 
-def load_agent(path: str | Path, env_id: str | None = None, kind: str | None = None) -> tuple[Any, dict[str, Any]]:
+def model_base(meta: dict[str, Any]) -> str:
+    """The base a residual model was trained over (older models say only ``theta_aware``)."""
+    base = meta.get("base")
+    if base is not None:
+        return str(base)
+    return "expert-theta" if meta.get("theta_aware") else "expert"
+
+
+def load_agent(
+    path: str | Path, env_id: str | None = None, kind: str | None = None, base: str | None = None
+) -> tuple[Any, dict[str, Any]]:
     """Load an SB3 model written by ``train``, and its metadata, checking it fits.
+
+    The metadata's ``base`` (for a residual) and ``history`` are filled in for older models.
 
     Args:
         path: the ``.zip`` file.
         env_id: the env it must have been trained for (None: any).
         kind: ``"residual"`` or ``"scratch"``, what it must be (None: any).
+        base: for a residual, the base it must have been trained over (None: its own).
 
     Raises:
         ValueError: the file is missing or corrupt, its metadata is missing or belongs to another
@@ -108,10 +122,25 @@ def load_agent(path: str | Path, env_id: str | None = None, kind: str | None = N
         raise ValueError(
             f"model {path} is a {meta['kind']} agent, not {kind}: use the policy spec {meta['kind']}:{path}"
         )
-    expected = len(observation_layout()) if meta["kind"] == "residual" else 15
+    if meta["kind"] == "residual":
+        from chainedform.agents.residual import get_base
+
+        meta["base"] = model_base(meta)
+        meta["history"] = int(meta.get("history") or 0)
+        try:
+            get_base(meta["base"])
+        except ValueError as e:
+            raise ValueError(f"model {path}: its metadata names {e}") from None
+        if base is not None and get_base(base).name != meta["base"]:
+            raise ValueError(
+                f"model {path} is a residual over the base {meta['base']!r}, not {base!r}: a residual corrects the "
+                "base it was trained over, and its observation carries that base's reference and input"
+            )
+    history = int(meta.get("history") or 0)
+    expected = len(observation_layout(history)) if meta["kind"] == "residual" else 15
     layout = meta.get("observation_layout")
     if meta["observation_size"] != expected or (
-        meta["kind"] == "residual" and layout is not None and layout != observation_layout()
+        meta["kind"] == "residual" and layout is not None and layout != observation_layout(history)
     ):
         raise ValueError(
             f"model {path} was trained for an observation layout of size {meta['observation_size']}, but a "

@@ -227,15 +227,39 @@ def _agent(kind: str) -> Callable[[Any, str | None], Runner]:
         assert arg is not None
         env_id = env.spec.id if env.spec is not None else None
         model, meta = load_agent(resolve_model(arg), env_id, kind)
+        normalize = _vecnormalize(meta.get("vecnormalize"))
+        if hasattr(env, "num_envs"):  # a native vector env: one predict for every sub-env
+            return _vector_agent(env, model, meta, normalize)
         if kind == "residual":
             env = ResidualWrapper(
-                env, scale=meta.get("scale"), theta_aware=bool(meta.get("theta_aware", False)),
-                reward=meta.get("reward", "tracking"), gate=meta.get("gate") or "active",
+                env, scale=meta.get("scale"), base=meta["base"], history=meta["history"],
+                reward=meta.get("reward", "tracking"), gate=meta.get("gate"),
             )
-        normalize = _vecnormalize(meta.get("vecnormalize"))
         return Runner(env, lambda o: model.predict(normalize(o), deterministic=True)[0], "", meta)
 
     return build
+
+
+def _vector_agent(vec: Any, model: Any, meta: dict[str, Any], normalize: Callable[[Any], Any]) -> Runner:
+    """An SB3 agent on a native vector env: ``predict`` takes and returns one row per sub-env.
+
+    A residual's runner returns the physical input ``u_base + g ⊙ s ⊙ a`` (what the single-env
+    :class:`~chainedform.agents.residual.ResidualWrapper` sends to its env), its features computed
+    for all sub-envs at once by one :class:`~chainedform.agents.residual.ResidualCore`.
+    """
+    if meta["kind"] != "residual":
+        return Runner(vec, lambda o: model.predict(normalize(o), deterministic=True)[0], "", meta)
+    from chainedform.agents.residual import ResidualCore, check_scale, default_scale
+
+    scale = check_scale(meta.get("scale"), default_scale(vec))
+    core = ResidualCore(vec, meta["base"], meta.get("gate"), scale, meta["history"])
+
+    def predict(obs: Any) -> Any:
+        aug = np.concatenate([obs, core.observe()], axis=1)
+        a = model.predict(normalize(aug), deterministic=True)[0]
+        return core.action(a).copy()
+
+    return Runner(vec, predict, "", meta)
 
 
 def _vecnormalize(path: str | None) -> Callable[[Any], Any]:
@@ -263,8 +287,8 @@ register_policy(PolicyKind(
     "(multiples of the identity) default to the system's",
     _tvlqr, vector=True, options=("Q", "R", "Qf"), check=_check_tvlqr))
 register_policy(PolicyKind(
-    "residual", "a residual agent on the expert: a model written by train, or a shipped agent's name",
-    _agent("residual"), needs_model=True))
+    "residual", "a residual agent on its base controller: a model written by train, or a shipped agent's name",
+    _agent("residual"), needs_model=True, vector=True))
 register_policy(PolicyKind(
     "scratch", "an agent trained from scratch on the plain env: a model file, or a shipped agent's name",
-    _agent("scratch"), needs_model=True))
+    _agent("scratch"), needs_model=True, vector=True))

@@ -1,4 +1,13 @@
-"""Residual RL on top of the paper's expert: ``u = u_expert + g_k ⊙ s ⊙ a``.
+"""Residual RL on top of a base controller: ``u = clip(u_base + g_k ⊙ s ⊙ a)``.
+
+The base is one of :data:`BASES`: the paper's expert (``expert``), its sampled-data-aware variant
+(``expert-theta``), the re-planned expert (``replan``) or time-varying LQR (``tvlqr``, SPEC §6). Each
+carries its own gate (the paper's expert: the step's active input; ``tvlqr``: both inputs) and its
+own reference, which the residual sees. The features, the gate and the reward are computed for all
+sub-envs at once (:class:`ResidualCore`), by the single-env wrapper (one row) and by the vector-env
+wrappers (one row per sub-env) alike.
+
+The rest of this docstring is about the paper's expert as the base.
 
 The agent does not learn the motion, only a correction to the state-transition expert: its action
 ``a ∈ [−1, 1]²`` is scaled per input by ``s``, gated by the plan step (``g_k``, below) and added to
@@ -23,8 +32,8 @@ can buy. Hence the gate ``g_k`` (``gate="active"``: the active input of step k o
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -35,14 +44,21 @@ from chainedform._validation import plain
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
 
 __all__ = [
+    "BASES",
     "DEFAULT_SCALE_FRACTION",
     "ERROR_GAIN",
-    "TRACKING_RATE",
     "GATES",
     "REWARDS",
+    "TRACKING_RATE",
+    "ResidualBase",
+    "ResidualCore",
     "ResidualWrapper",
+    "base_names",
     "default_scale",
+    "get_base",
     "observation_layout",
+    "register_base",
+    "tracking_rewards",
 ]
 
 DEFAULT_SCALE_FRACTION = 0.1
@@ -69,154 +85,380 @@ ERROR_GAIN = 10.0
 (1e-3 … 0.2) are not lost against O(1) features."""
 
 REWARDS = ("tracking", "env")
-"""``tracking``: ``Φ = −log(D_track + δ)`` shaping on the distance to the expert's reference
+"""``tracking``: ``Φ = −log(D_track + δ)`` shaping on the distance to the base's reference
 (aligned with the terminal error at every time, since the reference ends at the target);
 ``env``: the env's own reward (distance to the target, which a discounted learner would
 rather reduce early, off the plan)."""
 
-_BASE = (
+HISTORY_LIMIT = 50
+"""Most past samples a residual observation may carry (``history``)."""
+
+
+# ---------------------------------------------------------------------------------------------- the bases
+@dataclass(frozen=True)
+class ResidualBase:
+    """A base controller a residual can correct.
+
+    Attributes:
+        name: as written (``--base NAME``, the model's metadata ``base``).
+        help: one line.
+        policy: ``env -> ViewPolicy``: the base acting on ``env`` (a single env or a vector env),
+            one controller per sub-env episode.
+        gate: the base's default gate (one of :data:`GATES`).
+        reference: ``(controller, system, params) -> ξ_ref (K + 1, 6)``: the base's reference in ξ.
+    """
+
+    name: str
+    help: str
+    policy: Callable[[Any], Any]
+    gate: str
+    reference: Callable[[Any, Any, Any], NDArray[np.float64]]
+
+
+BASES: dict[str, ResidualBase] = {}
+"""The registered bases by name."""
+
+
+def register_base(base: ResidualBase) -> ResidualBase:
+    """Add ``base`` to :data:`BASES` (once) and return it."""
+    if base.name in BASES and BASES[base.name] is not base:
+        raise ValueError(f"residual base {base.name!r} is registered already")
+    if base.gate not in GATES:
+        raise ValueError(f"base {base.name!r}: gate must be one of {', '.join(GATES)}, got {base.gate!r}")
+    BASES[base.name] = base
+    return base
+
+
+def base_names() -> list[str]:
+    """The registered bases' names."""
+    return list(BASES)
+
+
+def get_base(name: str | ResidualBase) -> ResidualBase:
+    """The base ``name``; an unknown one is a ``ValueError`` listing the allowed."""
+    if isinstance(name, ResidualBase):
+        return name
+    try:
+        return BASES[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown base {plain(name)}: allowed {', '.join(BASES)}") from None
+
+
+def _plan_reference(controller: Any, system: Any, params: Any) -> NDArray[np.float64]:
+    return np.asarray(controller.reference_xi, dtype=np.float64)
+
+
+def _lqr_reference(controller: Any, system: Any, params: Any) -> NDArray[np.float64]:
+    return np.asarray(system.to_chained(controller.x_ref, params), dtype=np.float64)
+
+
+def _expert_policy(theta_aware: bool) -> Callable[[Any], Any]:
+    def make(env: Any) -> Any:
+        from chainedform.agents.expert_policy import ExpertPolicy
+
+        return ExpertPolicy(env, theta_aware=theta_aware)
+
+    return make
+
+
+def _replan_policy(env: Any) -> Any:
+    from chainedform.agents.baselines import ReplanPolicy
+
+    return ReplanPolicy(env)
+
+
+def _tvlqr_policy(env: Any) -> Any:
+    from chainedform.agents.baselines import TVLQRPolicy
+
+    return TVLQRPolicy(env)
+
+
+register_base(ResidualBase("expert", "the paper's expert (planned from the nominal start, PD on the active "
+                           "coordinate)", _expert_policy(False), "active", _plan_reference))
+register_base(ResidualBase("expert-theta", "the sampled-data-aware expert, planned from the nominal start",
+                           _expert_policy(True), "active", _plan_reference))
+register_base(ResidualBase("replan", "the sampled-data-aware expert planned from the measured start",
+                           _replan_policy, "active", _plan_reference))
+register_base(ResidualBase("tvlqr", "time-varying LQR along the re-planned expert's nominal rollout (both inputs)",
+                           _tvlqr_policy, "none", _lqr_reference))
+
+
+def resolve_base(base: str | None, theta_aware: bool = False) -> str:
+    """The base's name: ``base``, or (None) ``expert``/``expert-theta`` as ``theta_aware`` says.
+
+    ``theta_aware`` is the older way of naming ``expert-theta``; with another base it is refused.
+    """
+    if base is None:
+        return "expert-theta" if theta_aware else "expert"
+    name = get_base(base).name
+    if theta_aware and name != "expert-theta":
+        raise ValueError(f"theta_aware=True names the base expert-theta; it cannot be combined with base {name!r}")
+    return name
+
+
+# ---------------------------------------------------------------------------------------------- the layout
+_ENV = (
     ["state[0]", "state[1]", "state[2]", "state[3]", "state[4]", "state[5]"]
     + ["target[0]", "target[1]", "target[2]", "nominal_start[0]", "nominal_start[1]", "nominal_start[2]"]
     + ["t/5T", "sin(wt)", "cos(wt)"]
 )
 
 
-def observation_layout() -> list[str]:
-    """Names of the entries of the residual observation, in order (37 entries)."""
-    return (
-        _BASE
+def observation_layout(history: int = 0) -> list[str]:
+    """Names of the entries of the residual observation, in order (37 entries, and 8 per past sample).
+
+    The same for every base: ``xi_ref`` is the base's reference, ``u_base`` its input.
+    """
+    g = f"{ERROR_GAIN:g}"
+    names = (
+        _ENV
         + [f"xi_ref[{i}]" for i in range(6)]
-        + [f"{ERROR_GAIN:g}*(xi-xi_ref)[{i}]" for i in range(6)]
+        + [f"{g}*(xi-xi_ref)[{i}]" for i in range(6)]
         + ["u_expert[0]/b", "u_expert[1]/b"]
         + [f"step=={i + 1}" for i in range(N_STEPS)]
         + ["tau/T"]
-        + [f"{ERROR_GAIN:g}*e_active", f"{ERROR_GAIN:g}*de_active"]
+        + [f"{g}*e_active", f"{g}*de_active"]
     )
+    for j in range(1, history + 1):
+        names += [f"{g}*(xi-xi_ref)[{i}](k-{j})" for i in range(6)] + [f"u[{i}]/b(k-{j})" for i in range(2)]
+    return names
 
 
 OBS_SIZE = len(observation_layout())
 
 
-def default_scale(env: gym.Env[Any, Any]) -> NDArray[np.float64]:
-    """``s = DEFAULT_SCALE_FRACTION × (high − low) / 2`` per input of ``env``'s action space."""
-    space = env.action_space
+def check_history(history: Any) -> int:
+    """Validate ``history``: an integer in ``[0, HISTORY_LIMIT]``."""
+    if not (isinstance(history, (int, np.integer)) and not isinstance(history, bool) and 0 <= history <= HISTORY_LIMIT):
+        raise ValueError(f"history must be an integer in [0, {HISTORY_LIMIT}], got {plain(history)}")
+    return int(history)
+
+
+def default_scale(env: Any) -> NDArray[np.float64]:
+    """``s = DEFAULT_SCALE_FRACTION × (high − low) / 2`` per input of ``env``'s (single) action space."""
+    space = getattr(env, "single_action_space", None) or env.action_space
     assert isinstance(space, gym.spaces.Box)
     return DEFAULT_SCALE_FRACTION * (space.high.astype(np.float64) - space.low.astype(np.float64)) / 2
 
 
-class _ResidualCore:
-    """What the residual adds for one (sub-)env.
+# ---------------------------------------------------------------------------------------------- the core
+class _Reader:
+    """Reads ``(k (N,), measured (N, 6), episode ids (N,))`` of a list of views at once.
 
-    The expert of the episode, its reference, the features and the tracking distance.
+    The views of one native vector env, in order, are read from its arrays; any other list (single
+    envs of a ``DummyVecEnv``, ...) view by view.
     """
 
-    def __init__(self, view: Any, env: Any, theta_aware: bool, gate: str, scale: NDArray[np.float64]) -> None:
-        self.view = view  # sample_index, measured_state, episode_id, make_expert
-        self.cfg = env.cfg  # the task config of the (single) env: bounds, reward constants
-        self.theta_aware = theta_aware
-        self.gated = gate == "active"
-        self.scale = scale
-        self.u = np.zeros(2)  # the expert's input at the current sample
-        self.g = np.ones(2)  # the gate at the current sample
-        self.d = 0.0  # the tracking distance at the current sample
-        self.half = (np.array(env.cfg.action_high) - np.array(env.cfg.action_low)) / 2
-        self.system, self.params = env.system, env.params
-        self.expert: Any = None
-        self.episode = -2
+    def __init__(self, views: Sequence[Any]) -> None:
+        self.views = list(views)
+        vec = getattr(self.views[0], "vec", None)
+        same = vec is not None and len(self.views) == vec.num_envs and all(
+            getattr(v, "vec", None) is vec and getattr(v, "i", -1) == i for i, v in enumerate(self.views)
+        )
+        self.vec = vec if same else None
 
-    def replan(self) -> None:
-        """Re-plan if the view started a new episode."""
-        if self.view.episode_id != self.episode:
-            self.expert = self.view.make_expert(self.theta_aware)
-            self.episode = self.view.episode_id
-            self.ref = self.expert.reference_xi  # (K + 1, 6), ξ
-            self.step_of = self.expert.plan_steps
-            self.npp = (len(self.ref) - 1) // N_STEPS
+    def __call__(self) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+        vec = self.vec
+        if vec is not None:
+            s = vec.episode_state
+            return np.asarray(vec.sample_index), np.asarray(vec.measured_state), np.array(s.episode_id)
+        k = np.array([v.sample_index for v in self.views], dtype=np.int64)
+        m = np.array([v.measured_state for v in self.views], dtype=np.float64)
+        ids = np.array([v.episode_id for v in self.views], dtype=np.int64)
+        return k, m, ids
 
-    def xi(self, m: Sequence[float]) -> tuple[float, ...]:
-        return tuple(self.system.chained_components(*m[:6], self.params))
+
+class ResidualCore:
+    """What the residual adds, for ``N`` sub-envs at once: the base's input, the features, the gate, ``D``.
+
+    One row per view of ``env`` (a single env: one row). At each :meth:`observe` the base
+    controllers of the sub-envs that started an episode are rebuilt (the base's own policy), and
+    the features of every row are computed by array arithmetic; :meth:`action` turns the residuals
+    into inputs.
+
+    Args:
+        env: the env the base acts on (a chainedform env, a native or sync vector env, an SB3 ``VecEnv``).
+        base: a name of :data:`BASES`.
+        gate: one of :data:`GATES` (None: the base's).
+        scale: ``s`` ``(2,)``.
+        history: past samples in the observation (their tracking errors and applied inputs).
+    """
+
+    def __init__(self, env: Any, base: str, gate: str | None, scale: NDArray[np.float64], history: int = 0) -> None:
+        self.base = get_base(base)
+        self.gate = self.base.gate if gate is None else gate
+        if self.gate not in GATES:
+            raise ValueError(f"gate must be one of {', '.join(GATES)}, got {plain(gate)}")
+        self.history = check_history(history)
+        self.policy = self.base.policy(env)
+        views = self.policy.views
+        self.read = _Reader(views)
+        v0 = views[0]
+        self.cfg, self.system, self.params = v0.cfg, v0.system, v0.params
+        self.n = n = len(views)
+        self.K = K = int(self.cfg.n_samples)
+        self.npp = K // N_STEPS
+        self.scale = np.asarray(scale, dtype=np.float64)
+        self.lo, self.hi = np.array(self.cfg.action_low, dtype=np.float64), np.array(self.cfg.action_high)
+        self.half = (self.hi - self.lo) / 2
+        self.rows = np.arange(n)
+        self.controllers: list[Any] = [None] * n
+        self.episodes = np.full(n, -2, dtype=np.int64)
+        self.ref = np.zeros((n, K + 1, 6))
+        self.u = np.zeros((n, 2))  # the base's input at the current sample
+        self.g = np.ones((n, 2))  # the gate at the current sample
+        self.d = np.zeros(n)  # the tracking distance at the current sample
+        self.e = np.zeros((n, 6))  # the tracking error at the current sample
+        self.applied = np.zeros((n, 2))  # the last input sent (before the env's clipping)
+        self.past = np.zeros((n, self.history, 8))  # (ERROR_GAIN e, u / b) of the last samples, newest first
+
+    @property
+    def size(self) -> int:
+        """Entries the core adds to the env's observation."""
+        return OBS_SIZE - 15 + 8 * self.history
+
+    def _refresh(self, ids: NDArray[np.int64]) -> NDArray[np.intp]:
+        """Rebuild the controllers of the rows whose episode changed; return those rows."""
+        new = np.flatnonzero(ids != self.episodes)
+        if len(new):
+            for i, c in zip(new.tolist(), self.policy.controllers(new.tolist()), strict=True):
+                self.controllers[i] = c
+                self.ref[i] = self.base.reference(c, self.system, self.params)
+        self.episodes[new] = ids[new]
+        return new
+
+    def features(
+        self, k: NDArray[np.int64], m: NDArray[np.float64], rows: NDArray[np.intp] | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+               NDArray[np.float64]]:
+        """``(extra (n, 22), base input (n, 2), D (n,), gate (n, 2), e (n, 6))`` of ``rows``.
+
+        At samples ``k`` ``(n,)`` and measured states ``m`` ``(n, 6)``, with the rows' current controllers
+        and references (no re-planning); the history is not included.
+        """
+        rows = self.rows if rows is None else rows
+        n, K, npp = len(rows), self.K, self.npp
+        kk = np.minimum(k, K)
+        ref = self.ref[rows, kk]
+        xi = np.stack([np.asarray(c, dtype=np.float64) for c in self.system.chained_components(*m.T, self.params)],
+                      axis=-1).reshape(n, 6)
+        e = xi - ref
+        mm = m.tolist()
+        kl = k.tolist()
+        u = np.array([self.controllers[i].input_at(kl[j], mm[j]) for j, i in enumerate(rows.tolist())],
+                     dtype=np.float64).reshape(n, 2)
+        live = k < K
+        step = np.where(live, np.minimum(k // npp, N_STEPS - 1), 0)
+        at = np.arange(n)
+        onehot = np.zeros((n, N_STEPS))
+        onehot[at[live], step[live]] = 1.0
+        i_act = np.asarray(ACTIVE)[step]
+        active = np.stack([e[at, i_act], e[at, 3 + i_act]], axis=1) * live[:, None]
+        phase = np.where(live, (k % npp) / npp, 0.0)
+        extra = np.concatenate([ref, ERROR_GAIN * e, u / self.half, onehot, phase[:, None], ERROR_GAIN * active],
+                               axis=1)
+        sigma = e[:, 3:] + TRACKING_RATE * e[:, :3]
+        d = np.sqrt(np.einsum("ij,ij->i", e[:, :3], e[:, :3]) + self.cfg.velocity_weight
+                    * np.einsum("ij,ij->i", sigma, sigma))
+        if self.gate == "active":
+            g = np.zeros((n, 2))
+            g[at[live], np.asarray(_INPUT_OF_STEP)[step[live]]] = 1.0
+        else:
+            g = np.ones((n, 2))
+        return extra, u, d, g, e
 
     def observe(self) -> NDArray[np.float32]:
-        """Re-plan if needed, then the 22 extra features of the view's current sample.
+        """Re-plan the sub-envs that started an episode, then the extra features of every row ``(N, size)``.
 
-        Keeps the expert's input, the gate and the tracking distance for the next step.
+        Keeps the base's input, the gate, ``D`` and the history for the next step.
         """
-        self.replan()
-        k = self.view.sample_index
-        extra, self.u, self.d = self.features(k, self.view.measured_state)
-        if self.gated:
-            self.g = self.gate(k)
+        k, m, ids = self.read()
+        new = self._refresh(ids)
+        if self.history:
+            past = self.past
+            past[:, 1:] = past[:, :-1].copy()
+            past[:, 0, :6] = ERROR_GAIN * self.e
+            past[:, 0, 6:] = self.applied / self.half
+            past[new] = 0.0
+        extra, self.u, self.d, self.g, self.e = self.features(k, m)
+        if self.history:
+            extra = np.concatenate([extra, self.past.reshape(self.n, -1)], axis=1)
         return extra.astype(np.float32)
 
+    def terminal_features(self, rows: NDArray[np.intp], k: NDArray[np.int64], m: NDArray[np.float64]) -> tuple[
+            NDArray[np.float32], NDArray[np.float64]]:
+        """Features and ``D`` of ended episodes' last observations (before :meth:`observe` re-plans them)."""
+        extra, _, d, _, e = self.features(k, m, rows)
+        if self.history:
+            past = np.concatenate([np.concatenate([ERROR_GAIN * self.e[rows], self.applied[rows] / self.half],
+                                                  axis=1)[:, None], self.past[rows, :-1]], axis=1)
+            extra = np.concatenate([extra, past.reshape(len(rows), -1)], axis=1)
+        return extra.astype(np.float32), d
+
     def action(self, a: Any) -> NDArray[np.float64]:
-        """``u_expert + g ⊙ s ⊙ clip(a, −1, 1)`` for the current sample."""
-        a = np.clip(np.asarray(a, dtype=np.float64).reshape(2), -1.0, 1.0)
-        return self.u + self.g * self.scale * a  # type: ignore[no-any-return]
+        """``u_base + g ⊙ s ⊙ clip(a, −1, 1)`` for every row ``(N, 2)`` (kept as :attr:`applied`)."""
+        a = np.clip(np.asarray(a, dtype=np.float64).reshape(self.n, 2), -1.0, 1.0)
+        self.applied = self.u + self.g * self.scale * a
+        return self.applied
 
-    def gate(self, k: int) -> NDArray[np.float64]:
-        """``g_k``: 1 on the input of step k's active coordinate, 0 elsewhere (all 0 after ``5T``)."""
-        g = np.zeros(2)
-        if k < len(self.step_of):
-            g[_INPUT_OF_STEP[int(self.step_of[k]) - 1]] = 1.0
-        return g
-
-    def features(self, k: int, m: Sequence[float]) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
-        """``(extra observation (22,), expert input (2,), tracking distance)`` at sample ``k``."""
-        K = len(self.step_of)
-        kk = min(k, K)
-        ref = self.ref[kk]
-        e = np.subtract(self.xi(m), ref)
-        u = np.array(self.expert.input_at(k, m), dtype=np.float64)
-        onehot = np.zeros(N_STEPS)
-        active = np.zeros(2)  # the tracking error of the step's active coordinate (what its PD acts on)
-        if k < K:
-            step = int(self.step_of[k])
-            onehot[step - 1] = 1.0
-            i = ACTIVE[step - 1]
-            active[:] = e[i], e[3 + i]
-        phase = (k % self.npp) / self.npp if k < K else 0.0
-        extra = np.concatenate([ref, ERROR_GAIN * e, u / self.half, onehot, [phase], ERROR_GAIN * active])
-        sigma = e[3:] + TRACKING_RATE * e[:3]
-        d = math.sqrt(float(e[:3] @ e[:3]) + self.cfg.velocity_weight * float(sigma @ sigma))
-        return extra, u, d
+    def rewards(self, d_prev: NDArray[np.float64], d: NDArray[np.float64], u: NDArray[np.float64],
+                failed: NDArray[np.bool_]) -> NDArray[np.float64]:
+        """The tracking reward of every row (:func:`tracking_rewards` with this env's task)."""
+        return tracking_rewards(self.cfg, d_prev, d, u, failed)
 
 
+def tracking_rewards(cfg: Any, d_prev: NDArray[np.float64], d: NDArray[np.float64], u: NDArray[np.float64],
+                     failed: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """``log(D_prev + δ) − log(D + δ) − β |clip(u)|² dt`` per row, or ``−failure_penalty`` on a failure."""
+    uc = np.clip(u, cfg.action_low, cfg.action_high)
+    delta = cfg.error_floor
+    with np.errstate(invalid="ignore"):
+        r = np.log(d_prev + delta) - np.log(d + delta) - cfg.effort_weight * np.einsum("ij,ij->i", uc, uc) * cfg.dt
+    r[np.asarray(failed) | ~np.isfinite(d)] = -float(cfg.failure_penalty)
+    return r  # type: ignore[no-any-return]
+
+
+# ---------------------------------------------------------------------------------------------- the wrapper
 class ResidualWrapper(
     gym.Wrapper[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]],
     gym.utils.RecordConstructorArgs,
 ):
-    """A chainedform env whose action is a correction to the expert's.
+    """A chainedform env whose action is a correction to a base controller's.
 
     The law::
 
-        u = clip(u_expert(k, x_k) + g_k ⊙ s ⊙ a, low, high),   a ∈ [−1, 1]²
+        u = clip(u_base(k, x_k) + g_k ⊙ s ⊙ a, low, high),   a ∈ [−1, 1]²
 
-    ``u_expert`` is the paper's sampled-data expert (or the θ-aware variant), planned at every
-    reset from the nominal start, reading the measured state in full precision; ``g_k`` is the
-    gate (see :data:`GATES`).
+    ``u_base`` is the base (:data:`BASES`: by default the paper's sampled-data expert, planned at
+    every reset from the nominal start), reading the measured state in full precision; ``g_k`` is
+    the gate (see :data:`GATES`; by default the base's own).
 
-    Observation (``Box((37,), float32)``, see :func:`observation_layout`): the env's 15 entries;
-    the expert's reference ``ξ_ref[k]`` (6, the sampled plan in ξ coordinates — equal to the
-    state on ChainedForm-v0); the tracking error ``ERROR_GAIN · (ξ − ξ_ref[k])`` (6); the expert's
-    input divided by the action half-range (2); the plan step, one-hot (5, all zero after
-    ``5T``); the phase ``τ/T`` in the step (1); the tracking error of the step's active
-    coordinate and of its velocity, times ``ERROR_GAIN`` (2, zero after ``5T``): what the step's
-    PD acts on, so that a high-gain correction is linear in two entries.
+    Observation (``Box((37 + 8 H,), float32)``, see :func:`observation_layout`): the env's 15
+    entries; the base's reference ``ξ_ref[k]`` (6, in ξ coordinates — equal to the state on
+    ChainedForm-v0); the tracking error ``ERROR_GAIN · (ξ − ξ_ref[k])`` (6); the base's input
+    divided by the action half-range (2); the plan step, one-hot (5, all zero after ``5T``); the
+    phase ``τ/T`` in the step (1); the tracking error of the step's active coordinate and of its
+    velocity, times ``ERROR_GAIN`` (2, zero after ``5T``): what the step's PD acts on, so that a
+    high-gain correction is linear in two entries; with ``history = H``, the tracking errors and
+    the applied inputs ``u / b`` of the ``H`` previous samples (newest first, zero before the
+    episode's start): what a residual needs to see an error of the model's parameters.
 
     Reward (``reward="tracking"``, the default): with ``D = sqrt(|e|² + w_v |ė + λ e|²)`` of the
     tracking error ``e = ξ − ξ_ref`` (λ = :data:`TRACKING_RATE`),
     ``r = log(D_k + δ) − log(D_{k+1} + δ) − β |u|² dt`` (the env's ``δ``,
     ``β``, ``w_v``, failure penalty). After ``5T`` the reference is the target at rest, so the
     undiscounted return is the log of the terminal error, as with the env's reward. ``"env"``
-    passes the env's reward through. ``info`` gains ``expert_action``, ``applied_action``
-    (before the env's clipping) and ``env_reward`` (the env's own reward).
+    passes the env's reward through. ``info`` gains ``expert_action`` (the base's input),
+    ``applied_action`` (before the env's clipping) and ``env_reward`` (the env's own reward).
 
     Args:
         env: a chainedform env (``ChainedForm-v0`` or ``Manipulator-v0``, wrapped or not).
         scale: ``s``, a number or one per input, > 0 (default :func:`default_scale`).
-        theta_aware: on the manipulator, correct the θ-aware expert instead of the paper's law.
+        theta_aware: the older name of ``base="expert-theta"``.
         reward: one of :data:`REWARDS`.
-        gate: one of :data:`GATES`.
+        gate: one of :data:`GATES` (None: the base's own).
+        base: one of :data:`BASES` (None: ``expert``).
+        history: past samples in the observation, ``0 ≤ H ≤ HISTORY_LIMIT``.
     """
 
     def __init__(
@@ -225,72 +467,65 @@ class ResidualWrapper(
         scale: float | Sequence[float] | None = None,
         theta_aware: bool = False,
         reward: str = "tracking",
-        gate: str = "active",
+        gate: str | None = None,
+        base: str | None = None,
+        history: int = 0,
     ) -> None:
         # recorded in env.spec, so that gym.make(env.spec) (and Gymnasium's check_env) rebuilds the wrapper
-        gym.utils.RecordConstructorArgs.__init__(self, scale=scale, theta_aware=theta_aware, reward=reward, gate=gate)
+        gym.utils.RecordConstructorArgs.__init__(self, scale=scale, theta_aware=theta_aware, reward=reward, gate=gate,
+                                                 base=base, history=history)
         gym.Wrapper.__init__(self, env)
-        base = env.unwrapped
         inner: Any = env
         while isinstance(inner, gym.Wrapper):
             if isinstance(inner, ResidualWrapper):
                 raise ValueError("ResidualWrapper: env is residual-wrapped already; wrap the plain env once")
             inner = inner.env
-        if not hasattr(base, "make_expert"):
-            raise ValueError(f"ResidualWrapper needs a chainedform env, got {type(base).__name__}")
+        if not hasattr(env.unwrapped, "make_expert"):
+            raise ValueError(f"ResidualWrapper needs a chainedform env, got {type(env.unwrapped).__name__}")
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {', '.join(REWARDS)}, got {reward!r}")
-        if gate not in GATES:
+        if gate is not None and gate not in GATES:
             raise ValueError(f"gate must be one of {', '.join(GATES)}, got {gate!r}")
-        self.gate = gate
+        self.base = resolve_base(base, theta_aware)
+        self.theta_aware = self.base == "expert-theta"
         self.scale = check_scale(scale, default_scale(env))
-        self.theta_aware = bool(theta_aware)
         self.reward_mode = reward
-        self._core = _ResidualCore(base, base, self.theta_aware, gate, self.scale)
+        self._core = ResidualCore(env.unwrapped, self.base, gate, self.scale, history)
+        self.gate = self._core.gate
+        self.history = self._core.history
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
-        self.observation_space = augmented_space(env.observation_space)
+        self.observation_space = augmented_space(env.observation_space, self._core.size)
 
     def reset(self, **kwargs: Any) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        """Reset the env and re-plan the expert."""
+        """Reset the env and re-plan the base."""
         obs, info = self.env.reset(**kwargs)
-        return np.concatenate([obs, self._core.observe()]), info
+        self._core.applied[:] = 0.0
+        return np.concatenate([obs, self._core.observe()[0]]), info
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        """Apply ``u_expert + g ⊙ s ⊙ clip(action, −1, 1)``; see the class docstring."""
+        """Apply ``u_base + g ⊙ s ⊙ clip(action, −1, 1)``; see the class docstring."""
         core = self._core
         a = np.asarray(action)
         if a.size != 2 or not np.issubdtype(a.dtype, np.number):
             raise ValueError(f"ResidualWrapper.step: action must be 2 numbers (the residual), got shape {a.shape} "
                              f"of {a.dtype}")
-        u_expert, d_prev = core.u, core.d
-        u = core.action(action)
+        u_base, d_prev = core.u[0].copy(), core.d.copy()
+        u = core.action(a)[0].copy()
         obs, reward, terminated, truncated, info = self.env.step(u)
         reward_env = float(reward)
-        out = np.concatenate([obs, core.observe()])
+        out = np.concatenate([obs, core.observe()[0]])
         if self.reward_mode == "tracking":
-            reward = tracking_reward(core.cfg, d_prev, core.d, u, terminated)
+            reward = float(core.rewards(d_prev, core.d, u[None], np.array([terminated]))[0])
         info["env_reward"] = reward_env
-        info["expert_action"] = u_expert
+        info["expert_action"] = u_base
         info["applied_action"] = u
         return out, float(reward), terminated, truncated, info
 
 
-def tracking_reward(cfg: Any, d_prev: float, d: float, u: NDArray[np.float64], failed: bool) -> float:
-    """``log(D_prev + δ) − log(D + δ) − β |u|² dt``, or ``−failure_penalty`` on a failure."""
-    if failed or not math.isfinite(d):
-        return -float(cfg.failure_penalty)
-    lo, hi = cfg.action_low, cfg.action_high
-    u1 = min(max(float(u[0]), lo[0]), hi[0])
-    u2 = min(max(float(u[1]), lo[1]), hi[1])
-    delta = cfg.error_floor
-    return math.log(d_prev + delta) - math.log(d + delta) - cfg.effort_weight * (u1 * u1 + u2 * u2) * cfg.dt
-
-
-def augmented_space(space: gym.Space[Any]) -> gym.spaces.Box:
-    """The residual observation space: ``space`` (the env's 15 entries) and the 20 features."""
+def augmented_space(space: gym.Space[Any], extra: int = OBS_SIZE - 15) -> gym.spaces.Box:
+    """The residual observation space: ``space`` (the env's 15 entries) and ``extra`` unbounded features."""
     assert isinstance(space, gym.spaces.Box)
-    n = OBS_SIZE - space.shape[0]
-    big = np.full(n, np.inf, dtype=np.float32)
+    big = np.full(extra, np.inf, dtype=np.float32)
     return gym.spaces.Box(np.concatenate([space.low, -big]), np.concatenate([space.high, big]), dtype=np.float32)
 
 

@@ -10,33 +10,24 @@ from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
-from chainedform.agents.expert_policy import expert_views
 from chainedform.agents.residual import (
     DEFAULT_SCALE_FRACTION,
     GATES,
     REWARDS,
-    _ResidualCore,
+    ResidualCore,
     augmented_space,
     check_scale,
-    tracking_reward,
+    resolve_base,
 )
 
 __all__ = ["ResidualVecEnv"]
 
 
-def _task_env(view: Any) -> Any:
-    """The object holding ``cfg``, ``system`` and ``params`` for a view.
-
-    The single env itself, or the native vector env of a view (it has all three).
-    """
-    vec = getattr(view, "vec", None)
-    return vec if vec is not None else view
-
-
 class ResidualVecEnv(VecEnvWrapper):
     """:class:`~chainedform.agents.residual.ResidualWrapper` over every sub-env of a ``VecEnv``.
 
-    Same law, observation and reward as the single-env wrapper, sub-env by sub-env; for
+    Same law, observation and reward as the single-env wrapper, computed for all sub-envs at once
+    by one :class:`~chainedform.agents.residual.ResidualCore`; for
     ``NativeVecEnvAdapter(gym.make_vec(..., vectorization_mode="vector_entry_point"))`` and
     ``DummyVecEnv``. An ended episode's ``terminal_observation`` gets its features from that
     observation (float32, as stored) since the sub-env has already been reset, and so does the
@@ -45,9 +36,11 @@ class ResidualVecEnv(VecEnvWrapper):
     Args:
         venv: a VecEnv of chainedform envs (see :func:`~chainedform.agents.expert_views`).
         scale: ``s``, a number or one per input (default: a tenth of the action bound).
-        theta_aware: correct the θ-aware expert.
+        theta_aware: the older name of ``base="expert-theta"``.
         reward: one of :data:`~chainedform.agents.residual.REWARDS`.
-        gate: one of :data:`~chainedform.agents.residual.GATES`.
+        gate: one of :data:`~chainedform.agents.residual.GATES` (None: the base's).
+        base: one of :data:`~chainedform.agents.residual.BASES` (None: ``expert``).
+        history: past samples in the observation.
     """
 
     def __init__(
@@ -56,57 +49,62 @@ class ResidualVecEnv(VecEnvWrapper):
         scale: Any = None,
         theta_aware: bool = False,
         reward: str = "tracking",
-        gate: str = "active",
+        gate: str | None = None,
+        base: str | None = None,
+        history: int = 0,
     ) -> None:
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {', '.join(REWARDS)}, got {reward!r}")
-        if gate not in GATES:
+        if gate is not None and gate not in GATES:
             raise ValueError(f"gate must be one of {', '.join(GATES)}, got {gate!r}")
         space = venv.action_space
         assert isinstance(space, gym.spaces.Box)
         half = (space.high.astype(np.float64) - space.low.astype(np.float64)) / 2
         self.scale = check_scale(scale, DEFAULT_SCALE_FRACTION * half)
         self.reward_mode = reward
-        views = expert_views(venv)
-        self.cores = [_ResidualCore(v, _task_env(v), bool(theta_aware), gate, self.scale) for v in views]
+        self.base = resolve_base(base, theta_aware)
+        self.core = ResidualCore(venv, self.base, gate, self.scale, history)
+        self.gate, self.history = self.core.gate, self.core.history
         super().__init__(
             venv,
-            observation_space=augmented_space(venv.observation_space),
+            observation_space=augmented_space(venv.observation_space, self.core.size),
             action_space=gym.spaces.Box(-1.0, 1.0, (2,), np.float32),
         )
-        self._applied = np.zeros((venv.num_envs, 2))
 
     def reset(self) -> NDArray[np.float32]:
-        """Reset every sub-env and re-plan their experts."""
+        """Reset every sub-env and re-plan their bases."""
         obs = self.venv.reset()
-        return np.stack([np.concatenate([o, c.observe()]) for o, c in zip(obs, self.cores, strict=True)])
+        self.core.applied[:] = 0.0
+        return np.concatenate([obs, self.core.observe()], axis=1)
 
     def step_async(self, actions: np.ndarray) -> None:
-        """Turn the residuals ``(N, 2)`` into the inputs ``u_expert + g ⊙ s ⊙ a`` and send them."""
-        self._prev = [(c.u, c.d, c.view.sample_index) for c in self.cores]
-        self._applied = np.stack([c.action(a) for c, a in zip(self.cores, actions, strict=True)])
-        self.venv.step_async(self._applied)
+        """Turn the residuals ``(N, 2)`` into the inputs ``u_base + g ⊙ s ⊙ a`` and send them."""
+        core = self.core
+        self._prev = (core.u.copy(), core.d.copy(), core.read()[0])
+        self.venv.step_async(core.action(actions).copy())
 
     def step_wait(self) -> VecEnvStepReturn:
         """Step, augment the observations and compute the residual's reward."""
+        core = self.core
         obs, rewards, dones, infos = self.venv.step_wait()
-        out = np.empty((len(obs), self.observation_space.shape[0]), dtype=np.float32)
-        new_rewards = np.array(rewards, dtype=np.float32)
-        for i, core in enumerate(self.cores):
-            u_expert, d_prev, k = self._prev[i]
-            info = infos[i]
+        u_base, d_prev, k = self._prev
+        applied = core.applied.copy()
+        d = np.empty(core.n)
+        failed = np.zeros(core.n, dtype=bool)
+        ended = np.flatnonzero(dones)
+        if len(ended):
+            term = np.stack([infos[i]["terminal_observation"] for i in ended.tolist()])
+            extra, d[ended] = core.terminal_features(ended, k[ended] + 1, term[:, :6].astype(np.float64))
+            for j, i in enumerate(ended.tolist()):
+                infos[i]["terminal_observation"] = np.concatenate([term[j], extra[j]])
+                failed[i] = not infos[i].get("TimeLimit.truncated", False)
+        out = np.concatenate([obs, core.observe()], axis=1)
+        live = ~np.asarray(dones, dtype=bool)
+        d[live] = core.d[live]
+        for i, info in enumerate(infos):
             info["env_reward"] = float(rewards[i])
-            info["expert_action"] = u_expert
-            info["applied_action"] = self._applied[i]
-            failed = False
-            if dones[i]:
-                term = info["terminal_observation"]
-                extra, _, d = core.features(k + 1, term[:6].astype(np.float64).tolist())
-                info["terminal_observation"] = np.concatenate([term, extra.astype(np.float32)])
-                failed = not info.get("TimeLimit.truncated", False)
-            out[i] = np.concatenate([obs[i], core.observe()])
-            if not dones[i]:
-                d = core.d
-            if self.reward_mode == "tracking":
-                new_rewards[i] = tracking_reward(core.cfg, d_prev, d, self._applied[i], failed)
-        return out, new_rewards, dones, infos
+            info["expert_action"] = u_base[i]
+            info["applied_action"] = applied[i]
+        if self.reward_mode == "tracking":
+            rewards = core.rewards(d_prev, d, applied, failed).astype(np.float32)
+        return out, rewards, dones, infos

@@ -41,7 +41,8 @@ NOT_IN_ZOO = {
 }
 """chainedform config keys with no rl-zoo hyperparameter, and where their role goes instead."""
 
-_WRAPPER_KEYS = {"residual_scale": "scale", "theta_aware": "theta_aware", "reward": "reward", "residual_gate": "gate"}
+_WRAPPER_KEYS = {"residual_scale": "scale", "theta_aware": "theta_aware", "reward": "reward", "residual_gate": "gate",
+                 "residual_base": "base", "residual_history": "history"}
 
 
 def residual_env(
@@ -49,7 +50,9 @@ def residual_env(
     scale: Any = None,
     theta_aware: bool = False,
     reward: str = "tracking",
-    gate: str = "active",
+    gate: str | None = None,
+    base: str | None = None,
+    history: int = 0,
 ) -> gym.Env[Any, Any]:
     """rl-zoo's ``env_wrapper`` for a residual agent: a :class:`ResidualWrapper` *under* rl-zoo's Monitor.
 
@@ -66,12 +69,15 @@ def residual_env(
         scale: ``s`` of the residual (see :class:`ResidualWrapper`).
         theta_aware: correct the θ-aware expert.
         reward: the residual's reward, ``"tracking"`` or ``"env"``.
-        gate: ``"active"`` or ``"none"``.
+        gate: ``"active"`` or ``"none"`` (None: the base's).
+        base: the controller the residual corrects (None: ``expert``).
+        history: past samples in the residual's observation.
     """
     from stable_baselines3.common.monitor import Monitor
 
     def wrap(inner: gym.Env[Any, Any]) -> ResidualWrapper:
-        return ResidualWrapper(inner, scale=scale, theta_aware=theta_aware, reward=reward, gate=gate)
+        return ResidualWrapper(inner, scale=scale, theta_aware=theta_aware, reward=reward, gate=gate, base=base,
+                               history=history)
 
     if isinstance(env, Monitor):
         env.env = wrap(env.env)
@@ -224,8 +230,10 @@ def load_zoo_run(path: str | Path) -> tuple[Path, dict[str, Any], Path | None] |
         "scenario": env_kwargs.get("scenario", "nominal"),
         "scale": kwargs.get("scale"),
         "theta_aware": bool(kwargs.get("theta_aware", False)),
+        "base": kwargs.get("base") or ("expert-theta" if kwargs.get("theta_aware") else "expert"),
+        "history": int(kwargs.get("history") or 0),
         "reward": kwargs.get("reward", "tracking"),
-        "gate": kwargs.get("gate", "active"),
+        "gate": kwargs.get("gate"),
         "source": "rl-zoo",
         "rl_zoo_run": str(run),
     }

@@ -39,7 +39,7 @@ import numpy as np
 from chainedform._validation import plain
 from chainedform.agents.algos import ALGOS, Algo, check_config, get_algo
 from chainedform.agents.errors import NonFiniteError
-from chainedform.agents.residual import ResidualWrapper, observation_layout
+from chainedform.agents.residual import ResidualWrapper, observation_layout, resolve_base
 from chainedform.envs import ENV_IDS, get_scenario
 
 __all__ = [
@@ -62,7 +62,10 @@ EXTRA_KEYS = {
     "residual_scale": "s of the residual, a number or a pair (default: residual.default_scale)",
     "theta_aware": "correct the θ-aware expert instead of the paper's law",
     "reward": "residual reward, 'tracking' or 'env'",
-    "residual_gate": "which inputs the residual corrects, 'active' (the step's active input) or 'none' (both)",
+    "residual_gate": "which inputs the residual corrects, 'active' (the step's active input) or 'none' (both); "
+                     "default: the base's",
+    "residual_base": "the controller the residual corrects: expert, expert-theta, replan or tvlqr (default expert)",
+    "residual_history": "past samples (tracking errors and inputs) in the residual's observation (default 0)",
     "eval_freq": "env steps between two validation evaluations",
     "n_eval_episodes": "validation episodes per evaluation",
     "checkpoint_freq": "env steps between two checkpoints",
@@ -151,12 +154,15 @@ def make_env(
     theta_aware: bool = False,
     reward: str = "tracking",
     env_kwargs: dict[str, Any] | None = None,
-    gate: str = "active",
+    gate: str | None = None,
+    base: str | None = None,
+    history: int = 0,
 ) -> gym.Env[Any, Any]:
     """One env of a run: ``gym.make(env_id, scenario=...)``, in a :class:`ResidualWrapper` if ``residual``."""
     env = gym.make(check_env_id(env_id), scenario=scenario, **(env_kwargs or {}))
     if residual:
-        env = ResidualWrapper(env, scale=scale, theta_aware=theta_aware, reward=reward, gate=gate)
+        env = ResidualWrapper(env, scale=scale, theta_aware=theta_aware, reward=reward, gate=gate, base=base,
+                              history=history)
     return env
 
 
@@ -196,19 +202,19 @@ def _standardize_kwargs(env: gym.Env[Any, Any], residual: bool, episodes: int, s
     return {"features_extractor_class": Standardize, "features_extractor_kwargs": {"mean": mean, "std": std}}
 
 
-def _native_venv(
-    env_id: str, scenario: str, n: int, residual: bool, scale: Any, theta_aware: bool, reward: str, gate: str
-) -> Any:
+def _native_venv(run: RunConfig) -> Any:
     """``n`` training sub-envs in the env's native vector env, as an SB3 ``VecEnv`` (with episode stats)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     from chainedform.agents.residual_vec import ResidualVecEnv
     from chainedform.agents.vec_adapter import NativeVecEnvAdapter
 
-    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", scenario=scenario)
+    vec = gym.make_vec(run.env_id, num_envs=run.n_envs, vectorization_mode="vector_entry_point",
+                       scenario=run.scenario)
     venv: Any = NativeVecEnvAdapter(vec)
-    if residual:
-        venv = ResidualVecEnv(venv, scale=scale, theta_aware=theta_aware, reward=reward, gate=gate)
+    if run.residual:
+        venv = ResidualVecEnv(venv, scale=run.scale, reward=run.reward, gate=run.gate, base=run.base,
+                              history=run.history)
     return VecMonitor(venv)
 
 
@@ -238,9 +244,10 @@ class RunConfig:
         progress_bar: show a progress bar.
         command: the command line recorded in the metadata.
         scale: the residual's ``s`` (None: the wrapper's default).
-        theta_aware: correct the θ-aware expert.
+        base: the controller the residual corrects (a name of :data:`~chainedform.agents.residual.BASES`).
+        history: past samples in the residual's observation.
         reward: the residual reward, ``"tracking"`` or ``"env"``.
-        gate: which inputs the residual corrects.
+        gate: which inputs the residual corrects (None: the base's).
         eval_freq: env steps between two validation evaluations.
         n_eval: validation episodes per evaluation.
         checkpoint_freq: env steps between two checkpoints.
@@ -264,9 +271,10 @@ class RunConfig:
     progress_bar: bool
     command: str
     scale: Any
-    theta_aware: bool
+    base: str
+    history: int
     reward: str
-    gate: str
+    gate: str | None
     eval_freq: int
     n_eval: int
     checkpoint_freq: int
@@ -293,6 +301,7 @@ class RunConfig:
         progress_bar: bool = True,
         overrides: dict[str, Any] | None = None,
         command: Sequence[str] | None = None,
+        base: str | None = None,
     ) -> RunConfig:
         """Validate the arguments of :func:`train` and read the config (the shipped YAML, ``config``, ``overrides``).
 
@@ -317,8 +326,16 @@ class RunConfig:
             raise ValueError(f"timesteps must be > 0, got {n_timesteps}")
         scale = cfg.pop("residual_scale", None)
         theta_aware = bool(cfg.pop("theta_aware", False))
+        config_base = cfg.pop("residual_base", None)
+        history = int(cfg.pop("residual_history", 0))
+        if base is not None and theta_aware and base != "expert-theta":
+            theta_aware = False  # --base names the base; the config's theta_aware named the default one
+        base_name = resolve_base(base if base is not None else config_base, theta_aware)
+        if not residual and base is not None:
+            raise ValueError("argument --base: a residual's base; an agent trained from scratch (--no-residual) "
+                             "has none")
         reward = cfg.pop("reward", "tracking")
-        gate = cfg.pop("residual_gate", "active")
+        gate = cfg.pop("residual_gate", None)
         eval_freq = int(cfg.pop("eval_freq", 10_000))
         n_eval = int(cfg.pop("n_eval_episodes", 20))
         checkpoint_freq = int(cfg.pop("checkpoint_freq", 25_000))
@@ -342,7 +359,7 @@ class RunConfig:
             env_id=env_id, scenario=scenario, algo=entry, out=Path(out), n_timesteps=n_timesteps, seed=seed,
             residual=residual, force=force, resume=resume, progress_bar=progress_bar,
             command=" ".join(shlex.quote(c) for c in (command if command is not None else sys.argv)),
-            scale=scale, theta_aware=theta_aware, reward=reward, gate=gate, eval_freq=eval_freq, n_eval=n_eval,
+            scale=scale, base=base_name, history=history, reward=reward, gate=gate, eval_freq=eval_freq, n_eval=n_eval,
             checkpoint_freq=checkpoint_freq, log_std_init=log_std_init, n_envs=n_envs, normalize=normalize,
             normalize_episodes=normalize_episodes, policy=policy, hyperparameters=cfg,
         )
@@ -354,29 +371,31 @@ class RunConfig:
 
     def make_env(self, reward: str | None = None) -> gym.Env[Any, Any]:
         """One env of the run (with the run's residual reward, or ``reward``)."""
-        return make_env(self.env_id, self.scenario, self.residual, self.scale, self.theta_aware,
-                        self.reward if reward is None else reward, gate=self.gate)
+        return make_env(self.env_id, self.scenario, self.residual, self.scale, False,
+                        self.reward if reward is None else reward, gate=self.gate, base=self.base,
+                        history=self.history)
 
 
-def default_out(env_id: str, scenario: str, algo: str, residual: bool, seed: int) -> Path:
+def default_out(env_id: str, scenario: str, algo: str, residual: bool, seed: int, base: str | None = None) -> Path:
     """The run folder ``chainedform train`` writes when no ``--out`` is given.
 
-    ``runs/<env>_<scenario>_<algo>_<residual|scratch>_s<seed>``, ``<env>`` the id without its namespace.
+    ``runs/<env>_<scenario>_<algo>_<residual|scratch>_s<seed>``, ``<env>`` the id without its namespace
+    (``residual-over-<base>`` for a base other than the expert).
     """
-    kind = "residual" if residual else "scratch"
+    kind = "scratch" if not residual else "residual" if base in (None, "expert") else f"residual-over-{base}"
     return Path("runs") / f"{check_env_id(env_id).split('/')[-1]}_{scenario}_{algo}_{kind}_s{seed}"
 
 
 RUN_FILES = ("model.zip", "model.json", "best_model.zip", "best_model.json", "evaluations.npz", "checkpoint", "tb")
 """What a run writes into its folder; ``--force`` removes all of them first (it replaces, it does not merge)."""
 
-IDENTITY_KEYS = ("env", "scenario", "algo", "seed", "kind")
+IDENTITY_KEYS = ("env", "scenario", "algo", "seed", "kind", "base")
 """What a resumed run must share with the run it continues."""
 
 
 def _identity(run: RunConfig) -> dict[str, Any]:
     return {"env": run.env_id, "scenario": run.scenario, "algo": run.algo.name, "seed": run.seed,
-            "kind": "residual" if run.residual else "scratch"}
+            "kind": "residual" if run.residual else "scratch", "base": run.base if run.residual else None}
 
 
 def _prepare_folder(run: RunConfig) -> None:
@@ -447,9 +466,7 @@ def _environments(run: RunConfig) -> tuple[Any, Any, gym.Env[Any, Any]]:
 
         return make
 
-    venv = DummyVecEnv([factory(False)]) if run.n_envs == 1 else _native_venv(
-        run.env_id, run.scenario, run.n_envs, run.residual, run.scale, run.theta_aware, run.reward, run.gate
-    )
+    venv = DummyVecEnv([factory(False)]) if run.n_envs == 1 else _native_venv(run)
     eval_env = DummyVecEnv([factory(True)])
     probe = eval_env.envs[0]
     if run.n_envs > 1:  # the same VecEnv type as the training env, as EvalCallback expects
@@ -506,10 +523,12 @@ def _metadata(run: RunConfig, probe: gym.Env[Any, Any]) -> dict[str, Any]:
         "algo": run.algo.name,
         "kind": "residual" if run.residual else "scratch",
         "observation_size": obs_size,
-        "observation_layout": observation_layout() if run.residual else observation_layout()[:obs_size],
+        "observation_layout": observation_layout(run.history) if run.residual else observation_layout()[:obs_size],
         "scale": np.asarray(probe.get_wrapper_attr("scale")).tolist() if run.residual else None,
-        "theta_aware": run.theta_aware,
-        "gate": run.gate if run.residual else None,
+        "base": run.base if run.residual else None,
+        "history": run.history if run.residual else None,
+        "theta_aware": run.base == "expert-theta",
+        "gate": probe.get_wrapper_attr("gate") if run.residual else None,
         "normalize": run.normalize,
         "reward": run.reward if run.residual else "env",
         "timesteps": run.n_timesteps,
@@ -563,6 +582,7 @@ def train(
     progress_bar: bool = True,
     overrides: dict[str, Any] | None = None,
     command: Sequence[str] | None = None,
+    base: str | None = None,
 ) -> dict[str, Any]:
     """Train one agent and save it in ``out`` (see the module docstring for the files).
 
@@ -583,6 +603,8 @@ def train(
         progress_bar: show a progress bar.
         overrides: hyperparameters applied after ``config`` (tests use ``net_arch=[16]``).
         command: the command line recorded in the metadata.
+        base: the controller the residual corrects, a name of :data:`~chainedform.agents.residual.BASES`
+            (None: the config's ``residual_base``, else ``expert``).
 
     Returns:
         The metadata written to ``out/model.json``.
@@ -594,7 +616,7 @@ def train(
     from chainedform._io import OutputLock
 
     run = RunConfig.from_arguments(env_id, scenario, algo, out, timesteps, seed, config, residual, force, resume,
-                                   progress_bar, overrides, command)
+                                   progress_bar, overrides, command, base)
     if run.out.exists() and not run.out.is_dir():
         raise ValueError(f"argument --out: {run.out} exists and is not a folder")
     with OutputLock(run.out):  # a second run on the same folder is refused, not mixed with this one

@@ -1,0 +1,233 @@
+"""Residuals over any base: the zero-residual identity per base and scenario, the batched features,
+the batched evaluation of SB3 agents, the base recorded in (and checked against) a model's metadata."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import chainedform  # noqa: F401
+from chainedform.agents.evaluation import evaluate_episodes, load_agent, make_runner
+from chainedform.agents.policies import POLICIES
+from chainedform.agents.residual import BASES, ResidualWrapper, get_base, observation_layout
+from chainedform.agents.training import train
+from chainedform.cli import main
+from chainedform.envs import SCENARIOS
+from chainedform.envs.task import OBS_SIZE
+
+MANIPULATOR, CHAINED = "chainedform/Manipulator-v0", "chainedform/ChainedForm-v0"
+COMPOSED = "theta-error+damping+mismatch+noisy"
+TINY_PPO = {"policy_kwargs": {"net_arch": [16]}, "n_steps": 64, "batch_size": 32, "n_epochs": 1, "eval_freq": 10_000,
+            "n_eval_episodes": 1, "checkpoint_freq": 10_000, "log_std_init": -1.0}
+
+
+def _base_episode(env_id, scenario, base, seed):
+    """The base acting alone on the plain env (the policy of the registry of the same name)."""
+    env = gym.make(env_id, scenario=scenario)
+    obs, _ = env.reset(seed=seed)
+    runner = make_runner(base, env)
+    rows, rewards, done = [obs], [], False
+    while not done:
+        obs, r, te, tr, _ = env.step(runner.predict(obs))
+        rows.append(obs)
+        rewards.append(r)
+        done = te or tr
+    return np.array(rows), rewards
+
+
+@pytest.mark.parametrize("base", list(BASES))
+@pytest.mark.parametrize("scenario", [*SCENARIOS, COMPOSED])
+def test_zero_residual_replays_the_base_bit_for_bit(base, scenario):
+    ref, ref_rewards = _base_episode(MANIPULATOR, scenario, base, seed=11)
+    env = ResidualWrapper(gym.make(MANIPULATOR, scenario=scenario), base=base, reward="env")
+    obs, _ = env.reset(seed=11)
+    rows, rewards, done = [obs[:OBS_SIZE]], [], False
+    while not done:
+        obs, r, te, tr, info = env.step(np.zeros(2))
+        assert np.array_equal(info["applied_action"], info["expert_action"])
+        rows.append(obs[:OBS_SIZE])
+        rewards.append(r)
+        done = te or tr
+    assert np.array_equal(np.array(rows), ref)
+    assert rewards == ref_rewards
+
+
+@pytest.mark.parametrize("base", list(BASES))
+def test_zero_residual_on_the_chained_form(base):
+    ref, _ = _base_episode(CHAINED, COMPOSED, base, seed=2)
+    env = ResidualWrapper(gym.make(CHAINED, scenario=COMPOSED), base=base)
+    obs, _ = env.reset(seed=2)
+    rows, done = [obs[:OBS_SIZE]], False
+    while not done:
+        obs, _, te, tr, _ = env.step(np.zeros(2))
+        rows.append(obs[:OBS_SIZE])
+        done = te or tr
+    assert np.array_equal(np.array(rows), ref)
+
+
+def test_the_gate_is_the_bases():
+    env = ResidualWrapper(gym.make(MANIPULATOR, scenario="mismatch"), base="tvlqr", scale=(1.0, 2.0))
+    assert env.gate == "none" and get_base("tvlqr").gate == "none" and get_base("replan").gate == "active"
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([0.5, -0.5]))
+    assert np.allclose(info["applied_action"] - info["expert_action"], [0.5, -1.0], rtol=0, atol=1e-12)
+    gated = ResidualWrapper(gym.make(MANIPULATOR, scenario="mismatch"), base="replan", scale=1.0)
+    gated.reset(seed=0)
+    _, _, _, _, info = gated.step(np.array([0.5, 0.5]))  # step 1: only α2 is the active input
+    assert np.allclose(info["applied_action"] - info["expert_action"], [0.0, 0.5], rtol=0, atol=1e-12)
+
+
+def test_tvlqr_reference_is_the_rollout_in_xi():
+    from chainedform.agents.baselines import TVLQRPolicy
+
+    env = ResidualWrapper(gym.make(MANIPULATOR, scenario="start-error"), base="tvlqr")
+    obs, _ = env.reset(seed=4)
+    plain = gym.make(MANIPULATOR, scenario="start-error")
+    plain.reset(seed=4)
+    lqr = TVLQRPolicy(plain).controller(0)
+    system = plain.unwrapped.system
+    xi_ref = system.to_chained(lqr.x_ref, system.params)
+    names = observation_layout()
+    ref = obs[names.index("xi_ref[0]"):names.index("xi_ref[5]") + 1]
+    np.testing.assert_allclose(ref, xi_ref[0], rtol=1e-6, atol=1e-7)
+    # the measured start is the reference's start: the tracking error starts at zero
+    assert np.allclose(obs[names.index("10*(xi-xi_ref)[0]"):names.index("10*(xi-xi_ref)[5]") + 1], 0, atol=1e-6)
+
+
+@pytest.mark.parametrize("base", list(BASES))
+@pytest.mark.parametrize("history", [0, 2])
+def test_batched_features_equal_the_single_wrapper(base, history):
+    from chainedform.agents.residual_vec import ResidualVecEnv
+    from chainedform.agents.vec_adapter import NativeVecEnvAdapter
+
+    n, scenario = 3, "mismatch+noisy+impulse"
+    vec = gym.make_vec(MANIPULATOR, num_envs=n, vectorization_mode="vector_entry_point", scenario=scenario)
+    venv = ResidualVecEnv(NativeVecEnvAdapter(vec), base=base, history=history)
+    venv.seed(0)
+    obs = venv.reset()
+    singles = [ResidualWrapper(gym.make(MANIPULATOR, scenario=scenario), base=base, history=history)
+               for _ in range(n)]
+    assert obs.shape == (n, len(observation_layout(history)))
+    np.testing.assert_allclose(obs, np.stack([s.reset(seed=i)[0] for i, s in enumerate(singles)]), rtol=0, atol=1e-6)
+    rng = np.random.default_rng(0)
+    for _ in range(520):  # past the end of the first episodes: autoreset, terminal observations, new plans
+        a = rng.uniform(-0.2, 0.2, (n, 2)).astype(np.float32)
+        obs, r, done, infos = venv.step(a)
+        for i, s in enumerate(singles):
+            o, ri, te, tr, info = s.step(a[i])
+            # the native vector env steps by array arithmetic (1e-12 of the single env), which the gains amplify
+            np.testing.assert_allclose(infos[i]["applied_action"], info["applied_action"], rtol=1e-8, atol=1e-9)
+            if te or tr:
+                assert done[i]
+                np.testing.assert_allclose(infos[i]["terminal_observation"], o, rtol=1e-5, atol=1e-5)
+                assert r[i] == pytest.approx(ri, abs=1e-4)
+                o, _ = s.reset()
+            else:
+                assert r[i] == pytest.approx(ri, rel=1e-4, abs=1e-6)
+            np.testing.assert_allclose(obs[i], o, rtol=1e-5, atol=1e-5)
+
+
+def test_bad_base_and_history():
+    with pytest.raises(ValueError, match="unknown base 'lqr': allowed expert, expert-theta, replan, tvlqr"):
+        ResidualWrapper(gym.make(MANIPULATOR), base="lqr")
+    with pytest.raises(ValueError, match="history must be an integer in"):
+        ResidualWrapper(gym.make(MANIPULATOR), history=-1)
+    with pytest.raises(ValueError, match="theta_aware=True names the base expert-theta"):
+        ResidualWrapper(gym.make(MANIPULATOR), base="tvlqr", theta_aware=True)
+
+
+def test_cli_unknown_base_lists_the_allowed(tmp_path, capsys):
+    code = main(["train", "--env", "Manipulator-v0", "--scenario", "mismatch", "--algo", "ppo", "--base", "lqr",
+                 "--out", str(tmp_path / "r")])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "argument --base" in err and "'expert', 'expert-theta', 'replan', 'tvlqr'" in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "r").exists()
+
+
+def test_scratch_has_no_base(tmp_path):
+    with pytest.raises(ValueError, match="argument --base"):
+        train("Manipulator-v0", "mismatch", "ppo", tmp_path / "r", timesteps=64, residual=False, base="tvlqr",
+              progress_bar=False, overrides=TINY_PPO)
+
+
+@pytest.fixture(scope="module")
+def over_tvlqr(tmp_path_factory):
+    """A tiny residual PPO over tvlqr with a history of 2 samples (its actions are not zero: log std −1)."""
+    out = tmp_path_factory.mktemp("over-tvlqr")
+    meta = train("Manipulator-v0", "mismatch", "ppo", out, timesteps=128, base="tvlqr", progress_bar=False,
+                 overrides={**TINY_PPO, "residual_history": 2})
+    return out / "model.zip", meta
+
+
+def test_metadata_records_the_base(over_tvlqr):
+    path, meta = over_tvlqr
+    assert meta["base"] == "tvlqr" and meta["history"] == 2 and meta["gate"] == "none"
+    assert meta["observation_layout"] == observation_layout(2)
+    assert json.loads(path.with_suffix(".json").read_text())["base"] == "tvlqr"
+
+
+def test_save_load_same_actions_with_the_base_rebuilt(over_tvlqr):
+    from chainedform.agents.algos import load_model
+
+    path, _ = over_tvlqr
+    runner = make_runner(f"residual:{path}", gym.make(MANIPULATOR, scenario="mismatch"))
+    wrapped = ResidualWrapper(gym.make(MANIPULATOR, scenario="mismatch"), base="tvlqr", history=2)
+    model = load_model(path, "ppo")
+    o1, _ = runner.env.reset(seed=8)
+    o2, _ = wrapped.reset(seed=8)
+    moved = False
+    for _ in range(120):
+        assert np.array_equal(o1, o2)
+        a1 = runner.predict(o1)
+        a2 = model.predict(o2, deterministic=True)[0]
+        assert np.array_equal(a1, a2)
+        moved |= bool(np.any(a1 != 0))
+        o1, *_ = runner.env.step(a1)
+        o2, *_ = wrapped.step(a2)
+    assert moved  # the test sees a residual that acts, not the base alone
+
+
+def test_a_model_refuses_another_base(over_tvlqr):
+    path, _ = over_tvlqr
+    with pytest.raises(ValueError, match="residual over the base 'tvlqr', not 'expert'"):
+        load_agent(path, base="expert")
+    model, meta = load_agent(path, base="tvlqr")
+    assert meta["base"] == "tvlqr"
+
+
+def test_a_model_whose_layout_does_not_match_says_so(over_tvlqr, tmp_path):
+    import shutil
+
+    path, _ = over_tvlqr
+    shutil.copy(path, tmp_path / "m.zip")
+    meta = json.loads(path.with_suffix(".json").read_text())
+    meta["history"] = 0  # the metadata now disagrees with the model's 53-entry observation
+    (tmp_path / "m.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="observation layout of size 53, but a residual agent of this version sees 37"):
+        load_agent(tmp_path / "m.zip")
+
+
+@pytest.mark.parametrize("scenario", ["mismatch", "noisy"])
+def test_batched_evaluation_equals_the_single_env_path(over_tvlqr, scenario):
+    path, _ = over_tvlqr
+    spec = f"residual:{path}"
+    assert POLICIES["residual"].vector and POLICIES["scratch"].vector
+    single = evaluate_episodes(MANIPULATOR, spec, scenario, 6, seed=321, progress_bar=False, vectorized=False)
+    batched = evaluate_episodes(MANIPULATOR, spec, scenario, 6, seed=321, progress_bar=False)
+    for s, b in zip(single, batched, strict=True):
+        assert s["seed"] == b["seed"] and s["success"] == b["success"] and s["failed"] == b["failed"]
+        # the network's forward pass on 6 rows at once rounds its float32 sums in another order than on one
+        for key in ("terminal_position_error", "terminal_velocity_error", "effort", "return"):
+            assert b[key] == pytest.approx(s[key], rel=1e-5, abs=1e-9), key
+
+
+def test_batched_evaluation_of_a_shipped_scratch_agent():
+    spec = "scratch:manipulator-theta-error-ppo-scratch"
+    single = evaluate_episodes(MANIPULATOR, spec, "theta-error", 4, seed=77, progress_bar=False, vectorized=False)
+    batched = evaluate_episodes(MANIPULATOR, spec, "theta-error", 4, seed=77, progress_bar=False)
+    for s, b in zip(single, batched, strict=True):
+        assert b["terminal_position_error"] == pytest.approx(s["terminal_position_error"], rel=1e-5)
+        assert b["return"] == pytest.approx(s["return"], rel=1e-5)
