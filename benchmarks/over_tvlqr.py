@@ -1,0 +1,121 @@
+"""Residuals over ``tvlqr`` where the model is wrong: train them (seeds × scenarios), evaluate them; prints JSON.
+
+    python benchmarks/over_tvlqr.py train --out runs/over-tvlqr [--timesteps 300000] [--seeds 0 1 2] [--jobs 2]
+    python benchmarks/over_tvlqr.py evaluate --out runs/over-tvlqr [--episodes 100]
+
+``train`` runs ``chainedform train --env Manipulator-v0 --scenario S --algo ppo --base tvlqr --config
+benchmarks/over_tvlqr.yaml --seed s`` for every scenario and seed, ``--jobs`` at a time (each with one
+torch thread), into ``OUT/<scenario>_s<seed>``; a run that exists is skipped (delete it to redo it).
+``evaluate`` scores each run's ``best_model.zip`` (selected on validation episodes 5000 + j) and
+``tvlqr`` on the same ``--episodes`` held-out episodes (seeds 10000 + j, batched on the native vector
+env), and writes ``OUT/over_tvlqr.json``: per run the two medians and the ratio ``tvlqr / residual``
+of the medians with its 95 % percentile-bootstrap interval; per scenario, how many seeds beat
+``tvlqr`` (interval above 1) and the best seed (which ``ship_agent.py`` would ship if it reaches the
+issue's bar: ratio ≥ 2 with the interval above 1, and at least two of three seeds beating ``tvlqr``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+SCENARIOS = ("mismatch", "actuator", "damping", "noisy", "impulse", "theta-error+damping+mismatch+noisy")
+ENV = "Manipulator-v0"
+CONFIG = Path(__file__).with_name("over_tvlqr.yaml")
+
+
+def _folder(out: Path, scenario: str, seed: int) -> Path:
+    return out / f"{scenario.replace('+', '_')}_s{seed}"
+
+
+def train(out: Path, timesteps: int, seeds: list[int], jobs: int, scenarios: list[str]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    todo = [(s, seed) for seed in seeds for s in scenarios if not (_folder(out, s, seed) / "model.json").is_file()]
+
+    def run(item: tuple[str, int]) -> dict:
+        scenario, seed = item
+        folder = _folder(out, scenario, seed)
+        cmd = [sys.executable, "-m", "chainedform", "train", "--env", ENV, "--scenario", scenario, "--algo", "ppo",
+               "--base", "tvlqr", "--config", str(CONFIG), "--seed", str(seed), "--timesteps", str(timesteps),
+               "--out", str(folder), "--force"]
+        start = time.time()
+        with open(out / f"{folder.name}.log", "w") as log:
+            code = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT)
+        row = {"scenario": scenario, "seed": seed, "exit": code, "wall_s": round(time.time() - start, 1)}
+        print(json.dumps(row), flush=True)
+        return row
+
+    with ThreadPoolExecutor(jobs) as pool:
+        list(pool.map(run, todo))
+
+
+def evaluate(out: Path, episodes: int, scenarios: list[str]) -> dict:
+    from chainedform.agents.evaluation import evaluate_episodes
+    from chainedform.agents.statistics import ratio_ci
+
+    report: dict = {"env": ENV, "episodes": episodes, "seed": 10000, "runs": [], "scenarios": {}}
+    for scenario in scenarios:
+        base = evaluate_episodes(ENV, "tvlqr", scenario, episodes, progress_bar=False)
+        e_base = [r["terminal_position_error"] for r in base]
+        rows = []
+        for folder in sorted(out.glob(f"{scenario.replace('+', '_')}_s*")):
+            model = folder / "best_model.zip"
+            if not model.is_file() or not folder.is_dir():
+                continue
+            meta = json.loads((folder / "model.json").read_text()) if (folder / "model.json").is_file() else {}
+            res = evaluate_episodes(ENV, f"residual:{model}", scenario, episodes, progress_bar=False)
+            e = [r["terminal_position_error"] for r in res]
+            ratio = ratio_ci(e_base, e)
+            rows.append({"scenario": scenario, "run": str(folder), "seed": meta.get("seed"),
+                         "wall_time_s": meta.get("wall_time_s"), "timesteps": meta.get("timesteps_done"),
+                         "tvlqr_median": _median(e_base),
+                         "residual_median": _median(e), "ratio": ratio["ratio"], "ci95": ratio["ci95"],
+                         "beats_tvlqr": ratio["ci95"][0] > 1})
+        report["runs"] += rows
+        best = max(rows, key=lambda r: r["ratio"], default=None)
+        report["scenarios"][scenario] = {
+            "tvlqr_median": _median(e_base), "seeds": len(rows),
+            "seeds_beating_tvlqr": sum(r["beats_tvlqr"] for r in rows),
+            "best": best,
+            "meets_bar": best is not None and best["ratio"] >= 2 and best["ci95"][0] > 1
+            and sum(r["beats_tvlqr"] for r in rows) >= 2,
+        }
+        print(json.dumps({"scenario": scenario, **{k: v for k, v in report["scenarios"][scenario].items()
+                                                    if k != "best"}}), flush=True)
+    (out / "over_tvlqr.json").write_text(json.dumps(report, indent=2))
+    return report
+
+
+def _median(values: list[float]) -> float:
+    import numpy as np
+
+    return float(np.median(values))
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    t = sub.add_parser("train")
+    t.add_argument("--out", type=Path, required=True)
+    t.add_argument("--timesteps", type=int, default=300_000)
+    t.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    t.add_argument("--jobs", type=int, default=2)
+    t.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    e = sub.add_parser("evaluate")
+    e.add_argument("--out", type=Path, required=True)
+    e.add_argument("--episodes", type=int, default=100)
+    e.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    args = p.parse_args()
+    if args.cmd == "train":
+        train(args.out, args.timesteps, args.seeds, args.jobs, args.scenarios)
+    else:
+        print(json.dumps(evaluate(args.out, args.episodes, args.scenarios), indent=2))
+
+
+if __name__ == "__main__":
+    main()
