@@ -102,7 +102,7 @@ def main() -> None:
     sub = p.add_subparsers(dest="cmd", required=True)
     t = sub.add_parser("train")
     t.add_argument("--out", type=Path, required=True)
-    t.add_argument("--timesteps", type=int, default=300_000)
+    t.add_argument("--timesteps", type=int, default=100_000)
     t.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     t.add_argument("--jobs", type=int, default=2)
     t.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))

@@ -69,11 +69,14 @@ def test_residual_and_scratch_agents_run_deterministically(agents):
 
 
 def test_a_zero_residual_agent_is_the_expert(agents):
-    # 100 steps, all of the warm-up: the residual is exactly zero, so the episodes are the expert's
+    # 100 steps, all of the warm-up: the residual is exactly zero, so the episodes are the expert's,
+    # on the native vector env (both batched) as on the single env (both one episode at a time)
     spec = f"residual:{agents['Manipulator-v0', True]}"
-    assert evaluate("Manipulator-v0", spec, "theta-error", episodes=3, progress_bar=False) == evaluate(
-        "Manipulator-v0", "expert", "theta-error", episodes=3, progress_bar=False, vectorized=False
-    )
+    for vectorized in (True, False):
+        assert evaluate("Manipulator-v0", spec, "theta-error", episodes=3, progress_bar=False,
+                        vectorized=vectorized) == evaluate(
+            "Manipulator-v0", "expert", "theta-error", episodes=3, progress_bar=False, vectorized=vectorized
+        )
 
 
 def test_missing_model():

@@ -1,0 +1,90 @@
+"""Speed of the residual pipeline against references measured in the same run; prints JSON.
+
+    python benchmarks/bench_residual_speed.py [--timesteps 48000] [--repeats 2] [--episodes 200]
+
+* ``training``: env steps per second of ``chainedform train`` (the shipped PPO block: 16 sub-envs of
+  the native vector env) for a residual over each base and for the same algorithm and config from
+  scratch, alternated ``--repeats`` times; the ratio residual ÷ scratch (the bar: ≥ 0.8).
+* ``evaluation``: the time to evaluate ``--episodes`` held-out episodes of a residual agent (the
+  shipped one, and one over ``tvlqr`` trained here for 16 000 steps) with ``evaluate_episodes``
+  (batched on the native vector env), against the time of 100 000 ``Pendulum-v1`` steps (single env,
+  zero action) in the same process; the ratio (the bar: ≤ 3).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import chainedform  # noqa: F401
+from chainedform.agents.evaluation import evaluate_episodes
+from chainedform.agents.training import train
+
+ENV = "Manipulator-v0"
+QUIET = {"eval_freq": 10**9, "checkpoint_freq": 10**9}
+
+
+def _train_rate(folder: Path, timesteps: int, residual: bool, base: str | None) -> float:
+    start = time.perf_counter()
+    train(ENV, "mismatch", "ppo", folder, timesteps=timesteps, residual=residual, base=base, progress_bar=False,
+          force=True, overrides=QUIET)
+    return timesteps / (time.perf_counter() - start)
+
+
+def _pendulum_seconds(steps: int = 100_000) -> float:
+    env = gym.make("Pendulum-v1")
+    env.reset(seed=0)
+    a = np.zeros(1, dtype=np.float32)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, te, tr, _ = env.step(a)
+        if te or tr:
+            env.reset()
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--timesteps", type=int, default=48_000)
+    p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--bases", nargs="+", default=["expert", "tvlqr"])
+    args = p.parse_args()
+    out: dict = {"env": ENV, "training": {}, "evaluation": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        rates: dict[str, list[float]] = {"scratch": [], **{b: [] for b in args.bases}}
+        for _ in range(args.repeats):
+            for base in args.bases:
+                rates[base].append(_train_rate(root / base, args.timesteps, True, base))
+                rates["scratch"].append(_train_rate(root / "scratch", args.timesteps, False, None))
+        scratch = float(np.median(rates["scratch"]))
+        out["training"] = {
+            "timesteps": args.timesteps, "repeats": args.repeats, "scratch_steps_per_s": scratch,
+            **{f"residual_over_{b}": {"steps_per_s": float(np.median(rates[b])),
+                                      "ratio_to_scratch": float(np.median(rates[b])) / scratch} for b in args.bases},
+            "all": rates,
+        }
+        train(ENV, "mismatch", "ppo", root / "lqr", timesteps=16_000, base="tvlqr", progress_bar=False, force=True,
+              overrides=QUIET)
+        for spec, scenario in (("residual:manipulator-theta-error-ppo", "theta-error"),
+                               (f"residual:{root / 'lqr' / 'model.zip'}", "mismatch")):
+            pend = _pendulum_seconds()
+            start = time.perf_counter()
+            evaluate_episodes(f"chainedform/{ENV}", spec, scenario, args.episodes, progress_bar=False)
+            seconds = time.perf_counter() - start
+            out["evaluation"].append({"policy": spec.split("/")[-1] if "zoo" not in spec else spec,
+                                      "base": "tvlqr" if "lqr" in spec else "expert", "scenario": scenario,
+                                      "episodes": args.episodes, "seconds": seconds,
+                                      "pendulum_100k_steps_seconds": pend, "ratio_to_pendulum": seconds / pend})
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
