@@ -2,6 +2,7 @@
 
     python benchmarks/over_tvlqr.py train --out runs/over-tvlqr [--timesteps 300000] [--seeds 0 1 2] [--jobs 2]
     python benchmarks/over_tvlqr.py evaluate --out runs/over-tvlqr [--episodes 100]
+    python benchmarks/over_tvlqr.py limits [--episodes 100]
 
 ``train`` runs ``chainedform train --env Manipulator-v0 --scenario S --algo ppo --base tvlqr --config
 benchmarks/over_tvlqr.yaml --seed s`` for every scenario and seed, ``--jobs`` at a time (each with one
@@ -91,6 +92,29 @@ def evaluate(out: Path, episodes: int, scenarios: list[str]) -> dict:
     return report
 
 
+LIMITS = {
+    # what is left of each scenario's error when one of its parts is removed (or fixed): how much of tvlqr's
+    # error is noise no state feedback can remove, and how it grows with the model error
+    "mismatch": ["mismatch:-0.2", "mismatch:-0.1", "mismatch:0.1", "mismatch:0.2"],
+    "actuator": ["actuator:0"],            # the 1 % actuator noise alone, no gain error
+    "noisy": ["noisy:0"],                  # the 0.5 % actuator noise alone, no measurement noise
+    "damping": ["damping:0.1", "damping:0.4"],
+}
+
+
+def limits(episodes: int) -> dict:
+    """``tvlqr``'s median error on each scenario and on its parts (:data:`LIMITS`), same held-out episodes."""
+    from chainedform.agents.evaluation import evaluate_episodes
+
+    out: dict = {}
+    for scenario, parts in LIMITS.items():
+        for name in [scenario, *parts]:
+            res = evaluate_episodes(f"chainedform/{ENV}", "tvlqr", name, episodes, progress_bar=False)
+            out[name] = _median([r["terminal_position_error"] for r in res])
+            print(json.dumps({"scenario": name, "tvlqr_median": out[name]}), flush=True)
+    return out
+
+
 def _median(values: list[float]) -> float:
     import numpy as np
 
@@ -110,9 +134,13 @@ def main() -> None:
     e.add_argument("--out", type=Path, required=True)
     e.add_argument("--episodes", type=int, default=100)
     e.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    lim = sub.add_parser("limits")
+    lim.add_argument("--episodes", type=int, default=100)
     args = p.parse_args()
     if args.cmd == "train":
         train(args.out, args.timesteps, args.seeds, args.jobs, args.scenarios)
+    elif args.cmd == "limits":
+        print(json.dumps(limits(args.episodes), indent=2))
     else:
         print(json.dumps(evaluate(args.out, args.episodes, args.scenarios), indent=2))
 
