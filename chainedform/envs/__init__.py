@@ -15,6 +15,7 @@ from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv, 
 from chainedform.systems import System, register_system
 
 __all__ = [
+    "ARM_ENV_ID",
     "ENV_IDS",
     "MAX_EPISODE_STEPS",
     "SCENARIOS",
@@ -36,6 +37,9 @@ MAX_EPISODE_STEPS = N_STEPS * round(TaskConfig.T / TaskConfig.dt)
 """The registered time limit: ``5T / dt`` of the default ``T = 1`` s and ``dt = 0.01`` s, 500 steps."""
 
 ENV_IDS = ("chainedform/ChainedForm-v0", "chainedform/Manipulator-v0")
+ARM_ENV_ID = "chainedform/Arm3Link-v0"
+"""The full arm in MuJoCo (the ``arm`` extra); its module is imported by ``gym.make`` only, so
+``import chainedform`` needs no mujoco."""
 
 
 def register_envs() -> None:
@@ -58,6 +62,10 @@ def register_envs() -> None:
                 vector_entry_point=f"chainedform.envs.vector:{vector}",
                 max_episode_steps=MAX_EPISODE_STEPS,
             )
+    if ARM_ENV_ID not in registry:  # no native vector env: make_vec steps it with vectorization_mode="sync"
+        register(
+            id=ARM_ENV_ID, entry_point="chainedform.envs.arm3link:Arm3LinkEnv", max_episode_steps=MAX_EPISODE_STEPS
+        )
 
 
 def register_system_env(
