@@ -9,7 +9,6 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from chainedform.envs.rest_to_rest import OBS_SIZE
 from chainedform.types import SampledController
 
 __all__ = ["ExpertPolicy", "ViewPolicy", "expert_views"]
@@ -109,6 +108,8 @@ class ViewPolicy:
         self._to_action = action_map(env, type(self).__name__)
         self._controllers: list[Any] = [None] * len(self.views)
         self._episodes: list[int] = [-2] * len(self.views)
+        base = getattr(env, "unwrapped", env)  # the env's own observation (15 entries; 21 on Arm3Link-v0)
+        self._obs_size = getattr(base, "single_observation_space", base.observation_space).shape[-1]
 
     def _make(self, view: Any) -> SampledController:
         """The controller of ``view``'s current episode (called once per episode)."""
@@ -149,9 +150,10 @@ class ViewPolicy:
         obs = np.asarray(observation)
         single = obs.ndim == 1
         n = 1 if single else obs.shape[0]
-        if n != len(self.views) or obs.shape[-1] != OBS_SIZE:
+        size = self._obs_size
+        if n != len(self.views) or obs.shape[-1] != size:
             raise ValueError(
-                f"observation must have shape ({OBS_SIZE},) or ({len(self.views)}, {OBS_SIZE}) for this env, "
+                f"observation must have shape ({size},) or ({len(self.views)}, {size}) for this env, "
                 f"got {obs.shape}"
             )
         rows = obs[None] if single else obs

@@ -289,7 +289,7 @@ def tracking_reward(cfg: Any, d_prev: float, d: float, u: NDArray[np.float64], f
 def augmented_space(space: gym.Space[Any]) -> gym.spaces.Box:
     """The residual observation space: ``space`` (the env's 15 entries) and the 20 features."""
     assert isinstance(space, gym.spaces.Box)
-    n = OBS_SIZE - space.shape[0]
+    n = OBS_SIZE - len(_BASE)  # the features, after however many entries the env has (15; 21 on Arm3Link-v0)
     big = np.full(n, np.inf, dtype=np.float32)
     return gym.spaces.Box(np.concatenate([space.low, -big]), np.concatenate([space.high, big]), dtype=np.float32)
 

@@ -40,7 +40,7 @@ from chainedform._validation import plain
 from chainedform.agents.algos import ALGOS, Algo, check_config, get_algo
 from chainedform.agents.errors import NonFiniteError
 from chainedform.agents.residual import ResidualWrapper, observation_layout
-from chainedform.envs import ENV_IDS, get_scenario
+from chainedform.envs import get_scenario
 
 __all__ = [
     "ALGOS",
@@ -74,8 +74,10 @@ EXTRA_KEYS = {
     "normalize": "standardise the observations with statistics of expert episodes, stored in the model",
     "normalize_episodes": "expert episodes the statistics are taken from (default 10)",
 }
-CONFIG_FILES = {"chainedform/ChainedForm-v0": "chained_form.yaml", "chainedform/Manipulator-v0": "manipulator.yaml"}
-ENV_SHORT = {"chainedform/ChainedForm-v0": "ChainedForm-v0", "chainedform/Manipulator-v0": "Manipulator-v0"}
+CONFIG_FILES = {"chainedform/ChainedForm-v0": "chained_form.yaml", "chainedform/Manipulator-v0": "manipulator.yaml",
+                "chainedform/Arm3Link-v0": "arm3link.yaml"}
+ENV_SHORT = {"chainedform/ChainedForm-v0": "ChainedForm-v0", "chainedform/Manipulator-v0": "Manipulator-v0",
+             "chainedform/Arm3Link-v0": "Arm3Link-v0"}
 
 
 def check_env_id(env_id: str) -> str:
@@ -83,7 +85,7 @@ def check_env_id(env_id: str) -> str:
     for full, short in ENV_SHORT.items():
         if env_id in (full, short):
             return full
-    raise ValueError(f"unknown env {env_id!r}: allowed {', '.join(ENV_IDS)}")
+    raise ValueError(f"unknown env {env_id!r}: allowed {', '.join(ENV_SHORT)}")
 
 
 def load_config(env_id: str, algo: str, path: str | Path | None = None) -> dict[str, Any]:
