@@ -75,6 +75,9 @@ SUPPORTED = ("theta-error", "start-error", "mismatch", "damping", "actuator", "n
 ELBOW_MARGIN = 0.2
 """Starts and targets need ``|sin q2| ≥`` this (joint 3 well inside the reachable annulus)."""
 
+DEFAULT_TIMESTEP = 5e-3
+"""MuJoCo's timestep [s] by default: two RK4 steps per ``dt = 0.01`` (see the env's manual)."""
+
 JOINT_VELOCITY_LIMIT = 50.0
 """Observation bound of the joint rates [rad/s] (they are clipped to it)."""
 
@@ -394,7 +397,7 @@ ARM3LINK = register_system(
         chained_components=_chi_to_xi_components,
         expert=expert,
         # the env binds MuJoCo's timestep and integrator (Arm3LinkEnv.__init__)
-        make_plant=functools.partial(make_plant, timestep=1e-3, dt=0.01, integrator="RK4"),
+        make_plant=functools.partial(make_plant, timestep=DEFAULT_TIMESTEP, dt=0.01, integrator="RK4"),
         plant_step=plant_step,
         true_start=true_start,
         measure=measure,
@@ -466,8 +469,10 @@ class Arm3LinkEnv(RestToRestEnv):
     ``(1.33, 0, 0.78)`` ``q2 = 2.80`` and ``2.57 rad`` (``|sin q2| ≥ 0.33``, the singular
     configurations are ``sin q2 = 0``).
 
-    MuJoCo: timestep 1 ms (``timestep``), RK4, ``dt / timestep`` steps per env step; the MJCF is
-    generated from the parameters (:func:`arm_mjcf`).
+    MuJoCo: timestep 5 ms (``timestep``), RK4, ``dt / timestep`` steps per env step; the MJCF is
+    generated from the parameters (:func:`arm_mjcf`). RK4 at 5 ms follows the reduced model to
+    about 4e-9 over an episode (6e-8 at 10 ms, 6e-12 at 1 ms: ``tests/test_arm3link.py``), far below
+    the 5e-4 that holding the torque over ``dt`` costs the expert; 1 ms costs twice the step time.
 
     ## Action Space
 
@@ -525,7 +530,7 @@ class Arm3LinkEnv(RestToRestEnv):
     ```python
     import gymnasium as gym
     import chainedform
-    env = gym.make("chainedform/Arm3Link-v0", scenario="damping", timestep=1e-3)
+    env = gym.make("chainedform/Arm3Link-v0", scenario="damping", timestep=1e-3)  # finer than the default
     ```
 
     As ``Manipulator-v0`` (``start``, ``target``, ``scenario``, ``T``, ``dt``, ``action_bound``
@@ -558,7 +563,7 @@ class Arm3LinkEnv(RestToRestEnv):
         self,
         *args: Any,
         params: ArmParams = NOMINAL_ARM,
-        timestep: float = 1e-3,
+        timestep: float = DEFAULT_TIMESTEP,
         integrator: str = "RK4",
         **kwargs: Any,
     ) -> None:
