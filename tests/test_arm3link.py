@@ -465,3 +465,12 @@ def test_train_accepts_the_arm(tmp_path):
     assert load_config(ARM, "sac", config)["residual_gate"] == "none"
     meta = train(ARM, "damping", "sac", tmp_path / "run", timesteps=200, seed=0, config=config)
     assert meta["env"] == ARM and (tmp_path / "run" / "model.zip").is_file()
+
+
+@pytest.mark.arm
+def test_evaluate_runs_on_the_arm_without_a_native_vector_env():
+    _mujoco()
+    from chainedform.agents.evaluation import evaluate_episodes
+
+    (result,) = evaluate_episodes(ARM, "replan", "start-error", 1, 10000, progress_bar=False)
+    assert result["terminal_position_error"] < 1e-3

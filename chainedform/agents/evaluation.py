@@ -126,7 +126,8 @@ def evaluate_episodes(
     env_id = check_env_id(env_id)
     kind = POLICIES[parse_policy(spec)[0]]
     name = get_scenario(scenario).name
-    if kind.vector if vectorized is None else vectorized:
+    native = gym.spec(env_id).vector_entry_point is not None  # Arm3Link-v0 has none: its episodes run one by one
+    if (kind.vector and native) if vectorized is None else vectorized:
         if not kind.vector:
             raise ValueError(f"policy {spec!r} does not act on a vector env: pass vectorized=False")
         out: list[dict[str, Any]] = []
