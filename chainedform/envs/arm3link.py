@@ -117,28 +117,33 @@ def arm_mjcf(
   <option timestep="{timestep!r}" integrator="{integrator}" gravity="0 0 0">
     <flag contact="disable" constraint="{constraint}"/>
   </option>
-  <visual><global offwidth="640" offheight="640"/></visual>
+  <visual><global offwidth="640" offheight="640"/><headlight ambient="0.25 0.25 0.25" diffuse="0.5 0.5 0.5"/></visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.8 0.8 0.8" rgb2="0.7 0.72 0.76" width="64"
+             height="64"/>
+    <material name="grid" texture="grid" texrepeat="12 12"/>
+  </asset>
   <default><geom contype="0" conaffinity="0"/></default>
   <worldbody>
-    <light pos="0 0 8" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="6 6 0.1" pos="0 0 -0.2" rgba="0.93 0.93 0.93 1"/>
-    <camera name="top" pos="1.2 0.4 10" xyaxes="1 0 0 0 1 0" fovy="45"/>
-    <site name="target_cop" type="sphere" size="0.07" rgba="0.2 0.7 0.2 0.5"/>
-    <site name="target_link" type="capsule" size="0.04 0.2" rgba="0.2 0.7 0.2 0.35"/>
-    <geom name="base" type="cylinder" size="0.15 0.05" rgba="0.2 0.2 0.2 1"/>
+    <light pos="0 0 8" dir="0 0 -1" directional="true" diffuse="0.4 0.4 0.4"/>
+    <geom name="floor" type="plane" size="6 6 0.1" pos="0 0 -0.2" material="grid"/>
+    <camera name="top" pos="1.6 0.0 7" xyaxes="1 0 0 0 1 0" fovy="45"/>
+    <site name="target_cop" type="sphere" size="0.1" rgba="0.1 0.75 0.2 0.7"/>
+    <site name="target_link" type="capsule" size="0.06 0.2" rgba="0.1 0.75 0.2 0.5"/>
+    <geom name="base" type="cylinder" size="0.2 0.05" rgba="0.2 0.2 0.2 1"/>
     <body name="link1">
       <joint name="joint1" type="hinge" axis="0 0 1"/>
       {inertial(params.c1, params.m1, params.I1)}
-      <geom type="capsule" fromto="0 0 0 {params.l1!r} 0 0" size="0.06" rgba="0.45 0.45 0.5 1"/>
+      <geom type="capsule" fromto="0 0 0 {params.l1!r} 0 0" size="0.1" rgba="0.4 0.42 0.5 1"/>
       <body name="link2" pos="{params.l1!r} 0 0">
         <joint name="joint2" type="hinge" axis="0 0 1"/>
         {inertial(params.c2, params.m2, params.I2)}
-        <geom type="capsule" fromto="0 0 0 {params.l2!r} 0 0" size="0.05" rgba="0.55 0.55 0.6 1"/>
+        <geom type="capsule" fromto="0 0 0 {params.l2!r} 0 0" size="0.08" rgba="0.55 0.57 0.65 1"/>
         <body name="link3" pos="{params.l2!r} 0 0">
           <joint name="joint3" type="hinge" axis="0 0 1" damping="{damping3!r}" frictionloss="{friction3!r}"/>
           {inertial(p3.d3, p3.m3, p3.I3)}
-          <geom type="capsule" fromto="0 0 0 {1.25 * L!r} 0 0" size="0.035" rgba="0.3 0.4 0.8 1"/>
-          <site name="cop" type="sphere" pos="{L!r} 0 0" size="0.05" rgba="0.85 0.15 0.15 1"/>
+          <geom type="capsule" fromto="0 0 0 {1.25 * L!r} 0 0" size="0.06" rgba="0.2 0.35 0.85 1"/>
+          <site name="cop" type="sphere" pos="{L!r} 0 0.05" size="0.08" rgba="0.85 0.15 0.15 1"/>
         </body>
       </body>
     </body>
@@ -689,18 +694,13 @@ class Arm3LinkEnv(RestToRestEnv):
         g = self.target
         L = self.params.L_cop
         c, s = math.cos(g[2]), math.sin(g[2])
-        model.site_pos[model.site("target_cop").id] = (g[0], g[1], 0.05)
-        j3 = (g[0] - L * c, g[1] - L * s)
-        tl = model.site("target_link").id
-        model.site_pos[tl] = ((j3[0] + g[0]) / 2 + 0.125 * L * c, (j3[1] + g[1]) / 2 + 0.125 * L * s, 0.05)
-        model.site_size[tl] = (0.04, 0.625 * L, 0.0)
-        half = g[2] / 2  # a capsule along z turned onto the link's direction: about y by π/2, then about z by θ
-        qz = np.array([math.cos(half), 0.0, 0.0, math.sin(half)])
-        qy = np.array([math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])
-        quat = np.empty(4)
-        mujoco.mju_mulQuat(quat, qz, qy)
-        model.site_quat[tl] = quat
         mujoco.mj_forward(model, data)
+        # the target's ghost: sites of the (static) world body, posed in the data after mj_forward
+        data.site_xpos[model.site("target_cop").id] = (g[0], g[1], 0.05)
+        tl = model.site("target_link").id
+        data.site_xpos[tl] = (g[0] - 0.375 * L * c, g[1] - 0.375 * L * s, 0.05)  # the link, joint 3 to past the CoP
+        model.site_size[tl] = (0.06, 0.625 * L, 0.0)
+        data.site_xmat[tl] = (0.0, -s, c, 0.0, c, s, -1.0, 0.0, 0.0)  # its local z along (cos θ, sin θ, 0)
         renderer.update_scene(data, camera="top")
         return renderer.render()  # type: ignore[no-any-return]
 
@@ -734,8 +734,8 @@ class ArmRenderer(Renderer):
 
     def _static(self, env: Any, path: NDArray[np.float64]) -> None:
         a = self.arm_params
-        reach = a.l1 + a.l2 + a.L_cop
-        corners = np.array([[-0.3, -reach * 0.3, 0.0], [reach, reach * 0.75, 0.0]])
+        reach = a.l1 + a.l2 + a.L_cop  # the box: the base, the path and the elbow's swing below it
+        corners = np.array([[-0.1 * reach, -0.5 * reach, 0.0], [0.9 * reach, 0.5 * reach, 0.0]])
         super()._static(env, np.vstack([np.asarray(path, dtype=float)[:, :3], corners]))
         self.title.set_text("Arm3Link-v0: the arm (matplotlib), joint 3 o, CoP ×")
         self.fig.canvas.draw()
