@@ -474,3 +474,36 @@ def test_evaluate_runs_on_the_arm_without_a_native_vector_env():
 
     (result,) = evaluate_episodes(ARM, "replan", "start-error", 1, 10000, progress_bar=False)
     assert result["terminal_position_error"] < 1e-3
+
+
+@pytest.mark.arm
+def test_the_linearised_model_is_the_envs_own_arm():
+    """tvlqr's model (the env's ``system.nominal_step``) is the closed-form arm of the env's params,
+    and its held-torque step agrees with MuJoCo's."""
+    _mujoco()
+    params = ArmParams(l1=2.2, l2=1.9, m1=1.5, I1=0.6)
+    env = gym.make(ARM, params=params, timestep=1e-3)
+    obs, _ = env.reset(seed=0)
+    model = env.unwrapped.system.nominal_step
+    chi = np.array(env.unwrapped.measured_state)
+    for tau in ([10.0, -4.0], [-20.0, 7.0], [3.0, 3.0]):
+        expected = model(chi, np.array(tau), 0.01)
+        env.step(np.array(tau, np.float32))
+        chi = np.array(env.unwrapped.measured_state)
+        np.testing.assert_allclose(chi, expected, atol=1e-9)
+    J = model.jacobian(chi, np.array([1.0, 2.0]), 0.01)
+    assert J.shape == (6, 8) and np.all(np.isfinite(J))
+
+
+@pytest.mark.arm
+def test_the_expert_on_a_sync_vector_env_of_arms():
+    _mujoco()
+    from chainedform.agents.expert_policy import ExpertPolicy
+
+    vec = gym.make_vec(ARM, 2, vectorization_mode="sync")
+    obs, _ = vec.reset(seed=[0, 1])
+    policy = ExpertPolicy(vec, theta_aware=True)
+    for _ in range(500):
+        obs, _, terminated, truncated, info = vec.step(policy.predict(obs)[0])
+    assert obs.shape == (2, 21) and truncated.all() and not terminated.any()
+    assert np.abs(info["position_error"]).max() < 1e-3

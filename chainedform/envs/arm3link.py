@@ -331,32 +331,37 @@ def expert(
 
 
 # ---------------------------------------------------------------------------------------------- nominal model
-def _step(x: Any, u: Any, dt: float) -> NDArray[np.float64]:
-    return arm_step_chi(x, u, dt, NOMINAL_ARM)
+@functools.lru_cache(maxsize=16)
+def arm_hold(params: ArmParams) -> HeldInputModel:
+    """The arm ``params`` under a held torque, in χ coordinates, with central-difference Jacobians.
+
+    The step is :func:`~chainedform.dynamics.arm3link.arm_step_chi` (RK4 substeps of the closed-form
+    dynamics), on floats :func:`~chainedform.dynamics.arm3link.arm_step_components`; the Jacobian
+    ``[∂F/∂x | ∂F/∂u]`` ``(..., 6, 8)`` by central differences of relative step 1e-6.
+    """
+
+    def step(x: Any, u: Any, dt: float) -> NDArray[np.float64]:
+        return arm_step_chi(x, u, dt, params)
+
+    def components(*args: float) -> tuple[float, ...]:
+        qs = inverse_kinematics_components(args[:6], params)
+        return forward_kinematics_components(*arm_step_components(qs, args[6], args[7], args[8], params), params)
+
+    def jacobian(x: Any, u: Any, dt: float) -> NDArray[np.float64]:
+        x = np.asarray(x, dtype=float)
+        z = np.concatenate([x, np.broadcast_to(np.asarray(u, dtype=float), x.shape[:-1] + (2,))], axis=-1)
+        h = 1e-6 * (1.0 + np.abs(z))  # (..., 8)
+        E = np.eye(8)
+        both = np.concatenate([z[..., None, :] + E * h[..., None, :], z[..., None, :] - E * h[..., None, :]], -2)
+        out = arm_step_chi(both[..., :6], both[..., 6:], dt, params)  # (..., 16, 6)
+        d = (out[..., :8, :] - out[..., 8:, :]) / (2 * h[..., :, None])  # (..., 8 inputs, 6 outputs)
+        return np.swapaxes(d, -1, -2)
+
+    return HeldInputModel(step, components, jacobian)
 
 
-def _components(*args: float) -> tuple[float, ...]:
-    qs = inverse_kinematics_components(args[:6], NOMINAL_ARM)
-    return forward_kinematics_components(*arm_step_components(qs, args[6], args[7], args[8], NOMINAL_ARM), NOMINAL_ARM)
-
-
-def _jacobian(x: Any, u: Any, dt: float) -> NDArray[np.float64]:
-    """``[∂F/∂x | ∂F/∂u]`` ``(..., 6, 8)`` by central differences (steps of 1e-6 relative)."""
-    x = np.asarray(x, dtype=float)
-    z = np.concatenate([x, np.broadcast_to(np.asarray(u, dtype=float), x.shape[:-1] + (2,))], axis=-1)
-    h = 1e-6 * (1.0 + np.abs(z))  # (..., 8)
-    E = np.eye(8)
-    plus = z[..., None, :] + E * h[..., None, :]
-    minus = z[..., None, :] - E * h[..., None, :]
-    both = np.concatenate([plus, minus], axis=-2)  # (..., 16, 8)
-    out = arm_step_chi(both[..., :6], both[..., 6:], dt, NOMINAL_ARM)
-    d = (out[..., :8, :] - out[..., 8:, :]) / (2 * h[..., :, None])  # (..., 8 inputs, 6 outputs)
-    return np.swapaxes(d, -1, -2)
-
-
-ARM_HOLD = HeldInputModel(_step, _components, _jacobian)
-"""The nominal arm (:data:`~chainedform.dynamics.arm3link.NOMINAL_ARM`) under a held torque, in χ
-coordinates (RK4 substeps of the closed-form dynamics), with central-difference Jacobians."""
+ARM_HOLD = arm_hold(NOMINAL_ARM)
+"""The nominal arm (:data:`~chainedform.dynamics.arm3link.NOMINAL_ARM`) under a held torque (:func:`arm_hold`)."""
 
 
 def _f_chi(t: float, x: Any, u: Any, params: ArmParams = NOMINAL_ARM) -> NDArray[np.float64]:
@@ -588,10 +593,12 @@ class Arm3LinkEnv(RestToRestEnv):
         for name, value, box in (("start", self.options.start, self.START_RANGE),
                                  ("target", self.options.target, self.TARGET_RANGE)):
             self._check_point(name, value, box)
-        system = replace(
-            self.system, make_plant=functools.partial(make_plant, timestep=timestep, dt=dt, integrator=integrator)
+        # this env's entry: MuJoCo's settings in the plant, and the model tvlqr linearises is its own nominal arm
+        self.system = replace(  # type: ignore[misc]
+            self.system, params=params, nominal_step=arm_hold(params),
+            make_plant=functools.partial(make_plant, timestep=timestep, dt=dt, integrator=integrator),
         )
-        self.env_params = replace(self.env_params, system=system)
+        self.env_params = replace(self.env_params, system=self.system)
         low = np.concatenate([self.observation_space.low, [-math.pi] * 3, [-JOINT_VELOCITY_LIMIT] * 3])
         high = np.concatenate([self.observation_space.high, [math.pi] * 3, [JOINT_VELOCITY_LIMIT] * 3])
         self.observation_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
