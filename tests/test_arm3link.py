@@ -507,3 +507,18 @@ def test_the_expert_on_a_sync_vector_env_of_arms():
         obs, _, terminated, truncated, info = vec.step(policy.predict(obs)[0])
     assert obs.shape == (2, 21) and truncated.all() and not terminated.any()
     assert np.abs(info["position_error"]).max() < 1e-3
+
+
+@pytest.mark.arm
+def test_the_env_pickles_mid_episode_and_steps_on_identically():
+    _mujoco()
+    import pickle
+
+    env = gym.make(ARM, scenario="damping+noisy")
+    env.reset(seed=3)
+    for _ in range(20):
+        env.step(np.array([4.0, -2.0], np.float32))
+    twin = pickle.loads(pickle.dumps(env))
+    for _ in range(20):
+        a = np.array([-3.0, 1.0], np.float32)
+        np.testing.assert_array_equal(env.step(a)[0], twin.step(a)[0])

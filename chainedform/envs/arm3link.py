@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -54,7 +55,7 @@ from chainedform.dynamics.arm3link import (
 from chainedform.envs.manipulator import MANIPULATOR
 from chainedform.envs.rendering import Renderer
 from chainedform.envs.rest_to_rest import RestToRestEnv
-from chainedform.envs.scenarios import Perturbation, Scenario
+from chainedform.envs.scenarios import SCENARIOS, Perturbation, Scenario
 from chainedform.systems import System, register_system
 
 __all__ = [
@@ -331,33 +332,37 @@ def expert(
 
 
 # ---------------------------------------------------------------------------------------------- nominal model
+def _hold_step(params: ArmParams, x: Any, u: Any, dt: float) -> NDArray[np.float64]:
+    return arm_step_chi(x, u, dt, params)
+
+
+def _hold_components(params: ArmParams, *args: float) -> tuple[float, ...]:
+    qs = inverse_kinematics_components(args[:6], params)
+    return forward_kinematics_components(*arm_step_components(qs, args[6], args[7], args[8], params), params)
+
+
+def _hold_jacobian(params: ArmParams, x: Any, u: Any, dt: float) -> NDArray[np.float64]:
+    x = np.asarray(x, dtype=float)
+    z = np.concatenate([x, np.broadcast_to(np.asarray(u, dtype=float), x.shape[:-1] + (2,))], axis=-1)
+    h = 1e-6 * (1.0 + np.abs(z))  # (..., 8)
+    E = np.eye(8)
+    both = np.concatenate([z[..., None, :] + E * h[..., None, :], z[..., None, :] - E * h[..., None, :]], -2)
+    out = arm_step_chi(both[..., :6], both[..., 6:], dt, params)  # (..., 16, 6)
+    d = (out[..., :8, :] - out[..., 8:, :]) / (2 * h[..., :, None])  # (..., 8 inputs, 6 outputs)
+    return np.swapaxes(d, -1, -2)
+
+
 @functools.lru_cache(maxsize=16)
 def arm_hold(params: ArmParams) -> HeldInputModel:
     """The arm ``params`` under a held torque, in χ coordinates, with central-difference Jacobians.
 
     The step is :func:`~chainedform.dynamics.arm3link.arm_step_chi` (RK4 substeps of the closed-form
     dynamics), on floats :func:`~chainedform.dynamics.arm3link.arm_step_components`; the Jacobian
-    ``[∂F/∂x | ∂F/∂u]`` ``(..., 6, 8)`` by central differences of relative step 1e-6.
+    ``[∂F/∂x | ∂F/∂u]`` ``(..., 6, 8)`` by central differences of relative step 1e-6. Module-level
+    functions with ``params`` bound, so that an env holding it pickles.
     """
-
-    def step(x: Any, u: Any, dt: float) -> NDArray[np.float64]:
-        return arm_step_chi(x, u, dt, params)
-
-    def components(*args: float) -> tuple[float, ...]:
-        qs = inverse_kinematics_components(args[:6], params)
-        return forward_kinematics_components(*arm_step_components(qs, args[6], args[7], args[8], params), params)
-
-    def jacobian(x: Any, u: Any, dt: float) -> NDArray[np.float64]:
-        x = np.asarray(x, dtype=float)
-        z = np.concatenate([x, np.broadcast_to(np.asarray(u, dtype=float), x.shape[:-1] + (2,))], axis=-1)
-        h = 1e-6 * (1.0 + np.abs(z))  # (..., 8)
-        E = np.eye(8)
-        both = np.concatenate([z[..., None, :] + E * h[..., None, :], z[..., None, :] - E * h[..., None, :]], -2)
-        out = arm_step_chi(both[..., :6], both[..., 6:], dt, params)  # (..., 16, 6)
-        d = (out[..., :8, :] - out[..., 8:, :]) / (2 * h[..., :, None])  # (..., 8 inputs, 6 outputs)
-        return np.swapaxes(d, -1, -2)
-
-    return HeldInputModel(step, components, jacobian)
+    bind = functools.partial
+    return HeldInputModel(bind(_hold_step, params), bind(_hold_components, params), bind(_hold_jacobian, params))
 
 
 ARM_HOLD = arm_hold(NOMINAL_ARM)
@@ -388,8 +393,9 @@ def _chi_to_xi_components(x: Any, y: Any, th: Any, xd: Any, yd: Any, thd: Any, p
 
 
 TORQUE_LIMIT = 60.0
-"""Default ``|τ1|, |τ2| ≤`` [N·m]: about twice the largest torque of the θ-aware expert's nominal
-episode (and of the random episodes of the manipulator's boxes checked in the tests)."""
+"""Default ``|τ1|, |τ2| ≤`` [N·m]. The θ-aware expert's largest torque is 31 N·m on the paper's
+case and 47 N·m over ten random episodes of the manipulator's boxes (seeds 0-9), which end within
+2e-3 of their targets."""
 
 ARM3LINK = register_system(
     System(
@@ -444,12 +450,8 @@ def check_scenario(scenario: str | Scenario) -> None:
         name = scenario
     else:
         return  # get_scenario's own error
-    import re
-
-    for part in re.split(r"\+(?=\s*[A-Za-z])", name):
+    for part in re.split(r"\+(?=\s*[A-Za-z])", name):  # as get_scenario splits a composition
         base = part.strip().partition(":")[0]
-        from chainedform.envs.scenarios import SCENARIOS
-
         if base in SCENARIOS and base != "nominal" and base not in SUPPORTED:
             raise ValueError(
                 f"scenario {base!r} is not supported on Arm3Link-v0: allowed nominal, {', '.join(SUPPORTED)}"
@@ -494,7 +496,8 @@ class Arm3LinkEnv(RestToRestEnv):
     | 0   | τ1, joint 1 torque [N·m]  | -b  | b   |
     | 1   | τ2, joint 2 torque [N·m]  | -b  | b   |
 
-    ``b = action_bound`` (default 60 N·m, about twice the θ-aware expert's largest torque).
+    ``b = action_bound`` (default 60 N·m; the θ-aware expert needs 31 N·m on the paper's case, up
+    to 47 N·m on random episodes).
 
     ## Observation Space
 
