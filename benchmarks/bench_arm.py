@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
@@ -109,7 +110,8 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer steps and repeats")
     args = parser.parse_args()
     steps, repeats = (2000, 3) if args.quick else (5000, 5)
-    out: dict = {"machine": f"{platform.machine()} {platform.processor()}", "step": {}}
+    out: dict = {"machine": f"{platform.machine()} {os.cpu_count()} cores", "load_average": os.getloadavg()[0]}
+    out["step"] = {}
     for timestep in (5e-3, 2e-3, 1e-3):
         arm, pendulum = [], []
         for _ in range(repeats):
@@ -126,6 +128,7 @@ def main() -> None:
     t_batch, t_loop = time_batched(64, 50 if args.quick else 200)
     out["batched"] = {"rollout_us_per_arm_step": round(t_batch * 1e6, 1),
                       "mj_step_us_per_arm_step": round(t_loop * 1e6, 1), "speedup": round(t_loop / t_batch, 2)}
+    out["load_average_end"] = os.getloadavg()[0]
     print(json.dumps(out, indent=2))
 
 
