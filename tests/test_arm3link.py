@@ -522,3 +522,15 @@ def test_the_env_pickles_mid_episode_and_steps_on_identically():
     for _ in range(20):
         a = np.array([-3.0, 1.0], np.float32)
         np.testing.assert_array_equal(env.step(a)[0], twin.step(a)[0])
+
+
+@pytest.mark.arm
+def test_the_systems_right_hand_side_is_the_rate_of_its_step():
+    _mujoco()
+    from chainedform.envs.arm3link import ARM3LINK
+
+    chi = forward_kinematics(_states(4, seed=5))
+    tau = np.array([[3.0, -1.0], [0.0, 2.0], [-5.0, 0.5], [1.0, 1.0]])
+    h = 1e-6
+    rate = (ARM3LINK.nominal_step(chi, tau, h) - ARM3LINK.nominal_step(chi, tau, -h)) / (2 * h)
+    np.testing.assert_allclose(ARM3LINK.f(0.0, chi, tau), rate, rtol=1e-6, atol=1e-6)

@@ -370,14 +370,21 @@ ARM_HOLD = arm_hold(NOMINAL_ARM)
 
 
 def _f_chi(t: float, x: Any, u: Any, params: ArmParams = NOMINAL_ARM) -> NDArray[np.float64]:
-    """``χ̇`` ``(..., 6)`` of the frictionless arm under torques ``u`` (through the joint state)."""
+    """``χ̇`` ``(..., 6)`` of the frictionless arm under torques ``u``.
+
+    The joint accelerations, then ``p̈ = Σ_k r_k (φ̈_k e⊥(φ_k) − φ̇_k² e(φ_k))`` (``r = (l1, l2, L_CoP)``)
+    and ``θ̈ = φ̈3``.
+    """
     qs = inverse_kinematics(x, params)
-    qd = arm_f(t, qs, u, params)
-    h = 1e-7  # χ̈ as the rate of the χ-state along the joint motion (a directional difference)
-    return np.concatenate(
-        [np.asarray(x)[..., 3:], (forward_kinematics(qs + h * qd, params) - forward_kinematics(qs - h * qd, params))[
-            ..., 3:] / (2 * h)], axis=-1,
-    )
+    qdd = arm_f(t, qs, u, params)[..., 3:]
+    phi = np.cumsum(qs[..., :3], axis=-1)
+    w = np.cumsum(qs[..., 3:], axis=-1)
+    a = np.cumsum(qdd, axis=-1)
+    r = np.array([params.l1, params.l2, params.L_cop])
+    c, s = np.cos(phi), np.sin(phi)
+    xdd = (r * (-a * s - w * w * c)).sum(axis=-1)
+    ydd = (r * (a * c - w * w * s)).sum(axis=-1)
+    return np.concatenate([np.asarray(x, dtype=float)[..., 3:], np.stack([xdd, ydd, a[..., 2]], axis=-1)], axis=-1)
 
 
 def _to_chained(x: Any, params: ArmParams) -> NDArray[np.float64]:
