@@ -7,6 +7,7 @@ loading checks them.
 
 from __future__ import annotations
 
+import functools
 import json
 from importlib import resources
 from pathlib import Path
@@ -82,6 +83,20 @@ def agent_metadata(path: Path) -> dict[str, Any]:
     return dict(meta)
 
 
+@functools.cache
+def _env_observation_size(env_id: str) -> int:
+    """The size of ``env_id``'s own observation (15; 21 on Arm3Link-v0), from its space."""
+    import gymnasium as gym
+
+    from chainedform.agents.training import check_env_id
+
+    env = gym.make(check_env_id(env_id))
+    try:
+        return int(env.observation_space.shape[0])  # type: ignore[index]
+    finally:
+        env.close()
+
+
 def model_base(meta: dict[str, Any]) -> str:
     """The base a residual model was trained over (older models say only ``theta_aware``)."""
     base = meta.get("base")
@@ -137,10 +152,11 @@ def load_agent(
                 "base it was trained over, and its observation carries that base's reference and input"
             )
     history = int(meta.get("history") or 0)
-    expected = len(observation_layout(history)) if meta["kind"] == "residual" else 15
+    env_size = _env_observation_size(meta["env"])
+    expected = len(observation_layout(history, env_size)) if meta["kind"] == "residual" else env_size
     layout = meta.get("observation_layout")
     if meta["observation_size"] != expected or (
-        meta["kind"] == "residual" and layout is not None and layout != observation_layout(history)
+        meta["kind"] == "residual" and layout is not None and layout != observation_layout(history, env_size)
     ):
         raise ValueError(
             f"model {path} was trained for an observation layout of size {meta['observation_size']}, but a "

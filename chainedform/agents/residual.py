@@ -204,14 +204,16 @@ _ENV = (
 )
 
 
-def observation_layout(history: int = 0) -> list[str]:
+def observation_layout(history: int = 0, env_size: int = len(_ENV)) -> list[str]:
     """Names of the entries of the residual observation, in order (37 entries, and 8 per past sample).
 
-    The same for every base: ``xi_ref`` is the base's reference, ``u_base`` its input.
+    The same for every base: ``xi_ref`` is the base's reference, ``u_base`` its input. ``env_size``:
+    the env's own observation (15; an env with more, e.g. ``Arm3Link-v0``'s 21, has its extra
+    entries named ``obs[i]``).
     """
     g = f"{ERROR_GAIN:g}"
     names = (
-        _ENV
+        _ENV[:env_size] + [f"obs[{i}]" for i in range(len(_ENV), env_size)]
         + [f"xi_ref[{i}]" for i in range(6)]
         + [f"{g}*(xi-xi_ref)[{i}]" for i in range(6)]
         + ["u_expert[0]/b", "u_expert[1]/b"]
