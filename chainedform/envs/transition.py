@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform.dynamics._batch import nonzero, stacked
+from chainedform.dynamics._kernels import jit, kernels
 from chainedform.envs.scenarios import Perturbation, Scenario
 from chainedform.envs.task import (
     N_STEPS,
@@ -46,7 +47,16 @@ from chainedform.envs.task import (
 )
 from chainedform.systems import System
 
-__all__ = ["INFO_KEYS", "EnvParams", "EpisodeState", "advance", "clip_action", "observe", "start_episode"]
+__all__ = [
+    "INFO_KEYS",
+    "EnvParams",
+    "EpisodeState",
+    "advance",
+    "clip_action",
+    "clip_actions",
+    "observe",
+    "start_episode",
+]
 
 INFO_KEYS = ("position_error", "velocity_error", "is_success", "step", "time")
 """The keys of a step's ``info``, in order."""
@@ -112,6 +122,21 @@ class EnvParams:
         )
 
     @cached_property
+    def kernel_args(self) -> tuple[Any, ...]:
+        """The constants of the compiled batch path (:func:`_observe_rows`), as contiguous arrays.
+
+        ``(c, limits, phase, steps, obs_low, obs_high)``: ``c = (w_v, δ, β, dt, penalty, tol_p,
+        tol_v)``, the 6 bounds of :func:`~chainedform.envs.task.is_failure`, the tables of
+        :attr:`tables` and the observation bounds.
+        """
+        cfg = self.cfg
+        c = np.array([cfg.velocity_weight, cfg.error_floor, cfg.effort_weight, cfg.dt, cfg.failure_penalty,
+                      cfg.position_tolerance, cfg.velocity_tolerance], dtype=np.float64)  # fmt: skip
+        limits = np.array([*self.position_limit, *self.velocity_limit], dtype=np.float64)
+        phase, steps, _ = self.tables
+        return c, limits, phase, steps, self.obs_low.copy(), self.obs_high.copy()
+
+    @cached_property
     def obs_columns(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """The observation bounds as ``(15, 1)`` columns (the batch path's observations are ``(15, N)``)."""
         return self.obs_low[:, None], self.obs_high[:, None]
@@ -168,6 +193,27 @@ def clip_action(p: EnvParams, a1: Any, a2: Any) -> tuple[Any, Any]:
     a1 = lo[0] if a1 < lo[0] else hi[0] if a1 > hi[0] else a1
     a2 = lo[1] if a2 < lo[1] else hi[1] if a2 > hi[1] else a2
     return a1, a2
+
+
+def clip_actions(p: EnvParams, a: NDArray[Any], u: NDArray[np.float64]) -> tuple[Any, Any, Any, int]:
+    """A batch's actions ``a`` ``(N, 2)`` clipped (:func:`clip_action`) into the rows of ``u`` ``(2, N)``.
+
+    Returns ``(u1, u2, effort, bad)``: the clipped inputs (rows of ``u``), ``|a|²`` of them and the
+    first sub-env whose action is not finite (-1: none; then the inputs are not to be used).
+    """
+    u[:] = a.T  # contiguous rows: faster to clip and to compute with than columns of `a`
+    lo, hi = p.cfg.action_low, p.cfg.action_high
+    effort = np.empty(u.shape[1])
+    if kernels() == "numba":
+        bad = _clip_rows(u, lo[0], hi[0], lo[1], hi[1], effort)
+        return u[0], u[1], effort, bad
+    finite = np.isfinite(u).all(axis=0)
+    if not finite.all():
+        return u[0], u[1], effort, int(np.flatnonzero(~finite)[0])
+    a1, a2 = clip_action(p, u[0], u[1])
+    np.multiply(a1, a1, out=effort)
+    effort += a2 * a2
+    return a1, a2, effort, -1
 
 
 def start_episode(
@@ -283,8 +329,10 @@ def observe(
 
     Returns:
         ``(obs, state, reward, terminated, truncated, info)``; in a batch, the observation is
-        ``(15, N)`` (its transpose is the vector env's) and ``info`` a dict of arrays over the
-        batch, of :data:`INFO_KEYS`.
+        ``(N, 15)`` (a view of ``(15, N)`` rows) and ``info`` a dict of arrays over the batch, of
+        :data:`INFO_KEYS`. With the numba kernels (:mod:`chainedform.dynamics._kernels`), a batch
+        runs as two compiled loops (:func:`_failure_rows`, :func:`_reward_rows`) around numpy's
+        ``log``: the same operations, the same numbers.
 
     Raises:
         ValueError: a fresh episode's start is outside the workspace (the scenario put it there).
@@ -292,6 +340,8 @@ def observe(
     cfg, pert = p.cfg, s.pert
     m = p.system.measure(x, s.plant)
     batch = isinstance(k, np.ndarray)
+    if batch and kernels() == "numba":
+        return _observe_compiled(p, s, x, k, m, effort, z, fresh, sub_envs)
     # the errors: position minus target, and the velocity (the target is at rest)
     if batch:
         if m is not x:
@@ -364,7 +414,7 @@ def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> 
             block = np.clip(obs[:6, rows], lo[:6], hi[:6])
             np.copyto(block, 0.0, where=block != block)
             obs[:6, rows] = block
-        return obs
+        return obs.T  # built as rows (contiguous): an (N, 15) view of them
     ph = p.phase[k] if k < len(p.phase) else p.phase[-1]  # after 5T: those of 5T (as the batch's clipped take)
     g, s0 = s.target, s.nominal
     obs = np.array([*m, g[0], g[1], g[2], s0[0], s0[1], s0[2], *ph], dtype=np.float32)
@@ -390,3 +440,177 @@ def _info(p: EnvParams, k: Any, dp: Any, dv: Any, failed: Any) -> dict[str, Any]
     step, time = p.clock[k] if k < len(p.clock) else (plan_step(k, p.samples_per_period), k * cfg.dt)
     return {"position_error": np.array(dp), "velocity_error": np.array(dv), "is_success": success, "step": step,
             "time": time}  # fmt: skip
+
+
+# ---------------------------------------------------------------------- the compiled batch path
+# observe() on a batch as one loop over the sub-envs (numba): the same operations as the numpy path
+# above and as chainedform.envs.task's functions, in the same order, so the same numbers (the
+# logarithm is libm's, as the single env's math.log; numpy's may differ in the last bit).
+# tests/test_kernels.py holds the two paths equal on every scenario.
+
+
+@jit
+def _clip_rows(u: Any, lo0: float, hi0: float, lo1: float, hi1: float, effort: Any) -> int:  # pragma: no cover
+    """Clip the inputs ``u`` ``(2, N)`` in place, ``effort = |u|²``; the first non-finite sub-env, or -1."""
+    n = u.shape[1]
+    finite = True
+    for i in range(n):  # a reduction without an exit: it vectorises
+        finite &= (abs(u[0, i]) < np.inf) & (abs(u[1, i]) < np.inf)  # NaN too
+    if not finite:
+        for i in range(n):
+            if not ((abs(u[0, i]) < np.inf) & (abs(u[1, i]) < np.inf)):
+                return i
+    for i in range(n):
+        a1 = min(max(u[0, i], lo0), hi0)  # np.minimum(np.maximum(a, lo), hi)
+        a2 = min(max(u[1, i], lo1), hi1)
+        u[0, i], u[1, i] = a1, a2
+        e = a1 * a1
+        e += a2 * a2
+        effort[i] = e
+    return -1
+
+
+@jit
+def _clipped(v: Any, lo: Any, hi: Any) -> Any:  # pragma: no cover  (compiled)
+    """A float32 ``v`` clipped to ``[lo, hi]``, NaN as 0 (``np.clip``, then ``np.nan_to_num``).
+
+    A function with returns of one type: the same as a chain of conditional expressions, which
+    made the loop around it 20x slower.
+    """
+    if v != v:
+        return np.float32(0.0)
+    if v < lo:
+        return lo
+    if v > hi:
+        return hi
+    return v
+
+
+@jit
+def _failure_rows(  # pragma: no cover  (compiled)
+    m: Any, e: Any, k: Any, c: Any, limits: Any, end: int, steps: Any,
+    dist: Any, failed: Any, truncated: Any, success: Any, step: Any, time: Any,
+) -> None:
+    """From the measurements ``m`` and errors ``e`` ``(6, N)``: ``D + δ``, failure, truncation, success, clock.
+
+    The constants are read into locals first: then LLVM knows the outputs do not change them, and
+    the first loop vectorises (the clock's table look-up, a gather, is a loop of its own).
+    """
+    w_v, delta, dt, tol_p, tol_v = c[0], c[1], c[3], c[5], c[6]
+    l0, l1, l2, l3, l4, l5 = limits[0], limits[1], limits[2], limits[3], limits[4], limits[5]
+    n = m.shape[1]
+    for i in range(n):
+        e0, e1, e2, e3, e4, e5 = e[0, i], e[1, i], e[2, i], e[3, i], e[4, i], e[5, i]
+        p2 = e0 * e0 + e1 * e1  # error_distance's sums, in its order
+        p2 += e2 * e2
+        v2 = e3 * e3 + e4 * e4
+        v2 += e5 * e5
+        p2 += v2 * w_v
+        d = np.sqrt(p2)
+        ok = (  # is_failure: NaN fails every comparison
+            (d < np.inf) & (abs(m[0, i]) <= l0) & (abs(m[1, i]) <= l1) & (abs(m[2, i]) <= l2)
+            & (abs(e3) <= l3) & (abs(e4) <= l4) & (abs(e5) <= l5)
+        )  # fmt: skip
+        dist[i] = d + delta
+        failed[i] = not ok
+        truncated[i] = (k[i] >= end) & ok
+        success[i] = ok & (  # within_tolerance, and not failed
+            (abs(e0) <= tol_p) & (abs(e1) <= tol_p) & (abs(e2) <= tol_p)
+            & (abs(e3) <= tol_v) & (abs(e4) <= tol_v) & (abs(e5) <= tol_v)
+        )  # fmt: skip
+    last = steps.shape[0] - 1
+    for i in range(n):
+        step[i] = steps[min(max(k[i], 0), last)]
+        time[i] = k[i] * dt
+
+
+@jit
+def _reward_rows(  # pragma: no cover  (compiled)
+    m: Any, log_d: Any, phi_prev: Any, effort: Any, fresh: Any, failed: Any, k: Any, goal: Any, phase: Any,
+    noise: Any, z: Any, noisy: bool, c: Any, lo: Any, hi: Any,
+    phi: Any, reward: Any, obs: Any, measured: Any,
+) -> int:
+    """``Φ``, the reward and the observation rows ``(15, N)`` from ``log(D + δ)``; the first fresh failed sub-env (-1).
+
+    With ``noisy``, ``measured = m + noise · z``. The observation's measured rows are clipped to
+    the bounds, NaN as 0, where the state failed or is noisy (the other rows are within them).
+    """
+    beta, dt, penalty = c[2], c[3], c[4]
+    n = m.shape[1]
+    first = -1
+    for i in range(n):
+        f = failed[i]
+        if f and fresh[i] and first < 0:
+            first = i
+    for i in range(n):
+        f = failed[i]
+        p = phi_prev[i] if f else -log_d[i]
+        phi[i] = p
+        r = -penalty if f else p - phi_prev[i] - beta * effort[i] * dt
+        reward[i] = 0.0 if fresh[i] else r
+    if noisy:
+        for j in range(6):
+            for i in range(n):
+                v = m[j, i] + noise[i] * z[j, i]
+                measured[j, i] = v
+                obs[j, i] = v
+    else:
+        for j in range(6):
+            for i in range(n):
+                obs[j, i] = m[j, i]
+    for i in range(n):
+        if noisy or failed[i]:
+            for j in range(6):
+                obs[j, i] = _clipped(obs[j, i], lo[j], hi[j])
+    obs[6:12] = goal
+    last = phase.shape[1] - 1
+    for i in range(n):
+        kk = min(max(k[i], 0), last)
+        obs[12, i], obs[13, i], obs[14, i] = phase[0, kk], phase[1, kk], phase[2, kk]
+    return first
+
+
+_NO_NOISE = (np.zeros(0), np.zeros((6, 0)))
+
+
+def _observe_compiled(
+    p: EnvParams, s: EpisodeState, x: Any, k: Any, m: Any, effort: Any, z: Any, fresh: Any, sub_envs: Any
+) -> tuple[Any, EpisodeState, Any, Any, Any, dict[str, Any]]:
+    """:func:`observe` of a batch through :func:`_failure_rows`, numpy's ``log`` and :func:`_reward_rows`."""
+    m = np.ascontiguousarray(stacked(m) if m is not x else x, dtype=np.float64)
+    n = m.shape[1]
+    c, limits, phase, steps, lo, hi = p.kernel_args
+    e = m.copy()  # (6, N), fresh: the info hands out its rows as (N, 3) views
+    e[:3] -= s.target
+    dist, phi, reward, time = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    failed, truncated, success = np.empty(n, dtype=bool), np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+    step = np.empty(n, dtype=np.int64)
+    _failure_rows(m, e, k, c, limits, p.end, steps, dist, failed, truncated, success, step, time)
+    np.log(dist, out=dist)  # numpy's, vectorised (the numpy path's)
+    if not isinstance(effort, np.ndarray):
+        effort = np.full(n, effort, dtype=np.float64)
+    fresh_mask = np.zeros(n, dtype=bool) if fresh is False else fresh
+    if s.obs_noise:
+        noise = np.ascontiguousarray(np.broadcast_to(s.pert.obs_noise, (n,)), dtype=np.float64)
+        z = np.ascontiguousarray(z, dtype=np.float64)
+        measured = np.empty((6, n))
+    else:
+        noise, z = _NO_NOISE
+        measured = m
+    obs = np.empty((OBS_SIZE, n), dtype=np.float32)
+    first = _reward_rows(
+        m, dist, s.phi, effort, fresh_mask, failed, k, s.goal_obs, phase, noise, z, bool(s.obs_noise), c, lo, hi,
+        phi, reward, obs, measured if s.obs_noise else z,
+    )  # fmt: skip
+    if first >= 0:
+        which = first if sub_envs is None else int(sub_envs[first])
+        raise ValueError(
+            f"the scenario {s.scenario.name!r} put the start {m[:3, first].tolist()} of sub-env {which} outside "
+            "the workspace"
+        )
+    info = dict(zip(INFO_KEYS, (e[:3].T, e[3:].T, success, step, time)))
+    state = EpisodeState(
+        x, k, phi, s.target, s.nominal, m, measured, s.pert, s.plant, s.scenario, s.episode_id,
+        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs,
+    )  # fmt: skip
+    return obs.T, state, reward, failed, truncated, info

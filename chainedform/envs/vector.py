@@ -39,7 +39,7 @@ from chainedform.envs.transition import (
     EnvParams,
     EpisodeState,
     advance,
-    clip_action,
+    clip_actions,
     observe,
     start_episode,
 )
@@ -148,10 +148,10 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
         env.close()
-        self._u = np.empty((2, n))
-        # the last observation, transposed (rows are contiguous); a step makes a new one and hands
-        # out an (N, 15) copy (order K: a memcpy, not a transpose) the caller may keep or edit
-        self._obs = np.zeros((15, n), dtype=np.float32)
+        self._u = np.empty((2, n))  # the clipped inputs, as rows
+        # the last observation (N, 15), a view of (15, N) rows; a step makes a new one and hands out
+        # a copy (order K: a memcpy, not a transpose) the caller may keep or edit
+        self._obs = np.zeros((15, n), dtype=np.float32).T
         self._prev_done = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)  # copied for the info's masks
         # one generator per sub-env, as an object array: a fancy index picks those of a partial reset
@@ -195,15 +195,10 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             raise ValueError(
                 f"actions must be a real array of shape ({self.num_envs}, 2), got shape {a.shape} and dtype {a.dtype}"
             )
-        if not np.isfinite(a).all():
-            bad = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
-            raise ValueError(f"actions must be finite, got {a[bad].tolist()} for sub-env {bad}; the state is unchanged")
         p = self.env_params
-        u = self._u
-        u[:] = a.T  # contiguous rows: faster to clip and to compute with than columns of `a`
-        a1, a2 = clip_action(p, u[0], u[1])
-        effort = a1 * a1
-        effort += a2 * a2
+        a1, a2, effort, bad = clip_actions(p, a, self._u)
+        if bad >= 0:
+            raise ValueError(f"actions must be finite, got {a[bad].tolist()} for sub-env {bad}; the state is unchanged")
         reset = self._prev_done
         restarted = np.flatnonzero(reset) if reset.any() else None
         # the draws, per generator in the single env's order: actuator noise (not for a sub-env
@@ -221,7 +216,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._prev_done = terminated | truncated
         if self.render_mode is not None:
             self._trace(None if restarted is None else restarted.tolist())
-        return obs.T.copy(order="K"), reward, terminated, truncated, self._info(values, None)  # the caller's
+        return obs.copy(order="K"), reward, terminated, truncated, self._info(values, None)  # the caller's
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -291,12 +286,12 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             s.phi[idx] = part.phi
             s.measurement[:, idx] = part.measurement
             s.measured[:, idx] = part.measured
-            obs = self._obs.copy()  # the sub-envs not reset keep their last observation
-            obs[:, idx] = obs_part
+            obs = self._obs.copy(order="K")  # the sub-envs not reset keep their last observation
+            obs[idx] = obs_part
             self._state, self._obs = s, obs
         if self.render_mode is not None:
             self._trace(idx.tolist(), fresh_only=True)
-        return self._obs.T.copy(order="K"), self._info(values, None if mask is None else idx)  # the caller's
+        return self._obs.copy(order="K"), self._info(values, None if mask is None else idx)  # the caller's
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> list[NDArray[np.uint8]] | None:
