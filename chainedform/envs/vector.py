@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from chainedform._validation import plain
 from chainedform.envs.chained_form import ChainedFormEnv
-from chainedform.envs.episodes import RESET_OPTIONS, EpisodeOptions, options_dict
+from chainedform.envs.episodes import RESET_OPTIONS, EpisodeOptions, needs_draws, options_dict
 from chainedform.envs.manipulator import ManipulatorEnv
 from chainedform.envs.rest_to_rest import RestToRestEnv, own_horizon, registered_limit
 from chainedform.envs.task import TaskConfig
@@ -159,6 +159,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._state: EpisodeState | None = None
         self._same_plant = False  # partial resets keep the perturbation and plant in place
         self._heads: dict[int, tuple[Any, Any]] = {}  # those of the first K sub-envs, by K
+        self._same_start: EpisodeState | None = None  # the one new episode when nothing is random (_restart)
 
     @property
     def cfg(self) -> TaskConfig:
@@ -206,7 +207,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         z = self._normals(2, np.flatnonzero(~reset)) if s.actuator_noise else None
         x, k = advance(p, s, a1, a2, z)
         if restarted is not None:
-            s = self._merge(_moved(s, x, k), restarted, self._start(s, restarted, None))
+            s = self._merge(_moved(s, x, k), restarted, self._restart(s, restarted))
             x, k = s.x, s.k
         z = self._normals(6, None) if s.obs_noise else None
         obs, s, reward, terminated, truncated, values = observe(
@@ -276,6 +277,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             # partial resets need not make the perturbation and the plant anew
             self._same_plant = self.options.scenario.is_nominal
             self._heads = {}
+            self._same_start = None
         else:
             s = self._state
             assert s is not None
@@ -366,6 +368,22 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         return start_episode(
             self.env_params, self.options.scenario, start, target, nominal, u, g, ids, pert, plant, flags
         )
+
+    def _restart(self, s: EpisodeState, idx: NDArray[np.intp]) -> EpisodeState:
+        """The new episodes of an autoreset of sub-envs ``idx``, for :meth:`_merge`.
+
+        When nothing is random (:func:`~chainedform.envs.episodes.needs_draws`: the nominal
+        scenario, a fixed start and target), every new episode is the same one and draws nothing:
+        it is made once (for one sub-env, as :meth:`_start` makes it) and its ``(·, 1)`` columns
+        broadcast into the sub-envs; only the episode ids are per sub-env. Else :meth:`_start`.
+        """
+        opts = self.options
+        if not (self._same_plant and not needs_draws(opts.scenario, opts.start, opts.target, None)):
+            return self._start(s, idx, None)
+        one = self._same_start
+        if one is None:
+            one = self._same_start = self._start(s, idx[:1], None)
+        return replace(one, episode_id=s.episode_id[idx] + 1)
 
     def _merge(self, s: EpisodeState, idx: NDArray[np.intp], part: EpisodeState) -> EpisodeState:
         """``s`` with the new episodes ``part`` in sub-envs ``idx``, written into ``s``'s arrays.
