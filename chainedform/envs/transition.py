@@ -20,6 +20,7 @@ The reward and the termination are those of :mod:`chainedform.envs.task`.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -54,6 +55,7 @@ __all__ = [
     "advance",
     "clip_action",
     "clip_actions",
+    "last_observation",
     "observe",
     "start_episode",
 ]
@@ -201,12 +203,15 @@ def clip_actions(p: EnvParams, a: NDArray[Any], u: NDArray[np.float64]) -> tuple
     Returns ``(u1, u2, effort, bad)``: the clipped inputs (rows of ``u``), ``|a|²`` of them and the
     first sub-env whose action is not finite (-1: none; then the inputs are not to be used).
     """
-    u[:] = a.T  # contiguous rows: faster to clip and to compute with than columns of `a`
     lo, hi = p.cfg.action_low, p.cfg.action_high
     effort = np.empty(u.shape[1])
     if kernels() == "numba":
-        bad = _clip_rows(u, lo[0], hi[0], lo[1], hi[1], effort)
+        if a.dtype != np.float32 and a.dtype != np.float64:  # one compiled loop per dtype: these two
+            a = a.astype(np.float64)
+        a = np.ascontiguousarray(a)  # and one layout
+        bad = _clip_rows(a, lo[0], hi[0], lo[1], hi[1], u, effort)
         return u[0], u[1], effort, bad
+    u[:] = a.T  # contiguous rows: faster to clip and to compute with than columns of `a`
     finite = np.isfinite(u).all(axis=0)
     if not finite.all():
         return u[0], u[1], effort, int(np.flatnonzero(~finite)[0])
@@ -392,6 +397,15 @@ def observe(
     return obs, state, reward, failed, truncated, info
 
 
+def last_observation(p: EnvParams, s: EpisodeState) -> NDArray[np.float32]:
+    """The observation of a batch's state ``s`` again, as :func:`observe` gave it (a new ``(N, 15)``).
+
+    Clipped everywhere: a state that did not fail is within the bounds (so its observation is as
+    it was), one that failed was clipped.
+    """
+    return _observation(p, s, s.k, s.measured, np.ones(len(s.k), dtype=bool))  # type: ignore[no-any-return]
+
+
 def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> Any:
     """The observation: measured state, target, nominal start, time features (float32).
 
@@ -450,19 +464,19 @@ def _info(p: EnvParams, k: Any, dp: Any, dv: Any, failed: Any) -> dict[str, Any]
 
 
 @jit
-def _clip_rows(u: Any, lo0: float, hi0: float, lo1: float, hi1: float, effort: Any) -> int:  # pragma: no cover
-    """Clip the inputs ``u`` ``(2, N)`` in place, ``effort = |u|²``; the first non-finite sub-env, or -1."""
-    n = u.shape[1]
+def _clip_rows(a: Any, lo0: float, hi0: float, lo1: float, hi1: float, u: Any, effort: Any) -> int:  # pragma: no cover
+    """The actions ``a`` ``(N, 2)`` clipped into ``u`` ``(2, N)``, ``effort = |u|²``; the first non-finite one (-1)."""
+    n = a.shape[0]
     finite = True
     for i in range(n):  # a reduction without an exit: it vectorises
-        finite &= (abs(u[0, i]) < np.inf) & (abs(u[1, i]) < np.inf)  # NaN too
+        finite &= (abs(a[i, 0]) < np.inf) & (abs(a[i, 1]) < np.inf)  # NaN too
     if not finite:
         for i in range(n):
-            if not ((abs(u[0, i]) < np.inf) & (abs(u[1, i]) < np.inf)):
+            if not ((abs(a[i, 0]) < np.inf) & (abs(a[i, 1]) < np.inf)):
                 return i
     for i in range(n):
-        a1 = min(max(u[0, i], lo0), hi0)  # np.minimum(np.maximum(a, lo), hi)
-        a2 = min(max(u[1, i], lo1), hi1)
+        a1 = min(max(np.float64(a[i, 0]), lo0), hi0)  # np.minimum(np.maximum(a, lo), hi)
+        a2 = min(max(np.float64(a[i, 1]), lo1), hi1)
         u[0, i], u[1, i] = a1, a2
         e = a1 * a1
         e += a2 * a2
@@ -488,19 +502,21 @@ def _clipped(v: Any, lo: Any, hi: Any) -> Any:  # pragma: no cover  (compiled)
 
 @jit
 def _failure_rows(  # pragma: no cover  (compiled)
-    m: Any, e: Any, k: Any, c: Any, limits: Any, end: int, steps: Any,
-    dist: Any, failed: Any, truncated: Any, success: Any, step: Any, time: Any,
-) -> None:
-    """From the measurements ``m`` and errors ``e`` ``(6, N)``: ``D + δ``, failure, truncation, success, clock.
+    m: Any, target: Any, k: Any, c: Any, limits: Any, end: int,
+    e: Any, dist: Any, failed: Any, truncated: Any, success: Any,
+) -> int:
+    """From the measurements ``m`` ``(6, N)``: the errors ``e``, ``D + δ``, failure, truncation, success.
 
-    The constants are read into locals first: then LLVM knows the outputs do not change them, and
-    the first loop vectorises (the clock's table look-up, a gather, is a loop of its own).
+    Returns the number of failed sub-envs. The constants are read into locals first: then LLVM
+    knows the outputs do not change them, and the loop vectorises.
     """
-    w_v, delta, dt, tol_p, tol_v = c[0], c[1], c[3], c[5], c[6]
+    w_v, delta, tol_p, tol_v = c[0], c[1], c[5], c[6]
     l0, l1, l2, l3, l4, l5 = limits[0], limits[1], limits[2], limits[3], limits[4], limits[5]
-    n = m.shape[1]
-    for i in range(n):
-        e0, e1, e2, e3, e4, e5 = e[0, i], e[1, i], e[2, i], e[3, i], e[4, i], e[5, i]
+    n_failed = 0
+    for i in range(m.shape[1]):
+        e0, e1, e2 = m[0, i] - target[0, i], m[1, i] - target[1, i], m[2, i] - target[2, i]
+        e3, e4, e5 = m[3, i], m[4, i], m[5, i]  # the target is at rest
+        e[0, i], e[1, i], e[2, i], e[3, i], e[4, i], e[5, i] = e0, e1, e2, e3, e4, e5
         p2 = e0 * e0 + e1 * e1  # error_distance's sums, in its order
         p2 += e2 * e2
         v2 = e3 * e3 + e4 * e4
@@ -513,104 +529,140 @@ def _failure_rows(  # pragma: no cover  (compiled)
         )  # fmt: skip
         dist[i] = d + delta
         failed[i] = not ok
+        n_failed += not ok
         truncated[i] = (k[i] >= end) & ok
         success[i] = ok & (  # within_tolerance, and not failed
             (abs(e0) <= tol_p) & (abs(e1) <= tol_p) & (abs(e2) <= tol_p)
             & (abs(e3) <= tol_v) & (abs(e4) <= tol_v) & (abs(e5) <= tol_v)
         )  # fmt: skip
-    last = steps.shape[0] - 1
-    for i in range(n):
-        step[i] = steps[min(max(k[i], 0), last)]
-        time[i] = k[i] * dt
+    return n_failed
 
 
 @jit
 def _reward_rows(  # pragma: no cover  (compiled)
-    m: Any, log_d: Any, phi_prev: Any, effort: Any, fresh: Any, failed: Any, k: Any, goal: Any, phase: Any,
-    noise: Any, z: Any, noisy: bool, c: Any, lo: Any, hi: Any,
-    phi: Any, reward: Any, obs: Any, measured: Any,
-) -> int:
-    """``Φ``, the reward and the observation rows ``(15, N)`` from ``log(D + δ)``; the first fresh failed sub-env (-1).
-
-    With ``noisy``, ``measured = m + noise · z``. The observation's measured rows are clipped to
-    the bounds, NaN as 0, where the state failed or is noisy (the other rows are within them).
-    """
+    log_d: Any, phi_prev: Any, effort: Any, fresh: Any, failed: Any, c: Any, phi: Any, reward: Any
+) -> None:
+    """``Φ`` and the reward from ``log(D + δ)``: ``−penalty`` and the last ``Φ`` on failure, 0 when fresh."""
     beta, dt, penalty = c[2], c[3], c[4]
-    n = m.shape[1]
-    first = -1
-    for i in range(n):
-        f = failed[i]
-        if f and fresh[i] and first < 0:
-            first = i
-    for i in range(n):
+    for i in range(log_d.shape[0]):
         f = failed[i]
         p = phi_prev[i] if f else -log_d[i]
         phi[i] = p
         r = -penalty if f else p - phi_prev[i] - beta * effort[i] * dt
         reward[i] = 0.0 if fresh[i] else r
-    if noisy:
-        for j in range(6):
-            for i in range(n):
-                v = m[j, i] + noise[i] * z[j, i]
-                measured[j, i] = v
-                obs[j, i] = v
-    else:
-        for j in range(6):
-            for i in range(n):
-                obs[j, i] = m[j, i]
-    for i in range(n):
-        if noisy or failed[i]:
+
+
+@jit
+def _clock_rows(k: Any, steps: Any, phase: Any, dt: float, step: Any, time: Any, obs: Any) -> None:  # pragma: no cover
+    """The info's plan step and time, the observation's time features (rows 12-14), at ``k`` (clipped to the tables)."""
+    last = steps.shape[0] - 1
+    for i in range(k.shape[0]):
+        kk = min(max(k[i], 0), last)
+        step[i] = steps[kk]
+        time[i] = k[i] * dt
+        obs[12, i], obs[13, i], obs[14, i] = phase[0, kk], phase[1, kk], phase[2, kk]
+
+
+@jit
+def _measured_rows(m: Any, obs: Any) -> None:  # pragma: no cover  (compiled)
+    """The observation's rows 0-5: ``m`` ``(6, N)`` as float32."""
+    for j in range(6):
+        for i in range(m.shape[1]):
+            obs[j, i] = m[j, i]
+
+
+@jit
+def _noisy_rows(m: Any, noise: Any, z: Any, measured: Any, obs: Any) -> None:  # pragma: no cover  (compiled)
+    """``measured = m + noise · z`` ``(6, N)``, and as the observation's rows 0-5."""
+    for j in range(6):
+        for i in range(m.shape[1]):
+            v = m[j, i] + noise[i] * z[j, i]
+            measured[j, i] = v
+            obs[j, i] = v
+
+
+@jit
+def _clipped(v: Any, lo: Any, hi: Any) -> Any:  # pragma: no cover  (compiled)
+    """A float32 ``v`` clipped to ``[lo, hi]``, NaN as 0 (``np.clip``, then ``np.nan_to_num``).
+
+    A function with returns of one type: the same as a chain of conditional expressions, which
+    made the loop around it 20x slower.
+    """
+    if v != v:
+        return np.float32(0.0)
+    if v < lo:
+        return lo
+    if v > hi:
+        return hi
+    return v
+
+
+@jit
+def _clip_rows_where(failed: Any, every: bool, lo: Any, hi: Any, obs: Any) -> None:  # pragma: no cover
+    """Clip the measured rows of the observation ``(15, N)`` where failed (or in ``every`` sub-env)."""
+    for i in range(failed.shape[0]):
+        if every or failed[i]:
             for j in range(6):
                 obs[j, i] = _clipped(obs[j, i], lo[j], hi[j])
-    obs[6:12] = goal
-    last = phase.shape[1] - 1
-    for i in range(n):
-        kk = min(max(k[i], 0), last)
-        obs[12, i], obs[13, i], obs[14, i] = phase[0, kk], phase[1, kk], phase[2, kk]
-    return first
 
 
-_NO_NOISE = (np.zeros(0), np.zeros((6, 0)))
+@jit
+def _first_common(a: Any, b: Any) -> int:  # pragma: no cover  (compiled)
+    """The first index where both boolean arrays hold, or -1."""
+    for i in range(a.shape[0]):
+        if a[i] & b[i]:
+            return i
+    return -1
 
 
 def _observe_compiled(
     p: EnvParams, s: EpisodeState, x: Any, k: Any, m: Any, effort: Any, z: Any, fresh: Any, sub_envs: Any
 ) -> tuple[Any, EpisodeState, Any, Any, Any, dict[str, Any]]:
-    """:func:`observe` of a batch through :func:`_failure_rows`, numpy's ``log`` and :func:`_reward_rows`."""
+    """:func:`observe` of a batch, its loops compiled and numpy's ``log``.
+
+    Several small loops called one after the other rather than one fused loop: each vectorises
+    (one fused loop, or those loops called from one compiled function, ran 2-3x slower).
+    """
     m = np.ascontiguousarray(stacked(m) if m is not x else x, dtype=np.float64)
     n = m.shape[1]
     c, limits, phase, steps, lo, hi = p.kernel_args
-    e = m.copy()  # (6, N), fresh: the info hands out its rows as (N, 3) views
-    e[:3] -= s.target
+    e = np.empty((6, n))  # fresh: the info hands out its rows as (N, 3) views
     dist, phi, reward, time = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     failed, truncated, success = np.empty(n, dtype=bool), np.empty(n, dtype=bool), np.empty(n, dtype=bool)
-    step = np.empty(n, dtype=np.int64)
-    _failure_rows(m, e, k, c, limits, p.end, steps, dist, failed, truncated, success, step, time)
-    np.log(dist, out=dist)  # numpy's, vectorised (the numpy path's)
-    if not isinstance(effort, np.ndarray):
-        effort = np.full(n, effort, dtype=np.float64)
-    fresh_mask = np.zeros(n, dtype=bool) if fresh is False else fresh
-    if s.obs_noise:
-        noise = np.ascontiguousarray(np.broadcast_to(s.pert.obs_noise, (n,)), dtype=np.float64)
-        z = np.ascontiguousarray(z, dtype=np.float64)
-        measured = np.empty((6, n))
-    else:
-        noise, z = _NO_NOISE
-        measured = m
-    obs = np.empty((OBS_SIZE, n), dtype=np.float32)
-    first = _reward_rows(
-        m, dist, s.phi, effort, fresh_mask, failed, k, s.goal_obs, phase, noise, z, bool(s.obs_noise), c, lo, hi,
-        phi, reward, obs, measured if s.obs_noise else z,
-    )  # fmt: skip
-    if first >= 0:
+    target = np.ascontiguousarray(s.target, dtype=np.float64)
+    n_failed = _failure_rows(m, target, k, c, limits, p.end, e, dist, failed, truncated, success)
+    if n_failed and fresh is not False and (first := _first_common(failed, fresh)) >= 0:
         which = first if sub_envs is None else int(sub_envs[first])
         raise ValueError(
             f"the scenario {s.scenario.name!r} put the start {m[:3, first].tolist()} of sub-env {which} outside "
             "the workspace"
         )
+    np.log(dist, out=dist)  # numpy's, vectorised (the numpy path's)
+    if not isinstance(effort, np.ndarray):
+        effort = np.full(n, effort, dtype=np.float64)
+    _reward_rows(dist, s.phi, effort, _NO_FRESH(n) if fresh is False else fresh, failed, c, phi, reward)
+    obs = np.empty((OBS_SIZE, n), dtype=np.float32)
+    if s.obs_noise:
+        measured = np.empty((6, n))
+        noise = np.ascontiguousarray(np.broadcast_to(s.pert.obs_noise, (n,)), dtype=np.float64)
+        _noisy_rows(m, noise, np.ascontiguousarray(z, dtype=np.float64), measured, obs)
+    else:
+        measured = m
+        _measured_rows(m, obs)
+    obs[6:12] = s.goal_obs
+    step = np.empty(n, dtype=np.int64)
+    _clock_rows(k, steps, phase, p.cfg.dt, step, time, obs)
+    if s.obs_noise or n_failed:
+        _clip_rows_where(failed, bool(s.obs_noise), lo, hi, obs)
     info = dict(zip(INFO_KEYS, (e[:3].T, e[3:].T, success, step, time)))
     state = EpisodeState(
         x, k, phi, s.target, s.nominal, m, measured, s.pert, s.plant, s.scenario, s.episode_id,
         s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs,
     )  # fmt: skip
     return obs.T, state, reward, failed, truncated, info
+
+
+@functools.lru_cache(maxsize=8)
+def _NO_FRESH(n: int) -> NDArray[np.bool_]:
+    """``n`` times False: no sub-env is fresh (writeable: a read-only array would be another compile)."""
+    return np.zeros(n, dtype=bool)

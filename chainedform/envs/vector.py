@@ -40,6 +40,7 @@ from chainedform.envs.transition import (
     EpisodeState,
     advance,
     clip_actions,
+    last_observation,
     observe,
     start_episode,
 )
@@ -149,9 +150,6 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self.action_space = batch_space(self.single_action_space, n)
         env.close()
         self._u = np.empty((2, n))  # the clipped inputs, as rows
-        # the last observation (N, 15), a view of (15, N) rows; a step makes a new one and hands out
-        # a copy (order K: a memcpy, not a transpose) the caller may keep or edit
-        self._obs = np.zeros((15, n), dtype=np.float32).T
         self._prev_done = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)  # copied for the info's masks
         # one generator per sub-env, as an object array: a fancy index picks those of a partial reset
@@ -213,11 +211,11 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         obs, s, reward, terminated, truncated, values = observe(
             p, s, x, k, effort, z, fresh=reset if restarted is not None else False
         )
-        self._state, self._obs = s, obs
+        self._state = s
         self._prev_done = terminated | truncated
         if self.render_mode is not None:
             self._trace(None if restarted is None else restarted.tolist())
-        return obs.copy(order="K"), reward, terminated, truncated, self._info(values, None)  # the caller's
+        return obs, reward, terminated, truncated, self._info(values, None)  # new arrays: the caller's
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -271,7 +269,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         )
         self._prev_done[idx] = False
         if len(idx) == n:  # all sub-envs: the batch is these episodes
-            self._state, self._obs = part, obs_part
+            self._state, obs = part, obs_part
             # a scenario that perturbs nothing draws the default perturbation whatever its raw draws
             # (up to the sign of its zero start offset and impulse: start + (-0.0) is start), so its
             # partial resets need not make the perturbation and the plant anew
@@ -288,12 +286,14 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             s.phi[idx] = part.phi
             s.measurement[:, idx] = part.measurement
             s.measured[:, idx] = part.measured
-            obs = self._obs.copy(order="K")  # the sub-envs not reset keep their last observation
+            # the sub-envs not reset keep their last observation: that of their state, clipped (a
+            # state that did not fail is within the bounds, so clipping leaves it as it was)
+            obs = last_observation(self.env_params, s)
             obs[idx] = obs_part
-            self._state, self._obs = s, obs
+            self._state = s
         if self.render_mode is not None:
             self._trace(idx.tolist(), fresh_only=True)
-        return self._obs.copy(order="K"), self._info(values, None if mask is None else idx)  # the caller's
+        return obs, self._info(values, None if mask is None else idx)  # new arrays: the caller's
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> list[NDArray[np.uint8]] | None:
@@ -383,7 +383,11 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         one = self._same_start
         if one is None:
             one = self._same_start = self._start(s, idx[:1], None)
-        return replace(one, episode_id=s.episode_id[idx] + 1)
+        return EpisodeState(
+            one.x, one.k, one.phi, one.target, one.nominal, one.measurement, one.measured, one.pert, one.plant,
+            one.scenario, s.episode_id[idx] + 1, one.frictionless, one.actuator_noise, one.obs_noise, one.impulse,
+            one.goal_obs,
+        )  # fmt: skip
 
     def _merge(self, s: EpisodeState, idx: NDArray[np.intp], part: EpisodeState) -> EpisodeState:
         """``s`` with the new episodes ``part`` in sub-envs ``idx``, written into ``s``'s arrays.
