@@ -1,5 +1,9 @@
 """The compiled batch path (numba) against the numpy one: the same numbers, bit for bit (the
-manipulator's step: to rounding, its cos and sin come another way)."""
+manipulator's step: to rounding, its cos and sin come another way), on every scenario."""
+
+import importlib.util
+import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -8,6 +12,8 @@ import pytest
 import chainedform  # noqa: F401  (registers the ids)
 from chainedform.dynamics import chained_zoh, chained_zoh_rows, manipulator_zoh
 from chainedform.dynamics._kernels import kernels, set_kernels
+from chainedform.envs import SCENARIOS, register_system_env
+from chainedform.systems import SYSTEMS
 
 pytest.importorskip("numba")
 
@@ -67,22 +73,81 @@ def test_manipulator_vector_env_is_the_same_on_both_paths_to_1e12(path, env_id, 
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("scenario", ["nominal", "theta-error+mismatch+noisy", "actuator+impulse"])
-def test_vector_env_is_the_same_on_both_paths(path, scenario):
+SCENARIO_NAMES = [*SCENARIOS, "theta-error+mismatch+noisy", "actuator+impulse"]
+
+
+def _run_both_paths(path, env_id, n, steps, seed, **kwargs):
+    """Reset, a masked reset midway and ``steps`` random steps (sub-env 0 at full thrust), on each path."""
     runs = []
     for name in ("numba", "numpy"):
         path(name)
-        env = gym.make_vec("chainedform/ChainedForm-v0", num_envs=6, vectorization_mode="vector_entry_point",
-                           scenario=scenario, start="random", dt=0.05)
-        out = [env.reset(seed=3)[0]]
+        env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+        obs, info = env.reset(seed=seed)
+        out = [obs, *info.values()]
         rng = np.random.default_rng(1)
-        for _ in range(130):  # past a truncation (100 steps) and the terminations of sub-env 0
-            a = rng.uniform(-25, 25, (6, 2)).astype(np.float32)
-            a[0] = 20.0
+        bound = env.single_action_space.high
+        for t in range(steps):
+            a = (rng.uniform(-1.25, 1.25, (n, 2)) * bound).astype(np.float32)  # out of bounds too: clipped
+            a[0] = bound  # past the workspace: terminations and autoresets
             obs, reward, terminated, truncated, info = env.step(a)
-            out += [obs, reward, terminated, truncated, info["position_error"]]
+            out += [obs, reward, terminated, truncated, *info.values(), env.measured_state]
+            if t == steps // 2:  # the others keep their observation, also a failed or noisy one
+                obs, info = env.reset(options={"reset_mask": np.arange(n) % 3 == 1})
+                out += [obs, *info.values()]
         runs.append(out)
-    assert all(a.tobytes() == b.tobytes() for a, b in zip(*runs))
+    return runs
+
+
+@pytest.mark.parametrize("scenario", SCENARIO_NAMES)
+def test_chained_vector_env_is_the_same_on_both_paths_bit_for_bit(path, scenario):
+    runs = _run_both_paths(path, "chainedform/ChainedForm-v0", 6, 130, 3, scenario=scenario, start="random", dt=0.05)
+    for a, b in zip(*runs):
+        assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("scenario", SCENARIO_NAMES)
+def test_manipulator_vector_env_is_the_same_on_both_paths_to_round_off(path, scenario):
+    """The plant steps differ within 5e-15 (its cos and sin come another way); the rest is the same code."""
+    runs = _run_both_paths(path, "chainedform/Manipulator-v0", 6, 130, 3, scenario=scenario, target="random", dt=0.05)
+    for a, b in zip(*runs):
+        assert a.dtype == b.dtype and a.shape == b.shape
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("env_id", ["chainedform/ChainedForm-v0", "chainedform/Manipulator-v0"])
+def test_the_compiled_clip_takes_any_real_dtype_and_names_a_bad_action(path, env_id):
+    path("numba")
+    env = gym.make_vec(env_id, num_envs=4, vectorization_mode="vector_entry_point")
+    out = []
+    for a in (np.full((4, 2), 50, dtype=np.int64), np.full((4, 2), 50.0), np.full((8, 2), 50.0)[::2]):
+        env.reset(seed=0)
+        out.append(env.step(a)[0])
+    assert all(o.tobytes() == out[0].tobytes() for o in out)
+    before = env.measured_state
+    with pytest.raises(ValueError, match=r"\[inf, 0.0\] for sub-env 2"):
+        env.step(np.array([[0.0, 0.0], [1.0, 1.0], [np.inf, 0.0], [np.nan, 0.0]]))
+    np.testing.assert_array_equal(env.measured_state, before)
+
+
+def test_a_system_without_a_compiled_plant_step_runs_the_compiled_transition(path):
+    """The plant step is the system's numpy code; the transition around it compiled: the same numbers."""
+    spec = importlib.util.spec_from_file_location("new_system", Path(__file__).parents[1] / "examples/new_system.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["new_system"] = module  # its dataclasses look their module up
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        del sys.modules["new_system"]
+
+    system = module.COUPLED
+    register_system_env(system, replace=True)
+    try:
+        runs = _run_both_paths(path, system.env_id, 5, 60, 2, scenario="theta-error+noisy", start="random")
+    finally:  # the other tests see the built-in systems only
+        SYSTEMS.pop(system.name, None)
+        gym.envs.registration.registry.pop(system.env_id, None)
+    for a, b in zip(*runs):
+        assert a.tobytes() == b.tobytes()
 
 
 def test_set_kernels_names_the_allowed_paths():
