@@ -165,8 +165,8 @@ class EpisodeState:
         actuator_noise: whether the actuator noise is on (in a batch: in some sub-env).
         obs_noise: whether the observation noise is on (likewise).
         impulse: whether an impulse is to come (likewise).
-        goal_obs: in a batch, :attr:`target` and :attr:`nominal` as the float32 rows 6-11 of the
-            observation ``(6, N)`` (made once per episode, not per step); None for one env.
+        goal_obs: :attr:`target` and :attr:`nominal`, the observation's entries 6-11, made once per
+            episode, not per step: 6 floats for one env, float32 rows ``(6, N)`` in a batch.
     """
 
     x: Any
@@ -258,16 +258,17 @@ def start_episode(
         pert = scenario.perturbation(u, g, p.n_samples, p.samples_per_period)
         plant = p.system.make_plant(pert, p.params)
     x = p.system.true_start(start, pert, plant)
-    goal_obs = None
-    if isinstance(pert.impulse_step, np.ndarray):  # a batch
+    batch = isinstance(pert.impulse_step, np.ndarray)
+    if batch:
         x = np.array(x, dtype=np.float64)
         k: Any = np.zeros(x.shape[1], dtype=np.int64)
         phi: Any = np.zeros(x.shape[1])
-        goal_obs = np.concatenate([target, nominal]).astype(np.float32)
+        goal_obs: Any = np.concatenate([target, nominal]).astype(np.float32)
     else:
         k, phi = 0, 0.0
+        goal_obs = (*target, *nominal)
     if flags is None:
-        impulse = bool((pert.impulse_step >= 0).any()) if goal_obs is not None else pert.impulse_step >= 0
+        impulse = bool((pert.impulse_step >= 0).any()) if batch else pert.impulse_step >= 0
         flags = (plant.is_frictionless, nonzero(pert.actuator_noise), nonzero(pert.obs_noise), impulse)
     return EpisodeState(
         x, k, phi, target, nominal, None, None, pert, plant, scenario, episode_id, *flags, goal_obs,
@@ -430,8 +431,7 @@ def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> 
             obs[:6, rows] = block
         return obs.T  # built as rows (contiguous): an (N, 15) view of them
     ph = p.phase[k] if k < len(p.phase) else p.phase[-1]  # after 5T: those of 5T (as the batch's clipped take)
-    g, s0 = s.target, s.nominal
-    obs = np.array([*m, g[0], g[1], g[2], s0[0], s0[1], s0[2], *ph], dtype=np.float32)
+    obs = np.array((*m, *s.goal_obs, *ph), dtype=np.float32)
     if failed or s.obs_noise:
         np.clip(obs, p.obs_low, p.obs_high, out=obs)
         np.nan_to_num(obs, copy=False)
@@ -452,8 +452,8 @@ def _info(p: EnvParams, k: Any, dp: Any, dv: Any, failed: Any) -> dict[str, Any]
         return dict(zip(INFO_KEYS, values))
     success = not failed and within_tolerance(dp, dv, cfg.position_tolerance, cfg.velocity_tolerance)
     step, time = p.clock[k] if k < len(p.clock) else (plan_step(k, p.samples_per_period), k * cfg.dt)
-    return {"position_error": np.array(dp), "velocity_error": np.array(dv), "is_success": success, "step": step,
-            "time": time}  # fmt: skip
+    e = np.array((*dp, *dv))  # one array, two views: fresh, the caller's
+    return {"position_error": e[:3], "velocity_error": e[3:], "is_success": success, "step": step, "time": time}
 
 
 # ---------------------------------------------------------------------- the compiled batch path
