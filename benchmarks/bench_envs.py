@@ -7,7 +7,7 @@ ours is interleaved with the reference's, repeated, and the median taken.
   ``ratio`` = our time / Pendulum's (targets: ChainedForm-v0 <= 1.0, Manipulator-v0 <= 1.5).
 - ``vector``: the native vector env at N = 4096 vs Gymnasium's ``CartPoleVectorEnv`` at N = 4096,
   env-steps per second over windows that include autoresets; ``ratio`` = ours / CartPole's
-  (target >= 0.5).
+  (target >= 0.5 with margin on every machine; the goal >= 1).
 - ``expert``: ``ExpertPolicy.predict`` on one env vs one step of that env; ``ratio`` = predict /
   step (target <= 1.0).
 
@@ -124,7 +124,7 @@ def main() -> None:
         "vector_num_envs": args.num_envs,
         "vector_env_steps_per_s": {k: round(v) for k, v in vmed.items()},
         "vector_ratio_vs_cartpole": {k: round(v / vmed["CartPole-v1"], 3) for k, v in vmed.items() if ":" in k},
-        "vector_target": ">= 0.5",
+        "vector_target": ">= 0.5 (goal >= 1)",
         "expert_predict_us": {k: round(statistics.median(p for p, _ in v) * 1e6, 3) for k, v in expert.items()},
         "expert_ratio_predict_vs_step": {
             k: round(statistics.median(p / s for p, s in v), 3) for k, v in expert.items()

@@ -6,8 +6,10 @@ compiled: one implementation, the same numbers bit for bit, 2-3x faster than num
 The manipulator's (:func:`~chainedform.dynamics.manipulator.manipulator_zoh` on rows) is one
 vectorised loop too, with one ``tan`` per plant from numpy instead of scalar ``cos``/``sin`` at the
 four nodes (those made an earlier compiled step slower than numpy's SIMD ones): within rounding of
-the numpy step, 1.5-3x faster. (A compiled observation was tried and was slower than numpy: too
-many memory streams per loop.)
+the numpy step, 1.5-3x faster. The rest of the vector env's step (the actions' clip, the errors,
+failure, reward and observation: :mod:`chainedform.envs.transition`) is a few compiled loops
+around numpy's ``log``, each simple enough to vectorise (one fused loop over all of it, with its
+many memory streams and branches, was 2-3x slower than these).
 Numba is optional (``pip install chainedform[fast]``); without it, with the environment variable
 ``CHAINEDFORM_KERNELS=numpy`` (read at import), or after ``set_kernels("numpy")``, numpy runs.
 """

@@ -16,6 +16,11 @@ code; only the few lines that build arrays differ, side by side below. A step is
 
 and a reset is :func:`start_episode` (perturbation, true plant, true start) then :func:`observe`.
 The reward and the termination are those of :mod:`chainedform.envs.task`.
+
+With the numba kernels (:mod:`chainedform.dynamics._kernels`), :func:`observe` on a batch and the
+batch's clip (:func:`clip_actions`) run as compiled loops (the end of this module) that restate
+the numpy path's operations in its order: the same numbers, held equal by ``tests/test_kernels.py``
+on every scenario. The numpy path is the reference, and the only one for the single env.
 """
 
 from __future__ import annotations
@@ -335,7 +340,7 @@ def observe(
 
     Returns:
         ``(obs, state, reward, terminated, truncated, info)``; in a batch, the observation is
-        ``(N, 15)`` (a view of ``(15, N)`` rows) and ``info`` a dict of arrays over the batch, of
+        ``(N, 15)`` (Fortran order: built as ``(15, N)`` rows) and ``info`` a dict of arrays over the batch, of
         :data:`INFO_KEYS`. With the numba kernels (:mod:`chainedform.dynamics._kernels`), a batch
         runs as two compiled loops (:func:`_failure_rows`, :func:`_reward_rows`) around numpy's
         ``log``: the same operations, the same numbers.
@@ -415,7 +420,8 @@ def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> 
     """
     if isinstance(k, np.ndarray):
         phase = p.tables[0]
-        obs = np.empty((OBS_SIZE, len(k)), dtype=np.float32)
+        out = np.empty((len(k), OBS_SIZE), dtype=np.float32, order="F")  # the caller's: owns its data
+        obs = out.T  # built as rows (contiguous): faster
         obs[:6] = m
         obs[6:12] = s.goal_obs
         for j in range(3):  # a 1-d table per row: faster than one 2-d take
@@ -429,7 +435,7 @@ def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> 
             block = np.clip(obs[:6, rows], lo[:6], hi[:6])
             np.copyto(block, 0.0, where=block != block)
             obs[:6, rows] = block
-        return obs.T  # built as rows (contiguous): an (N, 15) view of them
+        return out
     ph = p.phase[k] if k < len(p.phase) else p.phase[-1]  # after 5T: those of 5T (as the batch's clipped take)
     obs = np.array((*m, *s.goal_obs, *ph), dtype=np.float32)
     if failed or s.obs_noise:
@@ -641,7 +647,8 @@ def _observe_compiled(
     if not isinstance(effort, np.ndarray):
         effort = np.full(n, effort, dtype=np.float64)
     _reward_rows(dist, s.phi, effort, _NO_FRESH(n) if fresh is False else fresh, failed, c, phi, reward)
-    obs = np.empty((OBS_SIZE, n), dtype=np.float32)
+    out = np.empty((n, OBS_SIZE), dtype=np.float32, order="F")  # the caller's: owns its data
+    obs = out.T  # (15, N) rows, contiguous
     if s.obs_noise:
         measured = np.empty((6, n))
         noise = np.ascontiguousarray(np.broadcast_to(s.pert.obs_noise, (n,)), dtype=np.float64)
@@ -659,7 +666,7 @@ def _observe_compiled(
         x, k, phi, s.target, s.nominal, m, measured, s.pert, s.plant, s.scenario, s.episode_id,
         s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs,
     )  # fmt: skip
-    return obs.T, state, reward, failed, truncated, info
+    return out, state, reward, failed, truncated, info
 
 
 @functools.lru_cache(maxsize=8)
