@@ -158,6 +158,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._same_plant = False  # partial resets keep the perturbation and plant in place
         self._heads: dict[int, tuple[Any, Any]] = {}  # those of the first K sub-envs, by K
         self._same_start: EpisodeState | None = None  # the one new episode when nothing is random (_restart)
+        self._nothing_random = False
 
     @property
     def cfg(self) -> TaskConfig:
@@ -276,6 +277,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             self._same_plant = self.options.scenario.is_nominal
             self._heads = {}
             self._same_start = None
+            opts = self.options
+            self._nothing_random = self._same_plant and not needs_draws(opts.scenario, opts.start, opts.target, None)
         else:
             s = self._state
             assert s is not None
@@ -377,8 +380,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         it is made once (for one sub-env, as :meth:`_start` makes it) and its ``(·, 1)`` columns
         broadcast into the sub-envs; only the episode ids are per sub-env. Else :meth:`_start`.
         """
-        opts = self.options
-        if not (self._same_plant and not needs_draws(opts.scenario, opts.start, opts.target, None)):
+        if not self._nothing_random:
             return self._start(s, idx, None)
         one = self._same_start
         if one is None:
