@@ -16,10 +16,16 @@ code; only the few lines that build arrays differ, side by side below. A step is
 
 and a reset is :func:`start_episode` (perturbation, true plant, true start) then :func:`observe`.
 The reward and the termination are those of :mod:`chainedform.envs.task`.
+
+With the numba kernels (:mod:`chainedform.dynamics._kernels`), :func:`observe` on a batch and the
+batch's clip (:func:`clip_actions`) run as compiled loops (the end of this module) that restate
+the numpy path's operations in its order: the same numbers, held equal by ``tests/test_kernels.py``
+on every scenario. The numpy path is the reference, and the only one for the single env.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -28,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform.dynamics._batch import nonzero, stacked
+from chainedform.dynamics._kernels import jit, kernels
 from chainedform.envs.scenarios import Perturbation, Scenario
 from chainedform.envs.task import (
     N_STEPS,
@@ -46,7 +53,17 @@ from chainedform.envs.task import (
 )
 from chainedform.systems import System
 
-__all__ = ["INFO_KEYS", "EnvParams", "EpisodeState", "advance", "clip_action", "observe", "start_episode"]
+__all__ = [
+    "INFO_KEYS",
+    "EnvParams",
+    "EpisodeState",
+    "advance",
+    "clip_action",
+    "clip_actions",
+    "last_observation",
+    "observe",
+    "start_episode",
+]
 
 INFO_KEYS = ("position_error", "velocity_error", "is_success", "step", "time")
 """The keys of a step's ``info``, in order."""
@@ -112,6 +129,21 @@ class EnvParams:
         )
 
     @cached_property
+    def kernel_args(self) -> tuple[Any, ...]:
+        """The constants of the compiled batch path (:func:`_observe_rows`), as contiguous arrays.
+
+        ``(c, limits, phase, steps, obs_low, obs_high)``: ``c = (w_v, δ, β, dt, penalty, tol_p,
+        tol_v)``, the 6 bounds of :func:`~chainedform.envs.task.is_failure`, the tables of
+        :attr:`tables` and the observation bounds.
+        """
+        cfg = self.cfg
+        c = np.array([cfg.velocity_weight, cfg.error_floor, cfg.effort_weight, cfg.dt, cfg.failure_penalty,
+                      cfg.position_tolerance, cfg.velocity_tolerance], dtype=np.float64)  # fmt: skip
+        limits = np.array([*self.position_limit, *self.velocity_limit], dtype=np.float64)
+        phase, steps, _ = self.tables
+        return c, limits, phase, steps, self.obs_low.copy(), self.obs_high.copy()
+
+    @cached_property
     def obs_columns(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
         """The observation bounds as ``(15, 1)`` columns (the batch path's observations are ``(15, N)``)."""
         return self.obs_low[:, None], self.obs_high[:, None]
@@ -138,8 +170,8 @@ class EpisodeState:
         actuator_noise: whether the actuator noise is on (in a batch: in some sub-env).
         obs_noise: whether the observation noise is on (likewise).
         impulse: whether an impulse is to come (likewise).
-        goal_obs: in a batch, :attr:`target` and :attr:`nominal` as the float32 rows 6-11 of the
-            observation ``(6, N)`` (made once per episode, not per step); None for one env.
+        goal_obs: :attr:`target` and :attr:`nominal`, the observation's entries 6-11, made once per
+            episode, not per step: 6 floats for one env, float32 rows ``(6, N)`` in a batch.
     """
 
     x: Any
@@ -168,6 +200,30 @@ def clip_action(p: EnvParams, a1: Any, a2: Any) -> tuple[Any, Any]:
     a1 = lo[0] if a1 < lo[0] else hi[0] if a1 > hi[0] else a1
     a2 = lo[1] if a2 < lo[1] else hi[1] if a2 > hi[1] else a2
     return a1, a2
+
+
+def clip_actions(p: EnvParams, a: NDArray[Any], u: NDArray[np.float64]) -> tuple[Any, Any, Any, int]:
+    """A batch's actions ``a`` ``(N, 2)`` clipped (:func:`clip_action`) into the rows of ``u`` ``(2, N)``.
+
+    Returns ``(u1, u2, effort, bad)``: the clipped inputs (rows of ``u``), ``|a|²`` of them and the
+    first sub-env whose action is not finite (-1: none; then the inputs are not to be used).
+    """
+    lo, hi = p.cfg.action_low, p.cfg.action_high
+    effort = np.empty(u.shape[1])
+    if kernels() == "numba":
+        if a.dtype != np.float32 and a.dtype != np.float64:  # one compiled loop per dtype: these two
+            a = a.astype(np.float64)
+        a = np.ascontiguousarray(a)  # and one layout
+        bad = _clip_rows(a, lo[0], hi[0], lo[1], hi[1], u, effort)
+        return u[0], u[1], effort, bad
+    u[:] = a.T  # contiguous rows: faster to clip and to compute with than columns of `a`
+    finite = np.isfinite(u).all(axis=0)
+    if not finite.all():
+        return u[0], u[1], effort, int(np.flatnonzero(~finite)[0])
+    a1, a2 = clip_action(p, u[0], u[1])
+    np.multiply(a1, a1, out=effort)
+    effort += a2 * a2
+    return a1, a2, effort, -1
 
 
 def start_episode(
@@ -207,16 +263,17 @@ def start_episode(
         pert = scenario.perturbation(u, g, p.n_samples, p.samples_per_period)
         plant = p.system.make_plant(pert, p.params)
     x = p.system.true_start(start, pert, plant)
-    goal_obs = None
-    if isinstance(pert.impulse_step, np.ndarray):  # a batch
+    batch = isinstance(pert.impulse_step, np.ndarray)
+    if batch:
         x = np.array(x, dtype=np.float64)
         k: Any = np.zeros(x.shape[1], dtype=np.int64)
         phi: Any = np.zeros(x.shape[1])
-        goal_obs = np.concatenate([target, nominal]).astype(np.float32)
+        goal_obs: Any = np.concatenate([target, nominal]).astype(np.float32)
     else:
         k, phi = 0, 0.0
+        goal_obs = (*target, *nominal)
     if flags is None:
-        impulse = bool((pert.impulse_step >= 0).any()) if goal_obs is not None else pert.impulse_step >= 0
+        impulse = bool((pert.impulse_step >= 0).any()) if batch else pert.impulse_step >= 0
         flags = (plant.is_frictionless, nonzero(pert.actuator_noise), nonzero(pert.obs_noise), impulse)
     return EpisodeState(
         x, k, phi, target, nominal, None, None, pert, plant, scenario, episode_id, *flags, goal_obs,
@@ -283,8 +340,10 @@ def observe(
 
     Returns:
         ``(obs, state, reward, terminated, truncated, info)``; in a batch, the observation is
-        ``(15, N)`` (its transpose is the vector env's) and ``info`` a dict of arrays over the
-        batch, of :data:`INFO_KEYS`.
+        ``(N, 15)`` (Fortran order: built as ``(15, N)`` rows) and ``info`` a dict of arrays over the batch, of
+        :data:`INFO_KEYS`. With the numba kernels (:mod:`chainedform.dynamics._kernels`), a batch
+        runs as two compiled loops (:func:`_failure_rows`, :func:`_reward_rows`) around numpy's
+        ``log``: the same operations, the same numbers.
 
     Raises:
         ValueError: a fresh episode's start is outside the workspace (the scenario put it there).
@@ -292,6 +351,8 @@ def observe(
     cfg, pert = p.cfg, s.pert
     m = p.system.measure(x, s.plant)
     batch = isinstance(k, np.ndarray)
+    if batch and kernels() == "numba":
+        return _observe_compiled(p, s, x, k, m, effort, z, fresh, sub_envs)
     # the errors: position minus target, and the velocity (the target is at rest)
     if batch:
         if m is not x:
@@ -342,6 +403,15 @@ def observe(
     return obs, state, reward, failed, truncated, info
 
 
+def last_observation(p: EnvParams, s: EpisodeState) -> NDArray[np.float32]:
+    """The observation of a batch's state ``s`` again, as :func:`observe` gave it (a new ``(N, 15)``).
+
+    Clipped everywhere: a state that did not fail is within the bounds (so its observation is as
+    it was), one that failed was clipped.
+    """
+    return _observation(p, s, s.k, s.measured, np.ones(len(s.k), dtype=bool))  # type: ignore[no-any-return]
+
+
 def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> Any:
     """The observation: measured state, target, nominal start, time features (float32).
 
@@ -350,7 +420,8 @@ def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> 
     """
     if isinstance(k, np.ndarray):
         phase = p.tables[0]
-        obs = np.empty((OBS_SIZE, len(k)), dtype=np.float32)
+        out = np.empty((len(k), OBS_SIZE), dtype=np.float32, order="F")  # the caller's: owns its data
+        obs = out.T  # built as rows (contiguous): faster
         obs[:6] = m
         obs[6:12] = s.goal_obs
         for j in range(3):  # a 1-d table per row: faster than one 2-d take
@@ -364,10 +435,9 @@ def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> 
             block = np.clip(obs[:6, rows], lo[:6], hi[:6])
             np.copyto(block, 0.0, where=block != block)
             obs[:6, rows] = block
-        return obs
+        return out
     ph = p.phase[k] if k < len(p.phase) else p.phase[-1]  # after 5T: those of 5T (as the batch's clipped take)
-    g, s0 = s.target, s.nominal
-    obs = np.array([*m, g[0], g[1], g[2], s0[0], s0[1], s0[2], *ph], dtype=np.float32)
+    obs = np.array((*m, *s.goal_obs, *ph), dtype=np.float32)
     if failed or s.obs_noise:
         np.clip(obs, p.obs_low, p.obs_high, out=obs)
         np.nan_to_num(obs, copy=False)
@@ -388,5 +458,218 @@ def _info(p: EnvParams, k: Any, dp: Any, dv: Any, failed: Any) -> dict[str, Any]
         return dict(zip(INFO_KEYS, values))
     success = not failed and within_tolerance(dp, dv, cfg.position_tolerance, cfg.velocity_tolerance)
     step, time = p.clock[k] if k < len(p.clock) else (plan_step(k, p.samples_per_period), k * cfg.dt)
-    return {"position_error": np.array(dp), "velocity_error": np.array(dv), "is_success": success, "step": step,
-            "time": time}  # fmt: skip
+    e = np.array((*dp, *dv))  # one array, two views: fresh, the caller's
+    return {"position_error": e[:3], "velocity_error": e[3:], "is_success": success, "step": step, "time": time}
+
+
+# ---------------------------------------------------------------------- the compiled batch path
+# observe() on a batch as one loop over the sub-envs (numba): the same operations as the numpy path
+# above and as chainedform.envs.task's functions, in the same order, so the same numbers (the
+# logarithm is libm's, as the single env's math.log; numpy's may differ in the last bit).
+# tests/test_kernels.py holds the two paths equal on every scenario.
+
+
+@jit
+def _clip_rows(a: Any, lo0: float, hi0: float, lo1: float, hi1: float, u: Any, effort: Any) -> int:  # pragma: no cover
+    """The actions ``a`` ``(N, 2)`` clipped into ``u`` ``(2, N)``, ``effort = |u|²``; the first non-finite one (-1)."""
+    n = a.shape[0]
+    finite = True
+    for i in range(n):  # a reduction without an exit: it vectorises
+        finite &= (abs(a[i, 0]) < np.inf) & (abs(a[i, 1]) < np.inf)  # NaN too
+    if not finite:
+        for i in range(n):
+            if not ((abs(a[i, 0]) < np.inf) & (abs(a[i, 1]) < np.inf)):
+                return i
+    for i in range(n):
+        a1 = min(max(np.float64(a[i, 0]), lo0), hi0)  # np.minimum(np.maximum(a, lo), hi)
+        a2 = min(max(np.float64(a[i, 1]), lo1), hi1)
+        u[0, i], u[1, i] = a1, a2
+        e = a1 * a1
+        e += a2 * a2
+        effort[i] = e
+    return -1
+
+
+@jit
+def _clipped(v: Any, lo: Any, hi: Any) -> Any:  # pragma: no cover  (compiled)
+    """A float32 ``v`` clipped to ``[lo, hi]``, NaN as 0 (``np.clip``, then ``np.nan_to_num``).
+
+    A function with returns of one type: the same as a chain of conditional expressions, which
+    made the loop around it 20x slower.
+    """
+    if v != v:
+        return np.float32(0.0)
+    if v < lo:
+        return lo
+    if v > hi:
+        return hi
+    return v
+
+
+@jit
+def _failure_rows(  # pragma: no cover  (compiled)
+    m: Any, target: Any, k: Any, c: Any, limits: Any, end: int,
+    e: Any, dist: Any, failed: Any, truncated: Any, success: Any,
+) -> int:
+    """From the measurements ``m`` ``(6, N)``: the errors ``e``, ``D + δ``, failure, truncation, success.
+
+    Returns the number of failed sub-envs. The constants are read into locals first: then LLVM
+    knows the outputs do not change them, and the loop vectorises.
+    """
+    w_v, delta, tol_p, tol_v = c[0], c[1], c[5], c[6]
+    l0, l1, l2, l3, l4, l5 = limits[0], limits[1], limits[2], limits[3], limits[4], limits[5]
+    n_failed = 0
+    for i in range(m.shape[1]):
+        e0, e1, e2 = m[0, i] - target[0, i], m[1, i] - target[1, i], m[2, i] - target[2, i]
+        e3, e4, e5 = m[3, i], m[4, i], m[5, i]  # the target is at rest
+        e[0, i], e[1, i], e[2, i], e[3, i], e[4, i], e[5, i] = e0, e1, e2, e3, e4, e5
+        p2 = e0 * e0 + e1 * e1  # error_distance's sums, in its order
+        p2 += e2 * e2
+        v2 = e3 * e3 + e4 * e4
+        v2 += e5 * e5
+        p2 += v2 * w_v
+        d = np.sqrt(p2)
+        ok = (  # is_failure: NaN fails every comparison
+            (d < np.inf) & (abs(m[0, i]) <= l0) & (abs(m[1, i]) <= l1) & (abs(m[2, i]) <= l2)
+            & (abs(e3) <= l3) & (abs(e4) <= l4) & (abs(e5) <= l5)
+        )  # fmt: skip
+        dist[i] = d + delta
+        failed[i] = not ok
+        n_failed += not ok
+        truncated[i] = (k[i] >= end) & ok
+        success[i] = ok & (  # within_tolerance, and not failed
+            (abs(e0) <= tol_p) & (abs(e1) <= tol_p) & (abs(e2) <= tol_p)
+            & (abs(e3) <= tol_v) & (abs(e4) <= tol_v) & (abs(e5) <= tol_v)
+        )  # fmt: skip
+    return n_failed
+
+
+@jit
+def _reward_rows(  # pragma: no cover  (compiled)
+    log_d: Any, phi_prev: Any, effort: Any, fresh: Any, failed: Any, c: Any, phi: Any, reward: Any
+) -> None:
+    """``Φ`` and the reward from ``log(D + δ)``: ``−penalty`` and the last ``Φ`` on failure, 0 when fresh."""
+    beta, dt, penalty = c[2], c[3], c[4]
+    for i in range(log_d.shape[0]):
+        f = failed[i]
+        p = phi_prev[i] if f else -log_d[i]
+        phi[i] = p
+        r = -penalty if f else p - phi_prev[i] - beta * effort[i] * dt
+        reward[i] = 0.0 if fresh[i] else r
+
+
+@jit
+def _clock_rows(k: Any, steps: Any, phase: Any, dt: float, step: Any, time: Any, obs: Any) -> None:  # pragma: no cover
+    """The info's plan step and time, the observation's time features (rows 12-14), at ``k`` (clipped to the tables)."""
+    last = steps.shape[0] - 1
+    for i in range(k.shape[0]):
+        kk = min(max(k[i], 0), last)
+        step[i] = steps[kk]
+        time[i] = k[i] * dt
+        obs[12, i], obs[13, i], obs[14, i] = phase[0, kk], phase[1, kk], phase[2, kk]
+
+
+@jit
+def _measured_rows(m: Any, obs: Any) -> None:  # pragma: no cover  (compiled)
+    """The observation's rows 0-5: ``m`` ``(6, N)`` as float32."""
+    for j in range(6):
+        for i in range(m.shape[1]):
+            obs[j, i] = m[j, i]
+
+
+@jit
+def _noisy_rows(m: Any, noise: Any, z: Any, measured: Any, obs: Any) -> None:  # pragma: no cover  (compiled)
+    """``measured = m + noise · z`` ``(6, N)``, and as the observation's rows 0-5."""
+    for j in range(6):
+        for i in range(m.shape[1]):
+            v = m[j, i] + noise[i] * z[j, i]
+            measured[j, i] = v
+            obs[j, i] = v
+
+
+@jit
+def _clipped(v: Any, lo: Any, hi: Any) -> Any:  # pragma: no cover  (compiled)
+    """A float32 ``v`` clipped to ``[lo, hi]``, NaN as 0 (``np.clip``, then ``np.nan_to_num``).
+
+    A function with returns of one type: the same as a chain of conditional expressions, which
+    made the loop around it 20x slower.
+    """
+    if v != v:
+        return np.float32(0.0)
+    if v < lo:
+        return lo
+    if v > hi:
+        return hi
+    return v
+
+
+@jit
+def _clip_rows_where(failed: Any, every: bool, lo: Any, hi: Any, obs: Any) -> None:  # pragma: no cover
+    """Clip the measured rows of the observation ``(15, N)`` where failed (or in ``every`` sub-env)."""
+    for i in range(failed.shape[0]):
+        if every or failed[i]:
+            for j in range(6):
+                obs[j, i] = _clipped(obs[j, i], lo[j], hi[j])
+
+
+@jit
+def _first_common(a: Any, b: Any) -> int:  # pragma: no cover  (compiled)
+    """The first index where both boolean arrays hold, or -1."""
+    for i in range(a.shape[0]):
+        if a[i] & b[i]:
+            return i
+    return -1
+
+
+def _observe_compiled(
+    p: EnvParams, s: EpisodeState, x: Any, k: Any, m: Any, effort: Any, z: Any, fresh: Any, sub_envs: Any
+) -> tuple[Any, EpisodeState, Any, Any, Any, dict[str, Any]]:
+    """:func:`observe` of a batch, its loops compiled and numpy's ``log``.
+
+    Several small loops called one after the other rather than one fused loop: each vectorises
+    (one fused loop, or those loops called from one compiled function, ran 2-3x slower).
+    """
+    m = np.ascontiguousarray(stacked(m) if m is not x else x, dtype=np.float64)
+    n = m.shape[1]
+    c, limits, phase, steps, lo, hi = p.kernel_args
+    e = np.empty((6, n))  # fresh: the info hands out its rows as (N, 3) views
+    dist, phi, reward, time = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    failed, truncated, success = np.empty(n, dtype=bool), np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+    target = np.ascontiguousarray(s.target, dtype=np.float64)
+    n_failed = _failure_rows(m, target, k, c, limits, p.end, e, dist, failed, truncated, success)
+    if n_failed and fresh is not False and (first := _first_common(failed, fresh)) >= 0:
+        which = first if sub_envs is None else int(sub_envs[first])
+        raise ValueError(
+            f"the scenario {s.scenario.name!r} put the start {m[:3, first].tolist()} of sub-env {which} outside "
+            "the workspace"
+        )
+    np.log(dist, out=dist)  # numpy's, vectorised (the numpy path's)
+    if not isinstance(effort, np.ndarray):
+        effort = np.full(n, effort, dtype=np.float64)
+    _reward_rows(dist, s.phi, effort, _NO_FRESH(n) if fresh is False else fresh, failed, c, phi, reward)
+    out = np.empty((n, OBS_SIZE), dtype=np.float32, order="F")  # the caller's: owns its data
+    obs = out.T  # (15, N) rows, contiguous
+    if s.obs_noise:
+        measured = np.empty((6, n))
+        noise = np.ascontiguousarray(np.broadcast_to(s.pert.obs_noise, (n,)), dtype=np.float64)
+        _noisy_rows(m, noise, np.ascontiguousarray(z, dtype=np.float64), measured, obs)
+    else:
+        measured = m
+        _measured_rows(m, obs)
+    obs[6:12] = s.goal_obs
+    step = np.empty(n, dtype=np.int64)
+    _clock_rows(k, steps, phase, p.cfg.dt, step, time, obs)
+    if s.obs_noise or n_failed:
+        _clip_rows_where(failed, bool(s.obs_noise), lo, hi, obs)
+    info = dict(zip(INFO_KEYS, (e[:3].T, e[3:].T, success, step, time)))
+    state = EpisodeState(
+        x, k, phi, s.target, s.nominal, m, measured, s.pert, s.plant, s.scenario, s.episode_id,
+        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs,
+    )  # fmt: skip
+    return out, state, reward, failed, truncated, info
+
+
+@functools.lru_cache(maxsize=8)
+def _NO_FRESH(n: int) -> NDArray[np.bool_]:
+    """``n`` times False: no sub-env is fresh (writeable: a read-only array would be another compile)."""
+    return np.zeros(n, dtype=bool)

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from chainedform._validation import plain
 from chainedform.envs.chained_form import ChainedFormEnv
-from chainedform.envs.episodes import RESET_OPTIONS, EpisodeOptions, options_dict
+from chainedform.envs.episodes import RESET_OPTIONS, EpisodeOptions, needs_draws, options_dict
 from chainedform.envs.manipulator import ManipulatorEnv
 from chainedform.envs.rest_to_rest import RestToRestEnv, own_horizon, registered_limit
 from chainedform.envs.task import TaskConfig
@@ -39,7 +39,8 @@ from chainedform.envs.transition import (
     EnvParams,
     EpisodeState,
     advance,
-    clip_action,
+    clip_actions,
+    last_observation,
     observe,
     start_episode,
 )
@@ -148,10 +149,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
         env.close()
-        self._u = np.empty((2, n))
-        # the last observation, transposed (rows are contiguous); a step makes a new one and hands
-        # out an (N, 15) copy (order K: a memcpy, not a transpose) the caller may keep or edit
-        self._obs = np.zeros((15, n), dtype=np.float32)
+        self._u = np.empty((2, n))  # the clipped inputs, as rows
         self._prev_done = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)  # copied for the info's masks
         # one generator per sub-env, as an object array: a fancy index picks those of a partial reset
@@ -159,6 +157,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._state: EpisodeState | None = None
         self._same_plant = False  # partial resets keep the perturbation and plant in place
         self._heads: dict[int, tuple[Any, Any]] = {}  # those of the first K sub-envs, by K
+        self._same_start: EpisodeState | None = None  # the one new episode when nothing is random (_restart)
+        self._nothing_random = False
 
     @property
     def cfg(self) -> TaskConfig:
@@ -195,15 +195,10 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             raise ValueError(
                 f"actions must be a real array of shape ({self.num_envs}, 2), got shape {a.shape} and dtype {a.dtype}"
             )
-        if not np.isfinite(a).all():
-            bad = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
-            raise ValueError(f"actions must be finite, got {a[bad].tolist()} for sub-env {bad}; the state is unchanged")
         p = self.env_params
-        u = self._u
-        u[:] = a.T  # contiguous rows: faster to clip and to compute with than columns of `a`
-        a1, a2 = clip_action(p, u[0], u[1])
-        effort = a1 * a1
-        effort += a2 * a2
+        a1, a2, effort, bad = clip_actions(p, a, self._u)
+        if bad >= 0:
+            raise ValueError(f"actions must be finite, got {a[bad].tolist()} for sub-env {bad}; the state is unchanged")
         reset = self._prev_done
         restarted = np.flatnonzero(reset) if reset.any() else None
         # the draws, per generator in the single env's order: actuator noise (not for a sub-env
@@ -211,17 +206,17 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         z = self._normals(2, np.flatnonzero(~reset)) if s.actuator_noise else None
         x, k = advance(p, s, a1, a2, z)
         if restarted is not None:
-            s = self._merge(_moved(s, x, k), restarted, self._start(s, restarted, None))
+            s = self._merge(_moved(s, x, k), restarted, self._restart(s, restarted))
             x, k = s.x, s.k
         z = self._normals(6, None) if s.obs_noise else None
         obs, s, reward, terminated, truncated, values = observe(
             p, s, x, k, effort, z, fresh=reset if restarted is not None else False
         )
-        self._state, self._obs = s, obs
+        self._state = s
         self._prev_done = terminated | truncated
         if self.render_mode is not None:
             self._trace(None if restarted is None else restarted.tolist())
-        return obs.T.copy(order="K"), reward, terminated, truncated, self._info(values, None)  # the caller's
+        return obs, reward, terminated, truncated, self._info(values, None)  # new arrays: the caller's
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -275,12 +270,15 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         )
         self._prev_done[idx] = False
         if len(idx) == n:  # all sub-envs: the batch is these episodes
-            self._state, self._obs = part, obs_part
+            self._state, obs = part, obs_part
             # a scenario that perturbs nothing draws the default perturbation whatever its raw draws
             # (up to the sign of its zero start offset and impulse: start + (-0.0) is start), so its
             # partial resets need not make the perturbation and the plant anew
             self._same_plant = self.options.scenario.is_nominal
             self._heads = {}
+            self._same_start = None
+            opts = self.options
+            self._nothing_random = self._same_plant and not needs_draws(opts.scenario, opts.start, opts.target, None)
         else:
             s = self._state
             assert s is not None
@@ -291,12 +289,14 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             s.phi[idx] = part.phi
             s.measurement[:, idx] = part.measurement
             s.measured[:, idx] = part.measured
-            obs = self._obs.copy()  # the sub-envs not reset keep their last observation
-            obs[:, idx] = obs_part
-            self._state, self._obs = s, obs
+            # the sub-envs not reset keep their last observation: that of their state, clipped (a
+            # state that did not fail is within the bounds, so clipping leaves it as it was)
+            obs = last_observation(self.env_params, s)
+            obs[idx] = obs_part
+            self._state = s
         if self.render_mode is not None:
             self._trace(idx.tolist(), fresh_only=True)
-        return self._obs.T.copy(order="K"), self._info(values, None if mask is None else idx)  # the caller's
+        return obs, self._info(values, None if mask is None else idx)  # new arrays: the caller's
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> list[NDArray[np.uint8]] | None:
@@ -371,6 +371,25 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         return start_episode(
             self.env_params, self.options.scenario, start, target, nominal, u, g, ids, pert, plant, flags
         )
+
+    def _restart(self, s: EpisodeState, idx: NDArray[np.intp]) -> EpisodeState:
+        """The new episodes of an autoreset of sub-envs ``idx``, for :meth:`_merge`.
+
+        When nothing is random (:func:`~chainedform.envs.episodes.needs_draws`: the nominal
+        scenario, a fixed start and target), every new episode is the same one and draws nothing:
+        it is made once (for one sub-env, as :meth:`_start` makes it) and its ``(·, 1)`` columns
+        broadcast into the sub-envs; only the episode ids are per sub-env. Else :meth:`_start`.
+        """
+        if not self._nothing_random:
+            return self._start(s, idx, None)
+        one = self._same_start
+        if one is None:
+            one = self._same_start = self._start(s, idx[:1], None)
+        return EpisodeState(
+            one.x, one.k, one.phi, one.target, one.nominal, one.measurement, one.measured, one.pert, one.plant,
+            one.scenario, s.episode_id[idx] + 1, one.frictionless, one.actuator_noise, one.obs_noise, one.impulse,
+            one.goal_obs,
+        )  # fmt: skip
 
     def _merge(self, s: EpisodeState, idx: NDArray[np.intp], part: EpisodeState) -> EpisodeState:
         """``s`` with the new episodes ``part`` in sub-envs ``idx``, written into ``s``'s arrays.
