@@ -152,13 +152,17 @@ def _lqr_reference(controller: Any, system: Any, params: Any) -> NDArray[np.floa
     return np.asarray(system.to_chained(controller.x_ref, params), dtype=np.float64)
 
 
-def _expert_policy(theta_aware: bool) -> Callable[[Any], Any]:
-    def make(env: Any) -> Any:
-        from chainedform.agents.expert_policy import ExpertPolicy
+# module-level factories (not closures): a residual env is pickled with a training checkpoint
+def _expert_policy(env: Any) -> Any:
+    from chainedform.agents.expert_policy import ExpertPolicy
 
-        return ExpertPolicy(env, theta_aware=theta_aware)
+    return ExpertPolicy(env)
 
-    return make
+
+def _expert_theta_policy(env: Any) -> Any:
+    from chainedform.agents.expert_policy import ExpertPolicy
+
+    return ExpertPolicy(env, theta_aware=True)
 
 
 def _replan_policy(env: Any) -> Any:
@@ -174,9 +178,9 @@ def _tvlqr_policy(env: Any) -> Any:
 
 
 register_base(ResidualBase("expert", "the paper's expert (planned from the nominal start, PD on the active "
-                           "coordinate)", _expert_policy(False), "active", _plan_reference))
+                           "coordinate)", _expert_policy, "active", _plan_reference))
 register_base(ResidualBase("expert-theta", "the sampled-data-aware expert, planned from the nominal start",
-                           _expert_policy(True), "active", _plan_reference))
+                           _expert_theta_policy, "active", _plan_reference))
 register_base(ResidualBase("replan", "the sampled-data-aware expert planned from the measured start",
                            _replan_policy, "active", _plan_reference))
 register_base(ResidualBase("tvlqr", "time-varying LQR along the re-planned expert's nominal rollout (both inputs)",
