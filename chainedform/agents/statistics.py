@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import inspect
 import numbers
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -32,7 +32,9 @@ from scipy import stats
 
 from chainedform._validation import plain
 
-__all__ = ["MIN_EPISODES", "N_RESAMPLES", "iqm", "performance_profile", "ratio_ci", "summarize_errors"]
+__all__ = [
+    "MIN_EPISODES", "N_RESAMPLES", "iqm", "performance_profile", "ratio_ci", "stratified_interval", "summarize_errors",
+]
 
 MIN_EPISODES = 10
 """Fewest episodes a confidence interval is computed from.
@@ -215,6 +217,47 @@ def ratio_ci(
         return _median(x, axis) / _median(y, axis)
 
     return {"ratio": ratio, "ci95": _percentile_interval((b, o), statistic, options)}
+
+
+def stratified_interval(
+    strata: Sequence[ArrayLike],
+    statistic: Callable[..., NDArray[np.float64]],
+    *,
+    confidence: float = 0.95,
+    n_resamples: int = N_RESAMPLES,
+    seed: int = 0,
+) -> list[float]:
+    """A percentile-bootstrap interval of ``statistic(*strata)``, each stratum resampled on its own.
+
+    The stratified bootstrap: every resample draws, with replacement, as many values from each
+    stratum as it has (the episodes of one training seed, say), never mixing two strata, and
+    evaluates ``statistic`` on the resampled strata. :func:`ratio_ci` is the two-stratum case of
+    the ratio of medians.
+
+    Args:
+        strata: the samples, one per stratum, each at least :data:`MIN_EPISODES` finite numbers.
+        statistic: ``statistic(*samples, axis=-1)``, vectorised over a leading batch axis (scipy's
+            convention): each sample has shape ``(..., n_i)``.
+        confidence: the confidence level.
+        n_resamples: bootstrap resamples.
+        seed: seeds the resampling; the same seed gives the same interval.
+
+    Returns:
+        ``[lo, hi]``, plain Python floats; ``[s, s]`` without resampling when every stratum is
+        constant (``s`` the statistic of the data).
+
+    Raises:
+        ValueError: no stratum, too few or non-finite values in one, or an invalid ``confidence``,
+            ``n_resamples`` or ``seed``.
+    """
+    if len(strata) == 0:
+        raise ValueError("strata must hold at least one sample")
+    data = tuple(_interval_sample(f"strata[{i}]", s) for i, s in enumerate(strata))
+    options = _bootstrap_options(confidence, n_resamples, seed)
+    if all(x.min() == x.max() for x in data):
+        s = float(statistic(*data, axis=-1))
+        return [s, s]
+    return _percentile_interval(data, statistic, options)
 
 
 def performance_profile(
