@@ -378,10 +378,62 @@ def _benchmark_argument(message: str) -> str:
     return "env"
 
 
+# --------------------------------------------------------------------------- sweep
+
+
+def _add_sweep(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "sweep",
+        help="a grid (or an Optuna search) of training runs as Ray Tune trials, aggregated over seeds",
+        description="Run every point of the sweep file (env x scenario x algo x base x seeds x hyperparameters) "
+        "as a Ray Tune trial: train, report the validation curve, evaluate on held-out episodes; write "
+        "sweep.json, sweep.md and sweep.png (per cell: median, IQM and 95 %% stratified bootstrap intervals over "
+        "training seeds, and the ratio to the base policy) into --out. Local Ray by default, --address to join "
+        "a cluster. Needs pip install -e '.[sweep]'.",
+    )
+    p.add_argument("--config", type=Path, metavar="SWEEP.yaml", help="the sweep file (see README, Sweeps)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="output folder of the sweep")
+    p.add_argument("--force", action="store_true", help="replace an earlier sweep in --out")
+    p.add_argument("--resume", type=Path, metavar="DIR",
+                   help="continue the interrupted sweep in DIR (finished trials are not rerun)")
+    p.add_argument("--address", metavar="ADDR", help="join the Ray cluster at ADDR (HOST:PORT, ray://HOST:PORT, auto)")
+    p.add_argument("--cpus-per-trial", type=_positive, default=1.0, metavar="N", help="CPUs per trial (default 1)")
+    p.add_argument("--max-concurrent", type=int, metavar="N", help="at most N trials at once (default: as CPUs allow)")
+    p.set_defaults(func=_sweep)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from chainedform.agents import sweep
+
+    options = {"address": args.address, "cpus_per_trial": args.cpus_per_trial, "max_concurrent": args.max_concurrent}
+    if args.resume is not None:
+        for given, name in ((args.config, "--config"), (args.out, "--out"), (args.force, "--force")):
+            if given:
+                raise ValueError(f"argument --resume: {name} is not allowed with it (the sweep in DIR is continued "
+                                 "as it was started)")
+        run: Callable[[], dict[str, Any]] = lambda: sweep.resume_sweep(args.resume, **options)  # noqa: E731
+    else:
+        if args.config is None or args.out is None:
+            raise ValueError("arguments --config and --out are required (or --resume DIR)")
+        spec = sweep.load_spec(args.config)
+        run = lambda: sweep.run_sweep(spec, args.out, force=args.force, **options)  # noqa: E731
+    try:
+        sweep.check_ray()
+    except ImportError as e:
+        sys.stderr.write(_error_line(e))
+        return 2
+    record = run()
+    print(sweep.markdown_table(record))
+    failed = [t for t in record["trials"] if t["status"] == "failed"]
+    print(f"{len(record['trials']) - len(failed)} of {len(record['trials'])} trials completed "
+          f"in {record['wall_time_s']:.0f} s; wrote {', '.join(record['files'])}")
+    return 0
+
+
 # --------------------------------------------------------------------------- main
 
 _COMMANDS: list[Callable[[Any], None]] = [
-    _add_reproduce, _add_simulate, _add_evaluate, _add_train, _add_compare, _add_benchmark,
+    _add_reproduce, _add_simulate, _add_evaluate, _add_train, _add_compare, _add_benchmark, _add_sweep,
 ]
 """Functions that register one subcommand each (see the module docstring)."""
 
