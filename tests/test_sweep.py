@@ -327,7 +327,7 @@ def test_smoke_sweep_writes_every_trial(tmp_path, capsys, local_ray):
         assert len(t["errors"]) == 10 and t["held_out"]["median"] == pytest.approx(np.median(t["errors"]))
         # the validation curve was reported while training: one result per evaluation, then the held-out one
         results = _results(t["tune_path"])
-        curve = [r["timesteps"] for r in results if not r["done_training"]]
+        curve = [r["timesteps"] for r in results if r["event"] == "validation"]
         with np.load(Path(t["run"]) / "evaluations.npz") as z:
             assert curve == z["timesteps"].tolist() == [1000, 2000]
         assert results[-1]["done_training"] and results[-1]["held_out_median"] == t["held_out"]["median"]

@@ -769,11 +769,13 @@ class _Reporter:
                     checkpoint = tune.Checkpoint.from_directory(str(Path(tmp) / "c"))
             for i, (t, r) in enumerate(new):
                 best = max(v for _, v in self.evals[: self.n_reported + i + 1])
-                tune.report({"timesteps": t, "validation_return": r, METRIC: best, "done_training": False},
+                tune.report({"timesteps": t, "validation_return": r, METRIC: best, "event": "validation",
+                             "done_training": False},
                             checkpoint=checkpoint if i == len(new) - 1 else None)
             self.n_reported = len(self.evals)
             if checkpoint is not None and not new:
-                tune.report({**self.metrics(), "timesteps": step, "done_training": False}, checkpoint=checkpoint)
+                tune.report({**self.metrics(), "timesteps": step, "event": "checkpoint", "done_training": False},
+                            checkpoint=checkpoint)
             if step is not None:
                 self.checkpoint_step = step
             # leaving the block removes the copy: tune.report has persisted it into Tune's storage
@@ -853,7 +855,7 @@ def _trial(config: dict[str, Any], settings: dict[str, Any]) -> None:
                 "success_rate": float(np.mean([e["success"] for e in episodes])),
                 "evaluation_wall_time_s": round(time.time() - eval_start, 1)}
     write_json(run / "held_out.json", held_out, overwrite=True)
-    tune.report({**reporter.metrics(), "done_training": True, "held_out_median": summary["median"],
+    tune.report({**reporter.metrics(), "event": "held_out", "done_training": True, "held_out_median": summary["median"],
                  "held_out_ci95_median": summary["ci95_median"], "held_out_iqm": summary["iqm"],
                  "training_wall_time_s": float(meta.get("wall_time_s", 0.0)),
                  "trial_wall_time_s": round(time.time() - start, 1), "run": str(run)})
