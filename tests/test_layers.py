@@ -2,7 +2,7 @@
 
 Every import of every module (module level or inside a function, not under ``if TYPE_CHECKING:``)
 is read with :mod:`ast`: no cycle between modules, no import of a higher layer, and no
-stable-baselines3 or torch below ``agents``; then a fresh interpreter checks the last point for
+stable-baselines3, torch or Ray below ``agents``; then a fresh interpreter checks the last point for
 real.
 """
 
@@ -33,7 +33,7 @@ LAYERS: list[set[str]] = [
 A module may import its own unit and the units of lower layers only."""
 
 RANK = {unit: rank for rank, units in enumerate(LAYERS) for unit in units}
-ML = ("torch", "stable_baselines3", "sb3_contrib")
+ML = ("torch", "stable_baselines3", "sb3_contrib", "ray", "optuna")
 ML_FREE = {unit for unit, rank in RANK.items() if rank < RANK["agents"]}
 
 
