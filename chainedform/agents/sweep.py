@@ -909,8 +909,9 @@ def _trainable(spec: SweepSpec, out: Path, cpus_per_trial: float, train_fn: Call
 
     from chainedform.agents.training import train
 
-    settings = {"out": str(out), "config": spec.config, "episodes": spec.episodes, "eval_seed": spec.eval_seed,
-                "search": spec.search, "train": train_fn or train}
+    # absolute: Tune runs each trial in a working folder of its own
+    settings = {"out": str(out.resolve()), "config": spec.config, "episodes": spec.episodes,
+                "eval_seed": spec.eval_seed, "search": spec.search, "train": train_fn or train}
     return tune.with_resources(tune.with_parameters(_trial, settings=settings), {"cpu": cpus_per_trial})
 
 
@@ -1137,7 +1138,8 @@ def _finish(results: Any, spec: SweepSpec, out: Path, wall_time_s: float) -> dic
     unfinished = [t for t in trials if t["status"] == "unfinished"]
     if unfinished:
         done = len(trials) - len(unfinished)
-        raise KeyboardInterrupt(f"sweep interrupted with {done} of {len(trials)} trials finished; Ray Tune kept "
+        total = max(len(trials), spec.n_trials)  # Tune makes a grid's trials as it goes
+        raise KeyboardInterrupt(f"sweep interrupted with {done} of {total} trials finished; Ray Tune kept "
                                 f"its state in {out / EXPERIMENT}; continue with: chainedform sweep --resume {out}")
     needed = {(t["env"], t["scenario"], _reference_policy(t["base"])) for t in trials if t["status"] == "completed"}
     base_errors: dict[tuple[str, str, str], list[float]] = {}
