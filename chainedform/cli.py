@@ -387,7 +387,7 @@ def _add_sweep(subparsers: Any) -> None:
         help="a grid (or an Optuna search) of training runs as Ray Tune trials, aggregated over seeds",
         description="Run every point of the sweep file (env x scenario x algo x base x seeds x hyperparameters) "
         "as a Ray Tune trial: train, report the validation curve, evaluate on held-out episodes; write "
-        "sweep.json, sweep.md and sweep.png (per cell: median, IQM and 95 %% stratified bootstrap intervals over "
+        "sweep.json, sweep.md and sweep.png (per cell: median, IQM and 95 % stratified bootstrap intervals over "
         "training seeds, and the ratio to the base policy) into --out. Local Ray by default, --address to join "
         "a cluster. Needs pip install -e '.[sweep]'.",
     )

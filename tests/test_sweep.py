@@ -318,9 +318,10 @@ def _results(trial_path):
 
 
 @pytest.mark.sweep
-def test_smoke_sweep_writes_every_trial(tmp_path, capsys, local_ray):
+def test_smoke_sweep_writes_every_trial(tmp_path, capsys, monkeypatch, local_ray):
+    monkeypatch.chdir(tmp_path)  # a relative --out, as typed: trials run in Tune's own working folders
     out = tmp_path / "smoke"
-    assert main(["sweep", "--config", str(SMOKE), "--out", str(out), "--max-concurrent", "2"]) == 0
+    assert main(["sweep", "--config", str(SMOKE), "--out", "smoke", "--max-concurrent", "2"]) == 0
     printed = capsys.readouterr().out
     record = json.loads((out / "sweep.json").read_text())
     assert len(record["trials"]) == 4 and {t["status"] for t in record["trials"]} == {"completed"}
@@ -329,7 +330,8 @@ def test_smoke_sweep_writes_every_trial(tmp_path, capsys, local_ray):
     md = (out / "sweep.md").read_text()
     for t in record["trials"]:
         assert f"| {t['trial_id']} |" in md and t["trial_id"] in printed
-        assert Path(t["model"]).is_file() and t["wall_time_s"] > 0
+        assert Path(t["model"]).is_file() and Path(t["run"]).parent == out.resolve() / "runs"
+        assert t["wall_time_s"] > 0
         assert len(t["errors"]) == 10 and t["held_out"]["median"] == pytest.approx(np.median(t["errors"]))
         # the validation curve was reported while training: one result per evaluation, then the held-out one
         results = _results(t["tune_path"])
@@ -343,7 +345,7 @@ def test_smoke_sweep_writes_every_trial(tmp_path, capsys, local_ray):
         assert c["reference"] == "expert" and c["ratio"] == pytest.approx(c["reference_median"] / c["median"])
     assert (out / "sweep.png").read_bytes()[:4] == b"\x89PNG"
     # the finished sweep is not overwritten without --force
-    assert main(["sweep", "--config", str(SMOKE), "--out", str(out)]) == 2
+    assert main(["sweep", "--config", str(SMOKE), "--out", "smoke"]) == 2
     _one_error_line(capsys, "--force")
 
 
