@@ -59,7 +59,7 @@ def test_the_smoke_example_is_four_trials():
 def test_the_real_sweep_of_readme_is_the_shipped_ppo_on_three_seeds():
     spec = sweep.load_spec(ROOT / "examples" / "sweep-theta-error.yaml")
     assert spec.n_trials == 3 and spec.seeds == (0, 1, 2) and spec.episodes == 100
-    assert spec.hyperparameters == {"n_timesteps": 600_000}  # the one reduction: the rest is the shipped config
+    assert spec.hyperparameters == {"n_timesteps": 400_000}  # the one reduction: the rest is the shipped config
 
 
 def test_grid_axes_cross():
