@@ -611,7 +611,7 @@ def plot_sweep(record: Mapping[str, Any], path: str | Path) -> Path:
 
     plt = pyplot()
     cells = [c for c in record["cells"] if c["per_seed"]]
-    fig, ax = plt.subplots(figsize=(8, 1.0 + 0.6 * max(1, len(cells))))
+    fig, ax = plt.subplots(figsize=(8, 1.8 + 0.6 * max(1, len(cells))))
     varied = set(record.get("varied_hyperparameters") or [])
     labels = []
     for i, c in enumerate(cells):
@@ -633,11 +633,13 @@ def plot_sweep(record: Mapping[str, Any], path: str | Path) -> Path:
     ax.set_yticks(range(len(cells)))
     ax.set_yticklabels(labels[::-1], fontsize=7)
     ax.set_xscale("log")
+    ax.xaxis.set_minor_formatter(plt.NullFormatter())  # the minor labels of a short log axis overlap
+    ax.set_ylim(-0.6, len(cells) - 0.4)
     ax.set_xlabel("held-out median terminal position error")
     ax.set_title(f"{len(record['trials'])} trials, {record['episodes']} held-out episodes each", fontsize=9)
-    if cells:
-        ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
+    if cells:  # below the axes, where it hides no point
+        fig.legend(*ax.get_legend_handles_labels(), fontsize=7, loc="lower center", ncol=3, frameon=False)
+    fig.tight_layout(rect=(0, 0.12 if cells else 0, 1, 1))
     return save_figure(fig, path)
 
 
