@@ -391,8 +391,10 @@ def test_resume_of_an_interrupted_sweep_reruns_nothing_finished(tmp_path, local_
         return train(env_id, scenario, algo, run, **kwargs)
 
     def interrupt_after_the_first_trial():
+        # one trial at a time: the second one's folder appears once the first has ended
         deadline = time.time() + 300
-        while time.time() < deadline and not list((out / "runs").glob("*/held_out.json")):
+        while time.time() < deadline and not (list((out / "runs").glob("*/held_out.json"))
+                                              and len(list((out / "runs").glob("*"))) == 2):
             time.sleep(0.2)
         os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C: Ray Tune stops and saves the experiment's state
 

@@ -1137,10 +1137,9 @@ def _finish(results: Any, spec: SweepSpec, out: Path, wall_time_s: float) -> dic
     from chainedform.agents.evaluation import evaluate_episodes
 
     trials = sorted((_trial_record(r) for r in results), key=lambda t: str(t["trial_id"]))
-    unfinished = [t for t in trials if t["status"] == "unfinished"]
-    if unfinished:
-        done = len(trials) - len(unfinished)
-        total = max(len(trials), spec.n_trials)  # Tune makes a grid's trials as it goes
+    done = len([t for t in trials if t["status"] != "unfinished"])
+    total = max(len(trials), spec.n_trials)  # Tune makes the trials as it goes: some may not exist yet
+    if done < total:
         raise KeyboardInterrupt(f"sweep interrupted with {done} of {total} trials finished; Ray Tune kept "
                                 f"its state in {out / EXPERIMENT}; continue with: chainedform sweep --resume {out}")
     needed = {(t["env"], t["scenario"], _reference_policy(t["base"])) for t in trials if t["status"] == "completed"}
