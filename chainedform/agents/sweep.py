@@ -128,7 +128,8 @@ def _train_base_default() -> str | None:
     p = inspect.signature(train).parameters.get("base")
     if p is None:
         return None
-    return str(p.default) if p.default is not inspect.Parameter.empty else "expert"
+    # train(base=None) trains on its default base, the paper's expert
+    return "expert" if p.default in (None, inspect.Parameter.empty) else str(p.default)
 
 
 def _reference_policy(base: str) -> str:
