@@ -31,10 +31,11 @@ QUIET = {"eval_freq": 10**9, "checkpoint_freq": 10**9}
 
 
 def _train_rate(folder: Path, timesteps: int, residual: bool, base: str | None) -> float:
-    start = time.perf_counter()
-    train(ENV, "mismatch", "ppo", folder, timesteps=timesteps, residual=residual, base=base, progress_bar=False,
-          force=True, overrides=QUIET)
-    return timesteps / (time.perf_counter() - start)
+    """Env steps per second of the run's learning (its ``wall_time_s``: the model and ``learn``, not the
+    observation statistics gathered before, a fixed cost that a short run would over-weigh)."""
+    meta = train(ENV, "mismatch", "ppo", folder, timesteps=timesteps, residual=residual, base=base,
+                 progress_bar=False, force=True, overrides=QUIET)
+    return meta["timesteps_done"] / meta["wall_time_s"]
 
 
 def _pendulum_seconds(steps: int = 100_000) -> float:

@@ -16,7 +16,15 @@ import yaml
 import chainedform  # noqa: F401  (registers the ids)
 from chainedform.agents.algos import get_algo
 from chainedform.agents.residual import ResidualWrapper
-from chainedform.agents.rl_zoo import NOT_IN_ZOO, WRAPPER, ZOO_ALGOS, residual_env, zoo_config_dir, zoo_yaml
+from chainedform.agents.rl_zoo import (
+    _WRAPPER_KEYS,
+    NOT_IN_ZOO,
+    WRAPPER,
+    ZOO_ALGOS,
+    residual_env,
+    zoo_config_dir,
+    zoo_yaml,
+)
 from chainedform.agents.training import CONFIG_FILES, load_config
 
 ZOO_KEYS = {"n_timesteps", "n_envs", "normalize", "env_wrapper", "noise_type", "noise_std"}
@@ -45,14 +53,19 @@ def test_zoo_files_hold_only_keys_rl_zoo_and_the_algorithm_accept(algo):
         policy_cls = cls.policy_aliases[hp["policy"]]
         assert set(policy_kwargs) <= set(inspect.signature(policy_cls.__init__).parameters)
         cfg = load_config(env_id, algo)
+        wrapper = hp["env_wrapper"]  # the wrapper's name, or [{name: its keyword arguments}] (Arm3Link-v0's)
+        assert wrapper == WRAPPER or (len(wrapper) == 1 and list(wrapper[0]) == [WRAPPER])
+        wrapper_kwargs = {} if wrapper == WRAPPER else wrapper[0][WRAPPER]
         for key, value in cfg.items():  # every chainedform key is carried over or listed as left out
+            if key in _WRAPPER_KEYS:
+                assert wrapper_kwargs.get(_WRAPPER_KEYS[key]) == value, key
+                continue
             assert key in hp or key in NOT_IN_ZOO or key in ("log_std_init", "action_noise_std", "normalize",
                                                                 "policy_kwargs"), key
             if key in hp and key not in ("policy_kwargs", "normalize"):
                 assert hp[key] == value, key
         if "log_std_init" in cfg and get_algo(algo).log_std == "policy":
             assert policy_kwargs["log_std_init"] == cfg["log_std_init"]
-        assert hp["env_wrapper"] == WRAPPER
         if cfg.get("normalize"):  # observations only: the residual's return stays the one it learns
             assert eval(hp["normalize"]) == {"norm_obs": True, "norm_reward": False}
 

@@ -34,3 +34,21 @@ chainedform/Manipulator-v0:
   normalize: '{''norm_obs'': True, ''norm_reward'': False}'
   policy: MlpPolicy
   policy_kwargs: dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-2.0)
+chainedform/Arm3Link-v0:
+  batch_size: 500
+  clip_range: 0.2
+  ent_coef: 0.0
+  env_wrapper:
+  - chainedform.agents.rl_zoo.residual_env:
+      theta_aware: true
+      gate: none
+  gae_lambda: 0.9
+  gamma: 0.9
+  learning_rate: 0.0001
+  n_envs: 1
+  n_epochs: 5
+  n_steps: 2000
+  n_timesteps: 3000000
+  normalize: '{''norm_obs'': True, ''norm_reward'': False}'
+  policy: MlpPolicy
+  policy_kwargs: dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-2.0)

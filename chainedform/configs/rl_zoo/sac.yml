@@ -34,3 +34,21 @@ chainedform/Manipulator-v0:
   policy_kwargs: dict(net_arch=[64, 64])
   tau: 0.005
   train_freq: 1
+chainedform/Arm3Link-v0:
+  batch_size: 256
+  buffer_size: 300000
+  ent_coef: auto_0.01
+  env_wrapper:
+  - chainedform.agents.rl_zoo.residual_env:
+      theta_aware: true
+      gate: none
+  gamma: 0.9
+  gradient_steps: 1
+  learning_rate: 0.001
+  learning_starts: 10000
+  n_timesteps: 300000
+  normalize: '{''norm_obs'': True, ''norm_reward'': False}'
+  policy: MlpPolicy
+  policy_kwargs: dict(net_arch=[64, 64])
+  tau: 0.005
+  train_freq: 1

@@ -40,3 +40,24 @@ chainedform/Manipulator-v0:
   target_policy_noise: 0.05
   tau: 0.005
   train_freq: 1
+chainedform/Arm3Link-v0:
+  batch_size: 256
+  buffer_size: 300000
+  env_wrapper:
+  - chainedform.agents.rl_zoo.residual_env:
+      theta_aware: true
+      gate: none
+  gamma: 0.9
+  gradient_steps: 1
+  learning_rate: 0.001
+  learning_starts: 10000
+  n_timesteps: 300000
+  noise_std: 0.1
+  noise_type: normal
+  normalize: '{''norm_obs'': True, ''norm_reward'': False}'
+  policy: MlpPolicy
+  policy_kwargs: dict(net_arch=[64, 64])
+  target_noise_clip: 0.1
+  target_policy_noise: 0.05
+  tau: 0.005
+  train_freq: 1
