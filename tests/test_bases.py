@@ -231,3 +231,24 @@ def test_batched_evaluation_of_a_shipped_scratch_agent():
     for s, b in zip(single, batched, strict=True):
         assert b["terminal_position_error"] == pytest.approx(s["terminal_position_error"], rel=1e-5)
         assert b["return"] == pytest.approx(s["return"], rel=1e-5)
+
+
+OVER_TVLQR = "manipulator-damping-ppo-over-tvlqr"
+
+
+@pytest.mark.shipped
+def test_shipped_residual_over_tvlqr_beats_tvlqr():
+    """Issue 9's bar on its scenario: ≥ 2x cut of tvlqr's median over 100 held-out episodes, the ratio's
+    95 % bootstrap interval above 1; the metadata says what it is and how it was made."""
+    from chainedform.agents.models import agent_metadata, resolve_model
+    from chainedform.agents.statistics import ratio_ci
+
+    meta = agent_metadata(resolve_model(OVER_TVLQR))
+    assert {k: meta[k] for k in ("env", "scenario", "algo", "kind", "base")} == {
+        "env": MANIPULATOR, "scenario": "damping", "algo": "ppo", "kind": "residual", "base": "tvlqr"}
+    assert meta["command"].startswith("chainedform train") and "--base tvlqr" in meta["command"]
+    assert meta["wall_time_s"] <= 30 * 60 and len(meta["learning_curves"]) == 3
+    base = evaluate_episodes(MANIPULATOR, "tvlqr", "damping", 100, progress_bar=False)
+    agent = evaluate_episodes(MANIPULATOR, f"residual:{OVER_TVLQR}", "damping", 100, progress_bar=False)
+    ratio = ratio_ci([r["terminal_position_error"] for r in base], [r["terminal_position_error"] for r in agent])
+    assert ratio["ratio"] >= 2.0 and ratio["ci95"][0] > 1.0, ratio
