@@ -252,3 +252,27 @@ def test_shipped_residual_over_tvlqr_beats_tvlqr():
     agent = evaluate_episodes(MANIPULATOR, f"residual:{OVER_TVLQR}", "damping", 100, progress_bar=False)
     ratio = ratio_ci([r["terminal_position_error"] for r in base], [r["terminal_position_error"] for r in agent])
     assert ratio["ratio"] >= 2.0 and ratio["ci95"][0] > 1.0, ratio
+
+
+@pytest.mark.parametrize("kind", ["expert", "replan", "tvlqr"])
+def test_a_controller_is_reused_where_an_episode_starts_as_an_earlier_one(kind):
+    from chainedform.agents.baselines import ReplanPolicy, TVLQRPolicy
+    from chainedform.agents.expert_policy import ExpertPolicy
+
+    cls = {"expert": ExpertPolicy, "replan": ReplanPolicy, "tvlqr": TVLQRPolicy}[kind]
+    env = gym.make(MANIPULATOR, scenario="damping")  # fixed start and target: every episode the same plan
+    pol = cls(env)
+    env.reset(seed=0)
+    first = pol.controller(0)
+    env.reset(seed=1)
+    assert pol.controller(0) is first
+    moved = gym.make(MANIPULATOR, scenario="start-error")  # another measured start each episode
+    pol = cls(moved)
+    moved.reset(seed=0)
+    first = pol.controller(0)
+    moved.reset(seed=1)
+    again = pol.controller(0)
+    if kind == "expert":  # planned from the nominal start, which start-error does not move
+        assert again is first
+    else:
+        assert again is not first

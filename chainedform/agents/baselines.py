@@ -14,6 +14,7 @@ vector envs, SB3 ``VecEnv``) and build their controller once per episode, at its
 
 from __future__ import annotations
 
+from collections.abc import Hashable
 from typing import Any
 
 import numpy as np
@@ -54,6 +55,10 @@ class ReplanPolicy(ExpertPolicy):
     def __init__(self, env: Any, kp: float = 1.0, kd: float = 1.0, c: float = 1.0) -> None:
         super().__init__(env, theta_aware=True, kp=kp, kd=kd, c=c)
 
+    def _key(self, view: Any) -> Hashable | None:
+        cfg = view.cfg
+        return (measured_start(view, "replan"), tuple(map(float, view.target)), cfg.T, cfg.dt)
+
     def _make(self, view: Any) -> SampledController:
         start = measured_start(view, "replan")
         return view.make_expert(self.theta_aware, self.kp, self.kd, self.c, start=start)  # type: ignore[no-any-return]
@@ -85,6 +90,10 @@ class TVLQRPolicy(ViewPolicy):
         self.R = r if R is None else R
         self.Qf = qf if Qf is None else Qf
         check_weights(self.Q, self.R, self.Qf)  # a bad weight is refused here, not at the first step
+
+    def _key(self, view: Any) -> Hashable | None:
+        cfg = view.cfg
+        return (measured_start(view, "tvlqr"), tuple(map(float, view.target)), cfg.T, cfg.dt)
 
     def _make(self, view: Any) -> SampledController:
         return self._make_many([view])[0]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -111,6 +111,10 @@ class ViewPolicy:
         base = getattr(env, "unwrapped", env)  # the env's own observation (15 entries; 21 on Arm3Link-v0)
         self._obs_size = getattr(base, "single_observation_space", base.observation_space).shape[-1]
 
+    CACHE_SIZE = 64
+    """Controllers kept by :meth:`_key`: an episode that starts where an earlier one did (a scenario with
+    a fixed start and target) reuses its controller instead of planning it again."""
+
     def _make(self, view: Any) -> SampledController:
         """The controller of ``view``'s current episode (called once per episode)."""
         raise NotImplementedError
@@ -119,11 +123,31 @@ class ViewPolicy:
         """The controllers of several views' current episodes (a subclass may build them at once)."""
         return [self._make(v) for v in views]
 
+    def _key(self, view: Any) -> Hashable | None:
+        """What ``view``'s controller is a function of (None: do not reuse it); the controllers are pure."""
+        return None
+
+    def _built(self, views: list[Any]) -> list[SampledController]:
+        """The controllers of ``views``' current episodes: reused by key, the others made together."""
+        cache: dict[Any, SampledController] = self.__dict__.setdefault("_cache", {})
+        keys = [self._key(v) for v in views]
+        todo = [j for j, k in enumerate(keys) if k is None or k not in cache]
+        made = dict(zip(todo, self._make_many([views[j] for j in todo]) if todo else [], strict=True))
+        out = []
+        for j, k in enumerate(keys):
+            c = made[j] if j in made else cache[k]
+            if k is not None and k not in cache:
+                if len(cache) >= self.CACHE_SIZE:
+                    cache.pop(next(iter(cache)))
+                cache[k] = c
+            out.append(c)
+        return out
+
     def controllers(self, rows: Sequence[int]) -> list[SampledController]:
         """The controllers of sub-envs ``rows``' current episodes; the new ones are built together."""
         stale = [i for i in rows if self.views[i].episode_id != self._episodes[i]]
         if stale:
-            for i, c in zip(stale, self._make_many([self.views[i] for i in stale]), strict=True):
+            for i, c in zip(stale, self._built([self.views[i] for i in stale]), strict=True):
                 self._controllers[i] = c
                 self._episodes[i] = self.views[i].episode_id
         return [self._controllers[i] for i in rows]
@@ -133,7 +157,7 @@ class ViewPolicy:
         view = self.views[i]
         eid = view.episode_id
         if eid != self._episodes[i]:
-            self._controllers[i] = self._make(view)
+            self._controllers[i] = self._built([view])[0]
             self._episodes[i] = eid
         return self._controllers[i]  # type: ignore[no-any-return]
 
@@ -219,3 +243,7 @@ class ExpertPolicy(ViewPolicy):
 
     def _make(self, view: Any) -> SampledController:
         return view.make_expert(self.theta_aware, self.kp, self.kd, self.c)  # type: ignore[no-any-return]
+
+    def _key(self, view: Any) -> Hashable | None:
+        cfg = view.cfg
+        return (tuple(map(float, view.nominal_start)), tuple(map(float, view.target)), cfg.T, cfg.dt)
