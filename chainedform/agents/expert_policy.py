@@ -195,8 +195,11 @@ class ViewPolicy:
             )
         rows = obs[None] if single else obs
         out = np.empty((n, 2))
-        if n > 1 and all(_has_episode(v) for v in self.views):
-            self.controllers(range(n))  # the sub-envs that started an episode, built together
+        if n > 1:
+            try:
+                self.controllers(range(n))  # the sub-envs that started an episode, built together
+            except (AttributeError, gym.error.ResetNeeded):
+                pass  # not reset yet: the loop below says so, naming the sub-env
         for i in range(n):
             view = self.views[i]
             if not _has_episode(view):

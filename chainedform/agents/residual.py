@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 
 from chainedform._validation import plain
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
+from chainedform.envs.task import potential, reward_terms
 
 __all__ = [
     "BASES",
@@ -316,6 +317,7 @@ class ResidualCore:
         self.d = np.zeros(n)  # the tracking distance at the current sample
         self.e = np.zeros((n, 6))  # the tracking error at the current sample
         self.applied = np.zeros((n, 2))  # the last input sent (before the env's clipping)
+        self.k = np.zeros(n, dtype=np.int64)  # the sample of every row at the last observe
         self.past = np.zeros((n, self.history, 8))  # (ERROR_GAIN e, u / b) of the last samples, newest first
 
     @property
@@ -379,6 +381,7 @@ class ResidualCore:
         Keeps the base's input, the gate, ``D`` and the history for the next step.
         """
         k, m, ids = self.read()
+        self.k = k  # the sample of every row now (what the next step's terminal features continue from)
         new = self._refresh(ids)
         if self.history:
             past = self.past
@@ -415,11 +418,14 @@ class ResidualCore:
 
 def tracking_rewards(cfg: Any, d_prev: NDArray[np.float64], d: NDArray[np.float64], u: NDArray[np.float64],
                      failed: NDArray[np.bool_]) -> NDArray[np.float64]:
-    """``log(D_prev + δ) − log(D + δ) − β |clip(u)|² dt`` per row, or ``−failure_penalty`` on a failure."""
+    """The task's shaped reward (:func:`~chainedform.envs.task.reward_terms`) on the tracking distance.
+
+    ``Φ(D) − Φ(D_prev) − β |clip(u)|² dt = log(D_prev + δ) − log(D + δ) − β |clip(u)|² dt`` per row,
+    or ``−failure_penalty`` on a failure.
+    """
     uc = np.clip(u, cfg.action_low, cfg.action_high)
-    delta = cfg.error_floor
     with np.errstate(invalid="ignore"):
-        r = np.log(d_prev + delta) - np.log(d + delta) - cfg.effort_weight * np.einsum("ij,ij->i", uc, uc) * cfg.dt
+        r = reward_terms(potential(d, cfg), potential(d_prev, cfg), np.einsum("ij,ij->i", uc, uc), cfg)
     r[np.asarray(failed) | ~np.isfinite(d)] = -float(cfg.failure_penalty)
     return r  # type: ignore[no-any-return]
 

@@ -80,7 +80,7 @@ class ResidualVecEnv(VecEnvWrapper):
     def step_async(self, actions: np.ndarray) -> None:
         """Turn the residuals ``(N, 2)`` into the inputs ``u_base + g ⊙ s ⊙ a`` and send them."""
         core = self.core
-        self._prev = (core.u.copy(), core.d.copy(), core.read()[0])
+        self._prev = (core.u.copy(), core.d.copy(), core.k)
         self.venv.step_async(core.action(actions).copy())
 
     def step_wait(self) -> VecEnvStepReturn:

@@ -588,22 +588,6 @@ def _noisy_rows(m: Any, noise: Any, z: Any, measured: Any, obs: Any) -> None:  #
 
 
 @jit
-def _clipped(v: Any, lo: Any, hi: Any) -> Any:  # pragma: no cover  (compiled)
-    """A float32 ``v`` clipped to ``[lo, hi]``, NaN as 0 (``np.clip``, then ``np.nan_to_num``).
-
-    A function with returns of one type: the same as a chain of conditional expressions, which
-    made the loop around it 20x slower.
-    """
-    if v != v:
-        return np.float32(0.0)
-    if v < lo:
-        return lo
-    if v > hi:
-        return hi
-    return v
-
-
-@jit
 def _clip_rows_where(failed: Any, every: bool, lo: Any, hi: Any, obs: Any) -> None:  # pragma: no cover
     """Clip the measured rows of the observation ``(15, N)`` where failed (or in ``every`` sub-env)."""
     for i in range(failed.shape[0]):
