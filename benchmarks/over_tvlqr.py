@@ -1,7 +1,8 @@
 """Residuals over ``tvlqr`` where the model is wrong: train them (seeds × scenarios), evaluate them; prints JSON.
 
-    python benchmarks/over_tvlqr.py train --out runs/over-tvlqr [--timesteps 300000] [--seeds 0 1 2] [--jobs 2]
-    python benchmarks/over_tvlqr.py evaluate --out runs/over-tvlqr [--episodes 100]
+    python benchmarks/over_tvlqr.py train --out runs/over-tvlqr [--env Arm3Link-v0]
+        [--timesteps 300000] [--seeds 0 1 2] [--jobs 2]
+    python benchmarks/over_tvlqr.py evaluate --out runs/over-tvlqr [--env Arm3Link-v0] [--episodes 100]
     python benchmarks/over_tvlqr.py limits [--episodes 100]
 
 ``train`` runs ``chainedform train --env Manipulator-v0 --scenario S --algo ppo --base tvlqr --config
@@ -25,24 +26,28 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-SCENARIOS = ("mismatch", "actuator", "damping", "noisy", "impulse", "theta-error+damping+mismatch+noisy")
-ENV = "Manipulator-v0"
-CONFIG = Path(__file__).with_name("over_tvlqr.yaml")
+ENVS = {  # env -> (its config of the residual over tvlqr, the scenarios trained on by default)
+    "Manipulator-v0": (Path(__file__).with_name("over_tvlqr.yaml"),
+                       ("mismatch", "actuator", "damping", "noisy", "impulse", "theta-error+damping+mismatch+noisy")),
+    # the full arm (issue 13): its nominal plant, where the only error is what the reduction and the
+    # torque layer leave, and joint-3 friction, where tvlqr misses the tolerance on every episode
+    "Arm3Link-v0": (Path(__file__).with_name("over_tvlqr_arm.yaml"), ("nominal", "damping")),
+}
 
 
 def _folder(out: Path, scenario: str, seed: int) -> Path:
     return out / f"{scenario.replace('+', '_')}_s{seed}"
 
 
-def train(out: Path, timesteps: int, seeds: list[int], jobs: int, scenarios: list[str]) -> None:
+def train(env: str, out: Path, timesteps: int, seeds: list[int], jobs: int, scenarios: list[str]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     todo = [(s, seed) for seed in seeds for s in scenarios if not (_folder(out, s, seed) / "model.json").is_file()]
 
     def run(item: tuple[str, int]) -> dict:
         scenario, seed = item
         folder = _folder(out, scenario, seed)
-        cmd = [sys.executable, "-m", "chainedform", "train", "--env", ENV, "--scenario", scenario, "--algo", "ppo",
-               "--base", "tvlqr", "--config", str(CONFIG), "--seed", str(seed), "--timesteps", str(timesteps),
+        cmd = [sys.executable, "-m", "chainedform", "train", "--env", env, "--scenario", scenario, "--algo", "ppo",
+               "--base", "tvlqr", "--config", str(ENVS[env][0]), "--seed", str(seed), "--timesteps", str(timesteps),
                "--out", str(folder), "--force"]
         start = time.time()
         with open(out / f"{folder.name}.log", "w") as log:
@@ -55,13 +60,13 @@ def train(out: Path, timesteps: int, seeds: list[int], jobs: int, scenarios: lis
         list(pool.map(run, todo))
 
 
-def evaluate(out: Path, episodes: int, scenarios: list[str]) -> dict:
+def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
     from chainedform.agents.evaluation import evaluate_episodes
     from chainedform.agents.statistics import ratio_ci
 
-    report: dict = {"env": ENV, "episodes": episodes, "seed": 10000, "runs": [], "scenarios": {}}
+    report: dict = {"env": env, "episodes": episodes, "seed": 10000, "runs": [], "scenarios": {}}
     for scenario in scenarios:
-        base = evaluate_episodes(ENV, "tvlqr", scenario, episodes, progress_bar=False)
+        base = evaluate_episodes(env, "tvlqr", scenario, episodes, progress_bar=False)
         e_base = [r["terminal_position_error"] for r in base]
         rows = []
         for folder in sorted(out.glob(f"{scenario.replace('+', '_')}_s*")):
@@ -69,7 +74,7 @@ def evaluate(out: Path, episodes: int, scenarios: list[str]) -> dict:
             if not model.is_file() or not folder.is_dir():
                 continue
             meta = json.loads((folder / "model.json").read_text()) if (folder / "model.json").is_file() else {}
-            res = evaluate_episodes(ENV, f"residual:{model}", scenario, episodes, progress_bar=False)
+            res = evaluate_episodes(env, f"residual:{model}", scenario, episodes, progress_bar=False)
             e = [r["terminal_position_error"] for r in res]
             ratio = ratio_ci(e_base, e)
             rows.append({"scenario": scenario, "run": str(folder), "seed": meta.get("seed"),
@@ -109,7 +114,7 @@ def limits(episodes: int) -> dict:
     out: dict = {}
     for scenario, parts in LIMITS.items():
         for name in [scenario, *parts]:
-            res = evaluate_episodes(f"chainedform/{ENV}", "tvlqr", name, episodes, progress_bar=False)
+            res = evaluate_episodes("chainedform/Manipulator-v0", "tvlqr", name, episodes, progress_bar=False)
             out[name] = _median([r["terminal_position_error"] for r in res])
             print(json.dumps({"scenario": name, "tvlqr_median": out[name]}), flush=True)
     return out
@@ -125,24 +130,28 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     t = sub.add_parser("train")
+    t.add_argument("--env", choices=list(ENVS), default="Manipulator-v0")
     t.add_argument("--out", type=Path, required=True)
     t.add_argument("--timesteps", type=int, default=100_000)
     t.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     t.add_argument("--jobs", type=int, default=2)
-    t.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    t.add_argument("--scenarios", nargs="+", default=None)
     e = sub.add_parser("evaluate")
+    e.add_argument("--env", choices=list(ENVS), default="Manipulator-v0")
     e.add_argument("--out", type=Path, required=True)
     e.add_argument("--episodes", type=int, default=100)
-    e.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    e.add_argument("--scenarios", nargs="+", default=None)
     lim = sub.add_parser("limits")
     lim.add_argument("--episodes", type=int, default=100)
     args = p.parse_args()
+    if args.cmd != "limits" and args.scenarios is None:
+        args.scenarios = list(ENVS[args.env][1])
     if args.cmd == "train":
-        train(args.out, args.timesteps, args.seeds, args.jobs, args.scenarios)
+        train(args.env, args.out, args.timesteps, args.seeds, args.jobs, args.scenarios)
     elif args.cmd == "limits":
         print(json.dumps(limits(args.episodes), indent=2))
     else:
-        print(json.dumps(evaluate(args.out, args.episodes, args.scenarios), indent=2))
+        print(json.dumps(evaluate(args.env, args.out, args.episodes, args.scenarios), indent=2))
 
 
 if __name__ == "__main__":

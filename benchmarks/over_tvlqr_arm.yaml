@@ -1,0 +1,15 @@
+# The residual over tvlqr on the full arm (issue 13), trained by `benchmarks/over_tvlqr.py --env
+# Arm3Link-v0`: the PPO block of chainedform/configs/arm3link.yaml with the keys of over_tvlqr.yaml
+# (the manipulator's over-tvlqr block) changed the same way. The arm has no native vector env: one
+# sub-env, 2000 steps (four episodes) per update.
+ppo:
+  theta_aware: false       # the base is tvlqr, not the θ-aware expert of the arm's shipped blocks
+  residual_base: tvlqr     # both inputs gated in
+  residual_history: 3      # the last 3 tracking errors and inputs
+  log_std_init: -3.0
+  gamma: 0.99
+  gae_lambda: 0.95
+  n_timesteps: 100000
+  eval_freq: 25000
+  n_eval_episodes: 10
+  checkpoint_freq: 25000
