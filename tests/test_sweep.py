@@ -170,8 +170,13 @@ def test_aggregate_against_a_hand_computed_case():
     assert first["ci95_median"] == [2.0, 2.0] and first["ci95_iqm"] == [2.0, 2.0]
     assert first["reference"] == "expert" and first["reference_median"] == 4.0
     assert first["ratio"] == 2.0 and first["ratio_ci95"] == [2.0, 2.0]
+    # each seed against the reference on its own: 4/1, 4/3, 4/2, every interval a point above 1
+    assert [(p["ratio"], p["ratio_ci95"]) for p in first["per_seed"]] == [
+        (4.0, [4.0, 4.0]), (pytest.approx(4 / 3), [pytest.approx(4 / 3)] * 2), (2.0, [2.0, 2.0])]
+    assert first["seeds_beating_reference"] == 3
     assert second["hyperparameters"] == {"learning_rate": 1e-3} and second["seeds"] == [0]
     assert second["median"] == 8.0 and second["ratio"] == 0.5
+    assert second["per_seed"][0]["ratio"] == 0.5 and second["seeds_beating_reference"] == 0
 
 
 def test_iqm_over_seeds_trims_a_quarter_at_each_end():
@@ -230,7 +235,8 @@ def test_table_plot_and_best_config_of_a_record(tmp_path):
                             n_resamples=200)
     record = _record(cells, trials, spec)
     table = sweep.markdown_table(record)
-    for name in ("| a |", "| b |", "| c |", "failed", "RuntimeError: injected \\| x", "learning_rate=0.0002"):
+    for name in ("| a |", "| b |", "| c |", "failed", "RuntimeError: injected \\| x", "learning_rate=0.0002",
+                 "1.50e+00 (2.00× [", "| 1 of 1 |"):
         assert name in table
     png = sweep.plot_sweep(record, tmp_path / "sweep.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

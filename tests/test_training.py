@@ -203,3 +203,30 @@ def test_nan_guard_stops_with_the_step_and_keeps_the_checkpoint(tmp_path, monkey
     state = json.loads((tmp_path / "checkpoint" / "state.json").read_text())
     assert state["num_timesteps"] == 200
     assert not (tmp_path / "model.zip").exists()
+
+
+@pytest.mark.parametrize("residual", [True, False])
+def test_validation_on_the_native_vector_env_replays_the_single_env_episodes(tmp_path, residual):
+    # the validation episodes run all at once on the native vector env (one sub-env per episode,
+    # sub-env j seeded VALIDATION_SEED + j at every evaluation): the same returns as the single-env
+    # path, episode by episode, at every evaluation
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    run = training.RunConfig.from_arguments(
+        "Manipulator-v0", "mismatch+noisy", "ppo", tmp_path, residual=residual, base="tvlqr" if residual else None,
+        progress_bar=False, overrides={**TINY_PPO, "n_envs": 4, "n_eval_episodes": 3, "residual_history": 2,
+                                       "log_std_init": -1.0})
+    venv, eval_env, probe = training._environments(run)
+    assert eval_env.num_envs == 3 and probe.observation_space == eval_env.observation_space
+    model = PPO("MlpPolicy", venv, seed=0, policy_kwargs={"net_arch": [16]})
+    single = DummyVecEnv([lambda: Monitor(training._SeedCycle(run.make_env("env"), training.VALIDATION_SEED, 3))])
+    for _ in range(2):  # two evaluations: the same episodes again
+        batched, _ = evaluate_policy(model, eval_env, 3, deterministic=True, return_episode_rewards=True)
+        one, _ = evaluate_policy(model, single, 3, deterministic=True, return_episode_rewards=True)
+        # sub-env j's episode is the j-th single-env one (the order evaluate_policy records them in may differ)
+        # (Monitor rounds a single env's return to 6 decimals)
+        np.testing.assert_allclose(sorted(batched), sorted(one), rtol=1e-5, atol=1e-6)
+        assert len(set(np.round(one, 6))) == 3  # three different episodes

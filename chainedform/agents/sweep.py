@@ -515,10 +515,12 @@ def aggregate(
         One dict per cell, in the order first met, JSON-ready: ``env``, ``scenario``, ``algo``,
         ``base``, ``hyperparameters``, ``seeds``, ``per_seed`` (``seed``, ``median``, ``ci95_median``),
         ``median``, ``iqm``, ``ci95_median``, ``ci95_iqm``, ``reference``, ``reference_median``,
-        ``ratio``, ``ratio_ci95``, ``failed`` (trials of the cell that did not complete); the
-        statistics are None for a cell without a completed trial.
+        ``ratio``, ``ratio_ci95``, ``seeds_beating_reference`` (the seeds whose own ratio to the
+        reference, :func:`~chainedform.agents.statistics.ratio_ci`, has its interval above 1; each
+        ``per_seed`` entry then holds its ``ratio`` and ``ratio_ci95``), ``failed`` (trials of the cell
+        that did not complete); the statistics are None for a cell without a completed trial.
     """
-    from chainedform.agents.statistics import N_RESAMPLES, iqm, stratified_interval, summarize_errors
+    from chainedform.agents.statistics import N_RESAMPLES, iqm, ratio_ci, stratified_interval, summarize_errors
 
     options = {"n_resamples": N_RESAMPLES if n_resamples is None else n_resamples, "seed": seed}
     cells: dict[tuple[str, ...], list[Mapping[str, Any]]] = {}
@@ -534,7 +536,7 @@ def aggregate(
             "hyperparameters": members[0].get("hyperparameters") or {}, "seeds": [int(t["seed"]) for t in done],
             "per_seed": [], "median": None, "iqm": None, "ci95_median": None, "ci95_iqm": None,
             "reference": reference, "reference_median": None, "ratio": None, "ratio_ci95": None,
-            "failed": len(members) - len(done),
+            "seeds_beating_reference": None, "failed": len(members) - len(done),
         }
         if done:
             samples = [np.asarray(t["errors"], dtype=np.float64) for t in done]
@@ -554,6 +556,10 @@ def aggregate(
                 if cell["median"] > 0 and all(s.min() > 0 for s in samples):
                     cell["ratio"] = float(np.median(r) / cell["median"])
                     cell["ratio_ci95"] = stratified_interval([r, *samples], _ratio_to_base, **options)
+                    for p, s in zip(cell["per_seed"], samples):
+                        seed_ratio = ratio_ci(r, s, **options)
+                        p["ratio"], p["ratio_ci95"] = seed_ratio["ratio"], seed_ratio["ci95"]
+                    cell["seeds_beating_reference"] = sum(p["ratio_ci95"][0] > 1 for p in cell["per_seed"])
         out.append(cell)
     return out
 
@@ -569,6 +575,10 @@ def _ci(ci: Sequence[float] | None, fmt: Callable[[float], str] = lambda v: f"{v
     return "–" if ci is None else f"{fmt(ci[0])}–{fmt(ci[1])}"
 
 
+def _times(x: float) -> str:
+    return f"{x:.2f}×"
+
+
 def _hp_text(hp: Mapping[str, Any], varied: set[str]) -> str:
     return ", ".join(f"{k}={json.dumps(hp[k], default=str)}" for k in sorted(varied) if k in hp) or "–"
 
@@ -582,18 +592,22 @@ def markdown_table(record: Mapping[str, Any]) -> str:
         f"over {record['episodes']} episodes from seed {record['eval_seed']}; statistics over training seeds "
         "(95 % stratified bootstrap intervals); ratio = the reference policy's median ÷ the cell's.",
         "",
-        "| env | scenario | algo | base | hyperparameters | seeds | median | 95 % CI | IQM | per seed "
-        "| reference | reference median | ÷ (95 % CI) | failed |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| env | scenario | algo | base | hyperparameters | seeds | median | 95 % CI | IQM "
+        "| per seed (÷ reference, 95 % CI) | reference | reference median | ÷ (95 % CI) | seeds beating it | failed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in cells:
-        per_seed = ", ".join(f"{p['median']:.2e}" for p in c["per_seed"]) or "–"
-        ratio = "–" if c["ratio"] is None else f"**{c['ratio']:.1f}×** ({_ci(c['ratio_ci95'], lambda v: f'{v:.1f}')})"
+        per_seed = " / ".join(f"{p['median']:.2e}" + (f" ({_times(p['ratio'])} [{_times(p['ratio_ci95'][0])}, "
+                                                        f"{_times(p['ratio_ci95'][1])}])" if "ratio" in p else "")
+                              for p in c["per_seed"]) or "–"
+        ratio = "–" if c["ratio"] is None else f"**{c['ratio']:.2f}×** ({_ci(c['ratio_ci95'], lambda v: f'{v:.2f}')})"
+        n_beating = c.get("seeds_beating_reference")
+        beating = "–" if n_beating is None else f"{n_beating} of {len(c['seeds'])}"
         lines.append(
             f"| {c['env'].split('/')[-1]} | {c['scenario']} | {c['algo']} | {c['base']} "
             f"| {_hp_text(c['hyperparameters'], varied)} | {', '.join(map(str, c['seeds'])) or '–'} "
             f"| {_fmt(c['median'])} | {_ci(c['ci95_median'])} | {_fmt(c['iqm'])} | {per_seed} "
-            f"| `{c['reference']}` | {_fmt(c['reference_median'])} | {ratio} | {c['failed']} |"
+            f"| `{c['reference']}` | {_fmt(c['reference_median'])} | {ratio} | {beating} | {c['failed']} |"
         )
     lines += ["", "| trial | env | scenario | algo | base | seed | status | wall time | held-out median | error |",
               "|---|---|---|---|---|---|---|---|---|---|"]

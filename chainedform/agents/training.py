@@ -204,19 +204,26 @@ def _standardize_kwargs(env: gym.Env[Any, Any], residual: bool, episodes: int, s
     return {"features_extractor_class": Standardize, "features_extractor_kwargs": {"mean": mean, "std": std}}
 
 
-def _native_venv(run: RunConfig) -> Any:
-    """``n`` training sub-envs in the env's native vector env, as an SB3 ``VecEnv`` (with episode stats)."""
+def _native_venv(run: RunConfig, validation: bool = False) -> Any:
+    """The run's sub-envs in the env's native vector env, as an SB3 ``VecEnv`` (with episode stats).
+
+    Training: ``n_envs`` sub-envs. Validation: one sub-env per validation episode, every reset
+    seeding sub-env ``j`` with ``VALIDATION_SEED + j`` (the same episodes as the single-env
+    validation's, all at once), scored with the env's own reward.
+    """
     from stable_baselines3.common.vec_env import VecMonitor
 
     from chainedform.agents.residual_vec import ResidualVecEnv
-    from chainedform.agents.vec_adapter import NativeVecEnvAdapter
+    from chainedform.agents.vec_adapter import NativeVecEnvAdapter, SeededResets
 
-    vec = gym.make_vec(run.env_id, num_envs=run.n_envs, vectorization_mode="vector_entry_point",
-                       scenario=run.scenario)
+    vec = gym.make_vec(run.env_id, num_envs=run.n_eval if validation else run.n_envs,
+                       vectorization_mode="vector_entry_point", scenario=run.scenario)
     venv: Any = NativeVecEnvAdapter(vec)
+    if validation:
+        venv = SeededResets(venv, VALIDATION_SEED)
     if run.residual:
-        venv = ResidualVecEnv(venv, scale=run.scale, reward=run.reward, gate=run.gate, base=run.base,
-                              history=run.history)
+        venv = ResidualVecEnv(venv, scale=run.scale, reward="env" if validation else run.reward, gate=run.gate,
+                              base=run.base, history=run.history)
     return VecMonitor(venv)
 
 
@@ -453,7 +460,7 @@ def _check_resume(run: RunConfig) -> None:
 def _environments(run: RunConfig) -> tuple[Any, Any, gym.Env[Any, Any]]:
     """The training ``VecEnv``, the validation ``VecEnv`` and the validation env itself (to read its spaces)."""
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     def factory(validation: bool) -> Callable[[], gym.Env[Any, Any]]:
         def make() -> gym.Env[Any, Any]:
@@ -462,18 +469,17 @@ def _environments(run: RunConfig) -> tuple[Any, Any, gym.Env[Any, Any]]:
             env = run.make_env("env" if validation else None)
             if validation:
                 env = _SeedCycle(env, VALIDATION_SEED, run.n_eval)
-                if run.n_envs > 1:  # a VecMonitor keeps its statistics, as on the training env
-                    return env
             return Monitor(env)
 
         return make
 
-    venv = DummyVecEnv([factory(False)]) if run.n_envs == 1 else _native_venv(run)
-    eval_env = DummyVecEnv([factory(True)])
-    probe = eval_env.envs[0]
-    if run.n_envs > 1:  # the same VecEnv type as the training env, as EvalCallback expects
-        eval_env = VecMonitor(eval_env)
-    return venv, eval_env, probe
+    if run.n_envs == 1:
+        venv = DummyVecEnv([factory(False)])
+        eval_env = DummyVecEnv([factory(True)])
+        return venv, eval_env, eval_env.envs[0]
+    # the native vector env: the validation episodes at once, on the same VecEnv type as the training
+    # env (VecMonitor), as EvalCallback expects
+    return _native_venv(run), _native_venv(run, validation=True), run.make_env("env")
 
 
 def _tensorboard_log(run: RunConfig) -> str | None:

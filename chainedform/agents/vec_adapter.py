@@ -20,10 +20,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-__all__ = ["NativeVecEnvAdapter"]
+__all__ = ["NativeVecEnvAdapter", "SeededResets"]
 
 
 class NativeVecEnvAdapter(VecEnv):
@@ -138,3 +138,20 @@ class NativeVecEnvAdapter(VecEnv):
         from chainedform.agents.expert_policy import expert_views
 
         return expert_views(self.venv)
+
+
+class SeededResets(VecEnvWrapper):
+    """Every ``reset`` seeds sub-env ``j`` with ``seed0 + j``: each periodic evaluation replays the same episodes."""
+
+    def __init__(self, venv: Any, seed0: int) -> None:
+        super().__init__(venv)
+        self.seed0 = seed0
+
+    def reset(self) -> Any:
+        """Seed the sub-envs ``seed0 + j``, then reset them."""
+        self.venv.seed(self.seed0)
+        return self.venv.reset()
+
+    def step_wait(self) -> Any:
+        """The wrapped env's step."""
+        return self.venv.step_wait()

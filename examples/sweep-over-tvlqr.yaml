@@ -1,0 +1,14 @@
+# The residual PPO over tvlqr (issue 9) on every scenario where the model is wrong, three training
+# seeds each, every trial scored on the same 100 held-out episodes as tvlqr itself: README's table
+# "Residuals over tvlqr, the strongest base" is this sweep's sweep.md (one row per scenario).
+#   chainedform sweep --config examples/sweep-over-tvlqr.yaml --out results/sweep-over-tvlqr --max-concurrent 1
+env: Manipulator-v0
+scenario: [mismatch, actuator, damping, noisy, impulse, theta-error+damping+mismatch+noisy]
+algo: ppo
+base: tvlqr
+seeds: 3
+config: ../benchmarks/over_tvlqr.yaml    # the shipped PPO block with the over-tvlqr keys changed
+evaluation:
+  episodes: 100
+  seed: 10000
+max_failures: 1
