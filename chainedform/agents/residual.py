@@ -319,6 +319,27 @@ class ResidualCore:
         self.applied = np.zeros((n, 2))  # the last input sent (before the env's clipping)
         self.k = np.zeros(n, dtype=np.int64)  # the sample of every row at the last observe
         self.past = np.zeros((n, self.history, 8))  # (ERROR_GAIN e, u / b) of the last samples, newest first
+        self._schedule(K)
+
+    def _schedule(self, K: int) -> None:
+        """What depends on the sample ``k`` alone, for ``k = 0..K`` (``K``: after ``5T``), looked up per row.
+
+        The plan step one-hot, the phase ``τ/T`` in the step, the active coordinate, whether the
+        motion is live, and the gate.
+        """
+        k = np.arange(K + 1)
+        live = k < K
+        step = np.where(live, np.minimum(k // self.npp, N_STEPS - 1), 0)
+        self._onehot = np.zeros((K + 1, N_STEPS))
+        self._onehot[k[live], step[live]] = 1.0
+        self._phase = np.where(live, (k % self.npp) / self.npp, 0.0)[:, None]
+        self._i_act = np.asarray(ACTIVE)[step]
+        self._live = live[:, None].astype(np.float64)
+        if self.gate == "active":
+            self._gate = np.zeros((K + 1, 2))
+            self._gate[k[live], np.asarray(_INPUT_OF_STEP)[step[live]]] = 1.0
+        else:
+            self._gate = np.ones((K + 1, 2))
 
     @property
     def size(self) -> int:
@@ -345,8 +366,8 @@ class ResidualCore:
         and references (no re-planning); the history is not included.
         """
         rows = self.rows if rows is None else rows
-        n, K, npp = len(rows), self.K, self.npp
-        kk = np.minimum(k, K)
+        n = len(rows)
+        kk = np.minimum(k, self.K)  # the schedule's row K is every sample after 5T
         ref = self.ref[rows, kk]
         xi = np.stack([np.asarray(c, dtype=np.float64) for c in self.system.chained_components(*m.T, self.params)],
                       axis=-1).reshape(n, 6)
@@ -355,25 +376,15 @@ class ResidualCore:
         kl = k.tolist()
         u = np.array([self.controllers[i].input_at(kl[j], mm[j]) for j, i in enumerate(rows.tolist())],
                      dtype=np.float64).reshape(n, 2)
-        live = k < K
-        step = np.where(live, np.minimum(k // npp, N_STEPS - 1), 0)
         at = np.arange(n)
-        onehot = np.zeros((n, N_STEPS))
-        onehot[at[live], step[live]] = 1.0
-        i_act = np.asarray(ACTIVE)[step]
-        active = np.stack([e[at, i_act], e[at, 3 + i_act]], axis=1) * live[:, None]
-        phase = np.where(live, (k % npp) / npp, 0.0)
-        extra = np.concatenate([ref, ERROR_GAIN * e, u / self.half, onehot, phase[:, None], ERROR_GAIN * active],
-                               axis=1)
+        i_act = self._i_act[kk]
+        active = np.stack([e[at, i_act], e[at, 3 + i_act]], axis=1) * self._live[kk]
+        extra = np.concatenate([ref, ERROR_GAIN * e, u / self.half, self._onehot[kk], self._phase[kk],
+                                ERROR_GAIN * active], axis=1)
         sigma = e[:, 3:] + TRACKING_RATE * e[:, :3]
         d = np.sqrt(np.einsum("ij,ij->i", e[:, :3], e[:, :3]) + self.cfg.velocity_weight
                     * np.einsum("ij,ij->i", sigma, sigma))
-        if self.gate == "active":
-            g = np.zeros((n, 2))
-            g[at[live], np.asarray(_INPUT_OF_STEP)[step[live]]] = 1.0
-        else:
-            g = np.ones((n, 2))
-        return extra, u, d, g, e
+        return extra, u, d, self._gate[kk], e
 
     def observe(self) -> NDArray[np.float32]:
         """Re-plan the sub-envs that started an episode, then the extra features of every row ``(N, size)``.
