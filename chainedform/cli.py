@@ -38,6 +38,9 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, _error_line(message))
 
 
+ENV_HELP = ("chainedform/Manipulator-v0, chainedform/ChainedForm-v0 or chainedform/Arm3Link-v0 (the full arm, "
+            "the arm extra); the chainedform/ prefix may be left out")
+
 def _error_line(message: str) -> str:
     return f"{PROG}: error: {' '.join(str(message).split())}\n"
 
@@ -199,7 +202,7 @@ def _add_evaluate(subparsers: Any) -> None:
         f"seeds 5000 + j). Policies: {_policy_kinds()} (NAME: a shipped agent in chainedform/zoo).",
     )
     p.add_argument("--env", required=True, metavar="ID",
-                   help="chainedform/Manipulator-v0 or chainedform/ChainedForm-v0")
+                   help=ENV_HELP)
     p.add_argument("--policy", required=True, action="append", metavar="SPEC",
                    help="policy to evaluate; repeat to evaluate several")
     p.add_argument("--scenario", default="nominal", metavar="NAME", help="perturbation scenario (default nominal)")
@@ -253,7 +256,7 @@ def _add_train(subparsers: Any) -> None:
         "best_model.zip, evaluations.npz and checkpoint/ into --out. Training seeds are in [0, 5000).",
     )
     p.add_argument("--env", required=True, metavar="ID",
-                   help="chainedform/Manipulator-v0 or chainedform/ChainedForm-v0")
+                   help=ENV_HELP)
     p.add_argument("--scenario", required=True, metavar="NAME", help="perturbation scenario to train on")
     p.add_argument("--algo", required=True, choices=algo_names(), type=str.lower)
     p.add_argument("--timesteps", type=int, metavar="N", help="budget in env steps (default: the config's n_timesteps)")
@@ -340,7 +343,7 @@ def _add_benchmark(subparsers: Any) -> None:
         f"policies {','.join(model_free_policies())}; scenarios: every scenario and {COMPOSED}.",
     )
     p.add_argument("--env", required=True, metavar="ID",
-                   help="chainedform/Manipulator-v0 or chainedform/ChainedForm-v0")
+                   help=ENV_HELP)
     p.add_argument("--policies", metavar="P,...", help="policy specs, comma-separated")
     p.add_argument("--scenarios", metavar="S,...", help="scenario names, comma-separated")
     p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes per cell (default 100)")
