@@ -384,6 +384,11 @@ def test_a_raising_trial_fails_with_its_message_and_a_retried_one_resumes(tmp_pa
         assert z["timesteps"].tolist() == [500, 1000]
     assert "injected failure of seed 1" in (tmp_path / "out" / "sweep.md").read_text()
     assert record["cells"][0]["seeds"] == [0] and record["cells"][0]["failed"] == 1
+    # --resume of the ended sweep: the failed trial stays failed, nothing runs again
+    again = sweep.resume_sweep(tmp_path / "out", max_concurrent=2, verbose=0, train_fn=flaky_train)
+    assert {t["seed"]: t["status"] for t in again["trials"]} == {0: "completed", 1: "failed"}
+    assert "injected failure of seed 1" in {t["seed"]: t for t in again["trials"]}[1]["error"]
+    assert [json.loads(line) for line in log.read_text().splitlines()] == calls
 
 
 @pytest.mark.sweep

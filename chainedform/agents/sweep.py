@@ -1111,6 +1111,9 @@ def _trial_record(result: Any) -> dict[str, Any]:
     """One trial of the ResultGrid as JSON-ready data (errors read from the run's ``held_out.json``)."""
     config, metrics = result.config or {}, result.metrics or {}
     path = Path(result.path) if result.path else None
+    if not config.get("env") and path is not None and (path / "params.json").is_file():
+        # a restored experiment's ended trial may come back without its config: Tune's own copy of it
+        config = json.loads((path / "params.json").read_text())
     trial_id = metrics.get("trial_id") or (path.name.removeprefix("trial_") if path else "?")
     record: dict[str, Any] = {
         "trial_id": trial_id, "env": config.get("env"), "scenario": config.get("scenario"),
