@@ -369,16 +369,19 @@ class ResidualCore:
         n = len(rows)
         kk = np.minimum(k, self.K)  # the schedule's row K is every sample after 5T
         ref = self.ref[rows, kk]
-        xi = np.stack([np.asarray(c, dtype=np.float64) for c in self.system.chained_components(*m.T, self.params)],
-                      axis=-1).reshape(n, 6)
-        e = xi - ref
+        e = np.empty((n, 6))
+        for j, c in enumerate(self.system.chained_components(*m.T, self.params)):
+            e[:, j] = c  # ξ, a column at a time
+        e -= ref
         mm = m.tolist()
         kl = k.tolist()
         u = np.array([self.controllers[i].input_at(kl[j], mm[j]) for j, i in enumerate(rows.tolist())],
                      dtype=np.float64).reshape(n, 2)
         at = np.arange(n)
         i_act = self._i_act[kk]
-        active = np.stack([e[at, i_act], e[at, 3 + i_act]], axis=1) * self._live[kk]
+        active = np.empty((n, 2))
+        active[:, 0], active[:, 1] = e[at, i_act], e[at, 3 + i_act]
+        active *= self._live[kk]
         extra = np.concatenate([ref, ERROR_GAIN * e, u / self.half, self._onehot[kk], self._phase[kk],
                                 ERROR_GAIN * active], axis=1)
         sigma = e[:, 3:] + TRACKING_RATE * e[:, :3]
