@@ -3,7 +3,6 @@
 # (the manipulator's over-tvlqr block) changed the same way. The arm has no native vector env: one
 # sub-env, 2000 steps (four episodes) per update.
 ppo:
-  theta_aware: false       # the base is tvlqr, not the θ-aware expert of the arm's shipped blocks
   residual_base: tvlqr     # both inputs gated in
   residual_history: 3      # the last 3 tracking errors and inputs
   log_std_init: -3.0

@@ -465,6 +465,26 @@ def test_train_accepts_the_arm(tmp_path):
     assert load_config(ARM, "sac", config)["residual_gate"] == "none"
     meta = train(ARM, "damping", "sac", tmp_path / "run", timesteps=200, seed=0, config=config)
     assert meta["env"] == ARM and (tmp_path / "run" / "model.zip").is_file()
+    assert meta["base"] == "expert-theta"  # the arm's shipped default
+
+
+@pytest.mark.arm
+@pytest.mark.parametrize("base", ["expert", "replan", "tvlqr"])
+def test_train_puts_any_base_under_the_residual_on_the_arm(tmp_path, base):
+    # --base replaces the arm config's default (expert-theta), and so does a --config's residual_base
+    _mujoco()
+    from chainedform.agents.evaluation import load_agent
+    from chainedform.agents.training import train
+
+    tiny = {"n_steps": 64, "batch_size": 32, "n_epochs": 1, "eval_freq": 100_000, "checkpoint_freq": 100_000,
+            "normalize": False, "policy_kwargs": {"net_arch": [16]}}
+    meta = train(ARM, "nominal", "ppo", tmp_path / "run", timesteps=64, base=base, progress_bar=False, overrides=tiny)
+    assert meta["base"] == base and meta["timesteps_done"] == 64
+    model, _ = load_agent(tmp_path / "run" / "model.zip", ARM, "residual", base)
+    assert model.predict(np.zeros(model.observation_space.shape, np.float32), deterministic=True)[0].shape == (2,)
+    over = train(ARM, "nominal", "ppo", tmp_path / "cfg", timesteps=64, progress_bar=False,
+                 overrides={**tiny, "residual_base": base})
+    assert over["base"] == base
 
 
 @pytest.mark.arm

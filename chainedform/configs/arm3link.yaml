@@ -1,11 +1,11 @@
 # Hyperparameters for chainedform/Arm3Link-v0 (the full arm in MuJoCo), in the format of
 # manipulator.yaml, whose blocks these are with three changes: the residual corrects the θ-aware
-# expert's torques (theta_aware: true, the expert that ends within 1e-3 on the nominal arm), on both
-# inputs (residual_gate: none: the plan's active input is an α, and both torques make each α), and
+# expert's torques (residual_base: expert-theta, the expert that ends within 1e-3 on the nominal
+# arm; --base or a config's residual_base puts another under it), on both inputs (residual_gate: none: the plan's active input is an α, and both torques make each α), and
 # on-policy blocks run one sub-env (the arm has no native vector env: n_envs: 1, n_steps: 2000).
 # Untuned: a starting point, not a result.
 sac:
-  theta_aware: true
+  residual_base: expert-theta
   residual_gate: none
   n_timesteps: 300000
   policy: MlpPolicy
@@ -28,7 +28,7 @@ sac:
   n_eval_episodes: 10
   checkpoint_freq: 25000
 td3:
-  theta_aware: true
+  residual_base: expert-theta
   residual_gate: none
   n_timesteps: 300000
   policy: MlpPolicy
@@ -52,7 +52,7 @@ td3:
   n_eval_episodes: 10
   checkpoint_freq: 25000
 ppo:
-  theta_aware: true
+  residual_base: expert-theta
   residual_gate: none
   n_timesteps: 3000000
   n_envs: 1
@@ -75,7 +75,7 @@ ppo:
   n_eval_episodes: 10
   checkpoint_freq: 200000
 a2c:
-  theta_aware: true
+  residual_base: expert-theta
   residual_gate: none
   n_timesteps: 3000000
   n_envs: 1
@@ -95,7 +95,7 @@ a2c:
   n_eval_episodes: 10
   checkpoint_freq: 200000
 tqc:
-  theta_aware: true
+  residual_base: expert-theta
   residual_gate: none
   n_timesteps: 300000
   policy: MlpPolicy
