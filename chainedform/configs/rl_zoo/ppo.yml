@@ -40,7 +40,7 @@ chainedform/Arm3Link-v0:
   ent_coef: 0.0
   env_wrapper:
   - chainedform.agents.rl_zoo.residual_env:
-      theta_aware: true
+      base: expert-theta
       gate: none
   gae_lambda: 0.9
   gamma: 0.9

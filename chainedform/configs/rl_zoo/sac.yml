@@ -40,7 +40,7 @@ chainedform/Arm3Link-v0:
   ent_coef: auto_0.01
   env_wrapper:
   - chainedform.agents.rl_zoo.residual_env:
-      theta_aware: true
+      base: expert-theta
       gate: none
   gamma: 0.9
   gradient_steps: 1

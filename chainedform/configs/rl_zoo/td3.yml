@@ -45,7 +45,7 @@ chainedform/Arm3Link-v0:
   buffer_size: 300000
   env_wrapper:
   - chainedform.agents.rl_zoo.residual_env:
-      theta_aware: true
+      base: expert-theta
       gate: none
   gamma: 0.9
   gradient_steps: 1
