@@ -276,3 +276,32 @@ def test_a_controller_is_reused_where_an_episode_starts_as_an_earlier_one(kind):
         assert again is first
     else:
         assert again is not first
+
+
+@pytest.mark.parametrize("base", ["expert", "tvlqr"])
+def test_compiled_features_equal_the_numpy_ones(base):
+    # ResidualCore.features: the numba pass over the rows and numpy's array arithmetic (the reference)
+    # give the same features, distance and gate, through the plan's steps, after 5T and at a reset
+    pytest.importorskip("numba")
+    from chainedform.agents.residual_vec import ResidualVecEnv
+    from chainedform.agents.vec_adapter import NativeVecEnvAdapter
+    from chainedform.dynamics._kernels import set_kernels
+
+    vec = gym.make_vec(MANIPULATOR, num_envs=5, vectorization_mode="vector_entry_point", scenario="mismatch+impulse")
+    venv = ResidualVecEnv(NativeVecEnvAdapter(vec), base=base, history=2)
+    venv.seed(3)
+    venv.reset()
+    core, rng = venv.core, np.random.default_rng(1)
+    for step in range(560):
+        venv.step(rng.uniform(-0.5, 0.5, (5, 2)).astype(np.float32))
+        if step % 37 == 0 or step > 495:
+            k, m, _ = core.read()
+            previous = set_kernels("numba")
+            try:
+                compiled = core.features(k, m)
+                set_kernels("numpy")
+                reference = core.features(k, m)
+            finally:
+                set_kernels(previous)
+            for a, b in zip(compiled, reference, strict=True):
+                np.testing.assert_allclose(a, b, rtol=1e-15, atol=0)

@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 
 from chainedform._validation import plain
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
+from chainedform.dynamics._kernels import jit_loop, kernels
 from chainedform.envs.task import potential, reward_terms
 
 __all__ = [
@@ -372,11 +373,16 @@ class ResidualCore:
         e = np.empty((n, 6))
         for j, c in enumerate(self.system.chained_components(*m.T, self.params)):
             e[:, j] = c  # ξ, a column at a time
-        e -= ref
         mm = m.tolist()
         kl = k.tolist()
         u = np.array([self.controllers[i].input_at(kl[j], mm[j]) for j, i in enumerate(rows.tolist())],
                      dtype=np.float64).reshape(n, 2)
+        if kernels() == "numba":  # the same arithmetic as below, one compiled pass over the rows
+            extra, d, g = np.empty((n, 22)), np.empty(n), np.empty((n, 2))
+            _features_rows(e, ref, u, kk, self.half, self._onehot, self._phase[:, 0], self._i_act, self._live[:, 0],
+                           self._gate, float(self.cfg.velocity_weight), extra, d, g)
+            return extra, u, d, g, e
+        e -= ref
         at = np.arange(n)
         i_act = self._i_act[kk]
         active = np.empty((n, 2))
@@ -428,6 +434,38 @@ class ResidualCore:
                 failed: NDArray[np.bool_]) -> NDArray[np.float64]:
         """The tracking reward of every row (:func:`tracking_rewards` with this env's task)."""
         return tracking_rewards(self.cfg, d_prev, d, u, failed)
+
+
+@jit_loop
+def _features_rows(e: Any, ref: Any, u: Any, kk: Any, half: Any, onehot: Any, phase: Any, i_act: Any, live: Any,
+                   gate: Any, velocity_weight: float, extra: Any, d: Any, g: Any) -> None:  # pragma: no cover
+    """:meth:`ResidualCore.features`' arithmetic as one loop over the rows (numba; numpy is the reference).
+
+    ``e`` holds ξ on entry and ``ξ − ref`` on exit; ``extra`` ``(n, 22)``, ``d`` ``(n,)`` and ``g``
+    ``(n, 2)`` are written.
+    """
+    for r in range(e.shape[0]):
+        k = kk[r]
+        for j in range(6):
+            ej = e[r, j] - ref[r, j]
+            e[r, j] = ej
+            extra[r, j] = ref[r, j]
+            extra[r, 6 + j] = ERROR_GAIN * ej
+        extra[r, 12] = u[r, 0] / half[0]
+        extra[r, 13] = u[r, 1] / half[1]
+        for j in range(5):
+            extra[r, 14 + j] = onehot[k, j]
+        extra[r, 19] = phase[k]
+        i = i_act[k]
+        extra[r, 20] = ERROR_GAIN * (e[r, i] * live[k])
+        extra[r, 21] = ERROR_GAIN * (e[r, 3 + i] * live[k])
+        s0 = e[r, 3] + TRACKING_RATE * e[r, 0]
+        s1 = e[r, 4] + TRACKING_RATE * e[r, 1]
+        s2 = e[r, 5] + TRACKING_RATE * e[r, 2]
+        d[r] = np.sqrt((e[r, 0] * e[r, 0] + e[r, 1] * e[r, 1] + e[r, 2] * e[r, 2])
+                       + velocity_weight * (s0 * s0 + s1 * s1 + s2 * s2))
+        g[r, 0] = gate[k, 0]
+        g[r, 1] = gate[k, 1]
 
 
 def tracking_rewards(cfg: Any, d_prev: NDArray[np.float64], d: NDArray[np.float64], u: NDArray[np.float64],
