@@ -333,9 +333,9 @@ class ResidualCore:
         step = np.where(live, np.minimum(k // self.npp, N_STEPS - 1), 0)
         self._onehot = np.zeros((K + 1, N_STEPS))
         self._onehot[k[live], step[live]] = 1.0
-        self._phase = np.where(live, (k % self.npp) / self.npp, 0.0)[:, None]
+        self._phase = np.where(live, (k % self.npp) / self.npp, 0.0)
         self._i_act = np.asarray(ACTIVE)[step]
-        self._live = live[:, None].astype(np.float64)
+        self._live = live.astype(np.float64)
         if self.gate == "active":
             self._gate = np.zeros((K + 1, 2))
             self._gate[k[live], np.asarray(_INPUT_OF_STEP)[step[live]]] = 1.0
@@ -379,16 +379,16 @@ class ResidualCore:
                      dtype=np.float64).reshape(n, 2)
         if kernels() == "numba":  # the same arithmetic as below, one compiled pass over the rows
             extra, d, g = np.empty((n, 22)), np.empty(n), np.empty((n, 2))
-            _features_rows(e, ref, u, kk, self.half, self._onehot, self._phase[:, 0], self._i_act, self._live[:, 0],
-                           self._gate, float(self.cfg.velocity_weight), extra, d, g)
+            _features_rows(e, ref, u, kk, self.half, self._onehot, self._phase, self._i_act, self._live, self._gate,
+                           float(self.cfg.velocity_weight), extra, d, g)
             return extra, u, d, g, e
         e -= ref
         at = np.arange(n)
         i_act = self._i_act[kk]
         active = np.empty((n, 2))
         active[:, 0], active[:, 1] = e[at, i_act], e[at, 3 + i_act]
-        active *= self._live[kk]
-        extra = np.concatenate([ref, ERROR_GAIN * e, u / self.half, self._onehot[kk], self._phase[kk],
+        active *= self._live[kk, None]
+        extra = np.concatenate([ref, ERROR_GAIN * e, u / self.half, self._onehot[kk], self._phase[kk, None],
                                 ERROR_GAIN * active], axis=1)
         sigma = e[:, 3:] + TRACKING_RATE * e[:, :3]
         d = np.sqrt(np.einsum("ij,ij->i", e[:, :3], e[:, :3]) + self.cfg.velocity_weight
