@@ -276,12 +276,28 @@ def test_a_controller_is_reused_where_an_episode_starts_as_an_earlier_one(kind):
         assert again is first
     else:
         assert again is not first
+    # sub-envs of a vector env that start alike share one controller, made once (not once per sub-env)
+    vec = gym.make_vec(MANIPULATOR, num_envs=4, vectorization_mode="vector_entry_point", scenario="damping")
+    vec.reset(seed=0)
+    pol = cls(vec)
+    made = []
+    make_many = pol._make_many
+    pol._make_many = lambda views: made.append(len(views)) or make_many(views)
+    shared = pol.controllers([0, 1, 2, 3])
+    assert made == [1] and all(c is shared[0] for c in shared)
+    moved = gym.make_vec(MANIPULATOR, num_envs=4, vectorization_mode="vector_entry_point", scenario="start-error")
+    moved.reset(seed=0)
+    pol = cls(moved)
+    controllers = pol.controllers([0, 1, 2, 3])
+    assert len({id(c) for c in controllers}) == (1 if kind == "expert" else 4)
 
 
-@pytest.mark.parametrize("base", ["expert", "tvlqr"])
+@pytest.mark.parametrize("base", list(BASES))
 def test_compiled_features_equal_the_numpy_ones(base):
     # ResidualCore.features: the numba pass over the rows and numpy's array arithmetic (the reference)
-    # give the same features, distance and gate, through the plan's steps, after 5T and at a reset
+    # give the same features, distance and gate, through the plan's steps, after 5T and at a reset;
+    # the base's compiled law (its controllers' rows_law) is each row's input_at bit for bit (also on
+    # a subset of the rows, as for ended episodes); the compiled rewards are tracking_rewards'
     pytest.importorskip("numba")
     from chainedform.agents.residual_vec import ResidualVecEnv
     from chainedform.agents.vec_adapter import NativeVecEnvAdapter
@@ -303,5 +319,26 @@ def test_compiled_features_equal_the_numpy_ones(base):
                 reference = core.features(k, m)
             finally:
                 set_kernels(previous)
+            assert core._law is not None
             for a, b in zip(compiled, reference, strict=True):
                 np.testing.assert_allclose(a, b, rtol=1e-15, atol=0)
+            np.testing.assert_array_equal(compiled[1], reference[1])
+            rows = np.array([1, 3])
+            subset = core.base_inputs(k[rows], m[rows], rows)
+            set_kernels("numpy")
+            try:
+                np.testing.assert_array_equal(subset, core.base_inputs(k[rows], m[rows], rows))
+            finally:
+                set_kernels(previous)
+            np.testing.assert_array_equal(subset, reference[1][rows])
+            d, d_prev, failed = reference[2].copy(), reference[2] * rng.uniform(0.5, 2.0, 5), np.zeros(5, dtype=bool)
+            failed[2], d[4] = True, np.nan
+            u = core.applied * 40.0  # beyond the bounds: the reward's effort is of the clipped input
+            fast = core.rewards(d_prev, d, u, failed)
+            set_kernels("numpy")
+            try:
+                slow = core.rewards(d_prev, d, u, failed)
+            finally:
+                set_kernels(previous)
+            assert fast[2] == fast[4] == -core.cfg.failure_penalty
+            np.testing.assert_allclose(fast, slow, rtol=1e-14, atol=1e-15)

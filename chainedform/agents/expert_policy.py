@@ -128,14 +128,15 @@ class ViewPolicy:
         return None
 
     def _built(self, views: list[Any]) -> list[SampledController]:
-        """The controllers of ``views``' current episodes: reused by key, the others made together."""
+        """The controllers of ``views``' current episodes: reused by key, the others made together (one per key)."""
         cache: dict[Any, SampledController] = self.__dict__.setdefault("_cache", {})
         keys = [self._key(v) for v in views]
-        todo = [j for j, k in enumerate(keys) if k is None or k not in cache]
+        first: dict[Any, int] = {}  # the first view of each key not in the cache: the one made
+        todo = [j for j, k in enumerate(keys) if k is None or (k not in cache and first.setdefault(k, j) == j)]
         made = dict(zip(todo, self._make_many([views[j] for j in todo]) if todo else [], strict=True))
         out = []
         for j, k in enumerate(keys):
-            c = made[j] if j in made else cache[k]
+            c = made[j] if j in made else made[first[k]] if k in first else cache[k]
             if k is not None and k not in cache:
                 if len(cache) >= self.CACHE_SIZE:
                     cache.pop(next(iter(cache)))

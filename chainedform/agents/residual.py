@@ -32,6 +32,7 @@ can buy. Hence the gate ``g_k`` (``gate="active"``: the active input of step k o
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -320,6 +321,9 @@ class ResidualCore:
         self.applied = np.zeros((n, 2))  # the last input sent (before the env's clipping)
         self.k = np.zeros(n, dtype=np.int64)  # the sample of every row at the last observe
         self.past = np.zeros((n, self.history, 8))  # (ERROR_GAIN e, u / b) of the last samples, newest first
+        self._law: Any = None  # the controllers' compiled law, their tables and constants (_tabulate)
+        self._tables: NDArray[np.float64] | None = None
+        self._law_constants = np.zeros(0)
         self._schedule(K)
 
     def _schedule(self, K: int) -> None:
@@ -354,8 +358,50 @@ class ResidualCore:
             for i, c in zip(new.tolist(), self.policy.controllers(new.tolist()), strict=True):
                 self.controllers[i] = c
                 self.ref[i] = self.base.reference(c, self.system, self.params)
+            self._tabulate(new)
         self.episodes[new] = ids[new]
         return new
+
+    def _tabulate(self, new: NDArray[np.intp]) -> None:
+        """Keep the new rows' law tables for the base's compiled law (its controllers' ``rows_law``).
+
+        The compiled law runs when every row's controller is of one class that has one, with the same
+        constants (gains, bounds); otherwise, or on the numpy path, each row's ``input_at``.
+        """
+        first = self.controllers[0]
+        law = getattr(type(first), "rows_law", None)
+        if law is None or any(type(c) is not type(first) for c in self.controllers):
+            self._law = None
+            return
+        constants = first.law_constants
+        if self._law is None or not np.array_equal(constants, self._law_constants):
+            new = self.rows  # a new law: every row's table
+        for i in new.tolist():
+            c = self.controllers[i]
+            if not np.array_equal(c.law_constants, constants):
+                self._law = None
+                return
+            table = c.law_table
+            if self._tables is None or self._tables.shape[1:] != table.shape:
+                self._tables = np.empty((self.n, *table.shape))
+            self._tables[i] = table
+        self._law, self._law_constants = law, constants
+
+    def base_inputs(self, k: NDArray[np.int64], m: NDArray[np.float64], rows: NDArray[np.intp]) -> NDArray[np.float64]:
+        """The base's inputs ``(n, 2)`` of ``rows`` at samples ``k`` and measured states ``m``.
+
+        The controllers' compiled law over the rows where there is one (see :meth:`_tabulate`), the same
+        numbers as each row's ``input_at``, which runs otherwise.
+        """
+        n = len(rows)
+        if self._law is not None and kernels() == "numba":
+            u = np.empty((n, 2))
+            tables = self._tables if rows is self.rows else self._tables[rows]
+            self._law(tables, k, m, self._law_constants, u)
+            return u
+        mm, kl = m.tolist(), k.tolist()
+        return np.array([self.controllers[i].input_at(kl[j], mm[j]) for j, i in enumerate(rows.tolist())],
+                        dtype=np.float64).reshape(n, 2)
 
     def features(
         self, k: NDArray[np.int64], m: NDArray[np.float64], rows: NDArray[np.intp] | None = None
@@ -373,10 +419,7 @@ class ResidualCore:
         e = np.empty((n, 6))
         for j, c in enumerate(self.system.chained_components(*m.T, self.params)):
             e[:, j] = c  # ξ, a column at a time
-        mm = m.tolist()
-        kl = k.tolist()
-        u = np.array([self.controllers[i].input_at(kl[j], mm[j]) for j, i in enumerate(rows.tolist())],
-                     dtype=np.float64).reshape(n, 2)
+        u = self.base_inputs(k, m, rows)
         if kernels() == "numba":  # the same arithmetic as below, one compiled pass over the rows
             extra, d, g = np.empty((n, 22)), np.empty(n), np.empty((n, 2))
             _features_rows(e, ref, u, kk, self.half, self._onehot, self._phase, self._i_act, self._live, self._gate,
@@ -433,6 +476,11 @@ class ResidualCore:
     def rewards(self, d_prev: NDArray[np.float64], d: NDArray[np.float64], u: NDArray[np.float64],
                 failed: NDArray[np.bool_]) -> NDArray[np.float64]:
         """The tracking reward of every row (:func:`tracking_rewards` with this env's task)."""
+        if kernels() == "numba":  # the same arithmetic, one compiled pass over the rows
+            cfg, r = self.cfg, np.empty(len(d))
+            _rewards_rows(d_prev, d, u, np.asarray(failed, dtype=np.bool_), self.lo, self.hi, float(cfg.error_floor),
+                          float(cfg.effort_weight), float(cfg.dt), float(cfg.failure_penalty), r)
+            return r
         return tracking_rewards(self.cfg, d_prev, d, u, failed)
 
 
@@ -466,6 +514,19 @@ def _features_rows(e: Any, ref: Any, u: Any, kk: Any, half: Any, onehot: Any, ph
                        + velocity_weight * (s0 * s0 + s1 * s1 + s2 * s2))
         g[r, 0] = gate[k, 0]
         g[r, 1] = gate[k, 1]
+
+
+@jit_loop
+def _rewards_rows(d_prev: Any, d: Any, u: Any, failed: Any, lo: Any, hi: Any, delta: float, beta: float, dt: float,
+                  penalty: float, r: Any) -> None:  # pragma: no cover  (compiled)
+    """:func:`tracking_rewards`' arithmetic as one loop over the rows into ``r`` (numba; numpy is the reference)."""
+    for i in range(d.shape[0]):
+        u0 = min(max(u[i, 0], lo[0]), hi[0])  # np.clip
+        u1 = min(max(u[i, 1], lo[1]), hi[1])
+        effort = u0 * u0 + u1 * u1
+        phi, phi_prev = -math.log(d[i] + delta), -math.log(d_prev[i] + delta)  # potential
+        value = phi - phi_prev - beta * effort * dt  # reward_terms
+        r[i] = -penalty if failed[i] or not abs(d[i]) < math.inf else value
 
 
 def tracking_rewards(cfg: Any, d_prev: NDArray[np.float64], d: NDArray[np.float64], u: NDArray[np.float64],
@@ -563,7 +624,7 @@ class ResidualWrapper(
     def reset(self, **kwargs: Any) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Reset the env and re-plan the base."""
         obs, info = self.env.reset(**kwargs)
-        self._core.applied[:] = 0.0
+        self._core.applied = np.zeros((1, 2))
         return np.concatenate([obs, self._core.observe()[0]]), info
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:

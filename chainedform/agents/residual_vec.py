@@ -74,13 +74,13 @@ class ResidualVecEnv(VecEnvWrapper):
     def reset(self) -> NDArray[np.float32]:
         """Reset every sub-env and re-plan their bases."""
         obs = self.venv.reset()
-        self.core.applied[:] = 0.0
+        self.core.applied = np.zeros((self.core.n, 2))  # a new array: the last step's infos hold rows of the old
         return np.concatenate([obs, self.core.observe()], axis=1)
 
     def step_async(self, actions: np.ndarray) -> None:
         """Turn the residuals ``(N, 2)`` into the inputs ``u_base + g ⊙ s ⊙ a`` and send them."""
         core = self.core
-        self._prev = (core.u.copy(), core.d.copy(), core.k)
+        self._prev = (core.u, core.d, core.k)  # observe() replaces these arrays, never writes into them
         self.venv.step_async(core.action(actions).copy())
 
     def step_wait(self) -> VecEnvStepReturn:
@@ -88,23 +88,24 @@ class ResidualVecEnv(VecEnvWrapper):
         core = self.core
         obs, rewards, dones, infos = self.venv.step_wait()
         u_base, d_prev, k = self._prev
-        applied = core.applied.copy()
-        d = np.empty(core.n)
-        failed = np.zeros(core.n, dtype=bool)
+        applied = core.applied  # action() made it; nothing writes into it
         ended = np.flatnonzero(dones)
-        if len(ended):
+        failed = np.zeros(core.n, dtype=bool)
+        if len(ended):  # before observe() re-plans them
             term = np.stack([infos[i]["terminal_observation"] for i in ended.tolist()])
-            extra, d[ended] = core.terminal_features(ended, k[ended] + 1, term[:, :6].astype(np.float64))
+            extra, d_end = core.terminal_features(ended, k[ended] + 1, term[:, :6].astype(np.float64))
             for j, i in enumerate(ended.tolist()):
                 infos[i]["terminal_observation"] = np.concatenate([term[j], extra[j]])
                 failed[i] = not infos[i].get("TimeLimit.truncated", False)
         out = np.concatenate([obs, core.observe()], axis=1)
-        live = ~np.asarray(dones, dtype=bool)
-        d[live] = core.d[live]
-        for i, info in enumerate(infos):
-            info["env_reward"] = float(rewards[i])
-            info["expert_action"] = u_base[i]
-            info["applied_action"] = applied[i]
+        d = core.d
+        if len(ended):
+            d = d.copy()
+            d[ended] = d_end
+        for info, r, u, a in zip(infos, rewards.tolist(), u_base, applied, strict=True):
+            info["env_reward"] = r
+            info["expert_action"] = u
+            info["applied_action"] = a
         if self.reward_mode == "tracking":
             rewards = core.rewards(d_prev, d, applied, failed).astype(np.float32)
         return out, rewards, dones, infos

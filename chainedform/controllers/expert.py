@@ -6,8 +6,11 @@ the plant actually starts (that is the paper's initial-error experiment).
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -16,6 +19,7 @@ from chainedform import _validation as check
 from chainedform._validation import plain
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, Plan, SampledPlan, plan_rest_to_rest
 from chainedform.controllers.tracking import PDGains, pd, pd_input
+from chainedform.dynamics._kernels import jit
 from chainedform.dynamics.manipulator import NOMINAL_MANIPULATOR, ManipulatorParams
 from chainedform.dynamics.maps import (
     check_theta,
@@ -31,7 +35,9 @@ __all__ = [
     "SampledChainedExpert",
     "SampledManipulatorExpert",
     "chained_expert",
+    "chained_expert_rows",
     "manipulator_expert",
+    "manipulator_expert_rows",
     "manipulator_plan",
 ]
 
@@ -122,6 +128,21 @@ class SampledChainedExpert:
         j, i, q_ref, r, r_dot = self._table[k]  # type: ignore[attr-defined]
         q = pd(q_ref, r - x[i], r_dot - x[i + 3], self.gains)
         return (q, 0.0) if j == 0 else (0.0, q)
+
+    @functools.cached_property
+    def law_table(self) -> NDArray[np.float64]:
+        """:meth:`input_at`'s table as an array ``(K, 5)``: input index, active coordinate, ``q̄``, ``r``, ``ṙ``."""
+        return np.array(self._table, dtype=np.float64)  # type: ignore[attr-defined]
+
+    @property
+    def law_constants(self) -> NDArray[np.float64]:
+        """What :func:`chained_expert_rows` reads besides the table: ``(k_p, k_d)``."""
+        return np.array([self.gains.kp, self.gains.kd])
+
+    @staticmethod
+    def rows_law(tables: Any, k: Any, x: Any, constants: Any, out: Any) -> None:
+        """:meth:`input_at` of many episodes at once (see :func:`chained_expert_rows`)."""
+        chained_expert_rows(tables, k, x, constants, out)
 
     def __call__(self, k: ArrayLike, x: ArrayLike) -> NDArray[np.float64]:
         """Held input ``u`` ``(..., 2)`` for sample index ``k`` (int, ``≥ 0``) and state ``x``."""
@@ -276,3 +297,76 @@ class SampledManipulatorExpert:
         xi = chi_to_xi_components(*chi, self.params.L_cop)
         u1, u2 = self.chained.input_at(k, xi)
         return u_to_alpha_components(u1, u2, chi[2], chi[5])
+
+    @functools.cached_property
+    def law_table(self) -> NDArray[np.float64]:
+        """:meth:`input_at`'s tables ``(K, 10)``: the ξ law's five columns, then the θ law's."""
+        return np.concatenate([self.chained.law_table, self.theta.law_table], axis=1)
+
+    @property
+    def law_constants(self) -> NDArray[np.float64]:
+        """``(k_p, k_d)`` of the ξ law, of the θ law, ``L_CoP`` and ``theta_aware`` (0 or 1)."""
+        g, h = self.chained.gains, self.theta.gains
+        return np.array([g.kp, g.kd, h.kp, h.kd, self.params.L_cop, float(self.theta_aware)])
+
+    @staticmethod
+    def rows_law(tables: Any, k: Any, x: Any, constants: Any, out: Any) -> None:
+        """:meth:`input_at` of many episodes at once (see :func:`manipulator_expert_rows`)."""
+        manipulator_expert_rows(tables, k, x, constants, out)
+
+
+# ---------------------------------------------------------------------- many episodes at once (numba)
+# input_at's arithmetic, one row per episode: the same operations in the same order (math's libm
+# cos and tan, as input_at's), so the same numbers bit for bit; tests/test_bases.py holds them equal.
+
+
+@jit
+def chained_expert_rows(tables: Any, k: Any, x: Any, constants: Any, out: Any) -> None:  # pragma: no cover
+    """:meth:`SampledChainedExpert.input_at` for many episodes, one row each.
+
+    Episode ``r``'s table ``tables[r]`` ``(K, 5)`` at sample ``k[r]`` and state ``x[r]`` into
+    ``out[r]`` (all episodes with the same gains).
+    """
+    kp, kd = constants[0], constants[1]
+    K = tables.shape[1]
+    for r in range(x.shape[0]):
+        kr = k[r]
+        out[r, 0], out[r, 1] = 0.0, 0.0
+        if kr < K:
+            row = tables[r, kr]
+            i = int(row[1])
+            q = row[2] + kp * (row[3] - x[r, i]) + kd * (row[4] - x[r, i + 3])
+            out[r, int(row[0])] = q
+
+
+@jit
+def manipulator_expert_rows(tables: Any, k: Any, chi: Any, constants: Any, out: Any) -> None:  # pragma: no cover
+    """:meth:`SampledManipulatorExpert.input_at` for many episodes, one row each.
+
+    Tables ``(N, K, 10)`` (see :attr:`SampledManipulatorExpert.law_table`): ``χ → ξ``, the PD,
+    ``u → α``, or the θ law.
+    """
+    kp, kd, kp_theta, kd_theta, L_cop, theta_aware = (constants[0], constants[1], constants[2], constants[3],
+                                                      constants[4], constants[5] != 0.0)
+    K = tables.shape[1]
+    for r in range(chi.shape[0]):
+        kr = k[r]
+        out[r, 0], out[r, 1] = 0.0, 0.0
+        if kr >= K:
+            continue
+        row = tables[r, kr]
+        x, y, theta, xd, yd, thetad = chi[r, 0], chi[r, 1], chi[r, 2], chi[r, 3], chi[r, 4], chi[r, 5]
+        if theta_aware and row[0] == 1.0:  # the θ law on (x, θ, y, ẋ, θ̇, ẏ)
+            z = (x, theta, y, xd, thetad, yd)
+            i = int(row[6])
+            q = row[7] + kp_theta * (row[8] - z[i]) + kd_theta * (row[9] - z[i + 3])
+            out[r, int(row[5])] = q
+            continue
+        c = math.cos(theta)  # chi_to_xi_components
+        xi = (x - L_cop, math.tan(theta), y, xd, thetad / (c * c), yd)
+        i = int(row[1])
+        q = row[2] + kp * (row[3] - xi[i]) + kd * (row[4] - xi[i + 3])
+        u1, u2 = (q, 0.0) if row[0] == 0.0 else (0.0, q)
+        c = math.cos(theta)  # u_to_alpha_components
+        out[r, 0] = u1 / c
+        out[r, 1] = u2 * c * c - 2.0 * thetad * thetad * math.tan(theta)

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from chainedform import _validation as check
+from chainedform.dynamics._kernels import jit
 from chainedform.dynamics.chained import chained_zoh, chained_zoh_step
 from chainedform.dynamics.manipulator import _GL_NODES, _GL_WEIGHTS, manipulator_zoh, manipulator_zoh_step
 from chainedform.types import SampledController
@@ -49,6 +50,7 @@ __all__ = [
     "reference_rollout_batch",
     "riccati_gains",
     "tvlqr_for",
+    "tvlqr_rows",
     "tvlqr_from_reference",
 ]
 
@@ -569,13 +571,27 @@ class TVLQR:
         return tuple(self.u_ref.shape[:-2])
 
     @functools.cached_property
-    def _rows(self) -> list[tuple[float, ...]]:
-        """Per sample ``k``: ``(ū1, ū2, x̄ (6), G row 1 (6), G row 2 (6))`` as floats, for :meth:`input_at`."""
+    def law_table(self) -> NDArray[np.float64]:
+        """Per sample ``k``: ``(ū1, ū2, x̄ (6), G row 1 (6), G row 2 (6))``, ``(K, 20)``; one episode only."""
         if self.batch_shape:
             raise ValueError(f"input_at is for one episode; this TVLQR holds {self.batch_shape[0]}: use inputs_at")
         K = self.n_samples
-        table = np.concatenate([self.u_ref, self.x_ref[:K], self.gains.reshape(K, 2 * N_STATE)], axis=1)
-        return [tuple(r) for r in table.tolist()]
+        return np.concatenate([self.u_ref, self.x_ref[:K], self.gains.reshape(K, 2 * N_STATE)], axis=1)
+
+    @property
+    def law_constants(self) -> NDArray[np.float64]:
+        """What :func:`tvlqr_rows` reads besides the table: ``(low1, low2, high1, high2)``."""
+        return np.array(self._float_bounds)
+
+    @staticmethod
+    def rows_law(tables: Any, k: Any, x: Any, constants: Any, out: Any) -> None:
+        """:meth:`input_at` of many episodes at once (see :func:`tvlqr_rows`)."""
+        tvlqr_rows(tables, k, x, constants, out)
+
+    @functools.cached_property
+    def _rows(self) -> list[tuple[float, ...]]:
+        """:attr:`law_table` as tuples of floats, for :meth:`input_at`."""
+        return [tuple(r) for r in self.law_table.tolist()]
 
     def input_at(self, k: int, x: Sequence[float]) -> tuple[float, float]:
         """The held input ``(u1, u2)`` at sample ``k`` for one state ``x`` (6 floats); one episode only.
@@ -624,6 +640,30 @@ class TVLQR:
         np.clip(u, self.low, self.high, out=u)
         u[k >= K] = 0.0
         return u
+
+
+@jit
+def tvlqr_rows(tables: Any, k: Any, x: Any, constants: Any, out: Any) -> None:  # pragma: no cover  (compiled)
+    """:meth:`TVLQR.input_at` for many episodes, one row each.
+
+    Episode ``r``'s :attr:`TVLQR.law_table` ``tables[r]`` at sample ``k[r]`` and state ``x[r]`` into
+    ``out[r]``; the same operations in the same order (the same numbers bit for bit, held equal by
+    tests/test_bases.py).
+    """
+    lo1, lo2, hi1, hi2 = constants[0], constants[1], constants[2], constants[3]
+    K = tables.shape[1]
+    for r in range(x.shape[0]):
+        kr = k[r]
+        if kr >= K:
+            out[r, 0], out[r, 1] = 0.0, 0.0
+            continue
+        t = tables[r, kr]
+        d0, d1, d2 = x[r, 0] - t[2], x[r, 1] - t[3], x[r, 2] - t[4]
+        d3, d4, d5 = x[r, 3] - t[5], x[r, 4] - t[6], x[r, 5] - t[7]
+        u1 = t[0] - (t[8] * d0 + t[9] * d1 + t[10] * d2 + t[11] * d3 + t[12] * d4 + t[13] * d5)
+        u2 = t[1] - (t[14] * d0 + t[15] * d1 + t[16] * d2 + t[17] * d3 + t[18] * d4 + t[19] * d5)
+        out[r, 0] = lo1 if u1 < lo1 else hi1 if u1 > hi1 else u1
+        out[r, 1] = lo2 if u2 < lo2 else hi2 if u2 > hi2 else u2
 
 
 def tvlqr_from_reference(
