@@ -4,7 +4,8 @@
 
 * ``training``: env steps per second of ``chainedform train`` (the shipped PPO block: 16 sub-envs of
   the native vector env) for a residual over each base and for the same algorithm and config from
-  scratch, alternated ``--repeats`` times; the ratio residual ÷ scratch (the bar: ≥ 0.8).
+  scratch, alternated ``--repeats`` times; the ratio residual ÷ scratch (the bar: ≥ 0.8): of the
+  medians, and the median of each run ÷ the scratch run beside it (``paired_ratios``).
 * ``evaluation``: the time to evaluate ``--episodes`` held-out episodes of a residual agent (the
   shipped one, and one over ``tvlqr`` trained here for 16 000 steps) with ``evaluate_episodes``
   (batched on the native vector env), against the time of 100 000 ``Pendulum-v1`` steps (single env,
@@ -60,16 +61,28 @@ def main() -> None:
     out: dict = {"env": ENV, "training": {}, "evaluation": []}
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
+        # a first training in a process pays one-time costs that are neither side's (torch imports
+        # torch._dynamo at the first Adam, 2-3 s; numba loads its cached kernels): paid here, untimed
+        for base in args.bases:
+            _train_rate(root / "warm-up", 2000, True, base)
+        _train_rate(root / "warm-up", 2000, False, None)
         rates: dict[str, list[float]] = {"scratch": [], **{b: [] for b in args.bases}}
         for _ in range(args.repeats):
             for base in args.bases:
                 rates[base].append(_train_rate(root / base, args.timesteps, True, base))
                 rates["scratch"].append(_train_rate(root / "scratch", args.timesteps, False, None))
         scratch = float(np.median(rates["scratch"]))
+        n = len(args.bases)
+        # each residual run ÷ the scratch run right after it: what this machine's drift between runs
+        # (±15 %) leaves of the comparison
+        paired = {b: [r / rates["scratch"][n * i + j] for i, r in enumerate(rates[b])]
+                  for j, b in enumerate(args.bases)}
         out["training"] = {
             "timesteps": args.timesteps, "repeats": args.repeats, "scratch_steps_per_s": scratch,
             **{f"residual_over_{b}": {"steps_per_s": float(np.median(rates[b])),
-                                      "ratio_to_scratch": float(np.median(rates[b])) / scratch} for b in args.bases},
+                                      "ratio_to_scratch": float(np.median(rates[b])) / scratch,
+                                      "paired_ratios": paired[b], "paired_ratio_median": float(np.median(paired[b]))}
+               for b in args.bases},
             "all": rates,
         }
         train(ENV, "mismatch", "ppo", root / "lqr", timesteps=16_000, base="tvlqr", progress_bar=False, force=True,
