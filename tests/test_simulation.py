@@ -67,6 +67,19 @@ def test_pd_acts_on_the_active_coordinate_only():
     np.testing.assert_array_equal(pd_input(q, ref, ref_dot, x, 6, gains), 0.0)
 
 
+def test_pd_on_one_state_is_the_batched_law_bit_for_bit():
+    # pd_input's path for one state (the ODE's right-hand side) and its broadcasting path, on random
+    # states, references and gains in every step: the same floats
+    rng = np.random.default_rng(4)
+    gains = PDGains(*rng.uniform(0.5, 30.0, 2))
+    q, ref, ref_dot, x = rng.normal(size=(50, 3)), rng.normal(size=(50, 3)), rng.normal(size=(50, 3)), rng.normal(
+        size=(50, 6))
+    for step in range(1, 7):
+        batched = pd_input(q, ref, ref_dot, x, np.full(50, step), gains)
+        one = np.array([pd_input(q[j], ref[j], ref_dot[j], x[j], step, gains) for j in range(50)])
+        np.testing.assert_array_equal(one, batched)
+
+
 # --------------------------------------------------------------------------- continuous time
 
 

@@ -19,6 +19,7 @@ start value, so the amplitude of a step is its displacement over ``2π`` (over `
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -56,6 +57,17 @@ class PlanPoint(NamedTuple):
     xi_dot: NDArray[np.float64]
     u: NDArray[np.float64]
     step: NDArray[np.int64]
+
+
+def _onehot(columns: tuple[int, ...], width: int) -> NDArray[np.float64]:
+    """Per step 1..6 a row with 1 in the step's column (row 6, at rest: zeros)."""
+    table = np.zeros((N_STEPS + 1, width))
+    table[np.arange(N_STEPS), columns] = 1.0
+    return table
+
+
+_ACTIVE_ONEHOT = _onehot(ACTIVE, 3)  # which coordinate q drives
+_INPUT_ONEHOT = _onehot(_INPUT_OF_STEP, 2)  # which input carries it
 
 
 @dataclass(frozen=True)
@@ -124,20 +136,22 @@ class Plan:
         k = s - 1
         tau = np.where(k < N_STEPS, t - np.minimum(k, N_STEPS - 1) * self.T, 0.0)
         w = self.omega
-        a = np.append(self.amplitudes, 0.0)[k]
+        amplitudes, gains = self._step_tables
+        a = amplitudes[k]
         disp = a * (w * tau - np.sin(w * tau))
         vel = a * w * (1 - np.cos(w * tau))
         acc = a * w * w * np.sin(w * tau)
-        g = self._gains()[k]
+        g = gains[k]
         xi = self.waypoints[k] + g * disp[..., None]
         xi_dot = g * vel[..., None]
-        onehot = np.zeros((N_STEPS + 1, 3))
-        onehot[np.arange(N_STEPS), ACTIVE] = 1.0
-        q = onehot[k] * acc[..., None]
-        u_of = np.zeros((N_STEPS + 1, 2))
-        u_of[np.arange(N_STEPS), _INPUT_OF_STEP] = 1.0
-        u = u_of[k] * acc[..., None]
+        q = _ACTIVE_ONEHOT[k] * acc[..., None]
+        u = _INPUT_ONEHOT[k] * acc[..., None]
         return PlanPoint(q=q, xi=xi, xi_dot=xi_dot, u=u, step=np.asarray(s, dtype=np.int64))
+
+    @functools.cached_property
+    def _step_tables(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Per step 1..6: the amplitude (0 at rest) and :meth:`_gains`, made once (an ODE evaluates often)."""
+        return np.append(self.amplitudes, 0.0), self._gains()
 
     def sampled(self, dt: float) -> SampledPlan:
         """The zero-order-hold version of this plan at sample time ``dt`` (SPEC §5)."""

@@ -77,6 +77,15 @@ def pd_input(
     """
     x = np.asarray(x, dtype=float)
     k = np.asarray(step) - 1
+    if x.ndim == 1 and k.ndim == 0 and np.ndim(q_ref) == np.ndim(xi_ref) == np.ndim(xi_dot_ref) == 1:
+        # one state (an ODE's right-hand side): the same operations on floats, without the broadcasting
+        u = np.zeros(2)
+        s = int(k)
+        if s < N_STEPS:
+            i = int(_ACTIVE6[s])
+            u[_INPUT6[s]] = pd(float(q_ref[i]), float(xi_ref[i]) - float(x[i]),
+                               float(xi_dot_ref[i]) - float(x[i + 3]), gains)
+        return u
     i = _ACTIVE6[k]
     shape = np.broadcast_shapes(np.shape(x)[:-1], np.shape(q_ref)[:-1], np.shape(k))
 
