@@ -1,0 +1,83 @@
+"""A recurrent residual (sb3-contrib's RecurrentPPO) over ``tvlqr``: does memory help where the model is wrong?
+
+    python benchmarks/recurrent_over_tvlqr.py [--scenario mismatch] [--timesteps 400000] [--history 0] [--seed 0]
+
+Issue 9 asks, where adaptation needs memory, which of a history of tracking errors or a recurrent
+policy helps. ``chainedform train`` gives the residual a history (``residual_history``); this script
+trains the other: ``RecurrentPPO("MlpLstmPolicy")`` (an LSTM of 64 before heads of 64) on the same
+residual over ``tvlqr`` on 16 native sub-envs, with the settings of ``benchmarks/over_tvlqr.yaml``
+(learning rate 1e-4, 500 steps per sub-env per update, batches of 2000, 5 epochs, γ = 0.99,
+λ = 0.95, log-std −3, the observations standardised with statistics of zero-residual episodes) and
+its action head set to zero, so that it starts at ``tvlqr`` exactly. Every 50 000 steps it scores
+the deterministic policy on the validation episodes (seeds 5000 + j, the env's own reward, all at
+once on the native vector env, the LSTM state carried through each episode): the number to compare
+is the first line's, ``tvlqr``'s own. Prints one JSON line per evaluation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import chainedform  # noqa: F401
+from chainedform.agents.residual_vec import ResidualVecEnv
+from chainedform.agents.training import VALIDATION_SEED, _standardize_kwargs, make_env
+from chainedform.agents.vec_adapter import NativeVecEnvAdapter, SeededResets
+
+ENV = "chainedform/Manipulator-v0"
+
+
+def main() -> None:
+    from sb3_contrib import RecurrentPPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenario", default="mismatch")
+    p.add_argument("--timesteps", type=int, default=400_000)
+    p.add_argument("--history", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=int, default=10, help="validation episodes")
+    args = p.parse_args()
+    torch.set_num_threads(1)
+
+    def venv(n: int, validation: bool = False) -> VecMonitor:
+        v = NativeVecEnvAdapter(gym.make_vec(ENV, num_envs=n, vectorization_mode="vector_entry_point",
+                                             scenario=args.scenario))
+        if validation:
+            v = SeededResets(v, VALIDATION_SEED)
+        return VecMonitor(ResidualVecEnv(v, base="tvlqr", history=args.history,
+                                         reward="env" if validation else "tracking"))
+
+    kwargs = _standardize_kwargs(make_env(ENV, args.scenario, base="tvlqr", history=args.history), True, 10,
+                                 VALIDATION_SEED)
+    kwargs.update(lstm_hidden_size=64, net_arch={"pi": [64], "vf": [64]}, log_std_init=-3.0)
+    model = RecurrentPPO("MlpLstmPolicy", venv(16), n_steps=500, batch_size=2000, n_epochs=5, learning_rate=1e-4,
+                         gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, policy_kwargs=kwargs,
+                         seed=args.seed, device="cpu")
+    with torch.no_grad():  # a zero residual: the policy starts at tvlqr
+        model.policy.action_net.weight.zero_()
+        model.policy.action_net.bias.zero_()
+    validation = venv(args.episodes, validation=True)
+
+    def report(start: float) -> None:
+        returns, _ = evaluate_policy(model, validation, n_eval_episodes=args.episodes, deterministic=True,
+                                     return_episode_rewards=True)
+        print(json.dumps({"scenario": args.scenario, "history": args.history, "seed": args.seed,
+                          "timesteps": int(model.num_timesteps), "validation_return": float(np.mean(returns)),
+                          "wall_s": round(time.time() - start, 1)}), flush=True)
+
+    start = time.time()
+    report(start)  # step 0: tvlqr itself
+    while model.num_timesteps < args.timesteps:
+        model.learn(50_000, reset_num_timesteps=False)
+        report(start)
+
+
+if __name__ == "__main__":
+    main()
