@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 from chainedform._validation import plain
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
 from chainedform.dynamics._kernels import jit_loop, kernels
-from chainedform.envs.task import potential, reward_terms
+from chainedform.envs.task import error_distance, potential, reward_terms
 
 __all__ = [
     "BASES",
@@ -434,8 +434,7 @@ class ResidualCore:
         extra = np.concatenate([ref, ERROR_GAIN * e, u / self.half, self._onehot[kk], self._phase[kk, None],
                                 ERROR_GAIN * active], axis=1)
         sigma = e[:, 3:] + TRACKING_RATE * e[:, :3]
-        d = np.sqrt(np.einsum("ij,ij->i", e[:, :3], e[:, :3]) + self.cfg.velocity_weight
-                    * np.einsum("ij,ij->i", sigma, sigma))
+        d = error_distance(np.ascontiguousarray(e[:, :3].T), np.ascontiguousarray(sigma.T), self.cfg.velocity_weight)
         return extra, u, d, self._gate[kk], e
 
     def observe(self) -> NDArray[np.float32]:
