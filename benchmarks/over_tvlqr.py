@@ -4,6 +4,7 @@
         [--timesteps 300000] [--seeds 0 1 2] [--jobs 2]
     python benchmarks/over_tvlqr.py evaluate --out runs/over-tvlqr [--env Arm3Link-v0] [--episodes 100]
     python benchmarks/over_tvlqr.py limits [--episodes 100]
+    python benchmarks/over_tvlqr.py gain-oracle [--rho -0.2 -0.1 ...]
 
 ``train`` runs ``chainedform train --env Manipulator-v0 --scenario S --algo ppo --base tvlqr --config
 benchmarks/over_tvlqr.yaml --seed s`` for every scenario and seed, ``--jobs`` at a time (each with one
@@ -120,6 +121,38 @@ def limits(episodes: int) -> dict:
     return out
 
 
+def gain_oracle(rhos: list[float]) -> list[dict]:
+    """``tvlqr`` on ``mismatch:ρ`` as it is and with the true input gain restored (``α2 × (1 + ρ)``, knowing ρ).
+
+    What of ``tvlqr``'s error under ``mismatch`` is the gain ``θ̈ = α2 / (1 + ρ)`` (which one number
+    learned from the history would undo), and what is the rest of the model's error (the centripetal
+    term and the offset of the measured point, :func:`chainedform.envs.manipulator.make_plant`).
+    """
+    import gymnasium as gym
+    import numpy as np
+
+    from chainedform.agents.baselines import TVLQRPolicy
+
+    rows = []
+    for rho in rhos:
+        row: dict = {"rho": rho}
+        for name, restored in (("tvlqr", False), ("tvlqr_gain_restored", True)):
+            env = gym.make("chainedform/Manipulator-v0", scenario=f"mismatch:{rho}")
+            policy = TVLQRPolicy(env)
+            obs, _ = env.reset(seed=0)
+            done = False
+            while not done:
+                action = np.array(policy.predict(obs)[0], dtype=np.float64)
+                if restored:
+                    action[1] *= 1 + rho
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+            row[name] = float(np.max(np.abs(info["position_error"])))  # the benchmark's terminal error
+        print(json.dumps(row), flush=True)
+        rows.append(row)
+    return rows
+
+
 def _median(values: list[float]) -> float:
     import numpy as np
 
@@ -143,7 +176,12 @@ def main() -> None:
     e.add_argument("--scenarios", nargs="+", default=None)
     lim = sub.add_parser("limits")
     lim.add_argument("--episodes", type=int, default=100)
+    oracle = sub.add_parser("gain-oracle")
+    oracle.add_argument("--rho", type=float, nargs="+", default=[-0.2, -0.1, -0.05, 0.05, 0.1, 0.2])
     args = p.parse_args()
+    if args.cmd == "gain-oracle":
+        print(json.dumps(gain_oracle(args.rho), indent=2))
+        return
     if args.cmd != "limits" and args.scenarios is None:
         args.scenarios = list(ENVS[args.env][1])
     if args.cmd == "train":

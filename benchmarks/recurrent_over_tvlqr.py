@@ -11,12 +11,16 @@ residual over ``tvlqr`` on 16 native sub-envs, with the settings of ``benchmarks
 its action head set to zero, so that it starts at ``tvlqr`` exactly. Every 50 000 steps it scores
 the deterministic policy on the validation episodes (seeds 5000 + j, the env's own reward, all at
 once on the native vector env, the LSTM state carried through each episode): the number to compare
-is the first line's, ``tvlqr``'s own. Prints one JSON line per evaluation.
+is the first line's, ``tvlqr``'s own. Prints one JSON line per evaluation, then the policy best on
+validation scored on ``--held-out`` held-out episodes (seeds 10000 + j) beside ``tvlqr`` on the
+same episodes: both medians of the terminal position error and their ratio with its 95 %
+bootstrap interval (:func:`chainedform.agents.statistics.ratio_ci`).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import time
 
@@ -25,11 +29,14 @@ import numpy as np
 import torch
 
 import chainedform  # noqa: F401
+from chainedform.agents.evaluation import evaluate_episodes
 from chainedform.agents.residual_vec import ResidualVecEnv
+from chainedform.agents.statistics import ratio_ci
 from chainedform.agents.training import VALIDATION_SEED, _standardize_kwargs, make_env
 from chainedform.agents.vec_adapter import NativeVecEnvAdapter, SeededResets
 
 ENV = "chainedform/Manipulator-v0"
+HELD_OUT_SEED = 10_000  # evaluate_episodes' first seed
 
 
 def main() -> None:
@@ -43,6 +50,7 @@ def main() -> None:
     p.add_argument("--history", type=int, default=0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--episodes", type=int, default=10, help="validation episodes")
+    p.add_argument("--held-out", type=int, default=100, help="held-out episodes for the policy best on validation")
     args = p.parse_args()
     torch.set_num_threads(1)
 
@@ -65,11 +73,17 @@ def main() -> None:
         model.policy.action_net.bias.zero_()
     validation = venv(args.episodes, validation=True)
 
+    best: dict = {"return": -np.inf}
+
     def report(start: float) -> None:
         returns, _ = evaluate_policy(model, validation, n_eval_episodes=args.episodes, deterministic=True,
                                      return_episode_rewards=True)
+        score = float(np.mean(returns))
+        if score > best["return"]:  # step 0 included: the best may be tvlqr itself
+            best.update({"return": score, "timesteps": int(model.num_timesteps),
+                         "params": copy.deepcopy(model.policy.state_dict())})
         print(json.dumps({"scenario": args.scenario, "history": args.history, "seed": args.seed,
-                          "timesteps": int(model.num_timesteps), "validation_return": float(np.mean(returns)),
+                          "timesteps": int(model.num_timesteps), "validation_return": score,
                           "wall_s": round(time.time() - start, 1)}), flush=True)
 
     start = time.time()
@@ -77,6 +91,25 @@ def main() -> None:
     while model.num_timesteps < args.timesteps:
         model.learn(50_000, reset_num_timesteps=False)
         report(start)
+    if args.held_out:
+        model.policy.load_state_dict(best["params"])
+        errors: list[float] = []
+
+        def terminal(local: dict, _: dict) -> None:  # evaluate_policy's callback, once per sub-env and step
+            if local["done"]:
+                errors.append(float(np.max(np.abs(local["info"]["position_error"]))))  # as evaluate_episodes
+
+        held_out = VecMonitor(ResidualVecEnv(SeededResets(NativeVecEnvAdapter(gym.make_vec(
+            ENV, num_envs=args.held_out, vectorization_mode="vector_entry_point", scenario=args.scenario)),
+            HELD_OUT_SEED), base="tvlqr", history=args.history, reward="env"))
+        evaluate_policy(model, held_out, n_eval_episodes=args.held_out, deterministic=True, callback=terminal)
+        base = [r["terminal_position_error"] for r in
+                evaluate_episodes(ENV, "tvlqr", args.scenario, args.held_out, progress_bar=False)]
+        ratio = ratio_ci(base, errors)
+        print(json.dumps({"scenario": args.scenario, "selected_at": best["timesteps"],
+                          "held_out_episodes": len(errors), "tvlqr_median": float(np.median(base)),
+                          "recurrent_median": float(np.median(errors)), "ratio": ratio["ratio"],
+                          "ratio_ci95": ratio["ci95"]}), flush=True)
 
 
 if __name__ == "__main__":
