@@ -129,25 +129,18 @@ def gain_oracle(rhos: list[float]) -> list[dict]:
     term and the offset of the measured point, :func:`chainedform.envs.manipulator.make_plant`).
     """
     import gymnasium as gym
-    import numpy as np
 
-    from chainedform.agents.baselines import TVLQRPolicy
+    from chainedform.agents.evaluation import run_episode
+    from chainedform.agents.policies import Runner, make_runner
 
     rows = []
     for rho in rhos:
         row: dict = {"rho": rho}
-        for name, restored in (("tvlqr", False), ("tvlqr_gain_restored", True)):
+        for name, gain in (("tvlqr", 1.0), ("tvlqr_gain_restored", 1.0 + rho)):
             env = gym.make("chainedform/Manipulator-v0", scenario=f"mismatch:{rho}")
-            policy = TVLQRPolicy(env)
-            obs, _ = env.reset(seed=0)
-            done = False
-            while not done:
-                action = np.array(policy.predict(obs)[0], dtype=np.float64)
-                if restored:
-                    action[1] *= 1 + rho
-                obs, _, terminated, truncated, info = env.step(action)
-                done = terminated or truncated
-            row[name] = float(np.max(np.abs(info["position_error"])))  # the benchmark's terminal error
+            base = make_runner("tvlqr", env)
+            runner = Runner(env, lambda obs, base=base, gain=gain: base.predict(obs) * (1.0, gain), "")
+            row[name] = run_episode(runner, seed=0)["terminal_position_error"]
         print(json.dumps(row), flush=True)
         rows.append(row)
     return rows

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 import chainedform  # noqa: F401
-from chainedform.agents.evaluation import evaluate_episodes
+from chainedform.agents.evaluation import evaluate_episodes, terminal_error
 from chainedform.agents.residual_vec import ResidualVecEnv
 from chainedform.agents.statistics import ratio_ci
 from chainedform.agents.training import VALIDATION_SEED, _standardize_kwargs, make_env
@@ -97,7 +97,7 @@ def main() -> None:
 
         def terminal(local: dict, _: dict) -> None:  # evaluate_policy's callback, once per sub-env and step
             if local["done"]:
-                errors.append(float(np.max(np.abs(local["info"]["position_error"]))))  # as evaluate_episodes
+                errors.append(float(terminal_error(local["info"]["position_error"])))
 
         held_out = VecMonitor(ResidualVecEnv(SeededResets(NativeVecEnvAdapter(gym.make_vec(
             ENV, num_envs=args.held_out, vectorization_mode="vector_entry_point", scenario=args.scenario)),

@@ -41,9 +41,15 @@ __all__ = [
     "run_episode",
     "shipped_agents",
     "summarize",
+    "terminal_error",
 ]
 
 EVAL_SEED = 10_000
+
+
+def terminal_error(error: Any) -> Any:
+    """The benchmark's terminal error of an error vector (or of rows of them): ``max_i |e_i|``."""
+    return np.max(np.abs(error), axis=-1)
 
 
 def run_episode(runner: Runner, seed: int, record: bool = False) -> dict[str, Any]:
@@ -73,8 +79,8 @@ def run_episode(runner: Runner, seed: int, record: bool = False) -> dict[str, An
             actions.append(applied)
     out: dict[str, Any] = {
         "seed": seed,
-        "terminal_position_error": float(np.max(np.abs(info["position_error"]))),
-        "terminal_velocity_error": float(np.max(np.abs(info["velocity_error"]))),
+        "terminal_position_error": float(terminal_error(info["position_error"])),
+        "terminal_velocity_error": float(terminal_error(info["velocity_error"])),
         "success": bool(info["is_success"]),
         "effort": effort,
         "return": ret,
@@ -182,8 +188,8 @@ def _vector_episodes(
         ret[live] += r[live]
         ended = (term | trunc) & live
         if ended.any():
-            terminal[ended, 0] = np.max(np.abs(info["position_error"][ended]), axis=1)
-            terminal[ended, 1] = np.max(np.abs(info["velocity_error"][ended]), axis=1)
+            terminal[ended, 0] = terminal_error(info["position_error"][ended])
+            terminal[ended, 1] = terminal_error(info["velocity_error"][ended])
             success[ended] = info["is_success"][ended]
             failed[ended] = term[ended]
             done |= ended
