@@ -153,6 +153,9 @@ def test_cli_train_refuses_to_overwrite(tmp_path, capsys):
         ({"env_id": "CartPole-v1"}, "unknown env 'CartPole-v1': allowed chainedform/ChainedForm-v0"),
         ({"overrides": {"learning_rat": 1e-3}}, r"unknown config key\(s\) \['learning_rat'\] for sac: allowed"),
         ({"seed": 10_000}, r"seed must be an integer in \[0, 5000\)"),
+        ({"overrides": {"env_kwargs": {"dt": 0.02}}}, r"env_kwargs: unknown key\(s\) \['dt'\]: allowed error_floor, "),
+        ({"overrides": {"env_kwargs": {"error_floor": "small"}}}, "env_kwargs: error_floor must be a number"),
+        ({"overrides": {"env_kwargs": [1e-5]}}, "env_kwargs must be a mapping of error_floor, effort_weight"),
     ],
 )
 def test_bad_input(tmp_path, kwargs, message):
@@ -160,6 +163,27 @@ def test_bad_input(tmp_path, kwargs, message):
             **kwargs}
     with pytest.raises(ValueError, match=message):
         train(**args)
+
+
+@pytest.mark.training
+@pytest.mark.parametrize("n_envs", [1, 4])
+def test_env_kwargs_reach_the_training_and_validation_envs(tmp_path, monkeypatch, n_envs):
+    # the reward's floor δ of the config's env_kwargs in every env the run makes (training, validation,
+    # the statistics' and the probe), recorded in the metadata; an out-of-range value is the env's error
+    made = []
+    make, make_vec = training.make_env, gym.make_vec
+    monkeypatch.setattr(training, "make_env", lambda *a, **k: made.append(make(*a, **k)) or made[-1])
+    monkeypatch.setattr(gym, "make_vec", lambda *a, **k: made.append(make_vec(*a, **k)) or made[-1])
+    over = {**TINY_PPO, "n_envs": n_envs, "normalize_episodes": 1,
+            "env_kwargs": {"error_floor": 1e-5, "effort_weight": 0}}
+    meta = train("Manipulator-v0", "damping", "ppo", tmp_path, timesteps=128, progress_bar=False, overrides=over)
+    assert meta["env_kwargs"] == {"error_floor": 1e-5, "effort_weight": 0.0}
+    assert len(made) >= 3
+    assert all((e.unwrapped.cfg.error_floor, e.unwrapped.cfg.effort_weight) == (1e-5, 0.0) for e in made)
+    with pytest.raises(ValueError, match="env_kwargs: error_floor must be a finite number > 0"):
+        train("Manipulator-v0", "damping", "ppo", tmp_path / "b", timesteps=128, progress_bar=False,
+              overrides={**over, "env_kwargs": {"error_floor": -1}})
+    assert not (tmp_path / "b").exists()  # refused before the run's folder is made
 
 
 def test_config_file(tmp_path):

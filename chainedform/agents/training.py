@@ -76,7 +76,11 @@ EXTRA_KEYS = {
     "n_envs": "training sub-envs, stepped together in the env's native vector env (default 1)",
     "normalize": "standardise the observations with statistics of expert episodes, stored in the model",
     "normalize_episodes": "expert episodes the statistics are taken from (default 10)",
+    "env_kwargs": "the env's reward arguments for the training and validation envs, a mapping of "
+                  "error_floor, effort_weight, velocity_weight, failure_penalty (evaluation keeps the env's defaults)",
 }
+ENV_KWARGS = ("error_floor", "effort_weight", "velocity_weight", "failure_penalty")
+"""The env arguments a run may change: the reward's shape, not the task an agent is evaluated on."""
 CONFIG_FILES = {"chainedform/ChainedForm-v0": "chained_form.yaml", "chainedform/Manipulator-v0": "manipulator.yaml",
                 "chainedform/Arm3Link-v0": "arm3link.yaml"}
 ENV_SHORT = {"chainedform/ChainedForm-v0": "ChainedForm-v0", "chainedform/Manipulator-v0": "Manipulator-v0",
@@ -217,7 +221,7 @@ def _native_venv(run: RunConfig, validation: bool = False) -> Any:
     from chainedform.agents.vec_adapter import NativeVecEnvAdapter, SeededResets
 
     vec = gym.make_vec(run.env_id, num_envs=run.n_eval if validation else run.n_envs,
-                       vectorization_mode="vector_entry_point", scenario=run.scenario)
+                       vectorization_mode="vector_entry_point", scenario=run.scenario, **run.env_kwargs)
     venv: Any = NativeVecEnvAdapter(vec)
     if validation:
         venv = SeededResets(venv, VALIDATION_SEED)
@@ -264,6 +268,7 @@ class RunConfig:
         n_envs: training sub-envs.
         normalize: standardise the observations with expert-episode statistics.
         normalize_episodes: expert episodes the statistics are taken from.
+        env_kwargs: the env's reward arguments (:data:`ENV_KWARGS`) for the training and validation envs.
         policy: the SB3 policy name.
         hyperparameters: the algorithm's constructor arguments.
     """
@@ -291,6 +296,7 @@ class RunConfig:
     n_envs: int
     normalize: bool
     normalize_episodes: int
+    env_kwargs: dict[str, float]
     policy: str
     hyperparameters: dict[str, Any] = field(default_factory=dict)
 
@@ -357,6 +363,7 @@ class RunConfig:
         normalize_episodes = int(cfg.pop("normalize_episodes", 10))
         if normalize_episodes < 1:
             raise ValueError(f"normalize_episodes must be >= 1, got {normalize_episodes}")
+        env_kwargs = _check_env_kwargs(env_id, cfg.pop("env_kwargs", None))
         if not (isinstance(n_envs, int) and not isinstance(n_envs, bool) and n_envs >= 1):
             raise ValueError(f"n_envs must be an integer >= 1, got {plain(n_envs)}")
         if resume and force:
@@ -370,7 +377,7 @@ class RunConfig:
             command=" ".join(shlex.quote(c) for c in (command if command is not None else sys.argv)),
             scale=scale, base=base_name, history=history, reward=reward, gate=gate, eval_freq=eval_freq, n_eval=n_eval,
             checkpoint_freq=checkpoint_freq, log_std_init=log_std_init, n_envs=n_envs, normalize=normalize,
-            normalize_episodes=normalize_episodes, policy=policy, hyperparameters=cfg,
+            normalize_episodes=normalize_episodes, env_kwargs=env_kwargs, policy=policy, hyperparameters=cfg,
         )
 
     @property
@@ -381,8 +388,32 @@ class RunConfig:
     def make_env(self, reward: str | None = None) -> gym.Env[Any, Any]:
         """One env of the run (with the run's residual reward, or ``reward``)."""
         return make_env(self.env_id, self.scenario, self.residual, self.scale, False,
-                        self.reward if reward is None else reward, gate=self.gate, base=self.base,
-                        history=self.history)
+                        self.reward if reward is None else reward, env_kwargs=self.env_kwargs, gate=self.gate,
+                        base=self.base, history=self.history)
+
+
+def _check_env_kwargs(env_id: str, value: Any) -> dict[str, float]:
+    """The config's ``env_kwargs``: a mapping of :data:`ENV_KWARGS` to numbers, in the env's ranges.
+
+    The ranges are the env's own: one env is made with them here, before the run's folder is touched.
+    """
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ValueError(f"env_kwargs must be a mapping of {', '.join(ENV_KWARGS)} to numbers, got {plain(value)}")
+    unknown = sorted(set(value) - set(ENV_KWARGS))
+    if unknown:
+        raise ValueError(f"env_kwargs: unknown key(s) {unknown}: allowed {', '.join(ENV_KWARGS)} (the reward's "
+                         "arguments; the task itself is the env's)")
+    for key, v in value.items():
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ValueError(f"env_kwargs: {key} must be a number, got {plain(v)}")
+    kwargs = {k: float(v) for k, v in value.items()}
+    try:
+        gym.make(env_id, **kwargs).close()
+    except ValueError as e:
+        raise ValueError(f"env_kwargs: {e}") from None
+    return kwargs
 
 
 def default_out(env_id: str, scenario: str, algo: str, residual: bool, seed: int, base: str | None = None) -> Path:
@@ -541,6 +572,7 @@ def _metadata(run: RunConfig, probe: gym.Env[Any, Any]) -> dict[str, Any]:
         "gate": probe.get_wrapper_attr("gate") if run.residual else None,
         "normalize": run.normalize,
         "reward": run.reward if run.residual else "env",
+        "env_kwargs": run.env_kwargs,
         "timesteps": run.n_timesteps,
         "seed": run.seed,
         "hyperparameters": _jsonable({**run.hyperparameters, "policy": run.policy, "log_std_init": run.log_std_init}),
