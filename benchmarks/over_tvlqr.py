@@ -5,6 +5,7 @@
     python benchmarks/over_tvlqr.py evaluate --out runs/over-tvlqr [--env Arm3Link-v0] [--episodes 100]
     python benchmarks/over_tvlqr.py limits [--episodes 100]
     python benchmarks/over_tvlqr.py gain-oracle [--rho -0.2 -0.1 ...]
+    python benchmarks/over_tvlqr.py observer [--lambdas 1 0.5 ...] [--validation 30] [--episodes 100]
 
 ``train`` runs ``chainedform train --env Manipulator-v0 --scenario S --algo ppo --base tvlqr --config
 benchmarks/over_tvlqr.yaml --seed s`` for every scenario and seed, ``--jobs`` at a time (each with one
@@ -15,6 +16,9 @@ env), and writes ``OUT/over_tvlqr.json``: per run the two medians and the ratio 
 of the medians with its 95 % percentile-bootstrap interval; per scenario, how many seeds beat
 ``tvlqr`` (interval above 1) and the best seed (which ``ship_agent.py`` would ship if it reaches the
 issue's bar: ratio ≥ 2 with the interval above 1, and at least two of three seeds beating ``tvlqr``).
+``limits`` and ``gain-oracle`` measure what bounds a residual on a scenario (see their functions);
+``observer`` what filtering the measurement is worth on ``noisy``: ``tvlqr`` on a constant-gain
+observer's estimate, its gain chosen on validation episodes, against ``tvlqr`` on the held-out ones.
 """
 
 from __future__ import annotations
@@ -146,6 +150,62 @@ def gain_oracle(rhos: list[float]) -> list[dict]:
     return rows
 
 
+def _observed_episode(lam: float, seed: int, scenario: str = "noisy") -> float:
+    """One episode of ``tvlqr`` acting on a constant-gain observer's estimate; its terminal position error.
+
+    ``x̂_k = (1 − λ) x̂⁻ + λ m_k``, ``x̂⁻`` the nominal model's held-input step from ``x̂_{k−1}`` with the
+    input applied; ``λ = 1`` is ``tvlqr`` on the measurement itself, the same episode as its own.
+    """
+    import gymnasium as gym
+    import numpy as np
+
+    from chainedform.agents.evaluation import terminal_error
+    from chainedform.agents.residual import get_base
+
+    env = gym.make("chainedform/Manipulator-v0", scenario=scenario)
+    base = env.unwrapped
+    lo, hi = np.array(base.cfg.action_low), np.array(base.cfg.action_high)
+    env.reset(seed=seed)
+    controller = get_base("tvlqr").policy(env).controllers([0])[0]
+    estimate, k, done, info = np.array(base.measured_state), 0, False, {}
+    while not done:
+        u = np.clip(np.asarray(controller.input_at(k, tuple(estimate.tolist())), dtype=np.float64), lo, hi)
+        _, _, terminated, truncated, info = env.step(u)
+        done, k = terminated or truncated, k + 1
+        prior = base.system.nominal_step(estimate, u, base.cfg.dt)
+        estimate = (1.0 - lam) * prior + lam * np.array(base.measured_state)  # λ = 1: the measurement, exactly
+    return float(terminal_error(info["position_error"]))
+
+
+def observer(lams: list[float], validation: int, episodes: int) -> dict:
+    """What filtering the measurement is worth on ``noisy``: ``tvlqr`` on a constant-gain observer.
+
+    ``λ`` chosen on ``validation`` episodes (seeds 5000 + j), then that observer and ``tvlqr`` on the
+    held-out ``episodes`` (seeds 10000 + j): the median ratio ``tvlqr / observer`` with its 95 %
+    bootstrap interval. The room a residual that learned to filter would have (it sees the same
+    measurements); ``λ = 1`` must give ``tvlqr``'s own errors (checked).
+    """
+    import numpy as np
+
+    from chainedform.agents.evaluation import evaluate_episodes
+    from chainedform.agents.statistics import ratio_ci
+
+    scores = {lam: _median([_observed_episode(lam, 5000 + j) for j in range(validation)]) for lam in lams}
+    for lam, v in scores.items():
+        print(json.dumps({"lambda": lam, "validation_median": v}), flush=True)
+    best = min(scores, key=scores.get)
+    own = [r["terminal_position_error"] for r in evaluate_episodes("chainedform/Manipulator-v0", "tvlqr", "noisy",
+                                                                     episodes, progress_bar=False)]
+    same = [_observed_episode(1.0, 10000 + j) for j in range(episodes)]
+    if not np.allclose(same, own, rtol=1e-9, atol=0):
+        raise SystemExit("the observer's lambda = 1 is not tvlqr's own episodes: the loop differs from evaluate's")
+    observed = [_observed_episode(best, 10000 + j) for j in range(episodes)]
+    ratio = ratio_ci(own, observed)
+    return {"scenario": "noisy", "validation_episodes": validation, "validation_medians": scores, "lambda": best,
+            "episodes": episodes, "tvlqr_median": _median(own), "observer_median": _median(observed),
+            "ratio": ratio["ratio"], "ci95": ratio["ci95"]}
+
+
 def _median(values: list[float]) -> float:
     import numpy as np
 
@@ -171,7 +231,14 @@ def main() -> None:
     lim.add_argument("--episodes", type=int, default=100)
     oracle = sub.add_parser("gain-oracle")
     oracle.add_argument("--rho", type=float, nargs="+", default=[-0.2, -0.1, -0.05, 0.05, 0.1, 0.2])
+    obs = sub.add_parser("observer")
+    obs.add_argument("--lambdas", type=float, nargs="+", default=[1.0, 0.5, 0.3, 0.2, 0.1, 0.05])
+    obs.add_argument("--validation", type=int, default=30)
+    obs.add_argument("--episodes", type=int, default=100)
     args = p.parse_args()
+    if args.cmd == "observer":
+        print(json.dumps(observer(args.lambdas, args.validation, args.episodes), indent=2))
+        return
     if args.cmd == "gain-oracle":
         print(json.dumps(gain_oracle(args.rho), indent=2))
         return
