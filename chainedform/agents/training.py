@@ -684,7 +684,6 @@ def _train(run: RunConfig) -> dict[str, Any]:
     start = time.time()
     model, done_before, wall_before = _model(run, venv, tb)
     venv = model.get_env()
-    eval_env.seed(VALIDATION_SEED)
     meta = _metadata(run, probe)
     checkpoint = CheckpointLast(run.checkpoint, run.checkpoint_freq, wall_before, start, _identity(run))
     callbacks = CallbackList([
