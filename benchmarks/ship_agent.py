@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from chainedform._io import atomic_path, atomic_write_text
+
 ZOO = Path(__file__).resolve().parents[1] / "chainedform" / "zoo"
 
 
@@ -54,8 +56,10 @@ def main() -> int:
             curves.append({"seed": seed, "timesteps": z["timesteps"].tolist(), "results": z["results"].tolist()})
     meta["learning_curves"] = curves
     meta["name"] = args.name
-    shutil.copyfile(first / "best_model.zip", target)
-    target.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    # each file written beside itself and renamed into place: an interrupted ship leaves the old agent whole
+    with atomic_path(target) as tmp:
+        shutil.copyfile(first / "best_model.zip", tmp)
+    atomic_write_text(target.with_suffix(".json"), json.dumps(meta, indent=2) + "\n")
     print(json.dumps({k: v for k, v in meta.items() if k != "learning_curves"}, indent=2))
     return 0
 
