@@ -1,7 +1,7 @@
 """Residuals over ``tvlqr`` where the model is wrong: train them (seeds × scenarios), evaluate them; prints JSON.
 
     python benchmarks/over_tvlqr.py train --out runs/over-tvlqr [--env Arm3Link-v0]
-        [--timesteps 300000] [--seeds 0 1 2] [--jobs 2]
+        [--timesteps N] [--seeds 0 1 2] [--jobs 2]
     python benchmarks/over_tvlqr.py evaluate --out runs/over-tvlqr [--env Arm3Link-v0] [--episodes 100]
     python benchmarks/over_tvlqr.py limits [--episodes 100]
     python benchmarks/over_tvlqr.py gain-oracle [--rho -0.2 -0.1 ...]
@@ -44,7 +44,7 @@ def _folder(out: Path, scenario: str, seed: int) -> Path:
     return out / f"{scenario.replace('+', '_')}_s{seed}"
 
 
-def train(env: str, out: Path, timesteps: int, seeds: list[int], jobs: int, scenarios: list[str]) -> None:
+def train(env: str, out: Path, timesteps: int | None, seeds: list[int], jobs: int, scenarios: list[str]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     todo = [(s, seed) for seed in seeds for s in scenarios if not (_folder(out, s, seed) / "model.json").is_file()]
 
@@ -52,7 +52,8 @@ def train(env: str, out: Path, timesteps: int, seeds: list[int], jobs: int, scen
         scenario, seed = item
         folder = _folder(out, scenario, seed)
         cmd = [sys.executable, "-m", "chainedform", "train", "--env", env, "--scenario", scenario, "--algo", "ppo",
-               "--base", "tvlqr", "--config", str(ENVS[env][0]), "--seed", str(seed), "--timesteps", str(timesteps),
+               "--base", "tvlqr", "--config", str(ENVS[env][0]), "--seed", str(seed),
+               *(["--timesteps", str(timesteps)] if timesteps is not None else []),
                "--out", str(folder), "--force"]
         start = time.time()
         with open(out / f"{folder.name}.log", "w") as log:
@@ -218,7 +219,7 @@ def main() -> None:
     t = sub.add_parser("train")
     t.add_argument("--env", choices=list(ENVS), default="Manipulator-v0")
     t.add_argument("--out", type=Path, required=True)
-    t.add_argument("--timesteps", type=int, default=100_000)
+    t.add_argument("--timesteps", type=int, default=None, help="default: the config's n_timesteps")
     t.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     t.add_argument("--jobs", type=int, default=2)
     t.add_argument("--scenarios", nargs="+", default=None)

@@ -6,6 +6,6 @@ ppo:
   log_std_init: -3.0       # exploration std 0.05·s = 0.15 m/s²: tvlqr's errors are ~1e-3, the expert's ~1e-2
   gamma: 0.99              # tvlqr trades the errors along the way for the terminal one: a 10-step horizon
   gae_lambda: 0.95         # (γ = 0.9, the expert's) learned greedy corrections that cost terminal error
-  n_timesteps: 100000
+  n_timesteps: 400000      # damping's seeds peaked on validation at 75k-300k steps (100k left two of three at 1.0-1.1x)
   eval_freq: 25000
   n_eval_episodes: 10
