@@ -269,9 +269,28 @@ def _add_train(subparsers: Any) -> None:
                    help="the controller the residual corrects: " + "; ".join(
                        f"{b.name}: {b.help}" for b in BASES.values()) + " (default: the config's residual_base, "
                    "else expert)")
+    p.add_argument("--env-kwargs", nargs="+", metavar="KEY:VALUE",
+                   help="the env's reward arguments for the training and validation envs, over the config's "
+                   "env_kwargs (error_floor, effort_weight, velocity_weight, failure_penalty; e.g. error_floor:1e-5)")
     p.add_argument("--force", action="store_true", help="overwrite a run already in --out")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.set_defaults(func=_train)
+
+
+def _env_kwargs(items: list[str] | None) -> dict[str, float] | None:
+    """``--env-kwargs KEY:VALUE ...`` as a mapping (rl-baselines3-zoo's syntax); the keys are checked by ``train``."""
+    if not items:
+        return None
+    out: dict[str, float] = {}
+    for item in items:
+        key, sep, value = item.partition(":")
+        if not sep or not key:
+            raise ValueError(f"argument --env-kwargs: expected KEY:VALUE (e.g. error_floor:1e-5), got {item!r}")
+        try:
+            out[key] = float(value)
+        except ValueError:
+            raise ValueError(f"argument --env-kwargs: the value of {key} must be a number, got {value!r}") from None
+    return out
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -281,7 +300,7 @@ def _train(args: argparse.Namespace) -> int:
     out = args.out or default_out(env_id, args.scenario, args.algo, not args.no_residual, args.seed, args.base)
     meta = train(env_id, args.scenario, args.algo, out, timesteps=args.timesteps, seed=args.seed, config=args.config,
                  residual=not args.no_residual, force=args.force, resume=args.resume,
-                 command=[PROG, *sys.argv[1:]], base=args.base)
+                 command=[PROG, *sys.argv[1:]], base=args.base, env_kwargs=_env_kwargs(args.env_kwargs))
     print(f"trained {meta['kind']} {meta['algo']} on {meta['env']}, {meta['scenario']}: "
           f"{meta['timesteps_done']} steps in {meta['wall_time_s']:.0f} s; wrote {out}")
     return 0

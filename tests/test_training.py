@@ -186,6 +186,35 @@ def test_env_kwargs_reach_the_training_and_validation_envs(tmp_path, monkeypatch
     assert not (tmp_path / "b").exists()  # refused before the run's folder is made
 
 
+@pytest.mark.parametrize(
+    ("items", "message"),
+    [
+        (["error_floor"], r"argument --env-kwargs: expected KEY:VALUE \(e.g. error_floor:1e-5\), got 'error_floor'"),
+        (["error_floor:small"], "argument --env-kwargs: the value of error_floor must be a number, got 'small'"),
+        (["dt:0.02"], r"env_kwargs: unknown key\(s\) \['dt'\]: allowed error_floor"),
+        (["error_floor:0"], "env_kwargs: error_floor must be a finite number > 0"),
+    ],
+)
+def test_cli_env_kwargs_bad_input(tmp_path, capsys, items, message):
+    import re
+
+    code = main(["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", "ppo", "--timesteps", "10",
+                 "--out", str(tmp_path / "run"), "--env-kwargs", *items])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and re.search(message, err) and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "run").exists()
+
+
+def test_env_kwargs_argument_goes_over_the_config_key_by_key(tmp_path):
+    f = tmp_path / "c.yaml"
+    f.write_text("ppo:\n  env_kwargs: {error_floor: 1.0e-5, effort_weight: 0.01}\n")
+    run = training.RunConfig.from_arguments("Manipulator-v0", "nominal", "ppo", tmp_path / "run", config=f,
+                                            env_kwargs={"effort_weight": 0.0, "failure_penalty": 5})
+    assert run.env_kwargs == {"error_floor": 1e-5, "effort_weight": 0.0, "failure_penalty": 5.0}
+    assert training.RunConfig.from_arguments("Manipulator-v0", "nominal", "ppo", tmp_path, config=f).env_kwargs == {
+        "error_floor": 1e-5, "effort_weight": 0.01}
+
+
 def test_config_file(tmp_path):
     f = tmp_path / "c.yaml"
     f.write_text("sac:\n  gamma: 0.995\n")

@@ -317,6 +317,7 @@ class RunConfig:
         overrides: dict[str, Any] | None = None,
         command: Sequence[str] | None = None,
         base: str | None = None,
+        env_kwargs: dict[str, Any] | None = None,
     ) -> RunConfig:
         """Validate the arguments of :func:`train` and read the config (the shipped YAML, ``config``, ``overrides``).
 
@@ -325,6 +326,7 @@ class RunConfig:
         """
         env_id, entry = check_env_id(env_id), get_algo(algo)
         scenario = get_scenario(scenario).name
+        argument_kwargs = env_kwargs
         if not (isinstance(seed, int) and 0 <= seed < TRAIN_SEED_LIMIT):
             raise ValueError(
                 f"seed must be an integer in [0, {TRAIN_SEED_LIMIT}) (evaluation seeds are >= 10000), got {plain(seed)}"
@@ -363,7 +365,9 @@ class RunConfig:
         normalize_episodes = int(cfg.pop("normalize_episodes", 10))
         if normalize_episodes < 1:
             raise ValueError(f"normalize_episodes must be >= 1, got {normalize_episodes}")
-        env_kwargs = _check_env_kwargs(env_id, cfg.pop("env_kwargs", None))
+        env_kwargs = _check_env_kwargs(env_id, cfg.pop("env_kwargs", None))  # the config's
+        if argument_kwargs is not None:  # the caller's over it, key by key
+            env_kwargs = _check_env_kwargs(env_id, {**env_kwargs, **_check_env_kwargs(env_id, argument_kwargs)})
         if not (isinstance(n_envs, int) and not isinstance(n_envs, bool) and n_envs >= 1):
             raise ValueError(f"n_envs must be an integer >= 1, got {plain(n_envs)}")
         if resume and force:
@@ -625,6 +629,7 @@ def train(
     overrides: dict[str, Any] | None = None,
     command: Sequence[str] | None = None,
     base: str | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Train one agent and save it in ``out`` (see the module docstring for the files).
 
@@ -647,6 +652,7 @@ def train(
         command: the command line recorded in the metadata.
         base: the controller the residual corrects, a name of :data:`~chainedform.agents.residual.BASES`
             (None: the config's ``residual_base``, else ``expert``).
+        env_kwargs: the env's reward arguments (:data:`ENV_KWARGS`), over the config's ``env_kwargs`` key by key.
 
     Returns:
         The metadata written to ``out/model.json``.
@@ -658,7 +664,7 @@ def train(
     from chainedform._io import OutputLock
 
     run = RunConfig.from_arguments(env_id, scenario, algo, out, timesteps, seed, config, residual, force, resume,
-                                   progress_bar, overrides, command, base)
+                                   progress_bar, overrides, command, base, env_kwargs)
     if run.out.exists() and not run.out.is_dir():
         raise ValueError(f"argument --out: {run.out} exists and is not a folder")
     with OutputLock(run.out):  # a second run on the same folder is refused, not mixed with this one
