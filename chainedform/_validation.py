@@ -29,6 +29,27 @@ def vector(name: str, value: Any, size: int) -> NDArray[np.float64]:
     return arr
 
 
+def key_numbers(items: Any, sep: str, where: str, keys: Any = None) -> dict[str, float]:
+    """``["a<sep>1", "b<sep>2e-3"]`` as ``{"a": 1.0, "b": 0.002}``, or a ValueError starting with ``where``.
+
+    Each item is ``KEY<sep>NUMBER``; with ``keys``, KEY must be one of them; a key given twice is refused.
+    """
+    out: dict[str, float] = {}
+    for item in items:
+        key, found, value = item.partition(sep)
+        key = key.strip()
+        if not found or not key or (keys is not None and key not in keys):
+            allowed = f" with KEY one of {', '.join(keys)}" if keys is not None else ""
+            raise ValueError(f"{where} {item!r} is not KEY{sep}NUMBER{allowed}")
+        if key in out:
+            raise ValueError(f"{where} {key} given twice")
+        try:
+            out[key] = float(value)
+        except ValueError:
+            raise ValueError(f"{where} {key} must be a number, got {value!r}") from None
+    return out
+
+
 def positive(name: str, value: Any) -> float:
     """``value`` as a finite float > 0, or a ValueError naming ``name``."""
     try:

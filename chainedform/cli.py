@@ -279,18 +279,9 @@ def _add_train(subparsers: Any) -> None:
 
 def _env_kwargs(items: list[str] | None) -> dict[str, float] | None:
     """``--env-kwargs KEY:VALUE ...`` as a mapping (rl-baselines3-zoo's syntax); the keys are checked by ``train``."""
-    if not items:
-        return None
-    out: dict[str, float] = {}
-    for item in items:
-        key, sep, value = item.partition(":")
-        if not sep or not key:
-            raise ValueError(f"argument --env-kwargs: expected KEY:VALUE (e.g. error_floor:1e-5), got {item!r}")
-        try:
-            out[key] = float(value)
-        except ValueError:
-            raise ValueError(f"argument --env-kwargs: the value of {key} must be a number, got {value!r}") from None
-    return out
+    from chainedform._validation import key_numbers
+
+    return key_numbers(items, ":", "argument --env-kwargs:") if items else None
 
 
 def _train(args: argparse.Namespace) -> int:

@@ -189,8 +189,9 @@ def test_env_kwargs_reach_the_training_and_validation_envs(tmp_path, monkeypatch
 @pytest.mark.parametrize(
     ("items", "message"),
     [
-        (["error_floor"], r"argument --env-kwargs: expected KEY:VALUE \(e.g. error_floor:1e-5\), got 'error_floor'"),
-        (["error_floor:small"], "argument --env-kwargs: the value of error_floor must be a number, got 'small'"),
+        (["error_floor"], "argument --env-kwargs: 'error_floor' is not KEY:NUMBER"),
+        (["error_floor:small"], "argument --env-kwargs: error_floor must be a number, got 'small'"),
+        (["error_floor:1", "error_floor:2"], "argument --env-kwargs: error_floor given twice"),
         (["dt:0.02"], r"env_kwargs: unknown key\(s\) \['dt'\]: allowed error_floor"),
         (["error_floor:0"], "env_kwargs: error_floor must be a finite number > 0"),
     ],

@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from chainedform._validation import key_numbers
+
 __all__ = [
     "POLICIES",
     "PolicyKind",
@@ -140,22 +142,9 @@ def parse_settings(kind: PolicyKind, text: str | None) -> dict[str, float]:
 
     Settings are separated by ``:``, so that a policy with settings still fits a comma-separated list.
     """
-    out: dict[str, float] = {}
     if text is None:
-        return out
-    for item in text.split(":"):
-        key, eq, value = item.partition("=")
-        key = key.strip()
-        if key not in kind.options or not eq:
-            raise ValueError(f"policy {kind.name!r}: setting {item!r} is not KEY=NUMBER with KEY one of "
-                             f"{', '.join(kind.options)}")
-        if key in out:
-            raise ValueError(f"policy {kind.name!r}: setting {key} given twice")
-        try:
-            out[key] = float(value)
-        except ValueError:
-            raise ValueError(f"policy {kind.name!r}: setting {key} must be a number, got {value!r}") from None
-    return out
+        return {}
+    return key_numbers(text.split(":"), "=", f"policy {kind.name!r}: setting", kind.options)
 
 
 def make_runner(spec: str, env: Any) -> Runner:
