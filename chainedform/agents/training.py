@@ -365,9 +365,9 @@ class RunConfig:
         normalize_episodes = int(cfg.pop("normalize_episodes", 10))
         if normalize_episodes < 1:
             raise ValueError(f"normalize_episodes must be >= 1, got {normalize_episodes}")
-        env_kwargs = _check_env_kwargs(env_id, cfg.pop("env_kwargs", None))  # the config's
-        if argument_kwargs is not None:  # the caller's over it, key by key
-            env_kwargs = _check_env_kwargs(env_id, {**env_kwargs, **_check_env_kwargs(env_id, argument_kwargs)})
+        # the config's, then the caller's over it key by key; their ranges checked once, on the result
+        env_kwargs = _check_env_kwargs(env_id, {**_reward_numbers(cfg.pop("env_kwargs", None)),
+                                                **_reward_numbers(argument_kwargs)})
         if not (isinstance(n_envs, int) and not isinstance(n_envs, bool) and n_envs >= 1):
             raise ValueError(f"n_envs must be an integer >= 1, got {plain(n_envs)}")
         if resume and force:
@@ -396,11 +396,8 @@ class RunConfig:
                         base=self.base, history=self.history)
 
 
-def _check_env_kwargs(env_id: str, value: Any) -> dict[str, float]:
-    """The config's ``env_kwargs``: a mapping of :data:`ENV_KWARGS` to numbers, in the env's ranges.
-
-    The ranges are the env's own: one env is made with them here, before the run's folder is touched.
-    """
+def _reward_numbers(value: Any) -> dict[str, float]:
+    """An ``env_kwargs`` value as a mapping of :data:`ENV_KWARGS` to floats (None: empty)."""
     if value is None:
         return {}
     if not isinstance(value, dict):
@@ -412,7 +409,13 @@ def _check_env_kwargs(env_id: str, value: Any) -> dict[str, float]:
     for key, v in value.items():
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise ValueError(f"env_kwargs: {key} must be a number, got {plain(v)}")
-    kwargs = {k: float(v) for k, v in value.items()}
+    return {k: float(v) for k, v in value.items()}
+
+
+def _check_env_kwargs(env_id: str, kwargs: dict[str, float]) -> dict[str, float]:
+    """``kwargs`` in the env's ranges: one env is made with them here, before the run's folder is touched."""
+    if not kwargs:
+        return kwargs
     try:
         gym.make(env_id, **kwargs).close()
     except ValueError as e:
