@@ -30,6 +30,7 @@ import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 ENVS = {  # env -> (its config of the residual over tvlqr, the scenarios trained on by default)
     "Manipulator-v0": (Path(__file__).with_name("over_tvlqr.yaml"),
@@ -151,8 +152,8 @@ def gain_oracle(rhos: list[float]) -> list[dict]:
     return rows
 
 
-def _observed_episode(lam: float, seed: int, scenario: str = "noisy") -> float:
-    """One episode of ``tvlqr`` acting on a constant-gain observer's estimate; its terminal position error.
+def _observer_runner(lam: float, scenario: str = "noisy") -> Any:
+    """``tvlqr`` acting on a constant-gain observer's estimate, as a :class:`Runner` for ``run_episode``.
 
     ``x̂_k = (1 − λ) x̂⁻ + λ m_k``, ``x̂⁻`` the nominal model's held-input step from ``x̂_{k−1}`` with the
     input applied; ``λ = 1`` is ``tvlqr`` on the measurement itself, the same episode as its own.
@@ -160,22 +161,34 @@ def _observed_episode(lam: float, seed: int, scenario: str = "noisy") -> float:
     import gymnasium as gym
     import numpy as np
 
-    from chainedform.agents.evaluation import terminal_error
+    from chainedform.agents.policies import Runner
     from chainedform.agents.residual import get_base
 
     env = gym.make("chainedform/Manipulator-v0", scenario=scenario)
     base = env.unwrapped
+    policy = get_base("tvlqr").policy(env)
     lo, hi = np.array(base.cfg.action_low), np.array(base.cfg.action_high)
-    env.reset(seed=seed)
-    controller = get_base("tvlqr").policy(env).controllers([0])[0]
-    estimate, k, done, info = np.array(base.measured_state), 0, False, {}
-    while not done:
-        u = np.clip(np.asarray(controller.input_at(k, tuple(estimate.tolist())), dtype=np.float64), lo, hi)
-        _, _, terminated, truncated, info = env.step(u)
-        done, k = terminated or truncated, k + 1
-        prior = base.system.nominal_step(estimate, u, base.cfg.dt)
-        estimate = (1.0 - lam) * prior + lam * np.array(base.measured_state)  # λ = 1: the measurement, exactly
-    return float(terminal_error(info["position_error"]))
+    state: dict = {}
+
+    def predict(obs: Any) -> Any:
+        k, m = base.sample_index, np.array(base.measured_state)
+        if k == 0:  # a new episode: its controller, and the estimate starts at the measurement
+            state["controller"], state["x"] = policy.controllers([0])[0], m
+        else:
+            prior = base.system.nominal_step(state["x"], state["u"], base.cfg.dt)
+            state["x"] = (1.0 - lam) * prior + lam * m  # λ = 1: the measurement, exactly
+        state["u"] = np.clip(np.asarray(state["controller"].input_at(k, tuple(state["x"].tolist())), dtype=float),
+                             lo, hi)
+        return state["u"]
+
+    return Runner(env, predict, f"tvlqr on an observer, lambda {lam}")
+
+
+def _observed_errors(lam: float, seeds: Any) -> list[float]:
+    from chainedform.agents.evaluation import run_episode
+
+    runner = _observer_runner(lam)
+    return [run_episode(runner, seed)["terminal_position_error"] for seed in seeds]
 
 
 def observer(lams: list[float], validation: int, episodes: int) -> dict:
@@ -191,16 +204,16 @@ def observer(lams: list[float], validation: int, episodes: int) -> dict:
     from chainedform.agents.evaluation import evaluate_episodes
     from chainedform.agents.statistics import ratio_ci
 
-    scores = {lam: _median([_observed_episode(lam, 5000 + j) for j in range(validation)]) for lam in lams}
+    scores = {lam: _median(_observed_errors(lam, range(5000, 5000 + validation))) for lam in lams}
     for lam, v in scores.items():
         print(json.dumps({"lambda": lam, "validation_median": v}), flush=True)
     best = min(scores, key=scores.get)
     own = [r["terminal_position_error"] for r in evaluate_episodes("chainedform/Manipulator-v0", "tvlqr", "noisy",
                                                                      episodes, progress_bar=False)]
-    same = [_observed_episode(1.0, 10000 + j) for j in range(episodes)]
+    same = _observed_errors(1.0, range(10000, 10000 + episodes))
     if not np.allclose(same, own, rtol=1e-9, atol=0):
         raise SystemExit("the observer's lambda = 1 is not tvlqr's own episodes: the loop differs from evaluate's")
-    observed = [_observed_episode(best, 10000 + j) for j in range(episodes)]
+    observed = _observed_errors(best, range(10000, 10000 + episodes))
     ratio = ratio_ci(own, observed)
     return {"scenario": "noisy", "validation_episodes": validation, "validation_medians": scores, "lambda": best,
             "episodes": episodes, "tvlqr_median": _median(own), "observer_median": _median(observed),
