@@ -5,7 +5,8 @@
     python benchmarks/over_tvlqr.py evaluate --out runs/over-tvlqr [--env Arm3Link-v0] [--episodes 100]
     python benchmarks/over_tvlqr.py limits [--episodes 100]
     python benchmarks/over_tvlqr.py gain-oracle [--rho -0.2 -0.1 ...]
-    python benchmarks/over_tvlqr.py observer [--lambdas 1 0.5 ...] [--validation 30] [--episodes 100]
+    python benchmarks/over_tvlqr.py observer [--env ChainedForm-v0] [--lambdas 1 0.5 ...] [--validation 30]
+        [--episodes 100]
 
 ``train`` runs ``chainedform train --env Manipulator-v0 --scenario S --algo ppo --base tvlqr --config
 benchmarks/over_tvlqr.yaml --seed s`` for every scenario and seed, ``--jobs`` at a time (each with one
@@ -152,71 +153,43 @@ def gain_oracle(rhos: list[float]) -> list[dict]:
     return rows
 
 
-def _observer_runner(lam: float, scenario: str = "noisy") -> Any:
-    """``tvlqr`` acting on a constant-gain observer's estimate, as a :class:`Runner` for ``run_episode``.
-
-    ``x̂_k = (1 − λ) x̂⁻ + λ m_k``, ``x̂⁻`` the nominal model's held-input step from ``x̂_{k−1}`` with the
-    input applied; ``λ = 1`` is ``tvlqr`` on the measurement itself, the same episode as its own.
-    """
+def _observed_errors(env: str, gain: float, seeds: Any) -> list[float]:
+    """``tvlqr-observer:gain=λ``'s terminal errors on ``noisy``, one episode per seed (the single-env path)."""
     import gymnasium as gym
-    import numpy as np
 
-    from chainedform.agents.policies import Runner
-    from chainedform.agents.residual import get_base
-
-    env = gym.make("chainedform/Manipulator-v0", scenario=scenario)
-    base = env.unwrapped
-    policy = get_base("tvlqr").policy(env)
-    lo, hi = np.array(base.cfg.action_low), np.array(base.cfg.action_high)
-    state: dict = {}
-
-    def predict(obs: Any) -> Any:
-        k, m = base.sample_index, np.array(base.measured_state)
-        if k == 0:  # a new episode: its controller, and the estimate starts at the measurement
-            state["controller"], state["x"] = policy.controllers([0])[0], m
-        else:
-            prior = base.system.nominal_step(state["x"], state["u"], base.cfg.dt)
-            state["x"] = (1.0 - lam) * prior + lam * m  # λ = 1: the measurement, exactly
-        state["u"] = np.clip(np.asarray(state["controller"].input_at(k, tuple(state["x"].tolist())), dtype=float),
-                             lo, hi)
-        return state["u"]
-
-    return Runner(env, predict, f"tvlqr on an observer, lambda {lam}")
-
-
-def _observed_errors(lam: float, seeds: Any) -> list[float]:
     from chainedform.agents.evaluation import run_episode
+    from chainedform.agents.policies import make_runner
 
-    runner = _observer_runner(lam)
+    runner = make_runner(f"tvlqr-observer:gain={gain!r}", gym.make(f"chainedform/{env}", scenario="noisy"))
     return [run_episode(runner, seed)["terminal_position_error"] for seed in seeds]
 
 
-def observer(lams: list[float], validation: int, episodes: int) -> dict:
-    """What filtering the measurement is worth on ``noisy``: ``tvlqr`` on a constant-gain observer.
+def observer(env: str, lams: list[float], validation: int, episodes: int) -> dict:
+    """What filtering the measurement is worth on ``noisy``: ``tvlqr-observer`` (``tvlqr`` on a constant-gain observer).
 
-    ``λ`` chosen on ``validation`` episodes (seeds 5000 + j), then that observer and ``tvlqr`` on the
-    held-out ``episodes`` (seeds 10000 + j): the median ratio ``tvlqr / observer`` with its 95 %
-    bootstrap interval. The room a residual that learned to filter would have (it sees the same
-    measurements); ``λ = 1`` must give ``tvlqr``'s own errors (checked).
+    ``λ`` chosen on ``validation`` episodes (seeds 5000 + j) — the policy's default gain is this choice —
+    then that observer and ``tvlqr`` on the held-out ``episodes`` (seeds 10000 + j): the median ratio
+    ``tvlqr / observer`` with its 95 % bootstrap interval. The room a residual that learned to filter
+    would have (it sees the same measurements); ``λ = 1`` must give ``tvlqr``'s own errors (checked).
     """
     import numpy as np
 
     from chainedform.agents.evaluation import evaluate_episodes
     from chainedform.agents.statistics import ratio_ci
 
-    scores = {lam: _median(_observed_errors(lam, range(5000, 5000 + validation))) for lam in lams}
+    scores = {lam: _median(_observed_errors(env, lam, range(5000, 5000 + validation))) for lam in lams}
     for lam, v in scores.items():
         print(json.dumps({"lambda": lam, "validation_median": v}), flush=True)
     best = min(scores, key=scores.get)
-    own = [r["terminal_position_error"] for r in evaluate_episodes("chainedform/Manipulator-v0", "tvlqr", "noisy",
+    own = [r["terminal_position_error"] for r in evaluate_episodes(f"chainedform/{env}", "tvlqr", "noisy",
                                                                      episodes, progress_bar=False)]
-    same = _observed_errors(1.0, range(10000, 10000 + episodes))
+    same = _observed_errors(env, 1.0, range(10000, 10000 + episodes))
     if not np.allclose(same, own, rtol=1e-9, atol=0):
         raise SystemExit("the observer's lambda = 1 is not tvlqr's own episodes: the loop differs from evaluate's")
-    observed = _observed_errors(best, range(10000, 10000 + episodes))
+    observed = _observed_errors(env, best, range(10000, 10000 + episodes))
     ratio = ratio_ci(own, observed)
-    return {"scenario": "noisy", "validation_episodes": validation, "validation_medians": scores, "lambda": best,
-            "episodes": episodes, "tvlqr_median": _median(own), "observer_median": _median(observed),
+    return {"env": env, "scenario": "noisy", "validation_episodes": validation, "validation_medians": scores,
+            "lambda": best, "episodes": episodes, "tvlqr_median": _median(own), "observer_median": _median(observed),
             "ratio": ratio["ratio"], "ci95": ratio["ci95"]}
 
 
@@ -246,12 +219,13 @@ def main() -> None:
     oracle = sub.add_parser("gain-oracle")
     oracle.add_argument("--rho", type=float, nargs="+", default=[-0.2, -0.1, -0.05, 0.05, 0.1, 0.2])
     obs = sub.add_parser("observer")
+    obs.add_argument("--env", choices=["Manipulator-v0", "ChainedForm-v0"], default="Manipulator-v0")
     obs.add_argument("--lambdas", type=float, nargs="+", default=[1.0, 0.5, 0.3, 0.2, 0.1, 0.05])
     obs.add_argument("--validation", type=int, default=30)
     obs.add_argument("--episodes", type=int, default=100)
     args = p.parse_args()
     if args.cmd == "observer":
-        print(json.dumps(observer(args.lambdas, args.validation, args.episodes), indent=2))
+        print(json.dumps(observer(args.env, args.lambdas, args.validation, args.episodes), indent=2))
         return
     if args.cmd == "gain-oracle":
         print(json.dumps(gain_oracle(args.rho), indent=2))

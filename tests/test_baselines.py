@@ -1,10 +1,10 @@
-"""The model-based baselines (replan, tvlqr) and the policy registry that names them."""
+"""The model-based baselines (replan, tvlqr, tvlqr-observer) and the policy registry that names them."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-from chainedform.agents.baselines import ReplanPolicy, TVLQRPolicy
+from chainedform.agents.baselines import ObservedTVLQRPolicy, ReplanPolicy, TVLQRPolicy
 from chainedform.agents.evaluation import evaluate_episodes
 from chainedform.agents.expert_policy import ExpertPolicy
 from chainedform.agents.policies import POLICIES, make_runner, model_free_policies, parse_policy
@@ -59,7 +59,7 @@ def test_tvlqr_corrects_what_the_experts_cannot(env_id, scenario):
     assert med["tvlqr"] < med["replan"] / 3
 
 
-@pytest.mark.parametrize("spec", ["expert", "replan", "tvlqr"])
+@pytest.mark.parametrize("spec", ["expert", "replan", "tvlqr", "tvlqr-observer"])
 @pytest.mark.parametrize("scenario", ["noisy", "theta-error+damping"])
 def test_vector_evaluation_equals_single_env_evaluation(spec, scenario):
     kw = dict(scenario=scenario, episodes=4, seed=VALIDATION, progress_bar=False)
@@ -114,3 +114,78 @@ def test_registry_names_every_kind_once():
         parse_policy("residual")
     env = gym.make("chainedform/Manipulator-v0")
     assert make_runner("tvlqr", env).spec == "tvlqr"
+
+
+# ---------------------------------------------------------------------------------------------- tvlqr-observer
+def _observed_by_hand(env, seed, gain):
+    """A second implementation of the observer: the recursion written out over one env, beside tvlqr's controller."""
+    base = env.unwrapped
+    env.reset(seed=seed)
+    controller = TVLQRPolicy(env).controller(0)
+    lo, hi = np.array(base.cfg.action_low), np.array(base.cfg.action_high)
+    x, u, inputs, done = None, None, [], False
+    while not done:
+        m = np.array(base.measured_state)
+        x = m if x is None else (1 - gain) * base.system.nominal_step(x, u, base.cfg.dt) + gain * m
+        u = np.clip(np.array(controller.input_at(base.sample_index, tuple(x.tolist()))), lo, hi)
+        inputs.append(u)
+        *_, terminated, truncated, info = env.step(u)
+        done = terminated or truncated
+    return np.array(inputs), float(np.max(np.abs(info["position_error"])))
+
+
+def test_tvlqr_observer_is_the_observer_recursion():
+    env = gym.make("chainedform/Manipulator-v0", scenario="noisy")
+    for seed, gain in ((VALIDATION, 0.2), (VALIDATION + 1, 0.5)):
+        by_hand, error = _observed_by_hand(env, seed, gain)
+        policy_error, actions = _run(env, lambda e, g=gain: ObservedTVLQRPolicy(e, gain=g), seed)
+        # the policy steps the model for all sub-envs at once, (1, 6) here: the same to round-off
+        np.testing.assert_allclose(actions, by_hand, rtol=1e-9, atol=1e-9)
+        assert policy_error == pytest.approx(error, rel=1e-6)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_tvlqr_observer_with_gain_one_is_tvlqr(env_id):
+    """λ = 1 trusts the measurement alone: tvlqr's episodes bit for bit, on the vector path and the single one."""
+    kw = dict(scenario="noisy+damping", episodes=4, seed=VALIDATION, progress_bar=False)
+    for vectorized in (True, False):
+        own = evaluate_episodes(env_id, "tvlqr", vectorized=vectorized, **kw)
+        observed = evaluate_episodes(env_id, "tvlqr-observer:gain=1", vectorized=vectorized, **kw)
+        for a, b in zip(own, observed, strict=True):
+            for key in ("terminal_position_error", "terminal_velocity_error", "effort", "return"):
+                assert a[key] == b[key], key
+
+
+def test_tvlqr_observer_filters_measurement_noise():
+    """On noisy the default gain halves tvlqr's median error (measured: 2.2× on 100 held-out episodes);
+    where the model is wrong and the measurement exact (damping) it trusts a wrong model and costs."""
+    kw = dict(episodes=12, seed=VALIDATION, progress_bar=False)
+    med = {(p, s): np.median([r["terminal_position_error"] for r in
+                              evaluate_episodes("chainedform/Manipulator-v0", p, scenario=s, **kw)])
+           for p in ("tvlqr", "tvlqr-observer") for s in ("noisy", "damping")}
+    assert med["tvlqr-observer", "noisy"] < med["tvlqr", "noisy"] / 1.5
+    assert med["tvlqr-observer", "damping"] > med["tvlqr", "damping"]
+
+
+def test_tvlqr_observer_must_act_at_every_sample():
+    env = gym.make("chainedform/Manipulator-v0", scenario="noisy")
+    obs, _ = env.reset(seed=VALIDATION)
+    policy = ObservedTVLQRPolicy(env)
+    first = policy.predict(obs)[0]
+    np.testing.assert_array_equal(policy.predict(obs)[0], first)  # asked twice at one sample: one estimate step
+    env.step(first)
+    obs, *_ = env.step(first)  # a sample the policy did not see
+    with pytest.raises(RuntimeError, match="at every sample of an episode"):
+        policy.predict(obs)
+
+
+@pytest.mark.parametrize(("spec", "message"), [
+    ("tvlqr-observer:gain=0", r"observer gain must be a number in \(0, 1\], got 0.0"),
+    ("tvlqr-observer:gain=1.5", r"observer gain must be a number in \(0, 1\], got 1.5"),
+    ("tvlqr-observer:gain=high", "gain must be a number, got 'high'"),
+    ("tvlqr-observer:lam=0.2", "is not KEY=NUMBER with KEY one of gain, Q, R, Qf"),
+    ("tvlqr-observer:R=0", r"\bR\b"),
+])
+def test_tvlqr_observer_refuses_bad_settings(spec, message):
+    with pytest.raises(ValueError, match=message):
+        parse_policy(spec)

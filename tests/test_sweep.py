@@ -139,6 +139,16 @@ def test_a_base_other_than_the_expert_follows_what_train_accepts(tmp_path):
     assert sweep.load_spec(path).bases == ("expert", "none")
 
 
+def test_a_base_that_a_residual_cannot_sit_on_is_refused_before_any_trial(tmp_path):
+    # tvlqr-observer is a baseline to evaluate, not a base of train(); a model-based kind needs no model file
+    path = tmp_path / "sweep.yaml"
+    for base, why in (("tvlqr-observer", "is not a controller a residual can sit on"),
+                      ("scratch:manipulator-theta-error-ppo-scratch", "needs a model file")):
+        path.write_text(yaml.safe_dump(_spec(base=["tvlqr", base])))
+        with pytest.raises(ValueError, match=f"base '{base}' {why}: allowed expert, expert-theta, replan, tvlqr, none"):
+            sweep.load_spec(path)
+
+
 def test_a_training_config_file_is_read_relative_to_the_sweep(tmp_path):
     (tmp_path / "ppo.yaml").write_text("ppo:\n  learning_rate: 3.0e-4\n")
     path = tmp_path / "sweep.yaml"

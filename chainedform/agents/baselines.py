@@ -7,6 +7,9 @@
   ``x̄_k, ū_k``: the exact held-input step linearised about it, the backward Riccati recursion,
   and ``u_k = clip(ū_k − G_k (x_k − x̄_k))`` (:mod:`chainedform.controllers.tvlqr`). Every
   coordinate's error is corrected over the horizon, not only the active one.
+* :class:`ObservedTVLQRPolicy` (``tvlqr-observer``): ``tvlqr`` acting on a constant-gain observer's
+  estimate of the state instead of the measurement itself (a filter of measurement noise, on the
+  nominal model).
 
 Both read the env like :class:`~chainedform.agents.ExpertPolicy` (single envs, native and sync
 vector envs, SB3 ``VecEnv``) and build their controller once per episode, at its first step.
@@ -14,17 +17,35 @@ vector envs, SB3 ``VecEnv``) and build their controller once per episode, at its
 
 from __future__ import annotations
 
+import math
 from collections.abc import Hashable
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from chainedform.agents.expert_policy import ExpertPolicy, ViewPolicy
 from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
 from chainedform.types import SampledController
 
-__all__ = ["ReplanPolicy", "TVLQRPolicy", "measured_start"]
+__all__ = ["OBSERVER_GAIN", "ObservedTVLQRPolicy", "ReplanPolicy", "TVLQRPolicy", "check_observer_gain",
+           "measured_start"]
+
+OBSERVER_GAIN = 0.2
+"""``tvlqr-observer``'s default gain ``λ``: chosen on 30 validation episodes of ``noisy`` (seeds 5000 + j)
+among 1, 0.5, 0.3, 0.2, 0.1, 0.05, the best on both ``Manipulator-v0`` and ``ChainedForm-v0``
+(``python benchmarks/over_tvlqr.py observer [--env ChainedForm-v0]``, ``docs/over_tvlqr/observer*.json``)."""
+
+
+def check_observer_gain(gain: Any) -> float:
+    """Validate an observer gain: a number in ``(0, 1]``."""
+    try:
+        g = float(gain)
+    except (TypeError, ValueError):
+        g = math.nan
+    if not 0.0 < g <= 1.0:
+        raise ValueError(f"observer gain must be a number in (0, 1], got {gain!r}")
+    return g
 
 
 def measured_start(view: Any, policy: str) -> tuple[float, float, float]:
@@ -109,3 +130,81 @@ class TVLQRPolicy(ViewPolicy):
             self.Q, self.R, self.Qf, np.array(cfg.action_low), np.array(cfg.action_high),
         )
         return [TVLQR(both.x_ref[j], both.u_ref[j], both.gains[j], both.low, both.high) for j in range(len(views))]
+
+
+class ObservedTVLQRPolicy(TVLQRPolicy):
+    """``tvlqr-observer``: :class:`TVLQRPolicy` acting on a constant-gain observer's estimate of the state.
+
+    ``x̂_0 = m_0`` and ``x̂_k = (1 − λ) f(x̂_{k−1}, u_{k−1}) + λ m_k``: ``m_k`` the measured state, ``f``
+    the nominal model's exact held-input step (the system's ``nominal_step``) and ``u_{k−1}`` the
+    input sent at the last sample (clipped to the action bounds, as the env applies it). The
+    controller acts on ``x̂_k``. ``λ = 1`` is ``tvlqr`` on the measurement, the same inputs bit for
+    bit; a smaller ``λ`` filters measurement noise at the cost of trusting the nominal model, so it
+    helps where the measurement is noisy and the model right (``noisy``) and costs where the model
+    is wrong.
+
+    The estimate advances once per sample, so the policy must be asked at every sample of an
+    episode (asking again at the same sample returns the same input).
+
+    Args:
+        env: the env (see :func:`~chainedform.agents.expert_views`).
+        gain: the observer's ``λ`` in ``(0, 1]`` (default :data:`OBSERVER_GAIN`).
+        Q, R, Qf: ``tvlqr``'s weights (see :class:`TVLQRPolicy`).
+    """
+
+    def __init__(self, env: Any, gain: float = OBSERVER_GAIN, Q: ArrayLike | None = None, R: ArrayLike | None = None,
+                 Qf: ArrayLike | None = None) -> None:
+        super().__init__(env, Q, R, Qf)
+        self.gain = check_observer_gain(gain)
+        n = len(self.views)
+        self._estimate: list[NDArray[np.float64] | None] = [None] * n
+        self._sent: list[NDArray[np.float64] | None] = [None] * n  # the input applied (clipped)
+        self._sent_raw: list[NDArray[np.float64] | None] = [None] * n  # the controller's input
+        self._at: list[tuple[int, int]] = [(-2, -1)] * n  # (episode, sample) of each sub-env's estimate
+
+    def estimate(self, i: int = 0) -> NDArray[np.float64] | None:
+        """Sub-env ``i``'s current estimate ``x̂`` (None before its first input)."""
+        return self._estimate[i]
+
+    def _input(self, i: int, view: Any, measured: Any) -> tuple[float, float]:
+        u = self._inputs_of([i], [measured])[0]
+        return (float(u[0]), float(u[1]))
+
+    def _inputs(self, measured: list[Any]) -> NDArray[np.float64]:
+        return self._inputs_of(list(range(len(measured))), measured)
+
+    def _inputs_of(self, rows: list[int], measured: list[Any]) -> NDArray[np.float64]:
+        """Advance the estimates of sub-envs ``rows`` to their current samples (one model step for all) and act."""
+        views = [self.views[i] for i in rows]
+        m = np.array(measured, dtype=np.float64).reshape(len(rows), -1)
+        x = m.copy()
+        at = [(v.episode_id, v.sample_index) for v in views]
+        again = {j for j, i in enumerate(rows) if self._at[i] == at[j] and self._sent[i] is not None}
+        moving = []
+        for j, i in enumerate(rows):
+            episode, k = at[j]
+            if j in again or k == 0:
+                continue
+            if self._at[i] != (episode, k - 1) or self._sent[i] is None:
+                raise RuntimeError(
+                    f"tvlqr-observer must act at every sample of an episode: sub-env {i} is at sample {k}, its "
+                    f"estimate at sample {self._at[i][1]} (build the policy before the episode's first step and call "
+                    "it at each)"
+                )
+            moving.append(j)
+        if moving:  # the nominal model's step from every moving row's estimate, at once
+            cfg, system = views[0].cfg, views[0].system
+            prior = system.nominal_step(np.array([self._estimate[rows[j]] for j in moving]),
+                                        np.array([self._sent[rows[j]] for j in moving]), cfg.dt)
+            x[moving] = (1.0 - self.gain) * prior + self.gain * m[moving]  # λ = 1: the measurement, exactly
+        out = np.empty((len(rows), 2))
+        for j, i in enumerate(rows):
+            if j in again:
+                out[j] = self._sent_raw[i]
+                continue
+            u = np.asarray(self.controller(i).input_at(at[j][1], tuple(x[j].tolist())), dtype=np.float64)
+            cfg = views[j].cfg
+            self._estimate[i], self._at[i], self._sent_raw[i] = x[j], at[j], u
+            self._sent[i] = np.clip(u, cfg.action_low, cfg.action_high)
+            out[j] = u
+        return out

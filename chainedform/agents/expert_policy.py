@@ -165,7 +165,18 @@ class ViewPolicy:
     def action(self, i: int = 0) -> tuple[float, float]:
         """The held input for sub-env ``i`` now."""
         view = self.views[i]
-        return self.controller(i).input_at(view.sample_index, view.measured_state)
+        return self._input(i, view, view.measured_state)
+
+    def _input(self, i: int, view: Any, measured: Any) -> tuple[float, float]:
+        """The held input for sub-env ``i`` at its current sample, given its measured state."""
+        return self.controller(i).input_at(view.sample_index, measured)
+
+    def _inputs(self, measured: list[Any]) -> NDArray[np.float64]:
+        """The held inputs ``(n, 2)`` of every sub-env, given their measured states (a subclass may batch them)."""
+        out = np.empty((len(measured), 2))
+        for i, m in enumerate(measured):
+            out[i] = self._input(i, self.views[i], m)
+        return out
 
     def predict(
         self,
@@ -195,7 +206,7 @@ class ViewPolicy:
                 f"got {obs.shape}"
             )
         rows = obs[None] if single else obs
-        out = np.empty((n, 2))
+        measured = []
         if n > 1:
             try:
                 self.controllers(range(n))  # the sub-envs that started an episode, built together
@@ -214,7 +225,8 @@ class ViewPolicy:
                     f"observation of sub-env {i} does not match that env's state: {type(self).__name__} acts on "
                     "the env it was built from, and predict needs that env's current observation"
                 )
-            out[i] = self.controller(i).input_at(view.sample_index, m)
+            measured.append(m)
+        out = self._inputs(measured)
         if self._to_action is not None:
             out = self._to_action(out)
         return (out[0] if single else out), None

@@ -115,10 +115,11 @@ POLL_S = 1.0
 
 
 def base_names() -> list[str]:
-    """The allowed values of ``base``: the model-free policy kinds, then :data:`NONE_BASE`."""
+    """The allowed values of ``base``: the model-free policy kinds a residual can sit on, then :data:`NONE_BASE`."""
     from chainedform.agents.policies import model_free_policies
+    from chainedform.agents.residual import BASES
 
-    return [*model_free_policies(), NONE_BASE]
+    return [*(k for k in model_free_policies() if k in BASES), NONE_BASE]
 
 
 def _train_base_default() -> str | None:
@@ -350,7 +351,7 @@ def parse_spec(data: Mapping[str, Any], source: str, root: Path) -> SweepSpec:
     """
     from chainedform.agents.algos import algo_names, get_algo
     from chainedform.agents.evaluation import EVAL_SEED
-    from chainedform.agents.policies import parse_policy
+    from chainedform.agents.policies import POLICIES, parse_policy
     from chainedform.agents.statistics import MIN_EPISODES
     from chainedform.agents.training import RunConfig, check_env_id
     from chainedform.envs import ENV_IDS, SCENARIOS, get_scenario
@@ -390,7 +391,9 @@ def parse_spec(data: Mapping[str, Any], source: str, root: Path) -> SweepSpec:
             except ValueError:
                 raise ValueError(f"sweep {source}: base {b!r} is unknown: allowed {', '.join(allowed_bases)}") from None
             if parse_policy(b)[0] not in allowed_bases:
-                raise ValueError(f"sweep {source}: base {b!r} needs a model file: allowed {', '.join(allowed_bases)}")
+                why = "needs a model file" if POLICIES[parse_policy(b)[0]].needs_model else (
+                    "is not a controller a residual can sit on")
+                raise ValueError(f"sweep {source}: base {b!r} {why}: allowed {', '.join(allowed_bases)}")
         if train_default is None and b not in ("expert", NONE_BASE):
             raise ValueError(f"sweep {source}: base {b!r}: this chainedform's train() has no base parameter yet "
                              "(it trains residuals on the paper's expert only): allowed expert, none")
