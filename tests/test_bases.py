@@ -129,7 +129,8 @@ def test_batched_features_equal_the_single_wrapper(base, history):
 
 
 def test_bad_base_and_history():
-    with pytest.raises(ValueError, match="unknown base 'lqr': allowed expert, expert-theta, replan, tvlqr"):
+    allowed = "expert, expert-theta, replan, tvlqr, tvlqr-observer"
+    with pytest.raises(ValueError, match=f"unknown base 'lqr': allowed {allowed}$"):
         ResidualWrapper(gym.make(MANIPULATOR), base="lqr")
     with pytest.raises(ValueError, match="history must be an integer in"):
         ResidualWrapper(gym.make(MANIPULATOR), history=-1)

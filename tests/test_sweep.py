@@ -88,7 +88,7 @@ def test_the_spec_round_trips_through_its_json():
         ({"env": "Pendulum-v1"}, ["env 'Pendulum-v1'", "allowed chainedform/ChainedForm-v0"]),
         ({"scenario": ["nominal", "windy"]}, ["scenario 'windy'", "allowed nominal, theta-error"]),
         ({"algo": "dqn"}, ["algo 'dqn'", "allowed sac, td3, ppo"]),
-        ({"base": "oracle"}, ["base 'oracle'", "allowed expert, expert-theta, replan, tvlqr, none"]),
+        ({"base": "oracle"}, ["base 'oracle'", "allowed expert, expert-theta, replan, tvlqr, tvlqr-observer, none"]),
         ({"seeds": 0}, ["seeds must be a count >= 1"]),
         ({"seeds": -2}, ["seeds must be a count >= 1"]),
         ({"seeds": [1, 5000]}, ["seed 5000 is outside the training seeds", "[0, 5000)"]),
@@ -139,14 +139,21 @@ def test_a_base_other_than_the_expert_follows_what_train_accepts(tmp_path):
     assert sweep.load_spec(path).bases == ("expert", "none")
 
 
-def test_a_base_that_a_residual_cannot_sit_on_is_refused_before_any_trial(tmp_path):
-    # tvlqr-observer is a baseline to evaluate, not a base of train(); a model-based kind needs no model file
+def test_a_base_that_a_residual_cannot_sit_on_is_refused_before_any_trial(tmp_path, monkeypatch):
+    # a model-free policy kind that is not a residual base (registered for this test), and an agent
+    from chainedform.agents import policies
+
+    kind = policies.PolicyKind("hold-zero", "zero input", lambda env, arg: None)
+    monkeypatch.setitem(policies.POLICIES, kind.name, kind)
+    allowed = "expert, expert-theta, replan, tvlqr, tvlqr-observer, none"
     path = tmp_path / "sweep.yaml"
-    for base, why in (("tvlqr-observer", "is not a controller a residual can sit on"),
+    for base, why in (("hold-zero", "is not a controller a residual can sit on"),
                       ("scratch:manipulator-theta-error-ppo-scratch", "needs a model file")):
         path.write_text(yaml.safe_dump(_spec(base=["tvlqr", base])))
-        with pytest.raises(ValueError, match=f"base '{base}' {why}: allowed expert, expert-theta, replan, tvlqr, none"):
+        with pytest.raises(ValueError, match=f"base '{base}' {why}: allowed {allowed}$"):
             sweep.load_spec(path)
+    path.write_text(yaml.safe_dump(_spec(base=["tvlqr-observer"])))
+    assert sweep.load_spec(path).bases == ("tvlqr-observer",)
 
 
 def test_a_training_config_file_is_read_relative_to_the_sweep(tmp_path):

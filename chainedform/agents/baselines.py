@@ -29,7 +29,7 @@ from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
 from chainedform.types import SampledController
 
 __all__ = ["OBSERVER_GAIN", "ObservedTVLQRPolicy", "ReplanPolicy", "TVLQRPolicy", "check_observer_gain",
-           "measured_start"]
+           "measured_start", "observer_update"]
 
 OBSERVER_GAIN = 0.2
 """``tvlqr-observer``'s default gain ``λ``: chosen on 30 validation episodes of ``noisy`` (seeds 5000 + j)
@@ -46,6 +46,17 @@ def check_observer_gain(gain: Any) -> float:
     if not 0.0 < g <= 1.0:
         raise ValueError(f"observer gain must be a number in (0, 1], got {gain!r}")
     return g
+
+
+def observer_update(system: Any, estimate: NDArray[np.float64], applied: NDArray[np.float64],
+                    measured: NDArray[np.float64], gain: float, dt: float) -> NDArray[np.float64]:
+    """``x̂_k = (1 − λ) F(x̂_{k−1}, u_{k−1}) + λ m_k`` for rows ``(n, 6)``: ``F`` the system's nominal held-input step.
+
+    ``applied`` is the input the env applied at the last sample (clipped to its bounds). ``λ = 1`` gives
+    ``measured`` exactly.
+    """
+    prior = system.nominal_step(estimate, applied, dt)
+    return (1.0 - gain) * prior + gain * measured  # type: ignore[no-any-return]
 
 
 def measured_start(view: Any, policy: str) -> tuple[float, float, float]:
@@ -193,10 +204,9 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
                 )
             moving.append(j)
         if moving:  # the nominal model's step from every moving row's estimate, at once
-            cfg, system = views[0].cfg, views[0].system
-            prior = system.nominal_step(np.array([self._estimate[rows[j]] for j in moving]),
-                                        np.array([self._sent[rows[j]] for j in moving]), cfg.dt)
-            x[moving] = (1.0 - self.gain) * prior + self.gain * m[moving]  # λ = 1: the measurement, exactly
+            x[moving] = observer_update(views[0].system, np.array([self._estimate[rows[j]] for j in moving]),
+                                        np.array([self._sent[rows[j]] for j in moving]), m[moving], self.gain,
+                                        views[0].cfg.dt)
         out = np.empty((len(rows), 2))
         for j, i in enumerate(rows):
             if j in again:

@@ -109,6 +109,10 @@ class ResidualBase:
             one controller per sub-env episode.
         gate: the base's default gate (one of :data:`GATES`).
         reference: ``(controller, system, params) -> ξ_ref (K + 1, 6)``: the base's reference in ξ.
+        observer: the gain ``λ`` of a constant-gain observer the base acts through
+            (:func:`~chainedform.agents.baselines.observer_update`), or None: the base acts on the
+            measurement itself. With an observer, the base's input, the residual's features and its
+            tracking distance are all of the estimate ``x̂`` (the base's view of the state).
     """
 
     name: str
@@ -116,6 +120,7 @@ class ResidualBase:
     policy: Callable[[Any], Any]
     gate: str
     reference: Callable[[Any, Any, Any], NDArray[np.float64]]
+    observer: float | None = None
 
 
 BASES: dict[str, ResidualBase] = {}
@@ -188,6 +193,17 @@ register_base(ResidualBase("replan", "the sampled-data-aware expert planned from
                            _replan_policy, "active", _plan_reference))
 register_base(ResidualBase("tvlqr", "time-varying LQR along the re-planned expert's nominal rollout (both inputs)",
                            _tvlqr_policy, "none", _lqr_reference))
+
+
+def _observer_gain() -> float:
+    from chainedform.agents.baselines import OBSERVER_GAIN
+
+    return OBSERVER_GAIN
+
+
+register_base(ResidualBase("tvlqr-observer", "tvlqr acting on a constant-gain observer's estimate of the state "
+                           f"(gain {_observer_gain():g}; both inputs)", _tvlqr_policy, "none", _lqr_reference,
+                           observer=_observer_gain()))
 
 
 def resolve_base(base: str | None, theta_aware: bool = False) -> str:
@@ -321,6 +337,7 @@ class ResidualCore:
         self.applied = np.zeros((n, 2))  # the last input sent (before the env's clipping)
         self.k = np.zeros(n, dtype=np.int64)  # the sample of every row at the last observe
         self.past = np.zeros((n, self.history, 8))  # (ERROR_GAIN e, u / b) of the last samples, newest first
+        self.estimate = np.zeros((n, 6))  # the observer's x̂ of every row (a base with an observer)
         self._law: Any = None  # the controllers' compiled law, their tables and constants (_tabulate)
         self._tables: NDArray[np.float64] | None = None
         self._law_constants = np.zeros(0)
@@ -445,6 +462,10 @@ class ResidualCore:
         k, m, ids = self.read()
         self.k = k  # the sample of every row now (what the next step's terminal features continue from)
         new = self._refresh(ids)
+        if self.base.observer is not None:  # the base's view of the state: the observer's estimate
+            measured, m = m, self._observed(self.rows, m)
+            m[new] = measured[new]  # a new episode's estimate starts at its measurement
+            self.estimate = m
         if self.history:
             past = self.past
             past[:, 1:] = past[:, :-1].copy()
@@ -459,12 +480,21 @@ class ResidualCore:
     def terminal_features(self, rows: NDArray[np.intp], k: NDArray[np.int64], m: NDArray[np.float64]) -> tuple[
             NDArray[np.float32], NDArray[np.float64]]:
         """Features and ``D`` of ended episodes' last observations (before :meth:`observe` re-plans them)."""
+        if self.base.observer is not None:
+            m = self._observed(rows, m)
         extra, _, d, _, e = self.features(k, m, rows)
         if self.history:
             past = np.concatenate([np.concatenate([ERROR_GAIN * self.e[rows], self.applied[rows] / self.half],
                                                   axis=1)[:, None], self.past[rows, :-1]], axis=1)
             extra = np.concatenate([extra, past.reshape(len(rows), -1)], axis=1)
         return extra.astype(np.float32), d
+
+    def _observed(self, rows: NDArray[np.intp], m: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The observer's next estimates of ``rows`` from their measured states ``m`` and the inputs applied."""
+        from chainedform.agents.baselines import observer_update
+
+        applied = np.clip(self.applied[rows], self.lo, self.hi)  # what the env applied
+        return observer_update(self.system, self.estimate[rows], applied, m, float(self.base.observer), self.cfg.dt)
 
     def action(self, a: Any) -> NDArray[np.float64]:
         """``u_base + g ⊙ s ⊙ clip(a, −1, 1)`` for every row ``(N, 2)`` (kept as :attr:`applied`)."""

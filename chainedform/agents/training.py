@@ -64,7 +64,8 @@ EXTRA_KEYS = {
     "reward": "residual reward, 'tracking' or 'env'",
     "residual_gate": "which inputs the residual corrects, 'active' (the step's active input) or 'none' (both); "
                      "default: the base's",
-    "residual_base": "the controller the residual corrects: expert, expert-theta, replan or tvlqr (default expert)",
+    "residual_base": "the controller the residual corrects: expert, expert-theta, replan, tvlqr or tvlqr-observer "
+                     "(default expert)",
     "residual_history": "past samples (tracking errors and inputs) in the residual's observation (default 0)",
     "eval_freq": "env steps between two validation evaluations",
     "n_eval_episodes": "validation episodes per evaluation",
