@@ -1,7 +1,7 @@
 """Residuals over ``tvlqr`` where the model is wrong: train them (seeds × scenarios), evaluate them; prints JSON.
 
     python benchmarks/over_tvlqr.py train --out runs/over-tvlqr [--env Arm3Link-v0]
-        [--timesteps N] [--seeds 0 1 2] [--jobs 2]
+        [--timesteps N] [--seeds 0 1 2] [--jobs 2] [--base tvlqr-observer]
     python benchmarks/over_tvlqr.py evaluate --out runs/over-tvlqr [--env Arm3Link-v0] [--episodes 100]
     python benchmarks/over_tvlqr.py limits [--episodes 100]
     python benchmarks/over_tvlqr.py gain-oracle [--rho -0.2 -0.1 ...]
@@ -17,6 +17,9 @@ env), and writes ``OUT/over_tvlqr.json``: per run the two medians and the ratio 
 of the medians with its 95 % percentile-bootstrap interval; per scenario, how many seeds beat
 ``tvlqr`` (interval above 1) and the best seed (which ``ship_agent.py`` would ship if it reaches the
 issue's bar: ratio ≥ 2 with the interval above 1, and at least two of three seeds beating ``tvlqr``).
+A residual trained over another base (``train --base tvlqr-observer``) is also held against that base
+(``base_median``, ``ratio_to_base`` and its interval, ``beats_base``): the bar for a learned result is
+the strongest baseline, not ``tvlqr`` alone.
 ``limits`` and ``gain-oracle`` measure what bounds a residual on a scenario (see their functions);
 ``observer`` what filtering the measurement is worth on ``noisy``: ``tvlqr`` on a constant-gain
 observer's estimate, its gain chosen on validation episodes, against ``tvlqr`` on the held-out ones.
@@ -46,7 +49,8 @@ def _folder(out: Path, scenario: str, seed: int) -> Path:
     return out / f"{scenario.replace('+', '_')}_s{seed}"
 
 
-def train(env: str, out: Path, timesteps: int | None, seeds: list[int], jobs: int, scenarios: list[str]) -> None:
+def train(env: str, out: Path, timesteps: int | None, seeds: list[int], jobs: int, scenarios: list[str],
+          base: str = "tvlqr") -> None:
     out.mkdir(parents=True, exist_ok=True)
     todo = [(s, seed) for seed in seeds for s in scenarios if not (_folder(out, s, seed) / "model.json").is_file()]
 
@@ -54,7 +58,7 @@ def train(env: str, out: Path, timesteps: int | None, seeds: list[int], jobs: in
         scenario, seed = item
         folder = _folder(out, scenario, seed)
         cmd = [sys.executable, "-m", "chainedform", "train", "--env", env, "--scenario", scenario, "--algo", "ppo",
-               "--base", "tvlqr", "--config", str(ENVS[env][0]), "--seed", str(seed),
+               "--base", base, "--config", str(ENVS[env][0]), "--seed", str(seed),
                *(["--timesteps", str(timesteps)] if timesteps is not None else []),
                "--out", str(folder), "--force"]
         start = time.time()
@@ -76,7 +80,7 @@ def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
     for scenario in scenarios:
         base = evaluate_episodes(env, "tvlqr", scenario, episodes, progress_bar=False)
         e_base = [r["terminal_position_error"] for r in base]
-        rows = []
+        rows, bases = [], {}
         for folder in sorted(out.glob(f"{scenario.replace('+', '_')}_s*")):
             model = folder / "best_model.zip"
             if not model.is_file() or not folder.is_dir():
@@ -85,11 +89,21 @@ def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
             res = evaluate_episodes(env, f"residual:{model}", scenario, episodes, progress_bar=False)
             e = [r["terminal_position_error"] for r in res]
             ratio = ratio_ci(e_base, e)
+            own = meta.get("base", "tvlqr")  # a residual over another base is also held against that base
+            if own != "tvlqr":
+                if own not in bases:
+                    bases[own] = [r["terminal_position_error"]
+                                  for r in evaluate_episodes(env, own, scenario, episodes, progress_bar=False)]
+                to_base = ratio_ci(bases[own], e)
+                versus = {"base": own, "base_median": _median(bases[own]), "ratio_to_base": to_base["ratio"],
+                          "ci95_to_base": to_base["ci95"], "beats_base": to_base["ci95"][0] > 1}
+            else:
+                versus = {}
             rows.append({"scenario": scenario, "run": str(folder), "seed": meta.get("seed"),
                          "wall_time_s": meta.get("wall_time_s"), "timesteps": meta.get("timesteps_done"),
                          "tvlqr_median": _median(e_base),
                          "residual_median": _median(e), "ratio": ratio["ratio"], "ci95": ratio["ci95"],
-                         "beats_tvlqr": ratio["ci95"][0] > 1})
+                         "beats_tvlqr": ratio["ci95"][0] > 1, **versus})
         report["runs"] += rows
         best = max(rows, key=lambda r: r["ratio"], default=None)
         report["scenarios"][scenario] = {
@@ -209,6 +223,8 @@ def main() -> None:
     t.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     t.add_argument("--jobs", type=int, default=2)
     t.add_argument("--scenarios", nargs="+", default=None)
+    t.add_argument("--base", default="tvlqr", help="the residual's base (default tvlqr); evaluate also holds a "
+                   "residual over another base against that base")
     e = sub.add_parser("evaluate")
     e.add_argument("--env", choices=list(ENVS), default="Manipulator-v0")
     e.add_argument("--out", type=Path, required=True)
@@ -233,7 +249,7 @@ def main() -> None:
     if args.cmd != "limits" and args.scenarios is None:
         args.scenarios = list(ENVS[args.env][1])
     if args.cmd == "train":
-        train(args.env, args.out, args.timesteps, args.seeds, args.jobs, args.scenarios)
+        train(args.env, args.out, args.timesteps, args.seeds, args.jobs, args.scenarios, args.base)
     elif args.cmd == "limits":
         print(json.dumps(limits(args.episodes), indent=2))
     else:

@@ -168,53 +168,52 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
         super().__init__(env, Q, R, Qf)
         self.gain = check_observer_gain(gain)
         n = len(self.views)
-        self._estimate: list[NDArray[np.float64] | None] = [None] * n
-        self._sent: list[NDArray[np.float64] | None] = [None] * n  # the input applied (clipped)
-        self._sent_raw: list[NDArray[np.float64] | None] = [None] * n  # the controller's input
-        self._at: list[tuple[int, int]] = [(-2, -1)] * n  # (episode, sample) of each sub-env's estimate
+        self._episode = np.full(n, -2, dtype=np.int64)  # the episode and sample of each sub-env's estimate
+        self._k = np.full(n, -1, dtype=np.int64)
+        self._estimate = np.zeros((n, 0))  # x̂ (n, state size): sized at the first input
+        self._raw = np.zeros((n, 2))  # the controller's last input
+        self._sent = np.zeros((n, 2))  # that input clipped to the action bounds: what the env applied
 
     def estimate(self, i: int = 0) -> NDArray[np.float64] | None:
         """Sub-env ``i``'s current estimate ``x̂`` (None before its first input)."""
-        return self._estimate[i]
+        return self._estimate[i].copy() if self._k[i] >= 0 else None
 
     def _input(self, i: int, view: Any, measured: Any) -> tuple[float, float]:
-        u = self._inputs_of([i], [measured])[0]
+        u = self._inputs_of(np.array([i]), [measured])[0]
         return (float(u[0]), float(u[1]))
 
     def _inputs(self, measured: list[Any]) -> NDArray[np.float64]:
-        return self._inputs_of(list(range(len(measured))), measured)
+        return self._inputs_of(np.arange(len(measured)), measured)
 
-    def _inputs_of(self, rows: list[int], measured: list[Any]) -> NDArray[np.float64]:
+    def _inputs_of(self, rows: NDArray[np.int64], measured: list[Any]) -> NDArray[np.float64]:
         """Advance the estimates of sub-envs ``rows`` to their current samples (one model step for all) and act."""
-        views = [self.views[i] for i in rows]
+        views = [self.views[i] for i in rows.tolist()]
         m = np.array(measured, dtype=np.float64).reshape(len(rows), -1)
-        x = m.copy()
-        at = [(v.episode_id, v.sample_index) for v in views]
-        again = {j for j, i in enumerate(rows) if self._at[i] == at[j] and self._sent[i] is not None}
-        moving = []
-        for j, i in enumerate(rows):
-            episode, k = at[j]
-            if j in again or k == 0:
-                continue
-            if self._at[i] != (episode, k - 1) or self._sent[i] is None:
-                raise RuntimeError(
-                    f"tvlqr-observer must act at every sample of an episode: sub-env {i} is at sample {k}, its "
-                    f"estimate at sample {self._at[i][1]} (build the policy before the episode's first step and call "
-                    "it at each)"
-                )
-            moving.append(j)
-        if moving:  # the nominal model's step from every moving row's estimate, at once
-            x[moving] = observer_update(views[0].system, np.array([self._estimate[rows[j]] for j in moving]),
-                                        np.array([self._sent[rows[j]] for j in moving]), m[moving], self.gain,
+        if self._estimate.shape[1] != m.shape[1]:
+            self._estimate = np.zeros((len(self.views), m.shape[1]))
+        episode = np.array([v.episode_id for v in views], dtype=np.int64)
+        k = np.array([v.sample_index for v in views], dtype=np.int64)
+        same = self._episode[rows] == episode
+        again = same & (self._k[rows] == k)  # asked again at the same sample: the same input
+        moving = ~again & (k > 0)
+        lost = moving & ~(same & (self._k[rows] == k - 1))
+        if lost.any():
+            j = int(np.flatnonzero(lost)[0])
+            raise RuntimeError(
+                f"tvlqr-observer must act at every sample of an episode: sub-env {rows[j]} is at sample {k[j]}, its "
+                f"estimate at sample {self._k[rows[j]]} (build the policy before the episode's first step and call it "
+                "at each)"
+            )
+        x = m  # a new episode's estimate is its first measurement
+        if moving.any():  # the nominal model's step from every moving row's estimate, at once
+            r = rows[moving]
+            x[moving] = observer_update(views[0].system, self._estimate[r], self._sent[r], m[moving], self.gain,
                                         views[0].cfg.dt)
-        out = np.empty((len(rows), 2))
-        for j, i in enumerate(rows):
-            if j in again:
-                out[j] = self._sent_raw[i]
-                continue
-            u = np.asarray(self.controller(i).input_at(at[j][1], tuple(x[j].tolist())), dtype=np.float64)
-            cfg = views[j].cfg
-            self._estimate[i], self._at[i], self._sent_raw[i] = x[j], at[j], u
-            self._sent[i] = np.clip(u, cfg.action_low, cfg.action_high)
-            out[j] = u
+        out = self._raw[rows]
+        act = np.flatnonzero(~again)
+        for j in act.tolist():
+            out[j] = self.controller(int(rows[j])).input_at(int(k[j]), tuple(x[j].tolist()))
+        r, cfg = rows[act], views[0].cfg
+        self._estimate[r], self._episode[r], self._k[r], self._raw[r] = x[act], episode[act], k[act], out[act]
+        self._sent[r] = np.clip(out[act], cfg.action_low, cfg.action_high)
         return out
