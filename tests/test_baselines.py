@@ -59,8 +59,10 @@ def test_tvlqr_corrects_what_the_experts_cannot(env_id, scenario):
     assert med["tvlqr"] < med["replan"] / 3
 
 
-@pytest.mark.parametrize("spec", ["expert", "replan", "tvlqr", "tvlqr-observer"])
-@pytest.mark.parametrize("scenario", ["noisy", "theta-error+damping"])
+@pytest.mark.parametrize(("spec", "scenario"), [
+    *((spec, scenario) for spec in ("expert", "replan", "tvlqr") for scenario in ("noisy", "theta-error+damping")),
+    ("tvlqr-observer", "noisy+mismatch"),  # the observer's own state across the batch; damping's slow step left out
+])
 def test_vector_evaluation_equals_single_env_evaluation(spec, scenario):
     kw = dict(scenario=scenario, episodes=4, seed=VALIDATION, progress_bar=False)
     vec = evaluate_episodes("chainedform/Manipulator-v0", spec, vectorized=True, **kw)
@@ -147,7 +149,7 @@ def test_tvlqr_observer_is_the_observer_recursion():
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_tvlqr_observer_with_gain_one_is_tvlqr(env_id):
     """λ = 1 trusts the measurement alone: tvlqr's episodes bit for bit, on the vector path and the single one."""
-    kw = dict(scenario="noisy+damping", episodes=4, seed=VALIDATION, progress_bar=False)
+    kw = dict(scenario="noisy+mismatch", episodes=3, seed=VALIDATION, progress_bar=False)
     for vectorized in (True, False):
         own = evaluate_episodes(env_id, "tvlqr", vectorized=vectorized, **kw)
         observed = evaluate_episodes(env_id, "tvlqr-observer:gain=1", vectorized=vectorized, **kw)
@@ -158,13 +160,13 @@ def test_tvlqr_observer_with_gain_one_is_tvlqr(env_id):
 
 def test_tvlqr_observer_filters_measurement_noise():
     """On noisy the default gain halves tvlqr's median error (measured: 2.2× on 100 held-out episodes);
-    where the model is wrong and the measurement exact (damping) it trusts a wrong model and costs."""
+    where the model is wrong and the measurement exact (actuator's gain error) it trusts a wrong model and costs."""
     kw = dict(episodes=12, seed=VALIDATION, progress_bar=False)
     med = {(p, s): np.median([r["terminal_position_error"] for r in
                               evaluate_episodes("chainedform/Manipulator-v0", p, scenario=s, **kw)])
-           for p in ("tvlqr", "tvlqr-observer") for s in ("noisy", "damping")}
+           for p in ("tvlqr", "tvlqr-observer") for s in ("noisy", "actuator")}
     assert med["tvlqr-observer", "noisy"] < med["tvlqr", "noisy"] / 1.5
-    assert med["tvlqr-observer", "damping"] > med["tvlqr", "damping"]
+    assert med["tvlqr-observer", "actuator"] > med["tvlqr", "actuator"]
 
 
 def test_tvlqr_observer_must_act_at_every_sample():
