@@ -170,27 +170,17 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
         n = len(self.views)
         self._episode = np.full(n, -2, dtype=np.int64)  # the episode and sample of each sub-env's estimate
         self._k = np.full(n, -1, dtype=np.int64)
-        self._estimate = np.zeros((n, 0))  # x̂ (n, state size): sized at the first input
-        self._raw = np.zeros((n, 2))  # the controller's last input
-        self._sent = np.zeros((n, 2))  # that input clipped to the action bounds: what the env applied
+        self._estimate = np.zeros((n, 6))  # x̂
+        self._input = np.zeros((n, 2))  # the controller's last input (the env applies it clipped)
 
     def estimate(self, i: int = 0) -> NDArray[np.float64] | None:
         """Sub-env ``i``'s current estimate ``x̂`` (None before its first input)."""
         return self._estimate[i].copy() if self._k[i] >= 0 else None
 
-    def _input(self, i: int, view: Any, measured: Any) -> tuple[float, float]:
-        u = self._inputs_of(np.array([i]), [measured])[0]
-        return (float(u[0]), float(u[1]))
-
-    def _inputs(self, measured: list[Any]) -> NDArray[np.float64]:
-        return self._inputs_of(np.arange(len(measured)), measured)
-
-    def _inputs_of(self, rows: NDArray[np.int64], measured: list[Any]) -> NDArray[np.float64]:
+    def _inputs(self, rows: NDArray[np.int64], measured: list[Any]) -> NDArray[np.float64]:
         """Advance the estimates of sub-envs ``rows`` to their current samples (one model step for all) and act."""
         views = [self.views[i] for i in rows.tolist()]
         m = np.array(measured, dtype=np.float64).reshape(len(rows), -1)
-        if self._estimate.shape[1] != m.shape[1]:
-            self._estimate = np.zeros((len(self.views), m.shape[1]))
         episode = np.array([v.episode_id for v in views], dtype=np.int64)
         k = np.array([v.sample_index for v in views], dtype=np.int64)
         same = self._episode[rows] == episode
@@ -205,15 +195,15 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
                 "at each)"
             )
         x = m  # a new episode's estimate is its first measurement
+        cfg = views[0].cfg
         if moving.any():  # the nominal model's step from every moving row's estimate, at once
             r = rows[moving]
-            x[moving] = observer_update(views[0].system, self._estimate[r], self._sent[r], m[moving], self.gain,
-                                        views[0].cfg.dt)
-        out = self._raw[rows]
+            applied = np.clip(self._input[r], cfg.action_low, cfg.action_high)
+            x[moving] = observer_update(views[0].system, self._estimate[r], applied, m[moving], self.gain, cfg.dt)
+        out = self._input[rows]
         act = np.flatnonzero(~again)
         for j in act.tolist():
             out[j] = self.controller(int(rows[j])).input_at(int(k[j]), tuple(x[j].tolist()))
-        r, cfg = rows[act], views[0].cfg
-        self._estimate[r], self._episode[r], self._k[r], self._raw[r] = x[act], episode[act], k[act], out[act]
-        self._sent[r] = np.clip(out[act], cfg.action_low, cfg.action_high)
+        r = rows[act]
+        self._estimate[r], self._episode[r], self._k[r], self._input[r] = x[act], episode[act], k[act], out[act]
         return out

@@ -164,18 +164,14 @@ class ViewPolicy:
 
     def action(self, i: int = 0) -> tuple[float, float]:
         """The held input for sub-env ``i`` now."""
-        view = self.views[i]
-        return self._input(i, view, view.measured_state)
+        u = self._inputs(np.array([i]), [self.views[i].measured_state])[0]
+        return (float(u[0]), float(u[1]))
 
-    def _input(self, i: int, view: Any, measured: Any) -> tuple[float, float]:
-        """The held input for sub-env ``i`` at its current sample, given its measured state."""
-        return self.controller(i).input_at(view.sample_index, measured)
-
-    def _inputs(self, measured: list[Any]) -> NDArray[np.float64]:
-        """The held inputs ``(n, 2)`` of every sub-env, given their measured states (a subclass may batch them)."""
-        out = np.empty((len(measured), 2))
-        for i, m in enumerate(measured):
-            out[i] = self._input(i, self.views[i], m)
+    def _inputs(self, rows: NDArray[np.int64], measured: list[Any]) -> NDArray[np.float64]:
+        """The held inputs ``(n, 2)`` of sub-envs ``rows`` now, given their measured states (a subclass may batch)."""
+        out = np.empty((len(rows), 2))
+        for j, i in enumerate(rows.tolist()):
+            out[j] = self.controller(i).input_at(self.views[i].sample_index, measured[j])
         return out
 
     def predict(
@@ -226,7 +222,7 @@ class ViewPolicy:
                     "the env it was built from, and predict needs that env's current observation"
                 )
             measured.append(m)
-        out = self._inputs(measured)
+        out = self._inputs(np.arange(n), measured)
         if self._to_action is not None:
             out = self._to_action(out)
         return (out[0] if single else out), None

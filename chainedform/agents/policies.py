@@ -195,24 +195,21 @@ def _replan(env: Any) -> Any:
     return ReplanPolicy(env)
 
 
-def _tvlqr(env: Any, arg: str | None) -> Runner:
-    from chainedform.agents.baselines import TVLQRPolicy
+def _with_settings(kind: str, policy: str) -> Callable[[Any, str | None], Runner]:
+    """A kind's builder whose settings are its policy class's keyword arguments (``agents.baselines``)."""
+    def build(env: Any, arg: str | None) -> Runner:
+        from chainedform.agents import baselines
 
-    pol = TVLQRPolicy(env, **parse_settings(POLICIES["tvlqr"], arg))  # type: ignore[arg-type]
-    return Runner(env, lambda o: pol.predict(o)[0], "")
+        pol = getattr(baselines, policy)(env, **parse_settings(POLICIES[kind], arg))
+        return Runner(env, lambda o: pol.predict(o)[0], "")
+
+    return build
 
 
 def _check_tvlqr(settings: dict[str, float]) -> None:
     from chainedform.controllers.tvlqr import DEFAULT_Q, DEFAULT_QF, DEFAULT_R, check_weights
 
     check_weights(settings.get("Q", DEFAULT_Q), settings.get("R", DEFAULT_R), settings.get("Qf", DEFAULT_QF))
-
-
-def _tvlqr_observer(env: Any, arg: str | None) -> Runner:
-    from chainedform.agents.baselines import ObservedTVLQRPolicy
-
-    pol = ObservedTVLQRPolicy(env, **parse_settings(POLICIES["tvlqr-observer"], arg))  # type: ignore[arg-type]
-    return Runner(env, lambda o: pol.predict(o)[0], "")
 
 
 def _check_tvlqr_observer(settings: dict[str, float]) -> None:
@@ -289,11 +286,12 @@ register_policy(PolicyKind(
 register_policy(PolicyKind(
     "tvlqr", "time-varying LQR along the re-planned expert's nominal rollout (SPEC §6); weights Q, R, Qf "
     "(multiples of the identity) default to the system's",
-    _tvlqr, vector=True, options=("Q", "R", "Qf"), check=_check_tvlqr))
+    _with_settings("tvlqr", "TVLQRPolicy"), vector=True, options=("Q", "R", "Qf"), check=_check_tvlqr))
 register_policy(PolicyKind(
     "tvlqr-observer", "tvlqr acting on a constant-gain observer's estimate of the state (a filter of measurement "
     "noise on the nominal model); gain in (0, 1] (1: tvlqr itself) defaults to 0.2, the weights as tvlqr's",
-    _tvlqr_observer, vector=True, options=("gain", "Q", "R", "Qf"), check=_check_tvlqr_observer))
+    _with_settings("tvlqr-observer", "ObservedTVLQRPolicy"), vector=True, options=("gain", "Q", "R", "Qf"),
+    check=_check_tvlqr_observer))
 register_policy(PolicyKind(
     "residual", "a residual agent on its base controller: a model written by train, or a shipped agent's name",
     _agent("residual"), needs_model=True, vector=True))
