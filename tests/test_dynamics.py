@@ -108,6 +108,45 @@ def test_batch_shapes_broadcast(step, x_shape, u_shape, dt_shape, out_shape, rng
         np.testing.assert_allclose(out[idx], step(xb[idx], ub[idx], float(dtb[idx])), rtol=1e-15)
 
 
+_PLANTS = {  # friction, damping, gains (and the manipulator's centripetal term): every term of f on
+    "chained": (chained_f, ChainedParams(viscous=0.2, coulomb=0.02, input_gain=(1.1, 0.9))),
+    "manipulator": (manipulator_f, ManipulatorParams(viscous=(0.2, 0.3), coulomb=(0.02, 0.01), input_gain=(1.1, 0.9),
+                                                     centripetal=0.03)),
+}
+
+
+def _f_written_out(name, x, u, p):
+    """f of one state, term by term from SPEC §1 (chained) and §4 (the reduced manipulator)."""
+    v = x[3:]
+    if name == "chained":
+        u1, u2 = u[0] * p.input_gain[0], u[1] * p.input_gain[1]
+        acc = np.array([u1, u2, x[1] * u1]) - p.viscous * v - p.coulomb * np.tanh(v / p.coulomb_speed)
+    else:
+        a1 = u[0] * p.input_gain[0] + p.centripetal * v[2] ** 2
+        b = np.array([p.viscous[0], p.viscous[0], p.viscous[1]])
+        c = np.array([p.coulomb[0], p.coulomb[0], p.coulomb[1]])
+        acc = np.array([np.cos(x[2]) * a1, np.sin(x[2]) * a1, u[1] * p.input_gain[1]]) - b * v - c * np.tanh(
+            v / p.coulomb_speed)
+    return np.concatenate([v, acc])
+
+
+@pytest.mark.parametrize("name", list(_PLANTS))
+def test_f_of_one_state_is_the_batch_row_bit_for_bit(name, rng):
+    # one state takes a path of its own (the single env's RK4 calls f 16 times a step): the same numbers
+    f, plant = _PLANTS[name]
+    x, u, _ = _random(rng, n=200, theta_max=3.0)
+    x[:7, 3:] = 0.0  # at rest, where friction's tanh is 0
+    batch = f(0.0, x, u, plant)
+    for i in range(len(x)):
+        one = f(0.0, x[i], u[i], plant)
+        assert one.shape == (6,) and np.array_equal(one, batch[i])
+        np.testing.assert_allclose(one, _f_written_out(name, x[i], u[i], plant), rtol=1e-14, atol=1e-14)
+    # a plant given per state, with one state: still the batch path, broadcast
+    per_plant = ChainedParams(viscous=np.array([0.1, 0.2])) if name == "chained" else ManipulatorParams(
+        viscous=(np.array([0.1, 0.2]), 0.0))
+    assert f(0.0, x[0], u[0], per_plant).shape == (2, 6)
+
+
 @pytest.mark.parametrize("f", [chained_f, manipulator_f], ids=["chained", "manipulator"])
 def test_f_batch_shape(f):
     assert f(0.0, np.zeros((4, 1, 6)), np.zeros((3, 2))).shape == (4, 3, 6)

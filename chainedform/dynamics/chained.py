@@ -64,6 +64,8 @@ def chained_f(
     """
     x = np.asarray(x, dtype=float)
     u = np.asarray(u, dtype=float)
+    if x.shape == (6,) and u.shape == (2,) and _scalar_plant(params):
+        return _f_one(x, u, params)
     u1 = u[..., 0] * params.input_gain[0]
     u2 = u[..., 1] * params.input_gain[1]
     v = x[..., 3:6]
@@ -74,6 +76,32 @@ def chained_f(
         acc = acc - b * v - c * np.tanh(v / params.coulomb_speed)
     pos_dot = np.broadcast_to(v, acc.shape)
     return np.concatenate([pos_dot, acc], axis=-1)
+
+
+def _scalar_plant(params: ChainedParams) -> bool:
+    """One plant (no parameter given per plant): what :func:`_f_one` takes."""
+    nd, (g1, g2) = np.ndarray, params.input_gain
+    return not (isinstance(g1, nd) or isinstance(g2, nd) or isinstance(params.viscous, nd)
+                or isinstance(params.coulomb, nd) or isinstance(params.coulomb_speed, nd))
+
+
+def _f_one(x: NDArray[np.float64], u: NDArray[np.float64], params: ChainedParams) -> NDArray[np.float64]:
+    """:func:`chained_f` of one state ``(6,)``: the same operations on floats, bit for bit.
+
+    numpy's ``tanh`` (not ``math``'s), so that each entry is the batch path's; without its stacking of
+    3-vectors, whose overhead dominated the single env's RK4 step (16 calls).
+    """
+    _, p2, _, v1, v2, v3 = x.tolist()
+    u1 = u[0] * params.input_gain[0]
+    u2 = u[1] * params.input_gain[1]
+    a1, a2, a3 = u1, u2, p2 * u1
+    b, c = params.viscous, params.coulomb
+    if b or c:
+        cs = params.coulomb_speed
+        a1 = a1 - b * v1 - c * np.tanh(v1 / cs)
+        a2 = a2 - b * v2 - c * np.tanh(v2 / cs)
+        a3 = a3 - b * v3 - c * np.tanh(v3 / cs)
+    return np.array((v1, v2, v3, a1, a2, a3))
 
 
 def chained_zoh(

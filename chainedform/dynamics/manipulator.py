@@ -125,6 +125,8 @@ def manipulator_f(
     """
     x = np.asarray(x, dtype=float)
     alpha = np.asarray(alpha, dtype=float)
+    if x.shape == (6,) and alpha.shape == (2,) and _scalar_plant(params):
+        return _f_one(x, alpha, params)
     theta = x[..., 2]
     a1 = alpha[..., 0] * params.input_gain[0] + params.centripetal * x[..., 5] ** 2
     a2 = alpha[..., 1] * params.input_gain[1]
@@ -137,6 +139,36 @@ def manipulator_f(
         f = np.stack(np.broadcast_arrays(f_lin, f_lin, f_ang), axis=-1)
         acc = acc - b * v - f * np.tanh(v / params.coulomb_speed)
     return np.concatenate([np.broadcast_to(v, acc.shape), acc], axis=-1)
+
+
+def _scalar_plant(params: ManipulatorParams) -> bool:
+    """One plant (no parameter given per plant): what :func:`_f_one` takes."""
+    nd, (g1, g2), (b1, b2), (f1, f2) = np.ndarray, params.input_gain, params.viscous, params.coulomb
+    # an or-chain: a generator over the eight cost as much as the arithmetic of the step itself
+    return not (isinstance(g1, nd) or isinstance(g2, nd) or isinstance(params.centripetal, nd) or isinstance(b1, nd)
+                or isinstance(b2, nd) or isinstance(f1, nd) or isinstance(f2, nd)
+                or isinstance(params.coulomb_speed, nd))
+
+
+def _f_one(x: NDArray[np.float64], alpha: NDArray[np.float64], params: ManipulatorParams) -> NDArray[np.float64]:
+    """:func:`manipulator_f` of one state ``(6,)``: the same operations on floats, bit for bit.
+
+    numpy's ``cos``, ``sin`` and ``tanh`` (not ``math``'s), so that each entry is the batch path's;
+    without its stacking of 3-vectors, whose overhead made the single env's RK4 step (16 calls) 3 ms.
+    """
+    _, _, theta, xd, yd, w = x.tolist()
+    g1, g2 = params.input_gain
+    a1 = alpha[0] * g1 + params.centripetal * (w * w)
+    a2 = alpha[1] * g2
+    ax, ay = np.cos(theta) * a1, np.sin(theta) * a1
+    b_lin, b_ang = params.viscous
+    f_lin, f_ang = params.coulomb
+    if b_lin or b_ang or f_lin or f_ang:
+        cs = params.coulomb_speed
+        ax = ax - b_lin * xd - f_lin * np.tanh(xd / cs)
+        ay = ay - b_lin * yd - f_lin * np.tanh(yd / cs)
+        a2 = a2 - b_ang * w - f_ang * np.tanh(w / cs)
+    return np.array((xd, yd, w, ax, ay, a2))
 
 
 # Gauss-Legendre nodes and weights on [0, 1]: exact for polynomials of degree <= 7.
