@@ -344,7 +344,9 @@ def _results(trial_path):
 def test_smoke_sweep_writes_every_trial(tmp_path, capsys, monkeypatch, local_ray):
     monkeypatch.chdir(tmp_path)  # a relative --out, as typed: trials run in Tune's own working folders
     out = tmp_path / "smoke"
-    assert main(["sweep", "--config", str(SMOKE), "--out", "smoke", "--max-concurrent", "2"]) == 0
+    # one trial at a time: one worker, which keeps torch and SB3 imported from trial to trial (two at
+    # once cost 20 s more on 2 cores beside the other CI tier); trials side by side are the next test's
+    assert main(["sweep", "--config", str(SMOKE), "--out", "smoke", "--max-concurrent", "1"]) == 0
     printed = capsys.readouterr().out
     record = json.loads((out / "sweep.json").read_text())
     assert len(record["trials"]) == 4 and {t["status"] for t in record["trials"]} == {"completed"}
@@ -388,6 +390,7 @@ def test_a_raising_trial_fails_with_its_message_and_a_retried_one_resumes(tmp_pa
         return train(env_id, scenario, algo, out, **kwargs)
 
     spec = sweep.parse_spec(_spec(max_failures=1), "flaky", ROOT)
+    # two trials side by side: one fails while the other runs, crashes and is retried
     record = sweep.run_sweep(spec, tmp_path / "out", max_concurrent=2, verbose=0, train_fn=flaky_train)
     by_seed = {t["seed"]: t for t in record["trials"]}
     assert by_seed[1]["status"] == "failed" and "RuntimeError: injected failure of seed 1" in by_seed[1]["error"]
@@ -449,7 +452,7 @@ def test_optuna_search_scores_validation_and_writes_a_train_config(tmp_path, loc
     spec = sweep.parse_spec(_spec(search="optuna", seeds=[0], num_samples=2,
                                   hyperparameters={**TINY, "learning_rate": {"loguniform": [1e-5, 1e-3]}}),
                             "optuna", ROOT)
-    record = sweep.run_sweep(spec, tmp_path / "out", max_concurrent=2, verbose=0)
+    record = sweep.run_sweep(spec, tmp_path / "out", max_concurrent=1, verbose=0)
     done = [t for t in record["trials"] if t["status"] == "completed"]
     assert len(done) == 2
     rates = {t["hyperparameters"]["learning_rate"] for t in done}
