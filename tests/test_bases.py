@@ -166,6 +166,7 @@ def over_tvlqr(tmp_path_factory):
 def test_metadata_records_the_base(over_tvlqr):
     path, meta = over_tvlqr
     assert meta["base"] == "tvlqr" and meta["history"] == 2 and meta["gate"] == "none"
+    assert meta["base_observer_gain"] is None  # tvlqr acts on the measurement
     assert meta["observation_layout"] == observation_layout(2)
     assert json.loads(path.with_suffix(".json").read_text())["base"] == "tvlqr"
 
@@ -197,6 +198,25 @@ def test_a_model_refuses_another_base(over_tvlqr):
         load_agent(path, base="expert")
     model, meta = load_agent(path, base="tvlqr")
     assert meta["base"] == "tvlqr"
+
+
+def test_a_residual_over_the_observer_records_its_gain_and_refuses_another(tmp_path, monkeypatch):
+    import dataclasses
+
+    from chainedform.agents import residual
+    from chainedform.agents.baselines import OBSERVER_GAIN
+
+    meta = train("Manipulator-v0", "noisy", "ppo", tmp_path / "r", timesteps=64, base="tvlqr-observer",
+                 progress_bar=False, overrides=TINY_PPO)
+    assert meta["base_observer_gain"] == OBSERVER_GAIN
+    path = tmp_path / "r" / "model.zip"
+    assert load_agent(path)[1]["base"] == "tvlqr-observer"
+    # a version whose observer has another gain would rebuild another base: refused, naming both gains
+    other = dataclasses.replace(residual.BASES["tvlqr-observer"], observer=0.35)
+    monkeypatch.setitem(residual.BASES, "tvlqr-observer", other)
+    with pytest.raises(ValueError, match=f"observer gain {OBSERVER_GAIN:g}, but this version's tvlqr-observer "
+                                         "has the gain 0.35"):
+        load_agent(path)
 
 
 def test_a_model_whose_layout_does_not_match_says_so(over_tvlqr, tmp_path):

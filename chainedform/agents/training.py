@@ -39,7 +39,7 @@ import numpy as np
 from chainedform._validation import plain
 from chainedform.agents.algos import ALGOS, Algo, check_config, get_algo
 from chainedform.agents.errors import NonFiniteError
-from chainedform.agents.residual import ResidualWrapper, observation_layout, resolve_base
+from chainedform.agents.residual import ResidualWrapper, get_base, observation_layout, resolve_base
 from chainedform.envs import get_scenario
 
 __all__ = [
@@ -575,6 +575,8 @@ def _metadata(run: RunConfig, probe: gym.Env[Any, Any]) -> dict[str, Any]:
         observation_layout(0, env_size)[:env_size],
         "scale": np.asarray(probe.get_wrapper_attr("scale")).tolist() if run.residual else None,
         "base": run.base if run.residual else None,
+        # a base's own constant (the observer's gain) is part of what the residual was trained over
+        "base_observer_gain": get_base(run.base).observer if run.residual else None,
         "history": run.history if run.residual else None,
         "theta_aware": run.base == "expert-theta",
         "gate": probe.get_wrapper_attr("gate") if run.residual else None,
