@@ -4,7 +4,9 @@ Prints JSON. Ratios, not absolute times: the machine may be shared, so each meas
 ours is interleaved with the reference's, repeated, and the median taken.
 
 - ``single``: one ``step`` through ``gym.make`` (wrappers included), ours vs ``Pendulum-v1``;
-  ``ratio`` = our time / Pendulum's (targets: ChainedForm-v0 <= 1.0, Manipulator-v0 <= 1.5).
+  ``ratio`` = our time / Pendulum's (targets: ChainedForm-v0 <= 1.0, Manipulator-v0 <= 1.5), on the
+  nominal scenario (the exact held-input step) and on ``damping`` (``ID:damping``: friction, RK4
+  with 16 evaluations of the right-hand side a step).
 - ``vector``: the native vector env at N = 4096 vs Gymnasium's ``CartPoleVectorEnv`` at N = 4096,
   env-steps per second over windows that include autoresets; ``ratio`` = ours / CartPole's
   (target >= 0.5 with margin on every machine; the goal >= 1).
@@ -38,9 +40,10 @@ def _actions(space: gym.Space, n: int, seed: int) -> list:
     return [space.sample() for _ in range(n)]
 
 
-def time_single(env_id: str, steps: int) -> float:
-    """Seconds per step of ``env_id`` through ``gym.make``, random actions, resets included."""
-    env = gym.make(env_id)
+def time_single(key: str, steps: int) -> float:
+    """Seconds per step of ``key`` (``env_id`` or ``env_id:scenario``) via ``gym.make``, random actions, resets too."""
+    env_id, _, scenario = key.partition(":")
+    env = gym.make(env_id, **({"scenario": scenario} if scenario else {}))
     env.reset(seed=0)
     actions = _actions(env.action_space, 64, 0)
     step, reset = env.step, env.reset
@@ -100,7 +103,7 @@ def main() -> None:
     single_steps = 2000 if args.quick else 10_000
     vector_steps = 60 if args.quick else 510  # >= one whole episode (500 steps): its mass autoreset counts
 
-    single: dict[str, list[float]] = {k: [] for k in ("Pendulum-v1", *IDS)}
+    single: dict[str, list[float]] = {k: [] for k in ("Pendulum-v1", *IDS, *(f"{i}:damping" for i in IDS))}
     paths = ["numba", "numpy"] if kernels() == "numba" else ["numpy"]
     vector: dict[str, list[float]] = {k: [] for k in ("CartPole-v1", *(f"{p}:{i}" for p in paths for i in IDS))}
     expert: dict[str, list[tuple[float, float]]] = {k: [] for k in IDS}
@@ -119,7 +122,7 @@ def main() -> None:
     vmed = {k: statistics.median(v) for k, v in vector.items()}
     result = {
         "single_step_us": {k: round(v * 1e6, 3) for k, v in med.items()},
-        "single_ratio_vs_pendulum": {k: round(med[k] / med["Pendulum-v1"], 3) for k in IDS},
+        "single_ratio_vs_pendulum": {k: round(v / med["Pendulum-v1"], 3) for k, v in med.items() if k != "Pendulum-v1"},
         "single_targets": {IDS[0]: "<= 1.0", IDS[1]: "<= 1.5"},
         "vector_num_envs": args.num_envs,
         "vector_env_steps_per_s": {k: round(v) for k, v in vmed.items()},
