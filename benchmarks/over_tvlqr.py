@@ -7,6 +7,7 @@
     python benchmarks/over_tvlqr.py gain-oracle [--rho -0.2 -0.1 ...]
     python benchmarks/over_tvlqr.py observer [--env ChainedForm-v0] [--lambdas 1 0.5 ...] [--validation 30]
         [--episodes 100]
+    python benchmarks/over_tvlqr.py kalman [--env ChainedForm-v0] [--q 3 10 ...] [--validation 30] [--episodes 100]
 
 ``train`` runs ``chainedform train --env Manipulator-v0 --scenario S --algo ppo --base tvlqr --config
 benchmarks/over_tvlqr.yaml --seed s`` for every scenario and seed, ``--jobs`` at a time (each with one
@@ -22,7 +23,8 @@ A residual trained over another base (``train --base tvlqr-observer``) is also h
 the strongest baseline, not ``tvlqr`` alone.
 ``limits`` and ``gain-oracle`` measure what bounds a residual on a scenario (see their functions);
 ``observer`` what filtering the measurement is worth on ``noisy``: ``tvlqr`` on a constant-gain
-observer's estimate, its gain chosen on validation episodes, against ``tvlqr`` on the held-out ones.
+observer's estimate, its gain chosen on validation episodes, against ``tvlqr`` on the held-out ones;
+``kalman`` the same for ``tvlqr-kalman`` (an extended Kalman filter's estimate), against both.
 """
 
 from __future__ import annotations
@@ -207,6 +209,35 @@ def observer(env: str, lams: list[float], validation: int, episodes: int) -> dic
             "ratio": ratio["ratio"], "ci95": ratio["ci95"]}
 
 
+def kalman(env: str, qs: list[float], validation: int, episodes: int) -> dict:
+    """``tvlqr-kalman`` (``tvlqr`` on an extended Kalman filter's estimate) on ``noisy``, against the observer.
+
+    ``q`` chosen on ``validation`` episodes (seeds 5000 + j) — the policy's default is this choice —
+    then that filter, ``tvlqr-observer`` and ``tvlqr`` on the held-out ``episodes`` (seeds 10000 + j,
+    batched): the median ratios ``tvlqr-observer / kalman`` and ``tvlqr / kalman`` with their 95 %
+    bootstrap intervals.
+    """
+    from chainedform.agents.evaluation import evaluate_episodes
+    from chainedform.agents.statistics import ratio_ci
+
+    def errors(spec: str, seed: int, n: int) -> list[float]:
+        return [r["terminal_position_error"] for r in evaluate_episodes(f"chainedform/{env}", spec, "noisy", n,
+                                                                        seed=seed, progress_bar=False)]
+
+    scores = {q: _median(errors(f"tvlqr-kalman:q={q!r}", 5000, validation)) for q in qs}
+    for q, v in scores.items():
+        print(json.dumps({"q": q, "validation_median": v}), flush=True)
+    best = min(scores, key=scores.get)
+    filtered = errors(f"tvlqr-kalman:q={best!r}", 10000, episodes)
+    observed, own = errors("tvlqr-observer", 10000, episodes), errors("tvlqr", 10000, episodes)
+    over_observer, over_tvlqr = ratio_ci(observed, filtered), ratio_ci(own, filtered)
+    return {"env": env, "scenario": "noisy", "validation_episodes": validation, "validation_medians": scores,
+            "q": best, "episodes": episodes, "kalman_median": _median(filtered),
+            "observer_median": _median(observed), "tvlqr_median": _median(own),
+            "ratio_to_observer": over_observer["ratio"], "ci95_to_observer": over_observer["ci95"],
+            "ratio_to_tvlqr": over_tvlqr["ratio"], "ci95_to_tvlqr": over_tvlqr["ci95"]}
+
+
 def _median(values: list[float]) -> float:
     import numpy as np
 
@@ -239,7 +270,15 @@ def main() -> None:
     obs.add_argument("--lambdas", type=float, nargs="+", default=[1.0, 0.5, 0.3, 0.2, 0.1, 0.05])
     obs.add_argument("--validation", type=int, default=30)
     obs.add_argument("--episodes", type=int, default=100)
+    kal = sub.add_parser("kalman")
+    kal.add_argument("--env", choices=["Manipulator-v0", "ChainedForm-v0"], default="Manipulator-v0")
+    kal.add_argument("--q", type=float, nargs="+", default=[3.0, 10.0, 20.0, 30.0, 50.0, 100.0, 300.0])
+    kal.add_argument("--validation", type=int, default=30)
+    kal.add_argument("--episodes", type=int, default=100)
     args = p.parse_args()
+    if args.cmd == "kalman":
+        print(json.dumps(kalman(args.env, args.q, args.validation, args.episodes), indent=2))
+        return
     if args.cmd == "observer":
         print(json.dumps(observer(args.env, args.lambdas, args.validation, args.episodes), indent=2))
         return

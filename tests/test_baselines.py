@@ -1,10 +1,10 @@
-"""The model-based baselines (replan, tvlqr, tvlqr-observer) and the policy registry that names them."""
+"""The model-based baselines (replan, tvlqr, tvlqr-observer, tvlqr-kalman) and the policy registry that names them."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-from chainedform.agents.baselines import ObservedTVLQRPolicy, ReplanPolicy, TVLQRPolicy
+from chainedform.agents.baselines import ObservedTVLQRPolicy, ReplanPolicy, TVLQRPolicy, kalman_update
 from chainedform.agents.evaluation import evaluate_episodes
 from chainedform.agents.expert_policy import ExpertPolicy
 from chainedform.agents.policies import POLICIES, make_runner, model_free_policies, parse_policy
@@ -189,5 +189,75 @@ def test_tvlqr_observer_must_act_at_every_sample():
     ("tvlqr-observer:R=0", r"\bR\b"),
 ])
 def test_tvlqr_observer_refuses_bad_settings(spec, message):
+    with pytest.raises(ValueError, match=message):
+        parse_policy(spec)
+
+
+# ---------------------------------------------------------------------------------------------- tvlqr-kalman
+def test_kalman_update_is_the_filter_and_converges_to_the_riccati_solution():
+    """For a fixed linear model the covariance converges to the DARE's (scipy); one step is the textbook formula."""
+    from scipy.linalg import solve_discrete_are
+
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(6, 6))
+    A *= 0.9 / max(abs(np.linalg.eigvals(A)))  # stable, so that the two-input noise suffices
+    B, q = rng.normal(size=(6, 2)), 2.5
+    P, x = np.eye(6)[None], np.zeros((1, 6))
+    for _ in range(400):
+        prior, m = A @ x[0], rng.normal(size=6)
+        P_prior = A @ P[0] @ A.T + q * q * B @ B.T
+        K = P_prior @ np.linalg.inv(P_prior + np.eye(6))
+        x_next, P = kalman_update(prior[None], A[None], B[None], P, m[None], q)
+        np.testing.assert_allclose(x_next[0], prior + K @ (m - prior), rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(P[0], (np.eye(6) - K) @ P_prior, rtol=1e-8, atol=1e-10)
+        x = x_next
+    dare = solve_discrete_are(A.T, np.eye(6), q * q * B @ B.T, np.eye(6))  # the prior covariance's fixed point
+    np.testing.assert_allclose(A @ P[0] @ A.T + q * q * B @ B.T, dare, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_tvlqr_kalman_where_the_model_is_right_and_the_measurement_exact_is_tvlqr(env_id):
+    """No noise, no model error: the model predicts the measurement, and the filter's estimate and inputs are it."""
+    from chainedform.agents.baselines import KalmanTVLQRPolicy
+
+    env = gym.make(env_id, scenario="start-error")
+    obs, _ = env.reset(seed=VALIDATION)
+    kalman, own = KalmanTVLQRPolicy(env), TVLQRPolicy(env)
+    done = False
+    while not done:
+        u = kalman.predict(obs)[0]
+        np.testing.assert_allclose(u, own.predict(obs)[0], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(kalman.estimate(), env.unwrapped.measured_state, rtol=0, atol=1e-10)
+        obs, _, terminated, truncated, _ = env.step(u)
+        done = terminated or truncated
+
+
+def test_tvlqr_kalman_vector_path_equals_the_single_env_path():
+    kw = dict(scenario="noisy+mismatch", episodes=4, seed=VALIDATION, progress_bar=False)
+    vec = evaluate_episodes("chainedform/Manipulator-v0", "tvlqr-kalman", vectorized=True, **kw)
+    one = evaluate_episodes("chainedform/Manipulator-v0", "tvlqr-kalman", vectorized=False, **kw)
+    for a, b in zip(vec, one):
+        for key in ("terminal_position_error", "terminal_velocity_error", "effort", "return"):
+            assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-12), key
+
+
+def test_tvlqr_kalman_filters_better_than_the_observer_and_trusts_the_model_more():
+    """On noisy it beats tvlqr-observer's median (measured: see README); with a model error it costs more."""
+    kw = dict(episodes=12, seed=VALIDATION, progress_bar=False)
+    med = {(p, s): np.median([r["terminal_position_error"] for r in
+                              evaluate_episodes("chainedform/Manipulator-v0", p, scenario=s, **kw)])
+           for p in ("tvlqr", "tvlqr-observer", "tvlqr-kalman") for s in ("noisy", "actuator")}
+    assert med["tvlqr-kalman", "noisy"] < med["tvlqr-observer", "noisy"] / 1.5
+    assert med["tvlqr-kalman", "actuator"] > med["tvlqr", "actuator"]
+
+
+@pytest.mark.parametrize(("spec", "message"), [
+    ("tvlqr-kalman:q=0", "kalman noise q must be a finite number > 0, got 0.0"),
+    ("tvlqr-kalman:q=-1", "kalman noise q must be a finite number > 0, got -1.0"),
+    ("tvlqr-kalman:q=inf", "kalman noise q must be a finite number > 0, got inf"),
+    ("tvlqr-kalman:q=loud", "q must be a number, got 'loud'"),
+    ("tvlqr-kalman:gain=0.2", "is not KEY=NUMBER with KEY one of q, Q, R, Qf"),
+])
+def test_tvlqr_kalman_refuses_bad_settings(spec, message):
     with pytest.raises(ValueError, match=message):
         parse_policy(spec)

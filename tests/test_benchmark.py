@@ -14,7 +14,7 @@ STATS = {"median", "iqm", "mean", "p95", "max", "ci95_median", "ci95_iqm"}
 
 
 def test_defaults_are_every_model_free_policy_and_every_scenario():
-    assert default_policies() == ["expert", "expert-theta", "replan", "tvlqr", "tvlqr-observer"]
+    assert default_policies() == ["expert", "expert-theta", "replan", "tvlqr", "tvlqr-observer", "tvlqr-kalman"]
     assert default_scenarios()[-1] == COMPOSED and "nominal" in default_scenarios()
 
 
@@ -70,6 +70,7 @@ def test_cli_writes_three_files_and_refuses_to_overwrite(tmp_path, capsys):
     (["--policies", "tvlqr-observer:gain=2"], "observer gain must be a number in (0, 1], got 2.0"),
     (["--policies", "tvlqr-observer:gain=-0.1"], "observer gain must be a number in (0, 1]"),
     (["--policies", "tvlqr-observer:R=-1"], "R"),
+    (["--policies", "tvlqr-kalman:q=0"], "kalman noise q must be a finite number > 0, got 0.0"),
 ])
 def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys, args, needle):
     argv = ["benchmark", "--env", "ChainedForm-v0", "--out", str(tmp_path / "b"), *args]

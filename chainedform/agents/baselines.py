@@ -28,8 +28,8 @@ from chainedform.agents.expert_policy import ExpertPolicy, ViewPolicy
 from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
 from chainedform.types import SampledController
 
-__all__ = ["OBSERVER_GAIN", "ObservedTVLQRPolicy", "ReplanPolicy", "TVLQRPolicy", "check_observer_gain",
-           "measured_start", "observer_update"]
+__all__ = ["KALMAN_NOISE", "OBSERVER_GAIN", "KalmanTVLQRPolicy", "ObservedTVLQRPolicy", "ReplanPolicy", "TVLQRPolicy",
+           "check_kalman_noise", "check_observer_gain", "kalman_update", "measured_start", "observer_update"]
 
 OBSERVER_GAIN = 0.2
 """``tvlqr-observer``'s default gain ``λ``: chosen on 30 validation episodes of ``noisy`` (seeds 5000 + j)
@@ -37,15 +37,20 @@ among 1, 0.5, 0.3, 0.2, 0.1, 0.05, the best on both ``Manipulator-v0`` and ``Cha
 (``python benchmarks/over_tvlqr.py observer [--env ChainedForm-v0]``, ``docs/over_tvlqr/observer*.json``)."""
 
 
+def _number(value: Any, ok: Any, what: str) -> float:
+    """``value`` as a float if ``ok(float)`` holds, else a ValueError: ``{what}, got {value!r}``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not ok(v):
+        raise ValueError(f"{what}, got {value!r}")
+    return v
+
+
 def check_observer_gain(gain: Any) -> float:
     """Validate an observer gain: a number in ``(0, 1]``."""
-    try:
-        g = float(gain)
-    except (TypeError, ValueError):
-        g = math.nan
-    if not 0.0 < g <= 1.0:
-        raise ValueError(f"observer gain must be a number in (0, 1], got {gain!r}")
-    return g
+    return _number(gain, lambda g: 0.0 < g <= 1.0, "observer gain must be a number in (0, 1]")
 
 
 def observer_update(system: Any, estimate: NDArray[np.float64], applied: NDArray[np.float64],
@@ -177,6 +182,14 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
         """Sub-env ``i``'s current estimate ``x̂`` (None before its first input)."""
         return self._estimate[i].copy() if self._k[i] >= 0 else None
 
+    def _start(self, rows: NDArray[np.int64]) -> None:
+        """Sub-envs ``rows`` start an episode (their estimate: the first measurement; nothing else to reset here)."""
+
+    def _advance(self, rows: NDArray[np.int64], applied: NDArray[np.float64], measured: NDArray[np.float64],
+                 system: Any, dt: float) -> NDArray[np.float64]:
+        """The next estimates of sub-envs ``rows`` from their inputs ``applied`` and measurements."""
+        return observer_update(system, self._estimate[rows], applied, measured, self.gain, dt)
+
     def _inputs(self, rows: NDArray[np.int64], measured: list[Any]) -> NDArray[np.float64]:
         """Advance the estimates of sub-envs ``rows`` to their current samples (one model step for all) and act."""
         views = [self.views[i] for i in rows.tolist()]
@@ -196,10 +209,13 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
             )
         x = m  # a new episode's estimate is its first measurement
         cfg = views[0].cfg
+        starting = ~again & ~moving
+        if starting.any():
+            self._start(rows[starting])
         if moving.any():  # the nominal model's step from every moving row's estimate, at once
             r = rows[moving]
             applied = np.clip(self._input[r], cfg.action_low, cfg.action_high)
-            x[moving] = observer_update(views[0].system, self._estimate[r], applied, m[moving], self.gain, cfg.dt)
+            x[moving] = self._advance(r, applied, m[moving], views[0].system, cfg.dt)
         out = self._input[rows]
         act = np.flatnonzero(~again)
         for j in act.tolist():
@@ -207,3 +223,75 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
         r = rows[act]
         self._estimate[r], self._episode[r], self._k[r], self._input[r] = x[act], episode[act], k[act], out[act]
         return out
+
+
+KALMAN_NOISE = 30.0
+"""``tvlqr-kalman``'s default ``q``: chosen on 30 validation episodes of ``noisy`` (seeds 5000 + j) among 3, 10,
+20, 30, 50, 100, 300, the best on ``Manipulator-v0`` (on ``ChainedForm-v0`` 300 was, within 10 % of 30's median)
+(``python benchmarks/over_tvlqr.py kalman [--env ChainedForm-v0]``, ``docs/over_tvlqr/kalman*.json``)."""
+
+
+def check_kalman_noise(q: Any) -> float:
+    """Validate ``tvlqr-kalman``'s process noise ``q``: a finite number > 0."""
+    return _number(q, lambda v: 0.0 < v < math.inf, "kalman noise q must be a finite number > 0")
+
+
+def kalman_update(prior: NDArray[np.float64], A: NDArray[np.float64], B: NDArray[np.float64],
+                  P: NDArray[np.float64], measured: NDArray[np.float64], q: float) -> tuple[
+                      NDArray[np.float64], NDArray[np.float64]]:
+    """One extended-Kalman step of rows ``(n, ...)``, the whole state measured with unit noise.
+
+    ``P⁻ = A P Aᵀ + q² B Bᵀ`` (the inputs' noise, ``q`` per unit of the measurement's), ``K = P⁻ (P⁻ + I)⁻¹``,
+    ``x̂ = x̂⁻ + K (m − x̂⁻)``, ``P = (I − K) P⁻ (I − K)ᵀ + K Kᵀ`` (Joseph's form: symmetric, positive).
+
+    Args:
+        prior: ``x̂⁻ = F(x̂, u)`` ``(n, 6)``, the model's step from the last estimate.
+        A: ``∂F/∂x`` ``(n, 6, 6)`` at the last estimate and input.
+        B: ``∂F/∂u`` ``(n, 6, 2)`` there.
+        P: the last estimate's covariance ``(n, 6, 6)``, in units of the measurement noise's variance.
+        measured: ``m`` ``(n, 6)``.
+        q: the inputs' noise per unit of the measurement's.
+
+    Returns:
+        ``(x̂, P)``.
+    """
+    P_prior = A @ P @ np.swapaxes(A, -1, -2) + (q * q) * (B @ np.swapaxes(B, -1, -2))
+    eye = np.eye(P.shape[-1])
+    K = np.swapaxes(np.linalg.solve(P_prior + eye, P_prior), -1, -2)  # P⁻ S⁻¹ = (S⁻¹ P⁻)ᵀ, both symmetric
+    x = prior + (K @ (measured - prior)[..., None])[..., 0]
+    IK = eye - K
+    return x, IK @ P_prior @ np.swapaxes(IK, -1, -2) + K @ np.swapaxes(K, -1, -2)
+
+
+class KalmanTVLQRPolicy(ObservedTVLQRPolicy):
+    """``tvlqr-kalman``: :class:`TVLQRPolicy` acting on an extended Kalman filter's estimate (LQG).
+
+    The filter of :func:`kalman_update` on the nominal model's exact held-input step and its Jacobians
+    (the ones ``tvlqr``'s gains are built from), at the estimate and the input applied: the
+    measurement noise on every component of the state, the process noise the inputs' (``q`` per
+    unit of the measurement's), ``x̂_0 = m_0`` with ``P_0 = I``. Where the constant-gain observer's
+    gain is fixed, the filter's follows the model and shrinks as the estimate firms up: it trusts
+    the nominal model more, for better (``noisy``) and worse (a model error).
+
+    Args:
+        env: the env (see :func:`~chainedform.agents.expert_views`).
+        q: the inputs' noise per unit of the measurement's, > 0 (default :data:`KALMAN_NOISE`).
+        Q, R, Qf: ``tvlqr``'s weights (see :class:`TVLQRPolicy`).
+    """
+
+    def __init__(self, env: Any, q: float = KALMAN_NOISE, Q: ArrayLike | None = None, R: ArrayLike | None = None,
+                 Qf: ArrayLike | None = None) -> None:
+        super().__init__(env, 1.0, Q, R, Qf)
+        self.q = check_kalman_noise(q)
+        self._P = np.zeros((len(self.views), 6, 6))
+        self._model = held_input_model(self.views[0].system.nominal_step)
+
+    def _start(self, rows: NDArray[np.int64]) -> None:
+        self._P[rows] = np.eye(6)  # the first estimate is the first measurement: its noise
+
+    def _advance(self, rows: NDArray[np.int64], applied: NDArray[np.float64], measured: NDArray[np.float64],
+                 system: Any, dt: float) -> NDArray[np.float64]:
+        x = self._estimate[rows]
+        A, B = self._model.jacobians(x, applied, dt)
+        x, self._P[rows] = kalman_update(self._model(x, applied, dt), A, B, self._P[rows], measured, self.q)
+        return x

@@ -220,6 +220,14 @@ def _check_tvlqr_observer(settings: dict[str, float]) -> None:
     _check_tvlqr(settings)
 
 
+def _check_tvlqr_kalman(settings: dict[str, float]) -> None:
+    from chainedform.agents.baselines import check_kalman_noise
+
+    if "q" in settings:
+        check_kalman_noise(settings["q"])
+    _check_tvlqr(settings)
+
+
 def _agent(kind: str) -> Callable[[Any, str | None], Runner]:
     def build(env: Any, arg: str | None) -> Runner:
         from chainedform.agents.models import load_agent, resolve_model
@@ -292,6 +300,11 @@ register_policy(PolicyKind(
     "noise on the nominal model); gain in (0, 1] (1: tvlqr itself) defaults to 0.2, the weights as tvlqr's",
     _with_settings("tvlqr-observer", "ObservedTVLQRPolicy"), vector=True, options=("gain", "Q", "R", "Qf"),
     check=_check_tvlqr_observer))
+register_policy(PolicyKind(
+    "tvlqr-kalman", "tvlqr acting on an extended Kalman filter's estimate of the state on the nominal model (LQG); "
+    "q > 0, the inputs' noise per unit of the measurement's, defaults to 30, the weights as tvlqr's",
+    _with_settings("tvlqr-kalman", "KalmanTVLQRPolicy"), vector=True, options=("q", "Q", "R", "Qf"),
+    check=_check_tvlqr_kalman))
 register_policy(PolicyKind(
     "residual", "a residual agent on its base controller: a model written by train, or a shipped agent's name",
     _agent("residual"), needs_model=True, vector=True))
