@@ -10,8 +10,10 @@
 * :class:`ObservedTVLQRPolicy` (``tvlqr-observer``): ``tvlqr`` acting on a constant-gain observer's
   estimate of the state instead of the measurement itself (a filter of measurement noise, on the
   nominal model).
+* :class:`KalmanTVLQRPolicy` (``tvlqr-kalman``): ``tvlqr`` acting on an extended Kalman filter's
+  estimate (LQG), the filter on the same nominal step and its Jacobians.
 
-Both read the env like :class:`~chainedform.agents.ExpertPolicy` (single envs, native and sync
+All read the env like :class:`~chainedform.agents.ExpertPolicy` (single envs, native and sync
 vector envs, SB3 ``VecEnv``) and build their controller once per episode, at its first step.
 """
 

@@ -1,0 +1,145 @@
+"""Three more levers for the residual over ``tvlqr`` on ``mismatch`` (stop 12); prints JSON.
+
+    python benchmarks/mismatch_levers.py train --out runs/levers/warmup --warmup 100000
+    python benchmarks/mismatch_levers.py train --out runs/levers/innovation --warmup 100000 --innovation
+    python benchmarks/mismatch_levers.py train --out runs/levers/large-batch --warmup 128000 --innovation \
+        --n-steps 2000 --timesteps 800000
+    python benchmarks/mismatch_levers.py curves runs/levers/warmup runs/levers/innovation runs/levers/large-batch
+
+A patched build, not the package's residual: each run is ``chainedform train --env Manipulator-v0
+--scenario mismatch --algo ppo --base tvlqr --config benchmarks/over_tvlqr.yaml`` with
+
+- ``--warmup N``: the policy's parameters (its network, action head and log-std) frozen for the first
+  ``N`` steps, so that only the value function learns while the residual stays at zero — the
+  critic warm-up of residual RL (the off-policy residual classes' ``actor_delay``; SB3's PPO has none);
+- ``--innovation``: the history's six tracking-error entries replaced by the nominal model's one-step
+  prediction error ``m_k − F(m_{k−1}, u_{k−1})`` (times ``--gain``; the observations are standardised),
+  where a parameter error shows first, instead of the errors to the reference;
+- ``--n-steps``: samples per sub-env per update (the config's 500: 16 episodes an update; 2000: 64,
+  a gradient four times less noisy across the episodes' ``ρ``; the minibatch scaled with it).
+
+``curves`` prints each run's validation returns (10 episodes, seeds 5000 + j, every 25k steps) beside
+``tvlqr``'s (the zero residual's, the first evaluation of a warm-up run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+CONFIG = Path(__file__).with_name("over_tvlqr.yaml")
+
+
+def _patch_innovation(gain: float) -> None:
+    """The residual core's history carries the nominal model's prediction error (see the docstring)."""
+    from chainedform.agents import residual
+
+    core = residual.ResidualCore
+    observe, terminal = core.observe, core.terminal_features
+
+    def innovation(self: Any, rows: Any, m: Any) -> Any:
+        prev = getattr(self, "_measured_before", None)
+        if prev is None:
+            return np.zeros((len(rows), 6))
+        applied = np.clip(self.applied[rows], self.lo, self.hi)
+        return gain * (m - self.system.nominal_step(prev[rows], applied, self.cfg.dt))
+
+    def patched_observe(self: Any) -> Any:
+        _, m, _ = self.read()
+        inn = innovation(self, self.rows, m)
+        extra = observe(self)
+        if self.history:
+            self.past[:, 0, :6] = inn
+            self.past[self.k == 0] = 0.0  # a new episode has no past
+            extra[:, -self.past[0].size:] = self.past.reshape(self.n, -1)
+        self._measured_before = m.copy()
+        return extra
+
+    def patched_terminal(self: Any, rows: Any, k: Any, m: Any) -> Any:
+        extra, d = terminal(self, rows, k, m)
+        if self.history:
+            newest = np.concatenate([innovation(self, rows, m), self.applied[rows] / self.half], axis=1)
+            past = np.concatenate([newest[:, None], self.past[rows, :-1]], axis=1)
+            extra[:, -past[0].size:] = past.reshape(len(rows), -1)
+        return extra, d
+
+    core.observe, core.terminal_features = patched_observe, patched_terminal
+
+
+def _patch_warmup(steps: int) -> None:
+    """``_learn`` trains the value function alone for ``steps``, then everything."""
+    from chainedform.agents import training
+
+    learn = training._learn
+
+    def patched(run: Any, model: Any, callbacks: Any, remaining: int) -> None:
+        policy = model.policy
+        actor = [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(), policy.log_std]
+        for p in actor:
+            p.requires_grad_(False)
+        learn(run, model, callbacks, min(steps, remaining))
+        for p in actor:
+            p.requires_grad_(True)
+        if remaining > steps:
+            model.learn(remaining - steps, callback=callbacks, progress_bar=False, reset_num_timesteps=False)
+
+    training._learn = patched
+
+
+def train(args: argparse.Namespace) -> None:
+    import torch
+
+    from chainedform.agents.training import train as train_run
+
+    torch.set_num_threads(1)
+    if args.innovation:
+        _patch_innovation(args.gain)
+    if args.warmup:
+        _patch_warmup(args.warmup)
+    overrides = {"n_steps": args.n_steps, "batch_size": args.n_steps * 4} if args.n_steps else None
+    train_run("Manipulator-v0", "mismatch", "ppo", args.out, timesteps=args.timesteps, seed=args.seed,
+              config=CONFIG, base="tvlqr", force=args.force, progress_bar=False, overrides=overrides,
+              command=["python", *sys.argv])
+
+
+def curves(folders: list[Path]) -> dict:
+    out = {}
+    for folder in folders:
+        meta = json.loads((folder / "model.json").read_text())
+        with np.load(folder / "evaluations.npz") as z:
+            returns = z["results"].mean(axis=1)
+            out[folder.name] = {"command": meta["command"], "wall_time_s": meta.get("wall_time_s"),
+                                "timesteps": z["timesteps"].tolist(), "validation_return": returns.round(4).tolist(),
+                                "first": round(float(returns[0]), 4), "best": round(float(returns.max()), 4),
+                                "last": round(float(returns[-1]), 4)}
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    t = sub.add_parser("train")
+    t.add_argument("--out", type=Path, required=True)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--warmup", type=int, default=0, help="critic-only steps first (default 0)")
+    t.add_argument("--innovation", action="store_true", help="the prediction error in the history")
+    t.add_argument("--gain", type=float, default=300.0, help="the prediction error's factor (default 300)")
+    t.add_argument("--n-steps", type=int, default=None, help="samples per sub-env per update (config: 500)")
+    t.add_argument("--timesteps", type=int, default=None, help="budget (config: 400000)")
+    t.add_argument("--force", action="store_true")
+    c = sub.add_parser("curves")
+    c.add_argument("folders", type=Path, nargs="+")
+    args = parser.parse_args()
+    if args.command == "train":
+        train(args)
+    else:
+        print(json.dumps(curves(args.folders), indent=1))
+
+
+if __name__ == "__main__":
+    main()
