@@ -147,6 +147,26 @@ def test_f_of_one_state_is_the_batch_row_bit_for_bit(name, rng):
     assert f(0.0, x[0], u[0], per_plant).shape == (2, 6)
 
 
+@pytest.mark.parametrize("name", list(_PLANTS))
+def test_rk4_of_one_state_on_floats_is_the_array_path_bit_for_bit(name, rng):
+    # the single env's friction step runs RK4 on floats (rk4_hold_one): the array path's numbers, a batch's row
+    from chainedform.dynamics.integrate import rk4_hold_one
+
+    f, plant = _PLANTS[name]
+    x, u, dt = _random(rng, n=100, theta_max=3.0)
+    batch = rk4_hold(f, 0.0, x, u, 0.01, plant)
+    for i in range(len(x)):
+        one = rk4_hold_one(f, x[i].tolist(), tuple(u[i].tolist()), float(dt[i]), plant)
+        assert one == rk4_hold(f, 0.0, x[i], u[i], float(dt[i]), plant).tolist()
+        assert rk4_hold_one(f, x[i].tolist(), tuple(u[i].tolist()), 0.01, plant) == batch[i].tolist()
+    # a right-hand side without a one-state version takes the array path
+    def unregistered(t, state, inputs, _):
+        return f(t, state, inputs, plant)
+
+    np.testing.assert_array_equal(rk4_hold_one(unregistered, x[0].tolist(), (1.0, 2.0), 0.01, None),
+                                  rk4_hold(f, 0.0, x[0], [1.0, 2.0], 0.01, plant))
+
+
 @pytest.mark.parametrize("f", [chained_f, manipulator_f], ids=["chained", "manipulator"])
 def test_f_batch_shape(f):
     assert f(0.0, np.zeros((4, 1, 6)), np.zeros((3, 2))).shape == (4, 3, 6)

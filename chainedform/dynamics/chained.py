@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from chainedform.dynamics._batch import StackedRows, nonzero
 from chainedform.dynamics._kernels import jit, kernels
+from chainedform.dynamics.integrate import register_one_state
 
 __all__ = ["NOMINAL_CHAINED", "ChainedParams", "chained_f", "chained_zoh", "chained_zoh_rows", "chained_zoh_step"]
 
@@ -86,12 +87,17 @@ def _scalar_plant(params: ChainedParams) -> bool:
 
 
 def _f_one(x: NDArray[np.float64], u: NDArray[np.float64], params: ChainedParams) -> NDArray[np.float64]:
-    """:func:`chained_f` of one state ``(6,)``: the same operations on floats, bit for bit.
+    """:func:`chained_f` of one state ``(6,)``: :func:`_f_floats`, bit for bit the batch path's row."""
+    return np.array(_f_floats(x.tolist(), u.tolist(), params))
+
+
+def _f_floats(x: Any, u: Any, params: ChainedParams) -> tuple[float, ...]:
+    """:func:`chained_f` of one state on floats: the batch path's operations, in its order.
 
     numpy's ``tanh`` (not ``math``'s), so that each entry is the batch path's; without its stacking of
     3-vectors, whose overhead dominated the single env's RK4 step (16 calls).
     """
-    _, p2, _, v1, v2, v3 = x.tolist()
+    _, p2, _, v1, v2, v3 = x
     u1 = u[0] * params.input_gain[0]
     u2 = u[1] * params.input_gain[1]
     a1, a2, a3 = u1, u2, p2 * u1
@@ -101,7 +107,10 @@ def _f_one(x: NDArray[np.float64], u: NDArray[np.float64], params: ChainedParams
         a1 = a1 - b * v1 - c * np.tanh(v1 / cs)
         a2 = a2 - b * v2 - c * np.tanh(v2 / cs)
         a3 = a3 - b * v3 - c * np.tanh(v3 / cs)
-    return np.array((v1, v2, v3, a1, a2, a3))
+    return (float(v1), float(v2), float(v3), float(a1), float(a2), float(a3))
+
+
+register_one_state(chained_f, _f_floats, _scalar_plant)
 
 
 def chained_zoh(

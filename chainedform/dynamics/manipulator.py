@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from chainedform.dynamics._batch import StackedRows, nonzero
 from chainedform.dynamics._kernels import jit_inline, jit_loop, kernels
+from chainedform.dynamics.integrate import register_one_state
 
 __all__ = ["NOMINAL_MANIPULATOR", "ManipulatorParams", "manipulator_f", "manipulator_zoh", "manipulator_zoh_step"]
 
@@ -151,12 +152,17 @@ def _scalar_plant(params: ManipulatorParams) -> bool:
 
 
 def _f_one(x: NDArray[np.float64], alpha: NDArray[np.float64], params: ManipulatorParams) -> NDArray[np.float64]:
-    """:func:`manipulator_f` of one state ``(6,)``: the same operations on floats, bit for bit.
+    """:func:`manipulator_f` of one state ``(6,)``: :func:`_f_floats`, bit for bit the batch path's row."""
+    return np.array(_f_floats(x.tolist(), alpha.tolist(), params))
+
+
+def _f_floats(x: Any, alpha: Any, params: ManipulatorParams) -> tuple[float, ...]:
+    """:func:`manipulator_f` of one state on floats: the batch path's operations, in its order.
 
     numpy's ``cos``, ``sin`` and ``tanh`` (not ``math``'s), so that each entry is the batch path's;
     without its stacking of 3-vectors, whose overhead made the single env's RK4 step (16 calls) 3 ms.
     """
-    _, _, theta, xd, yd, w = x.tolist()
+    _, _, theta, xd, yd, w = x
     g1, g2 = params.input_gain
     a1 = alpha[0] * g1 + params.centripetal * (w * w)
     a2 = alpha[1] * g2
@@ -168,7 +174,10 @@ def _f_one(x: NDArray[np.float64], alpha: NDArray[np.float64], params: Manipulat
         ax = ax - b_lin * xd - f_lin * np.tanh(xd / cs)
         ay = ay - b_lin * yd - f_lin * np.tanh(yd / cs)
         a2 = a2 - b_ang * w - f_ang * np.tanh(w / cs)
-    return np.array((xd, yd, w, ax, ay, a2))
+    return (float(xd), float(yd), float(w), float(ax), float(ay), float(a2))
+
+
+register_one_state(manipulator_f, _f_floats, _scalar_plant)
 
 
 # Gauss-Legendre nodes and weights on [0, 1]: exact for polynomials of degree <= 7.

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from chainedform import _validation as check
 from chainedform.dynamics import rk4_hold
+from chainedform.dynamics.integrate import rk4_hold_one
 
 __all__ = [
     "DT_MIN",
@@ -252,7 +253,7 @@ def rk4_components(f: Any, state: Sequence[Any], u1: Any, u2: Any, params: Any, 
         x = np.stack(state, axis=-1)
         u = np.stack(np.broadcast_arrays(u1, u2), axis=-1)
         return tuple(rk4_hold(f, 0.0, x, u, dt, params).T.copy())
-    return rk4_hold(f, 0.0, np.array(state), np.array((u1, u2)), dt, params).tolist()  # type: ignore[no-any-return]
+    return rk4_hold_one(f, [float(v) for v in state], (float(u1), float(u2)), dt, params)
 
 
 def _bounds(name: str, value: Any) -> tuple[float, float]:
