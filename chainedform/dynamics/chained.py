@@ -66,48 +66,39 @@ def chained_f(
     x = np.asarray(x, dtype=float)
     u = np.asarray(u, dtype=float)
     if x.shape == (6,) and u.shape == (2,) and _scalar_plant(params):
-        return _f_one(x, u, params)
-    u1 = u[..., 0] * params.input_gain[0]
-    u2 = u[..., 1] * params.input_gain[1]
-    v = x[..., 3:6]
-    acc = np.stack(np.broadcast_arrays(u1, u2, x[..., 1] * u1), axis=-1)
-    if nonzero(params.viscous, params.coulomb):
-        b = np.expand_dims(params.viscous, -1)  # per plant of a batch, or a scalar
-        c = np.expand_dims(params.coulomb, -1)
-        acc = acc - b * v - c * np.tanh(v / params.coulomb_speed)
-    pos_dot = np.broadcast_to(v, acc.shape)
-    return np.concatenate([pos_dot, acc], axis=-1)
+        return np.array(_f_floats(x.tolist(), u.tolist(), params))
+    return np.stack(np.broadcast_arrays(*_rhs(np.moveaxis(x, -1, 0), np.moveaxis(u, -1, 0), params)), axis=-1)
 
 
-def _scalar_plant(params: ChainedParams) -> bool:
-    """One plant (no parameter given per plant): what :func:`_f_one` takes."""
-    nd, (g1, g2) = np.ndarray, params.input_gain
-    return not (isinstance(g1, nd) or isinstance(g2, nd) or isinstance(params.viscous, nd)
-                or isinstance(params.coulomb, nd) or isinstance(params.coulomb_speed, nd))
+def _rhs(x: Any, u: Any, params: ChainedParams) -> tuple[Any, ...]:
+    """The right-hand side on components: ``x`` 6 and ``u`` 2 floats or arrays (a batch), 6 out.
 
-
-def _f_one(x: NDArray[np.float64], u: NDArray[np.float64], params: ChainedParams) -> NDArray[np.float64]:
-    """:func:`chained_f` of one state ``(6,)``: :func:`_f_floats`, bit for bit the batch path's row."""
-    return np.array(_f_floats(x.tolist(), u.tolist(), params))
-
-
-def _f_floats(x: Any, u: Any, params: ChainedParams) -> tuple[float, ...]:
-    """:func:`chained_f` of one state on floats: the batch path's operations, in its order.
-
-    numpy's ``tanh`` (not ``math``'s), so that each entry is the batch path's; without its stacking of
-    3-vectors, whose overhead dominated the single env's RK4 step (16 calls).
+    The one implementation of the model, for a batch (arrays) and for one state (floats, the single
+    env's RK4): numpy's ``tanh`` on both, so that one state's entries are a batch row's, bit for bit.
     """
     _, p2, _, v1, v2, v3 = x
     u1 = u[0] * params.input_gain[0]
     u2 = u[1] * params.input_gain[1]
     a1, a2, a3 = u1, u2, p2 * u1
     b, c = params.viscous, params.coulomb
-    if b or c:
+    if nonzero(b, c):
         cs = params.coulomb_speed
         a1 = a1 - b * v1 - c * np.tanh(v1 / cs)
         a2 = a2 - b * v2 - c * np.tanh(v2 / cs)
         a3 = a3 - b * v3 - c * np.tanh(v3 / cs)
-    return (float(v1), float(v2), float(v3), float(a1), float(a2), float(a3))
+    return v1, v2, v3, a1, a2, a3
+
+
+def _scalar_plant(params: ChainedParams) -> bool:
+    """One plant (no parameter given per plant): what :func:`_f_floats` takes."""
+    nd, (g1, g2) = np.ndarray, params.input_gain
+    return not (isinstance(g1, nd) or isinstance(g2, nd) or isinstance(params.viscous, nd)
+                or isinstance(params.coulomb, nd) or isinstance(params.coulomb_speed, nd))
+
+
+def _f_floats(x: Any, u: Any, params: ChainedParams) -> tuple[float, ...]:
+    """:func:`_rhs` of one state as floats (the batch path's stacking dominated the single env's RK4 step)."""
+    return tuple(map(float, _rhs(x, u, params)))
 
 
 register_one_state(chained_f, _f_floats, _scalar_plant)

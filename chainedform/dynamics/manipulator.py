@@ -127,40 +127,16 @@ def manipulator_f(
     x = np.asarray(x, dtype=float)
     alpha = np.asarray(alpha, dtype=float)
     if x.shape == (6,) and alpha.shape == (2,) and _scalar_plant(params):
-        return _f_one(x, alpha, params)
-    theta = x[..., 2]
-    a1 = alpha[..., 0] * params.input_gain[0] + params.centripetal * x[..., 5] ** 2
-    a2 = alpha[..., 1] * params.input_gain[1]
-    acc = np.stack(np.broadcast_arrays(np.cos(theta) * a1, np.sin(theta) * a1, a2), axis=-1)
-    v = x[..., 3:6]
-    b_lin, b_ang = params.viscous
-    f_lin, f_ang = params.coulomb
-    if nonzero(b_lin, b_ang, f_lin, f_ang):
-        b = np.stack(np.broadcast_arrays(b_lin, b_lin, b_ang), axis=-1)  # (3,) or per plant (..., 3)
-        f = np.stack(np.broadcast_arrays(f_lin, f_lin, f_ang), axis=-1)
-        acc = acc - b * v - f * np.tanh(v / params.coulomb_speed)
-    return np.concatenate([np.broadcast_to(v, acc.shape), acc], axis=-1)
+        return np.array(_f_floats(x.tolist(), alpha.tolist(), params))
+    return np.stack(np.broadcast_arrays(*_rhs(np.moveaxis(x, -1, 0), np.moveaxis(alpha, -1, 0), params)), axis=-1)
 
 
-def _scalar_plant(params: ManipulatorParams) -> bool:
-    """One plant (no parameter given per plant): what :func:`_f_one` takes."""
-    nd, (g1, g2), (b1, b2), (f1, f2) = np.ndarray, params.input_gain, params.viscous, params.coulomb
-    # an or-chain: a generator over the eight cost as much as the arithmetic of the step itself
-    return not (isinstance(g1, nd) or isinstance(g2, nd) or isinstance(params.centripetal, nd) or isinstance(b1, nd)
-                or isinstance(b2, nd) or isinstance(f1, nd) or isinstance(f2, nd)
-                or isinstance(params.coulomb_speed, nd))
+def _rhs(x: Any, alpha: Any, params: ManipulatorParams) -> tuple[Any, ...]:
+    """The right-hand side on components: ``x`` 6 and ``alpha`` 2 floats or arrays (a batch), 6 out.
 
-
-def _f_one(x: NDArray[np.float64], alpha: NDArray[np.float64], params: ManipulatorParams) -> NDArray[np.float64]:
-    """:func:`manipulator_f` of one state ``(6,)``: :func:`_f_floats`, bit for bit the batch path's row."""
-    return np.array(_f_floats(x.tolist(), alpha.tolist(), params))
-
-
-def _f_floats(x: Any, alpha: Any, params: ManipulatorParams) -> tuple[float, ...]:
-    """:func:`manipulator_f` of one state on floats: the batch path's operations, in its order.
-
-    numpy's ``cos``, ``sin`` and ``tanh`` (not ``math``'s), so that each entry is the batch path's;
-    without its stacking of 3-vectors, whose overhead made the single env's RK4 step (16 calls) 3 ms.
+    The one implementation of the model, for a batch (arrays) and for one state (floats, the single
+    env's RK4): numpy's ``cos``, ``sin`` and ``tanh`` on both, so that one state's entries are a
+    batch row's, bit for bit.
     """
     _, _, theta, xd, yd, w = x
     g1, g2 = params.input_gain
@@ -169,12 +145,26 @@ def _f_floats(x: Any, alpha: Any, params: ManipulatorParams) -> tuple[float, ...
     ax, ay = np.cos(theta) * a1, np.sin(theta) * a1
     b_lin, b_ang = params.viscous
     f_lin, f_ang = params.coulomb
-    if b_lin or b_ang or f_lin or f_ang:
+    if nonzero(b_lin, b_ang, f_lin, f_ang):
         cs = params.coulomb_speed
         ax = ax - b_lin * xd - f_lin * np.tanh(xd / cs)
         ay = ay - b_lin * yd - f_lin * np.tanh(yd / cs)
         a2 = a2 - b_ang * w - f_ang * np.tanh(w / cs)
-    return (float(xd), float(yd), float(w), float(ax), float(ay), float(a2))
+    return xd, yd, w, ax, ay, a2
+
+
+def _scalar_plant(params: ManipulatorParams) -> bool:
+    """One plant (no parameter given per plant): what :func:`_f_floats` takes."""
+    nd, (g1, g2), (b1, b2), (f1, f2) = np.ndarray, params.input_gain, params.viscous, params.coulomb
+    # an or-chain: a generator over the eight cost as much as the arithmetic of the step itself
+    return not (isinstance(g1, nd) or isinstance(g2, nd) or isinstance(params.centripetal, nd) or isinstance(b1, nd)
+                or isinstance(b2, nd) or isinstance(f1, nd) or isinstance(f2, nd)
+                or isinstance(params.coulomb_speed, nd))
+
+
+def _f_floats(x: Any, alpha: Any, params: ManipulatorParams) -> tuple[float, ...]:
+    """:func:`_rhs` of one state as floats (the batch path's stacking made the single env's RK4 step 3 ms)."""
+    return tuple(map(float, _rhs(x, alpha, params)))
 
 
 register_one_state(manipulator_f, _f_floats, _scalar_plant)
