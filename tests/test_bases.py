@@ -2,6 +2,7 @@
 the batched evaluation of SB3 agents, the base recorded in (and checked against) a model's metadata."""
 
 import json
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -129,7 +130,7 @@ def test_batched_features_equal_the_single_wrapper(base, history):
 
 
 def test_bad_base_and_history():
-    allowed = "expert, expert-theta, replan, tvlqr, tvlqr-observer"
+    allowed = "expert, expert-theta, replan, tvlqr, tvlqr-observer, tvlqr-kalman"
     with pytest.raises(ValueError, match=f"unknown base 'lqr': allowed {allowed}$"):
         ResidualWrapper(gym.make(MANIPULATOR), base="lqr")
     with pytest.raises(ValueError, match="history must be an integer in"):
@@ -166,7 +167,7 @@ def over_tvlqr(tmp_path_factory):
 def test_metadata_records_the_base(over_tvlqr):
     path, meta = over_tvlqr
     assert meta["base"] == "tvlqr" and meta["history"] == 2 and meta["gate"] == "none"
-    assert meta["base_observer_gain"] is None  # tvlqr acts on the measurement
+    assert meta["base_settings"] == {}  # tvlqr acts on the measurement, with no constant of its own
     assert meta["observation_layout"] == observation_layout(2)
     assert json.loads(path.with_suffix(".json").read_text())["base"] == "tvlqr"
 
@@ -208,14 +209,14 @@ def test_a_residual_over_the_observer_records_its_gain_and_refuses_another(tmp_p
 
     meta = train("Manipulator-v0", "noisy", "ppo", tmp_path / "r", timesteps=64, base="tvlqr-observer",
                  progress_bar=False, overrides=TINY_PPO)
-    assert meta["base_observer_gain"] == OBSERVER_GAIN
+    assert meta["base_settings"] == {"observer": OBSERVER_GAIN}
     path = tmp_path / "r" / "model.zip"
     assert load_agent(path)[1]["base"] == "tvlqr-observer"
-    # a version whose observer has another gain would rebuild another base: refused, naming both gains
+    # a version whose observer has another gain would rebuild another base: refused, naming both settings
     other = dataclasses.replace(residual.BASES["tvlqr-observer"], observer=0.35)
     monkeypatch.setitem(residual.BASES, "tvlqr-observer", other)
-    with pytest.raises(ValueError, match=f"observer gain {OBSERVER_GAIN:g}, but this version's tvlqr-observer "
-                                         "has the gain 0.35"):
+    with pytest.raises(ValueError, match=re.escape(f"with the settings {{'observer': {OBSERVER_GAIN}}}, but this "
+                                                   "version's tvlqr-observer has {'observer': 0.35}")):
         load_agent(path)
 
 

@@ -88,7 +88,8 @@ def test_the_spec_round_trips_through_its_json():
         ({"env": "Pendulum-v1"}, ["env 'Pendulum-v1'", "allowed chainedform/ChainedForm-v0"]),
         ({"scenario": ["nominal", "windy"]}, ["scenario 'windy'", "allowed nominal, theta-error"]),
         ({"algo": "dqn"}, ["algo 'dqn'", "allowed sac, td3, ppo"]),
-        ({"base": "oracle"}, ["base 'oracle'", "allowed expert, expert-theta, replan, tvlqr, tvlqr-observer, none"]),
+        ({"base": "oracle"}, ["base 'oracle'",
+                              "allowed expert, expert-theta, replan, tvlqr, tvlqr-observer, tvlqr-kalman, none"]),
         ({"seeds": 0}, ["seeds must be a count >= 1"]),
         ({"seeds": -2}, ["seeds must be a count >= 1"]),
         ({"seeds": [1, 5000]}, ["seed 5000 is outside the training seeds", "[0, 5000)"]),
@@ -145,7 +146,7 @@ def test_a_base_that_a_residual_cannot_sit_on_is_refused_before_any_trial(tmp_pa
 
     kind = policies.PolicyKind("hold-zero", "zero input", lambda env, arg: None)
     monkeypatch.setitem(policies.POLICIES, kind.name, kind)
-    allowed = "expert, expert-theta, replan, tvlqr, tvlqr-observer, none"
+    allowed = "expert, expert-theta, replan, tvlqr, tvlqr-observer, tvlqr-kalman, none"
     path = tmp_path / "sweep.yaml"
     for base, why in (("hold-zero", "is not a controller a residual can sit on"),
                       ("scratch:manipulator-theta-error-ppo-scratch", "needs a model file")):

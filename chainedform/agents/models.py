@@ -146,12 +146,11 @@ def load_agent(
             get_base(meta["base"])
         except ValueError as e:
             raise ValueError(f"model {path}: its metadata names {e}") from None
-        trained, built = meta.get("base_observer_gain"), get_base(meta["base"]).observer
+        trained, built = meta.get("base_settings"), get_base(meta["base"]).settings
         if trained is not None and trained != built:
             raise ValueError(
-                f"model {path} is a residual over {meta['base']} with the observer gain {trained:g}, but this "
-                f"version's {meta['base']} has " + ("no observer" if built is None else f"the gain {built:g}")
-                + ": a residual corrects the base it was trained over"
+                f"model {path} is a residual over {meta['base']} with the settings {trained}, but this version's "
+                f"{meta['base']} has {built}: a residual corrects the base it was trained over"
             )
         if base is not None and get_base(base).name != meta["base"]:
             raise ValueError(

@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 
 from chainedform._validation import plain
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
+from chainedform.controllers.tvlqr import held_input_model
 from chainedform.dynamics._kernels import jit_loop, kernels
 from chainedform.envs.task import error_distance, potential, reward_terms
 
@@ -113,6 +114,9 @@ class ResidualBase:
             (:func:`~chainedform.agents.baselines.observer_update`), or None: the base acts on the
             measurement itself. With an observer, the base's input, the residual's features and its
             tracking distance are all of the estimate ``x̂`` (the base's view of the state).
+        kalman: the process noise ``q`` of an extended Kalman filter the base acts through
+            (:func:`~chainedform.agents.baselines.kalman_update`), or None; as with an observer,
+            everything is of its estimate.
     """
 
     name: str
@@ -121,6 +125,17 @@ class ResidualBase:
     gate: str
     reference: Callable[[Any, Any, Any], NDArray[np.float64]]
     observer: float | None = None
+    kalman: float | None = None
+
+    @property
+    def settings(self) -> dict[str, float]:
+        """The base's own constants (its estimator's), as a model's metadata records them."""
+        return {k: v for k, v in (("observer", self.observer), ("kalman", self.kalman)) if v is not None}
+
+    @property
+    def estimates(self) -> bool:
+        """Whether the base acts on an estimate of the state (an observer or a Kalman filter)."""
+        return self.observer is not None or self.kalman is not None
 
 
 BASES: dict[str, ResidualBase] = {}
@@ -204,6 +219,17 @@ def _observer_gain() -> float:
 register_base(ResidualBase("tvlqr-observer", "tvlqr acting on a constant-gain observer's estimate of the state "
                            f"(gain {_observer_gain():g}; both inputs)", _tvlqr_policy, "none", _lqr_reference,
                            observer=_observer_gain()))
+
+
+def _kalman_noise() -> float:
+    from chainedform.agents.baselines import KALMAN_NOISE
+
+    return KALMAN_NOISE
+
+
+register_base(ResidualBase("tvlqr-kalman", "tvlqr acting on an extended Kalman filter's estimate of the state "
+                           f"(q {_kalman_noise():g}; both inputs)", _tvlqr_policy, "none", _lqr_reference,
+                           kalman=_kalman_noise()))
 
 
 def resolve_base(base: str | None, theta_aware: bool = False) -> str:
@@ -337,7 +363,8 @@ class ResidualCore:
         self.applied = np.zeros((n, 2))  # the last input sent (before the env's clipping)
         self.k = np.zeros(n, dtype=np.int64)  # the sample of every row at the last observe
         self.past = np.zeros((n, self.history, 8))  # (ERROR_GAIN e, u / b) of the last samples, newest first
-        self.estimate = np.zeros((n, 6))  # the observer's x̂ of every row (a base with an observer)
+        self.estimate = np.zeros((n, 6))  # the estimate x̂ of every row (a base with an observer or a Kalman filter)
+        self.cov = np.zeros((n, 6, 6))  # the Kalman filter's covariance of x̂ (a base with one)
         self._law: Any = None  # the controllers' compiled law, their tables and constants (_tabulate)
         self._tables: NDArray[np.float64] | None = None
         self._law_constants = np.zeros(0)
@@ -462,10 +489,13 @@ class ResidualCore:
         k, m, ids = self.read()
         self.k = k  # the sample of every row now (what the next step's terminal features continue from)
         new = self._refresh(ids)
-        if self.base.observer is not None:  # the base's view of the state: the observer's estimate
-            measured, m = m, self._observed(self.rows, m)
+        if self.base.estimates:  # the base's view of the state: its estimator's estimate
+            measured, (m, cov) = m, self._observed(self.rows, m)
             m[new] = measured[new]  # a new episode's estimate starts at its measurement
             self.estimate = m
+            if cov is not None:
+                cov[new] = np.eye(6)  # ... with the measurement's (unit) noise
+                self.cov = cov
         if self.history:
             past = self.past
             past[:, 1:] = past[:, :-1].copy()
@@ -480,8 +510,8 @@ class ResidualCore:
     def terminal_features(self, rows: NDArray[np.intp], k: NDArray[np.int64], m: NDArray[np.float64]) -> tuple[
             NDArray[np.float32], NDArray[np.float64]]:
         """Features and ``D`` of ended episodes' last observations (before :meth:`observe` re-plans them)."""
-        if self.base.observer is not None:
-            m = self._observed(rows, m)
+        if self.base.estimates:
+            m = self._observed(rows, m)[0]
         extra, _, d, _, e = self.features(k, m, rows)
         if self.history:
             past = np.concatenate([np.concatenate([ERROR_GAIN * self.e[rows], self.applied[rows] / self.half],
@@ -489,12 +519,22 @@ class ResidualCore:
             extra = np.concatenate([extra, past.reshape(len(rows), -1)], axis=1)
         return extra.astype(np.float32), d
 
-    def _observed(self, rows: NDArray[np.intp], m: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The observer's next estimates of ``rows`` from their measured states ``m`` and the inputs applied."""
-        from chainedform.agents.baselines import observer_update
+    def _observed(self, rows: NDArray[np.intp], m: NDArray[np.float64]) -> tuple[
+            NDArray[np.float64], NDArray[np.float64] | None]:
+        """The estimator's next estimates of ``rows`` (and the Kalman filter's covariances, else None).
+
+        From their measured states ``m`` and the inputs applied; the same update functions as the
+        bases' policies (:func:`~chainedform.agents.baselines.observer_update`, ``kalman_update``).
+        """
+        from chainedform.agents.baselines import kalman_update, observer_update
 
         applied = np.clip(self.applied[rows], self.lo, self.hi)  # what the env applied
-        return observer_update(self.system, self.estimate[rows], applied, m, float(self.base.observer), self.cfg.dt)
+        estimate, dt = self.estimate[rows], self.cfg.dt
+        if self.base.kalman is None:
+            return observer_update(self.system, estimate, applied, m, float(self.base.observer), dt), None
+        model = held_input_model(self.system.nominal_step)
+        A, B = model.jacobians(estimate, applied, dt)
+        return kalman_update(model(estimate, applied, dt), A, B, self.cov[rows], m, float(self.base.kalman))
 
     def action(self, a: Any) -> NDArray[np.float64]:
         """``u_base + g ⊙ s ⊙ clip(a, −1, 1)`` for every row ``(N, 2)`` (kept as :attr:`applied`)."""

@@ -575,8 +575,8 @@ def _metadata(run: RunConfig, probe: gym.Env[Any, Any]) -> dict[str, Any]:
         observation_layout(0, env_size)[:env_size],
         "scale": np.asarray(probe.get_wrapper_attr("scale")).tolist() if run.residual else None,
         "base": run.base if run.residual else None,
-        # a base's own constant (the observer's gain) is part of what the residual was trained over
-        "base_observer_gain": get_base(run.base).observer if run.residual else None,
+        # a base's own constants (its estimator's) are part of what the residual was trained over
+        "base_settings": get_base(run.base).settings if run.residual else None,
         "history": run.history if run.residual else None,
         "theta_aware": run.base == "expert-theta",
         "gate": probe.get_wrapper_attr("gate") if run.residual else None,
