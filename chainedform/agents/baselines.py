@@ -31,7 +31,8 @@ from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
 from chainedform.types import SampledController
 
 __all__ = ["KALMAN_NOISE", "OBSERVER_GAIN", "KalmanTVLQRPolicy", "ObservedTVLQRPolicy", "ReplanPolicy", "TVLQRPolicy",
-           "check_kalman_noise", "check_observer_gain", "kalman_update", "measured_start", "observer_update"]
+           "check_kalman_noise", "check_observer_gain", "kalman_step", "kalman_update", "measured_start",
+           "observer_update"]
 
 OBSERVER_GAIN = 0.2
 """``tvlqr-observer``'s default gain ``λ``: chosen on 30 validation episodes of ``noisy`` (seeds 5000 + j)
@@ -265,6 +266,18 @@ def kalman_update(prior: NDArray[np.float64], A: NDArray[np.float64], B: NDArray
     return x, IK @ P_prior @ np.swapaxes(IK, -1, -2) + K @ np.swapaxes(K, -1, -2)
 
 
+def kalman_step(system: Any, estimate: NDArray[np.float64], applied: NDArray[np.float64], P: NDArray[np.float64],
+                measured: NDArray[np.float64], q: float, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`kalman_update` on the system's nominal held-input step ``F`` and its Jacobians at ``(x̂, u)``.
+
+    Rows ``(n, ...)``: the estimates ``x̂``, the inputs ``applied`` at the last sample (clipped), their
+    covariances ``P`` and the measurements. Returns the next ``(x̂, P)``.
+    """
+    model = held_input_model(system.nominal_step)
+    A, B = model.jacobians(estimate, applied, dt)
+    return kalman_update(model(estimate, applied, dt), A, B, P, measured, q)
+
+
 class KalmanTVLQRPolicy(ObservedTVLQRPolicy):
     """``tvlqr-kalman``: :class:`TVLQRPolicy` acting on an extended Kalman filter's estimate (LQG).
 
@@ -286,14 +299,11 @@ class KalmanTVLQRPolicy(ObservedTVLQRPolicy):
         super().__init__(env, 1.0, Q, R, Qf)
         self.q = check_kalman_noise(q)
         self._P = np.zeros((len(self.views), 6, 6))
-        self._model = held_input_model(self.views[0].system.nominal_step)
 
     def _start(self, rows: NDArray[np.int64]) -> None:
         self._P[rows] = np.eye(6)  # the first estimate is the first measurement: its noise
 
     def _advance(self, rows: NDArray[np.int64], applied: NDArray[np.float64], measured: NDArray[np.float64],
                  system: Any, dt: float) -> NDArray[np.float64]:
-        x = self._estimate[rows]
-        A, B = self._model.jacobians(x, applied, dt)
-        x, self._P[rows] = kalman_update(self._model(x, applied, dt), A, B, self._P[rows], measured, self.q)
+        x, self._P[rows] = kalman_step(system, self._estimate[rows], applied, self._P[rows], measured, self.q, dt)
         return x

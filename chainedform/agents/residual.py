@@ -43,7 +43,6 @@ from numpy.typing import NDArray
 
 from chainedform._validation import plain
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
-from chainedform.controllers.tvlqr import held_input_model
 from chainedform.dynamics._kernels import jit_loop, kernels
 from chainedform.envs.task import error_distance, potential, reward_terms
 
@@ -524,17 +523,15 @@ class ResidualCore:
         """The estimator's next estimates of ``rows`` (and the Kalman filter's covariances, else None).
 
         From their measured states ``m`` and the inputs applied; the same update functions as the
-        bases' policies (:func:`~chainedform.agents.baselines.observer_update`, ``kalman_update``).
+        bases' policies (:func:`~chainedform.agents.baselines.observer_update`, ``kalman_step``).
         """
-        from chainedform.agents.baselines import kalman_update, observer_update
+        from chainedform.agents.baselines import kalman_step, observer_update
 
         applied = np.clip(self.applied[rows], self.lo, self.hi)  # what the env applied
         estimate, dt = self.estimate[rows], self.cfg.dt
         if self.base.kalman is None:
             return observer_update(self.system, estimate, applied, m, float(self.base.observer), dt), None
-        model = held_input_model(self.system.nominal_step)
-        A, B = model.jacobians(estimate, applied, dt)
-        return kalman_update(model(estimate, applied, dt), A, B, self.cov[rows], m, float(self.base.kalman))
+        return kalman_step(self.system, estimate, applied, self.cov[rows], m, float(self.base.kalman), dt)
 
     def action(self, a: Any) -> NDArray[np.float64]:
         """``u_base + g ⊙ s ⊙ clip(a, −1, 1)`` for every row ``(N, 2)`` (kept as :attr:`applied`)."""

@@ -15,6 +15,14 @@ def nonzero(*values: Any) -> bool:
     return False
 
 
+def one_plant(*values: Any) -> bool:
+    """True if none of ``values`` is an array (a parameter given per plant of a batch)."""
+    for v in values:
+        if isinstance(v, np.ndarray):
+            return False
+    return True
+
+
 class StackedRows(tuple):  # type: ignore[type-arg]
     """The rows of one array ``(k, ...)`` as a tuple of ``k`` views, which keeps that array as ``array``.
 

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from chainedform.dynamics._batch import StackedRows, nonzero
+from chainedform.dynamics._batch import StackedRows, nonzero, one_plant
 from chainedform.dynamics._kernels import jit, kernels
 from chainedform.dynamics.integrate import register_one_state
 
@@ -91,9 +91,7 @@ def _rhs(x: Any, u: Any, params: ChainedParams) -> tuple[Any, ...]:
 
 def _scalar_plant(params: ChainedParams) -> bool:
     """One plant (no parameter given per plant): what :func:`_f_floats` takes."""
-    nd, (g1, g2) = np.ndarray, params.input_gain
-    return not (isinstance(g1, nd) or isinstance(g2, nd) or isinstance(params.viscous, nd)
-                or isinstance(params.coulomb, nd) or isinstance(params.coulomb_speed, nd))
+    return one_plant(*params.input_gain, params.viscous, params.coulomb, params.coulomb_speed)
 
 
 def _f_floats(x: Any, u: Any, params: ChainedParams) -> tuple[float, ...]:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from chainedform.dynamics._batch import StackedRows, nonzero
+from chainedform.dynamics._batch import StackedRows, nonzero, one_plant
 from chainedform.dynamics._kernels import jit_inline, jit_loop, kernels
 from chainedform.dynamics.integrate import register_one_state
 
@@ -155,11 +155,7 @@ def _rhs(x: Any, alpha: Any, params: ManipulatorParams) -> tuple[Any, ...]:
 
 def _scalar_plant(params: ManipulatorParams) -> bool:
     """One plant (no parameter given per plant): what :func:`_f_floats` takes."""
-    nd, (g1, g2), (b1, b2), (f1, f2) = np.ndarray, params.input_gain, params.viscous, params.coulomb
-    # an or-chain: a generator over the eight cost as much as the arithmetic of the step itself
-    return not (isinstance(g1, nd) or isinstance(g2, nd) or isinstance(params.centripetal, nd) or isinstance(b1, nd)
-                or isinstance(b2, nd) or isinstance(f1, nd) or isinstance(f2, nd)
-                or isinstance(params.coulomb_speed, nd))
+    return one_plant(*params.input_gain, params.centripetal, *params.viscous, *params.coulomb, params.coulomb_speed)
 
 
 def _f_floats(x: Any, alpha: Any, params: ManipulatorParams) -> tuple[float, ...]:
