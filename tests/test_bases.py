@@ -96,8 +96,8 @@ def test_tvlqr_reference_is_the_rollout_in_xi():
     assert np.allclose(obs[names.index("10*(xi-xi_ref)[0]"):names.index("10*(xi-xi_ref)[5]") + 1], 0, atol=1e-6)
 
 
-@pytest.mark.parametrize("base", list(BASES))
-@pytest.mark.parametrize("history", [0, 2])
+# every base with a history; without one, one base (the history's bookkeeping is the same for every base)
+@pytest.mark.parametrize(("base", "history"), [*((base, 2) for base in BASES), ("tvlqr-kalman", 0)])
 def test_batched_features_equal_the_single_wrapper(base, history):
     from chainedform.agents.residual_vec import ResidualVecEnv
     from chainedform.agents.vec_adapter import NativeVecEnvAdapter
