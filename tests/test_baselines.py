@@ -4,7 +4,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from chainedform.agents.baselines import ObservedTVLQRPolicy, ReplanPolicy, TVLQRPolicy, kalman_update
+from chainedform.agents.baselines import (
+    KalmanTVLQRPolicy,
+    ObservedTVLQRPolicy,
+    ReplanPolicy,
+    TVLQRPolicy,
+    kalman_update,
+)
 from chainedform.agents.evaluation import evaluate_episodes
 from chainedform.agents.expert_policy import ExpertPolicy
 from chainedform.agents.policies import POLICIES, make_runner, model_free_policies, parse_policy
@@ -169,15 +175,17 @@ def test_tvlqr_observer_filters_measurement_noise():
     assert med["tvlqr-observer", "actuator"] > med["tvlqr", "actuator"]
 
 
-def test_tvlqr_observer_must_act_at_every_sample():
+@pytest.mark.parametrize(("policy_class", "kind"), [(ObservedTVLQRPolicy, "tvlqr-observer"),
+                                                    (KalmanTVLQRPolicy, "tvlqr-kalman")])
+def test_tvlqr_observer_must_act_at_every_sample(policy_class, kind):
     env = gym.make("chainedform/Manipulator-v0", scenario="noisy")
     obs, _ = env.reset(seed=VALIDATION)
-    policy = ObservedTVLQRPolicy(env)
+    policy = policy_class(env)
     first = policy.predict(obs)[0]
     np.testing.assert_array_equal(policy.predict(obs)[0], first)  # asked twice at one sample: one estimate step
     env.step(first)
     obs, *_ = env.step(first)  # a sample the policy did not see
-    with pytest.raises(RuntimeError, match="at every sample of an episode"):
+    with pytest.raises(RuntimeError, match=f"^{kind} must act at every sample of an episode"):
         policy.predict(obs)
 
 
@@ -218,7 +226,6 @@ def test_kalman_update_is_the_filter_and_converges_to_the_riccati_solution():
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_tvlqr_kalman_where_the_model_is_right_and_the_measurement_exact_is_tvlqr(env_id):
     """No noise, no model error: the model predicts the measurement, and the filter's estimate and inputs are it."""
-    from chainedform.agents.baselines import KalmanTVLQRPolicy
 
     env = gym.make(env_id, scenario="start-error")
     obs, _ = env.reset(seed=VALIDATION)

@@ -175,6 +175,7 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
                  Qf: ArrayLike | None = None) -> None:
         super().__init__(env, Q, R, Qf)
         self.gain = check_observer_gain(gain)
+        self.kind = "tvlqr-observer"  # the policy's name in its messages
         n = len(self.views)
         self._episode = np.full(n, -2, dtype=np.int64)  # the episode and sample of each sub-env's estimate
         self._k = np.full(n, -1, dtype=np.int64)
@@ -206,7 +207,7 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
         if lost.any():
             j = int(np.flatnonzero(lost)[0])
             raise RuntimeError(
-                f"tvlqr-observer must act at every sample of an episode: sub-env {rows[j]} is at sample {k[j]}, its "
+                f"{self.kind} must act at every sample of an episode: sub-env {rows[j]} is at sample {k[j]}, its "
                 f"estimate at sample {self._k[rows[j]]} (build the policy before the episode's first step and call it "
                 "at each)"
             )
@@ -297,6 +298,7 @@ class KalmanTVLQRPolicy(ObservedTVLQRPolicy):
     def __init__(self, env: Any, q: float = KALMAN_NOISE, Q: ArrayLike | None = None, R: ArrayLike | None = None,
                  Qf: ArrayLike | None = None) -> None:
         super().__init__(env, 1.0, Q, R, Qf)
+        self.kind = "tvlqr-kalman"
         self.q = check_kalman_noise(q)
         self._P = np.zeros((len(self.views), 6, 6))
 
