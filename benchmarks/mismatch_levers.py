@@ -4,6 +4,8 @@
     python benchmarks/mismatch_levers.py train --out runs/levers/innovation --warmup 100000 --innovation
     python benchmarks/mismatch_levers.py train --out runs/levers/large-batch --warmup 128000 --innovation \
         --n-steps 2000 --timesteps 800000
+    python benchmarks/mismatch_levers.py train --out runs/levers/critic-rho --privileged critic
+    python benchmarks/mismatch_levers.py train --out runs/levers/both-rho --privileged both
     python benchmarks/mismatch_levers.py curves runs/levers/warmup runs/levers/innovation runs/levers/large-batch
 
 A patched build, not the package's residual: each run is ``chainedform train --env Manipulator-v0
@@ -15,6 +17,13 @@ A patched build, not the package's residual: each run is ``chainedform train --e
 - ``--innovation``: the history's six tracking-error entries replaced by the nominal model's one-step
   prediction error ``m_k − F(m_{k−1}, u_{k−1})`` (times ``--gain``; the observations are standardised),
   where a parameter error shows first, instead of the errors to the reference;
+- ``--privileged critic``: the episode's true ``ρ`` appended to the observation and the actor's copy of
+  it zeroed (the actor and the critic get separate feature extractors): an asymmetric actor-critic, whose
+  value function knows what makes one episode's return differ from another's, so that the advantages
+  carry the action's effect rather than the draw of ``ρ`` (stop 13);
+- ``--privileged both``: ``ρ`` seen by the actor too — an oracle, not a deployable residual: it
+  measures whether PPO finds a correction on ``mismatch`` when the parameter is given rather than to be
+  identified from the history;
 - ``--n-steps``: samples per sub-env per update (the config's 500: 16 episodes an update; 2000: 64,
   a gradient four times less noisy across the episodes' ``ρ``; the minibatch scaled with it).
 
@@ -71,6 +80,62 @@ def _patch_innovation(gain: float) -> None:
     core.observe, core.terminal_features = patched_observe, patched_terminal
 
 
+def _rho(core: Any) -> Any:
+    """The true ``ρ`` of every row's current episode (a native vector env or single envs)."""
+    vec = core.read.vec
+    if vec is not None:
+        return np.asarray(vec.episode_state.pert.model_error, dtype=np.float64).reshape(-1)
+    return np.array([float(v.unwrapped.episode_state.pert.model_error) for v in core.read.views])
+
+
+def _patch_privileged(who: str) -> None:
+    """The residual core's observation ends with ``ρ / 0.2``; with ``who == 'critic'`` the actor's is zeroed."""
+    import torch
+    from torch import nn
+
+    from chainedform.agents import residual, training
+
+    core = residual.ResidualCore
+    observe, terminal, size = core.observe, core.terminal_features, core.size
+
+    def patched_observe(self: Any) -> Any:
+        extra = observe(self)
+        self._rho_now = _rho(self) / 0.2
+        return np.concatenate([extra, self._rho_now[:, None].astype(np.float32)], axis=1)
+
+    def patched_terminal(self: Any, rows: Any, k: Any, m: Any) -> Any:
+        extra, d = terminal(self, rows, k, m)  # the ended episodes' ρ: kept from the last observe
+        return np.concatenate([extra, self._rho_now[rows, None].astype(np.float32)], axis=1), d
+
+    core.observe, core.terminal_features = patched_observe, patched_terminal
+    core.size = property(lambda self: size.fget(self) + 1)
+    if who != "critic":
+        return
+
+    class ZeroLast(nn.Module):
+        """The flattened observation with its last entry (``ρ``) zeroed: what the actor sees."""
+
+        def __init__(self, inner: nn.Module) -> None:
+            super().__init__()
+            self.inner, self.features_dim = inner, inner.features_dim
+
+        def forward(self, obs: torch.Tensor) -> torch.Tensor:
+            x = self.inner(obs)
+            return torch.cat([x[:, :-1], torch.zeros_like(x[:, -1:])], dim=1)
+
+    learn = training._learn
+
+    def patched(run: Any, model: Any, callbacks: Any, remaining: int) -> None:
+        policy = model.policy
+        if policy.share_features_extractor:
+            shared = policy.features_extractor
+            policy.share_features_extractor = False
+            policy.pi_features_extractor, policy.vf_features_extractor = ZeroLast(shared), shared
+        learn(run, model, callbacks, remaining)
+
+    training._learn = patched
+
+
 def _patch_warmup(steps: int) -> None:
     """``_learn`` trains the value function alone for ``steps``, then everything."""
     from chainedform.agents import training
@@ -99,6 +164,8 @@ def train(args: argparse.Namespace) -> None:
     torch.set_num_threads(1)
     if args.innovation:
         _patch_innovation(args.gain)
+    if args.privileged:
+        _patch_privileged(args.privileged)
     if args.warmup:
         _patch_warmup(args.warmup)
     overrides = {"n_steps": args.n_steps, "batch_size": args.n_steps * 4} if args.n_steps else None
@@ -129,6 +196,8 @@ def main() -> None:
     t.add_argument("--warmup", type=int, default=0, help="critic-only steps first (default 0)")
     t.add_argument("--innovation", action="store_true", help="the prediction error in the history")
     t.add_argument("--gain", type=float, default=300.0, help="the prediction error's factor (default 300)")
+    t.add_argument("--privileged", choices=["critic", "both"], default=None,
+                   help="the true ρ in the critic's (or both networks') observation")
     t.add_argument("--n-steps", type=int, default=None, help="samples per sub-env per update (config: 500)")
     t.add_argument("--timesteps", type=int, default=None, help="budget (config: 400000)")
     t.add_argument("--force", action="store_true")
