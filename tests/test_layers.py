@@ -155,6 +155,16 @@ def test_importing_the_lower_layers_leaves_torch_and_sb3_out(modules):
     assert out.strip() == "[]"
 
 
+def test_evaluating_the_model_based_policies_leaves_torch_and_sb3_out():
+    # the expert's and the baselines' evaluation needs neither: importing torch costs a CLI run seconds
+    code = ("import sys; from chainedform.agents.evaluation import evaluate_episodes; "
+            "[evaluate_episodes('chainedform/Manipulator-v0', p, scenario='noisy', episodes=1, progress_bar=False) "
+            "for p in ('expert', 'tvlqr-kalman')]; "
+            f"print(sorted(m for m in {ML!r} if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().splitlines()[-1] == "[]"
+
+
 def test_the_scanner_sees_lazy_imports():
     # training imports stable-baselines3 inside train(): the scan must see it, or the checks above prove nothing
     assert "stable_baselines3" in _imports("chainedform.agents.training")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Hashable, Sequence
 from typing import Any
 
@@ -27,9 +28,11 @@ def expert_views(env: Any) -> list[Any]:
             sample index in-process, which a pipe to a worker does not carry.
     """
     from gymnasium.vector import AsyncVectorEnv
-    from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    if isinstance(env, (AsyncVectorEnv, SubprocVecEnv)):
+    # an SB3 SubprocVecEnv exists only once SB3 is imported: importing it (and torch) to check costs 5 s
+    sb3_vec_env = sys.modules.get("stable_baselines3.common.vec_env")
+    in_workers = (AsyncVectorEnv,) if sb3_vec_env is None else (AsyncVectorEnv, sb3_vec_env.SubprocVecEnv)
+    if isinstance(env, in_workers):
         raise ValueError(
             f"an expert cannot act on a {type(env).__name__}: it reads each sub-env's state in-process, and "
             "these sub-envs run in worker processes; use vectorization_mode='sync' (SyncVectorEnv), "
