@@ -1,4 +1,4 @@
-"""Three more levers for the residual over ``tvlqr`` on ``mismatch`` (stop 12); prints JSON.
+"""Levers for the residual over ``tvlqr`` on ``mismatch`` (stops 12-13); prints JSON.
 
     python benchmarks/mismatch_levers.py train --out runs/levers/warmup --warmup 100000
     python benchmarks/mismatch_levers.py train --out runs/levers/innovation --warmup 100000 --innovation
@@ -6,6 +6,9 @@
         --n-steps 2000 --timesteps 800000
     python benchmarks/mismatch_levers.py train --out runs/levers/critic-rho --privileged critic
     python benchmarks/mismatch_levers.py train --out runs/levers/both-rho --privileged both
+    python benchmarks/mismatch_levers.py train --out runs/levers/fixed-16 --fixed-episodes 16
+    python benchmarks/mismatch_levers.py train --out runs/levers/fixed-16-both-rho --fixed-episodes 16 --privileged both
+    python benchmarks/mismatch_levers.py replay runs/levers/fixed-16 --episodes 16
     python benchmarks/mismatch_levers.py curves runs/levers/warmup runs/levers/innovation runs/levers/large-batch
 
 A patched build, not the package's residual: each run is ``chainedform train --env Manipulator-v0
@@ -24,10 +27,17 @@ A patched build, not the package's residual: each run is ``chainedform train --e
 - ``--privileged both``: ``ρ`` seen by the actor too — an oracle, not a deployable residual: it
   measures whether PPO finds a correction on ``mismatch`` when the parameter is given rather than to be
   identified from the history;
+- ``--fixed-episodes N``: training sub-env ``j`` replays the episode of seed ``100 + j mod N`` at every
+  reset (common random numbers: with 16 sub-envs and ``N = 16`` every update sees the same 16 plants,
+  so one update's returns differ from the last's by the policy's change and its exploration only, as
+  on ``damping``, where every episode is the same one); validation stays on its own 10 episodes;
 - ``--n-steps``: samples per sub-env per update (the config's 500: 16 episodes an update; 2000: 64,
   a gradient four times less noisy across the episodes' ``ρ``; the minibatch scaled with it).
 
-``curves`` prints each run's validation returns (10 episodes, seeds 5000 + j, every 25k steps) beside
+``replay`` scores a ``--fixed-episodes`` run's final and best-on-validation models on the episodes it
+trained on (seeds ``100 + j``) beside ``tvlqr``: how far PPO got on the plants it saw (a run without
+``--privileged``: its models load as the package's residuals). ``curves`` prints each run's validation
+returns (10 episodes, seeds 5000 + j, every 25k steps) beside
 ``tvlqr``'s (the zero residual's, the first evaluation of a warm-up run).
 """
 
@@ -136,6 +146,34 @@ def _patch_privileged(who: str) -> None:
     training._learn = patched
 
 
+def _patch_fixed_episodes(n: int) -> None:
+    """The training env's sub-env ``j`` is reseeded ``100 + j mod n`` before each episode it starts."""
+    from gymnasium.utils import seeding
+
+    from chainedform.agents import training
+    from chainedform.envs.vector import RestToRestVectorEnv
+
+    start = RestToRestVectorEnv._start
+
+    def patched_start(self: Any, s: Any, idx: Any, nominal_arg: Any) -> Any:
+        if getattr(self, "_fixed_episodes", False):
+            for i in idx.tolist():
+                self._rngs[i] = seeding.np_random(100 + i % n)[0]
+        return start(self, s, idx, nominal_arg)
+
+    RestToRestVectorEnv._start = patched_start
+    learn = training._learn
+
+    def patched(run: Any, model: Any, callbacks: Any, remaining: int) -> None:
+        env = model.get_env()
+        while not isinstance(getattr(env, "unwrapped", None), RestToRestVectorEnv):  # SB3's wrappers, the adapter
+            env = env.venv
+        env.unwrapped._fixed_episodes = True  # from learn's first reset on
+        learn(run, model, callbacks, remaining)
+
+    training._learn = patched
+
+
 def _patch_warmup(steps: int) -> None:
     """``_learn`` trains the value function alone for ``steps``, then everything."""
     from chainedform.agents import training
@@ -166,6 +204,8 @@ def train(args: argparse.Namespace) -> None:
         _patch_innovation(args.gain)
     if args.privileged:
         _patch_privileged(args.privileged)
+    if args.fixed_episodes:
+        _patch_fixed_episodes(args.fixed_episodes)
     if args.warmup:
         _patch_warmup(args.warmup)
     overrides = {"n_steps": args.n_steps, "batch_size": args.n_steps * 4} if args.n_steps else None
@@ -187,6 +227,22 @@ def curves(folders: list[Path]) -> dict:
     return out
 
 
+def replay(folder: Path, episodes: int) -> dict:
+    from chainedform.agents.evaluation import evaluate_episodes
+
+    kw = dict(scenario="mismatch", episodes=episodes, seed=100, progress_bar=False)
+    env = "chainedform/Manipulator-v0"
+    errors = {p: np.array([r["terminal_position_error"] for r in evaluate_episodes(env, p, **kw)])
+              for p in ("tvlqr", f"residual:{folder / 'model.zip'}", f"residual:{folder / 'best_model.zip'}")}
+    base = errors.pop("tvlqr")
+    out = {"episodes": f"seeds 100 .. {100 + episodes - 1} (the training episodes)",
+           "tvlqr_median": float(np.median(base))}
+    for p, e in errors.items():
+        out[p.rsplit("/", 1)[-1]] = {"median": float(np.median(e)), "median_ratio_tvlqr_over_residual": float(
+            np.median(base / e)), "episodes_better_than_tvlqr": int((e < base).sum())}
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -198,14 +254,20 @@ def main() -> None:
     t.add_argument("--gain", type=float, default=300.0, help="the prediction error's factor (default 300)")
     t.add_argument("--privileged", choices=["critic", "both"], default=None,
                    help="the true ρ in the critic's (or both networks') observation")
+    t.add_argument("--fixed-episodes", type=int, default=0, help="training replays N episodes (default 0: off)")
     t.add_argument("--n-steps", type=int, default=None, help="samples per sub-env per update (config: 500)")
     t.add_argument("--timesteps", type=int, default=None, help="budget (config: 400000)")
     t.add_argument("--force", action="store_true")
+    r = sub.add_parser("replay")
+    r.add_argument("folder", type=Path)
+    r.add_argument("--episodes", type=int, default=16)
     c = sub.add_parser("curves")
     c.add_argument("folders", type=Path, nargs="+")
     args = parser.parse_args()
     if args.command == "train":
         train(args)
+    elif args.command == "replay":
+        print(json.dumps(replay(args.folder, args.episodes), indent=1))
     else:
         print(json.dumps(curves(args.folders), indent=1))
 
