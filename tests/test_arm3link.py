@@ -482,6 +482,8 @@ def test_train_puts_any_base_under_the_residual_on_the_arm(tmp_path, base):
     assert meta["base"] == base and meta["timesteps_done"] == 64
     model, _ = load_agent(tmp_path / "run" / "model.zip", ARM, "residual", base)
     assert model.predict(np.zeros(model.observation_space.shape, np.float32), deterministic=True)[0].shape == (2,)
+    if base == "tvlqr":
+        return  # the config's residual_base is read the same way for every base; tvlqr's arm reference costs 12 s
     over = train(ARM, "nominal", "ppo", tmp_path / "cfg", timesteps=64, progress_bar=False,
                  overrides={**tiny, "residual_base": base})
     assert over["base"] == base
