@@ -72,6 +72,22 @@ def test_float_dynamics_match_the_array_ones():
                                    alpha_to_torque(row, np.array([0.7, -1.1])), atol=1e-11)
 
 
+def test_the_nominal_step_takes_the_float_path_for_one_state_only():
+    # tvlqr's reference on the arm steps one state 500 times: the float equations, to round-off the array ones
+    from chainedform.dynamics.arm3link import arm_step_chi
+    from chainedform.envs.arm3link import arm_hold
+
+    step, chi = arm_hold(NOMINAL_ARM), forward_kinematics(_states(6, seed=2), NOMINAL_ARM)
+    tau = np.array([[3.0, -1.0], [-8.0, 2.0], [0.5, 0.5], [12.0, 4.0], [-1.0, -6.0], [0.0, 2.5]])
+    batch = step(chi, tau, 0.01)
+    np.testing.assert_array_equal(batch, arm_step_chi(chi, tau, 0.01, NOMINAL_ARM))  # a batch: the array path
+    for row, t, expected in zip(chi, tau, batch):
+        one = step(row, t, 0.01)
+        assert one.shape == (6,) and step(row[None], t[None], 0.01).shape == (1, 6)
+        np.testing.assert_array_equal(one, step.components(*row, *t, 0.01))  # one state: the float path
+        np.testing.assert_allclose(one, expected, rtol=1e-12, atol=1e-12)
+
+
 def test_mass_matrix_is_the_kinetic_energy():
     # T = ½ Σ m |v_c|² + I ω²: the mass matrix's quadratic form, from the centres of mass' velocities
     p, p3 = NOMINAL_ARM, NOMINAL_ARM.link3
