@@ -72,20 +72,20 @@ def test_float_dynamics_match_the_array_ones():
                                    alpha_to_torque(row, np.array([0.7, -1.1])), atol=1e-11)
 
 
-def test_the_nominal_step_takes_the_float_path_for_one_state_only():
-    # tvlqr's reference on the arm steps one state 500 times: the float equations, to round-off the array ones
-    from chainedform.dynamics.arm3link import arm_step_chi
-    from chainedform.envs.arm3link import arm_hold
+def test_one_episodes_reference_is_rolled_out_on_floats():
+    # tvlqr's reference on the arm, one episode at a time: the float equations (reference_rollout), to
+    # round-off the array ones a batch of episodes takes
+    from chainedform.controllers.tvlqr import reference_rollout, reference_rollout_batch
+    from chainedform.envs.arm3link import arm_hold, expert
 
-    step, chi = arm_hold(NOMINAL_ARM), forward_kinematics(_states(6, seed=2), NOMINAL_ARM)
-    tau = np.array([[3.0, -1.0], [-8.0, 2.0], [0.5, 0.5], [12.0, 4.0], [-1.0, -6.0], [0.0, 2.5]])
-    batch = step(chi, tau, 0.01)
-    np.testing.assert_array_equal(batch, arm_step_chi(chi, tau, 0.01, NOMINAL_ARM))  # a batch: the array path
-    for row, t, expected in zip(chi, tau, batch):
-        one = step(row, t, 0.01)
-        assert one.shape == (6,) and step(row[None], t[None], 0.01).shape == (1, 6)
-        np.testing.assert_array_equal(one, step.components(*row, *t, 0.01))  # one state: the float path
-        np.testing.assert_allclose(one, expected, rtol=1e-12, atol=1e-12)
+    step, x0 = arm_hold(NOMINAL_ARM), np.array([*START, 0.0, 0.0, 0.0])
+    law = expert(START, TARGET, 10.0, 0.1, NOMINAL_ARM, theta_aware=True)
+    one = reference_rollout_batch([law], x0[None], step, 100, 0.1)
+    floats = reference_rollout(law, x0, step, 100, 0.1)
+    arrays = reference_rollout_batch([law, law], np.array([x0, x0]), step, 100, 0.1)
+    for got, want, batch in zip(one, floats, arrays):
+        np.testing.assert_array_equal(got[0], want)
+        np.testing.assert_allclose(got[0], batch[0], rtol=1e-10, atol=1e-10)
 
 
 def test_mass_matrix_is_the_kinetic_energy():

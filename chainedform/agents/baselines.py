@@ -171,11 +171,12 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
         Q, R, Qf: ``tvlqr``'s weights (see :class:`TVLQRPolicy`).
     """
 
+    kind = "tvlqr-observer"  # the policy's name in its messages
+
     def __init__(self, env: Any, gain: float = OBSERVER_GAIN, Q: ArrayLike | None = None, R: ArrayLike | None = None,
                  Qf: ArrayLike | None = None) -> None:
         super().__init__(env, Q, R, Qf)
         self.gain = check_observer_gain(gain)
-        self.kind = "tvlqr-observer"  # the policy's name in its messages
         n = len(self.views)
         self._episode = np.full(n, -2, dtype=np.int64)  # the episode and sample of each sub-env's estimate
         self._k = np.full(n, -1, dtype=np.int64)
@@ -295,10 +296,11 @@ class KalmanTVLQRPolicy(ObservedTVLQRPolicy):
         Q, R, Qf: ``tvlqr``'s weights (see :class:`TVLQRPolicy`).
     """
 
+    kind = "tvlqr-kalman"
+
     def __init__(self, env: Any, q: float = KALMAN_NOISE, Q: ArrayLike | None = None, R: ArrayLike | None = None,
                  Qf: ArrayLike | None = None) -> None:
         super().__init__(env, 1.0, Q, R, Qf)
-        self.kind = "tvlqr-kalman"
         self.q = check_kalman_noise(q)
         self._P = np.zeros((len(self.views), 6, 6))
 

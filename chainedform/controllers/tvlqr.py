@@ -320,7 +320,8 @@ def reference_rollout_batch(
     """:func:`reference_rollout` for ``N`` episodes at once, each with its own expert.
 
     The ``N`` states are stepped as one batch; the experts are asked one by one (``N·K`` calls of
-    ``input_at``, which dominate the cost).
+    ``input_at``, which dominate the cost). One episode is :func:`reference_rollout`'s (on floats,
+    where the model has them: numpy's per-call cost on one state would dominate).
 
     Args:
         policies: ``N`` sampled experts.
@@ -338,6 +339,9 @@ def reference_rollout_batch(
     n = len(policies)
     if x0.shape != (n, N_STATE):
         raise ValueError(f"x0 must have shape ({n}, {N_STATE}) for {n} policies, got {x0.shape}")
+    if n == 1:
+        x, u = reference_rollout(policies[0], x0[0], step, n_samples, dt)
+        return x[None], u[None]
     xs = np.empty((n, n_samples + 1, N_STATE))
     us = np.empty((n, n_samples, N_INPUT))
     xs[:, 0] = x0

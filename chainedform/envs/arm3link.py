@@ -333,11 +333,6 @@ def expert(
 
 # ---------------------------------------------------------------------------------------------- nominal model
 def _hold_step(params: ArmParams, x: Any, u: Any, dt: float) -> NDArray[np.float64]:
-    x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
-    if x.shape in ((6,), (1, 6)) and u.shape in ((2,), (1, 2)):
-        # one state (one episode's tvlqr reference, stepped 500 times): the same equations on floats,
-        # 10x faster than numpy's on (6,) arrays; equal to round-off (tests/test_arm3link.py)
-        return np.array(_hold_components(params, *x.reshape(6).tolist(), *u.reshape(2).tolist(), dt)).reshape(x.shape)
     return arm_step_chi(x, u, dt, params)
 
 
