@@ -8,6 +8,8 @@
     python benchmarks/over_tvlqr.py observer [--env ChainedForm-v0] [--lambdas 1 0.5 ...] [--validation 30]
         [--episodes 100]
     python benchmarks/over_tvlqr.py kalman [--env ChainedForm-v0] [--q 3 10 ...] [--validation 30] [--episodes 100]
+    python benchmarks/over_tvlqr.py per-scenario [--env ChainedForm-v0] [--scenarios S ...] [--r 1e-5 ...]
+        [--qf 1e3 ...] [--validation 30] [--episodes 100]
 
 ``train`` runs ``chainedform train --env Manipulator-v0 --scenario S --algo ppo --base tvlqr --config
 benchmarks/over_tvlqr.yaml --seed s`` for every scenario and seed, ``--jobs`` at a time (each with one
@@ -25,7 +27,9 @@ two seeds to beat that base too.
 ``limits`` and ``gain-oracle`` measure what bounds a residual on a scenario (see their functions);
 ``observer`` what filtering the measurement is worth on ``noisy``: ``tvlqr`` on a constant-gain
 observer's estimate, its gain chosen on validation episodes, against ``tvlqr`` on the held-out ones;
-``kalman`` the same for ``tvlqr-kalman`` (an extended Kalman filter's estimate), against both.
+``kalman`` the same for ``tvlqr-kalman`` (an extended Kalman filter's estimate), against both;
+``per-scenario`` ``tvlqr``'s weights chosen on one scenario's validation episodes, against the
+benchmark's weights (chosen over all the scenarios at once) on its held-out ones.
 """
 
 from __future__ import annotations
@@ -244,6 +248,42 @@ def kalman(env: str, qs: list[float], validation: int, episodes: int) -> dict:
             "ratio_to_tvlqr": over_tvlqr["ratio"], "ci95_to_tvlqr": over_tvlqr["ci95"]}
 
 
+def per_scenario(env: str, scenarios: list[str], rs: list[float], qfs: list[float], validation: int,
+                 episodes: int) -> dict:
+    """``tvlqr``'s weights chosen for each scenario alone, against the benchmark's (chosen over all of them).
+
+    For each scenario, ``Q = I₆``, ``R = r I₂``, ``Q_f = q_f I₆`` over the grid ``rs × qfs`` (only the
+    ratios of the weights matter), scored by the median terminal position error on ``validation``
+    episodes (seeds 5000 + j); then the best of them and the default ``tvlqr`` on the held-out
+    ``episodes`` (seeds 10000 + j): the median ratio ``tvlqr / tuned`` with its 95 % bootstrap interval.
+    The stronger baseline a control engineer who tunes for the one scenario would have.
+    """
+    from chainedform.agents.evaluation import evaluate_episodes
+    from chainedform.agents.statistics import ratio_ci
+
+    def errors(spec: str, scenario: str, seed: int, n: int) -> list[float]:
+        return [row["terminal_position_error"] for row in evaluate_episodes(f"chainedform/{env}", spec, scenario, n,
+                                                                          seed=seed, progress_bar=False)]
+
+    out = {"env": env, "validation_episodes": validation, "episodes": episodes, "grid": {"Q": 1.0, "R": rs, "Q_f": qfs},
+           "scenarios": {}}
+    for scenario in scenarios:
+        scores = {}
+        for r in rs:
+            for qf in qfs:
+                spec = f"tvlqr:Q=1.0:R={r!r}:Qf={qf!r}"
+                scores[spec] = _median(errors(spec, scenario, 5000, validation))
+                print(json.dumps({"scenario": scenario, "policy": spec, "validation_median": scores[spec]}), flush=True)
+        best = min(scores, key=scores.get)
+        tuned, own = errors(best, scenario, 10000, episodes), errors("tvlqr", scenario, 10000, episodes)
+        ratio = ratio_ci(own, tuned)
+        out["scenarios"][scenario] = {"validation_medians": scores, "chosen": best, "tuned_median": _median(tuned),
+                                      "tvlqr_median": _median(own), "ratio": ratio["ratio"], "ci95": ratio["ci95"]}
+        print(json.dumps({"scenario": scenario, **{k: v for k, v in out["scenarios"][scenario].items()
+                                                  if k != "validation_medians"}}), flush=True)
+    return out
+
+
 def _median(values: list[float]) -> float:
     import numpy as np
 
@@ -281,7 +321,18 @@ def main() -> None:
     kal.add_argument("--q", type=float, nargs="+", default=[3.0, 10.0, 20.0, 30.0, 50.0, 100.0, 300.0])
     kal.add_argument("--validation", type=int, default=30)
     kal.add_argument("--episodes", type=int, default=100)
+    per = sub.add_parser("per-scenario")
+    per.add_argument("--env", choices=["Manipulator-v0", "ChainedForm-v0"], default="Manipulator-v0")
+    per.add_argument("--scenarios", nargs="+", default=None)
+    per.add_argument("--r", type=float, nargs="+", default=[1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1])
+    per.add_argument("--qf", type=float, nargs="+", default=[1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9])
+    per.add_argument("--validation", type=int, default=30)
+    per.add_argument("--episodes", type=int, default=100)
     args = p.parse_args()
+    if args.cmd == "per-scenario":
+        scenarios = args.scenarios or list(ENVS["Manipulator-v0"][1])  # the scenarios where the model is wrong
+        print(json.dumps(per_scenario(args.env, scenarios, args.r, args.qf, args.validation, args.episodes), indent=2))
+        return
     if args.cmd == "kalman":
         print(json.dumps(kalman(args.env, args.q, args.validation, args.episodes), indent=2))
         return

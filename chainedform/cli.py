@@ -242,9 +242,19 @@ def _evaluate(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- train
 
 
+def _base(text: str) -> str:
+    """A residual's base: a registered name or a tvlqr base with settings, as its canonical name."""
+    from chainedform.agents.residual import get_base
+
+    try:
+        return get_base(text).name
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def _add_train(subparsers: Any) -> None:
     from chainedform.agents.algos import algo_names
-    from chainedform.agents.residual import BASES, base_names
+    from chainedform.agents.residual import BASES
 
     p = subparsers.add_parser(
         "train",
@@ -265,10 +275,10 @@ def _add_train(subparsers: Any) -> None:
     p.add_argument("--out", type=Path, metavar="DIR",
                    help="output folder (default runs/<env>_<scenario>_<algo>_<residual|scratch>_s<S>)")
     p.add_argument("--no-residual", action="store_true", help="learn from scratch on the plain env")
-    p.add_argument("--base", choices=base_names(), metavar="BASE",
+    p.add_argument("--base", type=_base, metavar="BASE",
                    help="the controller the residual corrects: " + "; ".join(
-                       f"{b.name}: {b.help}" for b in BASES.values()) + " (default: the config's residual_base, "
-                   "else expert)")
+                       f"{b.name}: {b.help}" for b in BASES.values()) + "; a tvlqr base may take the policy's "
+                   "settings, e.g. tvlqr:R=1e-4:Qf=1e5 (default: the config's residual_base, else expert)")
     p.add_argument("--env-kwargs", nargs="+", metavar="KEY:VALUE",
                    help="the env's reward arguments for the training and validation envs, over the config's "
                    "env_kwargs (error_floor, effort_weight, velocity_weight, failure_penalty; e.g. error_floor:1e-5)")

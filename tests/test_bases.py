@@ -67,6 +67,42 @@ def test_zero_residual_on_the_chained_form(base):
     assert np.array_equal(np.array(rows), ref)
 
 
+WEIGHTED = "tvlqr:R=0.0001:Qf=100000.0"
+"""A tvlqr base with weights of its own (mismatch's, chosen on its validation episodes)."""
+
+
+@pytest.mark.parametrize(("base", "scenario"), [(WEIGHTED, "mismatch"), ("tvlqr-observer:gain=0.3:Qf=1e5", "noisy"),
+                                                ("tvlqr-kalman:q=10:R=1e-4", COMPOSED)])
+def test_zero_residual_over_a_base_with_settings_replays_that_policy(base, scenario):
+    ref, ref_rewards = _base_episode(MANIPULATOR, scenario, base, seed=12)
+    default, _ = _base_episode(MANIPULATOR, scenario, base.partition(":")[0], seed=12)
+    assert not np.array_equal(ref, default)  # the settings reach the policy: another episode than the default's
+    env = ResidualWrapper(gym.make(MANIPULATOR, scenario=scenario), base=base, reward="env")
+    obs, _ = env.reset(seed=12)
+    rows, rewards, done = [obs[:OBS_SIZE]], [], False
+    while not done:
+        obs, r, te, tr, _ = env.step(np.zeros(2))
+        rows.append(obs[:OBS_SIZE])
+        rewards.append(r)
+        done = te or tr
+    assert np.array_equal(np.array(rows), ref)
+    assert rewards == ref_rewards
+
+
+def test_a_base_with_settings_is_named_one_way():
+    base = get_base("tvlqr:Qf=1e5:R=1e-4")
+    assert base.name == WEIGHTED and base.settings == {"R": 1e-4, "Qf": 1e5} and base.gate == "none"
+    assert get_base("tvlqr-observer:R=1e-4").settings == {"observer": 0.2, "R": 1e-4}
+    assert get_base("tvlqr-kalman:q=10").kalman == 10.0 and get_base("tvlqr-kalman:q=10").name == "tvlqr-kalman:q=10.0"
+    assert list(BASES) == ["expert", "expert-theta", "replan", "tvlqr", "tvlqr-observer", "tvlqr-kalman"]
+    with pytest.raises(ValueError, match="^base tvlqr:Z=1: policy 'tvlqr': setting 'Z=1' is not KEY=NUMBER"):
+        get_base("tvlqr:Z=1")
+    with pytest.raises(ValueError, match="^base tvlqr:R=-1: R must be a number > 0"):
+        get_base("tvlqr:R=-1")
+    with pytest.raises(ValueError, match="^unknown base 'expert:Q=1': allowed expert, .*tvlqr:Q=V:R=V:Qf=V"):
+        get_base("expert:Q=1")
+
+
 def test_the_gate_is_the_bases():
     env = ResidualWrapper(gym.make(MANIPULATOR, scenario="mismatch"), base="tvlqr", scale=(1.0, 2.0))
     assert env.gate == "none" and get_base("tvlqr").gate == "none" and get_base("replan").gate == "active"
@@ -131,7 +167,9 @@ def test_batched_features_equal_the_single_wrapper(base, history):
 
 def test_bad_base_and_history():
     allowed = "expert, expert-theta, replan, tvlqr, tvlqr-observer, tvlqr-kalman"
-    with pytest.raises(ValueError, match=f"unknown base 'lqr': allowed {allowed}$"):
+    with pytest.raises(ValueError, match=f"unknown base 'lqr': allowed {allowed}, or a tvlqr base with the "
+                       r"policy's settings \(tvlqr:Q=V:R=V:Qf=V, tvlqr-observer:gain=V:Q=V:R=V:Qf=V, "
+                       r"tvlqr-kalman:q=V:Q=V:R=V:Qf=V\)$"):
         ResidualWrapper(gym.make(MANIPULATOR), base="lqr")
     with pytest.raises(ValueError, match="history must be an integer in"):
         ResidualWrapper(gym.make(MANIPULATOR), history=-1)
@@ -144,9 +182,14 @@ def test_cli_unknown_base_lists_the_allowed(tmp_path, capsys):
                  "--out", str(tmp_path / "r")])
     assert code == 2
     err = capsys.readouterr().err
-    assert "argument --base" in err and "'expert', 'expert-theta', 'replan', 'tvlqr'" in err
+    assert "argument --base: unknown base 'lqr': allowed expert, expert-theta, replan, tvlqr" in err
     assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "r").exists()
+    code = main(["train", "--env", "Manipulator-v0", "--scenario", "mismatch", "--algo", "ppo", "--base",
+                 "tvlqr:Qf=big", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert code == 2 and "argument --base: base tvlqr:Qf=big: policy 'tvlqr': setting Qf must be a number" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
 
 
 def test_scratch_has_no_base(tmp_path):
@@ -218,6 +261,27 @@ def test_a_residual_over_the_observer_records_its_gain_and_refuses_another(tmp_p
     with pytest.raises(ValueError, match=re.escape(f"with the settings {{'observer': {OBSERVER_GAIN}}}, but this "
                                                    "version's tvlqr-observer has {'observer': 0.35}")):
         load_agent(path)
+
+
+def test_a_residual_over_a_base_with_settings_rebuilds_it_and_refuses_the_default(tmp_path):
+    meta = train("Manipulator-v0", "mismatch", "ppo", tmp_path / "r", timesteps=64, base="tvlqr:Qf=1e5:R=1e-4",
+                 progress_bar=False, overrides=TINY_PPO)
+    assert meta["base"] == WEIGHTED and meta["base_settings"] == {"R": 1e-4, "Qf": 1e5}
+    path = tmp_path / "r" / "model.zip"
+    model, loaded = load_agent(path, base="tvlqr:R=1e-4:Qf=1e5")  # the same base however it is written
+    assert loaded["base"] == WEIGHTED
+    with pytest.raises(ValueError, match=re.escape(f"residual over the base {WEIGHTED!r}, not 'tvlqr'")):
+        load_agent(path, base="tvlqr")
+    # the residual policy rebuilds that base: its episode is the model acting on a wrapper over the base
+    ours = evaluate_episodes(MANIPULATOR, f"residual:{path}", "mismatch", 1, seed=10000, progress_bar=False)[0]
+    wrapped = ResidualWrapper(gym.make(MANIPULATOR, scenario="mismatch"), base=WEIGHTED)
+    obs, _ = wrapped.reset(seed=10000)
+    done = False
+    while not done:
+        obs, _, te, tr, info = wrapped.step(model.predict(obs, deterministic=True)[0])
+        done = te or tr
+    # (evaluate runs on the native vector env: its batched reference equals the single env's to round-off)
+    assert ours["terminal_position_error"] == pytest.approx(float(np.max(np.abs(info["position_error"]))), rel=1e-9)
 
 
 def test_a_model_whose_layout_does_not_match_says_so(over_tvlqr, tmp_path):

@@ -32,9 +32,10 @@ can buy. Hence the gate ``g_k`` (``gate="active"``: the active input of step k o
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import gymnasium as gym
@@ -116,6 +117,8 @@ class ResidualBase:
         kalman: the process noise ``q`` of an extended Kalman filter the base acts through
             (:func:`~chainedform.agents.baselines.kalman_update`), or None; as with an observer,
             everything is of its estimate.
+        weights: the LQR weights set by the base's name (``tvlqr:R=1e-4:Qf=1e5``: ``(("R", 1e-4),
+            ("Qf", 1e5))``), the others the system's defaults; empty for a registered base.
     """
 
     name: str
@@ -125,11 +128,13 @@ class ResidualBase:
     reference: Callable[[Any, Any, Any], NDArray[np.float64]]
     observer: float | None = None
     kalman: float | None = None
+    weights: tuple[tuple[str, float], ...] = ()
 
     @property
     def settings(self) -> dict[str, float]:
-        """The base's own constants (its estimator's), as a model's metadata records them."""
-        return {k: v for k, v in (("observer", self.observer), ("kalman", self.kalman)) if v is not None}
+        """The base's own constants (its estimator's, its LQR weights if set), as a model's metadata records them."""
+        own = {k: v for k, v in (("observer", self.observer), ("kalman", self.kalman)) if v is not None}
+        return {**own, **dict(self.weights)}
 
     @property
     def estimates(self) -> bool:
@@ -157,13 +162,64 @@ def base_names() -> list[str]:
 
 
 def get_base(name: str | ResidualBase) -> ResidualBase:
-    """The base ``name``; an unknown one is a ``ValueError`` listing the allowed."""
+    """The base ``name``: a registered one, or a tvlqr base with settings (:func:`base_with_settings`).
+
+    An unknown one is a ``ValueError`` listing the allowed.
+    """
     if isinstance(name, ResidualBase):
         return name
     try:
         return BASES[name]
     except (KeyError, TypeError):
-        raise ValueError(f"unknown base {plain(name)}: allowed {', '.join(BASES)}") from None
+        pass
+    kind, sep, text = name.partition(":") if isinstance(name, str) else ("", "", "")
+    if sep and kind in _SETTABLE:
+        return base_with_settings(kind, text)
+    raise ValueError(f"unknown base {plain(name)}: allowed {', '.join(BASES)}, or a tvlqr base with the policy's "
+                     f"settings ({', '.join(f'{k}:{_settings_usage(k)}' for k in _SETTABLE)})") from None
+
+
+_SETTABLE = {"tvlqr": None, "tvlqr-observer": "observer", "tvlqr-kalman": "kalman"}
+"""The bases a name may give settings to, and which of the base's fields the estimator's setting sets."""
+
+_WEIGHTS = ("Q", "R", "Qf")
+
+
+def _settings_usage(kind: str) -> str:
+    from chainedform.agents.policies import POLICIES
+
+    return ":".join(f"{k}=V" for k in POLICIES[kind].options)
+
+
+def base_with_settings(kind: str, text: str) -> ResidualBase:
+    """``tvlqr:R=1e-4:Qf=1e5`` (``kind`` and ``text``): the base ``kind`` with the policy's settings.
+
+    The settings are the policy kind's (``chainedform evaluate --policy tvlqr:Q=V:R=V:Qf=V``, checked
+    the same way): the LQR weights, and the observer's ``gain`` or the Kalman filter's ``q``. The
+    base's name is written canonically (the settings in the policy's order, as Python writes the
+    numbers), so that a model's metadata names it one way.
+
+    Raises:
+        ValueError: a setting the policy does not take, a non-number, or a weight the LQR refuses.
+    """
+    from chainedform.agents.policies import POLICIES, parse_settings
+
+    policy_kind = POLICIES[kind]
+    try:
+        settings = parse_settings(policy_kind, text)
+        if policy_kind.check is not None:
+            policy_kind.check(settings)
+    except ValueError as e:
+        raise ValueError(f"base {kind}:{text}: {e}") from None
+    canonical = kind + ":" + ":".join(f"{k}={settings[k]!r}" for k in policy_kind.options if k in settings)
+    registered = BASES[kind]
+    weights = tuple((k, settings[k]) for k in _WEIGHTS if k in settings)
+    own = next((settings[k] for k in ("gain", "q") if k in settings), None)  # the observer's or the filter's
+    estimator = {} if own is None else {_SETTABLE[kind]: own}
+    return replace(registered, name=canonical, weights=weights,
+                               policy=functools.partial(_tvlqr_policy, **dict(weights)),
+                               help=f"{registered.help}, with {', '.join(f'{k} = {v:g}' for k, v in settings.items())}",
+                               **estimator)
 
 
 def _plan_reference(controller: Any, system: Any, params: Any) -> NDArray[np.float64]:
@@ -193,10 +249,10 @@ def _replan_policy(env: Any) -> Any:
     return ReplanPolicy(env)
 
 
-def _tvlqr_policy(env: Any) -> Any:
+def _tvlqr_policy(env: Any, **weights: float) -> Any:
     from chainedform.agents.baselines import TVLQRPolicy
 
-    return TVLQRPolicy(env)
+    return TVLQRPolicy(env, **weights)
 
 
 register_base(ResidualBase("expert", "the paper's expert (planned from the nominal start, PD on the active "

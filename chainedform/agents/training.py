@@ -64,8 +64,9 @@ EXTRA_KEYS = {
     "reward": "residual reward, 'tracking' or 'env'",
     "residual_gate": "which inputs the residual corrects, 'active' (the step's active input) or 'none' (both); "
                      "default: the base's",
-    "residual_base": "the controller the residual corrects: expert, expert-theta, replan, tvlqr or tvlqr-observer "
-                     "(default expert)",
+    "residual_base": "the controller the residual corrects: expert, expert-theta, replan, tvlqr, tvlqr-observer or "
+                     "tvlqr-kalman, the tvlqr ones with the policy's settings if given (tvlqr:R=1e-4:Qf=1e5; "
+                     "default expert)",
     "residual_history": "past samples (tracking errors and inputs) in the residual's observation (default 0)",
     "eval_freq": "env steps between two validation evaluations",
     "n_eval_episodes": "validation episodes per evaluation",
@@ -430,7 +431,8 @@ def default_out(env_id: str, scenario: str, algo: str, residual: bool, seed: int
     ``runs/<env>_<scenario>_<algo>_<residual|scratch>_s<seed>``, ``<env>`` the id without its namespace
     (``residual-over-<base>`` for a base other than the expert).
     """
-    kind = "scratch" if not residual else "residual" if base in (None, "expert") else f"residual-over-{base}"
+    kind = "scratch" if not residual else "residual" if base in (None, "expert") else (
+        f"residual-over-{base.replace(':', '_')}")  # a base with settings: tvlqr_R=0.0001 (no ':' in a path)
     return Path("runs") / f"{check_env_id(env_id).split('/')[-1]}_{scenario}_{algo}_{kind}_s{seed}"
 
 
