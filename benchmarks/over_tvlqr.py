@@ -20,10 +20,11 @@ env), and writes ``OUT/over_tvlqr.json``: per run the two medians and the ratio 
 of the medians with its 95 % percentile-bootstrap interval; per scenario, how many seeds beat
 ``tvlqr`` (interval above 1) and the best seed (which ``ship_agent.py`` would ship if it reaches the
 issue's bar: ratio ≥ 2 with the interval above 1, and at least two of three seeds beating ``tvlqr``).
-A residual trained over another base (``train --base tvlqr-observer``) is also held against that base
-(``base_median``, ``ratio_to_base`` and its interval, ``beats_base``, ``seeds_beating_base``): the bar for
-a learned result is the strongest baseline, not ``tvlqr`` alone, so ``meets_bar`` asks the best seed and
-two seeds to beat that base too.
+A residual trained over another base (``train --base tvlqr-observer``, ``--base tvlqr:R=1e-4:Qf=1e5``) is
+also held against that base (``base_median``, ``ratio_to_base`` and its interval, ``beats_base``,
+``seeds_beating_base``): the bar for a learned result is the strongest baseline, not ``tvlqr`` alone, so
+over another base ``meets_bar`` asks the 2x (and the best seed) of the ratio to that base, and two seeds
+beating it, as well as two beating ``tvlqr``.
 ``limits`` and ``gain-oracle`` measure what bounds a residual on a scenario (see their functions);
 ``observer`` what filtering the measurement is worth on ``noisy``: ``tvlqr`` on a constant-gain
 observer's estimate, its gain chosen on validation episodes, against ``tvlqr`` on the held-out ones;
@@ -112,18 +113,21 @@ def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
                          "residual_median": _median(e), "ratio": ratio["ratio"], "ci95": ratio["ci95"],
                          "beats_tvlqr": ratio["ci95"][0] > 1, **versus})
         report["runs"] += rows
-        best = max(rows, key=lambda r: r["ratio"], default=None)
+        # the bar is the (2x tvlqr, two seeds beating it), and the gain must be the residual's own: over
+        # another base (a filter, tvlqr with other weights) the 2x and the two seeds are against that base, which
+        # may beat tvlqr by itself
+        own = [(r.get("ratio_to_base", r["ratio"]), r.get("ci95_to_base", r["ci95"])) for r in rows]
+        at = max(range(len(rows)), key=lambda i: own[i][0], default=None)
+        best = None if at is None else rows[at]
         over_other = [r for r in rows if "beats_base" in r]
         report["scenarios"][scenario] = {
             "tvlqr_median": _median(e_base), "seeds": len(rows),
             "seeds_beating_tvlqr": sum(r["beats_tvlqr"] for r in rows),
             **({"seeds_beating_base": sum(r["beats_base"] for r in over_other)} if over_other else {}),
             "best": best,
-            # the bar is the (2x tvlqr, two seeds beating it), and over another base the gain must be the
-            # residual's own: its best seed and two seeds beat that base too, not only tvlqr
-            "meets_bar": best is not None and best["ratio"] >= 2 and best["ci95"][0] > 1
+            "meets_bar": best is not None and own[at][0] >= 2 and own[at][1][0] > 1
             and sum(r["beats_tvlqr"] for r in rows) >= 2
-            and (not over_other or (best.get("beats_base", False) and sum(r["beats_base"] for r in over_other) >= 2)),
+            and (not over_other or sum(r["beats_base"] for r in over_other) >= 2),
         }
         print(json.dumps({"scenario": scenario, **{k: v for k, v in report["scenarios"][scenario].items()
                                                     if k != "best"}}), flush=True)
