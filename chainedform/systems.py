@@ -16,8 +16,8 @@ fast path) or an array over a batch of sub-envs (the vector env), so both run th
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -71,6 +71,8 @@ class System:
         action_bound: default ``b`` of the action box ``[−b, b]²``.
         lqr_weights: ``(Q, R, Q_f)`` of the ``tvlqr`` baseline on this system (numbers, diagonals
             or matrices; chosen on validation episodes).
+        tuned_lqr_weights: scenario name -> ``(Q, R, Q_f)`` of ``tvlqr-tuned``, chosen on that
+            scenario's validation episodes alone; a scenario not in it takes :attr:`lqr_weights`.
         drawing: how :mod:`chainedform.envs.rendering` draws a pose: ``"link"`` (a link to scale,
             its pose ``(x, y, θ)`` and ``params.L_cop``) or ``"heading"`` (an arrow at
             ``(p1, p3)`` heading ``arctan p2``).
@@ -103,6 +105,7 @@ class System:
     velocity_limit: Point
     action_bound: float = 20.0
     lqr_weights: tuple[Any, Any, Any] = (1.0, 0.1, 100.0)
+    tuned_lqr_weights: Mapping[str, tuple[Any, Any, Any]] = field(default_factory=dict)
     drawing: str = "heading"
 
     def reference(self, expert: Any, params: Any = None) -> NDArray[np.float64]:

@@ -1,4 +1,5 @@
-"""The model-based baselines (replan, tvlqr, tvlqr-observer, tvlqr-kalman) and the policy registry that names them."""
+"""The model-based baselines (replan, tvlqr, tvlqr-tuned, tvlqr-observer, tvlqr-kalman) and the policy registry that
+names them."""
 
 import gymnasium as gym
 import numpy as np
@@ -8,6 +9,7 @@ from chainedform.agents.baselines import (
     KalmanTVLQRPolicy,
     ObservedTVLQRPolicy,
     ReplanPolicy,
+    TunedTVLQRPolicy,
     TVLQRPolicy,
     kalman_update,
 )
@@ -68,6 +70,7 @@ def test_tvlqr_corrects_what_the_experts_cannot(env_id, scenario):
 @pytest.mark.parametrize(("spec", "scenario"), [
     *((spec, scenario) for spec in ("expert", "replan", "tvlqr") for scenario in ("noisy", "theta-error+damping")),
     ("tvlqr-observer", "noisy+mismatch"),  # the observer's own state across the batch; damping's slow step left out
+    ("tvlqr-tuned", "mismatch"),
 ])
 def test_vector_evaluation_equals_single_env_evaluation(spec, scenario):
     kw = dict(scenario=scenario, episodes=4, seed=VALIDATION, progress_bar=False)
@@ -89,6 +92,45 @@ def test_baselines_act_on_a_native_vector_env_like_on_single_envs():
         obs, _, _, truncated, info = vec.step(pol.predict(obs)[0])
     assert truncated.all()
     assert np.abs(info["position_error"]).max() < 1e-12
+
+
+def _errors(env_id, spec, scenario, n=4):
+    return [r["terminal_position_error"] for r in evaluate_episodes(env_id, spec, scenario, n, seed=VALIDATION,
+                                                                    progress_bar=False)]
+
+
+@pytest.mark.parametrize("env_id", ["chainedform/Manipulator-v0", "chainedform/ChainedForm-v0"])
+def test_tvlqr_tuned_is_tvlqr_with_the_scenarios_own_weights(env_id):
+    system = gym.make(env_id).unwrapped.system
+    assert set(system.tuned_lqr_weights) == {"mismatch", "actuator", "damping", "noisy", "impulse",
+                                             "theta-error+damping+mismatch+noisy"}
+    for scenario in ("mismatch", "impulse"):
+        Q, R, Qf = system.tuned_lqr_weights[scenario]
+        assert (Q, R, Qf) != system.lqr_weights
+        tuned = _errors(env_id, "tvlqr-tuned", scenario)
+        assert tuned == _errors(env_id, f"tvlqr:Q={Q!r}:R={R!r}:Qf={Qf!r}", scenario)
+        assert tuned != _errors(env_id, "tvlqr", scenario)
+    for scenario in ("nominal", "mismatch:0.1"):  # no weights of its own: tvlqr's
+        assert _errors(env_id, "tvlqr-tuned", scenario, 2) == _errors(env_id, "tvlqr", scenario, 2)
+
+
+def test_tvlqr_tuned_follows_the_episodes_scenario():
+    # one env, one policy, two episodes of two scenarios: each episode gets its own scenario's weights
+    env = gym.make("chainedform/Manipulator-v0", scenario="mismatch")
+    pol = TunedTVLQRPolicy(env)
+    for scenario in ("mismatch", "damping"):
+        obs, _ = env.reset(seed=VALIDATION, options={"scenario": scenario})
+        assert env.unwrapped.episode_scenario.name == scenario
+        actions, done = [], False
+        while not done:
+            a, _ = pol.predict(obs)
+            actions.append(a)
+            obs, _, te, tr, _ = env.step(a)
+            done = te or tr
+        Q, R, Qf = env.unwrapped.system.tuned_lqr_weights[scenario]
+        _, own = _run(gym.make("chainedform/Manipulator-v0", scenario=scenario),
+                      lambda e: TVLQRPolicy(e, Q=Q, R=R, Qf=Qf), VALIDATION)  # noqa: B023
+        np.testing.assert_array_equal(np.array(actions), own)
 
 
 def test_replan_refuses_to_start_mid_episode():

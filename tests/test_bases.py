@@ -95,7 +95,7 @@ def test_a_base_with_settings_is_named_one_way():
     assert get_base("tvlqr-observer:R=1e-4").settings == {"observer": 0.2, "R": 1e-4}
     assert get_base("tvlqr-kalman:q=10").kalman == 10.0 and get_base("tvlqr-kalman:q=10").name == "tvlqr-kalman:q=10.0"
     assert list(BASES) == ["expert", "expert-theta", "replan", "tvlqr", "tvlqr-observer", "tvlqr-kalman"]
-    with pytest.raises(ValueError, match="^base tvlqr:Z=1: policy 'tvlqr': setting 'Z=1' is not KEY=NUMBER"):
+    with pytest.raises(ValueError, match="^base tvlqr:Z=1: setting 'Z=1' is not KEY=NUMBER with KEY one of Q, R, Qf$"):
         get_base("tvlqr:Z=1")
     with pytest.raises(ValueError, match="^base tvlqr:R=-1: R must be a number > 0"):
         get_base("tvlqr:R=-1")
@@ -188,7 +188,7 @@ def test_cli_unknown_base_lists_the_allowed(tmp_path, capsys):
     code = main(["train", "--env", "Manipulator-v0", "--scenario", "mismatch", "--algo", "ppo", "--base",
                  "tvlqr:Qf=big", "--out", str(tmp_path / "r")])
     err = capsys.readouterr().err
-    assert code == 2 and "argument --base: base tvlqr:Qf=big: policy 'tvlqr': setting Qf must be a number" in err
+    assert code == 2 and "argument --base: base tvlqr:Qf=big: setting Qf must be a number, got 'big'" in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
 
 

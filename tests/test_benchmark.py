@@ -14,7 +14,8 @@ STATS = {"median", "iqm", "mean", "p95", "max", "ci95_median", "ci95_iqm"}
 
 
 def test_defaults_are_every_model_free_policy_and_every_scenario():
-    assert default_policies() == ["expert", "expert-theta", "replan", "tvlqr", "tvlqr-observer", "tvlqr-kalman"]
+    assert default_policies() == ["expert", "expert-theta", "replan", "tvlqr", "tvlqr-tuned", "tvlqr-observer",
+                                  "tvlqr-kalman"]
     assert default_scenarios()[-1] == COMPOSED and "nominal" in default_scenarios()
 
 

@@ -31,6 +31,7 @@ from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
 from chainedform.types import SampledController
 
 __all__ = ["KALMAN_NOISE", "OBSERVER_GAIN", "KalmanTVLQRPolicy", "ObservedTVLQRPolicy", "ReplanPolicy", "TVLQRPolicy",
+           "SETTINGS", "TunedTVLQRPolicy", "check_settings",
            "check_kalman_noise", "check_observer_gain", "kalman_step", "kalman_update", "measured_start",
            "observer_update"]
 
@@ -140,15 +141,53 @@ class TVLQRPolicy(ViewPolicy):
 
     def _make_many(self, views: list[Any]) -> list[SampledController]:
         """The episodes' TV-LQRs, their references and Riccati recursions batched over ``views``."""
+        return self._build(views, self.Q, self.R, self.Qf)
+
+    def _build(self, views: list[Any], Q: ArrayLike, R: ArrayLike, Qf: ArrayLike) -> list[SampledController]:
+        """The TV-LQRs of ``views``' episodes with the weights ``Q, R, Q_f``, batched."""
         starts = [measured_start(v, "tvlqr") for v in views]
         cfg = views[0].cfg
         experts = [v.make_expert(True, start=s) for v, s in zip(views, starts, strict=True)]
         x0 = np.array([[*s, 0.0, 0.0, 0.0] for s in starts])
         both = tvlqr_for(
             experts, x0, held_input_model(views[0].system.nominal_step), cfg.n_samples, cfg.dt,
-            self.Q, self.R, self.Qf, np.array(cfg.action_low), np.array(cfg.action_high),
+            Q, R, Qf, np.array(cfg.action_low), np.array(cfg.action_high),
         )
         return [TVLQR(both.x_ref[j], both.u_ref[j], both.gains[j], both.low, both.high) for j in range(len(views))]
+
+
+class TunedTVLQRPolicy(TVLQRPolicy):
+    """``tvlqr-tuned``: :class:`TVLQRPolicy` with the weights tuned for the episode's scenario.
+
+    The weights of each scenario are the system's :attr:`~chainedform.systems.System.tuned_lqr_weights`,
+    chosen on that scenario's validation episodes alone (``benchmarks/over_tvlqr.py per-scenario``);
+    a scenario without its own (``nominal``, a parametrised one such as ``mismatch:0.1``, the arm's)
+    takes the system's :attr:`~chainedform.systems.System.lqr_weights`, those of ``tvlqr``. The policy
+    knows which scenario the episode was drawn from — what a residual trained on that scenario knows
+    too, and what the benchmark's ``tvlqr`` does not — but nothing of the episode's draw.
+
+    Args:
+        env: the env (see :func:`~chainedform.agents.expert_views`).
+    """
+
+    kind = "tvlqr-tuned"
+
+    def weights_for(self, scenario: str) -> tuple[Any, Any, Any]:
+        """``(Q, R, Q_f)`` on the scenario named ``scenario``."""
+        return self.views[0].system.tuned_lqr_weights.get(scenario, (self.Q, self.R, self.Qf))  # type: ignore[no-any-return]
+
+    def _key(self, view: Any) -> Hashable | None:
+        return (*super()._key(view), view.episode_scenario.name)  # type: ignore[misc]
+
+    def _make_many(self, views: list[Any]) -> list[SampledController]:
+        rows: dict[str, list[int]] = {}
+        for j, view in enumerate(views):
+            rows.setdefault(view.episode_scenario.name, []).append(j)
+        built: list[Any] = [None] * len(views)
+        for name, js in rows.items():
+            for j, controller in zip(js, self._build([views[j] for j in js], *self.weights_for(name)), strict=True):
+                built[j] = controller
+        return built
 
 
 class ObservedTVLQRPolicy(TVLQRPolicy):
@@ -239,6 +278,29 @@ KALMAN_NOISE = 30.0
 def check_kalman_noise(q: Any) -> float:
     """Validate ``tvlqr-kalman``'s process noise ``q``: a finite number > 0."""
     return _number(q, lambda v: 0.0 < v < math.inf, "kalman noise q must be a finite number > 0")
+
+
+SETTINGS = {"tvlqr": ("Q", "R", "Qf"), "tvlqr-observer": ("gain", "Q", "R", "Qf"),
+            "tvlqr-kalman": ("q", "Q", "R", "Qf")}
+"""The settings each tvlqr policy takes (its keyword arguments; ``tvlqr:R=1e-4:Qf=1e5``), in the order a
+name writes them: the policy kinds' and the residual bases' of the same names."""
+
+
+def check_settings(settings: dict[str, float]) -> None:
+    """Validate a tvlqr policy's settings: the observer's ``gain``, the filter's ``q``, the LQR weights.
+
+    Those present are checked; the defaults stand in for the weights not given.
+
+    Raises:
+        ValueError: the first bad setting, named.
+    """
+    from chainedform.controllers.tvlqr import DEFAULT_Q, DEFAULT_QF, DEFAULT_R, check_weights
+
+    if "gain" in settings:
+        check_observer_gain(settings["gain"])
+    if "q" in settings:
+        check_kalman_noise(settings["q"])
+    check_weights(settings.get("Q", DEFAULT_Q), settings.get("R", DEFAULT_R), settings.get("Qf", DEFAULT_QF))
 
 
 def kalman_update(prior: NDArray[np.float64], A: NDArray[np.float64], B: NDArray[np.float64],

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform._validation import key_numbers
+from chainedform.agents.baselines import SETTINGS
 
 __all__ = [
     "POLICIES",
@@ -207,25 +208,9 @@ def _with_settings(kind: str, policy: str) -> Callable[[Any, str | None], Runner
 
 
 def _check_tvlqr(settings: dict[str, float]) -> None:
-    from chainedform.controllers.tvlqr import DEFAULT_Q, DEFAULT_QF, DEFAULT_R, check_weights
+    from chainedform.agents.baselines import check_settings
 
-    check_weights(settings.get("Q", DEFAULT_Q), settings.get("R", DEFAULT_R), settings.get("Qf", DEFAULT_QF))
-
-
-def _check_tvlqr_observer(settings: dict[str, float]) -> None:
-    from chainedform.agents.baselines import check_observer_gain
-
-    if "gain" in settings:
-        check_observer_gain(settings["gain"])
-    _check_tvlqr(settings)
-
-
-def _check_tvlqr_kalman(settings: dict[str, float]) -> None:
-    from chainedform.agents.baselines import check_kalman_noise
-
-    if "q" in settings:
-        check_kalman_noise(settings["q"])
-    _check_tvlqr(settings)
+    check_settings(settings)
 
 
 def _agent(kind: str) -> Callable[[Any, str | None], Runner]:
@@ -294,17 +279,21 @@ register_policy(PolicyKind(
 register_policy(PolicyKind(
     "tvlqr", "time-varying LQR along the re-planned expert's nominal rollout (SPEC §6); weights Q, R, Qf "
     "(multiples of the identity) default to the system's",
-    _with_settings("tvlqr", "TVLQRPolicy"), vector=True, options=("Q", "R", "Qf"), check=_check_tvlqr))
+    _with_settings("tvlqr", "TVLQRPolicy"), vector=True, options=SETTINGS["tvlqr"], check=_check_tvlqr))
+register_policy(PolicyKind(
+    "tvlqr-tuned", "tvlqr with the weights chosen on the episode's scenario's validation episodes alone "
+    "(System.tuned_lqr_weights; knows the scenario, as a residual trained on it does; elsewhere tvlqr's)",
+    _with_settings("tvlqr-tuned", "TunedTVLQRPolicy"), vector=True))
 register_policy(PolicyKind(
     "tvlqr-observer", "tvlqr acting on a constant-gain observer's estimate of the state (a filter of measurement "
     "noise on the nominal model); gain in (0, 1] (1: tvlqr itself) defaults to 0.2, the weights as tvlqr's",
-    _with_settings("tvlqr-observer", "ObservedTVLQRPolicy"), vector=True, options=("gain", "Q", "R", "Qf"),
-    check=_check_tvlqr_observer))
+    _with_settings("tvlqr-observer", "ObservedTVLQRPolicy"), vector=True, options=SETTINGS["tvlqr-observer"],
+    check=_check_tvlqr))
 register_policy(PolicyKind(
     "tvlqr-kalman", "tvlqr acting on an extended Kalman filter's estimate of the state on the nominal model (LQG); "
     "q > 0, the inputs' noise per unit of the measurement's, defaults to 30, the weights as tvlqr's",
-    _with_settings("tvlqr-kalman", "KalmanTVLQRPolicy"), vector=True, options=("q", "Q", "R", "Qf"),
-    check=_check_tvlqr_kalman))
+    _with_settings("tvlqr-kalman", "KalmanTVLQRPolicy"), vector=True, options=SETTINGS["tvlqr-kalman"],
+    check=_check_tvlqr))
 register_policy(PolicyKind(
     "residual", "a residual agent on its base controller: a model written by train, or a shipped agent's name",
     _agent("residual"), needs_model=True, vector=True))

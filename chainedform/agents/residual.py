@@ -42,7 +42,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from chainedform._validation import plain
+from chainedform._validation import key_numbers, plain
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
 from chainedform.dynamics._kernels import jit_loop, kernels
 from chainedform.envs.task import error_distance, potential, reward_terms
@@ -186,9 +186,9 @@ _WEIGHTS = ("Q", "R", "Qf")
 
 
 def _settings_usage(kind: str) -> str:
-    from chainedform.agents.policies import POLICIES
+    from chainedform.agents.baselines import SETTINGS
 
-    return ":".join(f"{k}=V" for k in POLICIES[kind].options)
+    return ":".join(f"{k}=V" for k in SETTINGS[kind])
 
 
 def base_with_settings(kind: str, text: str) -> ResidualBase:
@@ -202,16 +202,14 @@ def base_with_settings(kind: str, text: str) -> ResidualBase:
     Raises:
         ValueError: a setting the policy does not take, a non-number, or a weight the LQR refuses.
     """
-    from chainedform.agents.policies import POLICIES, parse_settings
+    from chainedform.agents.baselines import SETTINGS, check_settings
 
-    policy_kind = POLICIES[kind]
     try:
-        settings = parse_settings(policy_kind, text)
-        if policy_kind.check is not None:
-            policy_kind.check(settings)
+        settings = key_numbers(text.split(":"), "=", "setting", SETTINGS[kind])
+        check_settings(settings)
     except ValueError as e:
         raise ValueError(f"base {kind}:{text}: {e}") from None
-    canonical = kind + ":" + ":".join(f"{k}={settings[k]!r}" for k in policy_kind.options if k in settings)
+    canonical = kind + ":" + ":".join(f"{k}={settings[k]!r}" for k in SETTINGS[kind] if k in settings)
     registered = BASES[kind]
     weights = tuple((k, settings[k]) for k in _WEIGHTS if k in settings)
     own = next((settings[k] for k in ("gain", "q") if k in settings), None)  # the observer's or the filter's

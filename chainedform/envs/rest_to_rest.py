@@ -318,6 +318,11 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return self.episode_state.episode_id  # type: ignore[no-any-return]
 
     @property
+    def episode_scenario(self) -> Scenario:
+        """The scenario this episode was drawn from (:attr:`scenario` is the next episodes')."""
+        return self.episode_state.scenario  # type: ignore[no-any-return]
+
+    @property
     def perturbation(self) -> Perturbation:
         """This episode's draw from the scenario."""
         return self.episode_state.pert

@@ -33,6 +33,7 @@ from chainedform.envs.chained_form import ChainedFormEnv
 from chainedform.envs.episodes import RESET_OPTIONS, EpisodeOptions, needs_draws, options_dict
 from chainedform.envs.manipulator import ManipulatorEnv
 from chainedform.envs.rest_to_rest import RestToRestEnv, own_horizon, registered_limit
+from chainedform.envs.scenarios import Scenario
 from chainedform.envs.task import TaskConfig
 from chainedform.envs.transition import (
     INFO_KEYS,
@@ -505,6 +506,11 @@ class ExpertView:
     def episode_id(self) -> int:
         """Counts this sub-env's resets."""
         return int(self.vec.episode_state.episode_id[self.i])
+
+    @property
+    def episode_scenario(self) -> Scenario:
+        """The scenario this sub-env's episode was drawn from."""
+        return self.vec.episode_state.scenario  # type: ignore[no-any-return]
 
     @property
     def nominal_start(self) -> tuple[float, float, float]:
