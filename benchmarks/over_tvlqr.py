@@ -1,7 +1,7 @@
 """Residuals over ``tvlqr`` where the model is wrong: train them (seeds × scenarios), evaluate them; prints JSON.
 
     python benchmarks/over_tvlqr.py train --out runs/over-tvlqr [--env Arm3Link-v0]
-        [--timesteps N] [--seeds 0 1 2] [--jobs 2] [--base tvlqr-observer]
+        [--timesteps N] [--seeds 0 1 2] [--jobs 2] [--base tvlqr-observer] [--config YAML]
     python benchmarks/over_tvlqr.py evaluate --out runs/over-tvlqr [--env Arm3Link-v0] [--episodes 100]
     python benchmarks/over_tvlqr.py limits [--episodes 100]
     python benchmarks/over_tvlqr.py gain-oracle [--rho -0.2 -0.1 ...]
@@ -10,6 +10,7 @@
     python benchmarks/over_tvlqr.py kalman [--env ChainedForm-v0] [--q 3 10 ...] [--validation 30] [--episodes 100]
     python benchmarks/over_tvlqr.py per-scenario [--env ChainedForm-v0] [--scenarios S ...] [--r 1e-5 ...]
         [--qf 1e3 ...] [--validation 30] [--episodes 100]
+    python benchmarks/over_tvlqr.py retune-oracle [--scenario mismatch] [--factors 1 3 10 100] [--validation 10]
 
 ``train`` runs ``chainedform train --env Manipulator-v0 --scenario S --algo ppo --base tvlqr --config
 benchmarks/over_tvlqr.yaml --seed s`` for every scenario and seed, ``--jobs`` at a time (each with one
@@ -30,7 +31,8 @@ beating it, as well as two beating ``tvlqr``.
 observer's estimate, its gain chosen on validation episodes, against ``tvlqr`` on the held-out ones;
 ``kalman`` the same for ``tvlqr-kalman`` (an extended Kalman filter's estimate), against both;
 ``per-scenario`` ``tvlqr``'s weights chosen on one scenario's validation episodes, against the
-benchmark's weights (chosen over all the scenarios at once) on its held-out ones.
+benchmark's weights (chosen over all the scenarios at once) on its held-out ones; ``retune-oracle``
+how much of that re-tuning a residual over ``tvlqr`` can express within its scale.
 """
 
 from __future__ import annotations
@@ -58,15 +60,16 @@ def _folder(out: Path, scenario: str, seed: int) -> Path:
 
 
 def train(env: str, out: Path, timesteps: int | None, seeds: list[int], jobs: int, scenarios: list[str],
-          base: str = "tvlqr") -> None:
+          base: str = "tvlqr", config: Path | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
+    config = ENVS[env][0] if config is None else config
     todo = [(s, seed) for seed in seeds for s in scenarios if not (_folder(out, s, seed) / "model.json").is_file()]
 
     def run(item: tuple[str, int]) -> dict:
         scenario, seed = item
         folder = _folder(out, scenario, seed)
         cmd = [sys.executable, "-m", "chainedform", "train", "--env", env, "--scenario", scenario, "--algo", "ppo",
-               "--base", base, "--config", str(ENVS[env][0]), "--seed", str(seed),
+               "--base", base, "--config", str(config), "--seed", str(seed),
                *(["--timesteps", str(timesteps)] if timesteps is not None else []),
                "--out", str(folder), "--force"]
         start = time.time()
@@ -288,6 +291,49 @@ def per_scenario(env: str, scenarios: list[str], rs: list[float], qfs: list[floa
     return out
 
 
+def retune_oracle(scenario: str, factors: list[float], validation: int) -> dict:
+    """How much of re-tuning ``tvlqr`` a residual over the default ``tvlqr`` can express.
+
+    The oracle residual ``a = (u_tuned(m) − u_tvlqr(m)) / s`` (``u_tuned`` the ``tvlqr-tuned`` input at the
+    measured state, ``u_tvlqr`` the base's), which the residual's core clips to ``[−1, 1]``, on the
+    ``validation`` episodes (seeds 5000 + j) of Manipulator-v0, for the residual scales ``s = F × s₀``
+    (``s₀`` the default, a tenth of the action bound): the median terminal position error, the median
+    over episodes of the largest ``|a|`` the oracle asks for, and the fraction of samples where it is
+    clipped. With ``s`` large enough it is ``tvlqr-tuned`` itself.
+    """
+    import gymnasium as gym
+    import numpy as np
+
+    import chainedform  # noqa: F401
+    from chainedform.agents.baselines import TunedTVLQRPolicy, TVLQRPolicy
+    from chainedform.agents.residual import ResidualWrapper, default_scale
+
+    env_id = "chainedform/Manipulator-v0"
+    s0 = default_scale(gym.make(env_id))
+    rows = []
+    for factor in factors:
+        errors, largest, clipped = [], [], []
+        for j in range(validation):
+            env = ResidualWrapper(gym.make(env_id, scenario=scenario), base="tvlqr", scale=tuple(factor * s0))
+            plant = env.unwrapped
+            env.reset(seed=5000 + j)
+            tuned, base = TunedTVLQRPolicy(plant), TVLQRPolicy(plant)
+            done, big, over, steps = False, 0.0, 0, 0
+            while not done:
+                k, m = plant.sample_index, plant.measured_state
+                a = (np.array(tuned.controller(0).input_at(k, m)) - base.controller(0).input_at(k, m)) / (factor * s0)
+                big, over, steps = max(big, float(np.abs(a).max())), over + int(np.abs(a).max() > 1), steps + 1
+                _, _, terminated, truncated, info = env.step(a)
+                done = terminated or truncated
+            errors.append(float(np.max(np.abs(info["position_error"]))))
+            largest.append(big)
+            clipped.append(over / steps)
+        rows.append({"scale_factor": factor, "scale": (factor * s0).tolist(), "median_error": _median(errors),
+                     "median_largest_a": _median(largest), "clipped_fraction": float(np.mean(clipped))})
+        print(json.dumps(rows[-1]), flush=True)
+    return {"scenario": scenario, "validation_episodes": validation, "rows": rows}
+
+
 def _median(values: list[float]) -> float:
     import numpy as np
 
@@ -301,6 +347,7 @@ def main() -> None:
     t.add_argument("--env", choices=list(ENVS), default="Manipulator-v0")
     t.add_argument("--out", type=Path, required=True)
     t.add_argument("--timesteps", type=int, default=None, help="default: the config's n_timesteps")
+    t.add_argument("--config", type=Path, default=None, help="default: the env's (benchmarks/over_tvlqr.yaml)")
     t.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     t.add_argument("--jobs", type=int, default=2)
     t.add_argument("--scenarios", nargs="+", default=None)
@@ -332,7 +379,14 @@ def main() -> None:
     per.add_argument("--qf", type=float, nargs="+", default=[1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9])
     per.add_argument("--validation", type=int, default=30)
     per.add_argument("--episodes", type=int, default=100)
+    ora = sub.add_parser("retune-oracle")
+    ora.add_argument("--scenario", default="mismatch")
+    ora.add_argument("--factors", type=float, nargs="+", default=[1.0, 3.0, 10.0, 100.0])
+    ora.add_argument("--validation", type=int, default=10)
     args = p.parse_args()
+    if args.cmd == "retune-oracle":
+        print(json.dumps(retune_oracle(args.scenario, args.factors, args.validation), indent=2))
+        return
     if args.cmd == "per-scenario":
         scenarios = args.scenarios or list(ENVS["Manipulator-v0"][1])  # the scenarios where the model is wrong
         print(json.dumps(per_scenario(args.env, scenarios, args.r, args.qf, args.validation, args.episodes), indent=2))
@@ -349,7 +403,7 @@ def main() -> None:
     if args.cmd != "limits" and args.scenarios is None:
         args.scenarios = list(ENVS[args.env][1])
     if args.cmd == "train":
-        train(args.env, args.out, args.timesteps, args.seeds, args.jobs, args.scenarios, args.base)
+        train(args.env, args.out, args.timesteps, args.seeds, args.jobs, args.scenarios, args.base, args.config)
     elif args.cmd == "limits":
         print(json.dumps(limits(args.episodes), indent=2))
     else:
