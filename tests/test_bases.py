@@ -284,6 +284,21 @@ def test_a_residual_over_a_base_with_settings_rebuilds_it_and_refuses_the_defaul
     assert ours["terminal_position_error"] == pytest.approx(float(np.max(np.abs(info["position_error"]))), rel=1e-9)
 
 
+def test_validation_scores_the_base_at_step_0_and_keeps_it_when_nothing_beats_it(tmp_path):
+    # one evaluation only (eval_freq beyond the budget): the one at step 0, of the residual as it starts
+    train("Manipulator-v0", "mismatch", "ppo", tmp_path / "r", timesteps=64, base="tvlqr", progress_bar=False,
+          overrides={**TINY_PPO, "n_eval_episodes": 3})
+    with np.load(tmp_path / "r" / "evaluations.npz") as z:
+        assert z["timesteps"].tolist() == [0]
+        first = z["results"][0]
+    base = evaluate_episodes(MANIPULATOR, "tvlqr", "mismatch", 3, seed=5000, progress_bar=False)  # validation seeds
+    np.testing.assert_allclose(first, [r["return"] for r in base], rtol=1e-6)
+    best = evaluate_episodes(MANIPULATOR, f"residual:{tmp_path / 'r' / 'best_model.zip'}", "mismatch", 3, seed=10000,
+                             progress_bar=False)
+    own = evaluate_episodes(MANIPULATOR, "tvlqr", "mismatch", 3, seed=10000, progress_bar=False)
+    assert [r["terminal_position_error"] for r in best] == [r["terminal_position_error"] for r in own]
+
+
 def test_a_model_whose_layout_does_not_match_says_so(over_tvlqr, tmp_path):
     import shutil
 

@@ -363,7 +363,7 @@ def test_smoke_sweep_writes_every_trial(tmp_path, capsys, monkeypatch, local_ray
         results = _results(t["tune_path"])
         curve = [r["timesteps"] for r in results if r["event"] == "validation"]
         with np.load(Path(t["run"]) / "evaluations.npz") as z:
-            assert curve == z["timesteps"].tolist() == [1000, 2000]
+            assert curve == z["timesteps"].tolist() == [0, 1000, 2000]  # step 0: the policy as it starts
         assert results[-1]["done_training"] and results[-1]["held_out_median"] == t["held_out"]["median"]
     assert [len(c["seeds"]) for c in record["cells"]] == [2, 2]
     for c in record["cells"]:
@@ -402,7 +402,7 @@ def test_a_raising_trial_fails_with_its_message_and_a_retried_one_resumes(tmp_pa
     meta = json.loads((Path(by_seed[0]["run"]) / "model.json").read_text())
     assert meta["timesteps_done"] == 1000
     with np.load(Path(by_seed[0]["run"]) / "evaluations.npz") as z:
-        assert z["timesteps"].tolist() == [500, 1000]
+        assert z["timesteps"].tolist() == [0, 500, 1000]
     assert "injected failure of seed 1" in (tmp_path / "out" / "sweep.md").read_text()
     assert record["cells"][0]["seeds"] == [0] and record["cells"][0]["failed"] == 1
     # --resume of the ended sweep: the failed trial stays failed, nothing runs again

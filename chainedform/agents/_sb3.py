@@ -347,7 +347,9 @@ class Validation(EvalCallback):
     * ``best_model.zip`` is saved atomically and ``on_new_best(path)`` is called after it (the
       run writes ``best_model.json`` with the model's sha256 there);
     * evaluations happen every ``eval_freq`` calls counted from step 0 of the run, not of this
-      process.
+      process, and once at step 0 itself: the policy as it starts is a candidate for
+      ``best_model.zip`` too — for a residual whose action head starts at zero, its base bit for bit,
+      so a residual that never beats its base on validation keeps the base.
 
     Args:
         eval_env: the validation env.
@@ -376,6 +378,11 @@ class Validation(EvalCallback):
                     self.evaluations_successes = z["successes"][keep].tolist()
             if self.evaluations_results:
                 self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        if int(self.model.num_timesteps) == 0 and not self.evaluations_results:
+            self._on_step()  # n_calls is 0, a multiple of eval_freq: EvalCallback evaluates the policy as it starts
 
     def _on_step(self) -> bool:
         from chainedform._io import atomic_path
