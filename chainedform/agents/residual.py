@@ -214,10 +214,10 @@ def base_with_settings(kind: str, text: str) -> ResidualBase:
     weights = tuple((k, settings[k]) for k in _WEIGHTS if k in settings)
     own = next((settings[k] for k in ("gain", "q") if k in settings), None)  # the observer's or the filter's
     estimator = {} if own is None else {_SETTABLE[kind]: own}
-    return replace(registered, name=canonical, weights=weights,
-                               policy=functools.partial(_tvlqr_policy, **dict(weights)),
-                               help=f"{registered.help}, with {', '.join(f'{k} = {v:g}' for k, v in settings.items())}",
-                               **estimator)
+    policy = functools.partial(_tvlqr_policy, **dict(weights))  # picklable, as the registered factories
+    return replace(registered, name=canonical, weights=weights, policy=policy,
+                   help=f"{registered.help}, with {', '.join(f'{k} = {v:g}' for k, v in settings.items())}",
+                   **estimator)
 
 
 def _plan_reference(controller: Any, system: Any, params: Any) -> NDArray[np.float64]:
