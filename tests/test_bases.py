@@ -264,39 +264,29 @@ def test_a_residual_over_the_observer_records_its_gain_and_refuses_another(tmp_p
 
 
 def test_a_residual_over_a_base_with_settings_rebuilds_it_and_refuses_the_default(tmp_path):
+    # one evaluation only (eval_freq beyond the budget): validation's at step 0, of the residual as it starts
     meta = train("Manipulator-v0", "mismatch", "ppo", tmp_path / "r", timesteps=64, base="tvlqr:Qf=1e5:R=1e-4",
-                 progress_bar=False, overrides=TINY_PPO)
+                 progress_bar=False, overrides={**TINY_PPO, "n_eval_episodes": 3})
     assert meta["base"] == WEIGHTED and meta["base_settings"] == {"R": 1e-4, "Qf": 1e5}
     path = tmp_path / "r" / "model.zip"
-    model, loaded = load_agent(path, base="tvlqr:R=1e-4:Qf=1e5")  # the same base however it is written
+    _, loaded = load_agent(path, base="tvlqr:R=1e-4:Qf=1e5")  # the same base however it is written
     assert loaded["base"] == WEIGHTED
     with pytest.raises(ValueError, match=re.escape(f"residual over the base {WEIGHTED!r}, not 'tvlqr'")):
         load_agent(path, base="tvlqr")
-    # the residual policy rebuilds that base: its episode is the model acting on a wrapper over the base
-    ours = evaluate_episodes(MANIPULATOR, f"residual:{path}", "mismatch", 1, seed=10000, progress_bar=False)[0]
-    wrapped = ResidualWrapper(gym.make(MANIPULATOR, scenario="mismatch"), base=WEIGHTED)
-    obs, _ = wrapped.reset(seed=10000)
-    done = False
-    while not done:
-        obs, _, te, tr, info = wrapped.step(model.predict(obs, deterministic=True)[0])
-        done = te or tr
-    # (evaluate runs on the native vector env: its batched reference equals the single env's to round-off)
-    assert ours["terminal_position_error"] == pytest.approx(float(np.max(np.abs(info["position_error"]))), rel=1e-9)
-
-
-def test_validation_scores_the_base_at_step_0_and_keeps_it_when_nothing_beats_it(tmp_path):
-    # one evaluation only (eval_freq beyond the budget): the one at step 0, of the residual as it starts
-    train("Manipulator-v0", "mismatch", "ppo", tmp_path / "r", timesteps=64, base="tvlqr", progress_bar=False,
-          overrides={**TINY_PPO, "n_eval_episodes": 3})
+    # validation scored the zero residual at step 0 (the base's own returns on the validation seeds), and with
+    # nothing after it best_model.zip is that residual: rebuilt over the weighted base, it replays that base
     with np.load(tmp_path / "r" / "evaluations.npz") as z:
         assert z["timesteps"].tolist() == [0]
         first = z["results"][0]
-    base = evaluate_episodes(MANIPULATOR, "tvlqr", "mismatch", 3, seed=5000, progress_bar=False)  # validation seeds
-    np.testing.assert_allclose(first, [r["return"] for r in base], rtol=1e-6)
-    best = evaluate_episodes(MANIPULATOR, f"residual:{tmp_path / 'r' / 'best_model.zip'}", "mismatch", 3, seed=10000,
-                             progress_bar=False)
-    own = evaluate_episodes(MANIPULATOR, "tvlqr", "mismatch", 3, seed=10000, progress_bar=False)
-    assert [r["terminal_position_error"] for r in best] == [r["terminal_position_error"] for r in own]
+    validation = evaluate_episodes(MANIPULATOR, WEIGHTED, "mismatch", 3, seed=5000, progress_bar=False)
+    np.testing.assert_allclose(first, [r["return"] for r in validation], rtol=1e-6)
+
+    def errors(spec):
+        return [r["terminal_position_error"] for r in evaluate_episodes(MANIPULATOR, spec, "mismatch", 3, seed=10000,
+                                                                        progress_bar=False)]
+
+    best = errors(f"residual:{tmp_path / 'r' / 'best_model.zip'}")
+    assert best == errors(WEIGHTED) and best != errors("tvlqr")
 
 
 def test_a_model_whose_layout_does_not_match_says_so(over_tvlqr, tmp_path):
