@@ -492,7 +492,8 @@ def test_train_puts_any_base_under_the_residual_on_the_arm(tmp_path, base):
     from chainedform.agents.evaluation import load_agent
     from chainedform.agents.training import train
 
-    tiny = {"n_steps": 64, "batch_size": 32, "n_epochs": 1, "eval_freq": 100_000, "checkpoint_freq": 100_000,
+    tiny = {"n_steps": 64, "batch_size": 32, "n_epochs": 1, "eval_freq": 100_000, "n_eval_episodes": 1,
+            "checkpoint_freq": 100_000,
             "normalize": False, "policy_kwargs": {"net_arch": [16]}}
     meta = train(ARM, "nominal", "ppo", tmp_path / "run", timesteps=64, base=base, progress_bar=False, overrides=tiny)
     assert meta["base"] == base and meta["timesteps_done"] == 64
