@@ -119,8 +119,8 @@ def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
         # the bar is the (2x tvlqr, two seeds beating it), and the gain must be the residual's own: over
         # another base (a filter, tvlqr with other weights) the 2x and the two seeds are against that base, which
         # may beat tvlqr by itself
-        own = [(r.get("ratio_to_base", r["ratio"]), r.get("ci95_to_base", r["ci95"])) for r in rows]
-        at = max(range(len(rows)), key=lambda i: own[i][0], default=None)
+        gains = [(r.get("ratio_to_base", r["ratio"]), r.get("ci95_to_base", r["ci95"])) for r in rows]
+        at = max(range(len(rows)), key=lambda i: gains[i][0], default=None)
         best = None if at is None else rows[at]
         over_other = [r for r in rows if "beats_base" in r]
         report["scenarios"][scenario] = {
@@ -128,7 +128,7 @@ def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
             "seeds_beating_tvlqr": sum(r["beats_tvlqr"] for r in rows),
             **({"seeds_beating_base": sum(r["beats_base"] for r in over_other)} if over_other else {}),
             "best": best,
-            "meets_bar": best is not None and own[at][0] >= 2 and own[at][1][0] > 1
+            "meets_bar": best is not None and gains[at][0] >= 2 and gains[at][1][0] > 1
             and sum(r["beats_tvlqr"] for r in rows) >= 2
             and (not over_other or sum(r["beats_base"] for r in over_other) >= 2),
         }

@@ -172,23 +172,18 @@ def get_base(name: str | ResidualBase) -> ResidualBase:
         return BASES[name]
     except (KeyError, TypeError):
         pass
+    from chainedform.agents.baselines import SETTINGS  # the bases a name may give settings to: the tvlqr ones
+
     kind, sep, text = name.partition(":") if isinstance(name, str) else ("", "", "")
-    if sep and kind in _SETTABLE:
+    if sep and kind in SETTINGS:
         return base_with_settings(kind, text)
+    usage = ", ".join(kind + ":" + ":".join(f"{k}=V" for k in keys) for kind, keys in SETTINGS.items())
     raise ValueError(f"unknown base {plain(name)}: allowed {', '.join(BASES)}, or a tvlqr base with the policy's "
-                     f"settings ({', '.join(f'{k}:{_settings_usage(k)}' for k in _SETTABLE)})") from None
+                     f"settings ({usage})") from None
 
 
-_SETTABLE = {"tvlqr": None, "tvlqr-observer": "observer", "tvlqr-kalman": "kalman"}
-"""The bases a name may give settings to, and which of the base's fields the estimator's setting sets."""
-
-_WEIGHTS = ("Q", "R", "Qf")
-
-
-def _settings_usage(kind: str) -> str:
-    from chainedform.agents.baselines import SETTINGS
-
-    return ":".join(f"{k}=V" for k in SETTINGS[kind])
+_ESTIMATOR_FIELDS = {"gain": "observer", "q": "kalman"}
+"""The estimator's setting (``tvlqr-observer:gain=…``, ``tvlqr-kalman:q=…``) -> the :class:`ResidualBase` field."""
 
 
 def base_with_settings(kind: str, text: str) -> ResidualBase:
@@ -211,9 +206,8 @@ def base_with_settings(kind: str, text: str) -> ResidualBase:
         raise ValueError(f"base {kind}:{text}: {e}") from None
     canonical = kind + ":" + ":".join(f"{k}={settings[k]!r}" for k in SETTINGS[kind] if k in settings)
     registered = BASES[kind]
-    weights = tuple((k, settings[k]) for k in _WEIGHTS if k in settings)
-    own = next((settings[k] for k in ("gain", "q") if k in settings), None)  # the observer's or the filter's
-    estimator = {} if own is None else {_SETTABLE[kind]: own}
+    weights = tuple((k, settings[k]) for k in SETTINGS["tvlqr"] if k in settings)  # tvlqr's settings: its weights
+    estimator = {field: settings[key] for key, field in _ESTIMATOR_FIELDS.items() if key in settings}
     policy = functools.partial(_tvlqr_policy, **dict(weights))  # picklable, as the registered factories
     return replace(registered, name=canonical, weights=weights, policy=policy,
                    help=f"{registered.help}, with {', '.join(f'{k} = {v:g}' for k, v in settings.items())}",
