@@ -28,7 +28,8 @@ from chainedform.agents.evaluation import evaluate_episodes
 from chainedform.agents.training import train
 
 ENV = "Manipulator-v0"
-QUIET = {"eval_freq": 10**9, "checkpoint_freq": 10**9}
+QUIET = {"eval_freq": 10**9, "n_eval_episodes": 1, "checkpoint_freq": 10**9}
+"""No periodic validation or checkpoint inside the timed learning; the one validation at step 0 on one episode."""
 
 
 def _train_rate(folder: Path, timesteps: int, residual: bool, base: str | None) -> float:
