@@ -1,6 +1,6 @@
 """Residuals over ``tvlqr`` where the model is wrong: train them (seeds × scenarios), evaluate them; prints JSON.
 
-    python benchmarks/over_tvlqr.py train --out runs/over-tvlqr [--env Arm3Link-v0]
+    python benchmarks/over_tvlqr.py train --out runs/over-tvlqr [--env Arm3Link-v0] [--algo ars]
         [--timesteps N] [--seeds 0 1 2] [--jobs 2] [--base tvlqr-observer] [--config YAML]
     python benchmarks/over_tvlqr.py evaluate --out runs/over-tvlqr [--env Arm3Link-v0] [--episodes 100]
     python benchmarks/over_tvlqr.py limits [--episodes 100]
@@ -11,6 +11,7 @@
     python benchmarks/over_tvlqr.py per-scenario [--env ChainedForm-v0] [--scenarios S ...] [--r 1e-5 ...]
         [--qf 1e3 ...] [--validation 30] [--episodes 100]
     python benchmarks/over_tvlqr.py retune-oracle [--scenario mismatch] [--factors 1 3 10 100] [--validation 10]
+        [--fractions 0 0.1 ... 1]
 
 ``train`` runs ``chainedform train --env Manipulator-v0 --scenario S --algo ppo --base tvlqr --config
 benchmarks/over_tvlqr.yaml --seed s`` for every scenario and seed, ``--jobs`` at a time (each with one
@@ -60,7 +61,7 @@ def _folder(out: Path, scenario: str, seed: int) -> Path:
 
 
 def train(env: str, out: Path, timesteps: int | None, seeds: list[int], jobs: int, scenarios: list[str],
-          base: str = "tvlqr", config: Path | None = None) -> None:
+          base: str = "tvlqr", config: Path | None = None, algo: str = "ppo") -> None:
     out.mkdir(parents=True, exist_ok=True)
     config = ENVS[env][0] if config is None else config
     todo = [(s, seed) for seed in seeds for s in scenarios if not (_folder(out, s, seed) / "model.json").is_file()]
@@ -68,7 +69,7 @@ def train(env: str, out: Path, timesteps: int | None, seeds: list[int], jobs: in
     def run(item: tuple[str, int]) -> dict:
         scenario, seed = item
         folder = _folder(out, scenario, seed)
-        cmd = [sys.executable, "-m", "chainedform", "train", "--env", env, "--scenario", scenario, "--algo", "ppo",
+        cmd = [sys.executable, "-m", "chainedform", "train", "--env", env, "--scenario", scenario, "--algo", algo,
                "--base", base, "--config", str(config), "--seed", str(seed),
                *(["--timesteps", str(timesteps)] if timesteps is not None else []),
                "--out", str(folder), "--force"]
@@ -84,6 +85,8 @@ def train(env: str, out: Path, timesteps: int | None, seeds: list[int], jobs: in
 
 
 def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
+    import numpy as np
+
     from chainedform.agents.evaluation import evaluate_episodes
     from chainedform.agents.statistics import ratio_ci
 
@@ -110,7 +113,12 @@ def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
                           "ci95_to_base": to_base["ci95"], "beats_base": to_base["ci95"][0] > 1}
             else:
                 versus = {}
-            rows.append({"scenario": scenario, "run": str(folder), "seed": meta.get("seed"),
+            validation = None
+            if (folder / "evaluations.npz").is_file():
+                with np.load(folder / "evaluations.npz") as z:
+                    validation = float(z["results"].mean(axis=1).max())
+            rows.append({"scenario": scenario, "run": str(folder), "algo": meta.get("algo"), "seed": meta.get("seed"),
+                         "best_validation_return": validation,
                          "wall_time_s": meta.get("wall_time_s"), "timesteps": meta.get("timesteps_done"),
                          "tvlqr_median": _median(e_base),
                          "residual_median": _median(e), "ratio": ratio["ratio"], "ci95": ratio["ci95"],
@@ -128,6 +136,8 @@ def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
             "seeds_beating_tvlqr": sum(r["beats_tvlqr"] for r in rows),
             **({"seeds_beating_base": sum(r["beats_base"] for r in over_other)} if over_other else {}),
             "best": best,
+            # the seed to ship is chosen on the validation episodes (its best model's score there), not on these
+            "best_on_validation": max(rows, key=lambda r: r["best_validation_return"] or -np.inf, default=None),
             "meets_bar": best is not None and gains[at][0] >= 2 and gains[at][1][0] > 1
             and sum(r["beats_tvlqr"] for r in rows) >= 2
             and (not over_other or sum(r["beats_base"] for r in over_other) >= 2),
@@ -291,8 +301,9 @@ def per_scenario(env: str, scenarios: list[str], rs: list[float], qfs: list[floa
     return out
 
 
-def retune_oracle(scenario: str, factors: list[float], validation: int) -> dict:
-    """How much of re-tuning ``tvlqr`` a residual over the default ``tvlqr`` can express.
+def retune_oracle(scenario: str, factors: list[float], validation: int, fractions: list[float] | None = None,
+                  env_kwargs: dict[str, float] | None = None) -> dict:
+    """How much of re-tuning ``tvlqr`` a residual over the default ``tvlqr`` can express, and on the way to it.
 
     The oracle residual ``a = (u_tuned(m) − u_tvlqr(m)) / s`` (``u_tuned`` the ``tvlqr-tuned`` input at the
     measured state, ``u_tvlqr`` the base's), which the residual's core clips to ``[−1, 1]``, on the
@@ -300,6 +311,12 @@ def retune_oracle(scenario: str, factors: list[float], validation: int) -> dict:
     (``s₀`` the default, a tenth of the action bound): the median terminal position error, the median
     over episodes of the largest ``|a|`` the oracle asks for, and the fraction of samples where it is
     clipped. With ``s`` large enough it is ``tvlqr-tuned`` itself.
+
+    ``fractions`` ``λ`` (default ``[1]``) play ``λ a`` instead: the straight path in the residual's action
+    space from the zero residual (``tvlqr``) to the re-tuning, along which each row also gives the
+    validation return (the env's reward summed, what a run's validation scores): whether a learner that
+    improves step by step from ``tvlqr`` finds the return rising on the way (stop 15); ``env_kwargs``
+    (``velocity_weight``, ``error_floor``) change the reward the return sums, not the law.
     """
     import gymnasium as gym
     import numpy as np
@@ -311,27 +328,32 @@ def retune_oracle(scenario: str, factors: list[float], validation: int) -> dict:
     env_id = "chainedform/Manipulator-v0"
     s0 = default_scale(gym.make(env_id))
     rows = []
-    for factor in factors:
-        errors, largest, clipped = [], [], []
+    for factor, fraction in ((f, lam) for f in factors for lam in (fractions or [1.0])):
+        errors, largest, clipped, returns = [], [], [], []
         for j in range(validation):
-            env = ResidualWrapper(gym.make(env_id, scenario=scenario), base="tvlqr", scale=tuple(factor * s0))
+            env = ResidualWrapper(gym.make(env_id, scenario=scenario, **(env_kwargs or {})), base="tvlqr",
+                                  scale=tuple(factor * s0), reward="env")
             plant = env.unwrapped
             env.reset(seed=5000 + j)
             tuned, base = TunedTVLQRPolicy(plant), TVLQRPolicy(plant)
-            done, big, over, steps = False, 0.0, 0, 0
+            done, big, over, steps, ret = False, 0.0, 0, 0, 0.0
             while not done:
                 k, m = plant.sample_index, plant.measured_state
                 a = (np.array(tuned.controller(0).input_at(k, m)) - base.controller(0).input_at(k, m)) / (factor * s0)
+                a = fraction * a
                 big, over, steps = max(big, float(np.abs(a).max())), over + int(np.abs(a).max() > 1), steps + 1
-                _, _, terminated, truncated, info = env.step(a)
+                _, reward, terminated, truncated, info = env.step(a)
+                ret += float(reward)
                 done = terminated or truncated
             errors.append(float(np.max(np.abs(info["position_error"]))))
             largest.append(big)
             clipped.append(over / steps)
-        rows.append({"scale_factor": factor, "scale": (factor * s0).tolist(), "median_error": _median(errors),
+            returns.append(ret)
+        rows.append({"scale_factor": factor, "fraction": fraction, "scale": (factor * s0).tolist(),
+                     "validation_return": float(np.mean(returns)), "median_error": _median(errors),
                      "median_largest_a": _median(largest), "clipped_fraction": float(np.mean(clipped))})
         print(json.dumps(rows[-1]), flush=True)
-    return {"scenario": scenario, "validation_episodes": validation, "rows": rows}
+    return {"scenario": scenario, "validation_episodes": validation, "env_kwargs": env_kwargs or {}, "rows": rows}
 
 
 def _median(values: list[float]) -> float:
@@ -351,6 +373,7 @@ def main() -> None:
     t.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     t.add_argument("--jobs", type=int, default=2)
     t.add_argument("--scenarios", nargs="+", default=None)
+    t.add_argument("--algo", default="ppo", help="the config's block to train with (default ppo)")
     t.add_argument("--base", default="tvlqr", help="the residual's base (default tvlqr); evaluate also holds a "
                    "residual over another base against that base")
     e = sub.add_parser("evaluate")
@@ -383,9 +406,14 @@ def main() -> None:
     ora.add_argument("--scenario", default="mismatch")
     ora.add_argument("--factors", type=float, nargs="+", default=[1.0, 3.0, 10.0, 100.0])
     ora.add_argument("--validation", type=int, default=10)
+    ora.add_argument("--fractions", type=float, nargs="+", default=None,
+                     help="play λ × the re-tuning (default 1): the path from tvlqr to it")
+    ora.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY:VALUE",
+                     help="the env's reward settings, e.g. velocity_weight:1e-6 error_floor:1e-4")
     args = p.parse_args()
     if args.cmd == "retune-oracle":
-        print(json.dumps(retune_oracle(args.scenario, args.factors, args.validation), indent=2))
+        kwargs = {k: float(v) for k, _, v in (item.partition(":") for item in args.env_kwargs)}
+        print(json.dumps(retune_oracle(args.scenario, args.factors, args.validation, args.fractions, kwargs), indent=2))
         return
     if args.cmd == "per-scenario":
         scenarios = args.scenarios or list(ENVS["Manipulator-v0"][1])  # the scenarios where the model is wrong
@@ -403,7 +431,8 @@ def main() -> None:
     if args.cmd != "limits" and args.scenarios is None:
         args.scenarios = list(ENVS[args.env][1])
     if args.cmd == "train":
-        train(args.env, args.out, args.timesteps, args.seeds, args.jobs, args.scenarios, args.base, args.config)
+        train(args.env, args.out, args.timesteps, args.seeds, args.jobs, args.scenarios, args.base, args.config,
+              args.algo)
     elif args.cmd == "limits":
         print(json.dumps(limits(args.episodes), indent=2))
     else:

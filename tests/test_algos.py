@@ -14,7 +14,7 @@ from chainedform.cli import build_parser
 def test_lookup_is_case_insensitive_and_errors_list_the_names():
     assert get_algo("SAC") is ALGOS["sac"]
     assert get_algo(ALGOS["tqc"]) is ALGOS["tqc"]
-    with pytest.raises(ValueError, match="unknown algo 'dqn': allowed sac, td3, ppo, a2c, tqc"):
+    with pytest.raises(ValueError, match="unknown algo 'dqn': allowed sac, td3, ppo, a2c, tqc, ars"):
         get_algo("dqn")
 
 
@@ -27,7 +27,7 @@ def test_registering_a_name_twice_needs_replace():
 @pytest.mark.parametrize("name", algo_names())
 def test_every_entry_has_its_classes_and_a_config_block(name):
     algo = get_algo(name)
-    assert algo.sb3_class.__name__ == name.upper()
+    assert algo.sb3_class.__name__.endswith(name.upper())  # ars: chainedform's CommonEpisodesARS
     assert issubclass(algo.model_class(residual=True), algo.sb3_class)
     assert (algo.residual is not None) == algo.off_policy  # off-policy residuals warm up at zero
     for env_id in ("Manipulator-v0", "ChainedForm-v0"):

@@ -324,23 +324,26 @@ def test_batched_evaluation_of_a_shipped_scratch_agent():
         assert b["return"] == pytest.approx(s["return"], rel=1e-5)
 
 
-OVER_TVLQR = "manipulator-damping-ppo-over-tvlqr"
+OVER_TVLQR = {"manipulator-damping-ppo-over-tvlqr": ("damping", "ppo"),
+              "manipulator-mismatch-ars-over-tvlqr": ("mismatch", "ars")}
 
 
 @pytest.mark.shipped
-def test_shipped_residual_over_tvlqr_beats_tvlqr():
+@pytest.mark.parametrize("name", sorted(OVER_TVLQR))
+def test_shipped_residual_over_tvlqr_beats_tvlqr(name):
     """Issue 9's bar on its scenario: ≥ 2x cut of tvlqr's median over 100 held-out episodes, the ratio's
     95 % bootstrap interval above 1; the metadata says what it is and how it was made."""
     from chainedform.agents.models import agent_metadata, resolve_model
     from chainedform.agents.statistics import ratio_ci
 
-    meta = agent_metadata(resolve_model(OVER_TVLQR))
+    scenario, algo = OVER_TVLQR[name]
+    meta = agent_metadata(resolve_model(name))
     assert {k: meta[k] for k in ("env", "scenario", "algo", "kind", "base")} == {
-        "env": MANIPULATOR, "scenario": "damping", "algo": "ppo", "kind": "residual", "base": "tvlqr"}
+        "env": MANIPULATOR, "scenario": scenario, "algo": algo, "kind": "residual", "base": "tvlqr"}
     assert meta["command"].startswith("chainedform train") and "--base tvlqr" in meta["command"]
     assert meta["wall_time_s"] <= 30 * 60 and len(meta["learning_curves"]) == 3
-    base = evaluate_episodes(MANIPULATOR, "tvlqr", "damping", 100, progress_bar=False)
-    agent = evaluate_episodes(MANIPULATOR, f"residual:{OVER_TVLQR}", "damping", 100, progress_bar=False)
+    base = evaluate_episodes(MANIPULATOR, "tvlqr", scenario, 100, progress_bar=False)
+    agent = evaluate_episodes(MANIPULATOR, f"residual:{name}", scenario, 100, progress_bar=False)
     ratio = ratio_ci([r["terminal_position_error"] for r in base], [r["terminal_position_error"] for r in agent])
     assert ratio["ratio"] >= 2.0 and ratio["ci95"][0] > 1.0, ratio
 

@@ -138,7 +138,7 @@ def test_default_scale_is_a_fraction_of_the_bound():
     assert np.allclose(default_scale(env), [1.2, 0.6])
 
 
-@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "a2c", "tqc"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "a2c", "tqc", "ars"])
 def test_residual_policy_starts_at_the_expert(algo):
     from chainedform.agents.algos import get_algo
 

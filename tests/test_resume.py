@@ -19,6 +19,10 @@ CASES = {
     # VecEnvWrappers included (their class_attributes are not picklable: _sb3.dumps_vec_env rebuilds them)
     "ppo-native-vec": ({"policy_kwargs": {"net_arch": [16]}, "n_steps": 8, "batch_size": 16, "n_epochs": 2,
                         "n_envs": 2, "eval_freq": 24, "n_eval_episodes": 1, "checkpoint_freq": 32}, 64, 40),
+    # ARS checkpoints between two updates (1000 steps each: two candidates of one 500-step episode); the
+    # kill falls inside the second update, which the resumed run redoes with the same perturbations and episodes
+    "ars": ({"n_envs": 1, "candidate_episodes": 1, "n_delta": 1, "eval_freq": 700, "n_eval_episodes": 1,
+             "checkpoint_freq": 1000, "normalize": False}, 3000, 1500),
     "sac": ({"policy_kwargs": {"net_arch": [16]}, "learning_starts": 20, "eval_freq": 30, "n_eval_episodes": 1,
              "checkpoint_freq": 40, "buffer_size": 1000, "batch_size": 16}, 100, 55),
 }

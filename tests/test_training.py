@@ -27,13 +27,17 @@ TINY_A2C = {"policy_kwargs": {"net_arch": [16]}, "n_steps": 8, "n_envs": 1, "eva
             "checkpoint_freq": 100}
 
 
+TINY_ARS = {"n_envs": 1, "candidate_episodes": 1, "n_delta": 1, "eval_freq": 150, "n_eval_episodes": 1,
+            "checkpoint_freq": 100}
+
+
 def tiny(algo):
-    return {"ppo": TINY_PPO, "a2c": TINY_A2C}.get(algo, TINY)
+    return {"ppo": TINY_PPO, "a2c": TINY_A2C, "ars": TINY_ARS}.get(algo, TINY)
 
 
 @pytest.mark.training
 @pytest.mark.parametrize("env_id", ["Manipulator-v0", "ChainedForm-v0"])
-@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "a2c", "tqc"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "a2c", "tqc", "ars"])
 def test_smoke_training_saves_a_loadable_agent(tmp_path, env_id, algo):
     meta = train(env_id, "theta-error", algo, tmp_path, timesteps=200, progress_bar=False, overrides=tiny(algo))
     assert meta["timesteps_done"] >= 200
@@ -148,7 +152,7 @@ def test_cli_train_refuses_to_overwrite(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"algo": "ddpg"}, "unknown algo 'ddpg': allowed sac, td3, ppo, a2c, tqc"),
+        ({"algo": "ddpg"}, "unknown algo 'ddpg': allowed sac, td3, ppo, a2c, tqc, ars"),
         ({"scenario": "windy"}, "unknown scenario 'windy': allowed nominal, theta-error"),
         ({"env_id": "CartPole-v1"}, "unknown env 'CartPole-v1': allowed chainedform/ChainedForm-v0"),
         ({"overrides": {"learning_rat": 1e-3}}, r"unknown config key\(s\) \['learning_rat'\] for sac: allowed"),
@@ -230,7 +234,7 @@ def test_config_file(tmp_path):
         load_config("Manipulator-v0", "sac", tmp_path / "none.yaml")
 
 
-@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "a2c", "tqc"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "a2c", "tqc", "ars"])
 def test_shipped_configs_are_valid(algo):
     for env_id in ("Manipulator-v0", "ChainedForm-v0"):
         assert load_config(env_id, algo)["n_timesteps"] > 0

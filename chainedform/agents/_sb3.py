@@ -2,7 +2,8 @@
 
 Zero-warm-up algorithms, the zero initialisations of a residual policy (one per policy family;
 :mod:`chainedform.agents.algos` says which algorithm uses which), the standardising
-features extractor, the NaN guard and the last-checkpoint callback.
+features extractor, the NaN guard, the last-checkpoint callback, and sb3-contrib's ARS made to
+count steps, resume and compare its candidates on common episodes.
 """
 
 from __future__ import annotations
@@ -15,15 +16,18 @@ from typing import Any
 
 import numpy as np
 import torch
-from sb3_contrib import TQC
+from sb3_contrib import ARS, TQC
+from sb3_contrib.ars.policies import ARSPolicy
 from stable_baselines3 import SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
 
 from chainedform.agents.errors import NonFiniteError
 
 __all__ = [
+    "ARS_EPISODE_SEED",
     "CHECKPOINT_FILES",
+    "CommonEpisodesARS",
     "CheckpointLast",
     "NonFiniteGuard",
     "ResidualSAC",
@@ -34,6 +38,7 @@ __all__ = [
     "observation_statistics",
     "restore_training_state",
     "zero_action_net",
+    "zero_ars_policy",
     "zero_deterministic_actor",
     "zero_squashed_gaussian_actor",
 ]
@@ -185,6 +190,132 @@ def zero_action_net(model: Any, log_std_init: float | None = None) -> None:
         net = model.policy.action_net
         net.weight.zero_()
         net.bias.zero_()
+
+
+def zero_ars_policy(model: Any, log_std_init: float | None = None) -> None:
+    """ARS: every weight zero, and the search's centre with them.
+
+    ``log_std_init`` is unused: ARS explores in parameter space, by ``delta_std``.
+    """
+    with torch.no_grad():
+        model.weights = torch.zeros_like(model.weights)
+        model.policy.load_from_vector(model.weights.cpu())
+
+
+class _ExtractorARSPolicy(ARSPolicy):
+    """sb3-contrib's ARS policy with a features extractor of the caller's (``Standardize`` for ``normalize``)."""
+
+    def __init__(self, observation_space: Any, action_space: Any, net_arch: list[int] | None = None,
+                 activation_fn: type[torch.nn.Module] = torch.nn.ReLU, with_bias: bool = True,
+                 squash_output: bool = False, features_extractor_class: type[BaseFeaturesExtractor] = FlattenExtractor,
+                 features_extractor_kwargs: dict[str, Any] | None = None) -> None:
+        # read by make_features_extractor, which ARSPolicy.__init__ calls (plain attributes before Module.__init__)
+        object.__setattr__(self, "_extractor", (features_extractor_class, dict(features_extractor_kwargs or {})))
+        super().__init__(observation_space, action_space, net_arch=net_arch, activation_fn=activation_fn,
+                         with_bias=with_bias, squash_output=squash_output)
+
+    def make_features_extractor(self) -> BaseFeaturesExtractor:
+        cls, kwargs = self._extractor
+        return cls(self.observation_space, **kwargs)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(features_extractor_class=self._extractor[0], features_extractor_kwargs=self._extractor[1])
+        return data
+
+
+class ARSMlpPolicy(_ExtractorARSPolicy):
+    """``MlpPolicy`` of :class:`CommonEpisodesARS`: an MLP (``net_arch``, default ``[64, 64]``), clipped output."""
+
+
+class ARSLinearPolicy(_ExtractorARSPolicy):
+    """``LinearPolicy`` of :class:`CommonEpisodesARS`: ``a = clip(W f(obs))``, no bias by default."""
+
+    def __init__(self, observation_space: Any, action_space: Any, with_bias: bool = False,
+                 squash_output: bool = False, **kwargs: Any) -> None:
+        kwargs.pop("net_arch", None)
+        super().__init__(observation_space, action_space, net_arch=[], with_bias=with_bias,
+                         squash_output=squash_output, **kwargs)
+
+
+ARS_EPISODE_SEED = 2**30
+""":class:`CommonEpisodesARS` seeds its updates' episodes from here on: far from the validation
+(5000 + j) and evaluation (10000 + j) seeds."""
+
+
+class CommonEpisodesARS(ARS):
+    """sb3-contrib's ARS (Mania et al. 2018) as chainedform trains it.
+
+    * *Common random numbers*: every candidate of one update (``2 n_delta`` perturbations of the
+      weights) is scored on the same ``candidate_episodes`` episodes, seeded from
+      :data:`ARS_EPISODE_SEED` by the run's seed and the update's index — the difference of two
+      candidates' returns is then the perturbation's effect, not the draw of their plants — and a new
+      set is drawn for each update. ``candidate_episodes`` is ARS's ``n_eval_episodes`` (a name the
+      run's validation holds), a multiple of the sub-envs.
+    * The perturbations of update ``k`` are drawn from torch seeded by ``(seed, k)``: a run resumed
+      from a checkpoint (taken between two updates) performs the uninterrupted run's updates.
+    * ``num_timesteps`` counts env steps, one callback step per vector step (sb3-contrib counts
+      ``n_envs`` per sub-env per vector step).
+
+    Args:
+        policy: ``"LinearPolicy"`` or ``"MlpPolicy"`` (both take ``features_extractor_class``).
+        env: the training env.
+        candidate_episodes: episodes each candidate is scored on.
+        The others are sb3-contrib's ARS's (``n_delta``, ``n_top``, ``learning_rate``, ``delta_std`` ...).
+    """
+
+    policy_aliases = {"MlpPolicy": ARSMlpPolicy, "LinearPolicy": ARSLinearPolicy}  # noqa: RUF012
+
+    def __init__(self, policy: Any, env: Any, n_delta: int = 8, n_top: int | None = None,
+                 learning_rate: Any = 0.02, delta_std: Any = 0.05, zero_policy: bool = True,
+                 alive_bonus_offset: float = 0, candidate_episodes: int = 1,
+                 policy_kwargs: dict[str, Any] | None = None, stats_window_size: int = 100,
+                 tensorboard_log: str | None = None, seed: int | None = None, verbose: int = 0,
+                 device: Any = "cpu", _init_setup_model: bool = True) -> None:
+        super().__init__(policy, env, n_delta=n_delta, n_top=n_top, learning_rate=learning_rate, delta_std=delta_std,
+                         zero_policy=zero_policy, alive_bonus_offset=alive_bonus_offset,
+                         n_eval_episodes=candidate_episodes, policy_kwargs=policy_kwargs,
+                         stats_window_size=stats_window_size, tensorboard_log=tensorboard_log, seed=seed,
+                         verbose=verbose, device=device, _init_setup_model=_init_setup_model)
+        if _init_setup_model and self.env is not None and candidate_episodes % self.env.num_envs:
+            raise ValueError(f"candidate_episodes must be a multiple of n_envs ({self.env.num_envs}), "
+                             f"got {candidate_episodes}")
+        self._seen_step: Any = None
+
+    def _update_seed(self, use: int) -> int:
+        """Update ``k``'s seed of its episodes (``use`` 0) or its perturbations (1), from ``(seed, k)``."""
+        seq = np.random.SeedSequence([int(self.seed or 0), int(self._n_updates)])
+        return int(seq.generate_state(2)[use] % 2**29)
+
+    def _trigger_callback(self, _locals: dict[str, Any], _globals: dict[str, Any], callback: BaseCallback,
+                          n_envs: int) -> None:
+        # evaluate_policy calls this once per unfinished sub-env per vector step: act on the first of each step
+        if _locals["new_observations"] is not self._seen_step:
+            self._seen_step = _locals["new_observations"]
+            self.num_timesteps += n_envs
+            callback.on_step()
+
+    def evaluate_candidates(self, candidate_weights: torch.Tensor, callback: BaseCallback, async_eval: Any) -> Any:
+        from chainedform.agents.vec_adapter import SeededResets
+
+        env = self.env
+        self.env = SeededResets(env, ARS_EPISODE_SEED + self._update_seed(0))
+        try:
+            return super().evaluate_candidates(candidate_weights, callback, async_eval)
+        finally:
+            self.env = env
+
+    def get_env(self) -> Any:
+        """The training env (inside an update too, where it plays under the update's seeds: what a checkpoint keeps)."""
+        from chainedform.agents.vec_adapter import SeededResets
+
+        env = super().get_env()
+        return env.venv if isinstance(env, SeededResets) else env
+
+    def _do_one_update(self, callback: BaseCallback, async_eval: Any) -> None:
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self._update_seed(1))
+            super()._do_one_update(callback, async_eval)
 
 
 class NonFiniteGuard(BaseCallback):

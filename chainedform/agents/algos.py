@@ -258,6 +258,9 @@ SCHEMAS: dict[str, dict[str, Param]] = {
             low_open=True), "clip_range_vf": Param("float", 0, low_open=True, optional=True), "target_kl": Param(
             "float", 0, low_open=True, optional=True)},
     "a2c": {**_ON_POLICY_SCHEMA, "n_steps": _POS_INT, "rms_prop_eps": _POS},
+    "ars": {"policy": Param("choice", choices=("LinearPolicy", "MlpPolicy")), "n_delta": _POS_INT,
+            "n_top": Param("int", 1, optional=True), "delta_std": _POS, "candidate_episodes": _POS_INT,
+            "zero_policy": Param("bool"), "learning_rate": _POS},
 }
 """Per algorithm, the types and ranges of its own keys (beside :data:`COMMON_SCHEMA`)."""
 
@@ -346,3 +349,4 @@ register_algo(Algo("a2c", "stable_baselines3:A2C", None, f"{_SB3}:zero_action_ne
                    log_std="policy"))
 register_algo(Algo("tqc", "sb3_contrib:TQC", f"{_SB3}:ResidualTQC", f"{_SB3}:zero_squashed_gaussian_actor",
                    off_policy=True, log_std="zero_policy"))
+register_algo(Algo("ars", f"{_SB3}:CommonEpisodesARS", None, f"{_SB3}:zero_ars_policy", off_policy=False))

@@ -119,3 +119,18 @@ tqc:
   eval_freq: 10000
   n_eval_episodes: 10
   checkpoint_freq: 25000
+ars:
+  residual_base: expert-theta
+  residual_gate: none
+  n_timesteps: 1000000
+  n_envs: 1
+  policy: LinearPolicy
+  candidate_episodes: 2
+  n_delta: 4
+  learning_rate: 1.0e-2
+  delta_std: 1.0e-2
+  reward: env
+  normalize: true
+  eval_freq: 40000
+  n_eval_episodes: 10
+  checkpoint_freq: 200000

@@ -109,3 +109,16 @@ tqc:                       # untuned: the SAC block (sb3-contrib's TQC), with it
   eval_freq: 10000
   n_eval_episodes: 10
   checkpoint_freq: 25000
+ars:                       # sb3-contrib's ARS, a linear residual searched in parameter space (see README: Residual RL)
+  n_timesteps: 10000000
+  n_envs: 16
+  policy: LinearPolicy
+  candidate_episodes: 16   # one episode per sub-env; every candidate of an update on the same 16
+  n_delta: 8               # 16 candidates an update: 256 episodes, 128 000 steps
+  learning_rate: 1.0e-2
+  delta_std: 1.0e-2        # of the weights on standardised observations: ~0.1 of s at the first update
+  reward: env              # ARS sums the reward undiscounted: the env's is the log of the terminal distance
+  normalize: true
+  eval_freq: 128000
+  n_eval_episodes: 10
+  checkpoint_freq: 1280000
