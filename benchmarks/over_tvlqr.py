@@ -20,8 +20,9 @@ torch thread), into ``OUT/<scenario>_s<seed>``; a run that exists is skipped (de
 ``tvlqr`` on the same ``--episodes`` held-out episodes (seeds 10000 + j, batched on the native vector
 env), and writes ``OUT/over_tvlqr.json``: per run the two medians and the ratio ``tvlqr / residual``
 of the medians with its 95 % percentile-bootstrap interval; per scenario, how many seeds beat
-``tvlqr`` (interval above 1) and the best seed (which ``ship_agent.py`` would ship if it reaches the
-issue's bar: ratio ≥ 2 with the interval above 1, and at least two of three seeds beating ``tvlqr``).
+``tvlqr`` (interval above 1), the best seed (the issue's bar: ratio ≥ 2 with the interval above 1, and at
+least two of three seeds beating ``tvlqr``) and the seed best on validation (its best model's validation
+return: the one ``ship_agent.py`` ships); each run is also held against ``tvlqr-tuned`` (``ratio_to_tuned``).
 A residual trained over another base (``train --base tvlqr-observer``, ``--base tvlqr:R=1e-4:Qf=1e5``) is
 also held against that base (``base_median``, ``ratio_to_base`` and its interval, ``beats_base``,
 ``seeds_beating_base``): the bar for a learned result is the strongest baseline, not ``tvlqr`` alone, so
@@ -94,6 +95,9 @@ def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
     for scenario in scenarios:
         base = evaluate_episodes(env, "tvlqr", scenario, episodes, progress_bar=False)
         e_base = [r["terminal_position_error"] for r in base]
+        # the stronger baseline where the model is wrong: tvlqr with the scenario's own weights
+        e_tuned = [r["terminal_position_error"]
+                   for r in evaluate_episodes(env, "tvlqr-tuned", scenario, episodes, progress_bar=False)]
         rows, bases = [], {}
         for folder in sorted(out.glob(f"{scenario.replace('+', '_')}_s*")):
             model = folder / "best_model.zip"
@@ -122,7 +126,9 @@ def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
                          "wall_time_s": meta.get("wall_time_s"), "timesteps": meta.get("timesteps_done"),
                          "tvlqr_median": _median(e_base),
                          "residual_median": _median(e), "ratio": ratio["ratio"], "ci95": ratio["ci95"],
-                         "beats_tvlqr": ratio["ci95"][0] > 1, **versus})
+                         "beats_tvlqr": ratio["ci95"][0] > 1, "tuned_median": _median(e_tuned),
+                         "ratio_to_tuned": ratio_ci(e_tuned, e)["ratio"], "ci95_to_tuned": ratio_ci(e_tuned, e)["ci95"],
+                         **versus})
         report["runs"] += rows
         # the bar is the (2x tvlqr, two seeds beating it), and the gain must be the residual's own: over
         # another base (a filter, tvlqr with other weights) the 2x and the two seeds are against that base, which
