@@ -106,7 +106,7 @@ def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
             meta = json.loads((folder / "model.json").read_text()) if (folder / "model.json").is_file() else {}
             res = evaluate_episodes(env, f"residual:{model}", scenario, episodes, progress_bar=False)
             e = [r["terminal_position_error"] for r in res]
-            ratio = ratio_ci(e_base, e)
+            ratio, to_tuned = ratio_ci(e_base, e), ratio_ci(e_tuned, e)
             own = meta.get("base", "tvlqr")  # a residual over another base is also held against that base
             if own != "tvlqr":
                 if own not in bases:
@@ -127,7 +127,7 @@ def evaluate(env: str, out: Path, episodes: int, scenarios: list[str]) -> dict:
                          "tvlqr_median": _median(e_base),
                          "residual_median": _median(e), "ratio": ratio["ratio"], "ci95": ratio["ci95"],
                          "beats_tvlqr": ratio["ci95"][0] > 1, "tuned_median": _median(e_tuned),
-                         "ratio_to_tuned": ratio_ci(e_tuned, e)["ratio"], "ci95_to_tuned": ratio_ci(e_tuned, e)["ci95"],
+                         "ratio_to_tuned": to_tuned["ratio"], "ci95_to_tuned": to_tuned["ci95"],
                          **versus})
         report["runs"] += rows
         # the bar is the (2x tvlqr, two seeds beating it), and the gain must be the residual's own: over

@@ -280,7 +280,11 @@ class CommonEpisodesARS(ARS):
         if _init_setup_model and self.env is not None and candidate_episodes % self.env.num_envs:
             raise ValueError(f"candidate_episodes must be a multiple of n_envs ({self.env.num_envs}), "
                              f"got {candidate_episodes}")
-        self._seen_step: Any = None
+        self._seen_step: Any = None  # the last vector step's observations (see _trigger_callback)
+        self._update_env: Any = None  # the training env under the update's seeds, while an update plays
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_seen_step", "_update_env"]
 
     def _update_seed(self, use: int) -> int:
         """Update ``k``'s seed of its episodes (``use`` 0) or its perturbations (1), from ``(seed, k)``."""
@@ -299,18 +303,16 @@ class CommonEpisodesARS(ARS):
         from chainedform.agents.vec_adapter import SeededResets
 
         env = self.env
-        self.env = SeededResets(env, ARS_EPISODE_SEED + self._update_seed(0))
+        self.env = self._update_env = SeededResets(env, ARS_EPISODE_SEED + self._update_seed(0))
         try:
             return super().evaluate_candidates(candidate_weights, callback, async_eval)
         finally:
-            self.env = env
+            self.env, self._update_env = env, None
 
     def get_env(self) -> Any:
         """The training env (inside an update too, where it plays under the update's seeds: what a checkpoint keeps)."""
-        from chainedform.agents.vec_adapter import SeededResets
-
         env = super().get_env()
-        return env.venv if isinstance(env, SeededResets) else env
+        return env.venv if env is not None and env is self._update_env else env
 
     def _do_one_update(self, callback: BaseCallback, async_eval: Any) -> None:
         with torch.random.fork_rng(devices=[]):
