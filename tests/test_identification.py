@@ -43,6 +43,62 @@ def test_oracle_ends_a_fixed_mismatch_within_1e6_where_tvlqr_does_not():
     assert np.abs(lqr["position_error"]).max() > 1e-2
 
 
+@pytest.mark.parametrize(
+    "scenario, bound", [("damping", 1e-9), ("delay", 1e-9), ("drift", 1e-9), ("delay:3+deadzone", 1e-7)]
+)
+def test_oracle_ends_at_rest_on_the_target_where_tvlqr_does_not(scenario, bound):
+    """The plan aimed by the true plant's closed loop (and, with a delay, through its predictor) ends it at rest.
+
+    A dead zone is not smooth (a moved goal moves which inputs it swallows): two aims leave 1e-8.
+    """
+    env = gym.make(MANIPULATOR, scenario=scenario)
+    _, lqr = run(env, TVLQRPolicy)
+    _, oracle = run(env, OracleTVLQRPolicy)
+    assert np.abs(oracle["position_error"]).max() < bound, oracle["position_error"]
+    assert oracle["is_success"]
+    assert np.abs(lqr["position_error"]).max() > 1e-6
+
+
+@pytest.mark.parametrize("scenario", ["damping", "delay:3+deadzone:0.05", "drift:0.2+damping"])
+def test_the_plant_the_oracle_aims_with_is_the_env(scenario):
+    """:func:`model_ends` (the env's transition without noise) ends where the env ends under the same controller."""
+    from chainedform.agents.policies.adaptive import model_ends
+    from chainedform.agents.policies.expert import expert_views
+
+    env = gym.make(MANIPULATOR, scenario=scenario)
+    obs, _ = env.reset(seed=3)
+    pol = OracleTVLQRPolicy(env)
+    view = expert_views(env)[0]
+    start = np.array(view.measured_state)
+    law = pol.controller(0)
+    predicted = model_ends([view], [view.perturbation], [law.fresh()], [(0, start)])[0]
+    while True:
+        obs, _, term, trunc, _ = env.step(pol.predict(obs)[0])
+        if term or trunc:
+            break
+    np.testing.assert_allclose(predicted, env.unwrapped.measured_state, rtol=0, atol=1e-12)
+
+
+def test_adaptive_ends_damping_10x_below_the_tuned_tvlqr():
+    """The friction identified and the plan re-aimed from the current state on the identified plant."""
+    env = gym.make(MANIPULATOR, scenario="damping")
+    _, tuned = run(env, lambda e: TVLQRPolicy(e, *e.unwrapped.system.tuned_lqr_weights["damping"]))
+    _, adaptive = run(env, AdaptiveTVLQRPolicy)
+    assert np.abs(adaptive["position_error"]).max() < 0.1 * np.abs(tuned["position_error"]).max()
+
+
+def test_identifier_recovers_the_friction_without_a_bias_on_the_gains():
+    """Noise-free on ``damping``: the friction's integral along the nominal motion leaves no gain error."""
+    env = gym.make(MANIPULATOR, scenario="damping:0.1")
+    obs, _ = env.reset(seed=0)
+    pol = AdaptiveTVLQRPolicy(env, margin=1e9)  # identify only
+    for _ in range(499):
+        obs, *_ = env.step(pol.predict(obs)[0])
+    gamma1, gamma2, eta, viscous, coulomb = pol.parameters()
+    assert abs(gamma1) < 1e-5 and abs(gamma2) < 1e-5 and abs(eta) < 1e-6  # the start velocity alone: -b dt / 2
+    assert viscous == pytest.approx(0.1, rel=2e-3) and coulomb == pytest.approx(0.02, rel=2e-3)
+
+
 def test_rls_recovers_the_parameters_of_exactly_linear_residuals():
     rng = np.random.default_rng(0)
     n, steps = 4, 60

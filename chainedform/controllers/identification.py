@@ -125,10 +125,27 @@ def _manipulator_regressor(
     Phi[:, 0, 0], Phi[:, 1, 0] = a1 * C, a1 * S
     Phi[:, 2, 1] = a2 * dt
     Phi[:, 0, 2], Phi[:, 1, 2] = -a2 * S, a2 * C
-    v = x[:, 3:]
-    Phi[:, :, 3] = -v * dt
-    Phi[:, :, 4] = -np.tanh(v / coulomb_speed) * dt
+    # the nominal velocity at the nodes (its acceleration α1 e_θ by the midpoint of [0, h], α2): the
+    # friction's integral over the sample along the nominal motion, not at its start only (that would
+    # leave a bias of b dt / 2 on the gains: the friction of the velocity the input adds)
+    mid = x[:, 2, None] + 0.5 * x[:, 5, None] * h + 0.125 * a2[:, None] * h * h
+    v = np.stack(
+        [
+            x[:, 3, None] + a1[:, None] * np.cos(mid) * h,
+            x[:, 4, None] + a1[:, None] * np.sin(mid) * h,
+            x[:, 5, None] + a2[:, None] * h,
+        ],
+        axis=1,
+    )  # (n, 3, nodes)
+    Phi[:, :, 3], Phi[:, :, 4] = _friction_columns(v, w, coulomb_speed)
     return Phi
+
+
+def _friction_columns(
+    v: NDArray[np.float64], w: NDArray[np.float64], coulomb_speed: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(−∫ v, −∫ tanh(v / v_c))`` over the sample: ``v`` ``(n, 3, nodes)`` at the nodes, ``w`` their weights."""
+    return -(v @ w), -(np.tanh(v / coulomb_speed) @ w)
 
 
 def _chained_regressor(
@@ -139,9 +156,17 @@ def _chained_regressor(
     Phi[:, 0, 0] = u[:, 0] * dt
     Phi[:, 1, 1] = u[:, 1] * dt
     Phi[:, 2, 0] = x[:, 1] * u[:, 0] * dt  # ξ̈3 = ξ2 g1 u1
-    v = x[:, 3:]
-    Phi[:, :, 3] = -v * dt
-    Phi[:, :, 4] = -np.tanh(v / coulomb_speed) * dt
+    h = np.asarray(_GL_NODES) * dt
+    u1, u2 = u[:, 0, None], u[:, 1, None]
+    v = np.stack(
+        [
+            x[:, 3, None] + u1 * h,
+            x[:, 4, None] + u2 * h,
+            x[:, 5, None] + u1 * (x[:, 1, None] + 0.5 * x[:, 4, None] * h) * h,
+        ],
+        axis=1,
+    )  # the nominal velocities at the nodes (ξ̈3 = ξ2 u1 by the midpoint of [0, h])
+    Phi[:, :, 3], Phi[:, :, 4] = _friction_columns(v, np.asarray(_GL_WEIGHTS) * dt, coulomb_speed)
     return Phi
 
 

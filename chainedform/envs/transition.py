@@ -62,6 +62,7 @@ __all__ = [
     "advance",
     "clip_action",
     "clip_actions",
+    "dead_zoned",
     "last_observation",
     "observe",
     "start_episode",
@@ -333,12 +334,7 @@ def actuate(p: EnvParams, s: EpisodeState, u1: Any, u2: Any) -> tuple[Any, Any, 
                 u1, u2 = lag[2 * d - 2], lag[2 * d - 1]
         lag = new
     if nonzero(pert.deadzone):
-        b1, b2 = (max(-lo, hi) for lo, hi in zip(p.cfg.action_low, p.cfg.action_high))
-        f = pert.deadzone
-        if batch:
-            u1, u2 = np.where(np.abs(u1) < f * b1, 0.0, u1), np.where(np.abs(u2) < f * b2, 0.0, u2)
-        else:
-            u1, u2 = (0.0 if abs(u1) < f * b1 else u1), (0.0 if abs(u2) < f * b2 else u2)
+        u1, u2 = dead_zoned(p, pert.deadzone, u1, u2)
     if nonzero(pert.drift):
         t = np.minimum(s.k / p.n_samples, 1.0) if batch else min(s.k / p.n_samples, 1.0)
         plant = p.system.make_plant(replace(pert, model_error=pert.model_error + pert.drift * t), p.params)
@@ -350,6 +346,17 @@ def actuate(p: EnvParams, s: EpisodeState, u1: Any, u2: Any) -> tuple[Any, Any, 
         s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs, lag, s.effects, s.dropout,
     )  # fmt: skip
     return u1, u2, state
+
+
+def dead_zoned(p: EnvParams, f: Any, u1: Any, u2: Any) -> tuple[Any, Any]:
+    """The inputs through a dead zone ``f``: a component with ``|u_i| < f b_i`` is zero (floats or arrays).
+
+    ``b_i`` is the action bound (the larger of its two bounds' magnitudes).
+    """
+    b1, b2 = (max(-lo, hi) for lo, hi in zip(p.cfg.action_low, p.cfg.action_high))
+    if isinstance(u1, np.ndarray):
+        return np.where(np.abs(u1) < f * b1, 0.0, u1), np.where(np.abs(u2) < f * b2, 0.0, u2)
+    return (0.0 if abs(u1) < f * b1 else u1), (0.0 if abs(u2) < f * b2 else u2)
 
 
 def advance(p: EnvParams, s: EpisodeState, u1: Any, u2: Any, z: Any) -> tuple[Any, Any]:

@@ -5,26 +5,30 @@ Both build ``tvlqr`` in the plant's true coordinates and send the compensated in
     x = to_true(m_k),   β_k = ū_k − G_k (x − x̄_k),   u_k = clip(compensate(β_k, x, plant))
 
 ``x̄, ū, G`` the plan and the TV-LQR of theory §6 on the nominal model from the true start to the true
-target (the measured start and the target mapped through the plant's known offset), ``compensate``
-the system's (:attr:`~chainedform.systems.System.compensate`: gains divided out, the centripetal and
-the known friction terms cancelled). On the nominal plant this is ``tvlqr`` itself, input for input.
+goal (the measured start and the goal mapped through the plant's known offset), ``compensate`` the
+system's (:attr:`~chainedform.systems.System.compensate`: gains divided out, the centripetal and the
+known friction terms cancelled). The goal is the target moved by the miss that the closed loop on the
+controller's plant predicts (:func:`model_ends`, the env's transition without noise): what the input
+cannot reach (the friction across the link, a dead zone) is aimed past. With a known delay the plan is
+that many samples shorter and the law acts on the state predicted through the inputs in flight
+(:class:`CompensatedTVLQR`). On the nominal plant this is ``tvlqr`` itself, input for input.
 
 * :class:`OracleTVLQRPolicy` (``tvlqr-oracle``) is given the episode's drawn perturbation (the
-  plant's true parameters, a drift's ``ρ(t)`` at each sample): the upper bound of model-based
-  control on the structured errors. It knows a delay, a dead zone or a dropout too, but has no use
-  for them (no predictor through the delay): there it is ``tvlqr``'s plan on the true parameters.
+  plant's true parameters, a drift's ``ρ(t)`` at each sample, a delay, a dead zone): the upper bound
+  of model-based control on these errors. A dropout and the noise it knows too but has no use for.
 * :class:`AdaptiveTVLQRPolicy` (``tvlqr-adaptive``) identifies the parameters online by recursive
   least squares (:mod:`chainedform.controllers.identification`) and, at each plan-step boundary
   ``k = jT/dt``, re-plans with the identified plant when it predicts the measured transitions better
   than the nominal model (by the identifier's ``margin``), re-linearising the TV-LQR about the new
-  plan (the plan of the whole episode from the measured start, followed from the current sample).
+  plan (the plan of the whole episode from the measured start, aimed from the current sample and
+  state, followed from the current sample).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Hashable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -51,12 +55,22 @@ current plan was built on: a static plant's estimate, settled, rebuilds nothing 
 class CompensatedTVLQR:
     """``u_k = clip(compensate(ū_k − G_k (x − x̄_k), x, plant_k))``, ``x = to_true(m_k, plant_k)`` (one episode).
 
+    With a known delay of ``d`` samples the input sent at ``k`` acts at ``k + d``: ``x`` is then the
+    state predicted there (:meth:`predicted`: the plant stepped from the measured one through the
+    ``d`` inputs in flight, each through the dead zone) and the plan's sample ``k`` is that of
+    ``k + d`` (the plan is ``d`` samples shorter, :func:`compensated_tvlqrs`). The controller keeps the
+    inputs it sent, so it must be asked in the order of the samples (:meth:`fresh`: one with none).
+
     Attributes:
         law: the TV-LQR in the true coordinates, unclipped (bounds ±inf).
         system: the system (its ``to_true`` and ``compensate``).
         plant_at: ``k -> plant`` of sample ``k``.
         low: the action's lower bound ``(2,)``.
         high: its upper bound.
+        delay: ``d``, the samples an input takes to act.
+        env: the env's parameters (the plant step and the dead zone of the prediction); needed with a delay.
+        dead_zone: the dead zone ``f`` of the prediction.
+        exact: the prediction steps the plant exactly (frictionless, as the env), else by RK4.
     """
 
     law: TVLQR
@@ -64,18 +78,53 @@ class CompensatedTVLQR:
     plant_at: Callable[[int], Any]
     low: tuple[float, float]
     high: tuple[float, float]
+    delay: int = 0
+    env: Any = None
+    dead_zone: float = 0.0
+    exact: bool = True
+    sent: dict[int, tuple[float, float]] = field(default_factory=dict, init=False, repr=False)
+
+    def fresh(self) -> CompensatedTVLQR:
+        """The same controller with no input in flight."""
+        return replace(self)
 
     def input_at(self, k: int, x: Sequence[float]) -> tuple[float, float]:
         """The held input at sample ``k`` for the measured state ``x`` (6 floats)."""
         if k >= self.law.n_samples:
             return (0.0, 0.0)
-        plant = self.plant_at(k)
+        d = self.delay
         sys = self.system
+        plant = self.plant_at(k)
         xt = tuple(sys.to_true(x, plant)) if sys.to_true is not None else tuple(x)
+        if d:
+            plant = self.plant_at(k + d)
+            xt = self.predicted(k, xt)
         b1, b2 = self.law.input_at(k, xt)
         u1, u2 = sys.compensate(b1, b2, xt, plant) if sys.compensate is not None else (b1, b2)
         (lo1, lo2), (hi1, hi2) = self.low, self.high
-        return (lo1 if u1 < lo1 else hi1 if u1 > hi1 else u1, lo2 if u2 < lo2 else hi2 if u2 > hi2 else u2)
+        u = (lo1 if u1 < lo1 else hi1 if u1 > hi1 else u1, lo2 if u2 < lo2 else hi2 if u2 > hi2 else u2)
+        if d:
+            self.sent[k] = u
+            self.sent.pop(k - d, None)
+        return u
+
+    def predicted(self, k: int, x: Sequence[float]) -> tuple[float, ...]:
+        """The true state at ``k + d`` from the true state ``x`` at ``k``, through the inputs sent since ``k − d``."""
+        from chainedform.envs.transition import dead_zoned
+
+        sys, p = self.system, self.env
+        plant = self.plant_at(k)
+        state: Sequence[float] = x
+        for i in range(k - self.delay, k):
+            u1, u2 = self.sent.get(i, (0.0, 0.0))
+            if self.dead_zone:
+                u1, u2 = dead_zoned(p, self.dead_zone, u1, u2)
+            now = self.plant_at(i + self.delay)
+            if now is not plant and sys.to_true is not None:
+                state = sys.to_true(sys.measure(state, plant), now)
+                plant = now
+            state = sys.plant_step(state, u1, u2, plant, self.exact, p.cfg.dt)
+        return tuple(map(float, state))
 
 
 def _plant_at(view: Any, pert: Perturbation) -> Callable[[int], Any]:
@@ -96,36 +145,166 @@ def _plant_at(view: Any, pert: Perturbation) -> Callable[[int], Any]:
     return at
 
 
+SHOOTING_ITERATIONS = 2
+"""At most this many corrections of a plan's goal by the model's predicted miss (:func:`compensated_tvlqrs`):
+one takes ``damping``'s oracle from 5e-7 to 2e-13, the second makes sure."""
+
+SHOOTING_TOLERANCE = 1e-12
+"""A predicted terminal miss below this (the largest position component) corrects nothing."""
+
+
 def compensated_tvlqrs(
-    views: list[Any], perts: list[Perturbation], starts: list[Any], Q: ArrayLike, R: ArrayLike, Qf: ArrayLike
+    views: list[Any],
+    perts: list[Perturbation],
+    starts: list[Any],
+    Q: ArrayLike,
+    R: ArrayLike,
+    Qf: ArrayLike,
+    now: list[tuple[int, Sequence[float]]] | None = None,
 ) -> list[CompensatedTVLQR]:
     """The controllers of ``views``' episodes on the plants of ``perts``, planned from the measured ``starts``.
 
     The plan runs from the true start (the measured one at rest, through the plant of sample 0) to the
-    true target (through the plant of the last sample), on the nominal model: in the true coordinates
-    the plant with the compensated input is the nominal model.
+    true goal (through the plant of the last sample), on the nominal model: in the true coordinates
+    the plant with the compensated input is the nominal model, up to what the input cannot reach
+    (the friction across the link, the centripetal term's variation within a sample, a delay, a dead
+    zone). So each controller is then run on the plant of ``perts`` (:func:`model_ends`) from ``now``
+    (sample ``k`` and the measured state there; None: the start at rest), and the goal moved by the
+    predicted terminal miss, up to :data:`SHOOTING_ITERATIONS` times: the plan is aimed so that the
+    closed loop on that plant ends at the target.
+    """
+    plant_fns = [_plant_at(v, p) for v, p in zip(views, perts, strict=True)]
+    targets = [np.array(v.target, dtype=float) for v in views]
+    goals = [t.copy() for t in targets]
+    at = now if now is not None else [(0, (*map(float, s), 0.0, 0.0, 0.0)) for s in starts]
+    rows = list(range(len(views)))
+    controllers = _compensated(views, plant_fns, perts, starts, goals, Q, R, Qf)
+    for _ in range(SHOOTING_ITERATIONS):
+        missed = []
+        ends = model_ends([views[j] for j in rows], [perts[j] for j in rows], [controllers[j] for j in rows],
+                          [at[j] for j in rows])  # fmt: skip
+        for j, end in zip(rows, ends, strict=True):
+            miss = end[:3] - targets[j]
+            if np.abs(miss).max() > SHOOTING_TOLERANCE:
+                goals[j] = goals[j] - miss
+                missed.append(j)
+        if not missed:
+            break
+        pick = [(views[j], plant_fns[j], perts[j], starts[j], goals[j]) for j in missed]
+        rebuilt = _compensated(*map(list, zip(*pick, strict=True)), Q, R, Qf)
+        for j, c in zip(missed, rebuilt, strict=True):
+            controllers[j] = c
+        rows = missed
+    return controllers
+
+
+def _compensated(
+    views: list[Any],
+    plant_fns: list[Callable[[int], Any]],
+    perts: list[Perturbation],
+    starts: list[Any],
+    goals: list[Any],
+    Q: ArrayLike,
+    R: ArrayLike,
+    Qf: ArrayLike,
+) -> list[CompensatedTVLQR]:
+    """The plans and TV-LQRs from the true starts to the true ``goals`` (positions at rest, measured).
+
+    With a delay of ``d`` samples the plan's five steps take ``(K − d) // 5`` samples each and the
+    TV-LQR ``K − d``: what is sent at ``k`` acts at ``k + d``, so the plant ends the plan by ``K``.
     """
     view = views[0]
     system, cfg = view.system, view.cfg
     K = cfg.n_samples
-    plant_fns = [_plant_at(v, p) for v, p in zip(views, perts, strict=True)]
+    low, high = tuple(cfg.action_low), tuple(cfg.action_high)
+    model = held_input_model(system.nominal_step)
 
     def true_point(p: Sequence[float], plant: Any) -> tuple[float, float, float]:
         x = (*map(float, p), 0.0, 0.0, 0.0)
         t = system.to_true(x, plant) if system.to_true is not None else x
         return (float(t[0]), float(t[1]), float(t[2]))
 
-    x0 = [true_point(s, f(0)) for s, f in zip(starts, plant_fns)]
-    goals = [true_point(v.target, f(K - 1)) for v, f in zip(views, plant_fns)]
-    experts = [system.expert(s, g, cfg.T, cfg.dt, view.params, True) for s, g in zip(x0, goals)]
-    model = held_input_model(system.nominal_step)
-    X0 = np.array([[*s, 0.0, 0.0, 0.0] for s in x0])
-    both = tvlqr_for(experts, X0, model, K, cfg.dt, Q, R, Qf, -math.inf, math.inf)
-    low, high = tuple(cfg.action_low), tuple(cfg.action_high)
-    return [
-        CompensatedTVLQR(TVLQR(both.x_ref[j], both.u_ref[j], both.gains[j], both.low, both.high), system, f, low, high)
-        for j, f in enumerate(plant_fns)
-    ]
+    by_delay: dict[int, list[int]] = {}
+    for j, q in enumerate(perts):
+        by_delay.setdefault(int(q.delay), []).append(j)
+    out: list[Any] = [None] * len(views)
+    for d, rows in by_delay.items():
+        T = cfg.T if not d else (K - d) // 5 * cfg.dt
+        x0 = [true_point(starts[j], plant_fns[j](0)) for j in rows]
+        ends = [true_point(goals[j], plant_fns[j](K - 1)) for j in rows]
+        experts = [system.expert(s, g, T, cfg.dt, view.params, True) for s, g in zip(x0, ends)]
+        X0 = np.array([[*s, 0.0, 0.0, 0.0] for s in x0])
+        both = tvlqr_for(experts, X0, model, K - d, cfg.dt, Q, R, Qf, -math.inf, math.inf)
+        for i, j in enumerate(rows):
+            law = TVLQR(both.x_ref[i], both.u_ref[i], both.gains[i], both.low, both.high)
+            exact = plant_fns[j](0).is_frictionless and not views[j].episode_scenario.family
+            out[j] = CompensatedTVLQR(
+                law, system, plant_fns[j], low, high, d, views[j].env_params, float(perts[j].deadzone), exact
+            )
+    return out
+
+
+def model_ends(
+    views: list[Any], perts: list[Perturbation], controllers: list[Any], now: list[tuple[int, Sequence[float]]]
+) -> NDArray[np.float64]:
+    """The measured states ``(n, 6)`` at the plan's end ``5T / dt`` when ``controllers`` drive the plants of ``perts``.
+
+    The env's own transition (:func:`~chainedform.envs.transition.actuate`,
+    :func:`~chainedform.envs.transition.advance`) without its noise or impulse: the plant a
+    model-based controller believes in, from ``now`` (sample ``k`` and the measured state there, 6
+    floats), the delay line empty. The episodes step as one batch per start sample and integrator
+    (the exact step on a frictionless plant, as the env's).
+    """
+    from chainedform.envs.transition import start_episode
+
+    p = views[0].env_params
+    models = [replace(q, actuator_noise=0.0, obs_noise=0.0, impulse_step=-1) for q in perts]
+    groups: dict[tuple[int, bool], list[int]] = {}
+    for j, (v, q) in enumerate(zip(views, models, strict=True)):
+        exact = p.system.make_plant(q, p.params).is_frictionless and not v.episode_scenario.family
+        groups.setdefault((int(now[j][0]), exact), []).append(j)
+    out = np.empty((len(views), 6))
+    for (k, exact), rows in groups.items():
+        pert = _stacked([models[j] for j in rows])
+        rho = pert.model_error + pert.drift * min(k / p.n_samples, 1.0)
+        plant = p.system.make_plant(replace(pert, model_error=rho), p.params)
+        target = np.array([views[j].target for j in rows]).T
+        s = start_episode(
+            p, views[rows[0]].episode_scenario, target, target, target, None, None, 0, pert, plant,
+            (exact, False, False, False),
+        )  # fmt: skip
+        m = np.array([now[j][1] for j in rows], dtype=float).T
+        x = np.array(p.system.to_true(m, plant) if p.system.to_true is not None else m, dtype=float)
+        out[rows] = _run_model(p, replace(s, x=x, k=np.full(len(rows), k)), [controllers[j] for j in rows], k)
+    return out
+
+
+def _run_model(p: Any, s: Any, controllers: list[Any], k: int) -> NDArray[np.float64]:
+    """Step the batch ``s`` from sample ``k`` to the plan's end ``5T / dt``, ``controllers`` acting on it."""
+    from chainedform.envs.transition import actuate, advance
+
+    system = p.system
+    laws = [c.fresh() if isinstance(c, CompensatedTVLQR) else c for c in controllers]  # their own inputs in flight
+    u = np.empty((2, len(laws)))
+    for i in range(k, p.n_samples):
+        m = np.array(system.measure(s.x, s.plant), dtype=float)
+        for c, law in enumerate(laws):
+            u[:, c] = law.input_at(i, m[:, c])
+        u1, u2 = u[0].copy(), u[1].copy()
+        if s.effects:
+            u1, u2, s = actuate(p, s, u1, u2)
+        x, k1 = advance(p, s, u1, u2, None)
+        s = replace(s, x=x, k=k1)
+    return np.array(system.measure(s.x, s.plant), dtype=float).T
+
+
+def _stacked(perts: list[Perturbation]) -> Perturbation:
+    """One batch perturbation of one-episode ones (arrays over the episodes, tuples of such)."""
+    values: dict[str, Any] = {}
+    for f in fields(Perturbation):
+        v = [getattr(q, f.name) for q in perts]
+        values[f.name] = tuple(np.array(c) for c in zip(*v)) if isinstance(v[0], tuple) else np.array(v)
+    return Perturbation(**values)
 
 
 class OracleTVLQRPolicy(TVLQRPolicy):
@@ -264,7 +443,8 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
         views = [self.views[i] for i in better]
         perts = [self.identified(i) for i in better]
         starts = [tuple(self._start_m[i]) for i in better]
-        for i, c in zip(better, compensated_tvlqrs(views, perts, starts, self.Q, self.R, self.Qf), strict=True):
+        now = [(v.sample_index, v.measured_state) for v in views]
+        for i, c in zip(better, compensated_tvlqrs(views, perts, starts, self.Q, self.R, self.Qf, now), strict=True):
             self._controllers[i] = c
             self._planned[i] = self._phi[i]
 
