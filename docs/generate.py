@@ -13,7 +13,8 @@ What it writes, into ``docs/_generated/`` (not committed: the build writes it ag
 - ``benchmark_<env>.md`` and ``benchmark_<env>.png``: the benchmark tables, by the very function that
   writes ``benchmark.md`` (:func:`chainedform.evaluation.report.markdown_table`), and the heat map;
 - ``headline.md``: the front page's table (also between README's markers);
-- ``tuned_tvlqr.md``, ``sweep_<name>.md``, ``arm.md``, ``paper.md``, ``shipped.md``: the other tables.
+- ``tuned_tvlqr.md``, ``sweep_<name>.md``, ``arm.md``, ``paper.md``, ``shipped.md``, ``oracle_gap.md``,
+  ``family_residual.md``: the other tables.
 
 Every number on those pages is read from ``results/reference/`` (see its README); none is typed.
 """
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import inspect
 import json
 import re
@@ -41,7 +43,16 @@ BEGIN = "<!-- headline table: written by python docs/generate.py from results/re
 END = "<!-- end of headline table -->"
 
 # the policies that need no learning: the strongest of them per scenario is the bar a learned policy meets
-MODEL_BASED = ("expert", "expert-theta", "replan", "tvlqr", "tvlqr-tuned", "tvlqr-observer", "tvlqr-kalman", "tvlqr-adaptive")
+MODEL_BASED = (
+    "expert",
+    "expert-theta",
+    "replan",
+    "tvlqr",
+    "tvlqr-tuned",
+    "tvlqr-observer",
+    "tvlqr-kalman",
+    "tvlqr-adaptive",
+)
 """The policies a learned result is held against: every model-based one that knows no more than the env
 measures (`tvlqr-oracle`, given the drawn parameters, is the bound, not a baseline)."""
 
@@ -297,6 +308,27 @@ def shipped_table() -> str:
     return "\n".join(rows) + "\n"
 
 
+def oracle_gap_table() -> str:
+    """The oracle gap per scenario and the shares closed, by the function that writes ``oracle_gap.md``."""
+    from chainedform.evaluation.oracle_gap import gap_table
+
+    record = _load("oracle_gap_manipulator/oracle_gap.json")
+    return (
+        f"{record['env']}, {record['episodes']} held-out episodes per cell (seeds {record['seed']}–"
+        f"{record['seed'] + record['episodes'] - 1}), from `results/reference/oracle_gap_manipulator/oracle_gap.json`:"
+        "\n\n" + nowrap(gap_table(record), "the oracle gap and the shares closed")
+    )
+
+
+def family_residual_table() -> str:
+    """The family residual's seeds beside every model-based policy, by the function that writes its table."""
+    spec = importlib.util.spec_from_file_location("family_residual", ROOT / "experiments" / "family_residual.py")
+    module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+    spec.loader.exec_module(module)  # type: ignore[union-attr]
+    cells, ratios = str(module.table(_load("family_residual/family_residual.json"))).split("\n\n")
+    return nowrap(cells + "\n", "medians [95 % CI] (success)") + "\n" + nowrap(ratios, "ratio to the best model-based")
+
+
 def speed_table() -> str:
     """The speed benchmarks' ratios (each to a reference measured in the same run)."""
     envs = _load("bench_envs.json")
@@ -355,6 +387,8 @@ def pages() -> dict[str, str]:
     out["paper.md"] = paper_table()
     out["shipped.md"] = shipped_table()
     out["speed.md"] = speed_table()
+    out["oracle_gap.md"] = oracle_gap_table()
+    out["family_residual.md"] = family_residual_table()
     return out
 
 

@@ -3,13 +3,14 @@
     python experiments/family_residual.py --runs runs/family/s0 runs/family/s1 runs/family/s2
         [--episodes 100] [--validation 30] [--out results/reference/family_residual]
 
-The runs are ``chainedform train --env Manipulator-v0 --scenario family --algo ppo --base tvlqr --config
-experiments/family.yaml --seed S --out runs/family/sS``. Each run's ``best_model.zip`` (selected on its
-validation episodes, seeds 5000 + j) and every model-based policy are scored on the same ``--episodes``
-held-out episodes (seeds 10000 + j) of ``family`` and of each member scenario alone (:data:`SCENARIOS`).
-The model-based policies are those of :data:`POLICIES`, and ``tvlqr`` with its weights chosen on
-``family``'s ``--validation`` episodes (``tvlqr-family``; ``tvlqr-tuned`` has weights per named scenario,
-none for ``family``, where it is ``tvlqr``). Per scenario and policy: the median terminal position error
+The runs are ``chainedform train --env Manipulator-v0 --scenario family --algo ars --base BASE --config
+experiments/family.yaml --seed S --out runs/family/sS`` (``experiments/family.yaml`` names the bases tried).
+Each run's ``best_model.zip`` (selected on its validation episodes, seeds 5000 + j) and every model-based
+policy are scored on the same ``--episodes`` held-out episodes (seeds 10000 + j) of ``family`` and of each
+member scenario alone (:data:`SCENARIOS`). The model-based policies are those of :data:`POLICIES`, and
+``tvlqr`` with its weights chosen on ``family``'s ``--validation`` episodes (``tvlqr-family``: on ``family``
+it is ``tvlqr-tuned``, whose weights for ``family`` these are; on a member it is the policy that knows
+only that the plant is one of the family). Per scenario and policy: the median terminal position error
 with its 95 % bootstrap interval and the success rate; per run, the ratio of the best non-oracle
 model-based policy's median to the run's (its 95 % interval) and whether the run's success rate is not
 below that policy's. The bar: ratio ≥ 2 with the interval above 1 and success not lower, on ``family``

@@ -91,7 +91,7 @@ def test_identifier_recovers_the_friction_without_a_bias_on_the_gains():
     """Noise-free on ``damping``: the friction's integral along the nominal motion leaves no gain error."""
     env = gym.make(MANIPULATOR, scenario="damping:0.1")
     obs, _ = env.reset(seed=0)
-    pol = AdaptiveTVLQRPolicy(env, margin=1e9)  # identify only
+    pol = AdaptiveTVLQRPolicy(env, forgetting=1.0, margin=1e9)  # identify only, from every sample
     for _ in range(499):
         obs, *_ = env.step(pol.predict(obs)[0])
     gamma1, gamma2, eta, viscous, coulomb = pol.parameters()

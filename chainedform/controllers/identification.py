@@ -64,11 +64,13 @@ class RLSSettings:
     ``forgetting`` and ``margin`` were chosen on validation episodes (seeds 5000 + j) of eight
     scenarios over the grid ``λ ∈ {0.99, 0.995, 0.999, 1}`` × ``μ ∈ {2, 4, 10}``
     (``experiments/tune_adaptive.py``, ``results/reference/tune_adaptive/tune_adaptive.json``): every
-    ``μ = 2`` made ``delay`` 16-37x worse than ``tvlqr`` (a fit that predicts a delayed plant a little
-    better than the nominal model, used); ``μ ≥ 4`` never worse; among those the scores differ by
-    5 % (``λ = 1, μ = 4`` best, by 0.1 % over ``μ = 10``). ``noise`` is the residual's standard
-    deviation on ``noisy`` (measurement noise 1e-3 on two velocities, actuator noise 0.15 m/s² over
-    0.01 s: about 2e-3), ``prior`` a parameter of order 1.
+    ``μ = 2`` made ``delay`` 18-35x worse than ``tvlqr`` (a fit that predicts a delayed plant a little
+    better than the nominal model, used); ``μ ≥ 4`` never worse; among those ``λ = 0.99, μ = 4`` scores
+    best (0.033, the geometric mean of the ratios to ``tvlqr``; ``λ = 1``: 0.047): forgetting the first
+    samples' estimate, fitted before every parameter was excited, takes ``mismatch`` from 4.7e-6 to
+    1.9e-7 of ``tvlqr``'s error. ``noise`` is the residual's standard deviation on ``noisy``
+    (measurement noise 1e-3 on two velocities, actuator noise 0.15 m/s² over 0.01 s: about 2e-3),
+    ``prior`` a parameter of order 1.
 
     Attributes:
         forgetting: ``λ`` in ``(0, 1]``: past samples weigh ``λ^age`` (``1 / (1 − λ)`` samples of memory).
@@ -78,7 +80,7 @@ class RLSSettings:
             error (forgotten as the estimate is) is below the nominal model's divided by this.
     """
 
-    forgetting: float = 1.0
+    forgetting: float = 0.99
     noise: float = 2e-3
     prior: float = 1.0
     margin: float = 4.0

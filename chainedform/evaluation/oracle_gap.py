@@ -60,31 +60,57 @@ def oracle_gap(errors: Mapping[str, Sequence[float]], seed: int = 0) -> dict[str
 
 
 def run_oracle_gap(
-    env_id: str, scenarios: Sequence[str], policies: Sequence[str], episodes: int = 100, seed: int = EVAL_SEED
+    env_id: str,
+    scenarios: Sequence[str],
+    policies: Sequence[str],
+    episodes: int = 100,
+    seed: int = EVAL_SEED,
+    residuals: Mapping[str, Sequence[str]] | None = None,
 ) -> dict[str, Any]:
-    """:func:`oracle_gap` of every scenario, on the benchmark's held-out episodes (episode ``j``: ``seed + j``)."""
+    """:func:`oracle_gap` of every scenario, on the benchmark's held-out episodes (episode ``j``: ``seed + j``).
+
+    Args:
+        env_id: the env.
+        scenarios: the scenarios.
+        policies: the policies whose share is reported on every scenario (:data:`BASE` and
+            :data:`ORACLE` are always run).
+        episodes: held-out episodes per cell.
+        seed: the first one's seed.
+        residuals: scenario -> the trained agents to score there (``residual:NAME`` specs); the one
+            with the lowest median is the scenario's ``best_residual``, its share reported too.
+    """
     pols = [BASE, ORACLE, *[p for p in policies if p not in (BASE, ORACLE)]]
     out: dict[str, Any] = {}
     for s in scenarios:
         errors = {}
-        for p in pols:
+        for p in [*pols, *(residuals or {}).get(s, ())]:
             eps = evaluate_episodes(env_id, p, s, episodes, seed, progress_bar=False)
             errors[p] = [e["terminal_position_error"] for e in eps]
-        out[s] = {"median": {p: float(np.median(v)) for p, v in errors.items()}, **oracle_gap(errors)}
-    return {"env": env_id, "seed": seed, "episodes": episodes, "results": out}
+        row = {"median": {p: float(np.median(v)) for p, v in errors.items()}, **oracle_gap(errors)}
+        trained = [p for p in errors if p not in pols]
+        row["best_residual"] = min(trained, key=lambda p: row["median"][p]) if trained else None
+        out[s] = row
+    return {"env": env_id, "seed": seed, "episodes": episodes, "policies": pols[2:], "results": out}
+
+
+def _share_cell(v: Mapping[str, Any] | None) -> str:
+    return "— (no gap)" if v is None else f"{v['share']:.2f} ({v['ci95'][0]:.2f}–{v['ci95'][1]:.2f})"
 
 
 def gap_table(result: Mapping[str, Any]) -> str:
     """The results of :func:`run_oracle_gap` as a Markdown table: ``κ`` and the shares, with intervals."""
-    rows = next(iter(result["results"].values()))
-    others = list(rows["share"])
+    rows = result["results"]
+    others = result.get("policies") or [p for p in next(iter(rows.values()))["share"] if not p.startswith("residual:")]
+    trained = any(r.get("best_residual") for r in rows.values())
     head = ["scenario", "κ = e(tvlqr)/e(oracle)", *[f"share closed: {p}" for p in others]]
+    head += ["share closed: best residual"] if trained else []
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for s, r in result["results"].items():
+    for s, r in rows.items():
         k = r["kappa"]
         cells = [s, f"{k['ratio']:.3g} ({k['ci95'][0]:.3g}–{k['ci95'][1]:.3g})"]
-        for p in others:
-            v = r["share"][p]
-            cells.append("— (no gap)" if v is None else f"{v['share']:.2f} ({v['ci95'][0]:.2f}–{v['ci95'][1]:.2f})")
+        cells += [_share_cell(r["share"][p]) for p in others]
+        if trained:
+            best = r.get("best_residual")
+            cells.append("—" if best is None else f"{_share_cell(r['share'][best])}: `{best.partition(':')[2]}`")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

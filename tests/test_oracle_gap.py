@@ -1,0 +1,39 @@
+"""The oracle gap and the shares of it closed (theory §8), against their closed forms."""
+
+import numpy as np
+import pytest
+
+from chainedform.evaluation.oracle_gap import gap_table, oracle_gap
+
+
+def test_share_is_the_log_ratio_of_the_gap_closed():
+    rng = np.random.default_rng(0)
+    spread = np.exp(rng.normal(0, 0.1, 200))
+    errors = {"tvlqr": 1.0 * spread, "tvlqr-oracle": 1e-2 * spread, "half": 1e-1 * spread, "worse": 10 * spread}
+    out = oracle_gap(errors)
+    assert out["kappa"]["ratio"] == pytest.approx(100, rel=1e-9)
+    assert out["share"]["half"]["share"] == pytest.approx(0.5, rel=1e-9)
+    assert out["share"]["worse"]["share"] == pytest.approx(-0.5, rel=1e-9)
+    lo, hi = out["share"]["half"]["ci95"]
+    assert lo < 0.5 < hi and hi - lo < 0.2
+
+
+def test_no_gap_leaves_the_share_undefined():
+    rng = np.random.default_rng(1)
+    e = np.exp(rng.normal(0, 1, 50))
+    out = oracle_gap({"tvlqr": e, "tvlqr-oracle": e * 1.001, "x": e / 2})
+    assert out["share"]["x"] is None
+
+
+def test_table_names_each_scenarios_best_residual():
+    def row(best):
+        share = {"tvlqr-adaptive": {"share": 0.9, "ci95": [0.8, 1.0]}}
+        if best:
+            share[best] = {"share": 0.25, "ci95": [0.1, 0.4]}
+        return {"kappa": {"ratio": 10.0, "ci95": [8.0, 12.0]}, "share": share, "best_residual": best}
+
+    result = {"policies": ["tvlqr-adaptive"], "results": {"mismatch": row("residual:agent-a"), "drift": row(None)}}
+    lines = gap_table(result).splitlines()
+    assert lines[0].endswith("share closed: tvlqr-adaptive | share closed: best residual |")
+    assert lines[2] == "| mismatch | 10 (8–12) | 0.90 (0.80–1.00) | 0.25 (0.10–0.40): `agent-a` |"
+    assert lines[3].endswith("| — |")
