@@ -435,6 +435,35 @@ def test_shipped_residual_over_tvlqr_beats_tvlqr(name):
     assert ratio["ratio"] >= 2.0 and ratio["ci95"][0] > 1.0, ratio
 
 
+@pytest.mark.shipped
+def test_shipped_family_residual_is_the_run_its_results_report():
+    """What it is, how it was made (three seeds' curves), and its held-out family episodes are the reported ones.
+
+    It does not meet the family bar (results/reference/family_residual): the test holds the shipped
+    agent to the numbers published for it, not to a bar it misses.
+    """
+    from pathlib import Path
+
+    from chainedform.agents.rl.models import agent_metadata, resolve_model
+
+    meta = agent_metadata(resolve_model("manipulator-family-ars-over-tvlqr"))
+    assert {k: meta[k] for k in ("env", "scenario", "algo", "kind", "base", "seed")} == {
+        "env": MANIPULATOR,
+        "scenario": "family",
+        "algo": "ars",
+        "kind": "residual",
+        "base": "tvlqr:Q=1.0:R=0.1:Qf=10000000.0",  # tvlqr-tuned's weights for family
+        "seed": 2,
+    }
+    assert "--config experiments/family.yaml" in meta["command"] and len(meta["learning_curves"]) == 3
+    report = json.loads(
+        (Path(__file__).parents[1] / "results/reference/family_residual/family_residual.json").read_text()
+    )
+    cell = report["scenarios"]["family"]["cells"]["over-tuned-s2"]
+    eps = evaluate_episodes(MANIPULATOR, "residual:manipulator-family-ars-over-tvlqr", "family", 100, progress_bar=False)
+    np.testing.assert_allclose([e["terminal_position_error"] for e in eps], cell["errors"], rtol=1e-9, atol=0)
+
+
 @pytest.mark.parametrize("kind", ["expert", "replan", "tvlqr"])
 def test_a_controller_is_reused_where_an_episode_starts_as_an_earlier_one(kind):
     from chainedform.agents.policies.baselines import ReplanPolicy, TVLQRPolicy

@@ -433,7 +433,8 @@ register_policy(
     PolicyKind(
         "tvlqr-oracle",
         "tvlqr and its plan on the episode's true plant (given the scenario's drawn parameters; theory §8): "
-        "planned in the true CoP's coordinates, gains, centripetal term and known friction compensated",
+        "planned in the true CoP's coordinates, gains, centripetal term and known friction compensated, aimed by "
+        "its closed loop on that plant, through a delay by a predictor",
         _adaptive("tvlqr-oracle", "OracleTVLQRPolicy"),
         vector=True,
         options=SETTINGS["tvlqr"],
@@ -444,8 +445,8 @@ register_policy(
     PolicyKind(
         "tvlqr-adaptive",
         "tvlqr re-planned at each step boundary on the plant identified online by recursive least squares "
-        "(CoP offset, input gains, viscous and Coulomb friction; theory §8); identifier settings forgetting "
-        "in (0, 1], noise, prior > 0, margin >= 1",
+        "(CoP offset, input gains, viscous and Coulomb friction; theory §8) and aimed by its closed loop on it; "
+        "identifier settings forgetting in (0, 1], noise, prior > 0, margin >= 1",
         _adaptive("tvlqr-adaptive", "AdaptiveTVLQRPolicy"),
         vector=True,
         options=("forgetting", "noise", "prior", "margin", "Q", "R", "Qf"),
