@@ -316,8 +316,8 @@ def oracle_gap_table() -> str:
     return (
         f"{record['env']}, {record['episodes']} held-out episodes per cell (seeds {record['seed']}–"
         f"{record['seed'] + record['episodes'] - 1}), from `results/reference/oracle_gap_manipulator/oracle_gap.json`:"
-        "\n\n" + nowrap(gap_table(record), "the oracle gap and the shares closed")
-    )
+        "\n\n" + gap_table(record)
+    )  # five columns: they fit the page when their cells wrap
 
 
 def family_residual_table() -> str:
