@@ -12,6 +12,7 @@ What it writes, into ``docs/_generated/`` (not committed: the build writes it ag
 - ``scenarios.md``: the scenario registry, one row per scenario;
 - ``benchmark_<env>.md`` and ``benchmark_<env>.png``: the benchmark tables, by the very function that
   writes ``benchmark.md`` (:func:`chainedform.evaluation.report.markdown_table`), and the heat map;
+- ``family_curves.png``: the family residuals' validation curves;
 - ``headline.md``: the front page's table (also between README's markers);
 - ``tuned_tvlqr.md``, ``sweep_<name>.md``, ``arm.md``, ``paper.md``, ``shipped.md``, ``oracle_gap.md``,
   ``family_residual.md``: the other tables.
@@ -320,12 +321,17 @@ def oracle_gap_table() -> str:
     )  # five columns: they fit the page when their cells wrap
 
 
-def family_residual_table() -> str:
-    """The family residual's seeds beside every model-based policy, by the function that writes its table."""
+def _family_residual() -> Any:
+    """``experiments/family_residual.py`` as a module (its table and its figure)."""
     spec = importlib.util.spec_from_file_location("family_residual", ROOT / "experiments" / "family_residual.py")
     module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
     spec.loader.exec_module(module)  # type: ignore[union-attr]
-    cells, ratios = str(module.table(_load("family_residual/family_residual.json"))).split("\n\n")
+    return module
+
+
+def family_residual_table() -> str:
+    """The family residual's seeds beside every model-based policy, by the function that writes its table."""
+    cells, ratios = str(_family_residual().table(_load("family_residual/family_residual.json"))).split("\n\n")
     return nowrap(cells + "\n", "medians [95 % CI] (success)") + "\n" + nowrap(ratios, "ratio to the best model-based")
 
 
@@ -398,6 +404,7 @@ def figures(out: Path) -> None:
 
     for env in ("manipulator", "chained"):
         plot_benchmark(_load(f"benchmark_{env}/benchmark.json"), out / f"benchmark_{env}.png")
+    _family_residual().plot_curves(_load("family_residual/family_residual.json"), out / "family_curves.png")
 
 
 def _write_if_changed(path: Path, text: str) -> None:

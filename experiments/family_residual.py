@@ -14,8 +14,8 @@ only that the plant is one of the family). Per scenario and policy: the median t
 with its 95 % bootstrap interval and the success rate; per run, the ratio of the best non-oracle
 model-based policy's median to the run's (its 95 % interval) and whether the run's success rate is not
 below that policy's. The bar: ratio ≥ 2 with the interval above 1 and success not lower, on ``family``
-and on one of ``delay``, ``deadzone``, ``drift``, for every run. Writes ``family_residual.json`` and
-``family_residual.md`` into ``--out``.
+and on one of ``delay``, ``deadzone``, ``drift``, for every run. Writes ``family_residual.json``,
+``family_residual.md`` and ``family_curves.png`` (every run's validation curve) into ``--out``.
 """
 
 from __future__ import annotations
@@ -117,15 +117,44 @@ def table(result: dict[str, Any]) -> str:
             mark = "**" if p == r["best_model_based"] else ""
             row.append(f"{mark}{c['median']:.3g}{mark} [{lo:.3g}, {hi:.3g}] ({100 * c['success_rate']:.0f} %)")
         lines.append("| " + " | ".join(row) + " |")
-    lines += ["", "| scenario | best model-based | " + " | ".join(f"ratio, {r}" for r in runs) + " |"]
-    lines.append("|" + "---|" * (2 + len(runs)))
+    head = "| scenario | best model-based | oracle gap left | " + " | ".join(f"ratio, {r}" for r in runs) + " |"
+    lines += ["", head, "|" + "---|" * (3 + len(runs))]
     for s, r in result["scenarios"].items():
         ratios = [
-            f"{v['ratio']:.2f} [{v['ci95'][0]:.2f}, {v['ci95'][1]:.2f}]{' ✓' if v['meets_bar'] else ''}"
+            f"{v['ratio']:.2g} [{v['ci95'][0]:.2g}, {v['ci95'][1]:.2g}]{' ✓' if v['meets_bar'] else ''}"
             for v in r["runs"].values()
         ]
-        lines.append(f"| `{s}` | `{r['best_model_based']}` | " + " | ".join(ratios) + " |")
+        g = r["oracle_gap_left"]
+        gap = f"{g['ratio']:.3g}× [{g['ci95'][0]:.3g}, {g['ci95'][1]:.3g}]"
+        lines.append(f"| `{s}` | `{r['best_model_based']}` | {gap} | " + " | ".join(ratios) + " |")
     return "\n".join(lines) + "\n"
+
+
+def plot_curves(result: dict[str, Any], path: Path) -> None:
+    """Each run's validation curve: mean return and success rate against the steps (step 0: its base)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ret, succ) = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
+    colours: dict[str, Any] = {}
+    for name, run in result["runs"].items():
+        group = name.rsplit("-s", 1)[0]
+        colour = colours.setdefault(group, f"C{len(colours)}")
+        label = group if sum(n.startswith(group) for n in result["runs"]) and name.endswith("s0") else None
+        steps = np.array(run["timesteps"]) / 1e6
+        ret.plot(steps, run["mean_return"], color=colour, marker="o", ms=3, label=label)
+        if run["success_rate"] is not None:
+            succ.plot(steps, np.array(run["success_rate"]) * 100, color=colour, marker="o", ms=3, label=label)
+    ret.set(xlabel="training steps [millions]", ylabel="validation return (mean)", title="return (step 0: the base)")
+    succ.set(xlabel="training steps [millions]", ylabel="validation success [%]", title="success rate")
+    for ax in (ret, succ):
+        ax.grid(alpha=0.3)
+    ret.legend(title="residual", fontsize=8)
+    fig.suptitle("ARS residuals on family: validation curves of every training seed", fontsize=10)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def main() -> None:
@@ -172,6 +201,9 @@ def main() -> None:
         tmp = a.out / (name + ".tmp")
         tmp.write_text(text)
         tmp.replace(a.out / name)
+    tmp_png = a.out / "family_curves.tmp.png"
+    plot_curves(result, tmp_png)
+    tmp_png.replace(a.out / "family_curves.png")
     print(table(result))
 
 

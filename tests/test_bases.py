@@ -460,7 +460,9 @@ def test_shipped_family_residual_is_the_run_its_results_report():
         (Path(__file__).parents[1] / "results/reference/family_residual/family_residual.json").read_text()
     )
     cell = report["scenarios"]["family"]["cells"]["over-tuned-s2"]
-    eps = evaluate_episodes(MANIPULATOR, "residual:manipulator-family-ars-over-tvlqr", "family", 100, progress_bar=False)
+    eps = evaluate_episodes(
+        MANIPULATOR, "residual:manipulator-family-ars-over-tvlqr", "family", 100, progress_bar=False
+    )
     np.testing.assert_allclose([e["terminal_position_error"] for e in eps], cell["errors"], rtol=1e-9, atol=0)
 
 
