@@ -686,6 +686,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         # KeyboardInterrupt; a sweep's Ray Tune stops its trials and keeps its state), every writer's
         # cleanup runs, and the message says what was kept
         terminated.append(signum)
+        if signal.getsignal(signal.SIGINT) in (signal.SIG_IGN, signal.SIG_DFL, None):
+            # started with Ctrl-C ignored (nohup, a background job of a script): no handler would see it
+            raise KeyboardInterrupt
         signal.raise_signal(signal.SIGINT)
 
     previous = _handle(signal.SIGTERM, on_sigterm)

@@ -388,8 +388,12 @@ def _benchmark_args(out, *extra):
     ]
 
 
-def _holding(out, *extra):
-    """A real ``chainedform benchmark`` process that holds ``out`` (its episodes never end), started and holding."""
+def _holding(out, *extra, ignore_sigint=False):
+    """A real ``chainedform benchmark`` process that holds ``out`` (its episodes never end), started and holding.
+
+    With ``ignore_sigint`` it starts with Ctrl-C ignored, as a command under ``nohup`` or in a script's
+    background job does.
+    """
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(
         [sys.executable, "-c", textwrap.dedent(_HOLD), *_benchmark_args(out, *extra)],
@@ -398,6 +402,7 @@ def _holding(out, *extra):
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        preexec_fn=(lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if ignore_sigint else None,
     )
     assert proc.stdout.readline().strip() == "holding", proc.stderr.read()
     return proc
@@ -421,9 +426,10 @@ def test_a_command_killed_holding_its_folder_blocks_no_one(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == sorted(report.BENCHMARK_FILES)
 
 
-def test_sigterm_is_one_line_and_exit_143(tmp_path):
+@pytest.mark.parametrize("ignore_sigint", [False, True])
+def test_sigterm_is_one_line_and_exit_143(tmp_path, ignore_sigint):
     out = tmp_path / "bench"
-    proc = _holding(out)
+    proc = _holding(out, ignore_sigint=ignore_sigint)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     lines = [line for line in err.splitlines() if line.strip()]
