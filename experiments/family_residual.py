@@ -140,9 +140,9 @@ def plot_curves(result: dict[str, Any], path: Path) -> None:
     fig, (ret, succ) = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
     colours: dict[str, Any] = {}
     for name, run in result["runs"].items():
-        group = name.rsplit("-s", 1)[0]
+        group = name.rsplit("-s", 1)[0]  # a run's seeds share a colour, and one label
+        label = group if group not in colours else None
         colour = colours.setdefault(group, f"C{len(colours)}")
-        label = group if sum(n.startswith(group) for n in result["runs"]) and name.endswith("s0") else None
         steps = np.array(run["timesteps"]) / 1e6
         ret.plot(steps, run["mean_return"], color=colour, marker="o", ms=3, label=label)
         if run["success_rate"] is not None:

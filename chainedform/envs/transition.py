@@ -61,8 +61,11 @@ __all__ = [
     "actuate",
     "advance",
     "clip_action",
+    "carried",
     "clip_actions",
     "dead_zoned",
+    "drifted",
+    "exact_step",
     "last_observation",
     "observe",
     "start_episode",
@@ -286,10 +289,7 @@ def start_episode(
         goal_obs = (*target, *nominal)
     if flags is None:
         impulse = bool((pert.impulse_step >= 0).any()) if batch else pert.impulse_step >= 0
-        # a family's members step by RK4 alike, frictionless or not: one integrator over the family, as
-        # its vector env steps every sub-env by one
-        exact = plant.is_frictionless and not scenario.family
-        flags = (exact, nonzero(pert.actuator_noise), nonzero(pert.obs_noise), impulse)
+        flags = (exact_step(plant, scenario), nonzero(pert.actuator_noise), nonzero(pert.obs_noise), impulse)
     n_lag = 2 * scenario.max_delay
     lag = None if not n_lag else np.zeros((n_lag, x.shape[1])) if batch else (0.0,) * n_lag
     effects = lag is not None or nonzero(pert.deadzone) or nonzero(pert.drift)
@@ -336,16 +336,34 @@ def actuate(p: EnvParams, s: EpisodeState, u1: Any, u2: Any) -> tuple[Any, Any, 
     if nonzero(pert.deadzone):
         u1, u2 = dead_zoned(p, pert.deadzone, u1, u2)
     if nonzero(pert.drift):
-        t = np.minimum(s.k / p.n_samples, 1.0) if batch else min(s.k / p.n_samples, 1.0)
-        plant = p.system.make_plant(replace(pert, model_error=pert.model_error + pert.drift * t), p.params)
-        if p.system.to_true is not None:
-            x = p.system.to_true(p.system.measure(x, s.plant), plant)
-            x = np.array(x, dtype=np.float64) if batch else list(x)
+        plant = p.system.make_plant(drifted(pert, s.k, p.n_samples), p.params)
+        x = carried(p.system, x, s.plant, plant)
+        x = np.array(x, dtype=np.float64) if batch else list(x)
     state = EpisodeState(
         x, s.k, s.phi, s.target, s.nominal, s.measurement, s.measured, pert, plant, s.scenario, s.episode_id,
         s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs, lag, s.effects, s.dropout,
     )  # fmt: skip
     return u1, u2, state
+
+
+def exact_step(plant: Any, scenario: Scenario) -> bool:
+    """Whether the plant steps exactly under the hold (frictionless), else by RK4.
+
+    A family's members step by RK4 alike, frictionless or not: one integrator over the family, as its
+    vector env steps every sub-env by one.
+    """
+    return bool(plant.is_frictionless and not scenario.family)
+
+
+def drifted(pert: Perturbation, k: Any, n_samples: int) -> Perturbation:
+    """The perturbation of sample ``k`` under a drift: ``ρ_k = ρ_0 + R min(k / K, 1)`` (``k`` an int or an array)."""
+    t = np.minimum(k / n_samples, 1.0) if isinstance(k, np.ndarray) else min(k / n_samples, 1.0)
+    return replace(pert, model_error=pert.model_error + pert.drift * t)
+
+
+def carried(system: System, x: Any, old: Any, new: Any) -> Any:
+    """The plant state ``x`` of plant ``old`` re-expressed for plant ``new``, the measured point held still."""
+    return x if system.to_true is None or new is old else system.to_true(system.measure(x, old), new)
 
 
 def dead_zoned(p: EnvParams, f: Any, u1: Any, u2: Any) -> tuple[Any, Any]:

@@ -37,6 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 from chainedform.agents.policies.baselines import ObservedTVLQRPolicy, TVLQRPolicy, measured_start
 from chainedform.controllers.identification import N_PARAMS, check_rls_settings, regressor, rls_update
 from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
+from chainedform.envs.transition import actuate, advance, carried, dead_zoned, drifted, exact_step, start_episode
 from chainedform.scenarios import Perturbation
 from chainedform.types import SampledController
 
@@ -110,8 +111,6 @@ class CompensatedTVLQR:
 
     def predicted(self, k: int, x: Sequence[float]) -> tuple[float, ...]:
         """The true state at ``k + d`` from the true state ``x`` at ``k``, through the inputs sent since ``k − d``."""
-        from chainedform.envs.transition import dead_zoned
-
         sys, p = self.system, self.env
         plant = self.plant_at(k)
         state: Sequence[float] = x
@@ -120,9 +119,7 @@ class CompensatedTVLQR:
             if self.dead_zone:
                 u1, u2 = dead_zoned(p, self.dead_zone, u1, u2)
             now = self.plant_at(i + self.delay)
-            if now is not plant and sys.to_true is not None:
-                state = sys.to_true(sys.measure(state, plant), now)
-                plant = now
+            state, plant = carried(sys, state, plant, now), now
             state = sys.plant_step(state, u1, u2, plant, self.exact, p.cfg.dt)
         return tuple(map(float, state))
 
@@ -138,8 +135,7 @@ def _plant_at(view: Any, pert: Perturbation) -> Callable[[int], Any]:
 
     def at(k: int) -> Any:
         if k not in cache:
-            rho = pert.model_error + pert.drift * min(k / K, 1.0)
-            cache[k] = system.make_plant(replace(pert, model_error=rho), params)
+            cache[k] = system.make_plant(drifted(pert, k, K), params)
         return cache[k]
 
     return at
@@ -179,22 +175,21 @@ def compensated_tvlqrs(
     at = now if now is not None else [(0, (*map(float, s), 0.0, 0.0, 0.0)) for s in starts]
     rows = list(range(len(views)))
     controllers = _compensated(views, plant_fns, perts, starts, goals, Q, R, Qf)
+
+    def pick(items: list[Any]) -> list[Any]:
+        return [items[j] for j in rows]
+
     for _ in range(SHOOTING_ITERATIONS):
-        missed = []
-        ends = model_ends([views[j] for j in rows], [perts[j] for j in rows], [controllers[j] for j in rows],
-                          [at[j] for j in rows])  # fmt: skip
-        for j, end in zip(rows, ends, strict=True):
-            miss = end[:3] - targets[j]
-            if np.abs(miss).max() > SHOOTING_TOLERANCE:
-                goals[j] = goals[j] - miss
-                missed.append(j)
-        if not missed:
+        ends = model_ends(pick(views), pick(perts), pick(controllers), pick(at))
+        misses = {j: end[:3] - targets[j] for j, end in zip(rows, ends, strict=True)}
+        rows = [j for j, miss in misses.items() if np.abs(miss).max() > SHOOTING_TOLERANCE]
+        if not rows:
             break
-        pick = [(views[j], plant_fns[j], perts[j], starts[j], goals[j]) for j in missed]
-        rebuilt = _compensated(*map(list, zip(*pick, strict=True)), Q, R, Qf)
-        for j, c in zip(missed, rebuilt, strict=True):
+        for j in rows:
+            goals[j] = goals[j] - misses[j]
+        rebuilt = _compensated(pick(views), pick(plant_fns), pick(perts), pick(starts), pick(goals), Q, R, Qf)
+        for j, c in zip(rows, rebuilt, strict=True):
             controllers[j] = c
-        rows = missed
     return controllers
 
 
@@ -237,7 +232,7 @@ def _compensated(
         both = tvlqr_for(experts, X0, model, K - d, cfg.dt, Q, R, Qf, -math.inf, math.inf)
         for i, j in enumerate(rows):
             law = TVLQR(both.x_ref[i], both.u_ref[i], both.gains[i], both.low, both.high)
-            exact = plant_fns[j](0).is_frictionless and not views[j].episode_scenario.family
+            exact = exact_step(plant_fns[j](0), views[j].episode_scenario)
             out[j] = CompensatedTVLQR(
                 law, system, plant_fns[j], low, high, d, views[j].env_params, float(perts[j].deadzone), exact
             )
@@ -255,19 +250,16 @@ def model_ends(
     floats), the delay line empty. The episodes step as one batch per start sample and integrator
     (the exact step on a frictionless plant, as the env's).
     """
-    from chainedform.envs.transition import start_episode
-
     p = views[0].env_params
     models = [replace(q, actuator_noise=0.0, obs_noise=0.0, impulse_step=-1) for q in perts]
     groups: dict[tuple[int, bool], list[int]] = {}
     for j, (v, q) in enumerate(zip(views, models, strict=True)):
-        exact = p.system.make_plant(q, p.params).is_frictionless and not v.episode_scenario.family
+        exact = exact_step(p.system.make_plant(q, p.params), v.episode_scenario)
         groups.setdefault((int(now[j][0]), exact), []).append(j)
     out = np.empty((len(views), 6))
     for (k, exact), rows in groups.items():
         pert = _stacked([models[j] for j in rows])
-        rho = pert.model_error + pert.drift * min(k / p.n_samples, 1.0)
-        plant = p.system.make_plant(replace(pert, model_error=rho), p.params)
+        plant = p.system.make_plant(drifted(pert, k, p.n_samples), p.params)
         target = np.array([views[j].target for j in rows]).T
         s = start_episode(
             p, views[rows[0]].episode_scenario, target, target, target, None, None, 0, pert, plant,
@@ -281,8 +273,6 @@ def model_ends(
 
 def _run_model(p: Any, s: Any, controllers: list[Any], k: int) -> NDArray[np.float64]:
     """Step the batch ``s`` from sample ``k`` to the plan's end ``5T / dt``, ``controllers`` acting on it."""
-    from chainedform.envs.transition import actuate, advance
-
     system = p.system
     laws = [c.fresh() if isinstance(c, CompensatedTVLQR) else c for c in controllers]  # their own inputs in flight
     u = np.empty((2, len(laws)))

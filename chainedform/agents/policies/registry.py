@@ -11,6 +11,7 @@ list. A new kind is one :func:`register_policy` call.
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -280,13 +281,15 @@ def _lqr_reference(controller: Any, system: Any, params: Any) -> NDArray[np.floa
     return np.asarray(system.to_chained(controller.x_ref, params), dtype=np.float64)
 
 
-def _with_settings(kind: str, policy: str) -> Callable[[Any, str | None], Runner]:
-    """A kind's builder whose settings are its policy class's keyword arguments (``agents.baselines``)."""
+def _with_settings(kind: str, policy: str, module: str = "baselines") -> Callable[[Any, str | None], Runner]:
+    """A kind's builder whose settings are the keyword arguments of ``chainedform.agents.policies.<module>.<policy>``.
+
+    The module is imported when the kind is first built.
+    """
 
     def build(env: Any, arg: str | None) -> Runner:
-        import chainedform.agents.policies.baselines as baselines
-
-        pol = getattr(baselines, policy)(env, **parse_settings(POLICIES[kind], arg))
+        cls = getattr(importlib.import_module(f"chainedform.agents.policies.{module}"), policy)
+        pol = cls(env, **parse_settings(POLICIES[kind], arg))
         return Runner(env, lambda o: pol.predict(o)[0], "")
 
     return build
@@ -410,18 +413,6 @@ register_policy(
 )
 
 
-def _adaptive(kind: str, policy: str) -> Callable[[Any, str | None], Runner]:
-    """A builder of a policy of :mod:`chainedform.agents.policies.adaptive` with its settings."""
-
-    def build(env: Any, arg: str | None) -> Runner:
-        from chainedform.agents.policies import adaptive
-
-        pol = getattr(adaptive, policy)(env, **parse_settings(POLICIES[kind], arg))
-        return Runner(env, lambda o: pol.predict(o)[0], "")
-
-    return build
-
-
 def _check_adaptive(settings: dict[str, float]) -> None:
     from chainedform.controllers.identification import check_rls_settings
 
@@ -435,7 +426,7 @@ register_policy(
         "tvlqr and its plan on the episode's true plant (given the scenario's drawn parameters; theory §8): "
         "planned in the true CoP's coordinates, gains, centripetal term and known friction compensated, aimed by "
         "its closed loop on that plant, through a delay by a predictor",
-        _adaptive("tvlqr-oracle", "OracleTVLQRPolicy"),
+        _with_settings("tvlqr-oracle", "OracleTVLQRPolicy", "adaptive"),
         vector=True,
         options=SETTINGS["tvlqr"],
         check=_check_tvlqr,
@@ -447,7 +438,7 @@ register_policy(
         "tvlqr re-planned at each step boundary on the plant identified online by recursive least squares "
         "(CoP offset, input gains, viscous and Coulomb friction; theory §8) and aimed by its closed loop on it; "
         "identifier settings forgetting in (0, 1], noise, prior > 0, margin >= 1",
-        _adaptive("tvlqr-adaptive", "AdaptiveTVLQRPolicy"),
+        _with_settings("tvlqr-adaptive", "AdaptiveTVLQRPolicy", "adaptive"),
         vector=True,
         options=("forgetting", "noise", "prior", "margin", "Q", "R", "Qf"),
         check=_check_adaptive,
