@@ -52,9 +52,11 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, _error_line(message))
 
 
+DEFAULT_ENV = "chainedform/Manipulator-v1"
 ENV_HELP = (
-    "chainedform/Manipulator-v0, chainedform/ChainedForm-v0 or chainedform/Arm3Link-v0 (the full arm, "
-    "the arm extra); the chainedform/ prefix may be left out"
+    "chainedform/Manipulator-v1 (the default), chainedform/ChainedForm-v1 or chainedform/Arm3Link-v1 (the full "
+    "arm, the arm extra): starts, targets and scenario magnitudes drawn per episode; their -v0 ids are the "
+    "paper's start and target and the 0.2.0 benchmark's fixed magnitudes; the chainedform/ prefix may be left out"
 )
 
 
@@ -276,7 +278,7 @@ def _add_evaluate(subparsers: Any) -> None:
         "(evaluation seeds start at 10000, disjoint from training seeds [0, 5000) and validation "
         f"seeds 5000 + j). Policies: {_policy_kinds()} (NAME: a shipped agent in chainedform/pretrained).",
     )
-    p.add_argument("--env", required=True, metavar="ID", help=ENV_HELP)
+    p.add_argument("--env", default=DEFAULT_ENV, metavar="ID", help=ENV_HELP)
     p.add_argument(
         "--policy",
         required=True,
@@ -347,7 +349,7 @@ def _add_train(subparsers: Any) -> None:
         "chainedform/configs/<env>.yaml, overridden by --config. Writes model.zip, model.json (metadata), "
         "best_model.zip, evaluations.npz and checkpoint/ into --out. Training seeds are in [0, 5000).",
     )
-    p.add_argument("--env", required=True, metavar="ID", help=ENV_HELP)
+    p.add_argument("--env", default=DEFAULT_ENV, metavar="ID", help=ENV_HELP)
     p.add_argument("--scenario", required=True, metavar="NAME", help="perturbation scenario to train on")
     p.add_argument("--algo", required=True, choices=algo_names(), type=str.lower)
     p.add_argument("--timesteps", type=int, metavar="N", help="budget in env steps (default: the config's n_timesteps)")
@@ -432,7 +434,7 @@ def _add_compare(subparsers: Any) -> None:
         "(one episode overlaid with the expert's) and learning_curves.png (from the runs' "
         "evaluations.npz, when available) into --out.",
     )
-    p.add_argument("--env", required=True, metavar="ID")
+    p.add_argument("--env", default=DEFAULT_ENV, metavar="ID", help=ENV_HELP)
     p.add_argument("--scenario", required=True, metavar="NAME")
     p.add_argument(
         "--policies", required=True, metavar="SPEC,SPEC,...", help=f"comma-separated policies: {_policy_kinds()}"
@@ -484,7 +486,7 @@ def _add_benchmark(subparsers: Any) -> None:
         "max, 95 %% bootstrap intervals of the median and the IQM, success rate, effort. Defaults: "
         f"policies {','.join(model_free_policies())}; scenarios: every scenario and {COMPOSED}.",
     )
-    p.add_argument("--env", required=True, metavar="ID", help=ENV_HELP)
+    p.add_argument("--env", default=DEFAULT_ENV, metavar="ID", help=ENV_HELP)
     p.add_argument("--policies", metavar="P,...", help="policy specs, comma-separated")
     p.add_argument("--scenarios", metavar="S,...", help="scenario names, comma-separated")
     p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes per cell (default 100)")

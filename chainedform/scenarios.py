@@ -11,6 +11,12 @@ of the plant's equations (theory §8): ``delay`` (the input acts ``d`` samples l
 the episode) and ``dropout`` (a measurement repeats the previous one). ``family`` draws, per
 episode, a random member: a random subset of mismatch, damping, actuator error, delay, dead zone
 and drift with random magnitudes (:func:`family_member`), which is itself a scenario string.
+
+Two versions of the registry, one per version of the env ids: ``-v0`` (:data:`SCENARIOS`, the
+0.2.0 benchmark, each magnitude fixed) and ``-v1`` (:data:`SCENARIOS_V1`), in which ``damping``,
+``delay``, ``deadzone``, ``drift`` and ``dropout`` draw their magnitudes per episode from the stated
+ranges of :data:`V1_RANGES` (each containing the ``-v0`` value). ``name:value`` is the same plant in
+both versions.
 """
 
 from __future__ import annotations
@@ -26,15 +32,23 @@ import numpy as np
 __all__ = [
     "FAMILY_DRAWS",
     "FAMILY_RANGES",
+    "MAGNITUDE_DRAWS",
     "SCENARIOS",
+    "SCENARIOS_V1",
+    "VERSIONS",
+    "V1_RANGES",
     "Perturbation",
     "Scenario",
     "describe_scenarios",
     "family_member",
     "get_scenario",
+    "scenario_registry",
 ]
 
 Range = tuple[float, float]
+
+VERSIONS = (0, 1)
+"""The scenario registries' versions, one per version of the env ids (``-v0``, ``-v1``)."""
 
 DRAW_UNIFORMS, DRAW_NORMALS = 5, 6
 """How many uniforms, then standard normals, :meth:`Scenario.draw` takes from the generator."""
@@ -106,6 +120,11 @@ class Perturbation:
 class Scenario:
     """Magnitudes of the perturbations; ranges ``(low, high)`` are drawn uniformly per episode.
 
+    A range whose ends are equal is a fixed magnitude (a number given for a range field is read as
+    that). The ranges of ``viscous``, ``coulomb``, ``delay``, ``deadzone``, ``drift`` and ``dropout``
+    draw one uniform each per episode (:data:`MAGNITUDE_DRAWS`, after the others) only when one of them
+    is a true range (:attr:`draws_magnitudes`): a scenario of fixed magnitudes draws what it drew in 0.2.0.
+
     Attributes:
         name: the registry name (as given, parameter and composition included).
         description: one line.
@@ -113,18 +132,19 @@ class Scenario:
         start_noise: std [m or rad] of a Gaussian offset of the plant's start positions.
         model_error: range of ρ (relative error of the true ``L_CoP``, or of the input gains on
             the chained form).
-        viscous: viscous damping [1/s].
-        coulomb: Coulomb friction [m/s² or rad/s²].
+        viscous: range of the viscous damping [1/s].
+        coulomb: range of the Coulomb friction [m/s² or rad/s²].
         gain_error: range of the relative actuator gain error, drawn per input.
         actuator_noise: std of additive actuator noise, as a fraction of the action bound.
         obs_noise: std of measurement noise on positions and velocities.
         impulse: magnitude of one velocity impulse at a uniform time in ``[T, 4T)``.
-        delay: input delay [samples], a whole number.
-        deadzone: dead zone of each input, as a fraction of its bound, in ``[0, 1)``.
-        drift: change of ρ over ``5T`` (relative, in ``(−1, 1)``).
-        dropout: probability that a measurement repeats the previous one, in ``[0, 1)``.
+        delay: range of the input delay [samples], whole numbers, both ends included.
+        deadzone: range of the dead zone of each input, as a fraction of its bound, in ``[0, 1)``.
+        drift: range of the change of ρ over ``5T`` (relative, in ``(−1, 1)``).
+        dropout: range of the probability that a measurement repeats the previous one, in ``[0, 1)``.
         family: each episode draws its own member (:data:`FAMILY_RANGES`).
         main: the field that ``name:value`` fixes.
+        version: the registry it was parsed from (0: ``-v0``'s :data:`SCENARIOS`, 1: :data:`SCENARIOS_V1`).
     """
 
     name: str
@@ -132,45 +152,63 @@ class Scenario:
     theta_error: Range = (0.0, 0.0)
     start_noise: float = 0.0
     model_error: Range = (0.0, 0.0)
-    viscous: float = 0.0
-    coulomb: float = 0.0
+    viscous: Range = (0.0, 0.0)
+    coulomb: Range = (0.0, 0.0)
     gain_error: Range = (0.0, 0.0)
     actuator_noise: float = 0.0
     obs_noise: float = 0.0
     impulse: float = 0.0
-    delay: int = 0
-    deadzone: float = 0.0
-    drift: float = 0.0
-    dropout: float = 0.0
+    delay: tuple[int, int] = (0, 0)
+    deadzone: Range = (0.0, 0.0)
+    drift: Range = (0.0, 0.0)
+    dropout: Range = (0.0, 0.0)
     family: bool = False
     main: str = field(default="", repr=False)
+    version: int = field(default=0, repr=False)
+
+    def __post_init__(self) -> None:
+        for name in _RANGE_FIELDS:
+            value = getattr(self, name)
+            r = _as_range(name, value, self.name)
+            if name == "delay":
+                if not all(float(v).is_integer() for v in r):
+                    raise ValueError(f"scenario {self.name!r}: delay must be whole numbers of samples, got {value!r}")
+                r = (int(r[0]), int(r[1]))
+            object.__setattr__(self, name, r)  # (3, 3) == (3.0, 3.0): set it whatever the comparison says
+        for name, (what, ok) in _ALLOWED.items():
+            values = getattr(self, name)
+            for v in values if isinstance(values, tuple) else (values,):
+                if not ok(v):
+                    raise ValueError(f"scenario {self.name!r}: {name} must be {what}, got {v:g}")
+        if self.version not in VERSIONS:
+            raise ValueError(f"scenario {self.name!r}: version must be one of {VERSIONS}, got {self.version!r}")
 
     def with_main(self, value: float) -> Scenario:
-        """This scenario with its main parameter fixed at ``value``."""
+        """This scenario with its main parameter fixed at ``value`` (every other range of it fixed too).
+
+        The result is the same plant in both versions: the ``-v0`` scenario's ``name:value``.
+
+        Raises:
+            ValueError: the scenario takes no parameter, or ``value`` is outside the parameter's
+                allowed values (the message states them).
+        """
         if not self.main:
             raise ValueError(f"scenario {self.name!r} takes no parameter")
-        if self.main in _MAIN_RANGES:
-            what, ok = _MAIN_RANGES[self.main]
-            if not ok(value):
-                raise ValueError(f"scenario parameter of {self.name!r} ({self.main}) must be {what}, got {value:g}")
-            new = int(value) if self.main == "delay" else value
-            return replace(self, name=f"{self.name}:{value:g}", **{self.main: new})
-        current = getattr(self, self.main)
+        what, ok = _ALLOWED[self.main]
+        if not ok(value):
+            raise ValueError(f"scenario parameter of {self.name!r} ({self.main}) must be {what}, got {value:g}")
+        fixed = SCENARIOS.get(self.name, self)  # -v0's twin: the other magnitudes at their 0.2.0 values
+        current = getattr(fixed, self.main)
         new: object = (value, value) if isinstance(current, tuple) else value
-        if not isinstance(current, tuple) and value < 0:
-            raise ValueError(f"scenario parameter of {self.name!r} ({self.main}) must be >= 0, got {value:g}")
-        if isinstance(current, tuple) and not -1 < value < 1:  # a relative error: (1 + value) must stay > 0
-            raise ValueError(
-                f"scenario parameter of {self.name!r} ({self.main}, a relative error) must lie in (-1, 1), "
-                f"got {value:g}"
-            )
-        return replace(self, name=f"{self.name}:{value:g}", **{self.main: new})
+        return replace(fixed, name=f"{self.name}:{value:g}", version=self.version, **{self.main: new})
 
     def __add__(self, other: Scenario) -> Scenario:
-        """Compose two scenarios; a perturbation both set is an error."""
+        """Compose two scenarios of one version; a perturbation both set is an error."""
+        if self.version != other.version:
+            raise ValueError(f"scenarios {self.name!r} and {other.name!r} are of different versions")
         merged: dict[str, object] = {}
         for f in fields(self):
-            if f.name in ("name", "description", "main"):
+            if f.name in ("name", "description", "main", "version"):
                 continue
             a, b = getattr(self, f.name), getattr(other, f.name)
             default = f.default
@@ -180,6 +218,7 @@ class Scenario:
         return Scenario(
             name=f"{self.name}+{other.name}",
             description=f"{self.description}; {other.description}",
+            version=self.version,
             **merged,  # type: ignore[arg-type]
         )
 
@@ -191,51 +230,68 @@ class Scenario:
             n_samples: samples in an episode (``5T / dt``).
             steps_per_period: samples per period ``T / dt``.
         """
-        u, g = self.draw(rng, self.family)
+        u, g = self.draw(rng)
         return self.perturbation(u, g, n_samples, steps_per_period)
 
-    @staticmethod
-    def draw(rng: np.random.Generator, family: bool = False) -> tuple[list[float], list[float]]:
-        """The raw draws of one episode: 5 uniforms on [0, 1) (``family``: :data:`FAMILY_DRAWS` more), then 6 normals.
+    def draw(self, rng: np.random.Generator) -> tuple[list[float], list[float]]:
+        """The raw draws of one episode: :attr:`n_uniforms` uniforms on [0, 1), then 6 normals.
 
-        Drawing the same numbers for every scenario keeps the rest of an episode's draws (and those
-        of later episodes) independent of the scenario; ``family`` alone draws its member after them.
+        The first :data:`DRAW_UNIFORMS` and the normals are drawn for every scenario, which keeps the
+        rest of an episode's draws (and those of later episodes) independent of the scenario; ``family``
+        then draws its member, and a scenario that :attr:`draws_magnitudes` its magnitudes.
         """
         # rng.random(n) is rng.uniform(size=n) (the same numbers from the same bits), 2x faster
-        n = DRAW_UNIFORMS + (FAMILY_DRAWS if family else 0)
-        return rng.random(n).tolist(), rng.standard_normal(DRAW_NORMALS).tolist()
+        return rng.random(self.n_uniforms).tolist(), rng.standard_normal(DRAW_NORMALS).tolist()
+
+    @property
+    def draws_magnitudes(self) -> bool:
+        """Whether an episode draws the magnitudes of :data:`MAGNITUDE_FIELDS` (one of them is a range)."""
+        return any(getattr(self, name)[0] != getattr(self, name)[1] for name in MAGNITUDE_FIELDS)
 
     @property
     def n_uniforms(self) -> int:
         """Uniforms an episode of this scenario draws (:meth:`draw`)."""
-        return DRAW_UNIFORMS + (FAMILY_DRAWS if self.family else 0)
+        return DRAW_UNIFORMS + (FAMILY_DRAWS if self.family else 0) + (MAGNITUDE_DRAWS if self.draws_magnitudes else 0)
 
     @property
     def max_delay(self) -> int:
         """The longest input delay an episode of this scenario can draw [samples]."""
-        return int(FAMILY_RANGES["delay"][1]) if self.family else self.delay
+        return max(int(FAMILY_RANGES["delay"][1]) if self.family else 0, self.delay[1])
 
     def perturbation(self, u: Sequence[Any], g: Sequence[Any], n_samples: int, steps_per_period: int) -> Perturbation:
-        """The perturbation that the raw draws ``u`` (5 uniforms) and ``g`` (6 normals) give.
+        """The perturbation that the raw draws ``u`` (:attr:`n_uniforms`) and ``g`` (6 normals) give.
 
         Component-wise: each ``u[i]``, ``g[i]`` is a float (one episode; the fields are floats) or an
         array over a batch of sub-envs (the vector env; every field is then an array of that shape).
 
         Args:
             u: uniform draws; 0: θ error, 1: model error, 2-3: gain errors, 4: impulse time; with
-                ``family``, 5 onwards its member (:func:`family_fields`).
+                ``family``, the next :data:`FAMILY_DRAWS` its member (:func:`family_fields`); with
+                :attr:`draws_magnitudes`, the last :data:`MAGNITUDE_DRAWS` the magnitudes of
+                :data:`MAGNITUDE_FIELDS`, in order.
             g: normal draws; 0-2: start offset, 3-5: impulse direction.
             n_samples: samples in an episode (``5T / dt``).
             steps_per_period: samples per period ``T / dt``.
         """
         batch = isinstance(u[0], np.ndarray)
-        sqrt, maximum = (np.sqrt, np.maximum) if batch else (math.sqrt, max)
+        sqrt, maximum, floor = (np.sqrt, np.maximum, np.floor) if batch else (math.sqrt, max, math.floor)
 
         def draw(r: Range, v: Any) -> Any:
             return r[0] + (r[1] - r[0]) * v
 
         def full(value: Any) -> Any:  # a scenario constant, per sub-env in a batch
             return np.full(np.shape(u[0]), value) if batch else value
+
+        first = len(u) - MAGNITUDE_DRAWS
+
+        def magnitude(j: int) -> Any:  # field j of MAGNITUDE_FIELDS: fixed, or uniform in its range
+            r = getattr(self, MAGNITUDE_FIELDS[j])
+            if r[0] == r[1]:
+                return np.full(np.shape(u[0]), r[0], dtype=np.int64 if j == 2 else None) if batch else r[0]
+            if j == 2:  # the delay: a whole number, uniform over the range's
+                d = r[0] + floor((r[1] - r[0] + 1) * u[first + j])
+                return np.minimum(d, r[1]).astype(np.int64) if batch else min(int(d), r[1])
+            return draw(r, u[first + j])
 
         norm = maximum(sqrt(g[3] * g[3] + g[4] * g[4] + g[5] * g[5]), 1e-12)
         k_imp = steps_per_period + u[4] * (min(4 * steps_per_period, n_samples) - steps_per_period)
@@ -244,17 +300,17 @@ class Scenario:
             theta_error=draw(self.theta_error, u[0]),
             start_offset=(self.start_noise * g[0], self.start_noise * g[1], self.start_noise * g[2]),
             model_error=draw(self.model_error, u[1]),
-            viscous=full(self.viscous),
-            coulomb=full(self.coulomb),
+            viscous=magnitude(0),
+            coulomb=magnitude(1),
             input_gain=(1.0 + draw(self.gain_error, u[2]), 1.0 + draw(self.gain_error, u[3])),
             actuator_noise=full(self.actuator_noise),
             obs_noise=full(self.obs_noise),
             impulse_step=k_imp if self.impulse > 0 else full(-1),
             impulse=(self.impulse * (g[3] / norm), self.impulse * (g[4] / norm), self.impulse * (g[5] / norm)),
-            delay=np.full(np.shape(u[0]), self.delay, dtype=np.int64) if batch else self.delay,
-            deadzone=full(self.deadzone),
-            drift=full(self.drift),
-            dropout=full(self.dropout),
+            delay=magnitude(2),
+            deadzone=magnitude(3),
+            drift=magnitude(4),
+            dropout=magnitude(5),
         )
         return replace(pert, **family_fields(u[DRAW_UNIFORMS:], batch)) if self.family else pert
 
@@ -262,17 +318,94 @@ class Scenario:
     def is_nominal(self) -> bool:
         """True when it perturbs nothing."""
         return all(
-            getattr(self, f.name) == f.default for f in fields(self) if f.name not in ("name", "description", "main")
+            getattr(self, f.name) == f.default
+            for f in fields(self)
+            if f.name not in ("name", "description", "main", "version")
         )
 
+    def describe_ranges(self) -> str:
+        """Its magnitudes, ranges as ``U(low, high)``: ``"viscous U(0.1, 0.4) 1/s, coulomb U(0.01, 0.04)"``."""
+        parts = []
+        for name, unit in _UNITS.items():
+            value = getattr(self, name)
+            if isinstance(value, tuple):
+                if value == (0, 0):
+                    continue
+                text = f"{value[0]:g}" if value[0] == value[1] else f"U({value[0]:g}, {value[1]:g})"
+                if name == "delay" and value[0] != value[1]:
+                    text = f"{{{value[0]}, …, {value[1]}}}"
+            elif value:
+                text = f"{value:g}"
+            else:
+                continue
+            parts.append(f"{name} {text}{unit}")
+        return ", ".join(parts)
 
-_MAIN_RANGES = {
-    "delay": ("a whole number of samples >= 0", lambda v: v >= 0 and float(v).is_integer()),
+
+def _as_range(name: str, value: Any, scenario: str) -> tuple[Any, Any]:
+    """A range field's value as ``(low, high)``: a number is ``(v, v)``; ``low > high`` is refused."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return (value, value)
+    if not (isinstance(value, tuple) and len(value) == 2 and all(isinstance(v, (int, float)) for v in value)):
+        raise ValueError(f"scenario {scenario!r}: {name} must be a number or a range (low, high), got {value!r}")
+    if not value[0] <= value[1]:
+        raise ValueError(f"scenario {scenario!r}: {name} range ({value[0]:g}, {value[1]:g}) has low > high")
+    return value
+
+
+_RANGE_FIELDS = (
+    "theta_error",
+    "model_error",
+    "viscous",
+    "coulomb",
+    "gain_error",
+    "delay",
+    "deadzone",
+    "drift",
+    "dropout",
+)
+MAGNITUDE_FIELDS = ("viscous", "coulomb", "delay", "deadzone", "drift", "dropout")
+"""The fields whose ranges take :data:`MAGNITUDE_DRAWS` uniforms of their own (``-v1``'s draws)."""
+MAGNITUDE_DRAWS = len(MAGNITUDE_FIELDS)
+MAX_DELAY = 100_000
+"""The longest delay a scenario states [samples] (an episode's own length bounds it further)."""
+
+_ALLOWED: dict[str, tuple[str, Any]] = {
+    "theta_error": ("in (-1, 1) (a relative error)", lambda v: -1 < v < 1),
+    "start_noise": ("in [0, 10] (a std in m or rad)", lambda v: 0 <= v <= 10),
+    "model_error": ("in (-1, 1) (a relative error)", lambda v: -1 < v < 1),
+    "viscous": ("in [0, 10] 1/s (a viscous damping)", lambda v: 0 <= v <= 10),
+    "coulomb": ("in [0, 10] (a Coulomb friction, m/s² or rad/s²)", lambda v: 0 <= v <= 10),
+    "gain_error": ("in (-1, 1) (a relative error)", lambda v: -1 < v < 1),
+    "actuator_noise": ("in [0, 1] (a fraction of the action bound)", lambda v: 0 <= v <= 1),
+    "obs_noise": ("in [0, 1] (a std in the state's units)", lambda v: 0 <= v <= 1),
+    "impulse": ("in [0, 10] (a velocity jump)", lambda v: 0 <= v <= 10),
+    "delay": (
+        f"a whole number of samples in [0, {MAX_DELAY}]",
+        lambda v: 0 <= v <= MAX_DELAY and float(v).is_integer(),
+    ),
     "deadzone": ("in [0, 1) (a fraction of the action bound)", lambda v: 0 <= v < 1),
     "drift": ("in (-1, 1) (a relative change of L_CoP)", lambda v: -1 < v < 1),
     "dropout": ("in [0, 1) (a probability)", lambda v: 0 <= v < 1),
 }
-"""The parameters checked otherwise than as a magnitude or a relative error: what each allows."""
+"""Every magnitude's allowed values: a scenario, a range's ends and ``name:value`` are checked against them."""
+
+_UNITS = {
+    "theta_error": "",
+    "start_noise": " std",
+    "model_error": "",
+    "viscous": " 1/s",
+    "coulomb": "",
+    "gain_error": "",
+    "actuator_noise": " std",
+    "obs_noise": " std",
+    "impulse": "",
+    "delay": " samples",
+    "deadzone": " of the bound",
+    "drift": " over 5T",
+    "dropout": "",
+}
+
 
 _FAMILY_FIELDS = ("model_error", "viscous", "coulomb", "gain_error", "actuator_noise", "delay", "deadzone", "drift")
 """The scenario fields that ``family`` draws itself: a composition with a scenario that sets one is refused."""
@@ -299,7 +432,7 @@ def family_fields(v: Sequence[Any], batch: bool) -> dict[str, Any]:
         if member == "mismatch":
             out["model_error"] = mag
         elif member == "damping":
-            out["viscous"], out["coulomb"] = mag, on * SCENARIOS["damping"].coulomb
+            out["viscous"], out["coulomb"] = mag, on * SCENARIOS["damping"].coulomb[0]
         elif member == "actuator":
             out["input_gain"] = (1.0 + mag, 1.0 + mag)
             out["actuator_noise"] = on * SCENARIOS["actuator"].actuator_noise
@@ -414,23 +547,66 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
-def get_scenario(name: str | Scenario) -> Scenario:
-    """Parse ``"name"``, ``"name:value"`` or ``"a+b:value+..."`` into a :class:`Scenario`.
+V1_RANGES: dict[str, dict[str, tuple[float, float]]] = {
+    "damping": {"viscous": (0.1, 0.4), "coulomb": (0.01, 0.04)},
+    "delay": {"delay": (1, 4)},
+    "deadzone": {"deadzone": (0.01, 0.04)},
+    "drift": {"drift": (-0.3, 0.3)},
+    "dropout": {"dropout": (0.05, 0.2)},
+}
+"""``-v1``'s ranges, drawn uniformly per episode (the delay: a whole number of samples, both ends
+included); each contains the ``-v0`` scenario's fixed value. The other scenarios are ``-v0``'s: their
+draws (θ error, start noise, ρ, gain errors, noise, the impulse's time and direction, ``family``'s
+member) are per episode already."""
+
+_V1_DESCRIPTIONS = {
+    "damping": "unmodelled viscous damping U(0.1, 0.4) 1/s and Coulomb friction U(0.01, 0.04) per episode; "
+    "'damping:B' fixes the viscous part at B (Coulomb 0.02)",
+    "delay": "the input acts d samples late, d uniform in {1, 2, 3, 4} per episode (zero before the first "
+    "action); 'delay:D' fixes it",
+    "deadzone": "an input below a fraction f ~ U(1 %, 4 %) of its bound has no effect (per component); "
+    "'deadzone:F' fixes f",
+    "drift": "true L_CoP (chained form: input gains) drifts: ρ from 0 by R ~ U(−30 %, +30 %) linearly over 5T; "
+    "'drift:R' fixes R",
+    "dropout": "with probability p ~ U(5 %, 20 %) per episode a sample's measurement repeats the previous one; "
+    "'dropout:P' fixes p",
+}
+
+SCENARIOS_V1: dict[str, Scenario] = {
+    name: replace(s, version=1, description=_V1_DESCRIPTIONS.get(name, s.description), **V1_RANGES.get(name, {}))
+    for name, s in SCENARIOS.items()
+}
+"""The ``-v1`` registry: :data:`SCENARIOS` with :data:`V1_RANGES` drawn per episode."""
+
+
+def scenario_registry(version: int = 0) -> dict[str, Scenario]:
+    """The scenarios of the env ids' ``version`` (0: :data:`SCENARIOS`, 1: :data:`SCENARIOS_V1`)."""
+    if version not in VERSIONS:
+        raise ValueError(f"version must be one of {', '.join(map(str, VERSIONS))}, got {version!r}")
+    return SCENARIOS if version == 0 else SCENARIOS_V1
+
+
+def get_scenario(name: str | Scenario, version: int = 0) -> Scenario:
+    """Parse ``"name"``, ``"name:value"`` or ``"a+b:value+..."`` into a :class:`Scenario` of ``version``.
+
+    ``name:value`` fixes the main magnitude (and any other range of the scenario at its ``-v0``
+    value): the same plant in both versions. A :class:`Scenario` is returned as it is.
 
     Raises:
         ValueError: an unknown name (the message lists the known ones) or a bad parameter.
     """
     if isinstance(name, Scenario):
         return name
+    registry = scenario_registry(version)
     if not isinstance(name, str) or not name.strip():
-        raise ValueError(f"scenario must be a name, one of {', '.join(SCENARIOS)}; got {name!r}")
+        raise ValueError(f"scenario must be a name, one of {', '.join(registry)}; got {name!r}")
     result: Scenario | None = None
     # "+" composes scenarios only before a name: "impulse:1e+06" is one part
     for part in re.split(r"\+(?=\s*[A-Za-z])", name):
         base, colon, param = part.strip().partition(":")
-        if base not in SCENARIOS:
-            raise ValueError(f"unknown scenario {base!r}: allowed {', '.join(SCENARIOS)} (compose with '+')")
-        s = SCENARIOS[base]
+        if base not in registry:
+            raise ValueError(f"unknown scenario {base!r}: allowed {', '.join(registry)} (compose with '+')")
+        s = registry[base]
         if colon and not param.strip():
             raise ValueError(f"scenario {part.strip()!r}: a parameter after ':' is missing (or drop the ':')")
         if param:
@@ -443,16 +619,17 @@ def get_scenario(name: str | Scenario) -> Scenario:
             s = s.with_main(value)
         result = s if result is None else result + s
     assert result is not None
-    if result.family and any(getattr(result, f) != getattr(SCENARIOS["nominal"], f) for f in _FAMILY_FIELDS):
+    nominal = registry["nominal"]
+    if result.family and any(getattr(result, f) != getattr(nominal, f) for f in _FAMILY_FIELDS):
         raise ValueError(
             f"scenario {name.strip()!r}: family draws mismatch, damping, actuator, delay, deadzone and drift itself; "
             "compose it only with theta-error, start-error, impulse or dropout"
         )
-    if result.model_error[0] + min(result.drift, 0.0) <= -1.0:
+    if result.model_error[0] + min(result.drift[0], 0.0) <= -1.0:
         raise ValueError(f"scenario {name.strip()!r}: mismatch and drift together must keep ρ > -1 (L_CoP > 0)")
     return replace(result, name=name.strip())  # the user's text, so the name parses back to this scenario
 
 
-def describe_scenarios() -> str:
-    """One line per registered scenario."""
-    return "\n".join(f"{n:12s} {s.description}" for n, s in SCENARIOS.items())
+def describe_scenarios(version: int = 0) -> str:
+    """One line per registered scenario of ``version``: its description and, where it draws any, its ranges."""
+    return "\n".join(f"{n:12s} {s.description}" for n, s in scenario_registry(version).items())

@@ -82,8 +82,9 @@ class System:
         action_bound: default ``b`` of the action box ``[−b, b]²``.
         lqr_weights: ``(Q, R, Q_f)`` of the ``tvlqr`` baseline on this system (numbers, diagonals
             or matrices; chosen on validation episodes).
-        tuned_lqr_weights: scenario name -> ``(Q, R, Q_f)`` of ``tvlqr-tuned``, chosen on that
-            scenario's validation episodes alone; a scenario not in it takes :attr:`lqr_weights`.
+        tuned_lqr_weights: scenario name -> ``(Q, R, Q_f)`` of ``tvlqr-tuned`` on a system whose env
+            ids have no chosen-settings file (:mod:`chainedform.agents.policies.chosen`, where the
+            built-in systems' weights are); a scenario not in it takes :attr:`lqr_weights`.
         to_true: ``(measured state, plant) -> state``, the inverse of :attr:`measure` (None: the
             identity), by which a plant that changes within an episode (``drift``) keeps what is
             measured where it was.
@@ -163,15 +164,16 @@ def get_system(name: str | System) -> System:
 
 # the env ids the package registers with Gymnasium, known without importing their modules (the arm's needs mujoco)
 CONFIG_FILES = {
-    "chainedform/ChainedForm-v0": "chained_form.yaml",
-    "chainedform/Manipulator-v0": "manipulator.yaml",
-    "chainedform/Arm3Link-v0": "arm3link.yaml",
+    f"chainedform/{name}-v{version}": config
+    for version in (1, 0)
+    for name, config in (
+        ("ChainedForm", "chained_form.yaml"),
+        ("Manipulator", "manipulator.yaml"),
+        ("Arm3Link", "arm3link.yaml"),
+    )
 }
-ENV_SHORT = {
-    "chainedform/ChainedForm-v0": "ChainedForm-v0",
-    "chainedform/Manipulator-v0": "Manipulator-v0",
-    "chainedform/Arm3Link-v0": "Arm3Link-v0",
-}
+"""Each env id's shipped training config (``chainedform/configs``); ``-v1`` ids first."""
+ENV_SHORT = {env_id: env_id.split("/", 1)[1] for env_id in CONFIG_FILES}
 
 
 def check_env_id(env_id: str) -> str:

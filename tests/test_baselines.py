@@ -12,11 +12,17 @@ from chainedform.agents.policies.baselines import (
     TunedTVLQRPolicy,
     TVLQRPolicy,
 )
+from chainedform.agents.policies.chosen import tuned_lqr_weights
 from chainedform.agents.policies.expert import ExpertPolicy
 from chainedform.agents.policies.registry import POLICIES, make_runner, model_free_policies, parse_policy
 from chainedform.controllers.estimators import kalman_update
 from chainedform.envs import ENV_IDS
 from chainedform.evaluation.rollout import evaluate_episodes
+
+
+def tuned_v0(system):  # tvlqr-tuned's -v0 weights, read from their data file
+    return tuned_lqr_weights(system, 0)
+
 
 VALIDATION = 5000  # seeds of validation episodes: these tests never look at evaluation seeds
 
@@ -111,7 +117,7 @@ def _errors(env_id, spec, scenario, n=4):
 def test_tvlqr_tuned_is_tvlqr_with_the_scenarios_own_weights(env_id):
     system = gym.make(env_id).unwrapped.system
     unstructured = {"delay", "deadzone", "drift", "dropout", "family"} if system.name == "manipulator" else set()
-    assert set(system.tuned_lqr_weights) == {
+    assert set(tuned_v0(system)) == {
         "mismatch",
         "actuator",
         "damping",
@@ -121,7 +127,7 @@ def test_tvlqr_tuned_is_tvlqr_with_the_scenarios_own_weights(env_id):
         *unstructured,
     }
     for scenario in ("mismatch", "impulse"):
-        Q, R, Qf = system.tuned_lqr_weights[scenario]
+        Q, R, Qf = tuned_v0(system)[scenario]
         assert (Q, R, Qf) != system.lqr_weights
         tuned = _errors(env_id, "tvlqr-tuned", scenario)
         assert tuned == _errors(env_id, f"tvlqr:Q={Q!r}:R={R!r}:Qf={Qf!r}", scenario)
@@ -143,7 +149,7 @@ def test_tvlqr_tuned_follows_the_episodes_scenario():
             actions.append(a)
             obs, _, te, tr, _ = env.step(a)
             done = te or tr
-        Q, R, Qf = env.unwrapped.system.tuned_lqr_weights[scenario]
+        Q, R, Qf = tuned_v0(env.unwrapped.system)[scenario]
         _, own = _run(
             gym.make("chainedform/Manipulator-v0", scenario=scenario),
             lambda e: TVLQRPolicy(e, Q=Q, R=R, Qf=Qf),  # noqa: B023

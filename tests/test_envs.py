@@ -31,11 +31,13 @@ def _has_display():
 
 
 @pytest.mark.parametrize("render_mode", [None, "rgb_array"])
-@pytest.mark.parametrize("env_id", IDS, ids=["chained", "manipulator"])
+@pytest.mark.parametrize("env_id", [*IDS, *(i.replace("-v0", "-v1") for i in IDS)])
 def test_checkers_pass_without_warnings(env_id, render_mode):
     for kwargs, allowed in (({"action_bound": 1.0}, None), ({}, NORMALIZE_ADVICE)):
         with warnings.catch_warnings():
             warnings.simplefilter("error")
+            # Gymnasium's own word on making an id with a newer version, as for CartPole-v0
+            warnings.filterwarnings("ignore", message=".*is out of date", category=DeprecationWarning)
             if allowed:
                 warnings.filterwarnings("ignore", message=allowed)
             env = gym.make(env_id, render_mode=render_mode, **kwargs).unwrapped

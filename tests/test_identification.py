@@ -7,10 +7,16 @@ import pytest
 import chainedform  # noqa: F401  (registers the ids)
 from chainedform.agents.policies.adaptive import AdaptiveTVLQRPolicy, OracleTVLQRPolicy
 from chainedform.agents.policies.baselines import TVLQRPolicy
+from chainedform.agents.policies.chosen import tuned_lqr_weights
 from chainedform.controllers.identification import N_PARAMS, check_rls_settings, regressor, rls_update
 from chainedform.dynamics import NOMINAL_MANIPULATOR, manipulator_zoh_step
 from chainedform.envs import get_scenario
-from chainedform.scenarios import FAMILY_RANGES, Scenario, family_member
+from chainedform.scenarios import FAMILY_RANGES, family_member
+
+
+def tuned_v0(system):  # tvlqr-tuned's -v0 weights, read from their data file
+    return tuned_lqr_weights(system, 0)
+
 
 MANIPULATOR = "chainedform/Manipulator-v0"
 
@@ -82,7 +88,7 @@ def test_the_plant_the_oracle_aims_with_is_the_env(scenario):
 def test_adaptive_ends_damping_10x_below_the_tuned_tvlqr():
     """The friction identified and the plan re-aimed from the current state on the identified plant."""
     env = gym.make(MANIPULATOR, scenario="damping")
-    _, tuned = run(env, lambda e: TVLQRPolicy(e, *e.unwrapped.system.tuned_lqr_weights["damping"]))
+    _, tuned = run(env, lambda e: TVLQRPolicy(e, *tuned_v0(e.unwrapped.system)["damping"]))
     _, adaptive = run(env, AdaptiveTVLQRPolicy)
     assert np.abs(adaptive["position_error"]).max() < 0.1 * np.abs(tuned["position_error"]).max()
 
@@ -195,7 +201,7 @@ def test_family_draws_reproduce_and_round_trip_as_scenario_strings():
     family = get_scenario("family")
     members = set()
     for seed in range(40):
-        u, g = Scenario.draw(np.random.default_rng(seed), True)
+        u, g = family.draw(np.random.default_rng(seed))
         p = family.perturbation(u, g, 500, 100)
         name = family_member(p)
         members.add(name.count("+"))

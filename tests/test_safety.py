@@ -466,21 +466,23 @@ def test_solver_failure_is_one_line(monkeypatch):
 
 
 @pytest.mark.parametrize(
-    "name", ["impulse:1e6", "theta-error:0.1+damping", "theta-error:-2e-1+impulse:1e+06", "mismatch:0.1", "noisy"]
+    "name", ["impulse:1e-2", "theta-error:0.1+damping", "theta-error:-2e-1+impulse:1e+00", "mismatch:0.1", "noisy"]
 )
 def test_scenario_names_round_trip(name):
     """The parsed scenario keeps the user's text as its name, and that name parses back to it."""
     s = get_scenario(name)
     assert s.name == name and get_scenario(s.name) == s
-    assert get_scenario("impulse:1e6").impulse == 1e6
+    assert get_scenario("impulse:1e-2").impulse == 1e-2
 
 
 @pytest.mark.parametrize(
     ("name", "needle"),
     [
         ("theta-error:", "parameter after ':' is missing"),
-        ("mismatch:-1", "must lie in (-1, 1), got -1"),
-        ("impulse:-1", "must be >= 0, got -1"),
+        ("mismatch:-1", "must be in (-1, 1) (a relative error), got -1"),
+        ("impulse:-1", "must be in [0, 10] (a velocity jump), got -1"),
+        ("impulse:1e6", "must be in [0, 10] (a velocity jump), got 1e+06"),
+        ("damping:1e308", "must be in [0, 10] 1/s (a viscous damping), got 1e+308"),
     ],
 )
 def test_bad_scenario_parameters_fail_at_parse_time(name, needle):

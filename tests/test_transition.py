@@ -67,7 +67,7 @@ def test_the_potential_is_that_of_the_measured_distance():
 
 
 def test_a_fresh_start_outside_the_workspace_is_an_error_naming_the_scenario():
-    env = gym.make(IDS[1], start=(4.9, 0.0, 0.5), scenario="start-error:30")
+    env = gym.make(IDS[1], start=(4.9, 0.0, 0.5), scenario="start-error:10")
     with pytest.raises(ValueError, match="start-error.*outside the workspace"):
         for seed in range(20):
             env.reset(seed=seed)

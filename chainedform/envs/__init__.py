@@ -11,14 +11,26 @@ from chainedform.envs.manipulator import ManipulatorEnv
 from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.envs.task import N_STEPS, TaskConfig
 from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv, RestToRestVectorEnv
-from chainedform.scenarios import SCENARIOS, Perturbation, Scenario, describe_scenarios, get_scenario
+from chainedform.scenarios import (
+    SCENARIOS,
+    SCENARIOS_V1,
+    VERSIONS,
+    Perturbation,
+    Scenario,
+    describe_scenarios,
+    get_scenario,
+    scenario_registry,
+)
 from chainedform.systems import System, register_system
 
 __all__ = [
     "ARM_ENV_ID",
+    "ARM_ENV_IDS",
+    "DEFAULT_ENV_ID",
     "ENV_IDS",
     "MAX_EPISODE_STEPS",
     "SCENARIOS",
+    "SCENARIOS_V1",
     "ChainedFormEnv",
     "ChainedFormVectorEnv",
     "ManipulatorEnv",
@@ -29,21 +41,42 @@ __all__ = [
     "Scenario",
     "describe_scenarios",
     "get_scenario",
+    "id_version",
     "register_envs",
     "register_system_env",
+    "scenario_registry",
 ]
 
 MAX_EPISODE_STEPS = N_STEPS * round(TaskConfig.T / TaskConfig.dt)
 """The registered time limit: ``5T / dt`` of the default ``T = 1`` s and ``dt = 0.01`` s, 500 steps."""
 
-ENV_IDS = ("chainedform/ChainedForm-v0", "chainedform/Manipulator-v0")
-ARM_ENV_ID = "chainedform/Arm3Link-v0"
+ENV_IDS = (
+    "chainedform/ChainedForm-v1",
+    "chainedform/Manipulator-v1",
+    "chainedform/ChainedForm-v0",
+    "chainedform/Manipulator-v0",
+)
+"""The native ids: ``-v1`` (start, target and every scenario's magnitude drawn per episode) first, then
+``-v0`` (the paper's start and target, the 0.2.0 benchmark's fixed magnitudes)."""
+ARM_ENV_IDS = ("chainedform/Arm3Link-v1", "chainedform/Arm3Link-v0")
+ARM_ENV_ID = "chainedform/Arm3Link-v1"
 """The full arm in MuJoCo (the ``arm`` extra); its module is imported by ``gym.make`` only, so
 ``import chainedform`` needs no mujoco."""
+DEFAULT_ENV_ID = "chainedform/Manipulator-v1"
+"""The env every command and function defaults to."""
+
+
+def id_version(env_id: str) -> int:
+    """The version of a registered id, from its ``-vN`` suffix (0 for an id without one)."""
+    head, _, tail = env_id.rpartition("-v")
+    return int(tail) if head and tail.isdigit() else 0
 
 
 def register_envs() -> None:
-    """Register both env ids with Gymnasium (idempotent).
+    """Register the env ids with Gymnasium (idempotent): ``-v0`` and ``-v1`` of each system and the arm.
+
+    A ``-v1`` id makes its env with ``version=1`` (start, target and every scenario's magnitude drawn
+    per episode); ``-v0`` with the constructor's default, ``version=0``.
 
     With ``max_episode_steps = 500`` (:data:`MAX_EPISODE_STEPS`, ``5T / dt`` of the default ``T``
     and ``dt``): ``gym.make`` adds Gymnasium's ``TimeLimit`` and ``make_vec`` passes it to the
@@ -51,21 +84,28 @@ def register_envs() -> None:
     task's own end ``5T / dt`` relate when ``T`` or ``dt`` change.
     """
     entries = {
-        "chainedform/ChainedForm-v0": ("chainedform.envs.chained_form:ChainedFormEnv", "ChainedFormVectorEnv"),
-        "chainedform/Manipulator-v0": ("chainedform.envs.manipulator:ManipulatorEnv", "ManipulatorVectorEnv"),
+        "ChainedForm": ("chainedform.envs.chained_form:ChainedFormEnv", "ChainedFormVectorEnv"),
+        "Manipulator": ("chainedform.envs.manipulator:ManipulatorEnv", "ManipulatorVectorEnv"),
     }
-    for env_id, (entry, vector) in entries.items():
-        if env_id not in registry:
+    for version in VERSIONS:
+        for name, (entry, vector) in entries.items():
+            env_id = f"chainedform/{name}-v{version}"
+            if env_id not in registry:
+                register(
+                    id=env_id,
+                    entry_point=entry,
+                    vector_entry_point=f"chainedform.envs.vector:{vector}",
+                    max_episode_steps=MAX_EPISODE_STEPS,
+                    kwargs={"version": version} if version else {},
+                )
+        arm = f"chainedform/Arm3Link-v{version}"
+        if arm not in registry:  # no native vector env: make_vec steps it with vectorization_mode="sync"
             register(
-                id=env_id,
-                entry_point=entry,
-                vector_entry_point=f"chainedform.envs.vector:{vector}",
+                id=arm,
+                entry_point="chainedform.envs.arm3link.env:Arm3LinkEnv",
                 max_episode_steps=MAX_EPISODE_STEPS,
+                kwargs={"version": version} if version else {},
             )
-    if ARM_ENV_ID not in registry:  # no native vector env: make_vec steps it with vectorization_mode="sync"
-        register(
-            id=ARM_ENV_ID, entry_point="chainedform.envs.arm3link.env:Arm3LinkEnv", max_episode_steps=MAX_EPISODE_STEPS
-        )
 
 
 def register_system_env(

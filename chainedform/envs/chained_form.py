@@ -126,16 +126,6 @@ CHAINED = register_system(
         velocity_limit=(20.0, 20.0, 20.0),
         action_bound=20.0,
         lqr_weights=(1.0, 1e-3, 1e7),  # results/reference/tune_tvlqr.json: chosen on validation seeds 5000 + j
-        # results/reference/over_tvlqr/per_scenario_chained.json
-        # (experiments/over_tvlqr.py per-scenario --env ChainedForm-v0)
-        tuned_lqr_weights={
-            "mismatch": (1.0, 1e-5, 1e9),
-            "actuator": (1.0, 1e-2, 1e9),
-            "damping": (1.0, 1e-7, 1e9),
-            "noisy": (1.0, 1e-5, 1e3),
-            "impulse": (1.0, 1e-5, 1e9),
-            "theta-error+damping+mismatch+noisy": (1.0, 1e-7, 1e3),
-        },
         drawing="heading",
     )
 )

@@ -39,6 +39,9 @@ class EpisodeOptions:
         start_range: ``(low, high)`` of a random start.
         target_range: ``(low, high)`` of a random target.
         n_samples: samples in an episode (``5T / dt``), the longest input delay allowed (None: unchecked).
+        version: the env id's version: the scenario registry names are read from
+            (:func:`~chainedform.scenarios.scenario_registry`), and what an omitted start or target
+            is (0: ``default_start``/``default_target``, the paper's; 1: ``"random"``).
     """
 
     def __init__(
@@ -53,8 +56,10 @@ class EpisodeOptions:
         start_range: Any,
         target_range: Any,
         n_samples: int | None = None,
+        version: int = 0,
     ) -> None:
         self.n_samples = n_samples
+        self.version = version
         self.coordinates = tuple(coordinates)
         self.start_limit = tuple(start_limit)
         self.default_start, self.default_target = tuple(default_start), tuple(default_target)
@@ -65,7 +70,7 @@ class EpisodeOptions:
 
     def check_scenario(self, scenario: str | Scenario) -> Scenario:
         """The scenario parsed, its input delay no longer than an episode (:attr:`n_samples`, if known)."""
-        s = get_scenario(scenario)
+        s = get_scenario(scenario, self.version)
         n = self.n_samples
         if n is not None and s.max_delay > n:
             raise ValueError(
@@ -74,7 +79,7 @@ class EpisodeOptions:
         return s
 
     def check_point(self, name: str, value: Any, default: Any) -> Any:
-        """``value`` validated: None (``default``), ``"random"``, or 3 numbers within the start limit.
+        """``value`` validated: None (``default``; version 1: ``"random"``), ``"random"`` or 3 numbers in the limit.
 
         The default point, and the box a random one is drawn from, are checked against the limit
         too: a limit that excludes them (the manipulator's ``theta_limit``) is refused here, not
@@ -82,6 +87,8 @@ class EpisodeOptions:
         """
         lim = np.array(self.start_limit)
         region = f"the allowed region |{', '.join(self.coordinates)}| <= {lim.tolist()}"
+        if value is None and self.version >= 1 and name != "nominal_start":
+            value = "random"
         if value is None:
             if np.any(np.abs(default) > lim):
                 raise ValueError(f"the default {name} {list(default)} is outside {region}: give a {name}")
@@ -186,8 +193,8 @@ def draw_episode(
     nominal = s if nominal_start is None else _draw(nominal_start, start_range, rng)
     if scenario is not None and not needs_draws(scenario, start, target, nominal_start):
         return s, g, nominal, [0.0] * DRAW_UNIFORMS, [0.0] * DRAW_NORMALS
-    u, n = Scenario.draw(rng, scenario is not None and scenario.family)
-    return s, g, nominal, u, n
+    n_u = DRAW_UNIFORMS if scenario is None else scenario.n_uniforms
+    return s, g, nominal, rng.random(n_u).tolist(), rng.standard_normal(DRAW_NORMALS).tolist()
 
 
 def needs_draws(scenario: Scenario, start: Any, target: Any, nominal_start: Any) -> bool:

@@ -154,22 +154,6 @@ MANIPULATOR = register_system(
         velocity_limit=(20.0, 20.0, 50.0),
         action_bound=30.0,
         lqr_weights=(1.0, 1e-3, 1e6),  # results/reference/tune_tvlqr.json: chosen on validation seeds 5000 + j
-        # results/reference/over_tvlqr/per_scenario.json (experiments/over_tvlqr.py per-scenario): each scenario's own,
-        # chosen on its 30 validation episodes (seeds 5000 + j) over R = r I2 x Q_f = q_f I6, Q = I6
-        tuned_lqr_weights={
-            "mismatch": (1.0, 1e-4, 1e5),
-            "actuator": (1.0, 1e-3, 1e9),
-            "damping": (1.0, 1e-7, 1e9),
-            "noisy": (1.0, 1e-4, 1e3),
-            "impulse": (1.0, 1e-4, 1e9),
-            "theta-error+damping+mismatch+noisy": (1.0, 1e-4, 1e5),
-            # results/reference/over_tvlqr/per_scenario_unstructured.json (the same grid and validation episodes)
-            "delay": (1.0, 1e-3, 1e5),
-            "deadzone": (1.0, 1e-7, 1e5),
-            "drift": (1.0, 1e-3, 1e5),
-            "dropout": (1.0, 1e-4, 1e9),
-            "family": (1.0, 1e-1, 1e7),
-        },
         drawing="link",
         to_true=to_true,
         compensate=compensate,

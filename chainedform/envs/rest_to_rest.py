@@ -47,7 +47,7 @@ from chainedform.envs.transition import (
     observe,
     start_episode,
 )
-from chainedform.scenarios import Perturbation, Scenario
+from chainedform.scenarios import VERSIONS, Perturbation, Scenario
 from chainedform.systems import System
 
 # the task's names, re-exported from their old home (chainedform.envs.task, .episodes since the split)
@@ -140,6 +140,7 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         position_tolerance: float = 1e-2,
         velocity_tolerance: float = 1e-2,
         render_mode: str | None = None,
+        version: int = 0,
         **unknown: Any,
     ) -> None:
         if unknown:  # a ValueError naming the argument, as for a bad value
@@ -150,6 +151,9 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 f"unknown argument(s) {sorted(unknown)} for {type(self).__name__}: "
                 f"allowed {', '.join(dict.fromkeys(allowed))}"
             )
+        if isinstance(version, bool) or version not in VERSIONS:
+            raise ValueError(f"version must be one of {', '.join(map(str, VERSIONS))} (the env id's), got {version!r}")
+        self.version = int(version)
         system = self.system
         self.coordinates = system.coordinates
         self.DEFAULT_START, self.DEFAULT_TARGET = system.default_start, system.default_target
@@ -194,7 +198,7 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         )
         self.options = EpisodeOptions(
             scenario, start, target, self.coordinates, self.START_LIMIT, self.DEFAULT_START, self.DEFAULT_TARGET,
-            self.START_RANGE, self.TARGET_RANGE, self.cfg.n_samples,
+            self.START_RANGE, self.TARGET_RANGE, self.cfg.n_samples, self.version,
         )  # fmt: skip
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
@@ -256,9 +260,10 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
         Args:
             seed: seeds ``self.np_random`` (start/target sampling and the scenario's draws).
-            options: ``start``, ``target`` (3 numbers or ``"random"``) and ``scenario`` (a name)
-                override the constructor's for this and later episodes; ``nominal_start`` (this
-                episode only) is where the expert believes the plant starts (default: ``start``).
+            options: ``start``, ``target`` (3 numbers, ``"random"``, or None: the id's default) and
+                ``scenario`` (a name of the id's version) hold for this and later episodes;
+                ``nominal_start`` (this episode only) is where the expert believes the plant starts
+                (default: ``start``).
         """
         super().reset(seed=seed)
         if self.spec is not self._spec_seen:  # made by gym.make: its TimeLimit ends the episode

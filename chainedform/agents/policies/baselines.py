@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from chainedform.agents.policies.chosen import tuned_lqr_weights
 from chainedform.agents.policies.expert import ExpertPolicy, ViewPolicy
 from chainedform.controllers.estimators import kalman_step, observer_update
 from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
@@ -168,8 +169,9 @@ class TVLQRPolicy(ViewPolicy):
 class TunedTVLQRPolicy(TVLQRPolicy):
     """``tvlqr-tuned``: :class:`TVLQRPolicy` with the weights tuned for the episode's scenario.
 
-    The weights of each scenario are the system's :attr:`~chainedform.systems.System.tuned_lqr_weights`,
-    chosen on that scenario's validation episodes alone (``experiments/over_tvlqr.py per-scenario``);
+    The weights of each scenario were chosen on that scenario's validation episodes alone, on the env
+    id's version (``experiments/choose_tuned.py``), and are read from the id's data file
+    (:func:`~chainedform.agents.policies.chosen.tuned_lqr_weights`);
     a scenario without its own (``nominal``, a parametrised one such as ``mismatch:0.1``, the arm's)
     takes the system's :attr:`~chainedform.systems.System.lqr_weights`, those of ``tvlqr``. The policy
     knows which scenario the episode was drawn from — what a residual trained on that scenario knows
@@ -181,20 +183,23 @@ class TunedTVLQRPolicy(TVLQRPolicy):
 
     kind = "tvlqr-tuned"
 
-    def weights_for(self, scenario: str) -> tuple[Any, Any, Any]:
-        """``(Q, R, Q_f)`` on the scenario named ``scenario``."""
-        return self.views[0].system.tuned_lqr_weights.get(scenario, (self.Q, self.R, self.Qf))  # type: ignore[no-any-return]
+    def weights_for(self, scenario: str, version: int = 0) -> tuple[Any, Any, Any]:
+        """``(Q, R, Q_f)`` on the scenario named ``scenario`` of the env ids' ``version``."""
+        weights = tuned_lqr_weights(self.views[0].system, version)
+        return weights.get(scenario, (self.Q, self.R, self.Qf))
 
     def _key(self, view: Any) -> Hashable | None:
-        return (*super()._key(view), view.episode_scenario.name)  # type: ignore[misc]
+        s = view.episode_scenario
+        return (*super()._key(view), s.name, s.version)  # type: ignore[misc]
 
     def _make_many(self, views: list[Any]) -> list[SampledController]:
-        rows: dict[str, list[int]] = {}
+        rows: dict[tuple[str, int], list[int]] = {}
         for j, view in enumerate(views):
-            rows.setdefault(view.episode_scenario.name, []).append(j)
+            s = view.episode_scenario
+            rows.setdefault((s.name, s.version), []).append(j)
         built: list[Any] = [None] * len(views)
-        for name, js in rows.items():
-            for j, controller in zip(js, self._build([views[j] for j in js], *self.weights_for(name)), strict=True):
+        for key, js in rows.items():
+            for j, controller in zip(js, self._build([views[j] for j in js], *self.weights_for(*key)), strict=True):
                 built[j] = controller
         return built
 

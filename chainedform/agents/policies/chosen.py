@@ -1,0 +1,54 @@
+"""Settings the baselines take from validation episodes, read from data files the choosing script wrote.
+
+``chainedform/configs/chosen/<Env>-v<N>.json`` (e.g. ``Manipulator-v1.json``) holds, per env id, what
+``experiments/choose_tuned.py`` chose on that id's validation episodes (seeds 5000 + j), with the
+command that wrote it: ``tvlqr-tuned``'s weights ``(Q, R, Q_f)`` per scenario. A system without a file
+(one registered by a user) takes its :attr:`~chainedform.systems.System.tuned_lqr_weights`.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from importlib import resources
+from typing import Any
+
+__all__ = ["chosen_file", "tuned_lqr_weights"]
+
+MAX_BYTES = 1 << 20
+"""The largest chosen-settings file read [bytes]: the files are a few kB."""
+
+
+def chosen_file(env_name: str, version: int) -> str:
+    """The data file's name for the env id ``chainedform/<env_name>-v<version>``."""
+    return f"{env_name}-v{version}.json"
+
+
+@functools.lru_cache(maxsize=16)
+def _read(name: str) -> dict[str, Any] | None:
+    path = resources.files("chainedform.configs").joinpath("chosen", name)
+    if not path.is_file():
+        return None
+    with path.open("rb") as f:
+        data = f.read(MAX_BYTES + 1)
+    if len(data) > MAX_BYTES:
+        raise ValueError(
+            f"chainedform/configs/chosen/{name} is larger than {MAX_BYTES} bytes: not a chosen-settings file"
+        )
+    out = json.loads(data)
+    if not isinstance(out, dict):
+        raise ValueError(f"chainedform/configs/chosen/{name} must hold a JSON object")
+    return out
+
+
+def tuned_lqr_weights(system: Any, version: int) -> dict[str, tuple[float, float, float]]:
+    """``tvlqr-tuned``'s weights per scenario name on ``system``'s env id of ``version``.
+
+    From the id's chosen-settings file, or the system's own :attr:`~chainedform.systems.System.tuned_lqr_weights`
+    when it has none.
+    """
+    env_name = system.env_id.split("/", 1)[-1].rpartition("-v")[0] or system.env_id
+    data = _read(chosen_file(env_name, version))
+    if data is None:
+        return dict(system.tuned_lqr_weights)
+    return {name: (float(q), float(r), float(qf)) for name, (q, r, qf) in data["tvlqr-tuned"]["weights"].items()}
