@@ -323,24 +323,6 @@ class Scenario:
             if f.name not in ("name", "description", "main", "version")
         )
 
-    def describe_ranges(self) -> str:
-        """Its magnitudes, ranges as ``U(low, high)``: ``"viscous U(0.1, 0.4) 1/s, coulomb U(0.01, 0.04)"``."""
-        parts = []
-        for name, unit in _UNITS.items():
-            value = getattr(self, name)
-            if isinstance(value, tuple):
-                if value == (0, 0):
-                    continue
-                text = f"{value[0]:g}" if value[0] == value[1] else f"U({value[0]:g}, {value[1]:g})"
-                if name == "delay" and value[0] != value[1]:
-                    text = f"{{{value[0]}, …, {value[1]}}}"
-            elif value:
-                text = f"{value:g}"
-            else:
-                continue
-            parts.append(f"{name} {text}{unit}")
-        return ", ".join(parts)
-
 
 def _as_range(name: str, value: Any, scenario: str) -> tuple[Any, Any]:
     """A range field's value as ``(low, high)``: a number is ``(v, v)``; ``low > high`` is refused."""
@@ -389,22 +371,6 @@ _ALLOWED: dict[str, tuple[str, Any]] = {
     "dropout": ("in [0, 1) (a probability)", lambda v: 0 <= v < 1),
 }
 """Every magnitude's allowed values: a scenario, a range's ends and ``name:value`` are checked against them."""
-
-_UNITS = {
-    "theta_error": "",
-    "start_noise": " std",
-    "model_error": "",
-    "viscous": " 1/s",
-    "coulomb": "",
-    "gain_error": "",
-    "actuator_noise": " std",
-    "obs_noise": " std",
-    "impulse": "",
-    "delay": " samples",
-    "deadzone": " of the bound",
-    "drift": " over 5T",
-    "dropout": "",
-}
 
 
 _FAMILY_FIELDS = ("model_error", "viscous", "coulomb", "gain_error", "actuator_noise", "delay", "deadzone", "drift")

@@ -147,12 +147,17 @@ def env_page(env_id: str) -> str:
 
 
 def scenarios_page() -> str:
-    """The scenario registry as a table (name, what it perturbs, the parameter its ``:VALUE`` sets)."""
-    from chainedform.scenarios import SCENARIOS
+    """The scenario registry as a table: what each scenario does on ``-v1`` (its drawn ranges) and on ``-v0``."""
+    from chainedform.scenarios import SCENARIOS, SCENARIOS_V1
 
-    rows = ["| scenario | what it does |", "|---|---|"]
-    for name, scenario in SCENARIOS.items():
-        rows.append(f"| `{name}` | {scenario.description.replace('|', chr(92) + '|')} |")
+    def cell(text: str) -> str:
+        return text.replace("|", chr(92) + "|")
+
+    rows = ["| scenario | on `-v1` (drawn per episode) | on `-v0` (0.2.0) |", "|---|---|---|"]
+    for name, scenario in SCENARIOS_V1.items():
+        v0 = SCENARIOS[name].description
+        v1 = scenario.description
+        rows.append(f"| `{name}` | {cell(v1)} | {'as on `-v1`' if v1 == v0 else cell(v0)} |")
     return "\n".join(rows) + "\n"
 
 

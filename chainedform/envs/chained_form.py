@@ -178,11 +178,12 @@ class ChainedFormEnv(RestToRestEnv):
 
     ## Starting State
 
-    The paper's case by default: ``ξ(0) = (3, 0.5, 1)`` at rest, target ``ξ* = (1, 1, 0)``
-    (theory §2). ``start``/``target`` (constructor or ``reset(options=...)``) set them (allowed
-    ``|ξi| ≤ 5``), or ``"random"`` samples them uniformly per episode from
-    ``START_RANGE = [1, 4] × [−1, 1] × [−1.5, 1.5]`` and ``TARGET_RANGE = [−1, 2] × [−1, 1] × [−1.5, 1.5]``.
-    A scenario may move the plant's actual start away from the nominal one.
+    On ``-v1`` (the default id) drawn per episode, uniformly from the ranges below; on ``-v0`` the
+    paper's case: ``ξ(0) = (3, 0.5, 1)`` at rest, target ``ξ* = (1, 1, 0)`` (theory §2), which
+    ``start``/``target`` give on ``-v1`` too. ``start``/``target`` (constructor or
+    ``reset(options=...)``) set them (allowed ``|ξi| ≤ 5``), or ``"random"`` samples them uniformly per
+    episode from ``START_RANGE = [1, 4] × [−1, 1] × [−1.5, 1.5]`` and ``TARGET_RANGE = [−1, 2] × [−1, 1]
+    × [−1.5, 1.5]``. A scenario may move the plant's actual start away from the nominal one.
 
     ## Episode End
 
@@ -204,7 +205,7 @@ class ChainedFormEnv(RestToRestEnv):
     ```python
     import gymnasium as gym
     import chainedform
-    env = gym.make("chainedform/ChainedForm-v0", scenario="theta-error", dt=0.01)
+    env = gym.make("chainedform/ChainedForm-v1", scenario="theta-error", dt=0.01)
     ```
 
     ``start``, ``target`` (3 numbers or ``"random"``), ``scenario`` (see
@@ -216,6 +217,11 @@ class ChainedFormEnv(RestToRestEnv):
 
     ## Version History
 
+    * v1: start, target and every scenario's magnitude drawn per episode (``chainedform/ChainedForm-v1``,
+      ``version=1``): the start and the target uniformly from ``START_RANGE`` and ``TARGET_RANGE``
+      unless given, and ``damping``, ``delay``, ``deadzone``, ``drift`` and ``dropout`` from the ranges
+      of :data:`~chainedform.scenarios.V1_RANGES` (each containing the v0 value); ``name:value`` fixes
+      the magnitude as in v0. The default of every command.
     * v0: initial version; registered with ``max_episode_steps=500``; ``T``, ``dt`` ranges;
       time features held at ``5T`` after it.
 

@@ -209,13 +209,13 @@ class ManipulatorEnv(RestToRestEnv):
 
     ## Starting State
 
-    The case the paper perturbs (theory §4): ``χ(0) = (3.33 m, 1 m, 0.46 rad)`` at rest, target
-    ``χ* = (1.33 m, 0 m, 0.78 rad)``. ``start``/``target`` set them (allowed ``|x|, |y| ≤ 5``,
-    ``|θ| ≤ 1.2``), or ``"random"`` samples them per episode from
-    ``START_RANGE = [2.5, 3.5] × [0.5, 1.5] × [0.2, 0.6]`` and
-    ``TARGET_RANGE = [1.0, 1.6] × [−0.3, 0.3] × [0.5, 0.9]``. With ``scenario="theta-error:0.1"``
-    the plant starts at ``θ = 0.46 · 1.1`` while the expert plans from 0.46 (the paper's
-    experiment).
+    On ``-v1`` (the default id) drawn per episode, uniformly from the ranges below; on ``-v0`` the case
+    the paper perturbs (theory §4): ``χ(0) = (3.33 m, 1 m, 0.46 rad)`` at rest, target ``χ* = (1.33 m, 0
+    m, 0.78 rad)``, which ``start``/``target`` give on ``-v1`` too. ``start``/``target`` set them
+    (allowed ``|x|, |y| ≤ 5``, ``|θ| ≤ 1.2``), or ``"random"`` samples them per episode from
+    ``START_RANGE = [2.5, 3.5] × [0.5, 1.5] × [0.2, 0.6]`` and ``TARGET_RANGE = [1.0, 1.6] × [−0.3, 0.3]
+    × [0.5, 0.9]``. With ``scenario="theta-error:0.1"`` the plant starts at ``θ = 0.46 · 1.1`` while the
+    expert plans from 0.46 (the paper's experiment).
 
     ## Episode End
 
@@ -231,7 +231,8 @@ class ManipulatorEnv(RestToRestEnv):
     ```python
     import gymnasium as gym
     import chainedform
-    env = gym.make("chainedform/Manipulator-v0", scenario="theta-error:0.1")
+    env = gym.make("chainedform/Manipulator-v1", scenario="damping")  # drawn start, target, friction
+    paper = gym.make("chainedform/Manipulator-v0", scenario="theta-error:0.1")  # the paper's experiment
     ```
 
     As ``ChainedForm-v0``, plus ``theta_limit`` (rad, in ``(0, π/2)``; starts and targets are
@@ -244,6 +245,11 @@ class ManipulatorEnv(RestToRestEnv):
 
     ## Version History
 
+    * v1: start, target and every scenario's magnitude drawn per episode (``chainedform/Manipulator-v1``,
+      ``version=1``): the start and the target uniformly from ``START_RANGE`` and ``TARGET_RANGE``
+      unless given, and ``damping``, ``delay``, ``deadzone``, ``drift`` and ``dropout`` from the ranges
+      of :data:`~chainedform.scenarios.V1_RANGES` (each containing the v0 value); ``name:value`` fixes
+      the magnitude as in v0. The default of every command.
     * v0: initial version; registered with ``max_episode_steps=500``; ``T``, ``dt`` ranges.
 
     ## References

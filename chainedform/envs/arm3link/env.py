@@ -147,7 +147,7 @@ INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 """MuJoCo integrators the env accepts."""
 
 
-def check_scenario(scenario: str | Scenario) -> None:
+def check_scenario(scenario: str | Scenario, version: int = 0) -> None:
     """Refuse a scenario (or a part of a composed one) that the arm does not support.
 
     Raises:
@@ -163,7 +163,7 @@ def check_scenario(scenario: str | Scenario) -> None:
         base = part.strip().partition(":")[0]
         if base in SCENARIOS and base != "nominal" and base not in SUPPORTED:
             raise ValueError(
-                f"scenario {base!r} is not supported on Arm3Link-v0: allowed nominal, {', '.join(SUPPORTED)}"
+                f"scenario {base!r} is not supported on Arm3Link-v{version}: allowed nominal, {', '.join(SUPPORTED)}"
             )
 
 
@@ -235,8 +235,8 @@ class Arm3LinkEnv(RestToRestEnv):
 
     ## Starting State
 
-    As ``Manipulator-v0``: ``χ(0) = (3.33 m, 1 m, 0.46 rad)`` at rest, target
-    ``χ* = (1.33 m, 0 m, 0.78 rad)``; ``"random"`` draws from the same boxes. The joint state is
+    As ``Manipulator-v1`` on ``-v1`` (drawn per episode from the same boxes) and as ``Manipulator-v0``
+    on ``-v0``: ``χ(0) = (3.33 m, 1 m, 0.46 rad)`` at rest, target ``χ* = (1.33 m, 0 m, 0.78 rad)``. The joint state is
     the inverse kinematics of ``χ(0)``, at rest. A start or target the arm reaches only with
     ``|sin q2| < 0.2`` is refused (``ValueError`` naming it).
 
@@ -252,7 +252,7 @@ class Arm3LinkEnv(RestToRestEnv):
     ```python
     import gymnasium as gym
     import chainedform
-    env = gym.make("chainedform/Arm3Link-v0", scenario="damping", timestep=1e-3)  # finer than the default
+    env = gym.make("chainedform/Arm3Link-v1", scenario="damping", timestep=1e-3)  # finer than the default
     ```
 
     As ``Manipulator-v0`` (``start``, ``target``, ``scenario``, ``T``, ``dt``, ``action_bound``
@@ -271,6 +271,11 @@ class Arm3LinkEnv(RestToRestEnv):
 
     ## Version History
 
+    * v1: start, target and every scenario's magnitude drawn per episode (``chainedform/Arm3Link-v1``,
+      ``version=1``): the start and the target uniformly from ``START_RANGE`` and ``TARGET_RANGE``
+      unless given, and ``damping``, ``delay``, ``deadzone``, ``drift`` and ``dropout`` from the ranges
+      of :data:`~chainedform.scenarios.V1_RANGES` (each containing the v0 value); ``name:value`` fixes
+      the magnitude as in v0. The default of every command.
     * v0: initial version; registered with ``max_episode_steps=500``.
 
     ## References
@@ -293,7 +298,7 @@ class Arm3LinkEnv(RestToRestEnv):
             raise ValueError(f"params must be an ArmParams, got {type(params).__name__}")
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
-        check_scenario(kwargs.get("scenario", args[2] if len(args) > 2 else "nominal"))
+        check_scenario(kwargs.get("scenario", args[2] if len(args) > 2 else "nominal"), kwargs.get("version", 0))
         self.params = params
         super().__init__(*args, **kwargs)
         dt = self.cfg.dt
@@ -342,7 +347,7 @@ class Arm3LinkEnv(RestToRestEnv):
         """Start an episode; ``options`` as on ``Manipulator-v0`` (the start and target checked for reach)."""
         if isinstance(options, dict):
             if "scenario" in options:
-                check_scenario(options["scenario"])
+                check_scenario(options["scenario"], self.version)
             for name in ("start", "target", "nominal_start"):
                 value = options.get(name)
                 if value is not None and not isinstance(value, str):
