@@ -460,6 +460,11 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         return info
 
     # ------------------------------------------------------------------ expert access
+    @property
+    def version(self) -> int:
+        """The env id's version (the single env's ``version``)."""
+        return self.options.version
+
     def expert_views(self) -> list[ExpertView]:
         """One view per sub-env with what :class:`~chainedform.agents.ExpertPolicy` reads."""
         return [ExpertView(self, i) for i in range(self.num_envs)]
@@ -488,6 +493,11 @@ class ExpertView:
     def __init__(self, vec: RestToRestVectorEnv, i: int) -> None:
         self.vec = vec
         self.i = i
+
+    @property
+    def version(self) -> int:
+        """The env id's version."""
+        return self.vec.options.version
 
     @property
     def cfg(self) -> TaskConfig:

@@ -35,7 +35,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from chainedform.agents.policies.baselines import ObservedTVLQRPolicy, TVLQRPolicy, measured_start
-from chainedform.controllers.identification import N_PARAMS, check_rls_settings, regressor, rls_update
+from chainedform.agents.policies.chosen import chosen_setting
+from chainedform.controllers.identification import (
+    N_PARAMS,
+    RLSSettings,
+    check_rls_settings,
+    regressor,
+    rls_update,
+)
 from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
 from chainedform.envs.transition import actuate, advance, carried, dead_zoned, drifted, exact_step, start_episode
 from chainedform.scenarios import Perturbation
@@ -331,8 +338,9 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
 
     Args:
         env: the env (see :func:`~chainedform.agents.policies.expert.expert_views`).
-        forgetting, noise, prior, margin: the identifier's settings (None: the defaults of
-            :class:`~chainedform.controllers.identification.RLSSettings`).
+        forgetting, noise, prior, margin: the identifier's settings (None: ``forgetting`` and ``margin``
+            as chosen on the env id's validation episodes, :mod:`~chainedform.agents.policies.chosen`,
+            else the defaults of :class:`~chainedform.controllers.identification.RLSSettings`).
         Q, R, Qf: ``tvlqr``'s weights.
     """
 
@@ -349,10 +357,13 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
         R: ArrayLike | None = None,
         Qf: ArrayLike | None = None,
     ) -> None:
-        given = {"forgetting": forgetting, "noise": noise, "prior": prior, "margin": margin}
-        self.settings = check_rls_settings(**{k: v for k, v in given.items() if v is not None})
         super().__init__(env, 1.0, Q, R, Qf)
         view = self.views[0]
+        given = {"forgetting": forgetting, "noise": noise, "prior": prior, "margin": margin}
+        for key in ("forgetting", "margin"):  # the env id's validated choice, where it has one
+            if given[key] is None:
+                given[key] = chosen_setting(view, self.kind, key, getattr(RLSSettings, key))
+        self.settings = check_rls_settings(**{k: v for k, v in given.items() if v is not None})
         self._regressor, self._fields = regressor(view.system.nominal_step)
         self._model = held_input_model(view.system.nominal_step)
         n = len(self.views)

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from chainedform.agents.policies.chosen import tuned_lqr_weights
+from chainedform.agents.policies.chosen import chosen_setting, tuned_lqr_weights
 from chainedform.agents.policies.expert import ExpertPolicy, ViewPolicy
 from chainedform.controllers.estimators import kalman_step, observer_update
 from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
@@ -170,7 +170,7 @@ class TunedTVLQRPolicy(TVLQRPolicy):
     """``tvlqr-tuned``: :class:`TVLQRPolicy` with the weights tuned for the episode's scenario.
 
     The weights of each scenario were chosen on that scenario's validation episodes alone, on the env
-    id's version (``experiments/choose_tuned.py``), and are read from the id's data file
+    id's version (``experiments/choose_baselines.py``), and are read from the id's data file
     (:func:`~chainedform.agents.policies.chosen.tuned_lqr_weights`);
     a scenario without its own (``nominal``, a parametrised one such as ``mismatch:0.1``, the arm's)
     takes the system's :attr:`~chainedform.systems.System.lqr_weights`, those of ``tvlqr``. The policy
@@ -220,7 +220,8 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
 
     Args:
         env: the env (see :func:`~chainedform.agents.expert_views`).
-        gain: the observer's ``λ`` in ``(0, 1]`` (default :data:`OBSERVER_GAIN`).
+        gain: the observer's ``λ`` in ``(0, 1]`` (None: the one chosen on the env id's validation episodes,
+            :mod:`~chainedform.agents.policies.chosen`; :data:`OBSERVER_GAIN` where none was).
         Q, R, Qf: ``tvlqr``'s weights (see :class:`TVLQRPolicy`).
     """
 
@@ -229,12 +230,14 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
     def __init__(
         self,
         env: Any,
-        gain: float = OBSERVER_GAIN,
+        gain: float | None = None,
         Q: ArrayLike | None = None,
         R: ArrayLike | None = None,
         Qf: ArrayLike | None = None,
     ) -> None:
         super().__init__(env, Q, R, Qf)
+        if gain is None:
+            gain = chosen_setting(self.views[0], "tvlqr-observer", "gain", OBSERVER_GAIN)
         self.gain = check_observer_gain(gain)
         n = len(self.views)
         self._episode = np.full(n, -2, dtype=np.int64)  # the episode and sample of each sub-env's estimate
@@ -345,7 +348,8 @@ class KalmanTVLQRPolicy(ObservedTVLQRPolicy):
 
     Args:
         env: the env (see :func:`~chainedform.agents.expert_views`).
-        q: the inputs' noise per unit of the measurement's, > 0 (default :data:`KALMAN_NOISE`).
+        q: the inputs' noise per unit of the measurement's, > 0 (None: the one chosen on the env id's
+            validation episodes, :mod:`~chainedform.agents.policies.chosen`; :data:`KALMAN_NOISE` where none was).
         Q, R, Qf: ``tvlqr``'s weights (see :class:`TVLQRPolicy`).
     """
 
@@ -354,13 +358,15 @@ class KalmanTVLQRPolicy(ObservedTVLQRPolicy):
     def __init__(
         self,
         env: Any,
-        q: float = KALMAN_NOISE,
+        q: float | None = None,
         Q: ArrayLike | None = None,
         R: ArrayLike | None = None,
         Qf: ArrayLike | None = None,
     ) -> None:
         super().__init__(env, 1.0, Q, R, Qf)
-        self.q = check_kalman_noise(q)
+        self.q = check_kalman_noise(
+            chosen_setting(self.views[0], "tvlqr-kalman", "q", KALMAN_NOISE) if q is None else q
+        )
         self._P = np.zeros((len(self.views), 6, 6))
 
     def _start(self, rows: NDArray[np.int64]) -> None:
