@@ -22,6 +22,7 @@ both versions.
 from __future__ import annotations
 
 import math
+import numbers
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
@@ -326,13 +327,17 @@ class Scenario:
 
 def _as_range(name: str, value: Any, scenario: str) -> tuple[Any, Any]:
     """A range field's value as ``(low, high)``: a number is ``(v, v)``; ``low > high`` is refused."""
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return (value, value)
-    if not (isinstance(value, tuple) and len(value) == 2 and all(isinstance(v, (int, float)) for v in value)):
+
+    def number(v: Any) -> bool:
+        return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+    if number(value):
+        return (float(value), float(value)) if name != "delay" else (value, value)
+    if not (isinstance(value, (tuple, list)) and len(value) == 2 and all(number(v) for v in value)):
         raise ValueError(f"scenario {scenario!r}: {name} must be a number or a range (low, high), got {value!r}")
     if not value[0] <= value[1]:
         raise ValueError(f"scenario {scenario!r}: {name} range ({value[0]:g}, {value[1]:g}) has low > high")
-    return value
+    return (value[0], value[1]) if name == "delay" else (float(value[0]), float(value[1]))
 
 
 _RANGE_FIELDS = (

@@ -209,7 +209,10 @@ def load_agent(
         raise ValueError(f"model file {path} does not exist")
     meta = agent_metadata(path)
     if env_id is not None and meta["env"] != check_env_id(env_id):
-        raise ValueError(f"model {path} was trained for env {meta['env']}, not {check_env_id(env_id)}")
+        raise ValueError(
+            f"model {path} was trained for env {meta['env']}, not {check_env_id(env_id)}: "
+            f"evaluate it with --env {meta['env']}"
+        )
     if kind is not None and meta["kind"] != kind:
         raise ValueError(
             f"model {path} is a {meta['kind']} agent, not {kind}: use the policy spec {meta['kind']}:{path}"
