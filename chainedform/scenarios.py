@@ -29,11 +29,15 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = [
     "FAMILY_DRAWS",
     "FAMILY_RANGES",
     "MAGNITUDE_DRAWS",
+    "PLANT_BOUND",
+    "PLANT_FIELDS",
+    "PLANT_SCALES",
     "SCENARIOS",
     "SCENARIOS_V1",
     "VERSIONS",
@@ -43,6 +47,8 @@ __all__ = [
     "describe_scenarios",
     "family_member",
     "get_scenario",
+    "plant_member",
+    "plant_vector",
     "scenario_registry",
 ]
 
@@ -604,3 +610,63 @@ def get_scenario(name: str | Scenario, version: int = 0) -> Scenario:
 def describe_scenarios(version: int = 0) -> str:
     """One line per registered scenario of ``version``: its description and, where it draws any, its ranges."""
     return "\n".join(f"{n:12s} {s.description}" for n, s in scenario_registry(version).items())
+
+
+PLANT_FIELDS = ("mismatch", "viscous", "coulomb", "gain1", "gain2", "actuator_noise", "delay", "deadzone", "drift")
+"""The entries of an episode's plant vector (:func:`plant_vector`), each its magnitude divided by
+:data:`PLANT_SCALES`: ρ (``mismatch``), the viscous and Coulomb friction, the two actuator gain errors
+``g_i − 1`` and the actuator noise, the input delay [samples], the dead zone's fraction and the drift's
+change of ρ over ``5T``. Zero where the episode's plant has none of it."""
+PLANT_SCALES = (0.2, 0.4, 0.04, 0.1, 0.1, 0.01, 4.0, 0.04, 0.3)
+"""Each plant entry's scale: the largest magnitude the ``-v1`` scenarios and ``family`` draw, so the
+drawn plants' vectors lie in ``[−1, 1]``."""
+
+
+PLANT_BOUND = tuple(
+    max(abs(v) for v in bound) / scale
+    for bound, scale in zip(
+        ((1, 1), (10, 10), (10, 10), (1, 1), (1, 1), (1, 1), (MAX_DELAY, 0), (1, 1), (1, 1)), PLANT_SCALES
+    )
+)
+"""The largest ``|entry|`` of a plant vector that the allowed magnitudes give (a scenario's stated limits)."""
+
+
+def plant_vector(pert: Perturbation) -> NDArray[np.float64]:
+    """The episode's plant as a normalised vector ``(9,)`` (:data:`PLANT_FIELDS`); ``(N, 9)`` for a batch.
+
+    What a policy trained with privileged information sees of the plant (the error a controller
+    planning with the nominal model does not know): a perturbation of a sub-env batch (fields of
+    arrays) gives one row per sub-env.
+    """
+    raw = (pert.model_error, pert.viscous, pert.coulomb, pert.input_gain[0] - 1.0, pert.input_gain[1] - 1.0,
+           pert.actuator_noise, pert.delay, pert.deadzone, pert.drift)  # fmt: skip
+    out = np.stack(np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in raw)), axis=-1)
+    return out / np.asarray(PLANT_SCALES)
+
+
+def plant_member(vector: Any) -> str:
+    """The ``family`` member's scenario string of a plant vector (:func:`plant_vector`): its inverse there.
+
+    ``plant_member(plant_vector(p)) == family_member(p)`` for every ``family`` draw ``p``.
+
+    Raises:
+        ValueError: ``vector`` is not 9 finite numbers.
+    """
+    try:
+        v = np.asarray(vector, dtype=np.float64)
+    except (TypeError, ValueError):
+        v = np.full(1, np.nan)
+    if v.shape != (len(PLANT_FIELDS),) or not np.all(np.isfinite(v)):
+        raise ValueError(
+            f"a plant vector is {len(PLANT_FIELDS)} finite numbers ({', '.join(PLANT_FIELDS)}), got {' '.join(repr(vector).split())[:80]}"
+        )
+    m = v * np.asarray(PLANT_SCALES)
+    rho, viscous, coulomb, gain, _, noise, _, deadzone, drift = (
+        round(float(x) * FAMILY_DECIMALS) / FAMILY_DECIMALS for x in m
+    )
+    delay = round(float(m[6]))
+    # a member is in the draw by what it always brings: damping its Coulomb part, actuator its noise
+    parts = [f"mismatch:{rho:g}" if rho else "", f"damping:{viscous:g}" if coulomb else "",
+             f"actuator:{gain:g}" if noise else "", f"delay:{delay:d}" if delay else "",
+             f"deadzone:{deadzone:g}" if deadzone else "", f"drift:{drift:g}" if drift else ""]  # fmt: skip
+    return "+".join(p for p in parts if p) or "nominal"

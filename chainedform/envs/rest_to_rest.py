@@ -47,7 +47,7 @@ from chainedform.envs.transition import (
     observe,
     start_episode,
 )
-from chainedform.scenarios import VERSIONS, Perturbation, Scenario
+from chainedform.scenarios import VERSIONS, Perturbation, Scenario, plant_vector
 from chainedform.systems import System
 
 # the task's names, re-exported from their old home (chainedform.envs.task, .episodes since the split)
@@ -279,6 +279,8 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         obs, s, _, _, _, info = observe(p, s, s.x, s.k, 0.0, z, fresh=True)
         self._state = s
         self._path = [s.measurement[:3]]
+        if self.version >= 1:  # -v1's reset info: the episode's plant (plant_vector)
+            info["plant"] = plant_vector(s.pert)
         return obs, info
 
     def _set_horizon(self) -> None:
@@ -347,6 +349,11 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def perturbation(self) -> Perturbation:
         """This episode's draw from the scenario."""
         return self.episode_state.pert
+
+    @property
+    def plant_vector(self) -> NDArray[np.float64]:
+        """This episode's plant as a normalised vector ``(9,)`` (:func:`~chainedform.scenarios.plant_vector`)."""
+        return plant_vector(self.episode_state.pert)
 
     def make_expert(
         self,

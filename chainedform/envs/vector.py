@@ -35,7 +35,6 @@ from chainedform.envs.manipulator import ManipulatorEnv
 from chainedform.envs.rest_to_rest import RestToRestEnv, own_horizon, registered_limit
 from chainedform.envs.task import TaskConfig
 from chainedform.envs.transition import (
-    INFO_KEYS,
     EnvParams,
     EpisodeState,
     actuate,
@@ -45,7 +44,7 @@ from chainedform.envs.transition import (
     observe,
     start_episode,
 )
-from chainedform.scenarios import Perturbation, Scenario
+from chainedform.scenarios import PLANT_FIELDS, Perturbation, Scenario, plant_vector
 from chainedform.systems import System
 
 __all__ = ["ChainedFormVectorEnv", "ExpertView", "ManipulatorVectorEnv", "RestToRestVectorEnv"]
@@ -310,6 +309,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             self._state = s
         if self.render_mode is not None:
             self._trace(idx.tolist(), fresh_only=True)
+        if self.options.version >= 1:  # -v1's reset info: each new episode's plant (plant_vector)
+            values = {**values, "plant": np.broadcast_to(plant_vector(part.pert), (len(idx), len(PLANT_FIELDS))).copy()}
         return obs, self._info(values, None if mask is None else idx)  # new arrays: the caller's
 
     # ------------------------------------------------------------------ rendering
@@ -445,13 +446,13 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         """
         info: dict[str, Any] = {}
         if rows is None:
-            for key in INFO_KEYS:
+            for key in values:
                 info[key] = values[key]
                 info[f"_{key}"] = self._all.copy()
             return info
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[rows] = True
-        for key in INFO_KEYS:
+        for key in values:
             v = values[key]
             out = np.zeros((self.num_envs, *v.shape[1:]), dtype=v.dtype)
             out[rows] = v
@@ -464,6 +465,11 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     def version(self) -> int:
         """The env id's version (the single env's ``version``)."""
         return self.options.version
+
+    @property
+    def plant_vectors(self) -> NDArray[np.float64]:
+        """Each sub-env's episode plant as a vector ``(N, 9)`` (:func:`~chainedform.scenarios.plant_vector`)."""
+        return np.broadcast_to(plant_vector(self.episode_state.pert), (self.num_envs, len(PLANT_FIELDS))).copy()
 
     def expert_views(self) -> list[ExpertView]:
         """One view per sub-env with what :class:`~chainedform.agents.ExpertPolicy` reads."""
