@@ -657,9 +657,8 @@ def plant_member(vector: Any) -> str:
     except (TypeError, ValueError):
         v = np.full(1, np.nan)
     if v.shape != (len(PLANT_FIELDS),) or not np.all(np.isfinite(v)):
-        raise ValueError(
-            f"a plant vector is {len(PLANT_FIELDS)} finite numbers ({', '.join(PLANT_FIELDS)}), got {' '.join(repr(vector).split())[:80]}"
-        )
+        got = " ".join(repr(vector).split())[:80]
+        raise ValueError(f"a plant vector is {len(PLANT_FIELDS)} finite numbers ({', '.join(PLANT_FIELDS)}), got {got}")
     m = v * np.asarray(PLANT_SCALES)
     rho, viscous, coulomb, gain, _, noise, _, deadzone, drift = (
         round(float(x) * FAMILY_DECIMALS) / FAMILY_DECIMALS for x in m
