@@ -1,7 +1,7 @@
 # A smoke sweep: 2 scenarios x 2 training seeds = 4 Ray Tune trials of a few thousand steps each
 # (tiny networks, short budgets: it checks the machinery, it does not train useful agents).
 #   chainedform sweep --config examples/sweep-smoke.yaml --out results/sweep-smoke --max-concurrent 2
-env: Manipulator-v0
+env: Manipulator-v1
 scenario: [nominal, theta-error]
 algo: ppo
 base: expert

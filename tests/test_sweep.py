@@ -68,7 +68,7 @@ def _one_error_line(capsys, *needles):
 def test_the_smoke_example_is_four_trials():
     spec = sweep.load_spec(SMOKE)
     assert spec.n_trials == 4
-    assert spec.envs == ("chainedform/Manipulator-v0",)
+    assert spec.envs == ("chainedform/Manipulator-v1",)
     assert spec.scenarios == ("nominal", "theta-error") and spec.seeds == (0, 1)
     assert spec.grid_points() == [spec.hyperparameters]
 

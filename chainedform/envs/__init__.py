@@ -51,13 +51,13 @@ MAX_EPISODE_STEPS = N_STEPS * round(TaskConfig.T / TaskConfig.dt)
 """The registered time limit: ``5T / dt`` of the default ``T = 1`` s and ``dt = 0.01`` s, 500 steps."""
 
 ENV_IDS = (
-    "chainedform/ChainedForm-v1",
-    "chainedform/Manipulator-v1",
     "chainedform/ChainedForm-v0",
     "chainedform/Manipulator-v0",
+    "chainedform/ChainedForm-v1",
+    "chainedform/Manipulator-v1",
 )
-"""The native ids: ``-v1`` (start, target and every scenario's magnitude drawn per episode) first, then
-``-v0`` (the paper's start and target, the 0.2.0 benchmark's fixed magnitudes)."""
+"""The native ids, in registration order: ``-v0`` (the paper's start and target, the 0.2.0 benchmark's
+fixed magnitudes), then ``-v1`` (start, target and every scenario's magnitude drawn per episode)."""
 ARM_ENV_IDS = ("chainedform/Arm3Link-v1", "chainedform/Arm3Link-v0")
 ARM_ENV_ID = "chainedform/Arm3Link-v1"
 """The full arm in MuJoCo (the ``arm`` extra); its module is imported by ``gym.make`` only, so

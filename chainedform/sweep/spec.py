@@ -30,7 +30,7 @@ AXES = ("env", "scenario", "algo", "base")
 """The grid axes named by value; ``seeds`` and the hyperparameters' ``{grid: [...]}`` are the others."""
 
 SPEC_KEYS = {
-    "env": "env id(s): ChainedForm-v0, Manipulator-v0 (a name or a list)",
+    "env": "env id(s): Manipulator-v1 (the default), ChainedForm-v1, or their -v0 ids (a name or a list)",
     "scenario": "scenario(s) to train and evaluate on (a name or a list)",
     "algo": "algorithm(s) of the registry (a name or a list)",
     "base": "the policy the residual corrects, or none to learn from scratch (a name or a list)",
@@ -346,7 +346,7 @@ def _envs(source: str, data: Mapping[str, Any]) -> list[str]:
     from chainedform.systems import check_env_id
 
     envs = []
-    for e in _names(source, "env", data.get("env")):
+    for e in _names(source, "env", data.get("env"), default=["chainedform/Manipulator-v1"]):
         try:
             envs.append(check_env_id(e))
         except ValueError:
