@@ -2,11 +2,11 @@ r"""rl-baselines3-zoo as a client: its hyperparameter files, its residual env wr
 
 Train, watch and score a residual agent with rl-zoo (``pip install 'chainedform[zoo]'``)::
 
-    python -m rl_zoo3.train --algo ppo --env chainedform/Manipulator-v0 --gym-packages chainedform \
+    python -m rl_zoo3.train --algo ppo --env chainedform/Manipulator-v1 --gym-packages chainedform \
         --conf-file chainedform/configs/rl_zoo/ppo.yml
-    python -m rl_zoo3.enjoy --algo ppo --env chainedform/Manipulator-v0 --gym-packages chainedform \
+    python -m rl_zoo3.enjoy --algo ppo --env chainedform/Manipulator-v1 --gym-packages chainedform \
         --folder logs/ --load-best --no-render -n 5000
-    chainedform evaluate --env Manipulator-v0 --policy residual:logs/ppo/chainedform-Manipulator-v0_1
+    chainedform evaluate --env Manipulator-v1 --policy residual:logs/ppo/chainedform-Manipulator-v1_1
 
 The files ``chainedform/configs/rl_zoo/<algo>.yml`` are derived from ``chainedform/configs/*.yaml``
 by :func:`zoo_hyperparameters` (``python -m chainedform.agents.rl.rl_zoo`` rewrites them; a test checks
@@ -146,7 +146,7 @@ def zoo_yaml(algo: str) -> str:
 
     header = (
         f"# rl-baselines3-zoo hyperparameters of residual {algo.upper()} agents, keyed by env id:\n"
-        f"#   python -m rl_zoo3.train --algo {algo} --env chainedform/Manipulator-v0 --gym-packages chainedform \\\n"
+        f"#   python -m rl_zoo3.train --algo {algo} --env chainedform/Manipulator-v1 --gym-packages chainedform \\\n"
         f"#     --conf-file chainedform/configs/rl_zoo/{algo}.yml\n"
         "# Derived from chainedform/configs/*.yaml by chainedform.agents.rl.rl_zoo.zoo_hyperparameters; do not\n"
         "# edit, rewrite with `python -m chainedform.agents.rl.rl_zoo` (tests/test_zoo.py checks they agree).\n"
