@@ -114,13 +114,15 @@ def test_v0_cells_equal_the_committed_0_2_0_numbers(scenario, policy):
 
 @pytest.mark.parametrize("scenario", list(SCENARIOS_V1))
 def test_v1_cells_hold_distinct_episodes(scenario):
+    """100 held-out episodes are 100 episodes: distinct starts and targets, and distinct terminal errors."""
     eps = evaluate_episodes("chainedform/Manipulator-v1", "tvlqr", scenario, 100, 10_000, progress_bar=False)
     errors = np.array([e["terminal_position_error"] for e in eps])
+    env = gym.make("chainedform/Manipulator-v1", scenario=scenario)
+    starts = {tuple(env.reset(seed=10_000 + j)[0][:9].tolist()) for j in range(100)}
+    assert len(starts) == 100
     if np.median(errors) > ROUND_OFF:
         assert len(np.unique(errors)) >= 95
-    else:  # at round-off the errors are a few ulps; the episodes still differ
-        starts = {tuple(np.round(e["start"], 12)) for e in eps} if "start" in eps[0] else None
-        assert starts is None or len(starts) == 100
+    else:  # at round-off the errors are a few ulps of the target's size: few distinct values, yet not one
         assert len(np.unique(errors)) > 10
 
 
