@@ -165,14 +165,14 @@ def get_system(name: str | System) -> System:
 # the env ids the package registers with Gymnasium, known without importing their modules (the arm's needs mujoco)
 CONFIG_FILES = {
     f"chainedform/{name}-v{version}": config
-    for version in (1, 0)
+    for version in (0, 1)
     for name, config in (
         ("ChainedForm", "chained_form.yaml"),
         ("Manipulator", "manipulator.yaml"),
         ("Arm3Link", "arm3link.yaml"),
     )
 }
-"""Each env id's shipped training config (``chainedform/configs``); ``-v1`` ids first."""
+"""Each env id's shipped training config (``chainedform/configs``), in registration order (``-v0``, then ``-v1``)."""
 ENV_SHORT = {env_id: env_id.split("/", 1)[1] for env_id in CONFIG_FILES}
 
 
