@@ -87,19 +87,12 @@ def _positive(text: str) -> float:
     return value
 
 
-def _print_table(title: str, columns: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
-    from rich.console import Console
-    from rich.table import Table
+def _print_table(
+    title: str, columns: Sequence[str], rows: Sequence[Sequence[str]], legend: str = "", names: int = 1
+) -> None:
+    from chainedform._table import print_table
 
-    table = Table(title=title)
-    for i, column in enumerate(columns):
-        table.add_column(column, justify="left" if i == 0 else "right")
-    for row in rows:
-        table.add_row(*row)
-    console = Console()
-    if not console.is_terminal:  # a pipe or a file: no width to fit, so do not cut the numbers
-        console = Console(width=max(console.width, 160))
-    console.print(table)
+    print_table(title, columns, rows, legend, names)
 
 
 def _refuse_overwrite(paths: Sequence[Path], hint: str) -> None:
@@ -295,7 +288,7 @@ def _add_evaluate(subparsers: Any) -> None:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from chainedform._io import check_output_file, write_json
-    from chainedform.evaluation.summary import SUMMARY_COLUMNS, Evaluation, summary_rows
+    from chainedform.evaluation.summary import SUMMARY_COLUMNS, SUMMARY_LEGEND, Evaluation, summary_rows
 
     request = Evaluation.checked(args.env, args.policy, args.scenario, args.episodes, args.seed)
     if args.plot is not None and args.plot.exists() and not args.plot.is_dir():
@@ -311,6 +304,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         f"{request.env_id}, {request.scenario}: {args.episodes} episodes from seed {args.seed}",
         SUMMARY_COLUMNS,
         summary_rows(record["policies"]),
+        SUMMARY_LEGEND,
     )
     if args.json is not None:
         write_json(args.json, record, overwrite=args.force)
@@ -452,7 +446,7 @@ def _add_compare(subparsers: Any) -> None:
 
 def _compare(args: argparse.Namespace) -> int:
     from chainedform.evaluation.compare import compare
-    from chainedform.evaluation.summary import SUMMARY_COLUMNS, summary_rows
+    from chainedform.evaluation.summary import SUMMARY_COLUMNS, SUMMARY_LEGEND, summary_rows
 
     if args.episodes <= 0:
         raise ValueError(f"argument --episodes: must be > 0, got {args.episodes}")
@@ -462,6 +456,7 @@ def _compare(args: argparse.Namespace) -> int:
         f"{record['env']}, {record['scenario']}: {args.episodes} episodes from seed {args.seed}",
         SUMMARY_COLUMNS,
         summary_rows(record["policies"]),
+        SUMMARY_LEGEND,
     )
     print(f"wrote {args.out}")
     return 0
@@ -501,7 +496,13 @@ def _add_benchmark(subparsers: Any) -> None:
 
 def _benchmark(args: argparse.Namespace) -> int:
     from chainedform.evaluation.benchmark import benchmark
-    from chainedform.evaluation.report import BENCHMARK_FILES, TERMINAL_COLUMNS, terminal_rows, write_benchmark
+    from chainedform.evaluation.report import (
+        BENCHMARK_FILES,
+        TERMINAL_COLUMNS,
+        TERMINAL_LEGEND,
+        terminal_rows,
+        write_benchmark,
+    )
 
     if not args.force:  # before the run, not after it
         _refuse_overwrite(
@@ -527,6 +528,8 @@ def _benchmark(args: argparse.Namespace) -> int:
             f"(the full table: {paths[1]})",
             TERMINAL_COLUMNS,
             terminal_rows(result),
+            TERMINAL_LEGEND,
+            names=2,
         )
         for path in paths:
             print(f"wrote {path}")

@@ -1,5 +1,6 @@
 """``chainedform benchmark``: the table of policies × scenarios, its JSON, files and refusals."""
 
+import copy
 import json
 
 import numpy as np
@@ -8,9 +9,9 @@ import pytest
 from chainedform.cli import main
 from chainedform.evaluation.benchmark import COMPOSED, benchmark, default_policies, default_scenarios
 from chainedform.evaluation.rollout import evaluate_episodes
-from chainedform.evaluation.statistics import MIN_EPISODES
+from chainedform.evaluation.statistics import MIN_EPISODES, summarize_errors
 
-STATS = {"median", "iqm", "mean", "p95", "max", "ci95_median", "ci95_iqm"}
+STATS = {"median", "iqm", "mean", "p95", "max", "ci95_median", "ci95_iqm", "distinct"}
 
 
 def test_defaults_are_every_model_free_policy_and_every_scenario():
@@ -32,13 +33,13 @@ def test_result_has_the_documented_shape_and_the_episodes_numbers():
     r = benchmark(
         "ChainedForm-v0", "expert,replan", "start-error,impulse", episodes=MIN_EPISODES, seed=5000, progress_bar=False
     )
-    assert set(r) == {"env", "seed", "episodes", "results"}
+    assert set(r) == {"env", "seed", "episodes", "results", "statistics"}
     assert r["env"] == "chainedform/ChainedForm-v0" and r["seed"] == 5000 and r["episodes"] == MIN_EPISODES
     assert list(r["results"]) == ["start-error", "impulse"]
     for cells in r["results"].values():
         assert list(cells) == ["expert", "replan"]
         for cell in cells.values():
-            assert set(cell) == {"terminal_position_error", "success_rate", "effort"}
+            assert set(cell) == {"terminal_position_error", "success_rate", "effort", "per_episode"}
             assert set(cell["terminal_position_error"]) == STATS
     eps = evaluate_episodes("ChainedForm-v0", "expert", "impulse", MIN_EPISODES, 5000, progress_bar=False)
     errors = [e["terminal_position_error"] for e in eps]
@@ -48,6 +49,45 @@ def test_result_has_the_documented_shape_and_the_episodes_numbers():
     assert cell["success_rate"] == np.mean([e["success"] for e in eps])
     lo, hi = cell["terminal_position_error"]["ci95_median"]
     assert lo <= cell["terminal_position_error"]["median"] <= hi
+
+
+def test_per_episode_arrays_give_back_every_figure_of_the_cell(tmp_path):
+    from chainedform.evaluation.report import write_benchmark
+    from chainedform.evaluation.scores import benchmark_statistics
+
+    r = benchmark(
+        "ChainedForm-v0", "expert,tvlqr,tvlqr-oracle", "impulse,mismatch", episodes=MIN_EPISODES, progress_bar=False
+    )
+    write_benchmark(r, tmp_path)
+    loaded = json.loads((tmp_path / "benchmark.json").read_text())  # through the file, as a reader gets it
+    for cells in loaded["results"].values():
+        for cell in cells.values():
+            episodes = cell["per_episode"]
+            assert episodes["seed"] == list(range(10_000, 10_000 + MIN_EPISODES))  # keyed by the episode's seed
+            # the same seed of the bootstrap: the same median, IQM and intervals, bit for bit
+            assert summarize_errors(episodes["terminal_position_error"]) == cell["terminal_position_error"]
+            assert cell["success_rate"] == float(np.mean(episodes["success"]))
+            assert cell["effort"] == float(np.mean(episodes["effort"]))
+    assert benchmark_statistics(loaded) == loaded["statistics"]
+
+
+def test_rerun_writes_an_old_benchmark_again_with_its_episodes(tmp_path):
+    from chainedform.evaluation.benchmark import rerun_benchmark
+    from chainedform.evaluation.report import write_benchmark
+
+    r = benchmark("ChainedForm-v0", "expert,replan", "impulse", episodes=MIN_EPISODES, progress_bar=False)
+    old = copy.deepcopy({k: v for k, v in r.items() if k != "statistics"})  # as an older version wrote it
+    for cells in old["results"].values():
+        for cell in cells.values():
+            del cell["per_episode"], cell["terminal_position_error"]["distinct"]
+    write_benchmark(old, tmp_path / "old")
+    with pytest.raises(FileExistsError, match="force"):
+        rerun_benchmark(tmp_path / "old", progress_bar=False)
+    again = rerun_benchmark(tmp_path / "old", tmp_path / "new", progress_bar=False)
+    assert again == r
+    assert json.loads((tmp_path / "new" / "benchmark.json").read_text()) == r
+    with pytest.raises(ValueError, match="not a readable benchmark result"):
+        rerun_benchmark(tmp_path / "missing", tmp_path / "other", progress_bar=False)
 
 
 def test_cli_writes_three_files_and_refuses_to_overwrite(tmp_path, capsys):

@@ -53,7 +53,7 @@ def test_summary_shape_and_determinism():
         "return",
         "episodes",
     }
-    assert set(a["terminal_position_error"]) == {"median", "mean", "p95", "max"}
+    assert set(a["terminal_position_error"]) == {"median", "mean", "p95", "max", "distinct"}
     assert a["episodes"] == 5
     c = evaluate("Manipulator-v0", "expert", "theta-error", episodes=5, seed=20_000, progress_bar=False)
     assert c != a
@@ -204,7 +204,14 @@ def test_cli_compare(agents, tmp_path):
     assert main(argv) == 0
     record = json.loads((tmp_path / "comparison.json").read_text())
     assert list(record["policies"]) == ["expert", spec]
-    assert len(record["per_episode"][spec]) == 3
+    episodes = record["per_episode"][spec]
+    assert episodes["seed"] == [10_000, 10_001, 10_002]  # keyed by the episode's seed
+    for field in ("terminal_position_error", "terminal_velocity_error", "success", "effort", "return"):
+        assert len(episodes[field]) == 3
+    summary = record["policies"][spec]["terminal_position_error"]
+    assert summary["median"] == float(np.median(episodes["terminal_position_error"]))
+    assert summary["distinct"] == len(set(episodes["terminal_position_error"]))
+    assert record["policies"][spec]["success_rate"] == float(np.mean(episodes["success"]))
     for f in ("comparison.md", "errors.png", "episode.png"):
         assert (tmp_path / f).is_file()
     assert main(argv) == 2

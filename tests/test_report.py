@@ -183,17 +183,70 @@ def test_malformed_result_raises(tmp_path, edit, match):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_terminal_rows_name_each_scenarios_two_lowest_medians():
+def test_terminal_rows_name_the_strongest_baseline_the_bound_and_every_agent():
+    from chainedform.evaluation.scores import BOUND, MODEL_BASED, strongest_baseline
+
     result = json.loads((ROOT / "results/reference/benchmark_manipulator/benchmark.json").read_text())
     rows = report.terminal_rows(result)
-    assert [r[0] for r in rows] == list(result["results"])
-    for row, cells in zip(rows, result["results"].values()):
-        medians = {p: c["terminal_position_error"]["median"] for p, c in cells.items()}
-        ranked = sorted(medians, key=medians.get)
-        assert row[1] == f"{medians[ranked[0]]:.2e}" and ranked[0] in row[2].split(", ")
-        assert all(medians[p] == medians[ranked[0]] for p in row[2].split(", "))
-        runner = min(m for m in medians.values() if m > medians[ranked[0]])
-        assert row[3] == f"{runner:.2e}" and row[5] == str(len(cells))
+    assert [r[0] for r in rows if r[0]] == list(result["results"])
+    by_scenario: dict[str, list[list[str]]] = {}
+    current = rows[0][0]
+    for row in rows:
+        current = row[0] or current  # a scenario's first row names it
+        by_scenario.setdefault(current, []).append(row)
+    for scenario, cells in result["results"].items():
+        best = strongest_baseline(cells)
+        shown = by_scenario[scenario]
+        assert shown[0][1] == best and shown[0][4] == "best"
+        assert shown[1][1] == f"{BOUND} (bound)"  # named a bound, never the lowest
+        agents = [p for p in cells if p not in MODEL_BASED and p != BOUND]
+        assert [r[1] for r in shown[2:]] == agents  # the shipped agents, the point of --with-shipped
+        for row in shown:
+            policy = row[1].removesuffix(" (bound)")
+            median = cells[policy]["terminal_position_error"]["median"]
+            assert row[2] == ("at round-off" if median < 1e-12 else f"{median:.2e}")
+            base = cells[best]["terminal_position_error"]["median"]
+            if policy != best:
+                assert row[4] == ("—" if min(median, base) < 1e-12 else f"{median / base:.3g}×")
+
+
+def test_a_cell_of_identical_episodes_says_so_in_the_table_and_the_heat_map():
+    result = benchmark()
+    result["results"]["theta-error"]["expert"]["terminal_position_error"]["distinct"] = 1
+    result["results"]["theta-error"]["residual:ppo"]["terminal_position_error"]["distinct"] = 7
+    body = rows(markdown_table(result))
+    assert body[1][1] == "2.00e-02 (1 distinct episode)"
+    assert body[1][2] == "**3.00e-04 [1.50e-04, 6.00e-04], 7 distinct**"
+    assert body[0][3] == "**at round-off**"  # no interval of round-off
+    fig = report._figure(result)
+    try:
+        texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+        assert "2.0e-02\n1 distinct" in texts and "3.0e-04\n7 distinct" in texts and "round-off" in texts
+    finally:
+        report._pyplot().close(fig)
+
+
+def test_the_bound_is_marked_and_never_the_lowest():
+    result = benchmark()
+    result["results"]["nominal"]["tvlqr-oracle"] = cell(1e-9)
+    table = markdown_table(result)
+    assert "`tvlqr-oracle` (bound)" in table.splitlines()[2] and "true plant" in table.splitlines()[0]
+    nominal = rows(table)[0]
+    assert nominal[4] == "1.00e-09 [5.00e-10, 2.00e-09]"  # not bold, though below the rest but round-off
+    fig = report._figure(result)
+    try:
+        labels = [t.get_text() for t in fig.axes[0].get_yticklabels()]
+        assert "tvlqr-oracle (bound)" in labels
+    finally:
+        report._pyplot().close(fig)
+
+
+def test_benchmark_json_has_each_list_of_numbers_on_one_line(tmp_path):
+    result = benchmark()
+    result["results"]["nominal"]["expert"]["per_episode"] = {"seed": [1000, 1001], "success": [True, False]}
+    written = report.dumps(result)
+    assert json.loads(written) == result
+    assert '"seed": [1000, 1001]' in written and '"success": [true, false]' in written
 
 
 def test_benchmark_figure_is_a_heat_map_with_each_scenarios_best_framed(tmp_path):
@@ -206,12 +259,24 @@ def test_benchmark_figure_is_a_heat_map_with_each_scenarios_best_framed(tmp_path
         frames = [p for p in ax.patches if isinstance(p, Rectangle) and not p.get_fill()]
         lowest = 0
         for cells in result["results"].values():
-            medians = [c["terminal_position_error"]["median"] for c in cells.values()]
+            medians = [max(c["terminal_position_error"]["median"], 1e-12) for c in cells.values()]
             lowest += medians.count(min(medians))
         assert len(frames) == lowest  # each scenario's lowest median framed, every one of equals
         assert [t.get_text().replace("\n", "") for t in ax.get_xticklabels()] == list(result["results"])
         assert [t.get_text() for t in ax.get_yticklabels()] == list(
             dict.fromkeys(p for c in result["results"].values() for p in c)
         )
+    finally:
+        report._pyplot().close(fig)
+
+
+def test_a_wide_benchmark_is_drawn_in_panels_of_at_most_seven_scenarios():
+    result = benchmark()
+    base = result["results"]["nominal"]
+    result["results"] = {f"s{i}": base for i in range(10)}
+    fig = report._figure(result)
+    try:
+        panels = [ax for ax in fig.axes if ax.get_xticklabels()]
+        assert [len(ax.get_xticklabels()) for ax in panels][:2] == [7, 3]
     finally:
         report._pyplot().close(fig)

@@ -7,9 +7,19 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from chainedform.evaluation.statistics import MIN_EPISODES, iqm, performance_profile, ratio_ci, summarize_errors
+from chainedform.evaluation.statistics import (
+    MIN_EPISODES,
+    ROUND_OFF,
+    distinct_count,
+    improvement_ci,
+    iqm,
+    performance_profile,
+    probability_of_improvement,
+    ratio_ci,
+    summarize_errors,
+)
 
-KEYS = {"median", "iqm", "mean", "p95", "max", "ci95_median", "ci95_iqm"}
+KEYS = {"median", "iqm", "mean", "p95", "max", "ci95_median", "ci95_iqm", "distinct"}
 
 
 def lognormal(n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:
@@ -39,7 +49,8 @@ def test_summary_is_json_ready_with_all_keys():
     s = summarize_errors(lognormal(100), n_resamples=500)
     assert set(s) == KEYS
     assert json.loads(json.dumps(s)) == s
-    assert all(type(s[k]) is float for k in KEYS - {"ci95_median", "ci95_iqm"})
+    assert all(type(s[k]) is float for k in KEYS - {"ci95_median", "ci95_iqm", "distinct"})
+    assert s["distinct"] == 100
     assert all(type(v) is float for k in ("ci95_median", "ci95_iqm") for v in s[k])
     assert s["max"] == pytest.approx(lognormal(100).max())
 
@@ -74,7 +85,16 @@ def test_degenerate_sample_gives_point_interval_without_warning(v):
         warnings.simplefilter("error")
         s = summarize_errors([v] * 20)
         r = ratio_ci([2 * v + 1] * 20, [v + 1] * 12)
-    assert s == {"median": v, "iqm": v, "mean": v, "p95": v, "max": v, "ci95_median": [v, v], "ci95_iqm": [v, v]}
+    assert s == {
+        "median": v,
+        "iqm": v,
+        "mean": v,
+        "p95": v,
+        "max": v,
+        "ci95_median": [v, v],
+        "ci95_iqm": [v, v],
+        "distinct": 1,
+    }
     assert iqm([v] * 7) == v
     assert r["ci95"] == [r["ratio"], r["ratio"]]
 
@@ -103,7 +123,7 @@ def test_non_finite_values_raise_naming_the_argument(bad):
         (lambda: iqm(x), "values"),
         (lambda: ratio_ci(x, lognormal(20)), "base_values"),
         (lambda: ratio_ci(lognormal(20), x), "other_values"),
-        (lambda: performance_profile({"expert": x}, [1.0]), "values_by_policy\\['expert'\\]"),
+        (lambda: performance_profile({"expert": x}, [1.0]), "scores_by_policy\\['expert'\\]"),
         (lambda: performance_profile({"expert": [1.0]}, [1.0, bad]), "thresholds"),
     ]:
         with pytest.raises(ValueError, match=rf"^{name} must be finite"):
@@ -118,7 +138,7 @@ def test_non_finite_values_raise_naming_the_argument(bad):
         (lambda: ratio_ci([], lognormal(20)), "base_values must not be empty"),
         (lambda: iqm([[1.0, 2.0]]), "values must be a 1-D"),
         (lambda: iqm(["a"]), "values must be a 1-D"),
-        (lambda: performance_profile({}, [1.0]), "values_by_policy must name"),
+        (lambda: performance_profile({}, [1.0]), "scores_by_policy must name"),
         (lambda: performance_profile({"a": []}, [1.0]), "must not be empty"),
         (lambda: performance_profile({"a": [1.0]}, []), "thresholds must not be empty"),
         (lambda: summarize_errors(lognormal(20), confidence=1.0), "confidence"),
@@ -149,7 +169,58 @@ def test_ratio_ci_of_equal_distributions_covers_one():
 
 
 def test_performance_profile_hand_count():
-    errors = {"expert": [0.3, 0.1, 0.2, 0.4], "residual": [0.05, 0.5, 0.05, 0.05, 0.2]}
-    profile = performance_profile(errors, [0.0, 0.05, 0.2, 1.0, 0.1])
-    assert profile == {"expert": [0.0, 0.0, 0.5, 1.0, 0.25], "residual": [0.0, 0.6, 0.8, 1.0, 0.6]}
+    scores = {"expert": [0.3, 0.1, 0.2, 0.4], "residual": [0.05, 0.5, 0.05, 0.05, 0.2]}
+    profile = performance_profile(scores, [0.0, 0.05, 0.2, 1.0, 0.1])
+    # the fraction of runs whose score is above τ (rliable's definition)
+    assert profile == {"expert": [1.0, 1.0, 0.5, 0.0, 0.75], "residual": [1.0, 0.4, 0.2, 0.0, 0.4]}
     assert json.loads(json.dumps(profile)) == profile
+
+
+@pytest.mark.parametrize(
+    "x, y, expected",
+    [
+        ([1, 2], [1.5, 3], 3 / 4),  # pairs (x, y) with x < y: (1, 1.5), (1, 3), (2, 3)
+        ([1, 2], [2, 1], 2 / 4),  # (1, 2) below, (2, 1) above, two ties of ½
+        ([5], [1, 2, 3], 0.0),
+        ([1, 1, 1], [1], 0.5),  # every pair a tie
+        ([0.1, 0.2, 0.3], [0.2, 0.2], (2 + 2 * 0.5 + 0) / 6),  # 0.1 < both, 0.2 ties both, 0.3 above both
+    ],
+)
+def test_probability_of_improvement_is_the_hand_count(x, y, expected):
+    assert probability_of_improvement(x, y) == pytest.approx(expected, abs=1e-15)
+
+
+def test_probability_of_improvement_equals_the_pairwise_count_and_its_interval_holds_it():
+    rng = np.random.default_rng(3)
+    x, y = rng.lognormal(-10, 1, 60).round(5), rng.lognormal(-8.5, 1, 40).round(5)  # rounded: ties occur
+    pairs = (x[:, None] < y[None, :]) + 0.5 * (x[:, None] == y[None, :])
+    assert probability_of_improvement(x, y) == pytest.approx(pairs.mean(), abs=1e-14)
+    r = improvement_ci(x, y, n_resamples=2000, seed=1)
+    lo, hi = r["ci95"]
+    assert r["probability"] == pytest.approx(pairs.mean(), abs=1e-14) and lo < r["probability"] < hi
+    assert 0.5 < lo  # x's errors are clearly lower
+    assert improvement_ci(x, y, n_resamples=2000, seed=1) == r  # same seed, same interval
+
+
+def test_improvement_interval_agrees_with_a_direct_stratified_resampling():
+    rng = np.random.default_rng(4)
+    x, y = rng.normal(0, 1, 30), rng.normal(0.5, 1, 25)
+    lo, hi = improvement_ci(x, y, n_resamples=20_000, seed=2)["ci95"]
+    draws = np.random.default_rng(9)
+    direct = []
+    for _ in range(4000):
+        a, b = draws.choice(x, x.size), draws.choice(y, y.size)
+        direct.append(((a[:, None] < b[None, :]) + 0.5 * (a[:, None] == b[None, :])).mean())
+    assert lo == pytest.approx(np.percentile(direct, 2.5), abs=0.02)
+    assert hi == pytest.approx(np.percentile(direct, 97.5), abs=0.02)
+
+
+def test_distinct_count_is_exact():
+    assert distinct_count([1.0] * 100) == 1
+    assert distinct_count([1.0, 1.0 + 2.2e-16, 1.0]) == 2  # one ulp apart: distinct
+    assert distinct_count([0.1 + 0.2, 0.3]) == 2
+    assert summarize_errors([2e-5] * 50 + [3e-5] * 50, n_resamples=200)["distinct"] == 2
+
+
+def test_round_off_floor_is_far_below_every_designed_error():
+    assert 1e-15 < ROUND_OFF <= 1e-12

@@ -1,9 +1,12 @@
 """The benchmark: every policy on every scenario, on the same held-out episodes, with confidence intervals.
 
 Per (scenario, policy): the terminal position error's median, IQM, mean, p95 and max with 95 %
-percentile-bootstrap intervals of the median and of the IQM (:mod:`chainedform.evaluation.statistics`),
-the success rate and the mean effort. :func:`write_benchmark` writes ``benchmark.json``,
-``benchmark.md`` (scenarios × policies, the best per row in bold) and ``benchmark.png``.
+percentile-bootstrap intervals of the median and of the IQM, and how many episodes ended with
+distinct errors (:mod:`chainedform.evaluation.statistics`), the success rate and the mean effort,
+and every episode (``per_episode``, :func:`~chainedform.evaluation.rollout.episode_table`); across
+the cells, rliable's statistics (``statistics``, :func:`~chainedform.evaluation.scores.benchmark_statistics`).
+:func:`write_benchmark` writes ``benchmark.json``, ``benchmark.md`` (scenarios × policies, the best
+per row in bold) and ``benchmark.png``; :func:`rerun_benchmark` runs a written benchmark's cells again.
 
 Episode ``j`` of every cell is reset with ``seed + j``: every policy meets the same episodes.
 Policies that act on a native vector env run all their episodes at once on one (the same
@@ -12,7 +15,9 @@ episodes, to 1e-12; :func:`~chainedform.evaluation.rollout.evaluate_episodes`).
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,7 +26,8 @@ from chainedform._validation import plain
 from chainedform.agents.policies.registry import model_free_policies, parse_policy
 from chainedform.envs import SCENARIOS, get_scenario
 from chainedform.evaluation.report import write_benchmark
-from chainedform.evaluation.rollout import EVAL_SEED, check_policies, evaluate_episodes
+from chainedform.evaluation.rollout import EVAL_SEED, check_policies, episode_table, evaluate_episodes
+from chainedform.evaluation.scores import benchmark_statistics
 from chainedform.evaluation.statistics import MAX_EPISODES, MIN_EPISODES, summarize_errors
 
 __all__ = [
@@ -29,6 +35,8 @@ __all__ = [
     "benchmark",
     "default_policies",
     "default_scenarios",
+    "rerun_benchmark",
+    "run_cells",
     "shipped_cells",
     "write_benchmark",
 ]
@@ -95,8 +103,9 @@ def benchmark(
     Returns:
         The benchmark result, with SCENARIO and POLICY as given, of the shape
         ``{"env", "seed", "episodes", "results": {SCENARIO: {POLICY: {"terminal_position_error"
-        → {"median", "iqm", "mean", "p95", "max", "ci95_median", "ci95_iqm"}, "success_rate",
-        "effort"}}}}``.
+        → {"median", "iqm", "mean", "p95", "max", "ci95_median", "ci95_iqm", "distinct"},
+        "success_rate", "effort", "per_episode" → {"seed", "terminal_position_error",
+        "terminal_velocity_error", "success", "effort", "return"}: lists}}}, "statistics"}``.
 
     Raises:
         ValueError: an unknown policy or scenario (the allowed ones listed), or too few episodes
@@ -107,9 +116,30 @@ def benchmark(
     env_id = check_env_id(env_id)
     pols = _names("policies", policies, default_policies())
     scens = _names("scenarios", scenarios, default_scenarios())
-    for p in pols:
+    cells = [(s, p) for s in scens for p in pols]
+    if shipped:
+        cells += shipped_cells(env_id)
+    return run_cells(env_id, cells, episodes, seed, env_kwargs, progress_bar)
+
+
+def run_cells(
+    env_id: str,
+    cells: Sequence[tuple[str, str]],
+    episodes: int = 100,
+    seed: int = EVAL_SEED,
+    env_kwargs: dict[str, Any] | None = None,
+    progress_bar: bool = True,
+) -> dict[str, Any]:
+    """The benchmark result of the ``(scenario, policy spec)`` cells given (:func:`benchmark`'s, any grid).
+
+    Raises:
+        ValueError: as :func:`benchmark`'s, before any episode runs.
+    """
+    from chainedform.systems import check_env_id
+
+    env_id = check_env_id(env_id)
+    for s, p in cells:
         parse_policy(p)
-    for s in scens:
         get_scenario(s)
     if isinstance(episodes, bool) or not isinstance(episodes, int) or not MIN_EPISODES <= episodes <= MAX_EPISODES:
         raise ValueError(
@@ -118,24 +148,62 @@ def benchmark(
         )
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0, got {plain(seed)}")
-    cells = [(s, p) for s in scens for p in pols]
-    if shipped:
-        extra = shipped_cells(env_id)
-        scens += [s for s, _ in extra if s not in scens]
-        cells += extra
     check_policies(
         env_id, list(dict.fromkeys(p for _, p in cells)), "argument --policies"
     )  # every model, before episode 0
+    results: dict[str, dict[str, Any]] = {s: {} for s in dict.fromkeys(s for s, _ in cells)}
     if progress_bar:
         from tqdm.auto import tqdm
 
         cells = tqdm(cells, desc=env_id.split("/")[-1], unit="cell")  # type: ignore[assignment]
-    results: dict[str, dict[str, Any]] = {s: {} for s in scens}
     for s, p in cells:
         eps = evaluate_episodes(env_id, p, s, episodes, seed, env_kwargs, progress_bar=progress_bar)
         results[s][p] = {
             "terminal_position_error": summarize_errors([e["terminal_position_error"] for e in eps]),
             "success_rate": float(np.mean([e["success"] for e in eps])),
             "effort": float(np.mean([e["effort"] for e in eps])),
+            "per_episode": episode_table(eps),
         }
-    return {"env": env_id, "seed": seed, "episodes": episodes, "results": results}
+    result = {"env": env_id, "seed": seed, "episodes": episodes, "results": results}
+    result["statistics"] = benchmark_statistics(result)
+    return result
+
+
+def rerun_benchmark(
+    folder: str | Path, out: str | Path | None = None, *, force: bool = False, progress_bar: bool = True
+) -> dict[str, Any]:
+    """Run the cells of the benchmark written in ``folder`` again and write the result with its episodes.
+
+    The env, the seed, the episodes per cell and every (scenario, policy) cell are read from
+    ``folder/benchmark.json``: a file written before the cells held their episodes gains
+    ``per_episode`` and ``statistics``; its other figures come out the same (the same seeds).
+
+    Args:
+        folder: a folder holding ``benchmark.json``.
+        out: where to write :data:`~chainedform.evaluation.report.BENCHMARK_FILES`; None: ``folder``.
+        force: replace existing files in ``out`` (needed when ``out`` is ``folder``).
+        progress_bar: as :func:`benchmark`'s.
+
+    Returns:
+        The new result.
+
+    Raises:
+        FileExistsError: files exist in ``out`` and ``force`` is false, checked before any episode runs.
+        ValueError: ``folder`` holds no readable ``benchmark.json``.
+    """
+    from chainedform.evaluation.report import BENCHMARK_FILES
+
+    folder = Path(folder)
+    out = folder if out is None else Path(out)
+    existing = [str(out / f) for f in BENCHMARK_FILES if (out / f).exists()]
+    if existing and not force:
+        raise FileExistsError(f"{', '.join(existing)} already exist: pass force=True to overwrite")
+    try:
+        old = json.loads((folder / "benchmark.json").read_text(encoding="utf-8"))
+        cells = [(s, p) for s, row in old["results"].items() for p in row]
+        env_id, episodes, seed = old["env"], old["episodes"], old["seed"]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+        raise ValueError(f"folder: {folder / 'benchmark.json'} is not a readable benchmark result ({e})") from None
+    result = run_cells(env_id, cells, episodes, seed, progress_bar=progress_bar)
+    write_benchmark(result, out, force=force)
+    return result

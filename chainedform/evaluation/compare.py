@@ -5,16 +5,17 @@ One table, error distributions, trajectories, learning curves.
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from chainedform._io import OutputLock, publish, staging
+from chainedform.evaluation import text
 from chainedform.evaluation.rollout import (
     EVAL_SEED,
     check_policies,
+    episode_table,
     evaluate_episodes,
     make_runner,
     parse_policy,
@@ -31,7 +32,11 @@ COMPARE_MANIFEST = "comparison.manifest.json"
 
 
 def markdown_table(policies: dict[str, dict[str, Any]], reference: str | None = None) -> str:
-    """The comparison as a markdown table; ``reference`` (e.g. ``"expert"``) adds a ratio column."""
+    """The comparison as a markdown table; ``reference`` (e.g. ``"expert"``) adds a ratio column.
+
+    Errors below the round-off floor read "at round-off" and have no ratio ("—"); a policy whose
+    episodes ended with fewer distinct errors than episodes says how many; the bound is marked so.
+    """
     ref = policies.get(reference or "", {}).get("terminal_position_error", {}).get("median")
     head = [
         "policy",
@@ -43,25 +48,31 @@ def markdown_table(policies: dict[str, dict[str, Any]], reference: str | None = 
         "effort",
         "return",
     ]
-    if ref:
+    if ref is not None:
         head.insert(2, f"÷ {reference}")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, s in policies.items():
         p, v = s["terminal_position_error"], s["terminal_velocity_error"]
+        label = f"`{name}`" + (" (bound)" if name == text.BOUND else "")
+        distinct, episodes = p.get("distinct"), s.get("episodes")
+        if distinct is not None and episodes is not None and distinct < episodes:
+            label += " (1 distinct episode)" if distinct == 1 else f" ({distinct} distinct)"
         row = [
-            f"`{name}`",
-            f"{p['median']:.2e}",
-            f"{p['p95']:.2e}",
-            f"{p['max']:.2e}",
-            f"{v['median']:.2e}",
+            label,
+            text.error(p["median"]),
+            text.error(p["p95"]),
+            text.error(p["max"]),
+            text.error(v["median"]),
             f"{100 * s['success_rate']:.0f} %",
             f"{s['effort']:.1f}",
             f"{s['return']:.2f}",
         ]
-        if ref:
-            row.insert(2, f"{ref / p['median']:.1f}×" if p["median"] > 0 else "∞")
+        if ref is not None:
+            r = text.ratio(ref, p["median"])
+            row.insert(2, "—" if r is None else f"{r:.3g}×")
         lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines) + "\n"
+    notes = [text.round_off_note(), *([text.BOUND_NOTE] if text.BOUND in policies else [])]
+    return "\n".join(lines) + "\n\n" + "; ".join(notes) + ".\n"
 
 
 def learning_curves(spec: str) -> list[tuple[list[float], list[list[float]]]]:
@@ -105,7 +116,9 @@ def compare(
     """Evaluate every policy on episodes ``seed .. seed + episodes − 1`` and write :data:`COMPARE_FILES`.
 
     Returns the JSON written to ``comparison.json``: ``env``, ``scenario``, ``seed``, ``episodes``,
-    ``policies`` (summary per policy, keyed as written) and ``per_episode`` terminal position errors.
+    ``policies`` (summary per policy, keyed as written) and ``per_episode``: per policy, every
+    episode's seed, terminal errors, success, effort and return
+    (:func:`~chainedform.evaluation.rollout.episode_table`).
 
     Raises:
         ValueError: a bad policy, or existing outputs without ``force``.
@@ -114,6 +127,7 @@ def compare(
 
     from chainedform.envs import get_scenario
     from chainedform.evaluation.figures import plot_episode, plot_error_distributions, plot_learning_curves
+    from chainedform.evaluation.report import dumps
     from chainedform.systems import check_env_id
 
     env_id = check_env_id(env_id)
@@ -143,7 +157,7 @@ def compare(
             "seed": seed,
             "episodes": episodes,
             "policies": summary,
-            "per_episode": {spec: [r["terminal_position_error"] for r in rs] for spec, rs in results.items()},
+            "per_episode": {spec: episode_table(rs) for spec, rs in results.items()},
         }
         title = f"{env_id.split('/')[-1]}, {scenario}, {episodes} episodes from seed {seed}"
         reference = "expert" if "expert" in summary else None
@@ -155,9 +169,13 @@ def compare(
         curves = {spec: learning_curves(spec) for spec in policies}
         with staging(out) as tmp:
             files: dict[str, bytes | Path] = {
-                "comparison.json": (json.dumps(record, indent=2) + "\n").encode(),
+                "comparison.json": dumps(record).encode(),
                 "comparison.md": f"{title}\n\n{markdown_table(summary, reference)}".encode(),
-                "errors.png": plot_error_distributions(record["per_episode"], tmp / "errors.png", title),
+                "errors.png": plot_error_distributions(
+                    {spec: t["terminal_position_error"] for spec, t in record["per_episode"].items()},
+                    tmp / "errors.png",
+                    title,
+                ),
                 "episode.png": plot_episode(shown, tmp / "episode.png", f"{title}: episode of seed {seed}"),
             }
             curve_file = plot_learning_curves(

@@ -17,12 +17,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform.evaluation.rollout import EVAL_SEED, evaluate_episodes
+from chainedform.evaluation.scores import BASE, MIN_GAP
+from chainedform.evaluation.scores import BOUND as ORACLE
 from chainedform.evaluation.statistics import ratio_ci, stratified_interval
 
 __all__ = ["gap_table", "oracle_gap", "run_oracle_gap"]
 
-BASE, ORACLE = "tvlqr", "tvlqr-oracle"
-NO_GAP = 1.01
+NO_GAP = MIN_GAP
 """Below this ``κ`` (or its interval's lower end) there is no gap: the oracle is ``tvlqr`` to round-off (a
 delay, a dead zone: nothing it can use) or within the episodes' spread, and a share of it means nothing."""
 

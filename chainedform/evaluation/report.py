@@ -7,16 +7,22 @@ A benchmark result is the dict
     {"env": "Manipulator-v0", "seed": 0, "episodes": 100,
      "results": {SCENARIO: {POLICY: {
          "terminal_position_error": {"median", "iqm", "mean", "p95", "max": float,
-                                     "ci95_median", "ci95_iqm": [lo, hi]},
-         "success_rate": float, "effort": float}}}}
+                                     "ci95_median", "ci95_iqm": [lo, hi], "distinct": int},
+         "success_rate": float, "effort": float,
+         "per_episode": {"seed", "terminal_position_error", ...: [one per episode]}}}},
+     "statistics": {...}}
 
-with the error statistics of :func:`chainedform.evaluation.statistics.summarize_errors`; episode ``j``
-of every cell is reset with ``seed + j``.
+with the error statistics of :func:`chainedform.evaluation.statistics.summarize_errors`, the episodes
+of :func:`chainedform.evaluation.rollout.episode_table` and the statistics of
+:func:`chainedform.evaluation.scores.benchmark_statistics`; episode ``j`` of every cell is reset with
+``seed + j``. Files written before the cells held their episodes lack ``distinct``, ``per_episode``
+and ``statistics``; everything here reads them too.
 """
 
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -24,9 +30,20 @@ from typing import Any
 import numpy as np
 
 from chainedform._io import atomic_path, publish, staging
+from chainedform.evaluation import text
 from chainedform.evaluation.figures import _pyplot
+from chainedform.evaluation.scores import BOUND, MODEL_BASED, strongest_baseline
+from chainedform.evaluation.statistics import ROUND_OFF, floored
 
-__all__ = ["BENCHMARK_FILES", "markdown_table", "plot_benchmark", "terminal_rows", "write_benchmark"]
+__all__ = [
+    "BENCHMARK_FILES",
+    "TERMINAL_COLUMNS",
+    "dumps",
+    "markdown_table",
+    "plot_benchmark",
+    "terminal_rows",
+    "write_benchmark",
+]
 
 BENCHMARK_FILES = ("benchmark.json", "benchmark.md", "benchmark.png")
 
@@ -59,13 +76,34 @@ def _seeds(result: Mapping[str, Any]) -> str:
     return f"seed {first}" if n == 1 else f"seeds {first}–{first + n - 1}"
 
 
+def _lowest(cells: Mapping[str, Any]) -> float:
+    """The lowest median of a scenario's cells but the bound's, floored at round-off (so those at it tie)."""
+    return min(float(floored(c["terminal_position_error"]["median"])) for p, c in cells.items() if p != BOUND)
+
+
+def _is_lowest(cells: Mapping[str, Any], policy: str) -> bool:
+    e = cells[policy]["terminal_position_error"]["median"]
+    return policy != BOUND and float(floored(e)) == _lowest(cells)
+
+
+def _cell(e: Mapping[str, Any], episodes: int) -> str:
+    if e["median"] < ROUND_OFF:
+        return text.ROUND_OFF_TEXT
+    spread = text.spread(e, episodes)
+    return f"{text.error(e['median'])} ({spread})" if spread == "1 distinct episode" else f"{e['median']:.2e} {spread}"
+
+
 def markdown_table(result: Mapping[str, Any]) -> str:
     """The median terminal position error as one markdown table: rows scenarios, columns policies.
 
-    Each cell is the median in ``%.2e`` with the 95 % bootstrap interval of the median in brackets;
-    the lowest median of each row is in bold, every one of them if several are equal (exactly, as
-    floats). A policy missing from a scenario shows ``—``. A header line names the env, the
-    episodes per cell and the seeds.
+    Each cell is the median in ``%.2e`` with the 95 % bootstrap interval of the median in brackets
+    (:func:`chainedform.evaluation.text.spread`: "1 distinct episode" where the episodes all ended
+    alike, ", N distinct" where fewer than the episodes differ), "at round-off" below
+    :data:`~chainedform.evaluation.statistics.ROUND_OFF`; the lowest median of each row is in bold,
+    every one of them if several are equal (exactly, as floats, or all at round-off), the bound
+    (:data:`~chainedform.evaluation.scores.BOUND`) apart: its column is marked "(bound)" and never
+    bold. A policy missing from a scenario shows ``—``. A header line names the env, the episodes
+    per cell and the seeds.
 
     Args:
         result: a benchmark result (see the module docstring).
@@ -78,62 +116,98 @@ def markdown_table(result: Mapping[str, Any]) -> str:
     """
     _check(result)
     policies = _policies(result)
+    episodes = result["episodes"]
+    head = [_cell_text(p) + (" (bound)" if p == BOUND else "") for p in policies]
     lines = [
         f"Terminal position error on `{result['env']}`: median [95 % CI of the median] over "
-        f"{result['episodes']} episodes per cell ({_seeds(result)}); lowest median per scenario in bold.",
+        f"{episodes} episodes per cell ({_seeds(result)}); lowest median per scenario in bold, "
+        f"{text.round_off_note()}; {text.BOUND_NOTE}.",
         "",
-        "| scenario | " + " | ".join(_cell_text(p) for p in policies) + " |",
+        "| scenario | " + " | ".join(head) + " |",
         "|---|" + "---|" * len(policies),
     ]
     for scenario, cells in result["results"].items():
-        errors = {p: c["terminal_position_error"] for p, c in cells.items()}
-        best = min(e["median"] for e in errors.values())
         row = [_cell_text(scenario)]
         for p in policies:
-            if p not in errors:
+            if p not in cells:
                 row.append("—")
                 continue
-            e = errors[p]
-            lo, hi = e["ci95_median"]
-            text = f"{e['median']:.2e} [{lo:.2e}, {hi:.2e}]"
-            row.append(f"**{text}**" if e["median"] == best else text)
+            cell = _cell(cells[p]["terminal_position_error"], episodes)
+            row.append(f"**{cell}**" if _is_lowest(cells, p) else cell)
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
 
-TERMINAL_COLUMNS = ("scenario", "lowest median", "policy", "runner-up", "policy", "policies")
+TERMINAL_COLUMNS = ("scenario", "policy", "median", "95 % CI", "÷ best")
+"""Columns of :func:`terminal_rows`."""
+
+TERMINAL_LEGEND = "\n".join(
+    (
+        "median: median terminal position error over the episodes (max over coordinates of |position - target|)",
+        "95 % CI: percentile-bootstrap interval of the median; N distinct: only N episodes ended differently",
+        "÷ best: the median ÷ the strongest baseline's (the model-based policy with the lowest median)",
+        text.BOUND_NOTE,
+        text.round_off_note(),
+    )
+)
+"""The legend printed under :func:`terminal_rows`'s table."""
 
 
 def terminal_rows(result: Mapping[str, Any]) -> list[list[str]]:
-    """A table narrow enough for a terminal: per scenario, the two lowest medians and their policies.
+    """A table narrow enough for a terminal: per scenario, its strongest baseline, the bound and every learned agent.
 
-    Columns :data:`TERMINAL_COLUMNS`: the scenario, the lowest median terminal position error and
-    its policy (several if equal), the next lowest and its policy, and how many policies ran on the
-    scenario. The full grid, intervals included, is :func:`markdown_table`'s.
+    Columns :data:`TERMINAL_COLUMNS`. Per scenario, the strongest baseline (the model-based
+    policy of :data:`~chainedform.evaluation.scores.MODEL_BASED` with the lowest median), then
+    :data:`~chainedform.evaluation.scores.BOUND` named "(bound)" where it ran, then every policy
+    that is neither (a shipped or trained agent), each with its median, the interval of the median
+    (:func:`chainedform.evaluation.text.spread`) and its median ÷ the baseline's ("—" where either
+    is at round-off). Where no model-based policy ran, every policy is listed. The full grid is
+    :func:`markdown_table`'s.
 
     Raises:
         ValueError: ``result`` lacks a key, a scenario or a scenario's policies.
     """
     _check(result)
+    episodes = result["episodes"]
     rows = []
     for scenario, cells in result["results"].items():
-        medians = sorted({c["terminal_position_error"]["median"] for c in cells.values()})
-        named = [
-            (m, ", ".join(p for p, c in cells.items() if c["terminal_position_error"]["median"] == m))
-            for m in medians[:2]
-        ]
-        best, runner = named[0], named[1] if len(named) > 1 else (None, "—")
-        rows.append(
-            [
-                scenario,
-                f"{best[0]:.2e}",
-                best[1],
-                "—" if runner[0] is None else f"{runner[0]:.2e}",
-                runner[1],
-                str(len(cells)),
-            ]
-        )
+        if any(p in cells for p in MODEL_BASED):
+            best = strongest_baseline(cells)
+            shown = [best, *[p for p in cells if p not in MODEL_BASED]]
+        else:
+            best, shown = None, list(cells)
+        for i, p in enumerate(shown):
+            e = cells[p]["terminal_position_error"]
+            r = None if best is None else text.ratio(e["median"], cells[best]["terminal_position_error"]["median"])
+            if p == best:
+                versus = "best"
+            else:
+                versus = "—" if r is None else f"{r:.3g}×"
+            rows.append(
+                [
+                    scenario if i == 0 else "",
+                    text.policy_label(p),
+                    text.error(e["median"]),
+                    "" if e["median"] < ROUND_OFF else text.spread(e, episodes),
+                    versus,
+                ]
+            )
     return rows
+
+
+_SCALARS = r"(?:-?[0-9][0-9.eE+-]*|true|false|null)"
+_FLAT_LIST = re.compile(rf"\[\s*({_SCALARS}(?:,\s*{_SCALARS})*)\s*\]")
+
+
+def dumps(result: Mapping[str, Any]) -> str:
+    """``result`` as indented JSON whose lists of numbers sit on one line each (a cell's episodes, an interval)."""
+    indented = json.dumps(result, indent=2, allow_nan=False)
+    return _FLAT_LIST.sub(lambda m: "[" + ", ".join(v.strip() for v in m.group(1).split(",")) + "]", indented) + "\n"
+
+
+PANEL_SCENARIOS = 7
+"""Scenarios per panel of the heat map: more are drawn in further panels below, so the figure stays legible at
+a page's width."""
 
 
 def _grid(result: Mapping[str, Any], scenarios: list[str], policies: list[str]) -> np.ndarray:
@@ -150,56 +224,75 @@ def _figure(result: Mapping[str, Any]) -> Any:
     plt = _pyplot()
     scenarios = list(result["results"])
     policies = _policies(result)
-    label = max(len(p) for p in policies)
-    fig, ax = plt.subplots(figsize=(1.6 + 0.075 * label + 0.95 * len(scenarios), 1.9 + 0.36 * len(policies)))
+    panels = [scenarios[i : i + PANEL_SCENARIOS] for i in range(0, len(scenarios), PANEL_SCENARIOS)]
+    label = max(len(text.policy_label(p)) for p in policies)
+    width = 1.2 + 0.07 * label + 1.05 * len(panels[0])
+    height = len(panels) * (1.0 + 0.34 * len(policies)) + 0.5
+    fig, axes = plt.subplots(len(panels), 1, figsize=(width, height), squeeze=False)
     try:
-        _draw(fig, ax, result, scenarios, policies)
+        grid = _grid(result, scenarios, policies)
+        limits = (np.nanmin(grid), np.nanmax(grid))
+        for ax, panel in zip(axes[:, 0], panels, strict=True):
+            image = _draw(ax, result, panel, policies, limits)
+        bar = fig.colorbar(image, ax=axes[:, 0].tolist(), fraction=0.03, pad=0.01)
+        bar.set_label("log10 of the median error", fontsize=9)
+        bar.ax.tick_params(labelsize=8)
+        fig.suptitle(
+            f"{result['env']}: median terminal position error over {result['episodes']} episodes ({_seeds(result)});\n"
+            f"each scenario's lowest framed; {BOUND} is given the true plant (a bound); "
+            f"below {ROUND_OFF:.0e}: round-off",
+            fontsize=9,
+        )
     except BaseException:
         plt.close(fig)
         raise
     return fig
 
 
-def _draw(fig: Any, ax: Any, result: Mapping[str, Any], scenarios: list[str], policies: list[str]) -> None:
+def _draw(ax: Any, result: Mapping[str, Any], scenarios: list[str], policies: list[str], limits: Any) -> Any:
     from matplotlib.patches import Rectangle
 
+    episodes = result["episodes"]
     grid = _grid(result, scenarios, policies)
-    image = ax.imshow(np.ma.masked_invalid(grid), cmap="viridis", aspect="auto", interpolation="nearest")
-    image.cmap.set_bad("0.92")
-    low, high = np.nanmin(grid), np.nanmax(grid)
+    low, high = limits
+    cmap = _pyplot().get_cmap("viridis").with_extremes(bad="0.92")
+    image = ax.imshow(
+        np.ma.masked_invalid(grid), cmap=cmap, aspect="auto", interpolation="nearest", vmin=low, vmax=high
+    )
     for j, s in enumerate(scenarios):
-        best = np.nanmin(grid[:, j])
+        cells = result["results"][s]
         for i, p in enumerate(policies):
             if np.isnan(grid[i, j]):
-                ax.text(j, i, "—", ha="center", va="center", fontsize=8, color="0.45")
+                ax.text(j, i, "—", ha="center", va="center", fontsize=9, color="0.45")
                 continue
-            median = result["results"][s][p]["terminal_position_error"]["median"]
-            is_best = grid[i, j] == best
+            e = cells[p]["terminal_position_error"]
+            is_best = _is_lowest(cells, p)
+            label = "round-off" if e["median"] < ROUND_OFF else f"{e['median']:.1e}"
+            distinct = e.get("distinct")
+            if distinct is not None and distinct < episodes and e["median"] >= ROUND_OFF:
+                label += "\n1 distinct" if distinct == 1 else f"\n{distinct} distinct"
             ax.text(
                 j,
                 i,
-                f"{median:.1e}",
+                label,
                 ha="center",
                 va="center",
-                fontsize=8,
+                fontsize=8.5 if "\n" not in label else 7,
+                linespacing=0.95,
                 color="white" if grid[i, j] < low + 0.6 * (high - low) else "black",
                 fontweight="bold" if is_best else "normal",
             )
             if is_best:
                 ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, edgecolor="red", linewidth=2.2))
-    ax.set_xticks(range(len(scenarios)), [s.replace("+", "+\n") for s in scenarios], fontsize=8)
-    ax.set_yticks(range(len(policies)), policies, fontsize=8)
+    if BOUND in policies:  # the bound's row set apart from the baselines'
+        i = policies.index(BOUND)
+        for y in (i - 0.5, i + 0.5):
+            ax.axhline(y, color="white", linewidth=2.5)
+    ax.set_xticks(range(len(scenarios)), [s.replace("+", "+\n") for s in scenarios], fontsize=9)
+    ax.set_yticks(range(len(policies)), [text.policy_label(p) for p in policies], fontsize=9)
     ax.xaxis.tick_top()
     ax.tick_params(length=0)
-    ax.set_title(
-        f"{result['env']}: median terminal position error over {result['episodes']} episodes "
-        f"({_seeds(result)}); each scenario's lowest framed",
-        fontsize=9,
-        y=-0.08 if len(policies) > 4 else -0.2,
-    )
-    bar = fig.colorbar(image, ax=ax, fraction=0.04, pad=0.01)
-    bar.set_label("log10 of the median error", fontsize=8)
-    bar.ax.tick_params(labelsize=7)
+    return image
 
 
 def _save(fig: Any, path: Path) -> None:
@@ -213,10 +306,12 @@ def _save(fig: Any, path: Path) -> None:
 def plot_benchmark(result: Mapping[str, Any], path: str | Path) -> Path:
     """One figure of a benchmark, a heat map of the grid; writes ``path`` (PNG) atomically.
 
-    Columns scenarios, rows policies: each cell's colour is the log10 of the median terminal
-    position error (a zero is drawn at 1e-17), its text the median; each scenario's lowest median is
-    framed and in bold, a policy not run on a scenario is a grey cell with a dash. The intervals are
-    in ``benchmark.md``.
+    Columns scenarios (:data:`PANEL_SCENARIOS` per panel, the panels stacked), rows policies: each
+    cell's colour is the log10 of the median terminal position error (a zero is drawn at 1e-17), its
+    text the median ("round-off" below :data:`~chainedform.evaluation.statistics.ROUND_OFF`, "N
+    distinct" under it where fewer episodes than run ended differently); each scenario's lowest
+    median but the bound's is framed and in bold, the bound's row is labelled so and set apart, a
+    policy not run on a scenario is a grey cell with a dash. The intervals are in ``benchmark.md``.
 
     Args:
         result: a benchmark result (see the module docstring).
@@ -264,7 +359,7 @@ def write_benchmark(result: Mapping[str, Any], out_dir: str | Path, *, force: bo
     if existing and not force:
         verb = "exists" if len(existing) == 1 else "exist"
         raise FileExistsError(f"{', '.join(existing)} already {verb}: pass --force (force=True) to overwrite")
-    text_json = json.dumps(result, indent=2, allow_nan=False) + "\n"
+    text_json = dumps(result)
     text_md = markdown_table(result)
     out_dir.mkdir(parents=True, exist_ok=True)
     fig = _figure(result)

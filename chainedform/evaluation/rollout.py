@@ -27,11 +27,13 @@ from chainedform.agents.policies.registry import POLICIES, Runner, make_runner, 
 from chainedform.agents.rl import policy_kinds as _policy_kinds  # noqa: F401  (registers residual and scratch)
 from chainedform.agents.rl.models import agent_metadata, load_agent, resolve_model, shipped_agents
 from chainedform.envs import get_scenario
-from chainedform.evaluation.statistics import MAX_EPISODES
+from chainedform.evaluation.statistics import MAX_EPISODES, distinct_count
 
 __all__ = [
+    "EPISODE_FIELDS",
     "EVAL_SEED",
     "agent_metadata",
+    "episode_table",
     "POLICIES",
     "Runner",
     "evaluate",
@@ -242,18 +244,37 @@ def _vector_episodes(
     ]
 
 
-def _stats(values: Sequence[float]) -> dict[str, float]:
+EPISODE_FIELDS = ("seed", "terminal_position_error", "terminal_velocity_error", "success", "effort", "return")
+"""The columns of :func:`episode_table`, each a field of :func:`run_episode`'s result."""
+
+
+def episode_table(results: Sequence[dict[str, Any]]) -> dict[str, list[Any]]:
+    """Per-episode results as columns: ``{FIELD: [value of episode 0, 1, ...]}`` for :data:`EPISODE_FIELDS`.
+
+    Entry ``j`` of every column is the episode reset with ``table["seed"][j]``; the JSON of a
+    benchmark's or a comparison's cell holds it as ``per_episode``, from which every figure of the
+    cell can be computed again.
+    """
+    return {field: [r[field] for r in results] for field in EPISODE_FIELDS}
+
+
+def _stats(values: Sequence[float]) -> dict[str, float | int]:
     v = np.asarray(values, dtype=np.float64)
     return {
         "median": float(np.median(v)),
         "mean": float(np.mean(v)),
         "p95": float(np.percentile(v, 95)),
         "max": float(np.max(v)),
+        "distinct": distinct_count(v),
     }
 
 
 def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """The per-policy summary: error statistics, success rate, mean effort and return, episodes."""
+    """The per-policy summary: error statistics, success rate, mean effort and return, episodes.
+
+    Each error's statistics hold ``distinct``, how many episodes ended with different errors
+    (:func:`~chainedform.evaluation.statistics.distinct_count`).
+    """
     return {
         "terminal_position_error": _stats([r["terminal_position_error"] for r in results]),
         "terminal_velocity_error": _stats([r["terminal_velocity_error"] for r in results]),

@@ -2,9 +2,12 @@
 
 The methodology is rliable's (Agarwal et al., "Deep Reinforcement Learning at the Edge of the
 Statistical Precipice", NeurIPS 2021): report the median and the interquartile mean (IQM) with
-percentile-bootstrap confidence intervals, and performance profiles instead of a single number.
-Here the measure is an error (lower is better) instead of a score, so a profile counts the
-episodes with error ≤ τ.
+percentile-bootstrap confidence intervals, the probability of improvement of one policy over
+another, and performance profiles instead of a single number. rliable itself is not a dependency
+(its ``arch`` requirement does not import under pandas 3); its definitions are implemented here on
+scipy and checked against hand counts and ``scipy.stats.trim_mean`` in the tests. The measure is
+an error (lower is better): the probability of improvement is ``P(X < Y)``, and the profiles are
+of normalised scores (:mod:`chainedform.evaluation.scores`), higher better as rliable's.
 
 The bootstrap is :func:`scipy.stats.bootstrap` with ``method="percentile"``, rliable's choice:
 
@@ -36,12 +39,49 @@ __all__ = [
     "MAX_EPISODES",
     "MIN_EPISODES",
     "N_RESAMPLES",
+    "ROUND_OFF",
+    "at_round_off",
+    "distinct_count",
+    "floored",
+    "improvement_ci",
     "iqm",
     "performance_profile",
+    "probability_of_improvement",
     "ratio_ci",
     "stratified_interval",
     "summarize_errors",
 ]
+
+ROUND_OFF = 1e-12
+"""The error floor: a terminal error below it is floating-point round-off, not a controller's error.
+
+The envs' states are of order 1 and float64's epsilon is 2.2e-16, so an exact controller ends a
+few hundred ulps from its target at most, ~1e-14; 1e-12 leaves two orders of margin, and every
+error a controller leaves by its design (a model error, noise) is above 1e-10 here. Tables show
+such an error as "at round-off" and give no ratio against it; the comparisons of
+:mod:`chainedform.evaluation.scores` count it as :data:`ROUND_OFF` (:func:`floored`), so two
+policies at round-off tie.
+"""
+
+
+def at_round_off(error: float) -> bool:
+    """Whether ``error`` is below :data:`ROUND_OFF`."""
+    return error < ROUND_OFF
+
+
+def floored(values: ArrayLike) -> NDArray[np.float64]:
+    """``max(e, ROUND_OFF)`` of each error: every error at round-off counted as :data:`ROUND_OFF`."""
+    return np.maximum(np.asarray(values, dtype=np.float64), ROUND_OFF)
+
+
+def distinct_count(values: ArrayLike) -> int:
+    """How many distinct values ``values`` holds, compared exactly (as floats).
+
+    An episode repeated ``n`` times gives 1: its interval would be ``[v, v]``, a width of zero that
+    says nothing about the spread of the policy's error, only that the episodes do not differ.
+    """
+    return int(np.unique(_sample("values", values)).size)
+
 
 MIN_EPISODES = 10
 """Fewest episodes a confidence interval is computed from.
@@ -128,6 +168,8 @@ def _percentile_interval(
     from scipy import stats
 
     n = max(x.size for x in data)
+    if len(data) > 4:  # many strata (scenarios, say): bound the resampled values held at once by their total
+        n = sum(x.size for x in data)
     res = stats.bootstrap(
         data,
         statistic,
@@ -179,8 +221,9 @@ def summarize_errors(
         seed: seeds the resampling; the same seed gives the same intervals.
 
     Returns:
-        ``{"median", "iqm", "mean", "p95", "max": float, "ci95_median", "ci95_iqm": [lo, hi]}``,
-        plain Python floats, JSON-ready. If every value is ``v``, every entry is ``v``.
+        ``{"median", "iqm", "mean", "p95", "max": float, "ci95_median", "ci95_iqm": [lo, hi],
+        "distinct": int}``, plain Python numbers, JSON-ready; ``distinct`` is
+        :func:`distinct_count`. If every value is ``v``, every float entry is ``v``.
 
     Raises:
         ValueError: fewer than :data:`MIN_EPISODES` values, a non-finite value, or an invalid
@@ -190,7 +233,8 @@ def summarize_errors(
     options = _bootstrap_options(confidence, n_resamples, seed)
     if v.min() == v.max():
         c = float(v[0])
-        return {"median": c, "iqm": c, "mean": c, "p95": c, "max": c, "ci95_median": [c, c], "ci95_iqm": [c, c]}
+        point = dict.fromkeys(("median", "iqm", "mean", "p95", "max"), c)
+        return {**point, "ci95_median": [c, c], "ci95_iqm": [c, c], "distinct": 1}
     return {
         "median": float(np.median(v)),
         "iqm": float(_iqm(v)),
@@ -199,6 +243,7 @@ def summarize_errors(
         "max": float(np.max(v)),
         "ci95_median": _percentile_interval((v,), _median, options),
         "ci95_iqm": _percentile_interval((v,), _iqm, options),
+        "distinct": distinct_count(v),
     }
 
 
@@ -290,15 +335,16 @@ def stratified_interval(
 
 
 def performance_profile(
-    values_by_policy: Mapping[str, ArrayLike],
+    scores_by_policy: Mapping[str, ArrayLike],
     thresholds: ArrayLike,
 ) -> dict[str, list[float]]:
-    """The performance profile of rliable on an error: the fraction of episodes with error ≤ τ.
+    """The performance profile of rliable: the fraction of runs whose score exceeds τ.
 
-    ``P(τ) = #{i : e_i ≤ τ} / n`` for each threshold τ, a non-decreasing step function of τ.
+    ``P(τ) = #{i : s_i > τ} / n`` for each threshold τ, a non-increasing step function of τ. The
+    scores are higher-is-better (the normalised scores of :mod:`chainedform.evaluation.scores`).
 
     Args:
-        values_by_policy: each policy's errors, one per episode (finite, not empty).
+        scores_by_policy: each policy's scores, one per episode (finite, not empty).
         thresholds: the τ at which the profile is evaluated (finite, not empty), any order.
 
     Returns:
@@ -307,11 +353,72 @@ def performance_profile(
     Raises:
         ValueError: no policy, or an empty or non-finite sample or ``thresholds``.
     """
-    if not values_by_policy:
-        raise ValueError("values_by_policy must name at least one policy")
+    if not scores_by_policy:
+        raise ValueError("scores_by_policy must name at least one policy")
     tau = _sample("thresholds", thresholds)
     profile = {}
-    for name, values in values_by_policy.items():
-        e = np.sort(_sample(f"values_by_policy[{name!r}]", values))
-        profile[name] = (np.searchsorted(e, tau, side="right") / e.size).tolist()
+    for name, values in scores_by_policy.items():
+        x = np.sort(_sample(f"scores_by_policy[{name!r}]", values))
+        profile[name] = ((x.size - np.searchsorted(x, tau, side="right")) / x.size).tolist()
     return profile
+
+
+def _improvement(x: NDArray[np.float64], y: NDArray[np.float64], axis: int = -1) -> NDArray[np.float64]:
+    """``P(X < Y) + P(X = Y) / 2`` of the samples along ``axis``, by midranks (the Mann-Whitney U)."""
+    from scipy import stats
+
+    x, y = np.moveaxis(x, axis, -1), np.moveaxis(y, axis, -1)
+    n, m = x.shape[-1], y.shape[-1]
+    ranks = stats.rankdata(np.concatenate([x, y], axis=-1), axis=-1)
+    u = ranks[..., n:].sum(axis=-1) - m * (m + 1) / 2  # pairs with y above x, ties counted 1/2
+    return np.asarray(u / (n * m))
+
+
+def probability_of_improvement(x: ArrayLike, y: ArrayLike) -> float:
+    """The probability of improvement of rliable, on errors: ``P(X < Y)``, ties counted 1/2.
+
+    ``(1 / (n m)) Σ_i Σ_j [1(x_i < y_j) + ½ 1(x_i = y_j)]``: the probability that an episode of
+    ``X`` ends with a lower error than an episode of ``Y`` (rliable's ``P(X > Y)`` on the scores
+    ``−error``, the Mann-Whitney U divided by ``n m``). 0.5: neither is better.
+
+    Args:
+        x: the errors of ``X``, one per episode (finite, not empty).
+        y: the errors of ``Y``.
+
+    Returns:
+        The probability, in [0, 1].
+
+    Raises:
+        ValueError: an empty or non-finite sample.
+    """
+    return float(_improvement(_sample("x", x), _sample("y", y)))
+
+
+def improvement_ci(
+    x: ArrayLike,
+    y: ArrayLike,
+    *,
+    confidence: float = 0.95,
+    n_resamples: int = N_RESAMPLES,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """:func:`probability_of_improvement` with its stratified percentile-bootstrap interval.
+
+    As rliable's: ``x``'s and ``y``'s episodes resampled each on their own (:func:`stratified_interval`).
+
+    Args:
+        x: the errors of ``X``, at least :data:`MIN_EPISODES` finite numbers.
+        y: the errors of ``Y``, at least :data:`MIN_EPISODES` finite numbers.
+        confidence: the confidence level.
+        n_resamples: bootstrap resamples.
+        seed: seeds the resampling; the same seed gives the same interval.
+
+    Returns:
+        ``{"probability": float, "ci95": [lo, hi]}``, JSON-ready.
+
+    Raises:
+        ValueError: too few or non-finite values, or an invalid ``confidence``, ``n_resamples`` or ``seed``.
+    """
+    a, b = _interval_sample("x", x), _interval_sample("y", y)
+    interval = stratified_interval([a, b], _improvement, confidence=confidence, n_resamples=n_resamples, seed=seed)
+    return {"probability": probability_of_improvement(a, b), "ci95": interval}

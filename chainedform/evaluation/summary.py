@@ -16,33 +16,58 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SUMMARY_COLUMNS", "Evaluation", "summary_rows"]
+from chainedform.evaluation import text
+
+__all__ = ["SUMMARY_COLUMNS", "SUMMARY_LEGEND", "Evaluation", "summary_rows"]
 
 SUMMARY_COLUMNS = (
     "policy",
-    "median pos. err",
-    "p95 pos. err",
-    "max pos. err",
-    "median vel. err",
+    "pos. err\nmedian",
+    "pos. err\np95",
+    "pos. err\nmax",
+    "vel. err\nmedian",
     "success",
     "effort",
     "return",
 )
-"""Columns of :func:`summary_rows`."""
+"""Columns of :func:`summary_rows` (two-line headers: the table fits 80 columns)."""
+
+SUMMARY_LEGEND = "\n".join(
+    [
+        *(f"{w}: {text.LEGEND[w]}" for w in ("pos. err", "vel. err", "success", "effort", "return")),
+        "(N distinct): only N of the episodes ended with different errors",
+        text.BOUND_NOTE,
+        text.round_off_note(),
+    ]
+)
+"""What :data:`SUMMARY_COLUMNS` mean, printed under the table."""
+
+
+def _name(name: str, errors: Mapping[str, Any], episodes: int | None) -> str:
+    label = text.policy_label(name)
+    distinct = errors.get("distinct")
+    if distinct is None or episodes is None or distinct >= episodes:
+        return label
+    return f"{label} (1 distinct episode)" if distinct == 1 else f"{label} ({distinct} distinct)"
 
 
 def summary_rows(policies: Mapping[str, Mapping[str, Any]]) -> list[list[str]]:
-    """Rows of formatted cells (columns :data:`SUMMARY_COLUMNS`), one per policy of an evaluation summary."""
+    """Rows of formatted cells (columns :data:`SUMMARY_COLUMNS`), one per policy of an evaluation summary.
+
+    Errors below the round-off floor are written "at round-off"
+    (:func:`chainedform.evaluation.text.error`); a policy whose episodes ended with fewer distinct
+    errors than episodes says how many after its name, the bound says it is one.
+    """
     rows = []
     for name, s in policies.items():
         pe, ve = s["terminal_position_error"], s["terminal_velocity_error"]
         rows.append(
             [
-                name,
-                f"{pe['median']:.2e}",
-                f"{pe['p95']:.2e}",
-                f"{pe['max']:.2e}",
-                f"{ve['median']:.2e}",
+                _name(name, pe, s.get("episodes")),
+                text.error(pe["median"]),
+                text.error(pe["p95"]),
+                text.error(pe["max"]),
+                text.error(ve["median"]),
                 f"{100 * s['success_rate']:.0f} %",
                 f"{s['effort']:.1f}",
                 f"{s['return']:.2f}",
