@@ -43,20 +43,6 @@ ENV_IDS = ("chainedform/ChainedForm-v0", "chainedform/Manipulator-v0", "chainedf
 BEGIN = "<!-- headline table: written by python docs/generate.py from results/reference/ -->"
 END = "<!-- end of headline table -->"
 
-# the policies that need no learning: the strongest of them per scenario is the bar a learned policy meets
-MODEL_BASED = (
-    "expert",
-    "expert-theta",
-    "replan",
-    "tvlqr",
-    "tvlqr-tuned",
-    "tvlqr-observer",
-    "tvlqr-kalman",
-    "tvlqr-adaptive",
-)
-"""The policies a learned result is held against: every model-based one that knows no more than the env
-measures (`tvlqr-oracle`, given the drawn parameters, is the bound, not a baseline)."""
-
 
 def _load(relative: str) -> Any:
     return json.loads((REFERENCE / relative).read_text(encoding="utf-8"))
@@ -163,47 +149,98 @@ def _median(cell: Mapping[str, Any]) -> float:
     return float(cell["terminal_position_error"]["median"])
 
 
-def _with_interval(cell: Mapping[str, Any]) -> str:
-    lo, hi = cell["terminal_position_error"]["ci95_median"]
-    return f"{_median(cell):.2e} [{lo:.2e}, {hi:.2e}]"
+def _short(policy: str) -> str:
+    return policy.replace("residual:manipulator-", "residual: ").replace("scratch:manipulator-", "scratch: ")
 
 
-def strongest_baseline(cells: Mapping[str, Any]) -> str:
-    """The model-based policy with the lowest median in one scenario's cells (the first of equals)."""
-    present = [p for p in MODEL_BASED if p in cells]
-    return min(present, key=lambda p: _median(cells[p]))
+def _head(policy: str) -> str:
+    from chainedform.evaluation.scores import BOUND
+
+    return f"`{_short(policy)}`" + (" (bound)" if policy == BOUND else "")
 
 
 def median_table(result: Mapping[str, Any]) -> str:
-    """The benchmark grid with medians only (the lowest per scenario in bold), narrow enough for a page."""
+    """The benchmark grid with medians only (the lowest per scenario in bold, the bound apart).
+
+    "at round-off" below the floor; a cell whose episodes are all alike is marked "(1 distinct)", one
+    with fewer distinct errors than episodes "(N distinct)".
+    """
+    from chainedform.evaluation import text
+    from chainedform.evaluation.scores import BOUND
+    from chainedform.evaluation.statistics import ROUND_OFF, floored
+
     policies = list(dict.fromkeys(p for cells in result["results"].values() for p in cells))
-    short = [
-        p.replace("residual:manipulator-", "residual: ").replace("scratch:manipulator-", "scratch: ") for p in policies
-    ]
-    rows = ["| scenario | " + " | ".join(f"`{p}`" for p in short) + " |", "|---|" + "---|" * len(policies)]
+    rows = ["| scenario | " + " | ".join(_head(p) for p in policies) + " |", "|---|" + "---|" * len(policies)]
     for scenario, cells in result["results"].items():
-        best = min(_median(c) for c in cells.values())
-        texts = [
-            "—"
-            if p not in cells
-            else (f"**{_median(cells[p]):.1e}**" if _median(cells[p]) == best else f"{_median(cells[p]):.1e}")
-            for p in policies
-        ]
+        best = min(float(floored(_median(c))) for p, c in cells.items() if p != BOUND)
+        texts = []
+        for p in policies:
+            if p not in cells:
+                texts.append("—")
+                continue
+            e = cells[p]["terminal_position_error"]
+            cell = text.ROUND_OFF_TEXT if e["median"] < ROUND_OFF else f"{e['median']:.1e}"
+            distinct = text.distinct(e)
+            if distinct is not None and distinct < result["episodes"] and e["median"] >= ROUND_OFF:
+                cell += f" ({distinct} distinct)"
+            texts.append(f"**{cell}**" if p != BOUND and float(floored(e["median"])) == best else cell)
         rows.append(f"| `{scenario}` | " + " | ".join(texts) + " |")
     return "\n".join(rows) + "\n"
 
 
+NUMBER = re.compile(
+    r"(?<![\w.`+-])[-+]?\d+(?:\.\d+)?(?:e[-+]\d+)?[×%]?(?:\s?[–-]\s?-?\d+(?:\.\d+)?(?:e[-+]\d+)?[×%]?)?(?![\w`])"
+)
+"""A number of a table, with a range's second end (``1.2–3.4``): the unit :func:`unbroken` keeps on one line."""
+
+
+def unbroken(table: str) -> str:
+    """``table`` with each number of its rows that could break (``1.99e-03``, ``0.34–2.64``) in a no-wrap span.
+
+    A browser breaks a line after a hyphen, so a narrow column showed ``1.99e-`` over ``03``; code
+    spans (names) are left as they are.
+    """
+
+    def row(line: str) -> str:
+        parts = line.split("`")
+        for i in range(0, len(parts), 2):  # outside code spans
+            parts[i] = NUMBER.sub(
+                lambda m: f'<span class="num">{m.group(0)}</span>' if re.search(r"[-–+]", m.group(0)) else m.group(0),
+                parts[i],
+            )
+        return "`".join(parts)
+
+    return "\n".join(
+        row(line) if line.startswith("|") and not line.startswith("|---") else line for line in table.split("\n")
+    )
+
+
 def nowrap(table: str, caption: str) -> str:
-    """A markdown table in a MyST ``table`` directive whose cells do not wrap (the page scrolls it)."""
+    """A markdown table in a MyST ``table`` directive whose cells do not wrap: it scrolls, its first column fixed."""
     return f"```{{table}} {caption}\n:class: nowrap\n\n{table}```\n"
+
+
+def _nowrap_tables(markdown: str, *captions: str) -> str:
+    """Each table of ``markdown`` in :func:`nowrap` with its caption; a cell's ``" / "`` breaks its line."""
+    out, names = [], iter(captions)
+    for block in markdown.strip("\n").split("\n\n"):
+        if block.startswith("|"):
+            block = nowrap(block.replace(" / ", "<br>") + "\n", next(names))
+        out.append(block)
+    return "\n\n".join(out) + "\n"
 
 
 def headline_table(result: Mapping[str, Any]) -> str:
     """The front page's table, medians of the terminal position error.
 
     One row per shipped agent: its scenario, the paper's expert, the strongest model-based baseline
-    (:func:`strongest_baseline`) and the agent, and how the agent compares with that baseline.
+    (:func:`~chainedform.evaluation.scores.strongest_baseline`) and the agent, and how the agent
+    compares with that baseline: no ratio where either is at round-off.
     """
+    from chainedform.evaluation import text
+    from chainedform.evaluation.scores import strongest_baseline
+
+    episodes = result["episodes"]
     rows = [
         "| scenario | paper's expert | strongest model-based baseline | shipped residual agent | "
         "the agent against the baseline |",
@@ -215,19 +252,79 @@ def headline_table(result: Mapping[str, Any]) -> str:
             continue
         best = strongest_baseline(cells)
         for agent in agents:
-            ratio = _median(cells[best]) / _median(cells[agent])
-            verdict = f"{ratio:.3g}× lower" if ratio >= 1 else f"{1 / ratio:.3g}× higher"
+            ratio = text.ratio(_median(cells[best]), _median(cells[agent]))
+            if ratio is None:
+                verdict = "no ratio: the baseline ends at round-off"
+            else:
+                verdict = f"{ratio:.3g}× lower" if ratio >= 1 else f"{1 / ratio:.3g}× higher"
+            base, own = (text.median_cell(cells[p]["terminal_position_error"], episodes) for p in (best, agent))
             rows.append(
-                f"| `{scenario}` | {_median(cells['expert']):.2e} | `{best}` {_with_interval(cells[best])} | "
-                f"`{agent.removeprefix('residual:')}` {_with_interval(cells[agent])} | {verdict} |"
+                f"| `{scenario}` | {text.error(_median(cells['expert']))} | `{best}` {base} | "
+                f"`{agent.removeprefix('residual:')}` {own} | {verdict} |"
             )
     return (
         f"Median terminal position error over {result['episodes']} held-out episodes of "
         f"`{result['env']}` (seeds {result['seed']}–{result['seed'] + result['episodes'] - 1}) with its 95 % "
-        "bootstrap interval, from `results/reference/benchmark_manipulator/benchmark.json`:\n\n"
-        + "\n".join(rows)
-        + "\n"
+        f"bootstrap interval, from `results/reference/benchmark_manipulator/benchmark.json`; "
+        f"{text.round_off_note()}:\n\n" + "\n".join(rows) + "\n"
     )
+
+
+def _statistics(result: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The result's rliable statistics: as written, else computed from its episodes; None without episodes."""
+    from chainedform.evaluation.scores import benchmark_statistics
+
+    return result.get("statistics") or benchmark_statistics(result)
+
+
+def _interval(entry: Mapping[str, Any], key: str) -> str:
+    lo, hi = entry["ci95"]
+    return f"{entry[key]:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def statistics_section(env: str, result: Mapping[str, Any]) -> str:
+    """Rliable's statistics of one committed benchmark, or why they are missing (a file without episodes)."""
+    from chainedform.evaluation.scores import BOUND
+
+    folder = f"results/reference/benchmark_{env}"
+    stats = _statistics(result)
+    if stats is None:
+        return (
+            f"`{folder}/benchmark.json` was written before a benchmark kept each cell's episodes, so the "
+            "per-episode statistics (probabilities of improvement, normalised scores, profiles) need a "
+            're-run of its cells: `python -c "from chainedform.evaluation.benchmark import rerun_benchmark; '
+            f"rerun_benchmark('{folder}', force=True)\"` (the same seeds, so the figures above stay as "
+            "they are).\n"
+        )
+    parts = []
+    normalised = stats["normalised"]
+    if normalised["scenarios"]:
+        rows = ["| policy | IQM of the normalised score [95 % CI] |", "|---|---|"]
+        for policy in normalised["policies"]:
+            rows.append(f"| {_head(policy)} | {_interval(normalised['iqm'][policy], 'iqm')} |")
+        left_out = ", ".join(f"`{s}` ({why})" for s, why in normalised["excluded"].items()) or "none"
+        parts.append(
+            f"Across the {len(normalised['scenarios'])} scenarios with a gap between `tvlqr` and `{BOUND}` "
+            f"({', '.join(f'`{s}`' for s in normalised['scenarios'])}), {result['episodes']} episodes each; "
+            f"left out: {left_out}.\n\n" + "\n".join(rows) + "\n"
+        )
+        parts.append(f"```{{image}} /_generated/profiles_{env}.png\n:alt: performance profiles, {result['env']}\n```\n")
+    improvement = stats["improvement"]
+    listed = {p for row in improvement.values() for p in row["policies"]}
+    policies = [p for p in dict.fromkeys(p for cells in result["results"].values() for p in cells) if p in listed]
+    rows = [
+        "| scenario | strongest baseline | " + " | ".join(_head(p) for p in policies) + " |",
+        "|---|---|" + "---|" * len(policies),
+    ]
+    for scenario, row in improvement.items():
+        cells = [_interval(row["policies"][p], "probability") if p in row["policies"] else "—" for p in policies]
+        rows.append(f"| `{scenario}` | `{row['baseline']}` | " + " | ".join(cells) + " |")
+    parts.append(
+        "The probability that a policy's episode ends below the strongest baseline's (ties, and errors both at "
+        "round-off, count 1/2), with its 95 % stratified bootstrap interval:\n\n"
+        + nowrap("\n".join(rows) + "\n", "probability of improvement over the strongest baseline")
+    )
+    return "\n".join(parts)
 
 
 def readme_with_headline(readme: str, table: str) -> str:
@@ -317,8 +414,8 @@ def oracle_gap_table() -> str:
     return (
         f"{record['env']}, {record['episodes']} held-out episodes per cell (seeds {record['seed']}–"
         f"{record['seed'] + record['episodes'] - 1}), from `results/reference/oracle_gap_manipulator/oracle_gap.json`:"
-        "\n\n" + gap_table(record)
-    )  # five columns: they fit the page when their cells wrap
+        "\n\n" + nowrap(gap_table(record), "the oracle gap and the shares closed [95 % CI]")
+    )
 
 
 def _family_residual() -> Any:
@@ -385,25 +482,34 @@ def pages() -> dict[str, str]:
         header, table = markdown_table(result).split("\n\n", 1)
         out[f"benchmark_{env}.md"] = header + "\n\n" + nowrap(table, "with the 95 % intervals")
         out[f"medians_{env}.md"] = nowrap(median_table(result), "medians")
-    out["headline.md"] = headline_table(_load("benchmark_manipulator/benchmark.json"))
-    out["tuned_tvlqr.md"] = tuned_tvlqr_table()
+        out[f"statistics_{env}.md"] = statistics_section(env, result)
+    out["headline.md"] = headline_table(_load("benchmark_manipulator/benchmark.json"))  # README's, as it is
+    out["tuned_tvlqr.md"] = nowrap(tuned_tvlqr_table(), "tvlqr-tuned's weights and its medians")
     for name in ("sweep_over_tvlqr", "sweep_theta_error"):
-        out[f"{name}.md"] = sweep_table(name)
-    out["arm.md"] = arm_table()
-    out["paper.md"] = paper_table()
+        out[f"{name}.md"] = _nowrap_tables(sweep_table(name), "cells", "trials")
+    out["arm.md"] = _nowrap_tables(arm_table(), "Arm3Link-v0 (success) over Manipulator-v0")
+    out["paper.md"] = _nowrap_tables(paper_table(), "terminal errors at t = 5T")
     out["shipped.md"] = shipped_table()
     out["speed.md"] = speed_table()
     out["oracle_gap.md"] = oracle_gap_table()
     out["family_residual.md"] = family_residual_table()
-    return out
+    results = [name for name in out if not name.startswith("env_") and name not in ("scenarios.md", "headline.md")]
+    out["headline_page.md"] = out["headline.md"]  # the results page's copy, its numbers unbroken
+    results.append("headline_page.md")
+    return {name: unbroken(text) if name in results else text for name, text in out.items()}
 
 
 def figures(out: Path) -> None:
     """The benchmark heat maps, drawn from the committed JSON by the function ``benchmark`` uses."""
-    from chainedform.evaluation.report import plot_benchmark
+    from chainedform.evaluation.figures import plot_profiles
+    from chainedform.evaluation.report import plot_benchmark, profile_title
 
     for env in ("manipulator", "chained"):
-        plot_benchmark(_load(f"benchmark_{env}/benchmark.json"), out / f"benchmark_{env}.png")
+        result = _load(f"benchmark_{env}/benchmark.json")
+        plot_benchmark(result, out / f"benchmark_{env}.png")
+        stats = _statistics(result)
+        if stats is not None:
+            plot_profiles(stats, out / f"profiles_{env}.png", profile_title({**result, "statistics": stats}))
     _family_residual().plot_curves(_load("family_residual/family_residual.json"), out / "family_curves.png")
 
 

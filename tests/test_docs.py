@@ -93,6 +93,8 @@ def test_readme_headline_table_is_what_the_generator_writes():
 
 
 def test_headline_table_names_each_scenarios_strongest_model_based_baseline():
+    from chainedform.evaluation.scores import MODEL_BASED
+
     result = json.loads((REFERENCE / "benchmark_manipulator/benchmark.json").read_text())
     table = generate.headline_table(result)
     rows = [line.split(" | ") for line in table.splitlines() if line.startswith("| `")]
@@ -100,23 +102,60 @@ def test_headline_table_names_each_scenarios_strongest_model_based_baseline():
     assert len(rows) == len(shipped) > 0
     for row, (scenario, agent) in zip(rows, shipped):
         cells = result["results"][scenario]
-        baselines = {p: cells[p]["terminal_position_error"]["median"] for p in generate.MODEL_BASED if p in cells}
-        best = sorted(baselines.items(), key=lambda kv: kv[1])[0]
+        baselines = {p: cells[p]["terminal_position_error"]["median"] for p in MODEL_BASED if p in cells}
+        lowest = min(max(m, 1e-12) for m in baselines.values())  # every median at round-off ties
+        best = next(p for p, m in baselines.items() if max(m, 1e-12) == lowest)
         assert row[0] == f"| `{scenario}`"
-        assert row[2].startswith(f"`{best[0]}` {best[1]:.2e} [")
+        if baselines[best] < 1e-12:
+            assert row[2] == f"`{best}` at round-off" and "no ratio" in row[4]  # no ratio against round-off
+        else:
+            assert row[2].startswith(f"`{best}` {baselines[best]:.2e} ")
+            ratio = baselines[best] / cells[agent]["terminal_position_error"]["median"]
+            assert row[4].startswith(f"{ratio:.3g}× lower" if ratio >= 1 else f"{1 / ratio:.3g}× higher")
         assert row[3].startswith(f"`{agent.removeprefix('residual:')}` ")
         assert f"{cells[agent]['terminal_position_error']['median']:.2e}" in row[3]
+
+
+def _plain(page: str) -> str:
+    return re.sub(r'<span class="num">([^<]*)</span>', r"\1", page)
 
 
 @pytest.mark.parametrize("env", ["manipulator", "chained"])
 def test_benchmark_page_holds_every_cell_of_the_committed_result(env):
     result = json.loads((REFERENCE / f"benchmark_{env}/benchmark.json").read_text())
-    page = _pages()[f"benchmark_{env}.md"]
+    page = _plain(_pages()[f"benchmark_{env}.md"])
     lines = {line.split(" | ")[0].removeprefix("| ").strip("`"): line for line in page.splitlines()}
     for scenario, cells in result["results"].items():
         for cell in cells.values():
             e = cell["terminal_position_error"]
-            assert f"{e['median']:.2e} [{e['ci95_median'][0]:.2e}, {e['ci95_median'][1]:.2e}]" in lines[scenario]
+            alike = e.get("distinct", 1 if e["mean"] == e["max"] else None) == 1
+            if e["median"] < 1e-12:
+                assert "at round-off" in lines[scenario]
+            elif alike:  # no interval of zero width
+                assert f"{e['median']:.2e} (1 distinct episode)" in lines[scenario]
+            else:
+                assert f"{e['median']:.2e} [{e['ci95_median'][0]:.2e}, {e['ci95_median'][1]:.2e}]" in lines[scenario]
+
+
+def test_no_number_of_a_results_page_can_break_at_its_hyphen():
+    for name, page in _pages().items():
+        if name.startswith("env_") or name in ("scenarios.md", "headline.md"):
+            continue
+        for line in page.splitlines():
+            if not line.startswith("|") or line.startswith("|---"):
+                continue
+            outside = re.sub(r'<span class="num">[^<]*</span>|`[^`]*`', "", line)
+            assert not re.search(r"\d(e[-+]|–)\d", outside), (name, line)
+
+
+def test_statistics_section_says_a_file_without_episodes_needs_a_rerun():
+    result = json.loads((REFERENCE / "benchmark_manipulator/benchmark.json").read_text())
+    for cells in result["results"].values():
+        for cell in cells.values():
+            cell.pop("per_episode", None)
+    result.pop("statistics", None)
+    text = generate.statistics_section("manipulator", result)
+    assert "need a re-run" in text and "rerun_benchmark('results/reference/benchmark_manipulator'" in text
 
 
 def test_env_pages_are_the_env_classes_docstrings():

@@ -35,5 +35,5 @@ def test_table_names_each_scenarios_best_residual():
     result = {"policies": ["tvlqr-adaptive"], "results": {"mismatch": row("residual:agent-a"), "drift": row(None)}}
     lines = gap_table(result).splitlines()
     assert lines[0].endswith("share closed: tvlqr-adaptive | share closed: best residual |")
-    assert lines[2] == "| mismatch | 10 (8–12) | 0.90 (0.80–1.00) | 0.25 (0.10–0.40): `agent-a` |"
+    assert lines[2] == "| mismatch | 10 [8, 12] | 0.90 [0.80, 1.00] | 0.25 [0.10, 0.40]: `agent-a` |"
     assert lines[3].endswith("| — |")

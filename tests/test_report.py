@@ -270,13 +270,13 @@ def test_benchmark_figure_is_a_heat_map_with_each_scenarios_best_framed(tmp_path
         report._pyplot().close(fig)
 
 
-def test_a_wide_benchmark_is_drawn_in_panels_of_at_most_seven_scenarios():
+def test_a_wide_benchmark_is_drawn_in_stacked_panels_of_a_few_scenarios():
     result = benchmark()
     base = result["results"]["nominal"]
-    result["results"] = {f"s{i}": base for i in range(10)}
+    result["results"] = {f"s{i}": base for i in range(2 * report.PANEL_SCENARIOS + 1)}
     fig = report._figure(result)
     try:
-        panels = [ax for ax in fig.axes if ax.get_xticklabels()]
-        assert [len(ax.get_xticklabels()) for ax in panels][:2] == [7, 3]
+        panels = [ax for ax in fig.axes if ax.get_yticklabels()]  # the colour bar has none
+        assert [len(ax.get_xticklabels()) for ax in panels] == [report.PANEL_SCENARIOS, report.PANEL_SCENARIOS, 1]
     finally:
         report._pyplot().close(fig)

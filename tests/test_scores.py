@@ -63,7 +63,7 @@ def test_iqm_of_normalised_scores_is_scipys_trim_mean_of_the_pooled_scenarios():
     out = benchmark_statistics(r)
     normalised = out["normalised"]
     assert normalised["scenarios"] == ["damping", "mismatch"]
-    assert "nominal" in normalised["excluded"] and "no gap" in normalised["excluded"]["nominal"]
+    assert normalised["excluded"]["nominal"] == "tvlqr at round-off"
     assert normalised["policies"] == ["expert", "tvlqr", "tvlqr-tuned", "tvlqr-oracle"]  # the agent ran on one only
     for policy in normalised["policies"]:
         pooled = np.concatenate(

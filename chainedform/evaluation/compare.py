@@ -54,7 +54,7 @@ def markdown_table(policies: dict[str, dict[str, Any]], reference: str | None = 
     for name, s in policies.items():
         p, v = s["terminal_position_error"], s["terminal_velocity_error"]
         label = f"`{name}`" + (" (bound)" if name == text.BOUND else "")
-        distinct, episodes = p.get("distinct"), s.get("episodes")
+        distinct, episodes = text.distinct(p), s.get("episodes")
         if distinct is not None and episodes is not None and distinct < episodes:
             label += " (1 distinct episode)" if distinct == 1 else f" ({distinct} distinct)"
         row = [

@@ -11,7 +11,7 @@ import numpy as np
 from chainedform.figures import pyplot as _pyplot
 from chainedform.figures import save_figure
 
-__all__ = ["plot_episode", "plot_error_distributions", "plot_learning_curves"]
+__all__ = ["plot_episode", "plot_error_distributions", "plot_learning_curves", "plot_profiles"]
 
 
 def plot_episode(episodes: Mapping[str, dict[str, Any]], path: str | Path, title: str = "") -> Path:
@@ -97,6 +97,40 @@ def plot_learning_curves(
     ax.set_ylabel("validation return (mean over episodes)")
     ax.set_title(title)
     ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_profiles(statistics: Mapping[str, Any], path: str | Path, title: str = "") -> Path | None:
+    """Performance profiles of normalised scores, one line per policy; writes ``path`` (PNG).
+
+    ``statistics`` is a benchmark's ``statistics`` (:func:`chainedform.evaluation.scores.benchmark_statistics`):
+    the fraction of the pooled episodes whose score exceeds τ against τ, the bound dashed, with
+    each policy's IQM and its interval in the legend. Returns None (and writes nothing) when no
+    scenario has scores.
+    """
+    from chainedform.evaluation.scores import BASE, BOUND
+
+    normalised = statistics["normalised"]
+    if not normalised["scenarios"]:
+        return None
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(10, 4.6))
+    tau = normalised["profile"]["tau"]
+    for policy in normalised["policies"]:
+        entry = normalised["iqm"][policy]
+        label = f"{policy}{' (bound)' if policy == BOUND else ''}: IQM {entry['iqm']:.2f} [{entry['ci95'][0]:.2f}, "
+        label += f"{entry['ci95'][1]:.2f}]"
+        style = "--" if policy == BOUND else "-"
+        ax.step(tau, normalised["profile"]["fraction"][policy], where="post", ls=style, lw=1.4, label=label)
+    ax.axvline(0.0, color="0.6", lw=0.8)
+    ax.axvline(1.0, color="0.6", lw=0.8)
+    ax.set_xlabel(f"normalised score τ (0: {BASE}'s median, 1: {BOUND}'s; log error)")
+    ax.set_ylabel("fraction of episodes with score > τ")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(title or f"{len(normalised['scenarios'])} scenarios: {', '.join(normalised['scenarios'])}", fontsize=9)
+    ax.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
     return save_figure(fig, path)

@@ -95,11 +95,11 @@ def run_oracle_gap(
 
 
 def _share_cell(v: Mapping[str, Any] | None) -> str:
-    return "— (no gap)" if v is None else f"{v['share']:.2f} ({v['ci95'][0]:.2f}–{v['ci95'][1]:.2f})"
+    return "— (no gap)" if v is None else f"{v['share']:.2f} [{v['ci95'][0]:.2f}, {v['ci95'][1]:.2f}]"
 
 
 def gap_table(result: Mapping[str, Any]) -> str:
-    """The results of :func:`run_oracle_gap` as a Markdown table: ``κ`` and the shares, with intervals."""
+    """The results of :func:`run_oracle_gap` as a Markdown table: ``κ`` and the shares, with their 95 % intervals."""
     rows = result["results"]
     others = result.get("policies") or [p for p in next(iter(rows.values()))["share"] if not p.startswith("residual:")]
     trained = any(r.get("best_residual") for r in rows.values())
@@ -108,7 +108,7 @@ def gap_table(result: Mapping[str, Any]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s, r in rows.items():
         k = r["kappa"]
-        cells = [s, f"{k['ratio']:.3g} ({k['ci95'][0]:.3g}–{k['ci95'][1]:.3g})"]
+        cells = [s, f"{k['ratio']:.3g} [{k['ci95'][0]:.3g}, {k['ci95'][1]:.3g}]"]
         cells += [_share_cell(r["share"][p]) for p in others]
         if trained:
             best = r.get("best_residual")

@@ -31,21 +31,28 @@ import numpy as np
 
 from chainedform._io import atomic_path, publish, staging
 from chainedform.evaluation import text
-from chainedform.evaluation.figures import _pyplot
+from chainedform.evaluation.figures import _pyplot, plot_profiles
 from chainedform.evaluation.scores import BOUND, MODEL_BASED, strongest_baseline
 from chainedform.evaluation.statistics import ROUND_OFF, floored
 
 __all__ = [
     "BENCHMARK_FILES",
+    "PROFILE_FILE",
     "TERMINAL_COLUMNS",
+    "TERMINAL_LEGEND",
     "dumps",
     "markdown_table",
     "plot_benchmark",
+    "profile_title",
     "terminal_rows",
     "write_benchmark",
 ]
 
 BENCHMARK_FILES = ("benchmark.json", "benchmark.md", "benchmark.png")
+
+PROFILE_FILE = "profiles.png"
+"""Written beside :data:`BENCHMARK_FILES` when the result has normalised scores
+(:func:`chainedform.evaluation.figures.plot_profiles`)."""
 
 _LOG_FLOOR = 1e-17
 """Where a zero error is drawn on the log axis: below round-off of errors of order 1."""
@@ -84,13 +91,6 @@ def _lowest(cells: Mapping[str, Any]) -> float:
 def _is_lowest(cells: Mapping[str, Any], policy: str) -> bool:
     e = cells[policy]["terminal_position_error"]["median"]
     return policy != BOUND and float(floored(e)) == _lowest(cells)
-
-
-def _cell(e: Mapping[str, Any], episodes: int) -> str:
-    if e["median"] < ROUND_OFF:
-        return text.ROUND_OFF_TEXT
-    spread = text.spread(e, episodes)
-    return f"{text.error(e['median'])} ({spread})" if spread == "1 distinct episode" else f"{e['median']:.2e} {spread}"
 
 
 def markdown_table(result: Mapping[str, Any]) -> str:
@@ -132,7 +132,7 @@ def markdown_table(result: Mapping[str, Any]) -> str:
             if p not in cells:
                 row.append("—")
                 continue
-            cell = _cell(cells[p]["terminal_position_error"], episodes)
+            cell = text.median_cell(cells[p]["terminal_position_error"], episodes)
             row.append(f"**{cell}**" if _is_lowest(cells, p) else cell)
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
@@ -205,7 +205,7 @@ def dumps(result: Mapping[str, Any]) -> str:
     return _FLAT_LIST.sub(lambda m: "[" + ", ".join(v.strip() for v in m.group(1).split(",")) + "]", indented) + "\n"
 
 
-PANEL_SCENARIOS = 7
+PANEL_SCENARIOS = 5
 """Scenarios per panel of the heat map: more are drawn in further panels below, so the figure stays legible at
 a page's width."""
 
@@ -220,21 +220,29 @@ def _grid(result: Mapping[str, Any], scenarios: list[str], policies: list[str]) 
     return grid
 
 
+def _row_label(env_id: str, policy: str) -> str:
+    """The policy's name in the heat map: a trained agent's without the env's prefix (the title names the env)."""
+    prefix = env_id.split("/")[-1].split("-")[0].lower() + "-"
+    kind, _, name = policy.partition(":")
+    short = f"{kind}: {name.removeprefix(prefix)}" if name and name.startswith(prefix) else policy
+    return text.policy_label(short) if policy == BOUND else short
+
+
 def _figure(result: Mapping[str, Any]) -> Any:
     plt = _pyplot()
     scenarios = list(result["results"])
     policies = _policies(result)
     panels = [scenarios[i : i + PANEL_SCENARIOS] for i in range(0, len(scenarios), PANEL_SCENARIOS)]
-    label = max(len(text.policy_label(p)) for p in policies)
-    width = 1.2 + 0.07 * label + 1.05 * len(panels[0])
-    height = len(panels) * (1.0 + 0.34 * len(policies)) + 0.5
-    fig, axes = plt.subplots(len(panels), 1, figsize=(width, height), squeeze=False)
+    label = max(len(_row_label(result["env"], p)) for p in policies)
+    width = 0.9 + 0.075 * label + 1.1 * PANEL_SCENARIOS
+    height = len(panels) * (1.05 + 0.32 * len(policies)) + 1.2
+    fig, axes = plt.subplots(len(panels), 1, figsize=(width, height), squeeze=False, layout="constrained")
     try:
         grid = _grid(result, scenarios, policies)
         limits = (np.nanmin(grid), np.nanmax(grid))
         for ax, panel in zip(axes[:, 0], panels, strict=True):
             image = _draw(ax, result, panel, policies, limits)
-        bar = fig.colorbar(image, ax=axes[:, 0].tolist(), fraction=0.03, pad=0.01)
+        bar = fig.colorbar(image, ax=axes[:, 0].tolist(), orientation="horizontal", fraction=0.025, pad=0.01, aspect=40)
         bar.set_label("log10 of the median error", fontsize=9)
         bar.ax.tick_params(labelsize=8)
         fig.suptitle(
@@ -268,7 +276,7 @@ def _draw(ax: Any, result: Mapping[str, Any], scenarios: list[str], policies: li
             e = cells[p]["terminal_position_error"]
             is_best = _is_lowest(cells, p)
             label = "round-off" if e["median"] < ROUND_OFF else f"{e['median']:.1e}"
-            distinct = e.get("distinct")
+            distinct = text.distinct(e)
             if distinct is not None and distinct < episodes and e["median"] >= ROUND_OFF:
                 label += "\n1 distinct" if distinct == 1 else f"\n{distinct} distinct"
             ax.text(
@@ -277,7 +285,7 @@ def _draw(ax: Any, result: Mapping[str, Any], scenarios: list[str], policies: li
                 label,
                 ha="center",
                 va="center",
-                fontsize=8.5 if "\n" not in label else 7,
+                fontsize=9 if "\n" not in label else 7.5,
                 linespacing=0.95,
                 color="white" if grid[i, j] < low + 0.6 * (high - low) else "black",
                 fontweight="bold" if is_best else "normal",
@@ -286,10 +294,10 @@ def _draw(ax: Any, result: Mapping[str, Any], scenarios: list[str], policies: li
                 ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, edgecolor="red", linewidth=2.2))
     if BOUND in policies:  # the bound's row set apart from the baselines'
         i = policies.index(BOUND)
-        for y in (i - 0.5, i + 0.5):
-            ax.axhline(y, color="white", linewidth=2.5)
+        ax.hlines([i - 0.5, i + 0.5], -0.5, len(scenarios) - 0.5, color="white", linewidth=2.5)
     ax.set_xticks(range(len(scenarios)), [s.replace("+", "+\n") for s in scenarios], fontsize=9)
-    ax.set_yticks(range(len(policies)), [text.policy_label(p) for p in policies], fontsize=9)
+    ax.set_yticks(range(len(policies)), [_row_label(result["env"], p) for p in policies], fontsize=9)
+    ax.set_xlim(-0.5, PANEL_SCENARIOS - 0.5)  # a last, shorter panel keeps the cells' width
     ax.xaxis.tick_top()
     ax.tick_params(length=0)
     return image
@@ -332,7 +340,9 @@ def plot_benchmark(result: Mapping[str, Any], path: str | Path) -> Path:
 
 
 def write_benchmark(result: Mapping[str, Any], out_dir: str | Path, *, force: bool = False) -> list[Path]:
-    """Write ``benchmark.json``, ``benchmark.md`` and ``benchmark.png`` into ``out_dir``.
+    """Write ``benchmark.json``, ``benchmark.md`` and ``benchmark.png`` into ``out_dir``, and :data:`PROFILE_FILE`.
+
+    :data:`PROFILE_FILE` is written where the result has normalised scores (its ``statistics``).
 
     One set (:func:`chainedform._io.publish`): the three files are written in full into a staging
     folder beside their destinations and switch together, so an error (in the plot, the JSON, a
@@ -345,7 +355,7 @@ def write_benchmark(result: Mapping[str, Any], out_dir: str | Path, *, force: bo
         force: replace the files of an earlier run; without it, any of them existing is an error.
 
     Returns:
-        The paths written, in the order of :data:`BENCHMARK_FILES`.
+        The paths written, in the order of :data:`BENCHMARK_FILES`, then :data:`PROFILE_FILE`'s if written.
 
     Raises:
         FileExistsError: one of the files exists and ``force`` is false.
@@ -355,7 +365,7 @@ def write_benchmark(result: Mapping[str, Any], out_dir: str | Path, *, force: bo
     _check(result)
     out_dir = Path(out_dir)
     paths = [out_dir / name for name in BENCHMARK_FILES]
-    existing = [str(p) for p in paths if p.exists()]
+    existing = [str(p) for p in [*paths, out_dir / PROFILE_FILE] if p.exists()]
     if existing and not force:
         verb = "exists" if len(existing) == 1 else "exist"
         raise FileExistsError(f"{', '.join(existing)} already {verb}: pass --force (force=True) to overwrite")
@@ -370,5 +380,18 @@ def write_benchmark(result: Mapping[str, Any], out_dir: str | Path, *, force: bo
             "benchmark.md": text_md.encode("utf-8"),
             "benchmark.png": tmp / "benchmark.png",
         }
-        publish(out_dir, files, stale=BENCHMARK_FILES)
+        if result.get("statistics") and plot_profiles(result["statistics"], tmp / PROFILE_FILE, profile_title(result)):
+            files[PROFILE_FILE] = tmp / PROFILE_FILE
+            paths.append(out_dir / PROFILE_FILE)
+        # with force, the earlier set is replaced as a whole: a profile it had and this one lacks goes
+        publish(out_dir, files, stale=(*BENCHMARK_FILES, PROFILE_FILE))
     return paths
+
+
+def profile_title(result: Mapping[str, Any]) -> str:
+    """The title of a benchmark's performance profiles: the env, the scenarios pooled and the episodes."""
+    scenarios = result["statistics"]["normalised"]["scenarios"]
+    return (
+        f"{result['env']}: performance profiles over {len(scenarios)} scenarios × {result['episodes']} episodes\n"
+        f"({', '.join(scenarios)})"
+    )

@@ -137,8 +137,11 @@ def _normalised(results: Mapping[str, Mapping[str, Any]], seed: int) -> dict[str
             excluded[scenario] = f"{BASE} or {BOUND} not run"
             continue
         b, o = float(floored(_median(cells[BASE]))), float(floored(_median(cells[BOUND])))
+        if b == ROUND_OFF:
+            excluded[scenario] = f"{BASE} at round-off"
+            continue
         if b < MIN_GAP * o:
-            excluded[scenario] = f"no gap: {BASE} {b:.2e}, {BOUND} {o:.2e} (floored at {ROUND_OFF:.0e})"
+            excluded[scenario] = f"no gap: {BASE} {b:.2e}, {BOUND} {o:.2e}"
             continue
         included.append(scenario)
     if not included:

@@ -45,7 +45,7 @@ SUMMARY_LEGEND = "\n".join(
 
 def _name(name: str, errors: Mapping[str, Any], episodes: int | None) -> str:
     label = text.policy_label(name)
-    distinct = errors.get("distinct")
+    distinct = text.distinct(errors)
     if distinct is None or episodes is None or distinct >= episodes:
         return label
     return f"{label} (1 distinct episode)" if distinct == 1 else f"{label} ({distinct} distinct)"

@@ -21,8 +21,10 @@ __all__ = [
     "BOUND_NOTE",
     "LEGEND",
     "ROUND_OFF_TEXT",
+    "distinct",
     "error",
     "legend",
+    "median_cell",
     "policy_label",
     "ratio",
     "round_off_note",
@@ -69,22 +71,51 @@ def ratio(numerator: float, denominator: float) -> float | None:
     return numerator / denominator
 
 
+def distinct(stats: Mapping[str, Any]) -> int | None:
+    """How many episodes of a cell ended with distinct errors: its ``distinct``, or 1 or None for older files.
+
+    A summary written before the count was kept still shows when its episodes were all alike: the
+    mean equals the largest value (to 1e-15 relative) only if every value is that value. Otherwise
+    None: not known.
+    """
+    if "distinct" in stats:
+        return int(stats["distinct"])
+    if "mean" in stats and "max" in stats and abs(stats["mean"] - stats["max"]) <= 1e-15 * abs(stats["max"]):
+        return 1
+    return None
+
+
 def spread(stats: Mapping[str, Any], episodes: int, key: str = "ci95_median", digits: int = 2) -> str:
     """The interval ``[lo, hi]`` of ``stats[key]``, or what stands for it where the episodes do not differ.
 
     ``1 distinct episode`` when every episode ended with the same error (the interval would have
     zero width); ``[lo, hi], N distinct`` when fewer than ``episodes`` errors differ; the interval
-    alone otherwise, or when ``stats`` predates the count (no ``distinct``). Ends at round-off are
+    alone otherwise, or when the count is not known (:func:`distinct`). Ends at round-off are
     written :data:`ROUND_OFF_TEXT`.
     """
-    distinct = stats.get("distinct")
-    if distinct == 1:
+    count = distinct(stats)
+    if count == 1:
         return "1 distinct episode"
     lo, hi = stats[key]
     text = f"[{error(lo, digits)}, {error(hi, digits)}]"
-    if distinct is not None and distinct < episodes:
-        text += f", {distinct} distinct"
+    if count is not None and count < episodes:
+        text += f", {count} distinct"
     return text
+
+
+def median_cell(stats: Mapping[str, Any], episodes: int) -> str:
+    """A cell's median with the interval of the median (:func:`spread`), or :data:`ROUND_OFF_TEXT` alone.
+
+    ``1.03e-05 (1 distinct episode)``, ``2.27e-03 [1.33e-03, 3.82e-03]``, ``4.17e-06 [4.17e-06, 4.17e-06], 3 distinct``.
+    """
+    if at_round_off(stats["median"]):
+        return ROUND_OFF_TEXT
+    interval = spread(stats, episodes)
+    return (
+        f"{stats['median']:.2e} ({interval})"
+        if interval == "1 distinct episode"
+        else f"{stats['median']:.2e} {interval}"
+    )
 
 
 def policy_label(name: str) -> str:
