@@ -37,3 +37,16 @@ def test_table_names_each_scenarios_best_residual():
     assert lines[0].endswith("share closed: tvlqr-adaptive | share closed: best residual |")
     assert lines[2] == "| mismatch | 10 [8, 12] | 0.90 [0.80, 1.00] | 0.25 [0.10, 0.40]: `agent-a` |"
     assert lines[3].endswith("| — |")
+
+
+def test_an_oracle_at_round_off_counts_as_the_floor_and_its_ratio_is_a_bound():
+    rng = np.random.default_rng(2)
+    spread = np.exp(rng.normal(0, 0.1, 100))
+    errors = {"tvlqr": 1e-4 * spread, "tvlqr-oracle": 3e-15 * spread, "x": 1e-8 * spread}
+    out = oracle_gap(errors)
+    medians = {p: float(np.median(v)) for p, v in errors.items()}
+    m = np.median(spread)  # the oracle's 3e-15 m counts as 1e-12: ~ half of 1e-4 .. 1e-12 in log error
+    assert out["share"]["x"]["share"] == pytest.approx(np.log(1e4) / np.log(1e-4 * m / 1e-12), rel=1e-12)
+    table = gap_table({"policies": ["x"], "results": {"damping": {**out, "median": medians, "best_residual": None}}})
+    row = table.splitlines()[2]
+    assert f"≥ {medians['tvlqr'] / 1e-12:.3g} (the oracle at round-off)" in row

@@ -172,11 +172,18 @@ def compare(
                 "comparison.json": dumps(record).encode(),
                 "comparison.md": f"{title}\n\n{markdown_table(summary, reference)}".encode(),
                 "errors.png": plot_error_distributions(
-                    {spec: t["terminal_position_error"] for spec, t in record["per_episode"].items()},
+                    {
+                        text.policy_label(spec): t["terminal_position_error"]
+                        for spec, t in record["per_episode"].items()
+                    },
                     tmp / "errors.png",
                     title,
                 ),
-                "episode.png": plot_episode(shown, tmp / "episode.png", f"{title}: episode of seed {seed}"),
+                "episode.png": plot_episode(
+                    {text.policy_label(spec): ep for spec, ep in shown.items()},
+                    tmp / "episode.png",
+                    f"{title}: episode of seed {seed}",
+                ),
             }
             curve_file = plot_learning_curves(
                 curves, tmp / "learning_curves.png", f"{env_id.split('/')[-1]}, {scenario}: validation"

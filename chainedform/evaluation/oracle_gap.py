@@ -2,7 +2,9 @@
 
 ``κ = e(tvlqr) / e(tvlqr-oracle)`` (median terminal position errors) is how much of a scenario's
 error is information the controller lacks; a policy ``X`` closes the share
-``log(e(tvlqr) / e(X)) / log κ`` of it (1: all of it, 0: none, < 0: worse than ``tvlqr``). The
+``log(e(tvlqr) / e(X)) / log κ`` of it (1: all of it, 0: none, < 0: worse than ``tvlqr``), every
+median floored at round-off (:func:`~chainedform.evaluation.scores.log_share`: where the oracle
+ends at round-off, the share does not depend on how many ulps it is off). The
 intervals are percentile-bootstrap ones, each policy's episodes resampled on their own
 (:func:`~chainedform.evaluation.statistics.stratified_interval`). Where ``κ`` or its interval's
 lower end is below :data:`NO_GAP` there is no gap to close and the share is not defined (None).
@@ -17,9 +19,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform.evaluation.rollout import EVAL_SEED, evaluate_episodes
-from chainedform.evaluation.scores import BASE, MIN_GAP
+from chainedform.evaluation.scores import BASE, MIN_GAP, log_share
 from chainedform.evaluation.scores import BOUND as ORACLE
-from chainedform.evaluation.statistics import ratio_ci, stratified_interval
+from chainedform.evaluation.statistics import ROUND_OFF, ratio_ci, stratified_interval
 
 __all__ = ["gap_table", "oracle_gap", "run_oracle_gap"]
 
@@ -29,8 +31,7 @@ delay, a dead zone: nothing it can use) or within the episodes' spread, and a sh
 
 
 def _share(base: NDArray[np.float64], oracle: NDArray[np.float64], x: NDArray[np.float64], axis: int = -1) -> Any:
-    mb = np.median(base, axis=axis)
-    return np.log(mb / np.median(x, axis=axis)) / np.log(mb / np.median(oracle, axis=axis))
+    return log_share(np.median(base, axis=axis), np.median(oracle, axis=axis), np.median(x, axis=axis))
 
 
 def oracle_gap(errors: Mapping[str, Sequence[float]], seed: int = 0) -> dict[str, Any]:
@@ -99,7 +100,10 @@ def _share_cell(v: Mapping[str, Any] | None) -> str:
 
 
 def gap_table(result: Mapping[str, Any]) -> str:
-    """The results of :func:`run_oracle_gap` as a Markdown table: ``κ`` and the shares, with their 95 % intervals."""
+    """The results of :func:`run_oracle_gap` as a Markdown table: ``κ`` and the shares, with their 95 % intervals.
+
+    Where the oracle's median is at round-off, ``κ`` is given as its lower bound ``e(tvlqr) / 1e-12``.
+    """
     rows = result["results"]
     others = result.get("policies") or [p for p in next(iter(rows.values()))["share"] if not p.startswith("residual:")]
     trained = any(r.get("best_residual") for r in rows.values())
@@ -107,8 +111,11 @@ def gap_table(result: Mapping[str, Any]) -> str:
     head += ["share closed: best residual"] if trained else []
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s, r in rows.items():
-        k = r["kappa"]
-        cells = [s, f"{k['ratio']:.3g} [{k['ci95'][0]:.3g}, {k['ci95'][1]:.3g}]"]
+        k, medians = r["kappa"], r.get("median", {})
+        if medians.get(ORACLE, 1.0) < ROUND_OFF:  # no ratio against round-off: only its lower bound
+            cells = [s, f"≥ {medians[BASE] / ROUND_OFF:.3g} (the oracle at round-off)"]
+        else:
+            cells = [s, f"{k['ratio']:.3g} [{k['ci95'][0]:.3g}, {k['ci95'][1]:.3g}]"]
         cells += [_share_cell(r["share"][p]) for p in others]
         if trained:
             best = r.get("best_residual")

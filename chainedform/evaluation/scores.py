@@ -47,6 +47,7 @@ __all__ = [
     "TAU",
     "benchmark_statistics",
     "cell_errors",
+    "log_share",
     "normalised_scores",
     "strongest_baseline",
 ]
@@ -101,16 +102,25 @@ def strongest_baseline(cells: Mapping[str, Any]) -> str:
     return min(present, key=lambda p: max(_median(cells[p]), ROUND_OFF))
 
 
+def log_share(base: Any, bound: Any, error: Any) -> Any:
+    """``(log b − log e) / (log b − log o)``, every error floored at round-off: the share of the gap in log error.
+
+    The one statement of the normalisation: :func:`normalised_scores` of each episode, and the oracle
+    gap's share closed by a policy's median (:mod:`chainedform.evaluation.oracle_gap`). Arrays broadcast.
+    """
+    b = np.log(floored(base))
+    return (b - np.log(floored(error))) / (b - np.log(floored(bound)))
+
+
 def normalised_scores(errors: Any, base_median: float, bound_median: float) -> NDArray[np.float64]:
-    """``(log ẽ_base − log e) / (log ẽ_base − log ẽ_bound)`` of each error, all floored at round-off.
+    """``(log ẽ_base − log e) / (log ẽ_base − log ẽ_bound)`` of each error, floored at round-off (:func:`log_share`).
 
     Raises:
         ValueError: the floored ``base_median`` is not above the floored ``bound_median`` (no scale).
     """
-    b, o = float(floored(base_median)), float(floored(bound_median))
-    if not b > o:
+    if not floored(base_median) > floored(bound_median):
         raise ValueError(f"base_median ({base_median:.3g}) must be above bound_median ({bound_median:.3g})")
-    return (np.log(b) - np.log(floored(errors))) / (np.log(b) - np.log(o))
+    return np.asarray(log_share(base_median, bound_median, errors), dtype=np.float64)
 
 
 def _pooled_iqm(*strata: NDArray[np.float64], axis: int = -1) -> NDArray[np.float64]:

@@ -148,7 +148,7 @@ class Evaluation:
         from chainedform.evaluation.figures import plot_episode
 
         shown = {
-            spec: evaluation.run_episode(
+            text.policy_label(spec): evaluation.run_episode(
                 evaluation.make_runner(spec, gym.make(self.env_id, scenario=self.scenario)), self.seed, record=True
             )
             for spec in self.policies
