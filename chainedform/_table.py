@@ -2,8 +2,8 @@
 
 Rich shrinks a table that is too wide by cutting cells ("1.03e-…"). Here the widths are chosen
 first: a column other than a name is never narrower than its longest word (a number is one word);
-the name columns give way first, down to :data:`_NAME_WIDTH`, then the others wrap between words,
-then the names fold; a table that does not fit even so is printed as one block per row instead
+the name columns give way first, down to :data:`_NAME_WIDTH` (folding a longer word), then the
+others wrap between words, then the names fold further; a table that does not fit even so is printed as one block per row instead
 (``column: value`` lines), so every number stays whole at any width. The table has no outer
 border and two spaces between columns, so an evaluation's eight columns fit 80.
 With ``COLUMNS`` set, that is the width; in a pipe without it, there is no width to fit.
@@ -55,11 +55,13 @@ def fit_widths(columns: Sequence[str], rows: Sequence[Sequence[str]], width: int
     ]
     room = width - _overhead(len(columns))
     widths = list(natural)
-    # name columns down to _NAME_WIDTH, then the others down to their longest word, then names down to theirs
+    # names wrap down to _NAME_WIDTH, then fold to it (a long word: a composed scenario), then the
+    # others wrap down to their longest word, then the names fold down to _NAME_FOLD
     steps = [
         [(i, max(floor[i], min(natural[i], _NAME_WIDTH))) for i in range(names)],
+        [(i, min(natural[i], _NAME_WIDTH)) for i in range(names)],
         [(i, floor[i]) for i in range(names, len(columns))],
-        [(i, min(floor[i], _NAME_FOLD)) for i in range(names)],
+        [(i, min(floor[i], natural[i], _NAME_FOLD)) for i in range(names)],
     ]
     for step in steps:
         for i, least in sorted(step, key=lambda s: -widths[s[0]]):

@@ -429,6 +429,7 @@ def _family_residual() -> Any:
 def family_residual_table() -> str:
     """The family residual's seeds beside every model-based policy, by the function that writes its table."""
     cells, ratios = str(_family_residual().table(_load("family_residual/family_residual.json"))).split("\n\n")
+    cells = cells.replace("| `tvlqr-oracle` |", "| `tvlqr-oracle` (bound) |", 1)  # the bound, not a baseline
     return nowrap(cells + "\n", "medians [95 % CI] (success)") + "\n" + nowrap(ratios, "ratio to the best model-based")
 
 

@@ -50,3 +50,6 @@ def test_an_oracle_at_round_off_counts_as_the_floor_and_its_ratio_is_a_bound():
     table = gap_table({"policies": ["x"], "results": {"damping": {**out, "median": medians, "best_residual": None}}})
     row = table.splitlines()[2]
     assert f"≥ {medians['tvlqr'] / 1e-12:.3g} (the oracle at round-off)" in row
+    both = {"tvlqr": 3e-15, "tvlqr-oracle": 2e-15, "x": 1.0}
+    table = gap_table({"policies": ["x"], "results": {"nominal": {**out, "median": both, "best_residual": None}}})
+    assert "| nominal | — (both at round-off) |" in table

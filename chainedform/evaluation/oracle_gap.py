@@ -102,7 +102,8 @@ def _share_cell(v: Mapping[str, Any] | None) -> str:
 def gap_table(result: Mapping[str, Any]) -> str:
     """The results of :func:`run_oracle_gap` as a Markdown table: ``κ`` and the shares, with their 95 % intervals.
 
-    Where the oracle's median is at round-off, ``κ`` is given as its lower bound ``e(tvlqr) / 1e-12``.
+    Where the oracle's median is at round-off, ``κ`` is given as its lower bound ``e(tvlqr) / 1e-12``;
+    where ``tvlqr``'s is, not at all.
     """
     rows = result["results"]
     others = result.get("policies") or [p for p in next(iter(rows.values()))["share"] if not p.startswith("residual:")]
@@ -112,7 +113,9 @@ def gap_table(result: Mapping[str, Any]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s, r in rows.items():
         k, medians = r["kappa"], r.get("median", {})
-        if medians.get(ORACLE, 1.0) < ROUND_OFF:  # no ratio against round-off: only its lower bound
+        if medians.get(BASE, 1.0) < ROUND_OFF:  # no ratio against round-off
+            cells = [s, "— (both at round-off)" if medians.get(ORACLE, 1.0) < ROUND_OFF else "— (tvlqr at round-off)"]
+        elif medians.get(ORACLE, 1.0) < ROUND_OFF:  # only its lower bound
             cells = [s, f"≥ {medians[BASE] / ROUND_OFF:.3g} (the oracle at round-off)"]
         else:
             cells = [s, f"{k['ratio']:.3g} [{k['ci95'][0]:.3g}, {k['ci95'][1]:.3g}]"]
