@@ -3,8 +3,9 @@
 Rich shrinks a table that is too wide by cutting cells ("1.03e-…"). Here the widths are chosen
 first: a column other than a name is never narrower than its longest word (a number is one word);
 the name columns give way first, down to :data:`_NAME_WIDTH` (folding a longer word), then the
-others wrap between words, then the names fold further; a table that does not fit even so is printed as one block per row instead
-(``column: value`` lines), so every number stays whole at any width. The table has no outer
+others wrap between words, then the names fold further; a table that does not fit even so is
+printed as one block per row instead (``column: value`` lines), so every number stays whole at any
+width. The table has no outer
 border and two spaces between columns, so an evaluation's eight columns fit 80.
 With ``COLUMNS`` set, that is the width; in a pipe without it, there is no width to fit.
 """
