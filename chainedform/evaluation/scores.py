@@ -186,9 +186,10 @@ def benchmark_statistics(result: Mapping[str, Any], seed: int = 0) -> dict[str, 
         seed: seeds every bootstrap.
 
     Returns:
-        ``{"round_off", "normalisation", "improvement": {SCENARIO: {"baseline", "policies": {POLICY:
-        {"probability", "ci95"}}}}, "normalised": {"scenarios", "excluded", "policies", "iqm": {POLICY:
-        {"iqm", "ci95"}}, "profile": {"tau", "fraction": {POLICY: [...]}}}}``, JSON-ready.
+        A JSON-ready dict: ``round_off`` (the floor), ``normalisation`` (the formula, in words),
+        ``improvement`` (per scenario, ``baseline`` and per other policy ``{"probability", "ci95"}``)
+        and ``normalised`` (``scenarios`` pooled, ``excluded`` with the reason, ``policies``, per
+        policy the ``iqm`` ``{"iqm", "ci95"}``, and ``profile`` ``{"tau", "fraction": {POLICY: [...]}}``).
     """
     results = result["results"]
     if any(cell_errors(c) is None for cells in results.values() for c in cells.values()):

@@ -221,9 +221,9 @@ def summarize_errors(
         seed: seeds the resampling; the same seed gives the same intervals.
 
     Returns:
-        ``{"median", "iqm", "mean", "p95", "max": float, "ci95_median", "ci95_iqm": [lo, hi],
-        "distinct": int}``, plain Python numbers, JSON-ready; ``distinct`` is
-        :func:`distinct_count`. If every value is ``v``, every float entry is ``v``.
+        ``{"median", "iqm", "mean", "p95", "max": float, "ci95_median", "ci95_iqm": [lo, hi]}``
+        and ``"distinct"`` (:func:`distinct_count`), plain Python numbers, JSON-ready. If every
+        value is ``v``, every float entry is ``v``.
 
     Raises:
         ValueError: fewer than :data:`MIN_EPISODES` values, a non-finite value, or an invalid
