@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from chainedform.evaluation.statistics import floored
 from chainedform.figures import pyplot as _pyplot
 from chainedform.figures import save_figure
 
@@ -44,7 +45,7 @@ def plot_episode(episodes: Mapping[str, dict[str, Any]], path: str | Path, title
     ax = axes[2, 2]
     for label, ep in episodes.items():
         err = np.abs(ep["state"][:, :3] - ep["target"]).max(axis=1)
-        ax.semilogy(ep["time"], np.maximum(err, 1e-12), lw=1, label=label)
+        ax.semilogy(ep["time"], floored(err), lw=1, label=label)
     ax.set_ylabel("max |position − target|")
     ax.set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=7)
@@ -57,7 +58,7 @@ def plot_error_distributions(errors: Mapping[str, Sequence[float]], path: str | 
     """Box plots (log scale) of terminal position errors per policy."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(errors), 4.5))
-    data = [np.maximum(np.asarray(v, dtype=float), 1e-12) for v in errors.values()]
+    data = [floored(v) for v in errors.values()]  # round-off drawn at the floor
     ax.boxplot(data, showfliers=True)
     ax.set_xticks(range(1, len(errors) + 1), [str(k) for k in errors], rotation=15, fontsize=8)
     ax.set_yscale("log")

@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from chainedform.envs.task import TaskConfig
 from chainedform.evaluation.scores import BOUND
 from chainedform.evaluation.statistics import ROUND_OFF, at_round_off
 
@@ -34,6 +35,8 @@ __all__ = [
 ROUND_OFF_TEXT = "at round-off"
 """How an error below :data:`~chainedform.evaluation.statistics.ROUND_OFF` is written."""
 
+_TASK = TaskConfig()
+
 BOUND_NOTE = f"{BOUND} is given the episode's true plant: a bound on model-based control, not a baseline"
 
 LEGEND = {
@@ -42,7 +45,8 @@ LEGEND = {
     "med": "median over the episodes",
     "p95": "95th percentile",
     "max": "largest",
-    "success": "share of episodes ending within the env's tolerances (default 1e-2 on every position and velocity)",
+    "success": "share of episodes ending within the env's tolerances (by default "
+    f"{_TASK.position_tolerance:g} on every position, {_TASK.velocity_tolerance:g} on every velocity)",
     "effort": "mean over the episodes of sum |u|^2 dt, the applied inputs",
     "return": "mean over the episodes of the summed env reward",
 }
