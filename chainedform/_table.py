@@ -2,8 +2,9 @@
 
 Rich shrinks a table that is too wide by cutting cells ("1.03e-…"). Here the widths are chosen
 first: a column other than a name is never narrower than its longest word (a number is one word);
-the name columns give way first, down to :data:`_NAME_WIDTH` (folding a longer word), then the
-others wrap between words, then the names fold further; a table that does not fit even so is
+the name columns wrap first, then the others down to :data:`_CELL_WIDTH`, then the names fold
+(a long word) down to :data:`_NAME_WIDTH`, then the others wrap between any words, then the names
+fold further; a table that does not fit even so is
 printed as one block per row instead (``column: value`` lines), so every number stays whole at any
 width. The table has no outer
 border and two spaces between columns, so an evaluation's eight columns fit 80.
@@ -25,6 +26,9 @@ _NAME_WIDTH = 12
 
 _NAME_FOLD = 10
 """The narrowest a name column gets, its words folded (a name, not a number, may break)."""
+
+_CELL_WIDTH = 21
+"""A column other than a name wraps down to this before a name folds: ``[1.03e-05, 2.00e-05],`` on one line."""
 
 
 def _words(cell: str) -> list[str]:
@@ -56,10 +60,12 @@ def fit_widths(columns: Sequence[str], rows: Sequence[Sequence[str]], width: int
     ]
     room = width - _overhead(len(columns))
     widths = list(natural)
-    # names wrap down to _NAME_WIDTH, then fold to it (a long word: a composed scenario), then the
-    # others wrap down to their longest word, then the names fold down to _NAME_FOLD
+    # names wrap down to _NAME_WIDTH; the others wrap down to _CELL_WIDTH (an interval stays on a line);
+    # names fold down to _NAME_WIDTH (a long word: a composed scenario, an agent); the others wrap down
+    # to their longest word; names fold down to _NAME_FOLD
     steps = [
         [(i, max(floor[i], min(natural[i], _NAME_WIDTH))) for i in range(names)],
+        [(i, max(floor[i], min(natural[i], _CELL_WIDTH))) for i in range(names, len(columns))],
         [(i, min(natural[i], _NAME_WIDTH)) for i in range(names)],
         [(i, floor[i]) for i in range(names, len(columns))],
         [(i, min(floor[i], natural[i], _NAME_FOLD)) for i in range(names)],

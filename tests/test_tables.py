@@ -82,16 +82,25 @@ def test_benchmark_summary_names_the_bound_and_the_shipped_agents_at_80_columns(
     shown = [strongest_baseline(cells), "tvlqr-oracle", *[p for p in cells if p.startswith("residual:")]]
     expected = [text.error(cells[p]["terminal_position_error"]["median"]) for p in shown]
     check_numbers_whole(out, 80, [e for e in expected if e != text.ROUND_OFF_TEXT])
-    assert "tvlqr-oracle (bound)" in out and "true plant" in out
-    (bound,) = [line for line in out.splitlines() if "tvlqr-oracle" in line and "true plant" not in line]
-    assert "(bound)" in bound and "best" not in bound  # the oracle is never named the best
+    assert "true plant" in out  # the legend says what the bound is
     agents = [p for p in cells if p.startswith("residual:")]
     assert agents  # the point of --with-shipped
     lines = out.splitlines()
     start = next(line.index("policy") for line in lines if line.startswith("scenario"))
     chunks = [line[start:].split("  ")[0] for line in lines if len(line) > start]
-    for agent in agents:  # a name may wrap over lines; joined again, it is whole
-        assert any("".join(chunks[i : i + k]) == agent for i in range(len(chunks)) for k in (1, 2, 3)), agent
+
+    def whole(name: str) -> bool:  # a name may wrap over lines (at its spaces, or folded); joined again, it is whole
+        return any(
+            "".join(chunks[i : i + k]).replace(" ", "") == name.replace(" ", "")
+            for i in range(len(chunks))
+            for k in (1, 2, 3)
+        )
+
+    assert whole("tvlqr-oracle (bound)")
+    (bound,) = [line for line in lines if line[start:].startswith("tvlqr-oracle")]
+    assert "best" not in bound  # the oracle is never named the best
+    for agent in agents:
+        assert whole(agent), agent
 
 
 def test_fit_widths_wraps_names_first_and_never_below_a_number():
