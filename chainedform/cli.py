@@ -475,8 +475,11 @@ def _add_benchmark(subparsers: Any) -> None:
         description="Run every --policies entry on every --scenarios entry for --episodes held-out "
         "episodes (episode j reset with seed S + j, the same episodes for every policy) and write "
         "benchmark.json, benchmark.md (scenarios x policies, the best per row in bold) and "
-        "benchmark.png into --out. Per cell: the terminal position error's median, IQM, mean, p95, "
-        "max, 95 %% bootstrap intervals of the median and the IQM, success rate, effort. Defaults: "
+        "benchmark.png into --out (and profiles.png, the performance profiles of normalised scores). "
+        "Per cell: the terminal position error's median, IQM, mean, p95, max, 95 % bootstrap intervals "
+        "of the median and the IQM, how many episodes ended differently, success rate, effort, and "
+        "every episode (keyed by its seed); per scenario, each policy's probability of improvement "
+        "over the strongest baseline. Defaults: "
         f"policies {','.join(model_free_policies())}; scenarios: every scenario and {COMPOSED}.",
     )
     p.add_argument("--env", required=True, metavar="ID", help=ENV_HELP)

@@ -58,7 +58,8 @@ def test_per_episode_arrays_give_back_every_figure_of_the_cell(tmp_path):
     r = benchmark(
         "ChainedForm-v0", "expert,tvlqr,tvlqr-oracle", "impulse,mismatch", episodes=MIN_EPISODES, progress_bar=False
     )
-    write_benchmark(r, tmp_path)
+    paths = write_benchmark(r, tmp_path)
+    assert paths[-1].name == "profiles.png" and paths[-1].read_bytes()[:4] == b"\x89PNG"  # mismatch has a gap
     loaded = json.loads((tmp_path / "benchmark.json").read_text())  # through the file, as a reader gets it
     for cells in loaded["results"].values():
         for cell in cells.values():
