@@ -183,3 +183,18 @@ def test_every_v1_range_is_stated_in_the_scenario_descriptions():
         line = next(row for row in text.splitlines() if row.startswith(scenario + " "))
         for lo, hi in ranges.values():
             assert any(f"{v:g}" in line or f"{100 * v:g} %" in line for v in (lo, hi)) or "{" in line, (scenario, line)
+
+
+def test_a_full_controller_cache_never_evicts_a_controller_the_same_batch_reads(monkeypatch):
+    """Drawn starts fill the cache: a batch of a new key then a cached one (which the new one evicts)."""
+    from chainedform.agents.policies.baselines import TVLQRPolicy
+
+    monkeypatch.setattr(TVLQRPolicy, "CACHE_SIZE", 2)
+    vec = gym.make_vec("chainedform/Manipulator-v1", num_envs=2, vectorization_mode="vector_entry_point")
+    pol = TVLQRPolicy(vec)
+    obs, _ = vec.reset(seed=10)  # sub-envs on seeds 10, 11: the cache holds both keys
+    pol.predict(obs)
+    obs, _ = vec.reset(seed=9)  # seeds 9 (new, evicts 10's) and 10 (cached)
+    actions, _ = pol.predict(obs)
+    fresh, _ = TVLQRPolicy(vec).predict(obs)
+    np.testing.assert_array_equal(actions, fresh)

@@ -137,14 +137,13 @@ class ViewPolicy:
         first: dict[Any, int] = {}  # the first view of each key not in the cache: the one made
         todo = [j for j, k in enumerate(keys) if k is None or (k not in cache and first.setdefault(k, j) == j)]
         made = dict(zip(todo, self._make_many([views[j] for j in todo]) if todo else [], strict=True))
-        out = []
-        for j, k in enumerate(keys):
-            c = made[j] if j in made else made[first[k]] if k in first else cache[k]
+        # every controller is taken before the cache changes: a new key may evict one a later view reads
+        out = [made[j] if j in made else made[first[k]] if k in first else cache[k] for j, k in enumerate(keys)]
+        for k, c in zip(keys, out, strict=True):
             if k is not None and k not in cache:
                 if len(cache) >= self.CACHE_SIZE:
                     cache.pop(next(iter(cache)))
                 cache[k] = c
-            out.append(c)
         return out
 
     def controllers(self, rows: Sequence[int]) -> list[SampledController]:
