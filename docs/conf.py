@@ -27,10 +27,14 @@ extensions = [
     "myst_parser",
     "sphinx.ext.autodoc",
     "sphinx.ext.napoleon",
+    "sphinx.ext.mathjax",
+    # MathJax served from the built site (_static/mathjax/), not a CDN: the pages' math reads offline
+    "sphinx-mathjax-offline",
 ]
+mathjax_path = "mathjax/tex-chtml.js"
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 exclude_patterns = ["_build", "README.md", "_generated/*.md"]
-myst_enable_extensions = ["colon_fence", "deflist", "dollarmath"]
+myst_enable_extensions = ["amsmath", "colon_fence", "deflist", "dollarmath"]
 myst_heading_anchors = 3
 suppress_warnings = ["myst.header"]  # the env docstrings' headings start at level 2, under the page's title
 

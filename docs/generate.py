@@ -23,9 +23,9 @@ Every number on those pages is read from ``results/reference/`` (see its README)
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
 import importlib.util
-import inspect
 import json
 import re
 import sys
@@ -70,13 +70,27 @@ def page_name(env_id: str) -> str:
 # --------------------------------------------------------------------------- env pages
 
 
-def _env_class(env_id: str) -> type:
+def _entry_point(env_id: str) -> tuple[str, str]:
+    """The module and class name an id is registered with (``gym.spec(id).entry_point``)."""
     import gymnasium as gym
 
     import chainedform  # noqa: F401  (registers the ids)
 
     module, name = gym.spec(env_id).entry_point.split(":")
-    return getattr(importlib.import_module(module), name)
+    return module, name
+
+
+def env_docstring(env_id: str) -> str:
+    """The env class's docstring, read from its module's source: the page needs no MuJoCo for Arm3Link.
+
+    The same text as ``inspect.getdoc(cls)`` (indentation cleaned), without importing the module,
+    whose import may need an optional extra (``chainedform.envs.arm3link.env`` imports ``mujoco``).
+    """
+    module, name = _entry_point(env_id)
+    origin = importlib.util.find_spec(module).origin  # type: ignore[union-attr]
+    tree = ast.parse(Path(origin).read_text(encoding="utf-8"))  # type: ignore[arg-type]
+    cls = next(node for node in tree.body if isinstance(node, ast.ClassDef) and node.name == name)
+    return ast.get_docstring(cls) or ""
 
 
 def _inline(line: str) -> str:
@@ -133,11 +147,11 @@ def docstring_to_markdown(doc: str) -> str:
 
 def env_page(env_id: str) -> str:
     """The manual page of one environment id, from its class's docstring."""
-    cls = _env_class(env_id)
-    body = docstring_to_markdown(inspect.getdoc(cls) or "")
+    module, name = _entry_point(env_id)
+    body = docstring_to_markdown(env_docstring(env_id))
     return (
         f"# {env_id.split('/')[-1]}\n\n"
-        f'`gym.make("{env_id}")`, class `{cls.__module__}.{cls.__name__}`. This page is the class\'s '
+        f'`gym.make("{env_id}")`, class `{module}.{name}`. This page is the class\'s '
         "docstring (`help()` shows the same text).\n\n"
         f"{body}\n"
     )

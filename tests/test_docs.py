@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import json
 import re
@@ -39,8 +40,7 @@ check_links = _module("check_links")
 
 
 def _pages() -> dict[str, str]:
-    """Every generated page: the Arm3Link-v0 page is its env class's docstring, which MuJoCo's module holds."""
-    pytest.importorskip("mujoco", reason="needs the arm extra: pip install -e '.[arm]'")
+    """Every generated page (the Arm3Link-v0 page is read from its module's source: no MuJoCo needed)."""
     return generate.pages()
 
 
@@ -119,13 +119,23 @@ def test_benchmark_page_holds_every_cell_of_the_committed_result(env):
             assert f"{e['median']:.2e} [{e['ci95_median'][0]:.2e}, {e['ci95_median'][1]:.2e}]" in lines[scenario]
 
 
-def test_env_pages_are_the_env_classes_docstrings():
+@pytest.mark.parametrize("env_id", generate.ENV_IDS)
+def test_the_docstring_read_from_the_source_is_the_classs(env_id):
+    import gymnasium as gym
+
+    if "Arm3Link" in env_id:
+        pytest.importorskip("mujoco", reason="needs the arm extra: pip install -e '.[arm]'")
     import inspect
 
+    module, name = gym.spec(env_id).entry_point.split(":")
+    assert generate.env_docstring(env_id) == inspect.getdoc(getattr(importlib.import_module(module), name))
+
+
+def test_env_pages_are_the_env_classes_docstrings():
     pages = _pages()
     for env_id in generate.ENV_IDS:
         page = pages[f"{generate.page_name(env_id)}.md"]
-        doc = inspect.getdoc(generate._env_class(env_id))
+        doc = generate.env_docstring(env_id)
         headings = re.findall(r"^## .+$", doc, flags=re.M)
         assert headings[:2] == ["## Description", "## Action Space"]
         assert re.findall(r"^## .+$", page, flags=re.M) == headings

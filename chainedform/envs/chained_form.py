@@ -142,16 +142,16 @@ CHAINED = register_system(
 
 
 class ChainedFormEnv(RestToRestEnv):
-    """## Description
+    r"""## Description
 
     The second-order chained form (theory §1), the canonical form of underactuated manipulators
-    with a passive joint, V/STOL aircraft, hovercraft and cranes::
+    with a passive joint, V/STOL aircraft, hovercraft and cranes:
 
-        ξ̈1 = u1,   ξ̈2 = u2,   ξ̈3 = ξ2 · u1
+    $$\ddot\xi_1 = u_1, \qquad \ddot\xi_2 = u_2, \qquad \ddot\xi_3 = \xi_2 u_1$$
 
-    The task is rest to rest: from a start ``ξ(0)`` at rest, reach the target ``ξ*`` at rest at
-    ``t = 5T``, the horizon of the Nakayama & Ito state-transition plan (five steps of period
-    ``T``). No smooth time-invariant feedback can do it (Brockett), so the observation carries
+    The task is rest to rest: from a start $\xi(0)$ at rest, reach the target $\xi^*$ at rest at
+    $t = 5T$, the horizon of the Nakayama & Ito state-transition plan (five steps of period
+    $T$). No smooth time-invariant feedback can do it (Brockett), so the observation carries
     time. The environment steps exactly: a held input has a closed-form solution (theory §5).
 
     ## Action Space
@@ -162,8 +162,8 @@ class ChainedFormEnv(RestToRestEnv):
 
     | Num | Action | Min | Max |
     |-----|--------|-----|-----|
-    | 0   | u1     | -b1 | b1  |
-    | 1   | u2     | -b2 | b2  |
+    | 0   | $u_1$  | $-b_1$ | $b_1$ |
+    | 1   | $u_2$  | $-b_2$ | $b_2$ |
 
     ``b = action_bound`` (default 20).
 
@@ -173,24 +173,24 @@ class ChainedFormEnv(RestToRestEnv):
 
     | Num   | Observation                        | Min  | Max |
     |-------|------------------------------------|------|-----|
-    | 0-2   | ξ1, ξ2, ξ3 (measured)              | -10  | 10  |
-    | 3-5   | ξ̇1, ξ̇2, ξ̇3 (measured)           | -20  | 20  |
-    | 6-8   | target ξ*                          | -10  | 10  |
+    | 0-2   | $\xi_1, \xi_2, \xi_3$ (measured) | -10  | 10  |
+    | 3-5   | $\dot\xi_1, \dot\xi_2, \dot\xi_3$ (measured) | -20  | 20  |
+    | 6-8   | target $\xi^*$                    | -10  | 10  |
     | 9-11  | nominal start (what the expert planned from) | -10 | 10 |
-    | 12    | t / 5T (1 after 5T)                | 0    | 1   |
-    | 13-14 | sin ωt, cos ωt, ``ω = 2π/T``        | -1   | 1   |
+    | 12    | $t / 5T$ (1 after $5T$)            | 0    | 1   |
+    | 13-14 | $\sin\omega t, \cos\omega t$, $\omega = 2\pi/T$ | -1   | 1   |
 
     ## Rewards
 
-    The task's shaped reward ``r_k = Φ(s_{k+1}) − Φ(s_k) − β |a_k|² dt``, ``Φ = −log(D + δ)`` of the
-    distance ``D`` to the target at rest in ``ξ``, ``−failure_penalty`` on termination: stated once,
-    with its telescoping return and defaults, in :mod:`chainedform.envs.task` ("Rewards").
+    The task's shaped reward $r_k = \Phi(s_{k+1}) - \Phi(s_k) - \beta \lVert a_k\rVert^2 dt$,
+    $\Phi = -\log(D + \delta)$ of the distance $D$ to the target at rest in $\xi$, ``−failure_penalty`` on
+    termination: stated once, with its telescoping return and defaults, in :mod:`chainedform.envs.task` ("Rewards").
 
     ## Starting State
 
-    The paper's case by default: ``ξ(0) = (3, 0.5, 1)`` at rest, target ``ξ* = (1, 1, 0)``
+    The paper's case by default: $\xi(0) = (3, 0.5, 1)$ at rest, target $\xi^* = (1, 1, 0)$
     (theory §2). ``start``/``target`` (constructor or ``reset(options=...)``) set them (allowed
-    ``|ξi| ≤ 5``), or ``"random"`` samples them uniformly per episode from
+    $\lvert\xi_i\rvert \le 5$), or ``"random"`` samples them uniformly per episode from
     ``START_RANGE = [1, 4] × [−1, 1] × [−1.5, 1.5]`` and ``TARGET_RANGE = [−1, 2] × [−1, 1] × [−1.5, 1.5]``.
     A scenario may move the plant's actual start away from the nominal one.
 
@@ -204,8 +204,8 @@ class ChainedFormEnv(RestToRestEnv):
     ``max_episode_steps=5T/dt`` (the env warns). The class constructed directly (no
     ``gym.make``) ends after ``5T / dt``. The native vector env takes ``max_episode_steps`` with
     the same rule (``make_vec`` passes it). Terminated when the state is non-finite or leaves the observation bounds
-    (``|ξ| > 10`` or ``|ξ̇| > 20``), with ``−failure_penalty``.
-    ``info`` at every step: ``position_error`` (ξ − ξ*, 3 values), ``velocity_error`` (ξ̇, 3),
+    ($\lvert\xi\rvert > 10$ or $\lvert\dot\xi\rvert > 20$), with ``−failure_penalty``.
+    ``info`` at every step: ``position_error`` ($\xi - \xi^*$, 3 values), ``velocity_error`` ($\dot\xi$, 3),
     ``is_success`` (every ``|position error| ≤ position_tolerance`` and ``|velocity error| ≤
     velocity_tolerance``, defaults 1e-2), ``step`` (plan step 1..5, 6 after) and ``time``.
 
@@ -218,7 +218,7 @@ class ChainedFormEnv(RestToRestEnv):
     ```
 
     ``start``, ``target`` (3 numbers or ``"random"``), ``scenario`` (see
-    :mod:`chainedform.scenarios`; on this env ``theta-error`` perturbs ``ξ2 = tan θ``,
+    :mod:`chainedform.scenarios`; on this env ``theta-error`` perturbs $\xi_2 = \tan\theta$,
     ``mismatch`` the input gains), ``T`` (1 s, in ``(0, 100]``), ``dt`` (0.01 s, in
     ``[1e-4, T]``; ``T`` a whole multiple, ``5T / dt ≤ 100000``; else a ``ValueError`` naming it),
     ``action_bound``, ``velocity_weight``, ``error_floor``, ``effort_weight``,

@@ -178,18 +178,18 @@ MANIPULATOR = register_system(
 
 
 class ManipulatorEnv(RestToRestEnv):
-    """## Description
+    r"""## Description
 
     A planar three-joint arm, joints 1 and 2 actuated, joint 3 passive; through the dynamic
     coupling the accelerations at the center of percussion (CoP) of link 3 act as inputs
-    (Yoshikawa et al., theory §4)::
+    (Yoshikawa et al., theory §4):
 
-        ẍ = cos θ · α1,   ÿ = sin θ · α1,   θ̈ = α2
+    $$\ddot x = \alpha_1 \cos\theta, \qquad \ddot y = \alpha_1 \sin\theta, \qquad \ddot\theta = \alpha_2$$
 
-    ``(x, y)`` is the CoP in the base frame [m], θ the angle of link 3 to the X axis [rad]. The
-    task is rest to rest in ``5T``. The plant steps exactly under the hold (θ is a quadratic in
+    $(x, y)$ is the CoP in the base frame [m], $\theta$ the angle of link 3 to the X axis [rad]. The
+    task is rest to rest in ``5T``. The plant steps exactly under the hold ($\theta$ is a quadratic in
     time within a sample; the CoP integrals by 4-point Gauss-Legendre), or by RK4 when a scenario
-    adds damping or friction. The model is singular at ``θ = ±π/2``: the episode ends before.
+    adds damping or friction. The model is singular at $\theta = \pm\pi/2$: the episode ends before.
 
     ## Action Space
 
@@ -198,8 +198,8 @@ class ManipulatorEnv(RestToRestEnv):
 
     | Num | Action                                   | Min | Max |
     |-----|------------------------------------------|-----|-----|
-    | 0   | α1, acceleration along link 3 [m/s²]      | -b1 | b1  |
-    | 1   | α2, angular acceleration [rad/s²]         | -b2 | b2  |
+    | 0   | $\alpha_1$, acceleration along link 3 [m/s²] | $-b_1$ | $b_1$ |
+    | 1   | $\alpha_2$, angular acceleration [rad/s²]     | $-b_2$ | $b_2$ |
 
     ``b = action_bound`` (default 30).
 
@@ -209,28 +209,28 @@ class ManipulatorEnv(RestToRestEnv):
 
     | Num   | Observation                              | Min          | Max         |
     |-------|------------------------------------------|--------------|-------------|
-    | 0-2   | x [m], y [m], θ [rad] (measured)          | -10, -10, -θ_lim | 10, 10, θ_lim |
-    | 3-5   | ẋ, ẏ [m/s], θ̇ [rad/s] (measured)          | -20, -20, -50 | 20, 20, 50 |
-    | 6-8   | target χ*                                | as 0-2       | as 0-2      |
+    | 0-2   | $x, y$ [m], $\theta$ [rad] (measured)     | $-10, -10, -\theta_\text{lim}$ | $10, 10, \theta_\text{lim}$ |
+    | 3-5   | $\dot x, \dot y$ [m/s], $\dot\theta$ [rad/s] (measured) | -20, -20, -50 | 20, 20, 50 |
+    | 6-8   | target $\chi^*$                          | as 0-2       | as 0-2      |
     | 9-11  | nominal start (what the expert planned from) | as 0-2   | as 0-2      |
-    | 12    | t / 5T (1 after 5T)                      | 0            | 1           |
-    | 13-14 | sin ωt, cos ωt                           | -1           | 1           |
+    | 12    | $t / 5T$ (1 after $5T$)                  | 0            | 1           |
+    | 13-14 | $\sin\omega t, \cos\omega t$          | -1           | 1           |
 
     ## Rewards
 
-    The task's shaped reward ``r_k = Φ(s_{k+1}) − Φ(s_k) − β |a_k|² dt``, ``Φ = −log(D + δ)`` of the
-    distance ``D`` to the target at rest in ``χ`` (metres and radians), ``−failure_penalty`` on
-    termination: stated once, with its telescoping return and defaults, in
+    The task's shaped reward $r_k = \Phi(s_{k+1}) - \Phi(s_k) - \beta \lVert a_k\rVert^2 dt$,
+    $\Phi = -\log(D + \delta)$ of the distance $D$ to the target at rest in $\chi$ (metres and radians),
+    ``−failure_penalty`` on termination: stated once, with its telescoping return and defaults, in
     :mod:`chainedform.envs.task` ("Rewards").
 
     ## Starting State
 
-    The case the paper perturbs (theory §4): ``χ(0) = (3.33 m, 1 m, 0.46 rad)`` at rest, target
-    ``χ* = (1.33 m, 0 m, 0.78 rad)``. ``start``/``target`` set them (allowed ``|x|, |y| ≤ 5``,
-    ``|θ| ≤ 1.2``), or ``"random"`` samples them per episode from
+    The case the paper perturbs (theory §4): $\chi(0) = (3.33\text{ m}, 1\text{ m}, 0.46\text{ rad})$ at rest,
+    target $\chi^* = (1.33\text{ m}, 0\text{ m}, 0.78\text{ rad})$. ``start``/``target`` set them (allowed
+    $\lvert x\rvert, \lvert y\rvert \le 5$, $\lvert\theta\rvert \le 1.2$), or ``"random"`` samples them per episode from
     ``START_RANGE = [2.5, 3.5] × [0.5, 1.5] × [0.2, 0.6]`` and
     ``TARGET_RANGE = [1.0, 1.6] × [−0.3, 0.3] × [0.5, 0.9]``. With ``scenario="theta-error:0.1"``
-    the plant starts at ``θ = 0.46 · 1.1`` while the expert plans from 0.46 (the paper's
+    the plant starts at $\theta = 0.46 \cdot 1.1$ while the expert plans from 0.46 (the paper's
     experiment).
 
     ## Episode End
@@ -238,8 +238,8 @@ class ManipulatorEnv(RestToRestEnv):
     Truncated as on ``ChainedForm-v0``: by ``TimeLimit`` after ``max_episode_steps`` (500), and
     with ``T`` or ``dt`` changed by the env after ``5T / dt`` steps too.
     Terminated, with ``−failure_penalty``, when the state is
-    non-finite, leaves the observation bounds, or ``|θ| > theta_limit`` (default 1.4 rad, below
-    the singularity π/2). ``info``: ``position_error`` (χ − χ*), ``velocity_error`` (χ̇),
+    non-finite, leaves the observation bounds, or $\lvert\theta\rvert >$ ``theta_limit`` (default 1.4 rad, below
+    the singularity $\pi/2$). ``info``: ``position_error`` ($\chi - \chi^*$), ``velocity_error`` ($\dot\chi$),
     ``is_success``, ``step``, ``time``, as on ``ChainedForm-v0``.
 
     ## Arguments
@@ -250,13 +250,13 @@ class ManipulatorEnv(RestToRestEnv):
     env = gym.make("chainedform/Manipulator-v0", scenario="theta-error:0.1")
     ```
 
-    As ``ChainedForm-v0``, plus ``theta_limit`` (rad, in ``(0, π/2)``; starts and targets are
-    allowed within ``|θ| ≤ min(1.2, theta_limit − 0.1)``, and a limit that excludes the default,
+    As ``ChainedForm-v0``, plus ``theta_limit`` (rad, in $(0, \pi/2)$; starts and targets are
+    allowed within $\lvert\theta\rvert \le \min(1.2, \theta_\text{limit} - 0.1)$, and a limit that excludes the default,
     given or random start or target is refused in the constructor) and ``params``, the
-    *nominal* :class:`~chainedform.dynamics.ManipulatorParams` (``m3, d3, I3``); the ``mismatch``
-    scenario makes the true link's ``L_CoP`` differ from it, which moves the point the arm
-    controls off the true CoP: the true CoP gets ``δ θ̇²`` extra along the link and
-    ``θ̈ = (L_model / L_true) α2``.
+    *nominal* :class:`~chainedform.dynamics.ManipulatorParams` ($m_3, d_3, I_3$); the ``mismatch``
+    scenario makes the true link's $L_\text{CoP}$ differ from it, which moves the point the arm
+    controls off the true CoP: the true CoP gets $\delta\,\dot\theta^2$ extra along the link and
+    $\ddot\theta = (L_\text{model} / L_\text{true})\, \alpha_2$.
 
     ## Version History
 

@@ -168,27 +168,28 @@ def check_scenario(scenario: str | Scenario) -> None:
 
 
 class Arm3LinkEnv(RestToRestEnv):
-    """## Description
+    r"""## Description
 
     The full arm behind ``Manipulator-v0`` (theory §7): a planar three-link arm in a horizontal
     plane (no gravity), joints 1 and 2 driven by torques, joint 3 passive, simulated in MuJoCo.
     Link 3 is the paper's; through the dynamic coupling its centre of percussion (CoP) can be
-    steered as the reduced model's point ``χ = (x, y, θ)`` (theory §4), which is where the task,
+    steered as the reduced model's point $\chi = (x, y, \theta)$ (theory §4), which is where the task,
     the reward and the expert live. What the reduced model leaves out is here: the dynamics of
     links 1–2, torque limits, joint-3 damping and friction, link parameter errors and MuJoCo's
     integration.
 
-    Parameters (:class:`~chainedform.dynamics.arm3link.ArmParams`, SI)::
+    Parameters (:class:`~chainedform.dynamics.arm3link.ArmParams`, SI):
 
-        link 1:  l1 = 2 m,  m1 = 1 kg,  c1 = 1 m,  I1 = 1/3 kg·m²   (uniform bar; base at the origin)
-        link 2:  l2 = 2 m,  m2 = 1 kg,  c2 = 1 m,  I2 = 1/3 kg·m²
-        link 3:  m3 = 0.6 kg,  d3 = 0.3 m,  I3 = 4.5e-3 kg·m²,  L_CoP = (I3 + m3 d3²)/(m3 d3) = 0.325 m
-        joints:  q1 (base–link 1), q2 (link 1–link 2), q3 (link 2–link 3, passive);  θ = q1 + q2 + q3
-        elbow branch: q2 ∈ (0, π);  reachable joint 3: 0 < |p3| < 4 m
+    - link 1: $l_1 = 2$ m, $m_1 = 1$ kg, $c_1 = 1$ m, $I_1 = 1/3$ kg·m² (a uniform bar; the base at the origin);
+    - link 2: $l_2 = 2$ m, $m_2 = 1$ kg, $c_2 = 1$ m, $I_2 = 1/3$ kg·m²;
+    - link 3: $m_3 = 0.6$ kg, $d_3 = 0.3$ m, $I_3 = 4.5 \times 10^{-3}$ kg·m²,
+      $L_\text{CoP} = (I_3 + m_3 d_3^2)/(m_3 d_3) = 0.325$ m;
+    - joints: $q_1$ (base–link 1), $q_2$ (link 1–link 2), $q_3$ (link 2–link 3, passive); $\theta = q_1 + q_2 + q_3$;
+    - elbow branch: $q_2 \in (0, \pi)$; reachable joint 3: $0 < \lVert p_3\rVert < 4$ m.
 
-    The paper's start ``(3.33, 1, 0.46)`` needs ``q2 = 1.32 rad``, the targets ``(1, 0, 0)`` and
-    ``(1.33, 0, 0.78)`` ``q2 = 2.80`` and ``2.57 rad`` (``|sin q2| ≥ 0.33``, the singular
-    configurations are ``sin q2 = 0``).
+    The paper's start $(3.33, 1, 0.46)$ needs $q_2 = 1.32$ rad, the targets $(1, 0, 0)$ and
+    $(1.33, 0, 0.78)$ $q_2 = 2.80$ and $2.57$ rad ($\lvert\sin q_2\rvert \ge 0.33$, the singular
+    configurations are $\sin q_2 = 0$).
 
     MuJoCo: timestep 5 ms (``timestep``), RK4, ``dt / timestep`` steps per env step; the MJCF is
     generated from the parameters (:func:`arm_mjcf`). RK4 at 5 ms follows the reduced model to
@@ -202,10 +203,10 @@ class Arm3LinkEnv(RestToRestEnv):
 
     | Num | Action                    | Min | Max |
     |-----|---------------------------|-----|-----|
-    | 0   | τ1, joint 1 torque [N·m]  | -b  | b   |
-    | 1   | τ2, joint 2 torque [N·m]  | -b  | b   |
+    | 0   | $\tau_1$, joint 1 torque [N·m] | $-b$ | $b$ |
+    | 1   | $\tau_2$, joint 2 torque [N·m] | $-b$ | $b$ |
 
-    ``b = action_bound`` (default 60 N·m; the θ-aware expert needs 31 N·m on the paper's case, up
+    ``b = action_bound`` (default 60 N·m; the $\theta$-aware expert needs 31 N·m on the paper's case, up
     to 47 N·m on random episodes).
 
     ## Observation Space
@@ -215,37 +216,37 @@ class Arm3LinkEnv(RestToRestEnv):
 
     | Num   | Observation                                  | Min             | Max            |
     |-------|----------------------------------------------|-----------------|----------------|
-    | 0-2   | CoP x [m], y [m], θ [rad] (measured)          | -4.5, -4.5, -1.4 | 4.5, 4.5, 1.4 |
-    | 3-5   | ẋ, ẏ [m/s], θ̇ [rad/s] (measured)              | -20, -20, -50   | 20, 20, 50     |
-    | 6-8   | target χ*                                    | as 0-2          | as 0-2         |
+    | 0-2   | CoP $x$ [m], $y$ [m], $\theta$ [rad] (measured) | -4.5, -4.5, -1.4 | 4.5, 4.5, 1.4 |
+    | 3-5   | $\dot x, \dot y$ [m/s], $\dot\theta$ [rad/s] (measured) | -20, -20, -50   | 20, 20, 50     |
+    | 6-8   | target $\chi^*$                              | as 0-2          | as 0-2         |
     | 9-11  | nominal start (what the expert planned from) | as 0-2          | as 0-2         |
-    | 12    | t / 5T (1 after 5T)                          | 0               | 1              |
-    | 13-14 | sin ωt, cos ωt                               | -1              | 1              |
-    | 15-17 | joint angles q1, q2, q3 [rad], wrapped        | -π              | π              |
-    | 18-20 | joint rates q̇1, q̇2, q̇3 [rad/s], clipped       | -50             | 50             |
+    | 12    | $t / 5T$ (1 after $5T$)                      | 0               | 1              |
+    | 13-14 | $\sin\omega t, \cos\omega t$              | -1              | 1              |
+    | 15-17 | joint angles $q_1, q_2, q_3$ [rad], wrapped   | $-\pi$          | $\pi$          |
+    | 18-20 | joint rates $\dot q_1, \dot q_2, \dot q_3$ [rad/s], clipped | -50             | 50             |
 
-    The CoP is the model's (``L_CoP`` of ``params`` along link 3): under ``mismatch`` it is not
-    the true link's. With ``noisy`` the joints are the inverse kinematics of the noisy ``χ``.
+    The CoP is the model's ($L_\text{CoP}$ of ``params`` along link 3): under ``mismatch`` it is not
+    the true link's. With ``noisy`` the joints are the inverse kinematics of the noisy $\chi$.
 
     ## Rewards
 
-    The task's shaped reward ``r_k = Φ(s_{k+1}) − Φ(s_k) − β |a_k|² dt`` on the distance to the
-    target at rest in ``χ`` (``a`` the torques), ``−failure_penalty`` on termination: stated once
+    The task's shaped reward $r_k = \Phi(s_{k+1}) - \Phi(s_k) - \beta \lVert a_k\rVert^2 dt$ on the distance to the
+    target at rest in $\chi$ ($a$ the torques), ``−failure_penalty`` on termination: stated once
     in :mod:`chainedform.envs.task` ("Rewards").
 
     ## Starting State
 
-    As ``Manipulator-v0``: ``χ(0) = (3.33 m, 1 m, 0.46 rad)`` at rest, target
-    ``χ* = (1.33 m, 0 m, 0.78 rad)``; ``"random"`` draws from the same boxes. The joint state is
-    the inverse kinematics of ``χ(0)``, at rest. A start or target the arm reaches only with
-    ``|sin q2| < 0.2`` is refused (``ValueError`` naming it).
+    As ``Manipulator-v0``: $\chi(0) = (3.33\text{ m}, 1\text{ m}, 0.46\text{ rad})$ at rest, target
+    $\chi^* = (1.33\text{ m}, 0\text{ m}, 0.78\text{ rad})$; ``"random"`` draws from the same boxes. The joint state is
+    the inverse kinematics of $\chi(0)$, at rest. A start or target the arm reaches only with
+    $\lvert\sin q_2\rvert < 0.2$ is refused (``ValueError`` naming it).
 
     ## Episode End
 
     Truncated by ``TimeLimit`` after ``max_episode_steps`` (500, ``5T/dt``), as the other envs.
-    Terminated, with ``−failure_penalty``, when the measured ``χ`` leaves the observation bounds
-    (``|θ| > 1.4`` included) or the simulation becomes non-finite or unstable. ``info``:
-    ``position_error``, ``velocity_error`` (in ``χ``), ``is_success``, ``step``, ``time``.
+    Terminated, with ``−failure_penalty``, when the measured $\chi$ leaves the observation bounds
+    ($\lvert\theta\rvert > 1.4$ included) or the simulation becomes non-finite or unstable. ``info``:
+    ``position_error``, ``velocity_error`` (in $\chi$), ``is_success``, ``step``, ``time``.
 
     ## Arguments
 
