@@ -47,6 +47,22 @@ html_show_sourcelink = False
 autodoc_default_options = {"show-inheritance": True}
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
+autodoc_typehints_format = "short"
+# Signatures spell aliases by name (``ArrayLike``, not the union numpy expands it into). Autodoc reads
+# the annotations as strings (every module has ``from __future__ import annotations``) and keeps these.
+autodoc_type_aliases = {
+    "ArrayLike": "numpy.typing.ArrayLike",
+    "NDArray": "numpy.typing.NDArray",
+    "StepFunction": "chainedform.dynamics.held_input.StepFunction",
+    "JacobianFunction": "chainedform.dynamics.held_input.JacobianFunction",
+    "Dynamics": "chainedform.dynamics.integrate.Dynamics",
+    "Controller": "chainedform.paper.simulation.Controller",
+    "LawRow": "chainedform.controllers.expert.LawRow",
+    "Range": "chainedform.scenarios.Range",
+    "Point": "chainedform.systems.Point",
+    "Box": "chainedform.systems.Box",
+    "Vector3": "chainedform.paper.results.Vector3",
+}
 napoleon_google_docstring = True
 napoleon_numpy_docstring = False
 
@@ -57,9 +73,15 @@ def _generate(app: object) -> None:
     generate.generate()
 
 
+def _bases_by_name(app: object, name: str, obj: object, options: object, bases: list) -> None:
+    # ``Env[NDArray[np.float32], ...]`` evaluated at runtime expands every alias: show the generic class
+    bases[:] = [getattr(base, "__origin__", base) for base in bases]
+
+
 def setup(app: object) -> dict[str, bool]:
-    """Write the generated pages before the sources are read."""
+    """Write the generated pages before the sources are read; bases without their expanded parameters."""
     app.connect("builder-inited", _generate)  # type: ignore[attr-defined]
+    app.connect("autodoc-process-bases", _bases_by_name)  # type: ignore[attr-defined]
     return {"parallel_read_safe": True}
 
 

@@ -128,3 +128,10 @@ def test_mathjax_typesets_the_equations_offline(site, tmp_path, page):
     dom = done.stdout
     assert dom.count("<mjx-container") >= 20, done.stderr[-2000:]
     assert "<mjx-merror" not in dom  # a TeX error is typeset as a merror node
+
+
+def test_api_signatures_name_the_type_aliases(site):
+    text = re.sub(r"<[^>]+>", "", (site / "api.html").read_text(encoding="utf-8"))
+    assert "ArrayLike" in text and "NDArray" in text
+    for expanded in ("_SupportsArray", "_NestedSequence", "_Buffer", "ndarray[tuple"):
+        assert expanded not in text, expanded
