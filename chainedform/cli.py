@@ -390,12 +390,12 @@ def _env_kwargs(items: list[str] | None) -> dict[str, float] | None:
 
 def _train(args: argparse.Namespace) -> int:
     from chainedform.agents.rl.config import default_out
-    from chainedform.agents.rl.train import best_is_start, train
+    from chainedform.agents.rl.train import train
     from chainedform.systems import check_env_id
 
     env_id = check_env_id(args.env)
     out = args.out or default_out(env_id, args.scenario, args.algo, not args.no_residual, args.seed, args.base)
-    meta = train(
+    result = train(
         env_id,
         args.scenario,
         args.algo,
@@ -410,13 +410,8 @@ def _train(args: argparse.Namespace) -> int:
         base=args.base,
         env_kwargs=_env_kwargs(args.env_kwargs),
     )
-    print(
-        f"trained {meta['kind']} {meta['algo']} on {meta['env']}, {meta['scenario']}: "
-        f"{meta['timesteps_done']} steps in {meta['wall_time_s']:.0f} s; wrote {out}"
-    )
-    if best_is_start(out):
-        start = "the base" if meta["kind"] == "residual" else "the initial policy"
-        print(f"no update beat {start} on validation: best_model.zip is {start}")
+    for line in result.lines():
+        print(line)
     return 0
 
 

@@ -106,7 +106,9 @@ def test_a_base_with_settings_is_named_one_way():
     assert base.name == WEIGHTED and base.settings == {"R": 1e-4, "Qf": 1e5} and base.gate == "none"
     assert get_base("tvlqr-observer:R=1e-4").settings == {"observer": 0.2, "R": 1e-4}
     assert get_base("tvlqr-kalman:q=10").kalman == 10.0 and get_base("tvlqr-kalman:q=10").name == "tvlqr-kalman:q=10.0"
-    assert list(BASES) == ["expert", "expert-theta", "replan", "tvlqr", "tvlqr-observer", "tvlqr-kalman"]
+    assert list(BASES) == [
+        *("expert", "expert-theta", "replan", "tvlqr", "tvlqr-tuned", "tvlqr-observer", "tvlqr-kalman", "tvlqr-oracle")
+    ]
     with pytest.raises(ValueError, match="^base tvlqr:Z=1: setting 'Z=1' is not KEY=NUMBER with KEY one of Q, R, Qf$"):
         get_base("tvlqr:Z=1")
     with pytest.raises(ValueError, match="^base tvlqr:R=-1: R must be a number > 0"):
@@ -177,7 +179,7 @@ def test_batched_features_equal_the_single_wrapper(base, history):
 
 
 def test_bad_base_and_history():
-    allowed = "expert, expert-theta, replan, tvlqr, tvlqr-observer, tvlqr-kalman"
+    allowed = "expert, expert-theta, replan, tvlqr, tvlqr-tuned, tvlqr-observer, tvlqr-kalman, tvlqr-oracle"
     with pytest.raises(
         ValueError,
         match=f"unknown base 'lqr': allowed {allowed}, or a tvlqr base with the "
@@ -334,7 +336,9 @@ def test_a_residual_over_the_observer_records_its_gain_and_refuses_another(tmp_p
 
 
 def test_a_residual_over_a_base_with_settings_rebuilds_it_and_refuses_the_default(tmp_path):
-    # one evaluation only (eval_freq beyond the budget): validation's at step 0, of the residual as it starts
+    # eval_freq beyond the budget: validations at step 0, of the residual as it starts, and at the end, after
+    # updates that do not move it (a learning rate too small to change a float32 weight), so that
+    # best_model.zip stays the residual at step 0
     meta = train(
         "Manipulator-v0",
         "mismatch",
@@ -343,7 +347,7 @@ def test_a_residual_over_a_base_with_settings_rebuilds_it_and_refuses_the_defaul
         timesteps=64,
         base="tvlqr:Qf=1e5:R=1e-4",
         progress_bar=False,
-        overrides={**TINY_PPO, "n_eval_episodes": 3},
+        overrides={**TINY_PPO, "n_eval_episodes": 3, "learning_rate": 1e-300},
     )
     assert meta["base"] == WEIGHTED and meta["base_settings"] == {"R": 1e-4, "Qf": 1e5}
     path = tmp_path / "r" / "model.zip"
@@ -352,9 +356,10 @@ def test_a_residual_over_a_base_with_settings_rebuilds_it_and_refuses_the_defaul
     with pytest.raises(ValueError, match=re.escape(f"residual over the base {WEIGHTED!r}, not 'tvlqr'")):
         load_agent(path, base="tvlqr")
     # validation scored the zero residual at step 0 (the base's own returns on the validation seeds), and with
-    # nothing after it best_model.zip is that residual: rebuilt over the weighted base, it replays that base
+    # nothing better after it best_model.zip is that residual: rebuilt over the weighted base, it replays that base
     with np.load(tmp_path / "r" / "evaluations.npz") as z:
-        assert z["timesteps"].tolist() == [0]
+        assert z["timesteps"].tolist() == [0, meta.timesteps_done]
+        assert z["results"][1].tolist() == z["results"][0].tolist()
         first = z["results"][0]
     validation = evaluate_episodes(MANIPULATOR, WEIGHTED, "mismatch", 3, seed=5000, progress_bar=False)
     np.testing.assert_allclose(first, [r["return"] for r in validation], rtol=1e-6)
@@ -531,7 +536,8 @@ def test_compiled_features_equal_the_numpy_ones(base):
                 reference = core.features(k, m)
             finally:
                 set_kernels(previous)
-            assert core._law is not None
+            assert (core._law is not None) == hasattr(type(core.controllers[0]), "rows_law")
+            assert core._law is not None or base == "tvlqr-oracle"  # the oracle's law is each row's input_at
             for a, b in zip(compiled, reference, strict=True):
                 np.testing.assert_allclose(a, b, rtol=1e-15, atol=0)
             np.testing.assert_array_equal(compiled[1], reference[1])

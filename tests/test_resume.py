@@ -149,7 +149,9 @@ def test_ctrl_c_in_train_keeps_the_checkpoint_and_exits_130(tmp_path, monkeypatc
         ]
     )
     assert code == 130
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and "kept the checkpoint at step 40" in lines[0] and lines[0].endswith("--resume")
+    *bar, line = capsys.readouterr().err.strip().splitlines()
+    # the last line: the progress bar closed before it was written
+    assert "kept the checkpoint at step 40" in line and line.endswith("--resume")
+    assert all(b.startswith("train sac:") for b in bar if b.strip())
     assert not (out / "model.zip").exists() and (out / "checkpoint" / "state.json").is_file()
     assert not list(out.rglob("*.tmp*")) and not (out / ".chainedform.lock").exists()

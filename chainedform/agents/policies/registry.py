@@ -271,6 +271,20 @@ def tvlqr_policy(env: Any, **weights: float) -> Any:
     return TVLQRPolicy(env, **weights)
 
 
+def _tuned_tvlqr_policy(env: Any) -> Any:
+    """``tvlqr-tuned`` on ``env``: its weights those of the episode's scenario (the kind's residual base)."""
+    from chainedform.agents.policies.baselines import TunedTVLQRPolicy
+
+    return TunedTVLQRPolicy(env)
+
+
+def _oracle_policy(env: Any) -> Any:
+    """``tvlqr-oracle`` on ``env``: its plan and TV-LQR on the episode's true plant (the kind's residual base)."""
+    from chainedform.agents.policies.adaptive import OracleTVLQRPolicy
+
+    return OracleTVLQRPolicy(env)
+
+
 def _plan_reference(controller: Any, system: Any, params: Any) -> NDArray[np.float64]:
     """The expert's sampled plan in ξ ``(K + 1, 6)``: the reference of the experts' bases."""
     return np.asarray(controller.reference_xi, dtype=np.float64)
@@ -279,6 +293,19 @@ def _plan_reference(controller: Any, system: Any, params: Any) -> NDArray[np.flo
 def _lqr_reference(controller: Any, system: Any, params: Any) -> NDArray[np.float64]:
     """The LQR's nominal rollout in ξ ``(K + 1, 6)``: the reference of the tvlqr bases."""
     return np.asarray(system.to_chained(controller.x_ref, params), dtype=np.float64)
+
+
+def _oracle_reference(controller: Any, system: Any, params: Any) -> NDArray[np.float64]:
+    """The oracle's rollout in ξ ``(K + 1, 6)``, its true-CoP reference seen where the arm measures (the start's plant).
+
+    With a delay of ``d`` samples the plan is ``d`` samples shorter and the plant follows it ``d`` late:
+    the start is held over the first ``d``.
+    """
+    x_ref = np.asarray(controller.law.x_ref, dtype=np.float64)
+    x_ref = np.concatenate([np.repeat(x_ref[:1], int(controller.delay), axis=0), x_ref])
+    plant = controller.plant_at(0)
+    seen = np.asarray(system.measure(x_ref.T, plant), dtype=np.float64).T
+    return np.asarray(system.to_chained(seen, params), dtype=np.float64)
 
 
 def _with_settings(kind: str, policy: str, module: str = "baselines") -> Callable[[Any, str | None], Runner]:
@@ -371,6 +398,13 @@ register_policy(
         "(System.tuned_lqr_weights; knows the scenario, as a residual trained on it does; elsewhere tvlqr's)",
         _with_settings("tvlqr-tuned", "TunedTVLQRPolicy"),
         vector=True,
+        base=ResidualBase(
+            "tvlqr-tuned",
+            "tvlqr with the weights chosen for the episode's scenario (both inputs)",
+            _tuned_tvlqr_policy,
+            "none",
+            _lqr_reference,
+        ),
     )
 )
 register_policy(
@@ -430,6 +464,13 @@ register_policy(
         vector=True,
         options=SETTINGS["tvlqr"],
         check=_check_tvlqr,
+        base=ResidualBase(
+            "tvlqr-oracle",
+            "tvlqr planned on the episode's true plant, given its drawn parameters (a bound: both inputs)",
+            _oracle_policy,
+            "none",
+            _oracle_reference,
+        ),
     )
 )
 register_policy(

@@ -56,8 +56,13 @@ def get_base(name: str | ResidualBase) -> ResidualBase:
     if sep and kind in SETTINGS:
         return base_with_settings(kind, text)
     usage = ", ".join(kind + ":" + ":".join(f"{k}=V" for k in keys) for kind, keys in SETTINGS.items())
+    policy = POLICIES.get(kind, None) if isinstance(name, str) else None
+    # a policy kind that is no base (tvlqr-adaptive: its identifier must see the inputs the env applies)
+    what = (
+        f"policy {plain(kind)} is not a residual base" if policy and not policy.base else f"unknown base {plain(name)}"
+    )
     raise ValueError(
-        f"unknown base {plain(name)}: allowed {', '.join(BASES)}, or a tvlqr base with the policy's settings ({usage})"
+        f"{what}: allowed {', '.join(BASES)}, or a tvlqr base with the policy's settings ({usage})"
     ) from None
 
 

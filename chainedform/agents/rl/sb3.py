@@ -9,6 +9,8 @@ count steps, resume and compare its candidates on common episodes.
 from __future__ import annotations
 
 import json
+import logging
+import math
 import os
 import time
 from pathlib import Path
@@ -23,6 +25,7 @@ from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
 
 from chainedform.agents.rl.errors import NonFiniteError
+from chainedform.agents.rl.feedback import ValidationRecord, best_record, describe_validation, success_text
 
 __all__ = [
     "ARS_EPISODE_SEED",
@@ -34,6 +37,7 @@ __all__ = [
     "ResidualTD3",
     "ResidualTQC",
     "Standardize",
+    "TrainingProgress",
     "Validation",
     "observation_statistics",
     "load_checkpoint_state",
@@ -44,6 +48,8 @@ __all__ = [
     "zero_deterministic_actor",
     "zero_squashed_gaussian_actor",
 ]
+
+log = logging.getLogger("chainedform.agents.rl.train")  # the lines of a run, as train() logs them
 
 STANDARDIZED_CLIP = 10.0
 """Standardised entries are clipped to ±this (a state far outside the training distribution)."""
@@ -610,7 +616,10 @@ class Validation(EvalCallback):
     * evaluations happen every ``eval_freq`` calls counted from step 0 of the run, not of this
       process, and once at step 0 itself: the policy as it starts is a candidate for
       ``best_model.zip`` too — for a residual whose action head starts at zero, its base bit for bit,
-      so a residual that never beats its base on validation keeps the base.
+      so a residual that never beats its base on validation keeps the base;
+    * and once at the end of training (:meth:`validate_now`), so that a run shorter than
+      ``eval_freq`` is judged on its last update too. Each validation logs a line
+      (:func:`describe_validation`) to the ``chainedform.agents.rl.train`` logger.
 
     Args:
         eval_env: the validation env.
@@ -651,6 +660,99 @@ class Validation(EvalCallback):
         keep_going = super()._on_step()
         if len(self.evaluations_results) > n:
             os.replace(self.log_path + ".npz", self.out / "evaluations.npz")
+            log.info(describe_validation(self.records))
         if self.best_mean_reward > best:
             self.save_best(self.model, self.out / "best_model.zip")
         return keep_going
+
+    def _on_training_end(self) -> None:
+        super()._on_training_end()
+        self.validate_now()  # every run ends validated, whatever its length against eval_freq
+
+    def validate_now(self) -> None:
+        """Validate the model as it is, unless it was validated at this very step (the end of a run)."""
+        if self.evaluations_timesteps and self.evaluations_timesteps[-1] == int(self.model.num_timesteps):
+            return
+        self.num_timesteps = int(self.model.num_timesteps)
+        eval_freq, self.eval_freq = self.eval_freq, 1  # EvalCallback evaluates when n_calls % eval_freq == 0
+        try:
+            self._on_step()
+        finally:
+            self.eval_freq = eval_freq
+
+    @property
+    def records(self) -> list[ValidationRecord]:
+        """Every validation of the run so far (a resumed run's earlier ones included), in order."""
+        successes = getattr(self, "evaluations_successes", [])
+        return [
+            ValidationRecord(
+                int(t),
+                float(np.mean(r)),
+                float(np.std(r)),
+                float(np.mean(successes[i])) if i < len(successes) and len(successes[i]) else math.nan,
+            )
+            for i, (t, r) in enumerate(zip(self.evaluations_timesteps, self.evaluations_results))
+        ]
+
+
+class TrainingProgress(BaseCallback):
+    """SB3's training progress bar, with the last validation and the best so far in its postfix.
+
+    The bar counts the env steps of this process (a resumed run: from its checkpoint). Its total is
+    the steps the algorithm will take: an on-policy algorithm collects whole rollouts of
+    ``n_steps × n_envs`` steps, so a budget that is not a multiple is rounded up to one (the bar
+    never ends above its total); for the others the total grows if the last collection passes it.
+
+    Args:
+        validation: the run's :class:`Validation` callback, read after each of its evaluations.
+        desc: the bar's label.
+    """
+
+    def __init__(self, validation: Validation, desc: str = "train") -> None:
+        super().__init__()
+        self.validation, self.desc = validation, desc
+        self.bar: Any = None
+        self._shown = -1
+
+    def _on_training_start(self) -> None:
+        from tqdm.auto import tqdm
+
+        remaining = int(self.locals["total_timesteps"]) - int(self.model.num_timesteps)
+        rollout = getattr(self.model, "n_steps", None)  # on-policy: whole rollouts of n_steps per env
+        if isinstance(rollout, int) and rollout > 0:
+            chunk = rollout * self.training_env.num_envs
+            remaining = -(-remaining // chunk) * chunk
+        self.bar = tqdm(total=max(remaining, 0), desc=self.desc, unit="step", dynamic_ncols=True)
+        self._postfix()
+
+    def _postfix(self) -> None:
+        records = self.validation.records
+        if len(records) == self._shown:
+            return
+        self._shown = len(records)
+        if records:
+            last, best = records[-1], best_record(records)
+            assert best is not None
+            self.bar.set_postfix_str(
+                f"val {last.mean_return:.4g} {success_text(last.success_rate)} | best {best.mean_return:.4g} "
+                f"@{best.timestep:,}",
+                refresh=True,
+            )
+
+    def _on_step(self) -> bool:
+        step = self.training_env.num_envs
+        if self.bar.n + step > self.bar.total:
+            self.bar.total = self.bar.n + step
+        self.bar.update(step)
+        self._postfix()
+        return True
+
+    def _on_training_end(self) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Show the last validation and close the bar (a run that ends early calls it from outside)."""
+        if self.bar is not None:
+            self._postfix()
+            self.bar.close()
+            self.bar = None

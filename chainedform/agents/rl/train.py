@@ -14,12 +14,18 @@ Output folder of a run (``--out``): ``model.zip`` (final), ``model.json`` (metad
 ``best_model.zip`` (best on the validation episodes), ``evaluations.npz`` (the learning curve),
 ``checkpoint/`` (last model, replay buffer, step count: what ``--resume`` continues from),
 ``tb/`` (TensorBoard, when tensorboard is installed).
+
+Feedback: a progress bar (``progress_bar=True``) whose postfix holds the last validation's mean
+return and success rate and the best so far; every validation, and the run's end, logged to the
+``chainedform.agents.rl.train`` logger at INFO (``logging.basicConfig(level=logging.INFO)`` shows them);
+:func:`train` returns a :class:`~chainedform.agents.rl.feedback.TrainResult`.
 """
 
 from __future__ import annotations
 
 import errno
 import json
+import logging
 import math
 import os
 import shlex
@@ -35,8 +41,11 @@ from chainedform.agents.residual.bases import get_base
 from chainedform.agents.residual.core import observation_layout
 from chainedform.agents.rl.config import VALIDATION_SEED, RunConfig, machine
 from chainedform.agents.rl.errors import NonFiniteError
+from chainedform.agents.rl.feedback import TrainResult, ValidationRecord
 
-__all__ = ["NonFiniteError", "RunConfig", "best_is_start", "train"]
+__all__ = ["NonFiniteError", "RunConfig", "TrainResult", "ValidationRecord", "best_is_start", "train"]
+
+log = logging.getLogger(__name__)
 
 
 class _SeedCycle(gym.Wrapper[Any, Any, Any, Any]):
@@ -337,9 +346,7 @@ def _learn(run: RunConfig, model: Any, callbacks: Any, remaining: int) -> None:
     """``model.learn`` for the ``remaining`` steps; SB3's "must be finite" becomes a :class:`NonFiniteError`."""
     try:
         if remaining > 0:
-            model.learn(
-                remaining, callback=callbacks, progress_bar=run.progress_bar, reset_num_timesteps=not run.resume
-            )
+            model.learn(remaining, callback=callbacks, reset_num_timesteps=not run.resume)
     except NonFiniteError:
         raise
     except ValueError as e:
@@ -382,7 +389,7 @@ def train(
     command: Sequence[str] | None = None,
     base: str | None = None,
     env_kwargs: dict[str, Any] | None = None,
-) -> dict[str, Any]:
+) -> TrainResult:
     """Train one agent and save it in ``out`` (see the module docstring for the files).
 
     The steps: :meth:`RunConfig.from_arguments` (validate, read the config), the run folder, the
@@ -399,7 +406,7 @@ def train(
         residual: learn a residual on the expert (False: from scratch on the plain env).
         force: overwrite an existing run in ``out``.
         resume: continue the run in ``out`` from its last checkpoint.
-        progress_bar: show a progress bar.
+        progress_bar: show a progress bar (on stderr) with the last validation and the best so far.
         overrides: hyperparameters applied after ``config`` (tests use ``net_arch=[16]``).
         command: the command line recorded in the metadata.
         base: the controller the residual corrects, a name of :data:`~chainedform.agents.residual.bases.BASES`
@@ -408,7 +415,9 @@ def train(
             config's ``env_kwargs`` key by key.
 
     Returns:
-        The metadata written to ``out/model.json``.
+        The run's :class:`~chainedform.agents.rl.feedback.TrainResult`: its paths, validations (the best:
+        ``best_return``, ``best_success_rate``), wall time and, as a mapping, the metadata written to
+        ``out/model.json``. Its :meth:`~chainedform.agents.rl.feedback.TrainResult.lines` are logged.
 
     Raises:
         ValueError: bad input, or ``out`` holds a run and neither ``force`` nor ``resume``.
@@ -438,7 +447,7 @@ def train(
     with OutputLock(run.out):  # a second run on the same folder is refused, not mixed with this one
         _prepare_folder(run)
         try:
-            meta = _train(run)
+            result = _train(run)
         except BaseException as e:
             kept = _kept(run)  # before the earlier run is put back: it names what this run reached
             _settle_previous(run)
@@ -446,15 +455,17 @@ def train(
                 raise DiskFullError(e.filename or run.out, kept) from e
             raise
         _remove(run.out / PREVIOUS_RUN)  # the new run is written: the one it replaces goes
-        return meta
+    for line in result.lines():
+        log.info(line)
+    return result
 
 
-def _train(run: RunConfig) -> dict[str, Any]:
+def _train(run: RunConfig) -> TrainResult:
     """The body of :func:`train`, with the run folder held and prepared."""
     import torch
     from stable_baselines3.common.callbacks import CallbackList
 
-    from chainedform.agents.rl.sb3 import CheckpointLast, NonFiniteGuard, Validation
+    from chainedform.agents.rl.sb3 import CheckpointLast, NonFiniteGuard, TrainingProgress, Validation
 
     torch.set_num_threads(1)
     venv, eval_env, probe = _environments(run)
@@ -469,25 +480,28 @@ def _train(run: RunConfig) -> dict[str, Any]:
     venv = model.get_env()
     meta = _metadata(run, probe)
     checkpoint = CheckpointLast(run.checkpoint, run.checkpoint_freq, wall_before, start, _identity(run))
-    callbacks = CallbackList(
-        [
-            NonFiniteGuard(),
-            Validation(
-                eval_env,
-                run.out,
-                lambda model, path: _save_model(model, path, meta, selected="best on validation"),
-                n_eval_episodes=run.n_eval,
-                eval_freq=max(1, run.eval_freq // run.n_envs),
-                deterministic=True,
-                verbose=0,
-            ),
-            checkpoint,
-        ]
+    validation = Validation(
+        eval_env,
+        run.out,
+        lambda model, path: _save_model(model, path, meta, selected="best on validation"),
+        n_eval_episodes=run.n_eval,
+        eval_freq=max(1, run.eval_freq // run.n_envs),
+        deterministic=True,
+        verbose=0,
+    )
+    progress = TrainingProgress(validation, desc=f"train {run.algo.name}") if run.progress_bar else None
+    callbacks = CallbackList([NonFiniteGuard(), validation, checkpoint, *([progress] if progress else [])])
+    log.info(
+        f"training {'a residual' if run.residual else 'from scratch'} {run.algo.name} on {run.env_id}, {run.scenario}: "
+        f"{run.n_timesteps - done_before:,} steps, validated every {run.eval_freq:,} and at the end; into {run.out}"
     )
     try:
         _learn(run, model, callbacks, run.n_timesteps - done_before)
     except KeyboardInterrupt:
         raise KeyboardInterrupt(_interrupted(run)) from None
+    finally:
+        if progress is not None:
+            progress.close()  # an interrupted run's bar goes before the line that says what it kept
     if getattr(checkpoint, "model", None) is not None and checkpoint.saved_at != int(model.num_timesteps):
         # so that --resume with a larger budget continues from the end, not from the last periodic checkpoint
         checkpoint.save()
@@ -496,7 +510,14 @@ def _train(run: RunConfig) -> dict[str, Any]:
     _save_model(model, run.out / "model.zip", meta)
     venv.close()
     eval_env.close()
-    return meta
+    return TrainResult(
+        out=run.out,
+        metadata=meta,
+        validations=tuple(validation.records),
+        eval_freq=run.eval_freq,
+        updates=getattr(model, "_n_updates", None),
+        learning_starts=int(getattr(model, "learning_starts", 0) or 0),
+    )
 
 
 def _interrupted(run: RunConfig) -> str:
