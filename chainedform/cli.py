@@ -54,8 +54,10 @@ class _Parser(argparse.ArgumentParser):
 
 ENV_HELP = (
     "chainedform/Manipulator-v0, chainedform/ChainedForm-v0 or chainedform/Arm3Link-v0 (the full arm, "
-    "the arm extra); the chainedform/ prefix may be left out"
+    "the arm extra); the chainedform/ prefix may be left out (chainedform list envs)"
 )
+SCENARIO_HELP = "perturbation scenario, NAME or NAME:VALUE, composed with + (chainedform list scenarios)"
+POLICY_HELP = "KIND, KIND:SETTINGS or residual:PATH_OR_NAME (chainedform list policies; shipped agents: list agents)"
 
 
 def _error_line(message: str) -> str:
@@ -282,9 +284,9 @@ def _add_evaluate(subparsers: Any) -> None:
         required=True,
         action="append",
         metavar="SPEC",
-        help="policy to evaluate; repeat to evaluate several",
+        help=f"policy to evaluate; repeat to evaluate several: {POLICY_HELP}",
     )
-    p.add_argument("--scenario", default="nominal", metavar="NAME", help="perturbation scenario (default nominal)")
+    p.add_argument("--scenario", default="nominal", metavar="NAME", help=f"{SCENARIO_HELP} (default nominal)")
     p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes (default 100)")
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
     p.add_argument("--json", type=Path, metavar="PATH", help="write the summaries as JSON")
@@ -337,6 +339,7 @@ def _base(text: str) -> str:
 def _add_train(subparsers: Any) -> None:
     from chainedform.agents.residual.bases import BASES
     from chainedform.agents.rl.algos import algo_names
+    from chainedform.agents.rl.config import default_out
 
     p = subparsers.add_parser(
         "train",
@@ -348,8 +351,10 @@ def _add_train(subparsers: Any) -> None:
         "best_model.zip, evaluations.npz and checkpoint/ into --out. Training seeds are in [0, 5000).",
     )
     p.add_argument("--env", required=True, metavar="ID", help=ENV_HELP)
-    p.add_argument("--scenario", required=True, metavar="NAME", help="perturbation scenario to train on")
-    p.add_argument("--algo", required=True, choices=algo_names(), type=str.lower)
+    p.add_argument("--scenario", required=True, metavar="NAME", help=f"to train on: {SCENARIO_HELP}")
+    p.add_argument(
+        "--algo", required=True, choices=algo_names(), type=str.lower, help="the algorithm (chainedform list algos)"
+    )
     p.add_argument("--timesteps", type=int, metavar="N", help="budget in env steps (default: the config's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="training seed in [0, 5000) (default 0)")
     p.add_argument("--config", type=Path, metavar="YAML", help="hyperparameters overriding the shipped ones")
@@ -357,17 +362,18 @@ def _add_train(subparsers: Any) -> None:
         "--out",
         type=Path,
         metavar="DIR",
-        help="output folder (default runs/<env>_<scenario>_<algo>_<residual|scratch>_s<S>)",
+        help="output folder (default runs/<ENV>_<SCENARIO>_<ALGO>_<KIND>_s<S>, ENV without chainedform/, KIND "
+        "residual, residual-over-<BASE> or scratch: e.g. "
+        f"{default_out('Manipulator-v0', 'damping', 'ppo', True, 0, 'tvlqr')}; printed when the run ends)",
     )
     p.add_argument("--no-residual", action="store_true", help="learn from scratch on the plain env")
     p.add_argument(
         "--base",
         type=_base,
         metavar="BASE",
-        help="the controller the residual corrects: "
-        + "; ".join(f"{b.name}: {b.help}" for b in BASES.values())
-        + "; a tvlqr base may take the policy's "
-        "settings, e.g. tvlqr:R=1e-4:Qf=1e5 (default: the config's residual_base, else expert)",
+        help=f"the controller the residual corrects: {', '.join(BASES)} (chainedform list bases says what "
+        "each is); a tvlqr base may take the policy's settings, e.g. tvlqr:R=1e-4:Qf=1e5 (default: the "
+        "config's residual_base, else expert)",
     )
     p.add_argument(
         "--env-kwargs",
@@ -427,10 +433,13 @@ def _add_compare(subparsers: Any) -> None:
         "(one episode overlaid with the expert's) and learning_curves.png (from the runs' "
         "evaluations.npz, when available) into --out.",
     )
-    p.add_argument("--env", required=True, metavar="ID")
-    p.add_argument("--scenario", required=True, metavar="NAME")
+    p.add_argument("--env", required=True, metavar="ID", help=ENV_HELP)
+    p.add_argument("--scenario", required=True, metavar="NAME", help=SCENARIO_HELP)
     p.add_argument(
-        "--policies", required=True, metavar="SPEC,SPEC,...", help=f"comma-separated policies: {_policy_kinds()}"
+        "--policies",
+        required=True,
+        metavar="SPEC,SPEC,...",
+        help=f"comma-separated policies: {_policy_kinds()} (chainedform list policies, list agents)",
     )
     p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes (default 100)")
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
@@ -480,15 +489,15 @@ def _add_benchmark(subparsers: Any) -> None:
         f"policies {','.join(model_free_policies())}; scenarios: every scenario and {COMPOSED}.",
     )
     p.add_argument("--env", required=True, metavar="ID", help=ENV_HELP)
-    p.add_argument("--policies", metavar="P,...", help="policy specs, comma-separated")
-    p.add_argument("--scenarios", metavar="S,...", help="scenario names, comma-separated")
+    p.add_argument("--policies", metavar="P,...", help=f"comma-separated: {POLICY_HELP}")
+    p.add_argument("--scenarios", metavar="S,...", help="scenario names, comma-separated (chainedform list scenarios)")
     p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes per cell (default 100)")
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder of the three files")
     p.add_argument(
         "--with-shipped",
         action="store_true",
-        help="add every shipped agent of --env, on the scenario it was trained on",
+        help="add every shipped agent of --env, on the scenario it was trained on (chainedform list agents)",
     )
     p.add_argument("--force", action="store_true", help="replace an earlier benchmark in --out")
     p.set_defaults(func=_benchmark)
@@ -628,6 +637,98 @@ def _ship(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- list
+
+LISTS = ("envs", "scenarios", "policies", "bases", "algos", "agents")
+"""What ``chainedform list`` lists, each read from its registry."""
+
+
+def _add_list(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "list",
+        help="list the names the options take: " + ", ".join(LISTS),
+        description="List the registered names, one a line with its description: env ids (--env), scenarios "
+        "(--scenario, --scenarios), policy kinds (--policy, --policies), residual bases (--base), algorithms "
+        "(--algo) and shipped agents (residual:NAME, scratch:NAME). Without an argument, all of them.",
+    )
+    p.add_argument("what", nargs="?", choices=LISTS, help="what to list (default: everything)")
+    p.set_defaults(func=_list)
+
+
+def listing(what: str) -> list[tuple[str, str]]:
+    """``(name, one-line description)`` of every entry of the registry ``what`` (one of :data:`LISTS`)."""
+    if what == "envs":
+        import gymnasium as gym
+
+        import chainedform  # noqa: F401  (registers the ids)
+        from chainedform._source import class_docstring, first_sentence
+
+        ids = [i for i in gym.registry if i.startswith("chainedform/")]
+        return [(i, first_sentence(class_docstring(str(gym.spec(i).entry_point)))) for i in ids]
+    if what == "scenarios":
+        from chainedform.scenarios import SCENARIOS
+
+        return [(name, scenario.description) for name, scenario in SCENARIOS.items()]
+    if what == "policies":
+        from chainedform.evaluation.rollout import POLICIES  # with the kinds that load a model
+
+        return [(kind.usage, kind.help) for kind in POLICIES.values()]
+    if what == "bases":
+        from chainedform.agents.residual.bases import BASES
+
+        return [(name, base.help) for name, base in BASES.items()]
+    if what == "algos":
+        from chainedform.agents.rl.algos import ALGOS
+
+        return [
+            (name, f"{algo.sb3}, {'off-policy (a replay buffer)' if algo.off_policy else 'on-policy'}")
+            for name, algo in ALGOS.items()
+        ]
+    if what == "agents":
+        from chainedform._validation import read_json
+        from chainedform.agents.rl.models import model_base, pretrained_folder, shipped_agents
+
+        rows = []
+        for name in shipped_agents():
+            meta = read_json(pretrained_folder() / f"{name}.json", "shipped agent")
+            over = f" over {model_base(meta)}" if meta.get("kind") == "residual" else " from scratch"
+            rows.append(
+                (
+                    name,
+                    f"{meta.get('algo')}{over} on {str(meta.get('env')).split('/')[-1]}, trained on "
+                    f"{meta.get('scenario')} for {int(meta.get('timesteps_done', 0)):,} steps; "
+                    f"--policy {meta.get('kind')}:{name}",
+                )
+            )
+        return rows
+    raise ValueError(f"argument what: must be one of {', '.join(LISTS)}, got {what!r}")
+
+
+def _list(args: argparse.Namespace) -> int:
+    import shutil
+    import textwrap
+
+    terminal = sys.stdout.isatty()  # wrapped to its width; into a pipe or a file one line an entry (for grep)
+    width = max(shutil.get_terminal_size().columns, 40)
+    sections = [args.what] if args.what else list(LISTS)
+    for n, what in enumerate(sections):
+        rows = listing(what)
+        if len(sections) > 1:
+            print(("\n" if n else "") + f"{what} ({len(rows)}):")
+        longest = max((len(name) for name, _ in rows), default=0)
+        column = min(longest, 24) if terminal else longest
+        indent = " " * (column + 2)
+        for name, text in rows:
+            if not terminal:
+                print(f"{name.ljust(column)}  {text}")
+            elif len(name) > column:  # a long name on its own line, its description under it
+                print(name)
+                print(textwrap.fill(text, width, initial_indent=indent, subsequent_indent=indent))
+            else:
+                print(textwrap.fill(text, width, initial_indent=name.ljust(column + 2), subsequent_indent=indent))
+    return 0
+
+
 # --------------------------------------------------------------------------- main
 
 _COMMANDS: dict[str, Callable[[Any], None]] = {
@@ -639,6 +740,7 @@ _COMMANDS: dict[str, Callable[[Any], None]] = {
     "benchmark": _add_benchmark,
     "sweep": _add_sweep,
     "ship": _add_ship,
+    "list": _add_list,
 }
 """The subcommands by name, each with the function that registers it (see the module docstring)."""
 

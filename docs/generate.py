@@ -23,7 +23,6 @@ Every number on those pages is read from ``results/reference/`` (see its README)
 from __future__ import annotations
 
 import argparse
-import ast
 import importlib
 import importlib.util
 import json
@@ -83,14 +82,12 @@ def _entry_point(env_id: str) -> tuple[str, str]:
 def env_docstring(env_id: str) -> str:
     """The env class's docstring, read from its module's source: the page needs no MuJoCo for Arm3Link.
 
-    The same text as ``inspect.getdoc(cls)`` (indentation cleaned), without importing the module,
-    whose import may need an optional extra (``chainedform.envs.arm3link.env`` imports ``mujoco``).
+    The same text as ``inspect.getdoc(cls)``, without importing the module, whose import may need an
+    optional extra (``chainedform.envs.arm3link.env`` imports ``mujoco``).
     """
-    module, name = _entry_point(env_id)
-    origin = importlib.util.find_spec(module).origin  # type: ignore[union-attr]
-    tree = ast.parse(Path(origin).read_text(encoding="utf-8"))  # type: ignore[arg-type]
-    cls = next(node for node in tree.body if isinstance(node, ast.ClassDef) and node.name == name)
-    return ast.get_docstring(cls) or ""
+    from chainedform._source import class_docstring
+
+    return class_docstring(":".join(_entry_point(env_id)))
 
 
 def _inline(line: str) -> str:
