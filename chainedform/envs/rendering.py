@@ -37,23 +37,34 @@ class Renderer:
             reads its public members (``path``, ``target``, ``nominal_start``, ``sample_index``,
             ``env_params``, ``episode_id``, ``system``, ``params``).
         human: show the figure in a window (pyplot, interactive backend) instead of rendering
-            off screen.
+            off screen. Without a display (a non-interactive backend) a warning says so once and the
+            frames are drawn off screen, shown nowhere: ``render()`` still returns None, as Gymnasium's
+            human mode does (so that ``check_env`` passes on a headless machine).
     """
 
     def __init__(self, env: Any, human: bool = False) -> None:
         self.human = human
+        self.window = False  # a human mode's window (none without a display)
         self.manipulator = env.system.drawing == "link"
         w, h = FRAME_SIZE
         if human:
             import matplotlib
-            import matplotlib.pyplot as plt
 
             backend = matplotlib.get_backend().lower()
             if backend in ("agg", "pdf", "ps", "svg", "cairo", "template") or "inline" in backend:
-                raise RuntimeError(
+                import gymnasium as gym
+
+                gym.logger.warn(
                     f"render_mode='human' needs a display, but matplotlib's backend is {backend!r} (no display "
-                    "found); use render_mode='rgb_array' to get frames, or set MPLBACKEND to an interactive one"
+                    "found): no window is shown; use render_mode='rgb_array' to get frames, or set MPLBACKEND to "
+                    "an interactive one"
                 )
+                self.window = False
+            else:
+                self.window = True
+        if human and self.window:
+            import matplotlib.pyplot as plt
+
             plt.ion()
             self.fig = plt.figure(figsize=(w / _DPI, h / _DPI), dpi=_DPI)
         else:
@@ -163,15 +174,16 @@ class Renderer:
         for artist in moving:
             self.ax.draw_artist(artist)
         if self.human:
-            canvas.blit(self.fig.bbox)
-            canvas.flush_events()
+            if self.window:
+                canvas.blit(self.fig.bbox)
+                canvas.flush_events()
             return None
         buf = np.asarray(canvas.buffer_rgba())
         return np.ascontiguousarray(buf[:, :, :3])
 
     def close(self) -> None:
         """Close the window (``human``) and release the figure."""
-        if self.human:
+        if self.human and self.window:
             import matplotlib.pyplot as plt
 
             plt.close(self.fig)

@@ -199,6 +199,8 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
+        fps = 1.0 / self.cfg.dt  # a frame per step: a video of an episode plays in real time
+        self.metadata = {**self.metadata, "render_fps": round(fps) if abs(fps - round(fps)) < 1e-9 * fps else fps}
 
         self.action_space = gym.spaces.Box(np.array(low, np.float32), np.array(high, np.float32), dtype=np.float32)
         plim = np.array(self.POSITION_LIMIT)
@@ -376,6 +378,10 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self._renderer is None:
             self._renderer = Renderer(self, human=self.render_mode == "human")
         return self._renderer.draw(self)  # type: ignore[no-any-return]
+
+    def __getstate__(self) -> dict[str, Any]:
+        # a renderer's figure (or MuJoCo's) is not picklable: a copy or an unpickled env draws its own on render()
+        return {k: None if k.endswith("_renderer") else v for k, v in self.__dict__.items()}
 
     def close(self) -> None:
         """Close the rendering window, if any."""
