@@ -57,6 +57,7 @@ ENV_HELP = (
     "the arm extra); the chainedform/ prefix may be left out (chainedform list envs)"
 )
 SCENARIO_HELP = "perturbation scenario, NAME or NAME:VALUE, composed with + (chainedform list scenarios)"
+EPISODES_HELP = "episodes, in [1, 100000] (default 100)"  # chainedform.evaluation.rollout.check_episodes
 POLICY_HELP = "KIND, KIND:SETTINGS or residual:PATH_OR_NAME (chainedform list policies; shipped agents: list agents)"
 
 
@@ -287,7 +288,7 @@ def _add_evaluate(subparsers: Any) -> None:
         help=f"policy to evaluate; repeat to evaluate several: {POLICY_HELP}",
     )
     p.add_argument("--scenario", default="nominal", metavar="NAME", help=f"{SCENARIO_HELP} (default nominal)")
-    p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes (default 100)")
+    p.add_argument("--episodes", type=int, default=100, metavar="N", help=EPISODES_HELP)
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
     p.add_argument("--json", type=Path, metavar="PATH", help="write the summaries as JSON")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write PNGs of the first episode into DIR")
@@ -297,8 +298,10 @@ def _add_evaluate(subparsers: Any) -> None:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from chainedform._io import check_output_file, write_json
+    from chainedform.evaluation.rollout import check_episodes
     from chainedform.evaluation.summary import SUMMARY_COLUMNS, Evaluation, summary_rows
 
+    check_episodes(args.episodes, "argument --episodes:")
     request = Evaluation.checked(args.env, args.policy, args.scenario, args.episodes, args.seed)
     if args.plot is not None and args.plot.exists() and not args.plot.is_dir():
         raise ValueError(f"argument --plot: {args.plot} is a file; give a folder")
@@ -441,7 +444,7 @@ def _add_compare(subparsers: Any) -> None:
         metavar="SPEC,SPEC,...",
         help=f"comma-separated policies: {_policy_kinds()} (chainedform list policies, list agents)",
     )
-    p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes (default 100)")
+    p.add_argument("--episodes", type=int, default=100, metavar="N", help=EPISODES_HELP)
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
     p.add_argument(
         "--out",
@@ -456,10 +459,10 @@ def _add_compare(subparsers: Any) -> None:
 
 def _compare(args: argparse.Namespace) -> int:
     from chainedform.evaluation.compare import compare
+    from chainedform.evaluation.rollout import check_episodes
     from chainedform.evaluation.summary import SUMMARY_COLUMNS, summary_rows
 
-    if args.episodes <= 0:
-        raise ValueError(f"argument --episodes: must be > 0, got {args.episodes}")
+    check_episodes(args.episodes, "argument --episodes:")
     policies = [s.strip() for s in args.policies.split(",") if s.strip()]
     record = compare(args.env, args.scenario, policies, args.out, args.episodes, args.seed, args.force)
     _print_table(
@@ -477,6 +480,7 @@ def _compare(args: argparse.Namespace) -> int:
 def _add_benchmark(subparsers: Any) -> None:
     from chainedform.agents.policies.registry import model_free_policies
     from chainedform.evaluation.benchmark import COMPOSED
+    from chainedform.evaluation.statistics import MAX_EPISODES, MIN_EPISODES
 
     p = subparsers.add_parser(
         "benchmark",
@@ -491,7 +495,14 @@ def _add_benchmark(subparsers: Any) -> None:
     p.add_argument("--env", required=True, metavar="ID", help=ENV_HELP)
     p.add_argument("--policies", metavar="P,...", help=f"comma-separated: {POLICY_HELP}")
     p.add_argument("--scenarios", metavar="S,...", help="scenario names, comma-separated (chainedform list scenarios)")
-    p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes per cell (default 100)")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=100,
+        metavar="N",
+        help=f"episodes per cell, in [{MIN_EPISODES}, {MAX_EPISODES}] (at least {MIN_EPISODES} for the 95 %% "
+        "intervals; default 100)",
+    )
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder of the three files")
     p.add_argument(

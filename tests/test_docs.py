@@ -258,3 +258,15 @@ def test_no_development_history_in_the_product():
         if HISTORY.search(line) and p != Path(__file__)
     ]
     assert not found, "\n".join(found)
+
+
+def test_the_commands_in_the_docs_write_where_nothing_is_committed():
+    # a newcomer pasting a command must not write into the checkout's tracked files: results/ and runs/ are
+    # ignored by git (results/reference/ aside), a placeholder (DIR, PATH) or an absolute path is the reader's
+    written = []
+    for page in [*sorted(DOCS.glob("*.md")), ROOT / "README.md"]:
+        written += re.findall(r"--(?:json|out|plot) ([^\s`]+)", page.read_text(encoding="utf-8"))
+    assert written
+    for path in written:
+        assert path.isupper() or path.startswith(("/", "results/", "runs/")), path
+        assert not path.startswith("results/reference"), path

@@ -93,8 +93,17 @@ def test_a_zero_residual_agent_is_the_expert(agents):
 def test_missing_model():
     with pytest.raises(ValueError, match="no such file and no shipped agent of that name; shipped:"):
         resolve_model("no-such-agent")
-    with pytest.raises(ValueError, match="model file /nope/model.zip does not exist"):
+    with pytest.raises(ValueError, match="^model /nope/model.zip: no such file or folder; a run folder of chainedform"):
         resolve_model("/nope/model.zip")
+
+
+def test_a_folder_without_a_model_says_what_a_run_folder_holds(tmp_path):
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.raises(ValueError) as e:
+        resolve_model(str(tmp_path))
+    said = str(e.value)
+    assert said.startswith(f"model {tmp_path}: the folder holds no best_model.zip (it holds notes.txt)")
+    assert "best_model.zip (what residual:DIR loads), model.zip and model.json" in said
 
 
 def test_corrupt_model(agents, tmp_path, monkeypatch):

@@ -30,6 +30,7 @@ from chainedform.envs import get_scenario
 from chainedform.evaluation.statistics import MAX_EPISODES
 
 __all__ = [
+    "check_episodes",
     "EVAL_SEED",
     "agent_metadata",
     "POLICIES",
@@ -124,6 +125,20 @@ def check_policies(env_id: str, specs: Sequence[str], option: str) -> None:
             env.close()
 
 
+def check_episodes(episodes: Any, what: str = "episodes") -> int:
+    """``episodes`` if it is an integer in ``[1, MAX_EPISODES]``: the one bound of ``evaluate`` and ``compare``.
+
+    The benchmark asks for at least :data:`~chainedform.evaluation.statistics.MIN_EPISODES` (its 95 %
+    intervals need them), under the same maximum.
+
+    Raises:
+        ValueError: ``<what> must be an integer in [1, 100000], got ...`` (``what``: the argument's name).
+    """
+    if not (isinstance(episodes, int) and not isinstance(episodes, bool) and 0 < episodes <= MAX_EPISODES):
+        raise ValueError(f"{what} must be an integer in [1, {MAX_EPISODES}], got {plain(episodes)}")
+    return episodes
+
+
 def evaluate_episodes(
     env_id: str,
     spec: str,
@@ -149,8 +164,7 @@ def evaluate_episodes(
     """
     from chainedform.systems import check_env_id
 
-    if not (isinstance(episodes, int) and not isinstance(episodes, bool) and 0 < episodes <= MAX_EPISODES):
-        raise ValueError(f"episodes must be an integer in [1, {MAX_EPISODES}], got {plain(episodes)}")
+    check_episodes(episodes)
     if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
         raise ValueError(f"seed must be an integer >= 0, got {plain(seed)}")
     env_id = check_env_id(env_id)
@@ -167,12 +181,14 @@ def evaluate_episodes(
         return out
     env = gym.make(env_id, scenario=name, **(env_kwargs or {}))
     runner = make_runner(spec, env)
-    seeds: Sequence[int] = range(seed, seed + episodes)
-    if progress_bar:
-        from tqdm.auto import tqdm
+    from tqdm.auto import tqdm
 
-        seeds = tqdm(seeds, desc=spec, leave=False, unit="ep")
-    results = [run_episode(runner, s) for s in seeds]
+    # closed as the episodes end or stop (Ctrl-C, SIGTERM): the command's last line comes after the bar's clean-up
+    with tqdm(total=episodes, desc=spec, leave=False, unit="ep", disable=not progress_bar) as bar:
+        results = []
+        for s in range(seed, seed + episodes):
+            results.append(run_episode(runner, s))
+            bar.update(1)
     runner.env.close()
     return results
 
@@ -204,29 +220,34 @@ def _vector_episodes(
     terminal = np.zeros((episodes, 2))
     success = np.zeros(episodes, dtype=bool)
     failed = np.zeros(episodes, dtype=bool)
-    bar = None
-    if progress_bar:
-        from tqdm.auto import tqdm
+    from tqdm.auto import tqdm
 
-        bar = tqdm(total=cfg.n_samples, desc=spec, leave=False, unit="step")
-    while not done.all():
+    # the first predict plans every episode (the oracle aims each by its closed loop: seconds): the bar's clock
+    # starts after it, so its rate is the steps'; averaged over the run (smoothing 0), as re-plans come in
+    # bursts at the step boundaries (tvlqr-adaptive), so the time left is not extrapolated from one slow step
+    bar = tqdm(total=cfg.n_samples, desc=spec, leave=False, unit="step", smoothing=0, disable=not progress_bar)
+    try:
         a = runner.predict(obs)
-        applied = np.clip(a, lo, hi)
-        live = ~done
-        effort[live] += np.einsum("ij,ij->i", applied[live], applied[live]) * cfg.dt
-        obs, r, term, trunc, info = vec.step(a)
-        ret[live] += r[live]
-        ended = (term | trunc) & live
-        if ended.any():
-            terminal[ended, 0] = terminal_error(info["position_error"][ended])
-            terminal[ended, 1] = terminal_error(info["velocity_error"][ended])
-            success[ended] = info["is_success"][ended]
-            failed[ended] = term[ended]
-            done |= ended
-        if bar is not None:
+        bar.reset()  # the clock starts after the plans
+        while True:
+            applied = np.clip(a, lo, hi)
+            live = ~done
+            effort[live] += np.einsum("ij,ij->i", applied[live], applied[live]) * cfg.dt
+            obs, r, term, trunc, info = vec.step(a)
+            ret[live] += r[live]
+            ended = (term | trunc) & live
+            if ended.any():
+                terminal[ended, 0] = terminal_error(info["position_error"][ended])
+                terminal[ended, 1] = terminal_error(info["velocity_error"][ended])
+                success[ended] = info["is_success"][ended]
+                failed[ended] = term[ended]
+                done |= ended
             bar.update(1)
-    if bar is not None:
-        bar.close()
+            if done.all():
+                break
+            a = runner.predict(obs)
+    finally:
+        bar.close()  # also when interrupted: the command's last line comes after the bar's clean-up
     vec.close()
     return [
         {

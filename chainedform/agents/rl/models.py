@@ -104,9 +104,19 @@ def resolve_model(arg: str) -> Path:
             return shipped
         raise ValueError(
             f"model {arg!r}: no such file and no shipped agent of that name; shipped: "
-            f"{', '.join(shipped_agents()) or 'none'}"
+            f"{', '.join(shipped_agents()) or 'none'} (chainedform list agents)"
         )
-    raise ValueError(f"model file {arg} does not exist")
+    if p.is_dir():
+        held = ", ".join(sorted(q.name for q in p.iterdir())[:6]) or "nothing"
+        raise ValueError(f"model {arg}: the folder holds no best_model.zip (it holds {held}); {RUN_FOLDER}")
+    raise ValueError(f"model {arg}: no such file or folder; {RUN_FOLDER}")
+
+
+RUN_FOLDER = (
+    "a run folder of chainedform train holds best_model.zip (what residual:DIR loads), model.zip and model.json; "
+    "give such a folder, a model .zip, an rl-baselines3-zoo run folder or a shipped agent's name"
+)
+"""What ``residual:PATH_OR_NAME`` takes, said when a path holds no model."""
 
 
 def agent_metadata(path: Path) -> dict[str, Any]:
