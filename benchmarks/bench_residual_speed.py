@@ -20,8 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
+from references import pendulum_seconds  # benchmarks/references.py, beside this script
 
 import chainedform  # noqa: F401
 from chainedform.agents.rl.train import train
@@ -48,18 +48,6 @@ def _train_rate(folder: Path, timesteps: int, residual: bool, base: str | None) 
         overrides=QUIET,
     )
     return meta["timesteps_done"] / meta["wall_time_s"]
-
-
-def _pendulum_seconds(steps: int = 100_000) -> float:
-    env = gym.make("Pendulum-v1")
-    env.reset(seed=0)
-    a = np.zeros(1, dtype=np.float32)
-    start = time.perf_counter()
-    for _ in range(steps):
-        _, _, te, tr, _ = env.step(a)
-        if te or tr:
-            env.reset()
-    return time.perf_counter() - start
 
 
 def main() -> None:
@@ -119,7 +107,7 @@ def main() -> None:
             ("residual:manipulator-theta-error-ppo", "theta-error"),
             (f"residual:{root / 'lqr' / 'model.zip'}", "mismatch"),
         ):
-            pend = _pendulum_seconds()
+            pend = pendulum_seconds()
             start = time.perf_counter()
             evaluate_episodes(f"chainedform/{ENV}", spec, scenario, args.episodes, progress_bar=False)
             seconds = time.perf_counter() - start

@@ -10,9 +10,11 @@ the medians (on a loaded machine the two differ by the load's swings).
 - ``import``: ``python -c "import chainedform"`` (which registers the envs).
 - ``evaluate``: ``chainedform evaluate`` of a shipped residual (``--episodes 1``): ``first`` in a
   process whose numba cache is empty (``NUMBA_CACHE_DIR`` a new folder, as after an install: the
-  kernels it runs compile and are cached), ``second`` in the next process, on that cache. What is
-  left of ``second`` is mostly torch and stable-baselines3 (torch imports ``torch._dynamo`` when
-  SB3 builds the model's optimizer) and the episode itself.
+  kernels it runs compile and are cached), ``second`` in the next process, on that cache; their
+  ratios to ``python -c "import gymnasium"`` and, ``ratio_to_pendulum`` (target for ``first``:
+  <= 3), to 100 000 ``Pendulum-v1`` steps, both measured in the same rounds. What is left of
+  ``second`` is mostly importing torch and stable-baselines3 and the episode itself (the model's
+  policy is loaded alone: no optimizer is built, so torch does not import ``torch._dynamo``).
 - ``numba_cache``: where the kernels are cached without ``NUMBA_CACHE_DIR`` (numba's choice: the
   ``__pycache__`` beside the module, else a user cache folder), whether it is writable, and
   whether a second process loads a kernel from it rather than compiling it.
@@ -37,6 +39,8 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
+
+from references import pendulum_seconds  # benchmarks/references.py, beside this script
 
 from chainedform.cli import build_parser
 
@@ -101,6 +105,13 @@ def _figure(times: list[float], reference: list[float]) -> dict[str, float]:
     }
 
 
+def _to_pendulum(times: list[float], pendulum: list[float]) -> dict[str, float]:
+    return {
+        "ratio_to_pendulum": round(min(times) / min(pendulum), 2),
+        "ratio_to_pendulum_of_medians": round(statistics.median(times) / statistics.median(pendulum), 2),
+    }
+
+
 def measure(repeats: int, evaluate: bool) -> dict[str, object]:
     """The figures of the module docstring over ``repeats`` rounds."""
     env = _env()
@@ -115,8 +126,10 @@ def measure(repeats: int, evaluate: bool) -> dict[str, object]:
     first: list[float] = []
     second: list[float] = []
     beside: list[float] = []  # the reference of these rounds: as many measurements as each command has
+    pendulum: list[float] = []  # 100 000 Pendulum-v1 steps, in these rounds too
     for _ in range(repeats if evaluate else 0):  # rounds of their own
         beside.append(run(REFERENCE, env))
+        pendulum.append(pendulum_seconds())
         with tempfile.TemporaryDirectory() as cache:  # an empty numba cache: the first process compiles
             first.append(run(EVALUATE, _env(NUMBA_CACHE_DIR=cache)))
             second.append(run(EVALUATE, _env(NUMBA_CACHE_DIR=cache)))
@@ -135,8 +148,12 @@ def measure(repeats: int, evaluate: bool) -> dict[str, object]:
         record["evaluate"] = {
             "command": "chainedform " + " ".join(EVALUATE[2:]),
             "reference_best_s": round(min(beside), 3),
-            "first": _figure(first, beside),
-            "second": _figure(second, beside),
+            "first": {**_figure(first, beside), **_to_pendulum(first, pendulum)},
+            "second": {**_figure(second, beside), **_to_pendulum(second, pendulum)},
+            "pendulum_100k_steps": {
+                "best_s": round(min(pendulum), 3),
+                "median_s": round(statistics.median(pendulum), 3),
+            },
         }
     record["numba_cache"] = numba_cache(env)
     return record

@@ -408,6 +408,18 @@ def load_model(path: str | Path, algo: str | Algo, *, residual: bool = False, **
     return get_algo(algo).model_class(residual).load(path, **kwargs)
 
 
+def load_policy(path: str | Path) -> Any:
+    """The policy of the SB3 model saved at ``path``, to act with (``predict``), without its algorithm.
+
+    See :func:`~chainedform.agents.rl.sb3.load_acting_policy`: no optimizer is built, so a fresh
+    process that only evaluates imports neither it nor the graph compiler torch's optimizers pull in.
+    """
+    _alias_legacy_modules()
+    from chainedform.agents.rl.sb3 import load_acting_policy
+
+    return load_acting_policy(path)
+
+
 LEGACY_MODULES = {"chainedform.agents._sb3": "chainedform.agents.rl.sb3"}
 """Module paths that models saved by an earlier release pickle, and where those classes live now."""
 

@@ -193,7 +193,12 @@ def model_base(meta: dict[str, Any]) -> str:
 
 
 def load_agent(
-    path: str | Path, env_id: str | None = None, kind: str | None = None, base: str | None = None
+    path: str | Path,
+    env_id: str | None = None,
+    kind: str | None = None,
+    base: str | None = None,
+    *,
+    policy_only: bool = False,
 ) -> tuple[Any, dict[str, Any]]:
     """Load an SB3 model written by ``train``, and its metadata, checking it fits.
 
@@ -204,6 +209,9 @@ def load_agent(
         env_id: the env it must have been trained for (None: any).
         kind: ``"residual"`` or ``"scratch"``, what it must be (None: any).
         base: for a residual, the base it must have been trained over (None: its own).
+        policy_only: return the model's policy alone, to act with (``predict``), built without the
+            algorithm and its optimizer (:func:`~chainedform.agents.rl.algos.load_policy`): what
+            evaluation loads, in a fraction of the time.
 
     Raises:
         ValueError: the file is missing or corrupt, its metadata is missing or belongs to another
@@ -211,7 +219,7 @@ def load_agent(
             layout; the message says which and why.
     """
     from chainedform._io import file_sha256
-    from chainedform.agents.rl.algos import ALGOS, load_model
+    from chainedform.agents.rl.algos import ALGOS, load_model, load_policy
     from chainedform.systems import check_env_id
 
     path = Path(path)
@@ -265,7 +273,7 @@ def load_agent(
     if algo is None:
         raise ValueError(f"model {path}: unknown algo {meta['algo']!r} in its metadata")
     try:
-        model = load_model(path, algo, device="cpu")
+        model = load_policy(path) if policy_only else load_model(path, algo, device="cpu")
     except Exception as e:  # a zip that SB3 cannot read: truncated, not a zip, another format
         raise ValueError(
             f"model file {path} is corrupt or not a stable-baselines3 {meta['algo']} model ({e})"

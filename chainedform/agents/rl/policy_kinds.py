@@ -24,7 +24,7 @@ def _agent(kind: str) -> Callable[[Any, str | None], Runner]:
     def build(env: Any, arg: str | None) -> Runner:
         assert arg is not None
         env_id = env.spec.id if env.spec is not None else None
-        model, meta = load_agent(resolve_model(arg), env_id, kind)
+        model, meta = load_agent(resolve_model(arg), env_id, kind, policy_only=True)  # acting needs no optimizer
         normalize = _vecnormalize(meta.get("vecnormalize"))
         if hasattr(env, "num_envs"):  # a native vector env: one predict for every sub-env
             return _vector_agent(env, model, meta, normalize)

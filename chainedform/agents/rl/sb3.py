@@ -40,6 +40,7 @@ __all__ = [
     "TrainingProgress",
     "Validation",
     "observation_statistics",
+    "load_acting_policy",
     "load_checkpoint_state",
     "load_evaluations",
     "restore_training_state",
@@ -541,6 +542,51 @@ def load_evaluations(path: str | Path, required: tuple[str, ...] = ("timesteps",
                 f"expected ({n}, episodes) finite numbers, one row per evaluation"
             )
     return data
+
+
+class _NoOptimizer:
+    """Stands in for the optimizer an SB3 policy builds: a policy that only acts needs none.
+
+    Building torch's (Adam) imports ``torch._dynamo``, a second or more of a fresh process's first
+    evaluation, for state that acting never reads.
+    """
+
+    def __init__(self, params: Any, **kwargs: Any) -> None:
+        self.param_groups: list[dict[str, Any]] = []
+
+    def state_dict(self) -> dict[str, Any]:
+        """Nothing to save."""
+        return {}
+
+
+def load_acting_policy(path: str | Path) -> Any:
+    """The policy of the SB3 model at ``path``, to act with: its class, spaces and weights, no optimizer.
+
+    What ``Algo.load(path).policy`` is for ``predict`` (the same class, constructor arguments and
+    state dict, in evaluation mode), without building the algorithm: no optimizer, no rollout or replay
+    buffer, no environment. The weights are read with ``torch.load(weights_only=True)`` (SB3's
+    ``load_from_zip_file``).
+    """
+    import inspect
+
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    data, params, _ = load_from_zip_file(path, device="cpu", load_data=True)
+    cls = data["policy_class"]
+    accepted = inspect.signature(cls.__init__).parameters
+    kwargs = dict(data.get("policy_kwargs") or {})
+    if "optimizer_class" in accepted:
+        kwargs["optimizer_class"] = _NoOptimizer
+    if "use_sde" in accepted and "use_sde" not in kwargs:  # an on-policy algorithm passes its own
+        kwargs["use_sde"] = bool(data.get("use_sde", False))
+    spaces = (data["observation_space"], data["action_space"])
+    if "lr_schedule" in accepted:
+        policy = cls(*spaces, lambda _: 0.0, **kwargs)
+    else:
+        policy = cls(*spaces, **kwargs)
+    policy.load_state_dict(params["policy"])
+    policy.set_training_mode(False)
+    return policy
 
 
 def restore_training_state(model: Any, path: Path) -> Any:
