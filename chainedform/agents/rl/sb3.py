@@ -742,7 +742,7 @@ class Validation(EvalCallback):
 
 
 class TrainingProgress(BaseCallback):
-    """SB3's training progress bar, with the last validation and the best so far in its postfix.
+    """A training progress bar (tqdm, on stderr), with the last validation and the best so far in its postfix.
 
     The bar counts the env steps of this process (a resumed run: from its checkpoint). Its total is
     the steps the algorithm will take: an on-policy algorithm collects whole rollouts of
@@ -772,9 +772,9 @@ class TrainingProgress(BaseCallback):
         self._postfix()
 
     def _postfix(self) -> None:
-        records = self.validation.records
-        if len(records) == self._shown:
+        if len(self.validation.evaluations_results) == self._shown:  # the cheap test, at every step
             return
+        records = self.validation.records
         self._shown = len(records)
         if records:
             last, best = records[-1], best_record(records)
