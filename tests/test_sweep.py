@@ -121,7 +121,11 @@ def test_the_spec_round_trips_through_its_json():
         ({"algo": "dqn"}, ["algo 'dqn'", "allowed sac, td3, ppo"]),
         (
             {"base": "oracle"},
-            ["base 'oracle'", "allowed expert, expert-theta, replan, tvlqr, tvlqr-observer, tvlqr-kalman, none"],
+            [
+                "base 'oracle'",
+                "allowed expert, expert-theta, replan, tvlqr, tvlqr-tuned, tvlqr-observer, tvlqr-kalman, "
+                "tvlqr-oracle, none",
+            ],
         ),
         ({"seeds": 0}, ["seeds must be a count >= 1"]),
         ({"seeds": -2}, ["seeds must be a count >= 1"]),
@@ -184,7 +188,7 @@ def test_a_base_that_a_residual_cannot_sit_on_is_refused_before_any_trial(tmp_pa
 
     kind = policies.PolicyKind("hold-zero", "zero input", lambda env, arg: None)
     monkeypatch.setitem(policies.POLICIES, kind.name, kind)
-    allowed = "expert, expert-theta, replan, tvlqr, tvlqr-observer, tvlqr-kalman, none"
+    allowed = "expert, expert-theta, replan, tvlqr, tvlqr-tuned, tvlqr-observer, tvlqr-kalman, tvlqr-oracle, none"
     path = tmp_path / "sweep.yaml"
     for base, why in (
         ("hold-zero", "is not a controller a residual can sit on"),
