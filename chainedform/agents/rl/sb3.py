@@ -577,6 +577,8 @@ def load_acting_policy(path: str | Path) -> Any:
     kwargs = dict(data.get("policy_kwargs") or {})
     if "optimizer_class" in accepted:
         kwargs["optimizer_class"] = _NoOptimizer
+    if "ortho_init" in accepted:  # the saved weights replace the initial ones: no orthogonal draw (QR per layer)
+        kwargs["ortho_init"] = False
     if "use_sde" in accepted and "use_sde" not in kwargs:  # an on-policy algorithm passes its own
         kwargs["use_sde"] = bool(data.get("use_sde", False))
     spaces = (data["observation_space"], data["action_space"])
