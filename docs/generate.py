@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
-import inspect
 import json
 import re
 import sys
@@ -56,13 +55,25 @@ def page_name(env_id: str) -> str:
 # --------------------------------------------------------------------------- env pages
 
 
-def _env_class(env_id: str) -> type:
+def _entry_point(env_id: str) -> tuple[str, str]:
+    """The module and class name an id is registered with (``gym.spec(id).entry_point``)."""
     import gymnasium as gym
 
     import chainedform  # noqa: F401  (registers the ids)
 
     module, name = gym.spec(env_id).entry_point.split(":")
-    return getattr(importlib.import_module(module), name)
+    return module, name
+
+
+def env_docstring(env_id: str) -> str:
+    """The env class's docstring, read from its module's source: the page needs no MuJoCo for Arm3Link.
+
+    The same text as ``inspect.getdoc(cls)``, without importing the module, whose import may need an
+    optional extra (``chainedform.envs.arm3link.env`` imports ``mujoco``).
+    """
+    from chainedform._source import class_docstring
+
+    return class_docstring(":".join(_entry_point(env_id)))
 
 
 def _inline(line: str) -> str:
@@ -119,11 +130,11 @@ def docstring_to_markdown(doc: str) -> str:
 
 def env_page(env_id: str) -> str:
     """The manual page of one environment id, from its class's docstring."""
-    cls = _env_class(env_id)
-    body = docstring_to_markdown(inspect.getdoc(cls) or "")
+    module, name = _entry_point(env_id)
+    body = docstring_to_markdown(env_docstring(env_id))
     return (
         f"# {env_id.split('/')[-1]}\n\n"
-        f'`gym.make("{env_id}")`, class `{cls.__module__}.{cls.__name__}`. This page is the class\'s '
+        f'`gym.make("{env_id}")`, class `{module}.{name}`. This page is the class\'s '
         "docstring (`help()` shows the same text).\n\n"
         f"{body}\n"
     )

@@ -24,6 +24,7 @@ LAYERS: list[set[str]] = [
         "_validation",
         "_io",
         "_table",
+        "_source",
         "registry",
         "figures",
         "types",
