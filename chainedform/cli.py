@@ -56,7 +56,8 @@ DEFAULT_ENV = "chainedform/Manipulator-v1"
 ENV_HELP = (
     "chainedform/Manipulator-v1 (the default), chainedform/ChainedForm-v1 or chainedform/Arm3Link-v1 (the full "
     "arm, the arm extra): starts, targets and scenario magnitudes drawn per episode; their -v0 ids are the "
-    "paper's start and target and the 0.2.0 benchmark's fixed magnitudes; the chainedform/ prefix may be left out (chainedform list envs)"
+    "paper's start and target and the 0.2.0 benchmark's fixed magnitudes; the chainedform/ prefix may be "
+    "left out (chainedform list envs)"
 )
 SCENARIO_HELP = "perturbation scenario, NAME or NAME:VALUE, composed with + (chainedform list scenarios)"
 EPISODES_HELP = "episodes, in [1, 100000] (default 100)"  # chainedform.evaluation.rollout.check_episodes
