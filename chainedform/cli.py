@@ -682,13 +682,21 @@ def listing(what: str) -> list[tuple[str, str]]:
 
         import chainedform  # noqa: F401  (registers the ids)
         from chainedform._source import class_docstring, first_sentence
+        from chainedform.envs import id_version
 
+        versions = {
+            0: "-v0: the paper's start and target, each scenario's magnitude fixed (the 0.2.0 benchmark). ",
+            1: "-v1 (the default): start, target and each scenario's magnitude drawn per episode. ",
+        }
         ids = [i for i in gym.registry if i.startswith("chainedform/")]
-        return [(i, first_sentence(class_docstring(str(gym.spec(i).entry_point)))) for i in ids]
+        return [
+            (i, versions.get(id_version(i), "") + first_sentence(class_docstring(str(gym.spec(i).entry_point))))
+            for i in ids
+        ]
     if what == "scenarios":
-        from chainedform.scenarios import SCENARIOS
+        from chainedform.scenarios import SCENARIOS_V1
 
-        return [(name, scenario.description) for name, scenario in SCENARIOS.items()]
+        return [(name, scenario.description) for name, scenario in SCENARIOS_V1.items()]
     if what == "policies":
         from chainedform.evaluation.rollout import POLICIES  # with the kinds that load a model
 
