@@ -16,12 +16,17 @@
   Taking it settles what an interrupted command left there.
 * A full disk (``ENOSPC``) is raised as :class:`DiskFullError`, whose message names the path and
   says what was kept.
+* :func:`signature` and :func:`check_signature`: the files the project must pickle (a training
+  env in progress, SB3's replay buffer, Ray Tune's ``tuner.pkl``) are read only when they carry
+  the HMAC this user's key (:data:`KEY_FILE`) gave them when they were written: a pickle from
+  elsewhere can run code, so it is refused before it is opened.
 """
 
 from __future__ import annotations
 
 import errno
 import hashlib
+import hmac
 import json
 import os
 import re
@@ -41,10 +46,12 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_text",
     "check_output_file",
+    "check_signature",
     "file_sha256",
     "is_leftover",
     "publish",
     "settle",
+    "signature",
     "staging",
     "switch",
     "write_json",
@@ -191,6 +198,80 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
+# --------------------------------------------------------------------------- signed files
+
+KEY_FILE = "CHAINEDFORM_KEY_FILE"
+"""The environment variable naming this user's signing key (default ``~/.local/state/chainedform/signing.key``)."""
+
+
+def _key_path() -> Path:
+    named = os.environ.get(KEY_FILE)
+    if named:
+        return Path(named)
+    state = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(state) / "chainedform" / "signing.key"
+
+
+def _signing_key() -> bytes:
+    """This user's secret key (32 random bytes, created on first use, readable by the user alone)."""
+    path = _key_path()
+    try:
+        key = path.read_bytes()
+    except FileNotFoundError:
+        path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        except FileExistsError:  # another process created it meanwhile
+            key = path.read_bytes()
+        else:
+            key = secrets.token_bytes(32)
+            with os.fdopen(fd, "wb") as f:
+                f.write(key)
+                f.flush()
+                os.fsync(f.fileno())
+    if len(key) != 32:
+        raise ValueError(f"signing key {path}: holds {len(key)} bytes, expected 32; delete it (or set {KEY_FILE})")
+    return key
+
+
+def signature(path: str | Path) -> str:
+    """The hex HMAC-SHA256 of the file at ``path`` under this user's key: record it where the file is named."""
+    mac = hmac.new(_signing_key(), digestmod=hashlib.sha256)
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            mac.update(block)
+    return mac.hexdigest()
+
+
+def check_signature(path: str | Path, recorded: Any, what: str, way_out: str) -> Path:
+    """Check that the file ``path`` carries the signature ``recorded`` (from :func:`signature`), before it is read.
+
+    Args:
+        path: the file (a pickle).
+        recorded: the signature recorded when it was written (None: none was).
+        what: how the message names the file (``"replay buffer"``).
+        way_out: what the user can do instead (``"start the run again with --force"``).
+
+    Raises:
+        ValueError: one line naming the file: it is missing, was not signed, or was signed by
+            another key or changed since (written elsewhere, truncated, replaced).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} {path} is missing; {way_out}")
+    why = None
+    if not isinstance(recorded, str):
+        why = "no signature of it is recorded"
+    elif not hmac.compare_digest(recorded, signature(path)):
+        why = "it does not carry the signature recorded for it (written elsewhere, or changed since)"
+    if why is not None:
+        raise ValueError(
+            f"{what} {path} was not written by chainedform under this user's key: {why}; a pickle from "
+            f"elsewhere can run code, so it is not read; {way_out}"
+        )
+    return path
+
+
 # --------------------------------------------------------------------------- file sets
 
 
@@ -293,9 +374,11 @@ def _fsync_folder(folder: Path) -> None:
 
 def _switch_record(path: Path) -> dict[str, Any]:
     """The switch record at ``path``, checked, or a ValueError naming the file."""
+    from chainedform._validation import read_json
+
     try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        record = read_json(path, "switch record", max_bytes=1 << 20)
+    except ValueError as e:
         raise ValueError(f"{path}: not a switch record written by chainedform ({e}); delete it") from None
     ok = (
         isinstance(record, dict)

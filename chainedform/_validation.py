@@ -97,16 +97,68 @@ def in_range(name: str, value: Any, low: float, high: float, *, low_open: bool =
     return v
 
 
+MAX_FILE_BYTES = 64 << 20
+"""The most bytes a structured file the project reads (JSON, YAML) may hold: 64 MiB."""
+
+MAX_DEPTH = 64
+"""The deepest nesting of lists and mappings a JSON or YAML file may hold."""
+
+MAX_YAML_NODES = 100_000
+"""The most nodes a YAML document may expand to, aliases counted at each use (an alias bomb expands to 10⁹)."""
+
+
+def _yaml_size(root: Any) -> tuple[int, int]:
+    """The nodes a composed YAML document expands to (aliases counted at each use) and its depth, without recursion."""
+    import yaml
+
+    total, memo, stack = {}, {}, [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        key = id(node)
+        if key in memo:
+            continue
+        kids = (
+            [n for pair in node.value for n in pair]
+            if isinstance(node, yaml.MappingNode)
+            else list(node.value)
+            if isinstance(node, yaml.SequenceNode)
+            else []
+        )
+        if not children_done:
+            if key in total:  # a node met again while its children are pending: a recursive alias
+                raise ValueError("a recursive alias")
+            total[key] = 0
+            stack.append((node, True))
+            stack.extend((k, False) for k in kids if id(k) not in memo)
+            continue
+        size = 1 + sum(memo[id(k)][0] for k in kids)
+        depth = 1 + max((memo[id(k)][1] for k in kids), default=0)
+        memo[key] = (min(size, MAX_YAML_NODES + 1), depth)
+    return memo[id(root)]
+
+
 def unique_key_loader(base: Any = None) -> Any:
     """A YAML loader class (``base``, default ``yaml.SafeLoader``) that refuses a key given twice in one mapping.
 
     PyYAML keeps the last of two equal keys, so a duplicated key (or a duplicated algorithm block)
     would silently drop the first; this loader raises a ``yaml.constructor.ConstructorError``
-    naming the key and its line instead. Merge keys (``<<``) still merge.
+    naming the key and its line instead. Merge keys (``<<``) still merge. A document whose aliases
+    expand to more than :data:`MAX_YAML_NODES` nodes, or that nests deeper than :data:`MAX_DEPTH`,
+    is refused (``yaml.YAMLError``) before anything of it is built.
     """
     import yaml
 
     class UniqueKeyLoader(base or yaml.SafeLoader):  # type: ignore[misc]
+        def get_single_node(self) -> Any:
+            node = super().get_single_node()
+            if node is not None:
+                size, depth = _yaml_size(node)
+                if size > MAX_YAML_NODES:
+                    raise yaml.YAMLError(f"its aliases expand to more than {MAX_YAML_NODES} nodes (an alias bomb?)")
+                if depth > MAX_DEPTH:
+                    raise yaml.YAMLError(f"it nests {depth} deep, more than {MAX_DEPTH}")
+            return node
+
         def construct_mapping(self, node: Any, deep: bool = False) -> Any:
             if isinstance(node, yaml.MappingNode):
                 seen: set[Any] = set()
@@ -148,6 +200,8 @@ def load_yaml(path: Any, what: str, loader: Any = None) -> Any:
     text = read_text(path, what)
     try:
         return yaml.load(text, Loader=unique_key_loader(loader))  # noqa: S506 (a safe loader)
+    except RecursionError:
+        raise ValueError(f"{what} {path}: not valid YAML: it nests deeper than {MAX_DEPTH}") from None
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         line = f" at line {mark.line + 1}" if mark is not None else ""
@@ -244,20 +298,46 @@ def check_record(data: Any, where: str, fields: Any, required: Any = ()) -> dict
     return data
 
 
-def read_json(path: Any, what: str) -> Any:
-    """The JSON file ``path``, or a one-line ValueError naming ``what`` and the file (unreadable, not JSON)."""
-    text = read_text(path, what)
+def json_depth(data: Any) -> int:
+    """How deep lists and mappings nest in ``data`` (0 for a scalar), without recursion."""
+    deepest, stack = 0, [(data, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, (dict, list)):
+            deepest = max(deepest, depth)
+            if depth <= MAX_DEPTH:
+                stack.extend((v, depth + 1) for v in (item.values() if isinstance(item, dict) else item))
+    return deepest
+
+
+def read_json(path: Any, what: str, max_bytes: int = MAX_FILE_BYTES) -> Any:
+    """The JSON file ``path``, or a one-line ValueError naming ``what`` and the file.
+
+    At most ``max_bytes`` are read and at most :data:`MAX_DEPTH` levels of nesting accepted.
+
+    Raises:
+        ValueError: unreadable, larger than ``max_bytes``, not UTF-8, not JSON, nested too deep.
+    """
+    text = read_text(path, what, max_bytes)
     try:
-        return json.loads(text)
+        data = json.loads(text)
     except json.JSONDecodeError as e:
         raise ValueError(f"{what} {path}: not valid JSON ({e})") from None
+    except RecursionError:
+        data = None
+    if data is None and text.strip() != "null" or json_depth(data) > MAX_DEPTH:
+        raise ValueError(f"{what} {path}: nests lists or objects deeper than {MAX_DEPTH}; not a file chainedform wrote")
+    return data
 
 
-def read_text(path: Any, what: str) -> str:
-    """The UTF-8 text of the file ``path``, or a one-line ValueError naming ``what`` and the file."""
+def read_text(path: Any, what: str, max_bytes: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text of the file ``path`` (at most ``max_bytes``), or a one-line ValueError naming ``what``."""
     try:
         with open(path, "rb") as f:
-            return f.read().decode("utf-8")
+            data = f.read(max_bytes + 1)
+        if len(data) > max_bytes:
+            raise ValueError(f"{what} {path}: larger than {max_bytes} bytes, more than such a file holds; not read")
+        return data.decode("utf-8")
     except UnicodeDecodeError as e:
         raise ValueError(f"{what} {path}: not UTF-8 text (byte {e.start}: {e.reason})") from None
     except OSError as e:

@@ -184,8 +184,8 @@ CHECKPOINTS = {
     ),
     "state-bad-utf8": (dict(state=b'{"num_timesteps": "\xff"}'), ["state.json: not UTF-8 text"]),
     "state-truncated": (dict(state=b'{"num_timesteps": 6'), ["state.json: not valid JSON"]),
-    "training-state-garbage": (dict(), ["training state", "training_state.pkl: truncated or not written by"]),
-    "training-state-truncated": (dict(training_state=_truncated_pickle()), ["training_state.pkl: truncated"]),
+    "training-state-an-old-pickle": (dict(), ["training state", "training_state.pkl: a pickle written by an earlier"]),
+    "training-state-truncated-pickle": (dict(training_state=_truncated_pickle()), ["training_state.pkl: a pickle"]),
     "model-truncated": (
         dict(state={"num_timesteps": 64, "run": {}}, training_state=None, model=b"PK\x03\x04trunc"),
         ["model.zip is corrupt or not a ppo model"],

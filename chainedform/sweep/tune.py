@@ -54,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from chainedform._validation import plain
+from chainedform._validation import plain, read_json
 from chainedform.sweep.aggregate import aggregate
 from chainedform.sweep.report import best_config, markdown_table, plot_sweep
 from chainedform.sweep.spec import (
@@ -69,7 +69,7 @@ from chainedform.sweep.spec import (
 
 __all__ = ["SWEEP_FILES", "check_ray", "resume_sweep", "run_sweep"]
 
-SWEEP_FILES = ("spec.json", "tune", "runs", "sweep.json", "sweep.md", "sweep.png", "best.yaml")
+SWEEP_FILES = ("spec.json", "tuner.json", "tune", "runs", "sweep.json", "sweep.md", "sweep.png", "best.yaml")
 """What a sweep writes into its folder; ``force`` removes these first."""
 
 TABLE_FILES = ("sweep.json", "sweep.md", "sweep.png", "best.yaml")
@@ -110,10 +110,11 @@ def _snapshot(run: Path, dest: Path) -> int | None:
     file is newer than ``state.json`` and none was replaced while it was copied.
     """
     from chainedform._io import file_sha256
+    from chainedform.agents.rl.sb3 import CHECKPOINT_FILES
 
     ckpt = run / "checkpoint"
     state_path = ckpt / "state.json"
-    files = [p for p in (ckpt / n for n in ("model.zip", "replay_buffer.pkl", "training_state.pkl")) if p.is_file()]
+    files = [p for p in (ckpt / n for n in CHECKPOINT_FILES if n != "state.json") if p.is_file()]
     try:
         state_stat = state_path.stat()
         before = {p: p.stat() for p in files}
@@ -129,7 +130,7 @@ def _snapshot(run: Path, dest: Path) -> int | None:
         for name in ("evaluations.npz", "best_model.zip", "best_model.json"):
             if (run / name).is_file():
                 shutil.copy2(run / name, dest / name)
-        state = json.loads((dest / "checkpoint" / "state.json").read_text())
+        state = read_json(dest / "checkpoint" / "state.json", "checkpoint state")
         after = {p: p.stat() for p in files}
     except (OSError, ValueError):
         shutil.rmtree(dest, ignore_errors=True)
@@ -224,8 +225,8 @@ class _Reporter:
 
     def _state_step(self) -> int | None:
         try:
-            return int(json.loads((self.run / "checkpoint" / "state.json").read_text())["num_timesteps"])
-        except (OSError, ValueError, KeyError):
+            return int(read_json(self.run / "checkpoint" / "state.json", "checkpoint state")["num_timesteps"])
+        except (OSError, ValueError, KeyError, TypeError, RecursionError):
             return None
 
 
@@ -564,8 +565,36 @@ def run_sweep(
             tune_config=_tune_config(spec, max_concurrent),
             run_config=_run_config(spec, out, verbose),
         )
+        _sign_tuner(out)
         start = time.time()
         return _finish(tuner.fit(), spec, out, time.time() - start)
+
+
+TUNER = "tuner.json"
+"""The sweep's record of the signature of Ray Tune's ``tune/tuner.pkl`` (a pickle ``--resume`` reads)."""
+
+
+def _sign_tuner(out: Path) -> None:
+    """Record the signature of the ``tuner.pkl`` Ray Tune just wrote: ``--resume`` reads no other."""
+    from chainedform._io import signature, write_json
+
+    write_json(out / TUNER, {"tuner.pkl": signature(out / EXPERIMENT / "tuner.pkl")}, overwrite=True)
+
+
+def _check_tuner(out: Path) -> None:
+    """Refuse a ``tuner.pkl`` this user's sweep did not write (a pickle can run code), before Ray reads it."""
+    from chainedform._io import check_signature
+
+    recorded = None
+    if (out / TUNER).is_file():
+        record = read_json(out / TUNER, "argument --resume: the sweep's record")
+        recorded = record.get("tuner.pkl") if isinstance(record, dict) else None
+    check_signature(
+        out / EXPERIMENT / "tuner.pkl",
+        recorded,
+        "argument --resume: Ray Tune's state",
+        f"start the sweep again with --force (its signature is recorded in {out / TUNER})",
+    )
 
 
 def resume_sweep(
@@ -594,10 +623,11 @@ def resume_sweep(
         raise ValueError(
             f"argument --resume: {out} holds no sweep to resume ({spec_path} or {out / EXPERIMENT} is missing)"
         )
-    try:
-        spec = SweepSpec.from_dict(json.loads(spec_path.read_text()))
-    except json.JSONDecodeError as e:
-        raise ValueError(f"argument --resume: {spec_path} is not valid JSON: {e}") from None
+    data = read_json(spec_path, "argument --resume: the sweep's spec")
+    if not isinstance(data, dict):
+        raise ValueError(f"argument --resume: {spec_path} holds {type(data).__name__}, expected a JSON object (a spec)")
+    spec = SweepSpec.from_dict(data)
+    _check_tuner(out)
     check_ray()
     with OutputLock(out, "--resume"), _ray_session(address, cpus_per_trial):
         from ray import tune
@@ -622,7 +652,7 @@ def _trial_record(result: Any) -> dict[str, Any]:
     path = Path(result.path) if result.path else None
     if not config.get("env") and path is not None and (path / "params.json").is_file():
         # a restored experiment's ended trial may come back without its config: Tune's own copy of it
-        config = json.loads((path / "params.json").read_text())
+        config = read_json(path / "params.json", "trial parameters")
     trial_id = metrics.get("trial_id") or (path.name.removeprefix("trial_") if path else "?")
     record: dict[str, Any] = {
         "trial_id": trial_id,
@@ -649,7 +679,7 @@ def _trial_record(result: Any) -> dict[str, Any]:
     elif metrics.get("done_training") and metrics.get("run"):
         held = Path(metrics["run"]) / "held_out.json"
         if held.is_file():
-            data = json.loads(held.read_text())
+            data = read_json(held, "held-out record")
             record.update(
                 status="completed",
                 model=data["model"],

@@ -403,9 +403,16 @@ def load_model(path: str | Path, algo: str | Algo, *, residual: bool = False, **
         algo: its algorithm.
         residual: load it as the residual training class (to continue a run) rather than the SB3 one.
         **kwargs: passed to SB3's ``load`` (``env``, ``device``, ``tensorboard_log``, ...).
+
+    Raises:
+        ValueError: an entry of the zip is too large, or needs code to be read
+            (:func:`~chainedform.agents.rl.safe_files.model_custom_objects`: SB3 unpickles nothing).
     """
+    from chainedform.agents.rl.safe_files import model_custom_objects
+
     _alias_legacy_modules()
-    return get_algo(algo).model_class(residual).load(path, **kwargs)
+    custom = {**model_custom_objects(path), **kwargs.pop("custom_objects", {})}
+    return get_algo(algo).model_class(residual).load(path, custom_objects=custom, **kwargs)
 
 
 LEGACY_MODULES = {"chainedform.agents._sb3": "chainedform.agents.rl.sb3"}

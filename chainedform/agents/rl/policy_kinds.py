@@ -66,11 +66,9 @@ def _vecnormalize(path: str | None) -> Callable[[Any], Any]:
     """The observation map of an rl-zoo model's saved ``VecNormalize`` statistics (identity if none)."""
     if path is None:
         return lambda o: o
-    import pickle
+    from chainedform.agents.rl.safe_files import load_vecnormalize
 
-    with open(path, "rb") as f:
-        stats = pickle.load(f)  # the user's own run, as trusted as its model; normalize_obs needs no venv
-    return stats.normalize_obs  # type: ignore[no-any-return]
+    return load_vecnormalize(path).normalize_obs  # type: ignore[no-any-return]
 
 
 register_policy(

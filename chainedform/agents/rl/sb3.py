@@ -393,8 +393,14 @@ class NonFiniteGuard(BaseCallback):
         return True
 
 
-CHECKPOINT_FILES = ("model.zip", "replay_buffer.pkl", "training_state.pkl", "state.json")
-"""The files of ``checkpoint/``, one set; ``state.json`` names the model's sha256."""
+CHECKPOINT_FILES = ("model.zip", "replay_buffer.pkl", "training_env.pkl", "training_state.json", "state.json")
+"""The files of ``checkpoint/``, one set; ``state.json`` names the model's sha256 and the pickles' signatures."""
+
+LEGACY_CHECKPOINT_FILES = ("training_state.pkl",)
+"""Checkpoint files of earlier versions, which this version does not read (a pickle can run code)."""
+
+SIGNED = ("replay_buffer.pkl", "training_env.pkl")
+"""The checkpoint's pickles: read only with the signature ``state.json`` records (:func:`chainedform._io.signature`)."""
 
 
 class CheckpointLast(BaseCallback):
@@ -405,7 +411,9 @@ class CheckpointLast(BaseCallback):
     same updates on the same transitions as the uninterrupted one. Besides the model (and the
     replay buffer) the checkpoint holds the training env itself (its episodes in progress and
     random generators) and the global random states of numpy, torch and ``random``
-    (``training_state.pkl``): a resumed run equals the uninterrupted one parameter for parameter.
+    (``training_state.json``, data): a resumed run equals the uninterrupted one parameter for parameter.
+    The env and the replay buffer are pickles: ``state.json`` records their signatures under this
+    user's key, and ``--resume`` reads no pickle without its signature.
 
     The files are written into a staging folder and switch as one set
     (:func:`chainedform._io.switch`): a kill at any instant leaves the previous checkpoint or this
@@ -442,10 +450,7 @@ class CheckpointLast(BaseCallback):
 
     def save(self) -> None:
         """Write the checkpoint now (call it between two updates: see the class docstring)."""
-        import pickle
-        import random
-
-        from chainedform._io import file_sha256, naming_full_disk, staging, switch
+        from chainedform._io import file_sha256, naming_full_disk, signature, staging, switch
 
         self.path.mkdir(parents=True, exist_ok=True)
         with staging(self.path) as tmp, naming_full_disk(self.path, "the previous checkpoint is kept whole"):
@@ -454,27 +459,59 @@ class CheckpointLast(BaseCallback):
             if getattr(self.model, "replay_buffer", None) is not None:
                 self.model.save_replay_buffer(tmp / "replay_buffer.pkl")
                 files.append("replay_buffer.pkl")
-            state_blob: dict[str, Any] = {
-                "numpy": np.random.get_state(),
-                "torch": torch.get_rng_state(),
-                "random": random.getstate(),
-            }
             try:
-                state_blob["env"] = dumps_vec_env(self.model.get_env())
+                (tmp / "training_env.pkl").write_bytes(dumps_vec_env(self.model.get_env()))
+                files.append("training_env.pkl")
             except Exception:  # an env that cannot be pickled: the resumed run starts new episodes
-                state_blob["env"] = None
-            (tmp / "training_state.pkl").write_bytes(pickle.dumps(state_blob))
-            files.append("training_state.pkl")
+                (tmp / "training_env.pkl").unlink(missing_ok=True)
+            (tmp / "training_state.json").write_text(json.dumps(random_states()) + "\n")
+            files.append("training_state.json")
             state = {
                 "num_timesteps": int(self.model.num_timesteps),
                 "wall_time_s": round(self.wall_before + time.time() - self.start, 1),
                 "run": self.identity,
                 "model_sha256": file_sha256(tmp / "model.zip"),
+                "signatures": {name: signature(tmp / name) for name in files if name in SIGNED},
             }
             (tmp / "state.json").write_text(json.dumps(state, indent=2) + "\n")
             # one switch: a kill before it keeps the previous checkpoint, after it the new one, whole
-            switch(self.path, tmp, [*files, "state.json"], remove=CHECKPOINT_FILES)
+            switch(self.path, tmp, [*files, "state.json"], remove=(*CHECKPOINT_FILES, *LEGACY_CHECKPOINT_FILES))
         self.saved_at = int(self.model.num_timesteps)
+
+
+def random_states() -> dict[str, Any]:
+    """The global random states of numpy, torch and ``random``, as JSON-ready data."""
+    import base64
+    import random
+
+    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    version, internal, python_gauss = random.getstate()
+    return {
+        "numpy": {"kind": kind, "keys": keys.tolist(), "pos": int(pos), "has_gauss": int(has_gauss), "gauss": gauss},
+        "torch": base64.b64encode(torch.get_rng_state().numpy().tobytes()).decode(),
+        "random": {"version": version, "internal": list(internal), "gauss": python_gauss},
+    }
+
+
+def set_random_states(data: Any) -> None:
+    """Restore the random states :func:`random_states` gave; a ValueError if ``data`` is not such states."""
+    import base64
+    import random
+
+    try:
+        n, r = data["numpy"], data["random"]
+        keys = np.asarray(n["keys"], dtype=np.uint32)
+        torch_state = torch.from_numpy(np.frombuffer(base64.b64decode(data["torch"], validate=True), np.uint8).copy())
+        internal = tuple(int(v) for v in r["internal"])
+        if keys.shape != (624,) or len(internal) != 625 or not isinstance(n["kind"], str):
+            raise ValueError("the states have the wrong sizes")
+        state = (n["kind"], keys, int(n["pos"]), int(n["has_gauss"]), float(n["gauss"]))
+        python_state = (int(r["version"]), internal, None if r["gauss"] is None else float(r["gauss"]))
+        np.random.set_state(state)
+        torch.set_rng_state(torch_state)
+        random.setstate(python_state)
+    except (KeyError, TypeError, ValueError, OverflowError, RuntimeError) as e:
+        raise ValueError(" ".join(str(e).split())[:160] or type(e).__name__) from None
 
 
 def load_checkpoint_state(path: str | Path) -> dict[str, Any]:
@@ -491,6 +528,10 @@ def load_checkpoint_state(path: str | Path) -> dict[str, Any]:
         "wall_time_s": (is_number(0), "a number >= 0 (seconds)"),
         "run": (lambda v: isinstance(v, dict), "a mapping (env, scenario, algo, seed, kind, base)"),
         "model_sha256": (is_sha256, "the sha256 of model.zip (64 hex digits)"),
+        "signatures": (
+            lambda v: isinstance(v, dict) and all(k in SIGNED and is_sha256(s) for k, s in v.items()),
+            f"a mapping of {' or '.join(SIGNED)} to its signature (64 hex digits)",
+        ),
     }
     return check_record(read_json(f, "checkpoint state"), f"checkpoint state {f}", fields, ["num_timesteps"])
 
@@ -537,26 +578,54 @@ def load_evaluations(path: str | Path, required: tuple[str, ...] = ("timesteps",
     return data
 
 
-def restore_training_state(model: Any, path: Path) -> Any:
-    """The training env saved in the checkpoint ``path`` (None if it was not saved), and the random states restored."""
-    import pickle
-    import random
+RESTART = "the run cannot continue exactly: start it again with --force"
 
-    f = Path(path) / "training_state.pkl"
+
+def restore_training_state(path: Path, state: dict[str, Any]) -> None:
+    """Restore the global random states saved in the checkpoint ``path`` (``training_state.json``).
+
+    Args:
+        path: the checkpoint folder.
+        state: its ``state.json``, checked (:func:`load_checkpoint_state`).
+
+    Raises:
+        ValueError: one line naming the file: not such states, or an earlier version's pickle
+            (``training_state.pkl``), which is not read.
+    """
+    from chainedform._validation import read_json
+
+    path = Path(path)
+    f = path / "training_state.json"
+    if not f.is_file():
+        legacy = path / LEGACY_CHECKPOINT_FILES[0]
+        if legacy.is_file():
+            raise ValueError(
+                f"training state {legacy}: a pickle written by an earlier version, which this version does not "
+                f"read (a pickle from a run folder can run code); {RESTART}"
+            )
+        return  # a checkpoint without random states (none was ever written): the run continues from its model
     try:
-        blob = pickle.loads(f.read_bytes())
-        if not isinstance(blob, dict) or not {"numpy", "torch", "random"} <= set(blob):
-            raise ValueError(f"holds {type(blob).__name__}, expected the random states numpy, torch and random")
-        np.random.set_state(blob["numpy"])
-        torch.set_rng_state(blob["torch"])
-        random.setstate(blob["random"])
-        return None if blob.get("env") is None else loads_vec_env(blob["env"])
-    except Exception as e:  # truncated, garbage or another program's pickle: one line, not its traceback
+        set_random_states(read_json(f, "training state"))
+    except ValueError as e:
+        text = str(e)
+        if not text.startswith("training state"):
+            text = f"training state {f}: not written by chainedform ({e})"
+        raise ValueError(f"{text}; {RESTART}") from None
+
+
+def load_training_env(path: Path, state: dict[str, Any]) -> Any:
+    """The training env saved in the checkpoint ``path`` (None if it was not saved), read behind its signature."""
+    from chainedform._io import check_signature
+
+    f = Path(path) / "training_env.pkl"
+    if not f.is_file():
+        return None
+    check_signature(f, (state.get("signatures") or {}).get(f.name), "training env", RESTART)
+    try:
+        return loads_vec_env(f.read_bytes())
+    except Exception as e:  # signed, yet unreadable here (another version's classes): one line, not its traceback
         text = " ".join(str(e).split())[:160]
-        raise ValueError(
-            f"training state {f}: truncated or not written by chainedform train ({type(e).__name__}: {text}); "
-            "the run cannot continue exactly: start it again with --force"
-        ) from None
+        raise ValueError(f"training env {f}: cannot be read here ({type(e).__name__}: {text}); {RESTART}") from None
 
 
 def dumps_vec_env(venv: Any) -> bytes:

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from chainedform._io import atomic_path, atomic_write_text, file_sha256
+from chainedform._validation import read_json
 from chainedform.agents.rl.models import pretrained_folder
 
 __all__ = ["ship_agent"]
@@ -28,10 +29,7 @@ NAME = re.compile(r"[a-z0-9][a-z0-9-]*")
 def _read_json(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise ValueError(f"{path} does not exist (train writes it)")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ValueError(f"{path} is not a JSON file: {e}") from None
+    data = read_json(path, "run metadata")
     if not isinstance(data, dict):
         raise ValueError(f"{path} holds {type(data).__name__}, expected a JSON object (a run's metadata)")
     return data

@@ -31,6 +31,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from chainedform._validation import read_json
 from chainedform.agents.residual.bases import get_base
 from chainedform.agents.residual.core import observation_layout
 from chainedform.agents.rl.config import VALIDATION_SEED, RunConfig, machine
@@ -213,7 +214,9 @@ def _check_resume(run: RunConfig) -> None:
     if not recorded:  # a checkpoint of an older version: the run's metadata says what it was
         for name in ("model.json", "best_model.json"):
             if (run.out / name).is_file():
-                meta = json.loads((run.out / name).read_text())
+                from chainedform.agents.rl.models import check_metadata
+
+                meta = check_metadata(read_json(run.out / name, "model metadata"), run.out / name, allow_unhashed=True)
                 recorded = {k: meta.get(k) for k in IDENTITY_KEYS}
                 break
     wanted = _identity(run)
@@ -264,8 +267,9 @@ def _tensorboard_log(run: RunConfig) -> str | None:
 
 def _model(run: RunConfig, venv: Any, tb: str | None) -> tuple[Any, int, float]:
     """The model to train, new or resumed, with the steps and wall time it has already had."""
-    from chainedform._io import file_sha256
-    from chainedform.agents.rl.sb3 import load_checkpoint_state, restore_training_state
+    from chainedform._io import check_signature, file_sha256
+    from chainedform.agents.rl.safe_files import model_custom_objects
+    from chainedform.agents.rl.sb3 import RESTART, load_checkpoint_state, load_training_env, restore_training_state
 
     cls = run.algo.model_class(run.residual)
     if run.resume:
@@ -277,24 +281,29 @@ def _model(run: RunConfig, venv: Any, tb: str | None) -> tuple[Any, int, float]:
                 f"argument --resume: {ckpt / 'model.zip'} does not match {ckpt / 'state.json'} "
                 "(an interrupted checkpoint); start the run again with --force"
             )
-        saved_env = None
-        if (ckpt / "training_state.pkl").is_file():
-            saved_env = restore_training_state(None, ckpt)
-            if saved_env is not None:
-                venv.close()
-                venv = saved_env
+        restore_training_state(ckpt, state)  # checked before anything is built: a refusal costs nothing
+        buffer = ckpt / "replay_buffer.pkl"
+        if run.algo.off_policy and buffer.is_file():
+            check_signature(buffer, (state.get("signatures") or {}).get(buffer.name), "replay buffer", RESTART)
+        saved_env = load_training_env(ckpt, state)
+        if saved_env is not None:
+            venv.close()
+            venv = saved_env
         # force_reset=False: continue the episodes in progress of the saved env, with the saved last observation
         try:
-            model = cls.load(ckpt / "model.zip", env=venv, tensorboard_log=tb, force_reset=saved_env is None)
+            custom = model_custom_objects(ckpt / "model.zip")
+            model = cls.load(
+                ckpt / "model.zip", env=venv, tensorboard_log=tb, force_reset=saved_env is None, custom_objects=custom
+            )
         except Exception as e:  # a zip SB3 cannot read (a checkpoint of an older version without its hash)
+            text = str(e) if isinstance(e, ValueError) and str(e).startswith("model file") else type(e).__name__
             raise ValueError(
                 f"argument --resume: {ckpt / 'model.zip'} is corrupt or not a {run.algo.name} model "
-                f"({type(e).__name__}); start the run again with --force"
+                f"({text}); start the run again with --force"
             ) from None
-        if run.algo.off_policy and (ckpt / "replay_buffer.pkl").is_file():
-            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
-        if (ckpt / "training_state.pkl").is_file():  # after load, which draws from torch to build the policy
-            restore_training_state(None, ckpt)
+        if run.algo.off_policy and buffer.is_file():
+            model.load_replay_buffer(buffer)
+        restore_training_state(ckpt, state)  # again after load, which draws from torch to build the policy
         return model, int(model.num_timesteps), float(state.get("wall_time_s", 0.0))
     model = cls(run.policy, venv, seed=run.seed, verbose=0, tensorboard_log=tb, **run.hyperparameters)
     if run.residual:
