@@ -265,3 +265,161 @@ def test_a_switch_record_not_written_by_chainedform(tmp_path, capsys):
     (out / SWITCH_NAME).write_text("[1, 2]")
     args = ["benchmark", "--env", "Manipulator-v0", "--policies", "expert", "--scenarios", "nominal", "--out", out]
     _refused(capsys, [*args, "--episodes", 10], f"{out / SWITCH_NAME}: not a switch record")
+
+
+# --------------------------------------------------------------------------- hostile pickles: nothing of them runs
+
+
+class _Hostile:
+    """A pickle that, unpickled, creates the file ``marker``: what another program's file could do."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        import os
+
+        return os.system, (f"touch {self.marker}",)
+
+
+def _hostile_pickle(marker):
+    import pickle
+
+    return pickle.dumps(_Hostile(marker))
+
+
+def _hostile_zip(src, dest, marker, entry):
+    """``src`` (an SB3 zip) with ``entry`` replaced: a ``data`` key by a hostile cloudpickle, a ``.pth`` by a hostile torch file."""
+    import base64
+    import io
+    import zipfile
+
+    import torch
+
+    with zipfile.ZipFile(src) as z:
+        items = {n: z.read(n) for n in z.namelist()}
+    if entry.endswith(".pth"):
+        buffer = io.BytesIO()
+        torch.save(_Hostile(marker), buffer)
+        items[entry] = buffer.getvalue()
+    else:
+        data = json.loads(items["data"])
+        data[entry] = {":type:": "<class 'x'>", ":serialized:": base64.b64encode(_hostile_pickle(marker)).decode()}
+        items["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(dest, "w") as z:
+        for name, blob in items.items():
+            z.writestr(name, blob)
+
+
+def _rebind(meta_path, model_path):
+    """What an attacker who writes the folder does too: the metadata's hash made the hostile model's."""
+    meta = json.loads(meta_path.read_text())
+    meta["model_sha256"] = hashlib.sha256(model_path.read_bytes()).hexdigest()
+    meta_path.write_text(json.dumps(meta))
+
+
+ZIP_ENTRIES = ("observation_space", "policy_class", "lr_schedule", "policy.pth")
+
+
+@pytest.mark.parametrize("entry", ZIP_ENTRIES)
+def test_a_hostile_model_zip_runs_no_code_through_evaluate(agent, tmp_path, capsys, entry):
+    marker = tmp_path / "marker"
+    _hostile_zip(agent, agent, marker, entry)
+    _rebind(agent.with_suffix(".json"), agent)
+    args = ["evaluate", "--env", "Manipulator-v0", "--policy", f"residual:{agent}", "--episodes", 1]
+    line = _refused(capsys, args, str(agent))
+    assert not marker.exists(), line
+
+
+def test_a_hostile_vecnormalize_of_a_zoo_run_runs_no_code(tmp_path):
+    from chainedform.agents.rl.safe_files import load_vecnormalize
+
+    marker, stats = tmp_path / "marker", tmp_path / "vecnormalize.pkl"
+    stats.write_bytes(_hostile_pickle(marker))
+    with pytest.raises(ValueError, match="observation statistics .*vecnormalize.pkl: cannot be read safely") as e:
+        load_vecnormalize(stats)
+    assert not marker.exists() and "\n" not in str(e.value)
+
+
+def test_a_hostile_tuner_pkl_is_refused_before_ray_reads_it(tmp_path, capsys):
+    from chainedform.sweep.spec import load_spec
+
+    pytest.importorskip("ray")
+    out, marker = tmp_path / "sweep", tmp_path / "marker"
+    (out / "tune").mkdir(parents=True)
+    sweep_file = tmp_path / "sweep.yaml"
+    sweep_file.write_text("env: Manipulator-v0\nscenario: nominal\nalgo: ppo\nseeds: [0]\n")
+    (out / "spec.json").write_text(json.dumps(load_spec(sweep_file).to_dict()))
+    (out / "tune" / "tuner.pkl").write_bytes(_hostile_pickle(marker))
+    line = _refused(capsys, ["sweep", "--resume", out], "tuner.pkl", "--force")
+    assert not marker.exists(), line
+    (out / "tuner.json").write_text(json.dumps({"tuner.pkl": "0" * 64}))  # a forged record: no key, no signature
+    line = _refused(capsys, ["sweep", "--resume", out], "tuner.pkl", "does not carry the signature")
+    assert not marker.exists(), line
+
+
+@pytest.fixture(scope="module")
+def trained_runs(tmp_path_factory):
+    """Two small runs written by train: a residual PPO and a residual SAC (its replay buffer), with checkpoints."""
+    from chainedform.agents.rl.train import train
+
+    small = {"policy_kwargs": {"net_arch": [16]}, "eval_freq": 32, "n_eval_episodes": 1, "checkpoint_freq": 32}
+    overrides = {
+        "ppo": {**small, "n_steps": 16, "batch_size": 16, "n_epochs": 1, "n_envs": 1},
+        "sac": {**small, "learning_starts": 16, "buffer_size": 1000, "batch_size": 16},
+    }
+    runs = {}
+    for algo, extra in overrides.items():
+        out = tmp_path_factory.mktemp(algo) / "run"
+        train("Manipulator-v0", "nominal", algo, out, timesteps=64, progress_bar=False, overrides=extra)
+        args = ["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", algo, "--out", str(out)]
+        runs[algo] = (out, args)
+    return runs
+
+
+def _files_read(out, algo):
+    """Every file of a run folder that ``train --resume``, ``evaluate`` and ``ship`` read, with the command reading it."""
+    resume = [f"checkpoint/{n}" for n in ("model.zip", "training_env.pkl", "training_state.json", "state.json")]
+    resume += ["checkpoint/replay_buffer.pkl"] if algo == "sac" else []
+    return {
+        **{name: "resume" for name in [*resume, "evaluations.npz"]},
+        "best_model.zip": "evaluate",
+        "best_model.json": "ship",
+        "model.json": "ship",
+    }
+
+
+def _make_hostile(path, marker):
+    """Replace ``path`` by a hostile file of its kind (its metadata's hash following, as an attacker would)."""
+    if path.suffix == ".zip":
+        _hostile_zip(path, path, marker, "observation_space")
+        state = path.parent / "state.json" if path.parent.name == "checkpoint" else path.with_suffix(".json")
+        _rebind(state, path)
+    elif path.suffix == ".npz":
+        import numpy as np
+
+        np.savez(path, timesteps=np.array([_Hostile(marker)], dtype=object), results=np.zeros((1, 1)))
+    else:  # a pickle where a JSON file or a pickle is expected
+        path.write_bytes(_hostile_pickle(marker))
+
+
+@pytest.mark.training
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_a_hostile_pickle_in_any_file_of_a_run_folder_runs_no_code(trained_runs, tmp_path, capsys, algo):
+    out0, args = trained_runs[algo]
+    for name, command in _files_read(out0, algo).items():
+        if not (out0 / name).exists():
+            continue
+        out, marker = tmp_path / name.replace("/", "-"), tmp_path / f"marker-{name.replace('/', '-')}"
+        shutil.copytree(out0, out)
+        _make_hostile(out / name, marker)
+        if command == "resume":
+            argv = [*[str(out) if a == str(out0) else a for a in args], "--resume", "--timesteps", "96"]
+        elif command == "evaluate":
+            argv = ["evaluate", "--env", "Manipulator-v0", "--policy", f"residual:{out / name}", "--episodes", "1"]
+        else:
+            argv = ["ship", str(out), "--name", "hostile", "--out", str(tmp_path / "shipped")]
+        status = main(argv)
+        err = capsys.readouterr().err
+        assert not marker.exists(), (name, err)
+        assert status == 2 and err.count("chainedform: error: ") == 1 and "Traceback" not in err, (name, err)
