@@ -289,7 +289,7 @@ def _hostile_pickle(marker):
 
 
 def _hostile_zip(src, dest, marker, entry):
-    """``src`` (an SB3 zip) with ``entry`` replaced: a ``data`` key by a hostile cloudpickle, a ``.pth`` by a hostile torch file."""
+    """``src`` (an SB3 zip) with ``entry`` replaced: a ``data`` key by a hostile pickle, a ``.pth`` by a hostile torch file."""
     import base64
     import io
     import zipfile
@@ -378,7 +378,7 @@ def trained_runs(tmp_path_factory):
 
 
 def _files_read(out, algo):
-    """Every file of a run folder that ``train --resume``, ``evaluate`` and ``ship`` read, with the command reading it."""
+    """Each file of a run folder that ``train --resume``, ``evaluate`` or ``ship`` reads, and the command reading it."""
     resume = [f"checkpoint/{n}" for n in ("model.zip", "training_env.pkl", "training_state.json", "state.json")]
     resume += ["checkpoint/replay_buffer.pkl"] if algo == "sac" else []
     return {

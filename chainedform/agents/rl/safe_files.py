@@ -135,7 +135,8 @@ def model_custom_objects(path: str | Path) -> dict[str, Any]:
                 return {}
             data = json.loads(archive.read("data").decode("utf-8"))
     except (OSError, zipfile.BadZipFile, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        raise ValueError(f"model file {path} is corrupt or not a stable-baselines3 model ({type(e).__name__}: {e})") from None
+        text = f"{type(e).__name__}: {e}"
+        raise ValueError(f"model file {path} is corrupt or not a stable-baselines3 model ({text})") from None
     if not isinstance(data, dict):
         raise ValueError(f"model file {path}: its data entry holds {type(data).__name__}, expected a JSON object")
     custom: dict[str, Any] = {}
