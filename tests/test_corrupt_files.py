@@ -289,7 +289,7 @@ def _hostile_pickle(marker):
 
 
 def _hostile_zip(src, dest, marker, entry):
-    """``src`` (an SB3 zip) with ``entry`` replaced: a ``data`` key by a hostile pickle, a ``.pth`` by a hostile torch file."""
+    """``src`` (an SB3 zip) with ``entry`` (a ``data`` key, or a ``.pth``) replaced by a hostile pickle."""
     import base64
     import io
     import zipfile
