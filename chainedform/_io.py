@@ -47,6 +47,7 @@ __all__ = [
     "atomic_write_text",
     "check_output_file",
     "check_signature",
+    "current",
     "file_sha256",
     "is_leftover",
     "publish",
@@ -65,6 +66,12 @@ SWITCH_NAME = ".chainedform.switch.json"
 
 STAGING_PREFIX = ".staging-"
 """Name prefix of the folders a file set is written into before it switches."""
+
+NEXT_PREFIX = ".next-"
+"""Name prefix of the folders a long writer (a ``train --force`` over an earlier run) fills before they switch.
+
+Unlike a staging folder, such a folder is not removed as a leftover: its writer decides (a run
+with a checkpoint in it is continued by ``--resume``)."""
 
 _TEMPORARY = re.compile(r"\..+\.[0-9a-f]{12}\.tmp(\.[A-Za-z0-9]+)?|\.evaluations\.tmp\.npz")
 """Names of the temporary files of :func:`atomic_path` (and of the validation's history)."""
@@ -318,14 +325,15 @@ def switch(folder: str | Path, staged: str | Path, names: Sequence[str], remove:
     folder, staged = Path(folder), Path(staged)
     if staged.parent.resolve() != folder.resolve():
         raise ValueError(f"the staging folder {staged} must be inside {folder}")
-    missing = [n for n in names if not (staged / n).is_file()]
+    missing = [n for n in names if not (staged / n).exists()]
     if missing:
         raise FileNotFoundError(f"{staged}: the set lacks {', '.join(missing)}")
     record = {"staging": staged.name, "files": list(names), "remove": [n for n in remove if n not in names]}
     with naming_full_disk(folder, f"the earlier files in {folder} are kept"):
         for name in names:  # the files' content reaches the disk before the record that makes them the set
-            with open(staged / name, "rb+") as f:
-                os.fsync(f.fileno())
+            if (staged / name).is_file():
+                with open(staged / name, "rb+") as f:
+                    os.fsync(f.fileno())
         atomic_write_text(folder / SWITCH_NAME, json.dumps(record, indent=2) + "\n")
     _fsync_folder(folder)
     try:
@@ -343,7 +351,9 @@ def _carry_out(folder: Path, record: Mapping[str, Any]) -> None:
     """Do the renames and deletions of a switch record (again: each step is skipped once done)."""
     staged = folder / record["staging"]
     for name in record["files"]:
-        if (staged / name).is_file():
+        if (staged / name).exists():
+            if (staged / name).is_dir() or (folder / name).is_dir():  # a folder of the set replaces what is there
+                _remove(folder / name)
             os.replace(staged / name, folder / name)
     for name in record["remove"]:
         _remove(folder / name)
@@ -383,7 +393,7 @@ def _switch_record(path: Path) -> dict[str, Any]:
     ok = (
         isinstance(record, dict)
         and isinstance(record.get("staging"), str)
-        and record["staging"].startswith(STAGING_PREFIX)
+        and record["staging"].startswith((STAGING_PREFIX, NEXT_PREFIX))
         and "/" not in record["staging"]
         and all(isinstance(record.get(k), list) for k in ("files", "remove"))
         and all(
@@ -395,6 +405,25 @@ def _switch_record(path: Path) -> dict[str, Any]:
     if not ok:
         raise ValueError(f"{path}: not a switch record written by chainedform; delete it")
     return record
+
+
+def current(path: str | Path) -> Path:
+    """Where a reader finds the file ``path`` now, without writing anything.
+
+    Between a switch's commit and its last rename (or after a kill there, until the next command
+    on the folder settles it), a file of the set may still be in the staging folder: a reader
+    that takes each file of the set from here sees the new set whole, never a mix of two.
+    """
+    path = Path(path)
+    record_path = path.parent / SWITCH_NAME
+    if not record_path.is_file():
+        return path
+    try:
+        record = _switch_record(record_path)
+    except (OSError, ValueError):
+        return path
+    staged = path.parent / record["staging"] / path.name
+    return staged if path.name in record["files"] and staged.exists() else path
 
 
 def is_leftover(name: str) -> bool:

@@ -116,8 +116,10 @@ def agent_metadata(path: Path) -> dict[str, Any]:
     are read instead (see :func:`~chainedform.agents.rl.rl_zoo.load_zoo_run`), and ``vecnormalize``
     names its observation statistics, if any.
     """
+    from chainedform._io import current
+
     meta_path = path.with_suffix(".json")
-    if not meta_path.is_file():
+    if not current(meta_path).is_file():
         from chainedform.agents.rl.rl_zoo import load_zoo_run
 
         zoo = load_zoo_run(path)
@@ -132,7 +134,7 @@ def agent_metadata(path: Path) -> dict[str, Any]:
             "which env, scenario and observation layout the model was trained for), and it is not in an "
             "rl-baselines3-zoo run folder (whose <env>/args.yml and config.yml would say it)"
         )
-    return check_metadata(read_json(meta_path, f"model {path}: metadata"), meta_path)
+    return check_metadata(read_json(current(meta_path), f"model {path}: metadata", max_bytes=16 << 20), meta_path)
 
 
 def check_metadata(meta: Any, meta_path: Path, allow_unhashed: bool | None = None) -> dict[str, Any]:
@@ -200,7 +202,7 @@ def load_agent(
             model file (``model_sha256``), or it was trained for another env, kind or observation
             layout; the message says which and why.
     """
-    from chainedform._io import file_sha256
+    from chainedform._io import current, file_sha256
     from chainedform.agents.rl.algos import ALGOS, load_model
     from chainedform.systems import check_env_id
 
@@ -246,7 +248,8 @@ def load_agent(
             f"{meta['kind']} agent of this version sees {expected} entries (see residual.observation_layout)"
         )
     sha = meta.get("model_sha256")
-    if sha is not None and sha != file_sha256(path):
+    source = current(path)  # the set a switch in progress (or killed) committed, if any: its two files together
+    if sha is not None and sha != file_sha256(source):
         raise ValueError(
             f"model {path} does not match its metadata {path.with_suffix('.json')} (sha256 differs): the two "
             "come from different runs or an interrupted write; train again, or restore the pair"
@@ -255,7 +258,7 @@ def load_agent(
     if algo is None:
         raise ValueError(f"model {path}: unknown algo {meta['algo']!r} in its metadata")
     try:
-        model = load_model(path, algo, device="cpu")
+        model = load_model(source, algo, device="cpu")
     except ValueError as e:
         if str(e).startswith(f"model file {path}"):  # refused before SB3 read it: the reason is the message
             raise

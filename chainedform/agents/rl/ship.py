@@ -9,14 +9,14 @@ other training seeds), so that ``chainedform compare`` draws the bands without t
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
-import shutil
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from chainedform._io import atomic_path, atomic_write_text, file_sha256
+from chainedform._io import OutputLock, publish
 from chainedform._validation import read_json
 from chainedform.agents.rl.models import pretrained_folder
 
@@ -72,7 +72,8 @@ def ship_agent(runs: Sequence[str | Path], name: str, out: str | Path | None = N
     if not model.is_file():
         raise ValueError(f"{model} does not exist (train writes it)")
     meta = _read_json(first / "best_model.json")
-    if meta.get("model_sha256") != file_sha256(model):
+    blob = model.read_bytes()
+    if meta.get("model_sha256") != hashlib.sha256(blob).hexdigest():
         raise ValueError(f"{model}: its sha256 is not the one {first / 'best_model.json'} records (model_sha256)")
     final = first / "model.json"
     if final.is_file():  # the wall time and the steps done are known once the run has finished
@@ -82,12 +83,10 @@ def ship_agent(runs: Sequence[str | Path], name: str, out: str | Path | None = N
     meta["name"] = name
     dest = Path(out) if out is not None else pretrained_folder()
     target = dest / f"{name}.zip"
-    if (target.exists() or target.with_suffix(".json").exists()) and not force:
-        raise ValueError(f"{target} exists: pass --force to replace it")
-    dest.mkdir(parents=True, exist_ok=True)
-    # the model first, the metadata last: the metadata's hash names the model it goes with, so a reader
-    # that finds a model and metadata from two ships refuses them rather than loading the wrong one
-    with atomic_path(target) as tmp:
-        shutil.copyfile(model, tmp)
-    atomic_write_text(target.with_suffix(".json"), json.dumps(meta, indent=2) + "\n")
+    text = json.dumps(meta, indent=2, allow_nan=False) + "\n"
+    with OutputLock(dest):  # two ships into one folder: the second is refused, not interleaved with the first
+        if (target.exists() or target.with_suffix(".json").exists()) and not force:
+            raise ValueError(f"{target} exists: pass --force to replace it")
+        # the model and its metadata switch as one set: a kill leaves the earlier pair or the new one
+        publish(dest, {target.name: blob, target.with_suffix(".json").name: text.encode()})
     return meta

@@ -31,6 +31,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from chainedform._io import NEXT_PREFIX
 from chainedform._validation import read_json
 from chainedform.agents.residual.bases import get_base
 from chainedform.agents.residual.core import observation_layout
@@ -133,8 +134,11 @@ def best_is_start(out: str | Path) -> bool:
 RUN_FILES = ("model.zip", "model.json", "best_model.zip", "best_model.json", "evaluations.npz", "checkpoint", "tb")
 """What a run writes into its folder; ``--force`` replaces all of them (it replaces, it does not merge)."""
 
+NEXT_RUN = f"{NEXT_PREFIX}run"
+"""Where a ``--force`` run over an earlier one is written, until it ends and switches with it as one set."""
+
 PREVIOUS_RUN = ".previous-run"
-"""Where ``--force`` keeps the earlier run's files until the new run is written (see :func:`_prepare_folder`)."""
+"""Where an earlier version's ``--force`` kept the run it replaced (put back or removed by :func:`_settle_previous`)."""
 
 IDENTITY_KEYS = ("env", "scenario", "algo", "seed", "kind", "base")
 """What a resumed run must share with the run it continues."""
@@ -151,42 +155,58 @@ def _identity(run: RunConfig) -> dict[str, Any]:
     }
 
 
-def _prepare_folder(run: RunConfig) -> None:
-    """Check that ``run.out`` may be written (or resumed from); with ``force``, move the earlier run aside.
+def _prepare_folder(run: RunConfig) -> Path:
+    """Check that ``run.out`` may be written (or resumed from); the folder the run writes into.
 
-    Called with the folder's lock held, so nothing appears between the check and the writes.
-    ``--force`` moves the earlier run's files into ``.previous-run/`` (renames: no space needed);
-    they are deleted once the new run is written, and put back if it ends (fails, is interrupted,
-    is killed) before its first checkpoint: a full disk or a kill never leaves neither run.
+    Called with the folder's lock held, so nothing appears between the check and the writes. A
+    run over an earlier one (``--force``) is written into ``out/.next-run/``: the earlier run stays
+    where readers look, whole, until the new one has ended; then the two switch as one set
+    (:func:`chainedform._io.switch`). A ``--force`` run that ends before its first checkpoint is
+    removed; one that has a checkpoint is what ``--resume`` continues (in ``.next-run/``).
     """
     from chainedform._io import LOCK_NAME, settle
 
-    out, ckpt = run.out, run.checkpoint
-    settle(ckpt)  # a checkpoint switch a kill interrupted is finished, its leftovers removed
+    out, following = run.out, run.out / NEXT_RUN
     _settle_previous(run)
     if run.resume:
-        if not (ckpt / "model.zip").is_file():
-            raise ValueError(f"argument --resume: nothing to resume in {out}: {ckpt / 'model.zip'} does not exist")
-        _check_resume(run)
-    elif any(p.name not in (LOCK_NAME, PREVIOUS_RUN) for p in out.iterdir()):
-        if not run.force:
+        work = following if (following / "checkpoint" / "state.json").is_file() else out
+        settle(work / "checkpoint")  # a checkpoint switch a kill interrupted is finished, its leftovers removed
+        if not (work / "checkpoint" / "model.zip").is_file():
             raise ValueError(
-                f"argument --out: {out} already holds files: pass --force to overwrite, --resume to continue, "
-                "or another --out"
+                f"argument --resume: nothing to resume in {out}: {out / 'checkpoint' / 'model.zip'} does not exist"
             )
-        aside = out / PREVIOUS_RUN
-        _remove(aside)  # an older run, replaced by the one in out (which has a checkpoint)
-        aside.mkdir()
-        for name in RUN_FILES:
-            if (out / name).exists():
-                os.replace(out / name, aside / name)
+        run.out = work
+        try:
+            _check_resume(run)
+        finally:
+            run.out = out
+        return work
+    if not any(p.name != LOCK_NAME for p in out.iterdir()):
+        return out
+    if not run.force:
+        raise ValueError(
+            f"argument --out: {out} already holds files: pass --force to overwrite, --resume to continue, "
+            "or another --out"
+        )
+    _remove(following)  # an earlier --force run that did not end: --force starts again
+    following.mkdir()
+    return following
+
+
+def _finish_following(out: Path, following: Path) -> None:
+    """Switch the run written in ``following`` with the earlier run in ``out``, as one set."""
+    from chainedform._io import switch
+
+    switch(out, following, [n for n in RUN_FILES if (following / n).exists()], remove=RUN_FILES)
 
 
 def _settle_previous(run: RunConfig) -> None:
-    """Put back the run that ``--force`` moved aside, if its replacement reached no checkpoint."""
+    """Put back the run an earlier version's ``--force`` moved aside, if its replacement reached no checkpoint."""
     aside = run.out / PREVIOUS_RUN
-    if not aside.is_dir() or (run.checkpoint / "state.json").is_file():
+    if not aside.is_dir():
         return
+    if (run.checkpoint / "state.json").is_file():
+        return  # the replacement is the run to continue; the earlier one goes when it ends
     for name in RUN_FILES:
         _remove(run.out / name)
     for p in aside.iterdir():
@@ -444,17 +464,24 @@ def train(
     )
     if run.out.exists() and not run.out.is_dir():
         raise ValueError(f"argument --out: {run.out} exists and is not a folder")
-    with OutputLock(run.out):  # a second run on the same folder is refused, not mixed with this one
-        _prepare_folder(run)
+    out = run.out
+    with OutputLock(out):  # a second run on the same folder is refused, not mixed with this one
+        work = _prepare_folder(run)
+        run.out = work  # the run's files go there; the earlier run, if any, stays in out until this one ends
         try:
             meta = _train(run)
         except BaseException as e:
-            kept = _kept(run)  # before the earlier run is put back: it names what this run reached
-            _settle_previous(run)
+            kept = _kept(run, out)
+            if work != out and not (run.checkpoint / "state.json").is_file():
+                _remove(work)  # nothing of this run to continue: the earlier run stays as it was
             if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT):
-                raise DiskFullError(e.filename or run.out, kept) from e
+                raise DiskFullError(e.filename or out, kept) from e
             raise
-        _remove(run.out / PREVIOUS_RUN)  # the new run is written: the one it replaces goes
+        finally:
+            run.out = out
+        if work != out:
+            _finish_following(out, work)
+        _remove(out / PREVIOUS_RUN)
         return meta
 
 
@@ -510,21 +537,26 @@ def _train(run: RunConfig) -> dict[str, Any]:
 
 def _interrupted(run: RunConfig) -> str:
     """What an interrupted run kept, and the command that continues it."""
-    return _kept(run)
+    return _kept(run, run.out.parent if run.out.name == NEXT_RUN else run.out)
 
 
-def _kept(run: RunConfig) -> str:
-    """What a run that ends now keeps: its last complete checkpoint and the ``--resume`` command, or the earlier run."""
+def _kept(run: RunConfig, out: Path) -> str:
+    """What a run writing into ``run.out`` keeps if it ends now.
+
+    Its last checkpoint and the ``--resume`` command, or (none reached) the earlier run in ``out``.
+    """
     from chainedform.agents.rl.sb3 import load_checkpoint_state
 
+    earlier = run.out != out
     try:
         done = load_checkpoint_state(run.checkpoint)["num_timesteps"]
     except ValueError:
-        if (run.out / PREVIOUS_RUN).is_dir():
-            return f"no checkpoint was reached; the earlier run in {run.out} is kept"
-        return f"no checkpoint was reached; {run.out} holds no model of this run"
+        if earlier:
+            return f"no checkpoint was reached; the earlier run in {out} is kept, unchanged"
+        return f"no checkpoint was reached; {out} holds no model of this run"
     words = [w for w in shlex.split(run.command) if w not in ("--force", "--resume")]
-    return f"kept the checkpoint at step {done} in {run.checkpoint}; continue with: {shlex.join(words)} --resume"
+    stays = f"; the earlier run in {out} stays until this one ends" if earlier else ""
+    return f"kept the checkpoint at step {done} in {run.checkpoint}{stays}; continue with: {shlex.join(words)} --resume"
 
 
 def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
