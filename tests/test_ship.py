@@ -114,7 +114,7 @@ def test_ship_force_switches_the_model_and_its_metadata_as_one_pair(tmp_path, mo
         if pid == 0:
             seen = []
 
-            def replace(src, dst, **kwargs):
+            def replace(src, dst, seen=seen, k=k, **kwargs):
                 seen.append(src)
                 if len(seen) == k:
                     if how == "kill":
