@@ -13,7 +13,6 @@ Nothing here is timed: a subprocess says when it holds its folder, and the test 
 import errno
 import json
 import os
-import pickle
 import random
 import shutil
 import signal
@@ -309,12 +308,8 @@ def _checkpoint(folder, step):
 
 
 def _checkpoint_view(folder, names):
-    """A checkpoint's files, its pickled training state by content (torch pickles storage addresses)."""
-    files = _set(folder, names)
-    if "training_state.pkl" in files:
-        blob = pickle.loads(files["training_state.pkl"])
-        files["training_state.pkl"] = repr([blob["numpy"][1].tolist(), blob["torch"].tolist(), blob["random"]])
-    return files
+    """A checkpoint's files (its random states are JSON: compared as bytes)."""
+    return _set(folder, names)
 
 
 def _whole_checkpoint(folder):
@@ -558,3 +553,83 @@ def test_vector_reset_refuses_a_seed_that_is_not_an_integer(seed):
     with pytest.raises(ValueError, match=r"^seed must be None, an integer >= 0 or a list of 2 such"):
         vec.reset(seed=seed)
     vec.reset(seed=[1, None])  # still allowed
+
+
+# --------------------------------------------------------------------------- train --force, killed at random instants
+
+
+@pytest.mark.training
+def test_train_force_killed_at_random_instants_keeps_a_run_a_reader_loads(tmp_path):
+    """A real ``train --force`` over an earlier run, SIGKILLed at random instants, then the same command again.
+
+    After each kill, before any command settles the folder, a reader loads the run's models: the
+    earlier run's (seed 1) or the new one's (seed 0), whole; the same command then ends with the new run.
+    """
+    import time
+
+    from chainedform.agents.rl.models import load_agent
+
+    config = tmp_path / "small.yaml"
+    config.write_text(
+        "ppo:\n  policy_kwargs: {net_arch: [16]}\n  n_steps: 16\n  batch_size: 16\n  n_epochs: 1\n  n_envs: 1\n"
+        "  eval_freq: 32\n  n_eval_episodes: 1\n  checkpoint_freq: 32\n"
+    )
+    earlier, out = tmp_path / "earlier", tmp_path / "run"
+    common = ["--env", "Manipulator-v0", "--scenario", "nominal", "--algo", "ppo", "--timesteps", "96"]
+    assert main(["train", *common, "--config", str(config), "--seed", "1", "--out", str(earlier)]) == 0
+    argv = [sys.executable, "-m", "chainedform", "train", *common, "--config", str(config), "--seed", "0"]
+    argv += ["--out", str(out), "--force"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+    def seeds():
+        return {name: load_agent(out / name)[1]["seed"] for name in ("model.zip", "best_model.zip")}
+
+    shutil.copytree(earlier, out)
+    start = time.monotonic()
+    subprocess.run(argv, env=env, check=True, capture_output=True)
+    whole = time.monotonic() - start
+    assert seeds() == {"model.zip": 0, "best_model.zip": 0}
+    rng = random.Random(34)
+    for _ in range(3):
+        shutil.rmtree(out)
+        shutil.copytree(earlier, out)
+        proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(rng.uniform(0.3, 1.0) * whole)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        assert set(seeds().values()) in ({1}, {0}), "a reader finds the earlier run or the new one, whole"
+        done = subprocess.run(argv, env=env, capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        assert seeds() == {"model.zip": 0, "best_model.zip": 0}
+        assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []
+
+
+def test_train_force_interrupted_after_a_checkpoint_keeps_the_earlier_run_readable(tmp_path, monkeypatch):
+    """``--force`` ended after a checkpoint: the earlier run stays where readers look; --resume goes on with the new."""
+    out = tmp_path / "run"
+    out.mkdir()
+    for name in ("model.zip", "model.json", "best_model.zip", "best_model.json", "evaluations.npz"):
+        (out / name).write_text(f"earlier {name}")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def killed(run):
+        assert run.out == out / training.NEXT_RUN
+        (run.out / "best_model.zip").write_text("new")
+        _checkpoint(run.checkpoint, 32)
+        raise KeyboardInterrupt(training._interrupted(run))
+
+    monkeypatch.setattr(training, "_train", killed)
+    with pytest.raises(KeyboardInterrupt, match=f"the earlier run in {out} stays until this one ends.*--resume"):
+        training.train("Manipulator-v0", "nominal", "ppo", out, timesteps=64, force=True, progress_bar=False)
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.name != training.NEXT_RUN} == before
+
+    def finished(run):
+        assert run.out == out / training.NEXT_RUN  # the forced run, continued
+        (run.out / "model.zip").write_text("new model")
+        return {}
+
+    monkeypatch.setattr(training, "_train", finished)
+    monkeypatch.setattr(training, "_check_resume", lambda run: None)
+    training.train("Manipulator-v0", "nominal", "ppo", out, timesteps=64, resume=True, progress_bar=False)
+    assert (out / "model.zip").read_text() == "new model" and (out / "best_model.zip").read_text() == "new"
+    assert not (out / "evaluations.npz").exists() and not (out / training.NEXT_RUN).exists()  # replaced, not merged
