@@ -369,6 +369,17 @@ def test_table_plot_and_best_config_of_a_record(tmp_path):
     assert config["gamma"] == load_config("Manipulator-v0", "ppo")["gamma"]  # the rest: the shipped config
 
 
+def test_the_report_survives_trials_that_died_before_tune_recorded_their_config(tmp_path):
+    """Every trial's Ray worker ended from outside: no env, scenario, algo or seed; the tables are still written."""
+    spec = sweep.parse_spec(_spec(seeds=[0, 1]), "t", ROOT)
+    dead = {"env": None, "scenario": None, "algo": None, "base": None, "seed": None, "hyperparameters": {}}
+    trials = [{**dead, "trial_id": i, "status": "failed", "errors": None, "error": "worker died"} for i in "ab"]
+    record = _record(sweep.aggregate(trials, {}, n_resamples=50), trials, spec)
+    table = sweep.markdown_table(record)
+    assert "| a | – |" in table and "worker died" in table
+    assert sweep.plot_sweep(record, tmp_path / "sweep.png").read_bytes()[:4] == b"\x89PNG"
+
+
 # --------------------------------------------------------------------------- the command's refusals (no Ray)
 
 

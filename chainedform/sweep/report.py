@@ -63,7 +63,7 @@ def markdown_table(record: Mapping[str, Any]) -> str:
         n_beating = c.get("seeds_beating_reference")
         beating = "–" if n_beating is None else f"{n_beating} of {len(c['seeds'])}"
         lines.append(
-            f"| {c['env'].split('/')[-1]} | {c['scenario']} | {c['algo']} | {c['base']} "
+            f"| {_env(c['env'])} | {c['scenario']} | {c['algo']} | {c['base']} "
             f"| {_hp_text(c['hyperparameters'], varied)} | {', '.join(map(str, c['seeds'])) or '–'} "
             f"| {_fmt(c['median'])} | {_ci(c['ci95_median'])} | {_fmt(c['iqm'])} | {per_seed} "
             f"| `{c['reference']}` | {_fmt(c['reference_median'])} | {ratio} | {beating} | {c['failed']} |"
@@ -78,10 +78,15 @@ def markdown_table(record: Mapping[str, Any]) -> str:
         median = _fmt((t.get("held_out") or {}).get("median"))
         error = (t.get("error") or "").replace("|", "\\|").replace("\n", " ")[:200]
         lines.append(
-            f"| {t['trial_id']} | {t['env'].split('/')[-1]} | {t['scenario']} | {t['algo']} | {t['base']} "
+            f"| {t['trial_id']} | {_env(t['env'])} | {t['scenario']} | {t['algo']} | {t['base']} "
             f"| {t['seed']} | {t['status']} | {wall} | {median} | {error} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _env(env_id: str | None) -> str:
+    """An env id without its namespace; "–" for a trial that died before Tune recorded its config."""
+    return "–" if not env_id else str(env_id).split("/")[-1]
 
 
 def plot_sweep(record: Mapping[str, Any], path: str | Path) -> Path:
@@ -125,7 +130,7 @@ def plot_sweep(record: Mapping[str, Any], path: str | Path) -> Path:
             ax.plot(c["reference_median"], y, "x", color="k", ms=8, label="reference policy" if i == 0 else None)
         hp = _hp_text(c["hyperparameters"], varied)
         labels.append(
-            f"{c['env'].split('/')[-1]} {c['scenario']}\n{c['algo']} on {c['base']}" + ("" if hp == "–" else f"\n{hp}")
+            f"{_env(c['env'])} {c['scenario']}\n{c['algo']} on {c['base']}" + ("" if hp == "–" else f"\n{hp}")
         )
     ax.set_yticks(range(len(cells)))
     ax.set_yticklabels(labels[::-1], fontsize=7)

@@ -70,7 +70,10 @@ from chainedform.sweep.spec import (
 __all__ = ["SWEEP_FILES", "check_ray", "resume_sweep", "run_sweep"]
 
 SWEEP_FILES = ("spec.json", "tuner.json", "tune", "runs", "sweep.json", "sweep.md", "sweep.png", "best.yaml")
-"""What a sweep writes into its folder; ``force`` removes these first."""
+"""What a sweep writes into its folder; ``force`` replaces them (see :func:`_clear`)."""
+
+WORK_FILES = ("spec.json", "tuner.json", "tune")
+"""The running state of a sweep: ``force`` removes the earlier sweep's first, before Ray starts."""
 
 TABLE_FILES = ("sweep.json", "sweep.md", "sweep.png", "best.yaml")
 """The tables a sweep ends with, written as one set."""
@@ -502,7 +505,13 @@ def _prepare_out(out: Path, force: bool) -> None:
 
 
 def _clear(out: Path) -> None:
-    for name in SWEEP_FILES:
+    """Remove the earlier sweep's running state; its tables and runs stay, readable, until this sweep's replace them.
+
+    The runs are named by their trial ids, which differ from one sweep to the next, so the new
+    runs never overwrite the earlier ones; :func:`_drop_other_runs` removes those once the new
+    tables are written.
+    """
+    for name in WORK_FILES:
         p = out / name
         if p.is_dir():
             shutil.rmtree(p)
@@ -713,9 +722,11 @@ def _finish(results: Any, spec: SweepSpec, out: Path, wall_time_s: float) -> dic
     done = len([t for t in trials if t["status"] != "unfinished"])
     total = max(len(trials), spec.n_trials)  # Tune makes the trials as it goes: some may not exist yet
     if done < total:
+        earlier = (out / "sweep.json").is_file()
+        tables = f"; the earlier sweep's tables in {out} are kept until this one ends" if earlier else ""
         raise KeyboardInterrupt(
             f"sweep interrupted with {done} of {total} trials finished; Ray Tune kept "
-            f"its state in {out / EXPERIMENT}; continue with: chainedform sweep --resume {out}"
+            f"its state in {out / EXPERIMENT}{tables}; continue with: chainedform sweep --resume {out}"
         )
     needed = {(t["env"], t["scenario"], reference_policy(t["base"])) for t in trials if t["status"] == "completed"}
     base_errors: dict[tuple[str, str, str], list[float]] = {}
@@ -751,5 +762,17 @@ def _finish(results: Any, spec: SweepSpec, out: Path, wall_time_s: float) -> dic
                 tables["best.yaml"] = best[0].encode()
                 record["best"] = {"trial_id": best[1]["trial_id"], "config": str(out / "best.yaml")}
         publish(out, tables, stale=TABLE_FILES)
+    _drop_other_runs(out, trials)
     record["files"] = [str(out / name) for name in tables]
     return record
+
+
+def _drop_other_runs(out: Path, trials: Sequence[Mapping[str, Any]]) -> None:
+    """Remove the run folders of an earlier sweep (``--force``): those whose trial id is none of ``trials``'."""
+    runs = out / "runs"
+    ids = {f"_{t['trial_id']}" for t in trials if t.get("trial_id") not in (None, "?")}
+    if not runs.is_dir() or not ids:
+        return
+    for p in runs.iterdir():
+        if not any(p.name.endswith(i) for i in ids):
+            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
