@@ -149,6 +149,11 @@ def unique_key_loader(base: Any = None) -> Any:
     import yaml
 
     class UniqueKeyLoader(base or yaml.SafeLoader):  # type: ignore[misc]
+        def fetch_flow_collection_start(self, token_class: Any) -> None:
+            if self.flow_level >= MAX_DEPTH:  # before the scanner's work grows with the square of the depth
+                raise yaml.scanner.ScannerError(None, None, f"it nests deeper than {MAX_DEPTH}", self.get_mark())
+            super().fetch_flow_collection_start(token_class)
+
         def get_single_node(self) -> Any:
             node = super().get_single_node()
             if node is not None:

@@ -223,6 +223,26 @@ CONFIGS = {
 }
 
 
+ALIAS_BOMB = "a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"{c}: &{c} [{', '.join(['*' + p] * 10)}]\n" for p, c in zip("abcdefgh", "bcdefghi")
+)
+"""Nine lines of YAML whose aliases expand to 10⁹ entries."""
+
+DEEP_YAML = "ppo:\n  n_steps: " + "[" * 5000 + "]" * 5000 + "\n"
+DEEP_JSON = "[" * 100_000 + "]" * 100_000
+
+CONFIGS.update(
+    {
+        "alias-bomb": (ALIAS_BOMB + "ppo:\n  n_steps: 64\n", ["aliases expand to more than 100000 nodes"]),
+        "alias-bomb-in-a-key": (ALIAS_BOMB + "ppo:\n  policy_kwargs: {net_arch: *i}\n", ["aliases expand"]),
+        "deep-nesting": (DEEP_YAML, ["not valid YAML", "deeper than 64"]),
+        "n-eval-episodes-huge": ("ppo:\n  n_eval_episodes: 1000000000\n", ["n_eval_episodes must be an integer"]),
+        "normalize-episodes-huge": ("ppo:\n  normalize_episodes: 1000000000\n", ["normalize_episodes must be"]),
+        "n-epochs-huge": ("ppo:\n  n_epochs: 1000000000\n", ["n_epochs must be an integer >= 1 and <= 1000"]),
+    }
+)
+
+
 @pytest.mark.parametrize("case", CONFIGS)
 def test_corrupt_training_config(tmp_path, capsys, case):
     text, needles = CONFIGS[case]
@@ -232,6 +252,49 @@ def test_corrupt_training_config(tmp_path, capsys, case):
     args = ["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", "ppo", "--config", config]
     _refused(capsys, [*args, "--out", out], *needles)
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "algo, text, needle",
+    [
+        ("sac", "gradient_steps: 1000000000", "gradient_steps must be an integer >= -1 and <= 1000"),
+        ("ars", "candidate_episodes: 1000000000", "candidate_episodes must be an integer >= 1 and <= 100"),
+        ("ars", "n_delta: 100000000", "n_delta must be an integer >= 1 and <= 1024"),
+    ],
+)
+def test_values_that_multiply_work_are_bounded(tmp_path, capsys, algo, text, needle):
+    config = tmp_path / "c.yaml"
+    config.write_text(f"{algo}:\n  {text}\n")
+    args = ["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", algo, "--config", config]
+    _refused(capsys, [*args, "--out", tmp_path / "run"], needle)
+
+
+def test_timesteps_on_the_command_line_is_bounded_as_in_a_config(tmp_path, capsys):
+    args = ["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", "ppo", "--timesteps", 10**12]
+    _refused(capsys, [*args, "--out", tmp_path / "run"], "timesteps must be an integer in [1, 1000000000]")
+
+
+def test_each_loader_refuses_an_alias_bomb_and_deep_nesting_within_a_second(tmp_path):
+    """The one YAML loader and the one JSON reader: an alias bomb, 5,000-deep YAML, 100,000-deep JSON, a huge file."""
+    import time
+
+    from chainedform._validation import load_yaml, read_json
+
+    cases = [
+        (load_yaml, "bomb.yaml", ALIAS_BOMB, "aliases expand to more than"),
+        (load_yaml, "deep.yaml", DEEP_YAML, "deeper than 64"),
+        (read_json, "deep.json", DEEP_JSON, "deeper than 64"),
+        (read_json, "deep-object.json", '{"a": ' * 70 + "1" + "}" * 70, "deeper than 64"),
+        (read_json, "big.json", " " * (65 << 20), "larger than 67108864 bytes"),
+    ]
+    for loader, name, text, needle in cases:
+        path = tmp_path / name
+        path.write_text(text)
+        start = time.monotonic()
+        with pytest.raises(ValueError) as e:
+            loader(path, "file")
+        assert time.monotonic() - start < 1.0, name
+        assert needle in str(e.value) and str(path) in str(e.value) and "\n" not in str(e.value), str(e.value)
 
 
 def test_sac_buffer_size_is_bounded(tmp_path, capsys):
@@ -248,6 +311,8 @@ SWEEPS = {
         ["evaluation.episodes must be an integer in [10, 100000]"],
     ),
     "bad-utf8": (b"env: \xff\n", ["not UTF-8 text"]),
+    "alias-bomb": (ALIAS_BOMB + "env: Manipulator-v0\n", ["aliases expand to more than 100000 nodes"]),
+    "deep-nesting": ("env: " + "[" * 5000 + "]" * 5000 + "\n", ["deeper than 64"]),
 }
 
 

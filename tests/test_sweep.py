@@ -157,7 +157,24 @@ def test_the_spec_round_trips_through_its_json():
         ({"evaluation": {"episodes": 10**12}}, ["evaluation.episodes must be an integer in [10, 100000]"]),
         ({"evaluation": {"seed": 5000}}, ["evaluation.seed must be an integer >= 10000"]),
         ({"evaluation": {"episode": 20}}, ["unknown key(s) evaluation.['episode']"]),
-        ({"max_failures": -1}, ["max_failures must be an integer >= 0"]),
+        ({"max_failures": -1}, ["max_failures must be an integer in [0, 100]"]),
+        ({"max_failures": 10**12}, ["max_failures must be an integer in [0, 100], got 1000000000000"]),
+        (
+            {
+                "seeds": list(range(100)),
+                "hyperparameters": {**TINY, "gamma": {"grid": [i / 1000 for i in range(1000)]}},
+            },
+            ["100000 trials (the grid), more than a sweep may run (10000)"],
+        ),
+        (
+            {
+                "search": "optuna",
+                "seeds": 1,
+                "num_samples": 10**9,
+                "hyperparameters": {**TINY, "gamma": {"uniform": [0.9, 1]}},
+            },
+            ["1000000000 trials (num_samples), more than a sweep may run (10000)"],
+        ),
         ({"config": "missing.yaml"}, ["config file", "does not exist"]),
     ],
 )

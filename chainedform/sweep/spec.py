@@ -298,6 +298,13 @@ def _corners(hp: Mapping[str, Any]) -> list[dict[str, Any]]:
     return [dict(zip(keys, combo)) for combo in itertools.product(*choices)]
 
 
+MAX_TRIALS = 10_000
+"""The most trials of one sweep (its grid's corners, or its Optuna samples): checked before anything is built."""
+
+MAX_FAILURES = 100
+"""The most retries of one failed trial (``max_failures``)."""
+
+
 def parse_spec(data: Mapping[str, Any], source: str, root: Path) -> SweepSpec:
     """Validate the mapping ``data`` of a sweep file (``root``: where a relative ``config`` is looked up).
 
@@ -316,12 +323,24 @@ def parse_spec(data: Mapping[str, Any], source: str, root: Path) -> SweepSpec:
     config = _config_path(source, data.get("config"), root)
     episodes, eval_seed = _evaluation(source, data.get("evaluation") or {})
     num_samples = _num_samples(source, data.get("num_samples"), search)
+    n_trials = num_samples
+    if search == "grid":  # counted, not listed: a grid of 10⁶ corners is refused at once
+        n_trials = len(envs) * len(scenarios) * len(algos) * len(bases) * len(seeds)
+        for v in hp.values():
+            n_trials *= len(v["grid"]) if axis_kind(v) == "grid" else 1
+    if n_trials > MAX_TRIALS:
+        raise ValueError(
+            f"sweep {source}: {n_trials} trials ({'num_samples' if search == 'optuna' else 'the grid'}), "
+            f"more than a sweep may run ({MAX_TRIALS})"
+        )
     if search == "optuna":
         _check_optuna(source, hp, {"env": envs, "scenario": scenarios, "algo": algos, "base": bases, "seeds": seeds})
     max_failures = data.get("max_failures", 1)
     max_failures = 1 if max_failures is None else max_failures
-    if not (is_integer(max_failures) and max_failures >= 0):
-        raise ValueError(f"sweep {source}: max_failures must be an integer >= 0, got {plain(max_failures)}")
+    if not (is_integer(max_failures) and 0 <= max_failures <= MAX_FAILURES):
+        raise ValueError(
+            f"sweep {source}: max_failures must be an integer in [0, {MAX_FAILURES}], got {plain(max_failures)}"
+        )
     spec = SweepSpec(
         envs=tuple(envs),
         scenarios=tuple(scenarios),

@@ -229,6 +229,13 @@ replay buffer (``buffer_size``), a minibatch (``batch_size``). 4,194,304 transit
 observation (the residual's on the arm, under 100 floats) stay under 4 GiB."""
 MAX_WIDTH, MAX_LAYERS = 4096, 16
 """The widest hidden layer and the most hidden layers of ``policy_kwargs.net_arch``."""
+MAX_EPISODES = 1000
+"""The most episodes of one validation (``n_eval_episodes``) or of the normalisation (``normalize_episodes``)."""
+MAX_REPEATS = 1000
+"""The most passes over one rollout (``n_epochs``) or gradient steps after one collection (``gradient_steps``)."""
+MAX_DELTAS, MAX_CANDIDATE_EPISODES = 1024, 100
+"""ARS: the most perturbations per update (``n_delta``: each a copy of the policy's parameters, evaluated
+twice) and the most episodes per candidate (``candidate_episodes``)."""
 
 _POS_INT, _NONNEG_INT = Param("int", 1), Param("int", 0)
 _TRANSITIONS = Param("int", 1, MAX_TRANSITIONS)
@@ -244,12 +251,12 @@ COMMON_SCHEMA: dict[str, Param] = {
     "residual_base": Param("choice", choices=tuple(BASES)),
     "residual_history": Param("int", 0, HISTORY_LIMIT),
     "eval_freq": _POS_INT,
-    "n_eval_episodes": _POS_INT,
+    "n_eval_episodes": Param("int", 1, MAX_EPISODES),
     "checkpoint_freq": _POS_INT,
     "log_std_init": Param("float", -20, 2, optional=True),
     "n_envs": Param("int", 1, MAX_ENVS),
     "normalize": Param("bool"),
-    "normalize_episodes": _POS_INT,
+    "normalize_episodes": Param("int", 1, MAX_EPISODES),
     "policy": Param("choice", choices=("MlpPolicy",)),
     "policy_kwargs": Param("mapping"),
     "learning_rate": _LR,
@@ -264,7 +271,7 @@ _OFF_POLICY_SCHEMA: dict[str, Param] = {
     "batch_size": _TRANSITIONS,
     "tau": Param("float", 0, 1, low_open=True),
     "train_freq": Param("train_freq"),
-    "gradient_steps": Param("int", -1),
+    "gradient_steps": Param("int", -1, MAX_REPEATS),
     "actor_delay": _NONNEG_INT,
     "actor_learning_rate": Param("float", 0, 1, optional=True),
 }
@@ -293,7 +300,7 @@ SCHEMAS: dict[str, dict[str, Param]] = {
     "ppo": {
         **_ON_POLICY_SCHEMA,
         "batch_size": Param("int", 2, MAX_TRANSITIONS),
-        "n_epochs": _POS_INT,
+        "n_epochs": Param("int", 1, MAX_REPEATS),
         "clip_range": Param("float", 0, 1, low_open=True),
         "clip_range_vf": Param("float", 0, low_open=True, optional=True),
         "target_kl": Param("float", 0, low_open=True, optional=True),
@@ -301,10 +308,10 @@ SCHEMAS: dict[str, dict[str, Param]] = {
     "a2c": {**_ON_POLICY_SCHEMA, "n_steps": _TRANSITIONS, "rms_prop_eps": _POS},
     "ars": {
         "policy": Param("choice", choices=("LinearPolicy", "MlpPolicy")),
-        "n_delta": _POS_INT,
+        "n_delta": Param("int", 1, MAX_DELTAS),
         "n_top": Param("int", 1, optional=True),
         "delta_std": _POS,
-        "candidate_episodes": _POS_INT,
+        "candidate_episodes": Param("int", 1, MAX_CANDIDATE_EPISODES),
         "zero_policy": Param("bool"),
         "learning_rate": _POS,
     },

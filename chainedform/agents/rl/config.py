@@ -24,7 +24,7 @@ import gymnasium as gym
 from chainedform._validation import plain
 from chainedform.agents.residual.bases import resolve_base
 from chainedform.agents.residual.wrapper import ResidualWrapper
-from chainedform.agents.rl.algos import ALGOS, Algo, check_config, get_algo
+from chainedform.agents.rl.algos import ALGOS, MAX_TIMESTEPS, Algo, check_config, get_algo
 from chainedform.envs import get_scenario
 from chainedform.systems import CONFIG_FILES, check_env_id
 
@@ -251,8 +251,10 @@ class RunConfig:
         cfg.update(copy.deepcopy(overrides or {}))  # SB3 writes into policy_kwargs: never share the caller's
         _check_keys(entry.name, cfg)
         check_config(entry, cfg)
-        if timesteps is not None and not (isinstance(timesteps, int) and not isinstance(timesteps, bool)):
-            raise ValueError(f"timesteps must be an integer >= 1, got {timesteps}")
+        if timesteps is not None and not (
+            isinstance(timesteps, int) and not isinstance(timesteps, bool) and timesteps <= MAX_TIMESTEPS
+        ):
+            raise ValueError(f"timesteps must be an integer in [1, {MAX_TIMESTEPS}] (env steps), got {timesteps}")
         n_timesteps = int(timesteps if timesteps is not None else cfg.pop("n_timesteps", 100_000))
         cfg.pop("n_timesteps", None)
         if n_timesteps <= 0:
