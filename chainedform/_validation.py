@@ -73,6 +73,31 @@ def finite(name: str, value: Any) -> float:
     return v
 
 
+def physical_memory() -> int | None:
+    """The machine's physical memory [bytes], or None where the system does not say."""
+    import os
+
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def check_memory(name: str, count: int, bytes_each: int, share: float = 0.5) -> None:
+    """Refuse ``count`` items of about ``bytes_each`` bytes each if they would take more than ``share`` of the memory.
+
+    Raises:
+        ValueError: naming ``name``, the estimate and the machine's memory.
+    """
+    total = physical_memory()
+    need = int(count) * int(bytes_each)
+    if total is not None and need > share * total:
+        raise ValueError(
+            f"{name}={count} would need about {need / 2**30:.1f} GiB ({bytes_each} bytes each), more than "
+            f"{share:.0%} of this machine's {total / 2**30:.1f} GiB: at most {int(share * total) // bytes_each}"
+        )
+
+
 def steps_per_period(T: float, dt: float) -> int:
     """``T / dt`` as an integer, or a ValueError: a sampled plan needs whole samples per step."""
     n = round(T / dt)

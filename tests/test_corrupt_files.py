@@ -57,6 +57,12 @@ METADATA = {
     "algo-a-list": (lambda p: _edit(p, {"algo": ["ppo"]}), ["key 'algo' is [\"ppo\"]", "expected an algorithm name"]),
     "history-a-list": (lambda p: _edit(p, {"history": [1]}), ["key 'history' is [1]", "integer in [0, 1000]"]),
     "null": (lambda p: p.write_text("null"), ["must hold a JSON object, got null"]),
+    "curve-without-episodes": (
+        lambda p: _edit(p, {"learning_curves": [{"timesteps": [0], "results": [[]]}]}),
+        ["key 'learning_curves'"],
+    ),
+    "deeply-nested": (lambda p: p.write_text("[" * 100_000 + "]" * 100_000), ["nests lists or objects deeper"]),
+    "huge": (lambda p: p.write_text(" " * (17 << 20)), ["larger than 16777216 bytes"]),
     "a-number": (lambda p: p.write_text("5"), ["must hold a JSON object, got 5"]),
     "bad-utf8": (lambda p: p.write_bytes(b'{"env": "\xff\xfe"}'), ["not UTF-8 text"]),
     "truncated": (lambda p: p.write_text(p.read_text()[:40]), ["not valid JSON"]),
@@ -124,9 +130,20 @@ def test_a_truncated_model_file(agent, capsys):
 # --------------------------------------------------------------------------- a run's evaluation history
 
 
+def _npz(**arrays):
+    import io
+
+    import numpy as np
+
+    buffer = io.BytesIO()
+    np.savez(buffer, **{k: np.asarray(v, dtype=np.int64 if k == "timesteps" else float) for k, v in arrays.items()})
+    return buffer.getvalue()
+
+
 EVALUATIONS = {
     "garbage": (b"not an npz", "not an .npz file"),
     "truncated-zip": (b"PK\x03\x04" + b"\x00" * 20, "not an .npz file"),
+    "no-episodes": (_npz(timesteps=[0, 10], results=[[], []]), "'results' has shape (2, 0)"),
 }
 
 

@@ -28,7 +28,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from chainedform._validation import plain
+from chainedform._validation import check_memory, plain
 from chainedform.envs.chained_form import ChainedFormEnv
 from chainedform.envs.episodes import RESET_OPTIONS, EpisodeOptions, needs_draws, options_dict
 from chainedform.envs.manipulator import ManipulatorEnv
@@ -122,6 +122,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None, **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {plain(num_envs)}")
+        check_memory("num_envs", int(num_envs), 4096)  # 1.4 kB per sub-env measured, a step's temporaries on top
         if max_episode_steps is not None and (
             isinstance(max_episode_steps, bool)
             or not isinstance(max_episode_steps, (int, np.integer))

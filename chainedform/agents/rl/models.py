@@ -65,6 +65,7 @@ def _is_curve(v: Any) -> bool:
         isinstance(v, dict)
         and list_of(is_int(0))(v.get("timesteps"))
         and list_of(list_of(is_number()))(v.get("results"))
+        and all(v["results"])  # each evaluation of at least one episode
         and len(v["timesteps"]) == len(v["results"])
     )
 

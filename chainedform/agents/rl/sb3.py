@@ -567,13 +567,14 @@ def load_evaluations(path: str | Path, required: tuple[str, ...] = ("timesteps",
         if a is not None and (
             a.ndim != 2
             or a.shape[0] != n
+            or a.shape[1] == 0
             or not np.issubdtype(a.dtype, np.number)
             and a.dtype != bool
             or not np.all(np.isfinite(a.astype(float)))
         ):
             raise ValueError(
                 f"evaluation history {path}: {key!r} has shape {a.shape} and dtype {a.dtype}, "
-                f"expected ({n}, episodes) finite numbers, one row per evaluation"
+                f"expected ({n}, episodes) finite numbers, one row per evaluation of at least one episode"
             )
     return data
 

@@ -124,8 +124,10 @@ def best_is_start(out: str | Path) -> bool:
     Returns:
         False as well when the run has no evaluation at step 0 (a run of an older version).
     """
-    with np.load(Path(out) / "evaluations.npz") as z:
-        timesteps, results = z["timesteps"], z["results"]
+    from chainedform.agents.rl.sb3 import load_evaluations
+
+    z = load_evaluations(Path(out) / "evaluations.npz")
+    timesteps, results = z["timesteps"], z["results"]
     if len(timesteps) == 0:
         return False
     return int(timesteps[int(np.argmax(results.mean(axis=1)))]) == 0
