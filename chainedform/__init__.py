@@ -3,6 +3,11 @@
 With the Nakayama & Ito state-transition expert, Gymnasium environments and residual RL.
 """
 
+from chainedform import _signals
+
+if _signals.is_command():  # the chainedform command: a signal while it imports ends it with one line
+    _signals.install_early()
+
 from chainedform.controllers import (
     ChainedExpert,
     ManipulatorExpert,

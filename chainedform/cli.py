@@ -672,46 +672,52 @@ def build_parser(only: str | None = None) -> _Parser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``) and return the exit status."""
+    from chainedform._signals import Signals, is_command
+
+    keep = argv is None and is_command()  # the process is the command: its handlers stay to its end
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser(argv[0] if argv and argv[0] in _COMMANDS else None)
+    with Signals(keep=keep) as signals:  # the handlers first: building the parser imports the heavy modules
+        return signals.ended(_run(argv, signals))
+
+
+def _run(argv: list[str], signals: Any) -> int:
+    """Parse ``argv`` and run its command under ``signals`` (see :func:`main`); the exit status."""
     try:
+        parser = build_parser(argv[0] if argv and argv[0] in _COMMANDS else None)
         _refuse_options_before_command(parser, argv)
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version, or a bad option already reported
         return 0 if e.code is None else e.code if isinstance(e.code, int) else 2
-    terminated = []
-
-    def on_sigterm(signum: int, frame: Any) -> None:
-        # the same way out as Ctrl-C: whatever handles Ctrl-C now handles it (Python's raises
-        # KeyboardInterrupt; a sweep's Ray Tune stops its trials and keeps its state), every writer's
-        # cleanup runs, and the message says what was kept
-        terminated.append(signum)
-        if signal.getsignal(signal.SIGINT) in (signal.SIG_IGN, signal.SIG_DFL, None):
-            # started with Ctrl-C ignored (nohup, a background job of a script): no handler would see it
-            raise KeyboardInterrupt
-        signal.raise_signal(signal.SIGINT)
-
-    previous = _handle(signal.SIGTERM, on_sigterm)
+    except KeyboardInterrupt:
+        return _ended(signals, "while starting; nothing was written")
     try:
         return int(args.func(args))
     except KeyboardInterrupt as e:
-        kept = str(e) or "no partial file written"
-        sys.stderr.write(_error_line(f"{'terminated' if terminated else 'interrupted'}: {kept}"))
-        return 128 + signal.SIGTERM if terminated else 130
+        return _ended(signals, str(e) or "no partial file written")
     except (ValueError, OSError) as e:  # OSError: an output that cannot be written; one line, not a traceback
+        _close_progress_bars()
         sys.stderr.write(_error_line(e))
         return 2
-    finally:
-        _handle(signal.SIGTERM, previous)
 
 
-def _handle(signum: int, handler: Any) -> Any:
-    """Install ``handler`` for ``signum`` and return the previous one (nothing outside the main thread)."""
-    import threading
+def _ended(signals: Any, kept: str) -> int:
+    """The one line of a command ended by Ctrl-C (status 130), SIGTERM (143) or SIGHUP (129), and its status."""
+    _close_progress_bars()
+    signum = signals.received[0] if signals.received else signal.SIGINT
+    what = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated"}.get(signum, "terminated (hang-up)")
+    sys.stderr.write(_error_line(f"{what}: {kept}"))
+    return 128 + int(signum)
 
-    if handler is None or threading.current_thread() is not threading.main_thread():
-        return None
-    return signal.signal(signum, handler)
+
+def _close_progress_bars() -> None:
+    """Close the progress bars still drawn, so that the error line is the last line on the terminal."""
+    tqdm = sys.modules.get("tqdm")
+    for bar in list(getattr(getattr(tqdm, "tqdm", None), "_instances", None) or []):
+        try:
+            bar.close()
+        except Exception:  # a bar that cannot be closed (its stream gone) is left as it is
+            pass
+    sys.stderr.flush()
 
 
 def _refuse_options_before_command(parser: _Parser, argv: Sequence[str]) -> None:

@@ -633,3 +633,85 @@ def test_train_force_interrupted_after_a_checkpoint_keeps_the_earlier_run_readab
     training.train("Manipulator-v0", "nominal", "ppo", out, timesteps=64, resume=True, progress_bar=False)
     assert (out / "model.zip").read_text() == "new model" and (out / "best_model.zip").read_text() == "new"
     assert not (out / "evaluations.npz").exists() and not (out / training.NEXT_RUN).exists()  # replaced, not merged
+
+
+# --------------------------------------------------------------------------- signals, from the first instant to the end
+
+
+def test_sighup_goes_the_way_of_sigterm(tmp_path):
+    out = tmp_path / "bench"
+    proc = _holding(out)
+    proc.send_signal(signal.SIGHUP)
+    _, err = proc.communicate(timeout=120)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert proc.returncode == 128 + signal.SIGHUP and len(lines) == 1, err
+    assert _error_line(err).startswith("chainedform: error: terminated (hang-up): ")
+    assert not out.exists()  # no lock, no staging folder, no empty folder
+
+
+def _catches(pid, signum):
+    """Whether the process ``pid`` has a handler for ``signum`` (Linux: its SigCgt mask)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    mask = next(int(line.split()[1], 16) for line in status.splitlines() if line.startswith("SigCgt:"))
+    return bool(mask >> (signum - 1) & 1)
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="reads a process's signal mask from /proc")
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
+def test_a_signal_while_the_command_imports_is_one_line(tmp_path, signum):
+    """The handlers are in place before the heavy imports: a signal in a command's first second is one line."""
+    import time
+
+    out = tmp_path / "bench"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "chainedform", *_benchmark_args(out)], stderr=subprocess.PIPE, text=True, env=env
+    )
+    deadline = time.monotonic() + 60
+    while not _catches(proc.pid, signal.SIGTERM) and time.monotonic() < deadline:  # SIGINT's is installed first
+        time.sleep(0.002)
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=120)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert proc.returncode == 128 + signum and len(lines) == 1, err
+    assert "Traceback" not in err and lines[0].startswith("chainedform: error: ")
+    assert not out.exists()
+
+
+def test_a_second_signal_during_the_clean_up_waits_for_it():
+    import time
+
+    from chainedform._signals import Signals
+
+    cleaned = False
+    with Signals() as signals:
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)  # the handler interrupts this
+        except KeyboardInterrupt:
+            for again in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+                os.kill(os.getpid(), again)  # the clean-up is not cut
+                time.sleep(0.01)
+            cleaned = True
+    assert cleaned and signals.received == [signal.SIGTERM]
+
+
+def test_the_error_line_is_the_last_line_with_progress_bars_open(tmp_path, monkeypatch, capsys):
+    """A full disk while a progress bar is drawn: the bars are closed first, the one line ends the output."""
+    from tqdm.auto import tqdm
+
+    out = tmp_path / "bench"
+
+    def with_a_bar(*args, **kwargs):
+        tqdm(total=10, desc="cells", leave=False, file=sys.stderr).update(3)  # left open, as an exception leaves it
+        return _benchmark_result(1)
+
+    monkeypatch.setattr("chainedform.evaluation.benchmark.benchmark", with_a_bar)
+    monkeypatch.setattr("chainedform._io.os.fsync", _no_space)
+    assert main(_benchmark_args(out)) == 2
+    err = capsys.readouterr().err
+    last = err.rstrip("\n").replace("\r", "\n").split("\n")[-1]  # a bar redraws its line after a carriage return
+    assert err.endswith("\n") and last.startswith("chainedform: error: No space left"), err
