@@ -502,7 +502,9 @@ class OutputLock:
     """
 
     def __init__(self, folder: str | Path, option: str = "--out") -> None:
-        self.folder, self.option = Path(folder), option
+        folder = Path(folder)
+        # a symlinked folder is its target: one lock, one settle, one set of messages per real folder
+        self.folder, self.option = folder.resolve() if folder.is_symlink() else folder, option
         self.path = self.folder / LOCK_NAME
         self.held = self.created = False
         self._fd: int | None = None

@@ -62,6 +62,17 @@ def positive(name: str, value: Any) -> float:
     return v
 
 
+def nonnegative(name: str, value: Any) -> float:
+    """``value`` as a finite float >= 0, or a ValueError naming ``name`` (an array, a string: refused by name)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite number >= 0, got {plain(value)}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {plain(value)}")
+    return v
+
+
 def finite(name: str, value: Any) -> float:
     """``value`` as a finite float, or a ValueError naming ``name``."""
     try:

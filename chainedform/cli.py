@@ -62,6 +62,13 @@ def _error_line(message: str) -> str:
     return f"{PROG}: error: {' '.join(str(message).split())}\n"
 
 
+def _path(text: str) -> Path:
+    """A file or folder named on the command line; an empty name is refused (it would mean the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path: name a file or folder (. for the current one)")
+    return Path(text)
+
+
 def _triple(text: str) -> tuple[float, float, float]:
     """``"A,B,C"`` as three finite floats."""
     parts = text.split(",")
@@ -121,7 +128,7 @@ def _add_reproduce(subparsers: Any) -> None:
     )
     p.add_argument(
         "--out",
-        type=Path,
+        type=_path,
         default=Path("results/reproduce"),
         metavar="DIR",
         help="output folder (default: results/reproduce)",
@@ -208,7 +215,7 @@ def _add_simulate(subparsers: Any) -> None:
         metavar="R",
         help=f"solve_ivp relative tolerance in [{r['rtol'][0]:g}, {r['rtol'][1]:g}] (default 1e-10)",
     )
-    p.add_argument("--json", type=Path, metavar="PATH", help="write the result as JSON")
+    p.add_argument("--json", type=_path, metavar="PATH", help="write the result as JSON")
     p.add_argument("--force", action="store_true", help="overwrite an existing --json file")
     p.set_defaults(func=_simulate)
 
@@ -287,8 +294,8 @@ def _add_evaluate(subparsers: Any) -> None:
     p.add_argument("--scenario", default="nominal", metavar="NAME", help="perturbation scenario (default nominal)")
     p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes (default 100)")
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
-    p.add_argument("--json", type=Path, metavar="PATH", help="write the summaries as JSON")
-    p.add_argument("--plot", type=Path, metavar="DIR", help="write PNGs of the first episode into DIR")
+    p.add_argument("--json", type=_path, metavar="PATH", help="write the summaries as JSON")
+    p.add_argument("--plot", type=_path, metavar="DIR", help="write PNGs of the first episode into DIR")
     p.add_argument("--force", action="store_true", help="overwrite an existing --json file or plot")
     p.set_defaults(func=_evaluate)
 
@@ -352,10 +359,10 @@ def _add_train(subparsers: Any) -> None:
     p.add_argument("--algo", required=True, choices=algo_names(), type=str.lower)
     p.add_argument("--timesteps", type=int, metavar="N", help="budget in env steps (default: the config's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="training seed in [0, 5000) (default 0)")
-    p.add_argument("--config", type=Path, metavar="YAML", help="hyperparameters overriding the shipped ones")
+    p.add_argument("--config", type=_path, metavar="YAML", help="hyperparameters overriding the shipped ones")
     p.add_argument(
         "--out",
-        type=Path,
+        type=_path,
         metavar="DIR",
         help="output folder (default runs/<env>_<scenario>_<algo>_<residual|scratch>_s<S>)",
     )
@@ -441,7 +448,7 @@ def _add_compare(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
     p.add_argument(
         "--out",
-        type=Path,
+        type=_path,
         default=Path("results/compare"),
         metavar="DIR",
         help="output folder (default results/compare)",
@@ -489,7 +496,7 @@ def _add_benchmark(subparsers: Any) -> None:
     p.add_argument("--scenarios", metavar="S,...", help="scenario names, comma-separated")
     p.add_argument("--episodes", type=int, default=100, metavar="N", help="episodes per cell (default 100)")
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder of the three files")
+    p.add_argument("--out", type=_path, required=True, metavar="DIR", help="folder of the three files")
     p.add_argument(
         "--with-shipped",
         action="store_true",
@@ -560,12 +567,12 @@ def _add_sweep(subparsers: Any) -> None:
         "training seeds, and the ratio to the base policy) into --out. Local Ray by default, --address to join "
         "a cluster. Needs pip install -e '.[sweep]'.",
     )
-    p.add_argument("--config", type=Path, metavar="SWEEP.yaml", help="the sweep file (see docs/sweeps.md)")
-    p.add_argument("--out", type=Path, metavar="DIR", help="output folder of the sweep")
+    p.add_argument("--config", type=_path, metavar="SWEEP.yaml", help="the sweep file (see docs/sweeps.md)")
+    p.add_argument("--out", type=_path, metavar="DIR", help="output folder of the sweep")
     p.add_argument("--force", action="store_true", help="replace an earlier sweep in --out")
     p.add_argument(
         "--resume",
-        type=Path,
+        type=_path,
         metavar="DIR",
         help="continue the interrupted sweep in DIR (finished trials are not rerun)",
     )
@@ -618,9 +625,9 @@ def _add_ship(subparsers: Any) -> None:
         "package's pretrained folder (or --out) and write NAME.json: the run's metadata with the learning "
         "curves of every RUN given (the same command with other training seeds). residual:NAME then finds it.",
     )
-    p.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="run folders; the first one's model is shipped")
+    p.add_argument("runs", nargs="+", type=_path, metavar="RUN", help="run folders; the first one's model is shipped")
     p.add_argument("--name", required=True, metavar="NAME", help="the agent's name: lower-case letters, digits, -")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR", help="folder (default: the pretrained folder)")
+    p.add_argument("--out", type=_path, default=None, metavar="DIR", help="folder (default: the pretrained folder)")
     p.add_argument("--force", action="store_true", help="replace an agent of that name")
     p.set_defaults(func=_ship)
 

@@ -555,3 +555,52 @@ def test_messages_print_plain_numbers():
     with pytest.raises(ValueError) as e:
         summarize_errors(np.arange(1.0, 13.0), confidence=np.float64(5.0))
     assert "got 5.0" in str(e.value) and "np.float64" not in str(e.value)
+
+
+# --------------------------------------------------------------------------- paths and sizes
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["benchmark", "--env", "Manipulator-v0", "--policies", "expert", "--scenarios", "nominal", "--out", ""],
+        ["compare", "--env", "Manipulator-v0", "--scenario", "nominal", "--policies", "expert", "--out", " "],
+        ["reproduce", "--out", ""],
+        ["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", "ppo", "--out", ""],
+        ["sweep", "--resume", ""],
+    ],
+)
+def test_an_empty_output_path_is_refused_not_the_current_folder(tmp_path, monkeypatch, capsys, argv):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "an empty path" in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_symlinked_output_folder_is_its_target(tmp_path):
+    """One lock per real folder: a command through a link and one through the real path are one holder at a time."""
+    real, link = tmp_path / "real", tmp_path / "link"
+    real.mkdir()
+    link.symlink_to(real)
+    with OutputLock(link) as held:
+        assert held.folder == real.resolve()
+        with pytest.raises(FileExistsError, match="being written by another command"):
+            OutputLock(real).acquire()
+    assert link.is_symlink() and list(real.iterdir()) == []  # the link kept, its target empty again
+
+
+@pytest.mark.parametrize("key", ["effort_weight", "error_floor", "velocity_weight", "failure_penalty"])
+def test_an_array_where_a_number_is_expected_is_refused_by_name(key):
+    with pytest.raises(ValueError, match=f"^{key} must be a finite number"):
+        gym.make("chainedform/Manipulator-v0", **{key: np.zeros(2)})
+
+
+def test_a_vector_env_larger_than_the_memory_is_refused_with_the_figure(monkeypatch):
+    from chainedform import _validation
+
+    monkeypatch.setattr(_validation, "physical_memory", lambda: 8 << 30)
+    with pytest.raises(ValueError, match=r"num_envs=10000000 would need about 38\.1 GiB .* this machine's 8\.0 GiB"):
+        gym.make_vec("chainedform/ChainedForm-v0", num_envs=10**7, vectorization_mode="vector_entry_point")
+    env = gym.make_vec("chainedform/ChainedForm-v0", num_envs=4, vectorization_mode="vector_entry_point")
+    env.close()

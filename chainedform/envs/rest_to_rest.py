@@ -185,9 +185,7 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             action_high=high,
             velocity_weight=check.positive("velocity_weight", velocity_weight),
             error_floor=check.positive("error_floor", error_floor),
-            effort_weight=float(effort_weight)
-            if effort_weight == 0
-            else check.positive("effort_weight", effort_weight),
+            effort_weight=check.nonnegative("effort_weight", effort_weight),
             failure_penalty=check.finite("failure_penalty", failure_penalty),
             position_tolerance=check.positive("position_tolerance", position_tolerance),
             velocity_tolerance=check.positive("velocity_tolerance", velocity_tolerance),
