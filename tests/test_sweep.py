@@ -457,6 +457,74 @@ def test_cli_resume_refusals(tmp_path, capsys, no_ray_start):
     _one_error_line(capsys, "--config and --out are required")
 
 
+def _a_sweep_folder(out, experiment_state="{}"):
+    """A sweep folder as ``sweep --out`` leaves it once Ray Tune has started (its tuner.pkl signed)."""
+    from chainedform._io import signature
+
+    (out / "tune").mkdir(parents=True)
+    (out / "spec.json").write_text(json.dumps(sweep.load_spec(SMOKE).to_dict()))
+    (out / "tune" / "tuner.pkl").write_bytes(b"a tuner")
+    (out / "tuner.json").write_text(json.dumps({"tuner.pkl": signature(out / "tune" / "tuner.pkl")}))
+    (out / "tune" / "experiment_state-2026-01-01_00-00-00.json").write_text(experiment_state)
+    return out
+
+
+def test_resume_of_a_sweep_still_running_names_the_other_command(tmp_path, capsys, no_ray_start):
+    from chainedform._io import OutputLock
+
+    out = tmp_path / "out"
+    out.mkdir()
+    with OutputLock(out):  # a sweep --out that has not yet written its spec
+        assert main(["sweep", "--resume", str(out)]) == 2
+    _one_error_line(capsys, "is being written by another command (pid", "wait for it to end")
+
+
+@pytest.mark.parametrize(
+    "spec, state, needles",
+    [
+        (None, "garbage", ["Ray Tune's state", "experiment_state", "not valid JSON"]),
+        (None, "[1, 2]", ["Ray Tune's state", "holds list", "--force"]),
+        ("[1, 2]", "{}", ["spec.json holds list, expected a JSON object"]),
+        ("[" * 50_000 + "]" * 50_000, "{}", ["spec.json", "deeper than 64"]),
+        (None, "[" * 50_000 + "]" * 50_000, ["experiment_state", "deeper than 64"]),
+    ],
+)
+def test_resume_of_a_garbage_sweep_folder_is_one_line_before_ray(tmp_path, capsys, no_ray_start, spec, state, needles):
+    out = _a_sweep_folder(tmp_path / "out", state)
+    if spec is not None:
+        (out / "spec.json").write_text(spec)
+    assert main(["sweep", "--resume", str(out)]) == 2
+    _one_error_line(capsys, "--resume", *needles)
+
+
+def test_a_sweep_on_a_full_disk_ends_in_one_line(tmp_path, capsys, monkeypatch):
+    """Ray Tune meets a full disk (its error wraps the OSError): one line naming the folder, no traceback."""
+    import contextlib
+    import errno
+    import types
+
+    class Tuner:
+        def __init__(self, *args, **kwargs):
+            (tmp_path / "out" / "tune").mkdir(parents=True)
+            (tmp_path / "out" / "tune" / "tuner.pkl").write_bytes(b"a tuner")
+
+        def fit(self):
+            try:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            except OSError as e:
+                raise RuntimeError("Tune could not save the experiment state") from e
+
+    tune = types.SimpleNamespace(Tuner=Tuner)
+    _skip_the_ray_check(monkeypatch)
+    monkeypatch.setattr(sweep.tune, "_ray_session", lambda *a: contextlib.nullcontext())
+    for name in ("_param_space", "_tune_config", "_run_config", "_trainable"):
+        monkeypatch.setattr(sweep.tune, name, lambda *a, **k: None)
+    monkeypatch.setitem(sys.modules, "ray", types.SimpleNamespace(tune=tune))
+    monkeypatch.setitem(sys.modules, "ray.tune", tune)
+    assert main(["sweep", "--config", str(SMOKE), "--out", str(tmp_path / "out")]) == 2
+    _one_error_line(capsys, "No space left on device writing", "sweep --resume")
+
+
 def test_cli_without_ray_says_how_to_install(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
     monkeypatch.setitem(sys.modules, "ray.tune", None)

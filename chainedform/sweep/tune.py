@@ -37,6 +37,7 @@ Tune requires of its ``storage_path``.
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import math
@@ -576,7 +577,8 @@ def run_sweep(
         )
         _sign_tuner(out)
         start = time.time()
-        return _finish(tuner.fit(), spec, out, time.time() - start)
+        with _naming_full_disk(out):
+            return _finish(tuner.fit(), spec, out, time.time() - start)
 
 
 TUNER = "tuner.json"
@@ -627,32 +629,74 @@ def resume_sweep(
 
     out = Path(out)
     _check_options(cpus_per_trial, max_concurrent)
-    spec_path = out / "spec.json"
-    if not spec_path.is_file() or not (out / EXPERIMENT).is_dir():
-        raise ValueError(
-            f"argument --resume: {out} holds no sweep to resume ({spec_path} or {out / EXPERIMENT} is missing)"
-        )
-    data = read_json(spec_path, "argument --resume: the sweep's spec")
-    if not isinstance(data, dict):
-        raise ValueError(f"argument --resume: {spec_path} holds {type(data).__name__}, expected a JSON object (a spec)")
-    spec = SweepSpec.from_dict(data)
-    _check_tuner(out)
-    check_ray()
-    with OutputLock(out, "--resume"), _ray_session(address, cpus_per_trial):
-        from ray import tune
+    if not out.is_dir():
+        raise ValueError(f"argument --resume: {out} holds no sweep to resume (no such folder)")
+    with OutputLock(out, "--resume"):  # first: a sweep still writing the folder is named, not taken for none
+        spec_path = out / "spec.json"
+        if not spec_path.is_file() or not (out / EXPERIMENT).is_dir():
+            raise ValueError(
+                f"argument --resume: {out} holds no sweep to resume ({spec_path} or {out / EXPERIMENT} is missing)"
+            )
+        data = read_json(spec_path, "argument --resume: the sweep's spec")
+        if not isinstance(data, dict):
+            raise ValueError(f"argument --resume: {spec_path} holds {type(data).__name__}, expected a JSON object")
+        spec = SweepSpec.from_dict(data)
+        _check_tuner(out)
+        _check_experiment_state(out / EXPERIMENT)
+        check_ray()
+        with _ray_session(address, cpus_per_trial), _naming_full_disk(out):
+            from ray import tune
 
-        path = str((out / EXPERIMENT).resolve())
-        if not tune.Tuner.can_restore(path):
-            raise ValueError(f"argument --resume: {path} holds no Ray Tune experiment state to restore")
-        tuner = tune.Tuner.restore(
-            path,
-            trainable=_trainable(spec, out, cpus_per_trial, train_fn),
-            resume_unfinished=True,
-            resume_errored=False,
-            restart_errored=False,
-        )
-        start = time.time()
-        return _finish(tuner.fit(), spec, out, time.time() - start)
+            path = str((out / EXPERIMENT).resolve())
+            if not tune.Tuner.can_restore(path):
+                raise ValueError(f"argument --resume: {path} holds no Ray Tune experiment state to restore")
+            tuner = tune.Tuner.restore(
+                path,
+                trainable=_trainable(spec, out, cpus_per_trial, train_fn),
+                resume_unfinished=True,
+                resume_errored=False,
+                restart_errored=False,
+            )
+            start = time.time()
+            results = tuner.fit()
+            if len(results) == 0 and spec.n_trials > 0:
+                raise ValueError(
+                    f"argument --resume: Ray Tune's state in {path} holds no trial (truncated or not a sweep's); "
+                    "start the sweep again with --force"
+                )
+            return _finish(results, spec, out, time.time() - start)
+
+
+def _check_experiment_state(tune_dir: Path) -> None:
+    """Ray Tune's ``experiment_state-*.json`` files read as JSON (bounded) before Ray does: garbage is one line."""
+    for f in sorted(tune_dir.glob("experiment_state*.json")):
+        data = read_json(f, "argument --resume: Ray Tune's state")
+        if not isinstance(data, dict):
+            raise ValueError(
+                f"argument --resume: Ray Tune's state {f} holds {type(data).__name__}, not a Tune experiment's; "
+                "start the sweep again with --force"
+            )
+
+
+@contextmanager
+def _naming_full_disk(out: Path) -> Iterator[None]:
+    """A full disk met anywhere in Ray Tune (its state, a trial's files) as one :class:`DiskFullError` line."""
+    from chainedform._io import DiskFullError
+
+    try:
+        yield
+    except DiskFullError:
+        raise
+    except Exception as e:
+        seen, cause = set(), e
+        while cause is not None and id(cause) not in seen:
+            seen.add(id(cause))
+            full = getattr(cause, "errno", None) in (errno.ENOSPC, errno.EDQUOT)
+            if full or "No space left on device" in str(cause):
+                kept = f"Ray Tune's state is in {out / EXPERIMENT}; free space, then: chainedform sweep --resume {out}"
+                raise DiskFullError(getattr(cause, "filename", None) or out, kept) from e
+            cause = cause.__cause__ or cause.__context__
+        raise
 
 
 def _trial_record(result: Any) -> dict[str, Any]:
