@@ -287,12 +287,15 @@ def staging(folder: str | Path) -> Iterator[Path]:
     """A fresh hidden folder inside ``folder`` to write a file set into, removed at the end.
 
     Files written there are on the destination's filesystem, so :func:`switch` renames them.
-    A staging folder left by a killed command is removed by the next :func:`settle`.
+    A staging folder left by a killed command is removed by the next :func:`settle`. A full disk
+    met in the block is a :class:`DiskFullError` saying that the earlier files are kept.
     """
     path = Path(folder) / f"{STAGING_PREFIX}{secrets.token_hex(6)}"
-    path.mkdir(parents=True)
+    kept = f"the earlier files in {folder} are kept"  # nothing written into a staging folder touches them
     try:
-        yield path
+        with naming_full_disk(folder, kept):
+            path.mkdir(parents=True)
+            yield path
     finally:
         if not _committed(path):  # a committed set not yet all in place is the next settle's to finish
             shutil.rmtree(path, ignore_errors=True)

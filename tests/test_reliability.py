@@ -715,3 +715,91 @@ def test_the_error_line_is_the_last_line_with_progress_bars_open(tmp_path, monke
     err = capsys.readouterr().err
     last = err.rstrip("\n").replace("\r", "\n").split("\n")[-1]  # a bar redraws its line after a carriage return
     assert err.endswith("\n") and last.startswith("chainedform: error: No space left"), err
+
+
+# --------------------------------------------------------------------------- a real full disk (a small tmpfs)
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 16 MiB tmpfs mounted for the test (root only; skipped where mounting is not allowed), and a filler for it."""
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=16m", "tmpfs", str(mount)]).returncode:
+        pytest.skip("mounting a tmpfs needs root")
+
+    def fill(leave=0):
+        """Fill the disk but ``leave`` bytes."""
+        free = os.statvfs(mount).f_bavail * os.statvfs(mount).f_frsize
+        with open(mount / "filler", "wb") as f:
+            f.write(b"\0" * max(0, free - leave))
+
+    try:
+        yield mount, fill
+    finally:
+        subprocess.run(["umount", "-l", str(mount)])
+
+
+@pytest.mark.parametrize("leave", [0, 4096, 16 << 10, 32 << 10, 64 << 10])
+def test_benchmark_on_a_real_full_disk_keeps_the_earlier_results(tiny_disk, monkeypatch, capsys, leave):
+    """With a little space left or none: the new set whole, or one line and the earlier set whole."""
+    mount, fill = tiny_disk
+    out = mount / "bench"
+    report.write_benchmark(_benchmark_result(0), out)
+    before = _set(out, report.BENCHMARK_FILES)
+    fill(leave)
+    monkeypatch.setattr("chainedform.evaluation.benchmark.benchmark", lambda *a, **k: _benchmark_result(1))
+    status = main(_benchmark_args(out, "--force"))
+    if status == 2:
+        line = _error_line(capsys.readouterr().err)
+        assert "No space left on device writing" in line and "kept" in line, line
+        assert _set(out, report.BENCHMARK_FILES) == before
+    else:
+        assert status == 0 and json.loads((out / "benchmark.json").read_text())["seed"] == 1
+    assert _leftovers(out) == [] and (status == 2 or leave > 0)
+    (mount / "filler").unlink()
+    assert main(_benchmark_args(out, "--force")) == 0  # space again: the same command succeeds
+
+
+@pytest.mark.parametrize("leave", [0, 100 << 10])
+def test_ship_on_a_real_full_disk_keeps_the_earlier_agent(tiny_disk, tmp_path, capsys, leave):
+    from chainedform.agents.rl.models import load_agent, pretrained_folder
+
+    mount, fill = tiny_disk
+    run = tmp_path / "run"
+    run.mkdir()
+    for suffix in (".zip", ".json"):
+        shutil.copy(pretrained_folder() / f"manipulator-damping-ppo{suffix}", run / f"best_model{suffix}")
+    np.savez(run / "evaluations.npz", timesteps=np.array([0, 10]), results=np.ones((2, 1)))
+    out = mount / "shipped"
+    assert main(["ship", str(run), "--name", "a", "--out", str(out)]) == 0
+    before = _set(out, ["a.zip", "a.json"])
+    fill(leave)
+    assert main(["ship", str(run), "--name", "a", "--out", str(out), "--force"]) == 2
+    line = _error_line(capsys.readouterr().err)
+    assert "No space left on device writing" in line and "kept" in line, line
+    assert _set(out, ["a.zip", "a.json"]) == before and _leftovers(out) == []
+    load_agent(out / "a.zip")
+
+
+@pytest.mark.training
+def test_train_force_on_a_real_full_disk_keeps_the_earlier_run(tiny_disk, tmp_path, capsys):
+    """``train --force`` over a run on a full tmpfs: one line, the earlier run loads, nothing of the new one left."""
+    from chainedform.agents.rl.models import load_agent
+
+    mount, fill = tiny_disk
+    config = tmp_path / "small.yaml"
+    config.write_text(
+        "ppo:\n  policy_kwargs: {net_arch: [16]}\n  n_steps: 16\n  batch_size: 16\n  n_epochs: 1\n  n_envs: 1\n"
+        "  eval_freq: 32\n  n_eval_episodes: 1\n  checkpoint_freq: 32\n"
+    )
+    out = mount / "run"
+    args = ["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", "ppo", "--timesteps", "64"]
+    args += ["--config", str(config)]
+    assert main([*args, "--seed", "1", "--out", str(out)]) == 0
+    fill(0)
+    assert main([*args, "--seed", "0", "--out", str(out), "--force"]) == 2
+    line = _error_line(capsys.readouterr().err)
+    assert "No space left on device" in line and f"the earlier run in {out} is kept" in line, line
+    assert load_agent(out / "best_model.zip")[1]["seed"] == 1 and load_agent(out / "model.zip")[1]["seed"] == 1
+    assert not (out / training.NEXT_RUN).exists() and _leftovers(out) == []
