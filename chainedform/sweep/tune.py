@@ -680,7 +680,7 @@ def _check_experiment_state(tune_dir: Path) -> None:
 
 @contextmanager
 def _naming_full_disk(out: Path) -> Iterator[None]:
-    """A full disk met anywhere in Ray Tune (its state, a trial's files) as one :class:`DiskFullError` line."""
+    """A full disk met anywhere in Ray Tune (its state, a trial's files) as :class:`~chainedform._io.DiskFullError`."""
     from chainedform._io import DiskFullError
 
     try:
