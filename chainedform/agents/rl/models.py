@@ -260,11 +260,9 @@ def load_agent(
         raise ValueError(f"model {path}: unknown algo {meta['algo']!r} in its metadata")
     try:
         model = load_model(source, algo, device="cpu")
-    except ValueError as e:
-        if str(e).startswith(f"model file {path}"):  # refused before SB3 read it: the reason is the message
-            raise
-        raise ValueError(f"model file {path} is corrupt or not an SB3 {meta['algo']} model ({e})") from None
     except Exception as e:  # a zip that SB3 cannot read: truncated, not a zip, another format
+        if isinstance(e, ValueError) and str(e).startswith(f"model file {source}:"):  # refused before SB3 read it
+            raise
         raise ValueError(
             f"model file {path} is corrupt or not a stable-baselines3 {meta['algo']} model ({e})"
         ) from None

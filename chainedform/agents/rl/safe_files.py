@@ -124,19 +124,16 @@ def model_custom_objects(path: str | Path) -> dict[str, Any]:
     With them SB3 unpickles nothing: the weights it reads with ``torch.load(weights_only=True)``.
 
     Raises:
-        ValueError: one line naming the file (not a zip, an entry too large, an entry that needs
-            code this reader does not build).
+        ValueError: ``model file PATH: ...``, an entry too large or one that needs code this
+            reader does not build.
+        zipfile.BadZipFile, json.JSONDecodeError, UnicodeDecodeError, RecursionError: not an SB3 zip.
     """
     path = Path(path)
-    try:
-        with zipfile.ZipFile(path) as archive:
-            _check_entries(archive, path)
-            if "data" not in archive.namelist():
-                return {}
-            data = json.loads(archive.read("data").decode("utf-8"))
-    except (OSError, zipfile.BadZipFile, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
-        text = f"{type(e).__name__}: {e}"
-        raise ValueError(f"model file {path} is corrupt or not a stable-baselines3 model ({text})") from None
+    with zipfile.ZipFile(path) as archive:  # not a zip, truncated: the caller names the file and the algorithm
+        _check_entries(archive, path)
+        if "data" not in archive.namelist():
+            return {}
+        data = json.loads(archive.read("data").decode("utf-8"))
     if not isinstance(data, dict):
         raise ValueError(f"model file {path}: its data entry holds {type(data).__name__}, expected a JSON object")
     custom: dict[str, Any] = {}
