@@ -201,6 +201,7 @@ CHECKPOINTS = {
     ),
     "state-bad-utf8": (dict(state=b'{"num_timesteps": "\xff"}'), ["state.json: not UTF-8 text"]),
     "state-truncated": (dict(state=b'{"num_timesteps": 6'), ["state.json: not valid JSON"]),
+    "state-deep": (dict(state=b"[" * 100_000 + b"]" * 100_000), ["state.json: nests lists or objects deeper than 64"]),
     "training-state-an-old-pickle": (dict(), ["training state", "training_state.pkl: a pickle written by an earlier"]),
     "training-state-truncated-pickle": (dict(training_state=_truncated_pickle()), ["training_state.pkl: a pickle"]),
     "model-truncated": (
@@ -341,12 +342,26 @@ def test_corrupt_sweep_file(tmp_path, capsys, case):
     _refused(capsys, ["sweep", "--config", spec, "--out", tmp_path / "out"], str(spec), *needles)
 
 
-def test_a_switch_record_not_written_by_chainedform(tmp_path, capsys):
+@pytest.mark.parametrize("record", ["[1, 2]", DEEP_JSON])
+def test_a_switch_record_not_written_by_chainedform(tmp_path, capsys, record):
     out = tmp_path / "bench"
     out.mkdir()
-    (out / SWITCH_NAME).write_text("[1, 2]")
+    (out / SWITCH_NAME).write_text(record)
     args = ["benchmark", "--env", "Manipulator-v0", "--policies", "expert", "--scenarios", "nominal", "--out", out]
     _refused(capsys, [*args, "--episodes", 10], f"{out / SWITCH_NAME}: not a switch record")
+
+
+def test_a_model_zip_that_inflates_beyond_the_bound_is_refused_before_inflating(agent, capsys):
+    """A zip of a few hundred kB whose ``data`` entry inflates to 257 MiB: refused from its header, not read."""
+    import zipfile
+
+    with zipfile.ZipFile(agent, "a", compression=zipfile.ZIP_DEFLATED) as z, z.open("bomb", "w", force_zip64=True) as f:
+        block = b"\0" * (1 << 20)
+        for _ in range(257):
+            f.write(block)
+    _rebind(agent.with_suffix(".json"), agent)
+    args = ["evaluate", "--env", "Manipulator-v0", "--policy", f"residual:{agent}", "--episodes", 1]
+    _refused(capsys, args, str(agent), "its entry 'bomb' inflates to 269484032 bytes")
 
 
 # --------------------------------------------------------------------------- hostile pickles: nothing of them runs
@@ -505,3 +520,15 @@ def test_a_hostile_pickle_in_any_file_of_a_run_folder_runs_no_code(trained_runs,
         err = capsys.readouterr().err
         assert not marker.exists(), (name, err)
         assert status == 2 and err.count("chainedform: error: ") == 1 and "Traceback" not in err, (name, err)
+
+
+@pytest.mark.training
+@pytest.mark.parametrize("content", [b"", b"\x80\x04\x95", b"garbage"], ids=["empty", "truncated", "garbage"])
+@pytest.mark.parametrize("name", ["replay_buffer.pkl", "training_env.pkl"])
+def test_a_damaged_pickle_of_a_checkpoint_is_one_line_on_resume(trained_runs, tmp_path, capsys, name, content):
+    out0, args = trained_runs["sac"]
+    out = tmp_path / "run"
+    shutil.copytree(out0, out)
+    (out / "checkpoint" / name).write_bytes(content)
+    argv = [*[str(out) if a == str(out0) else a for a in args], "--resume", "--timesteps", "96"]
+    _refused(capsys, argv, str(out / "checkpoint" / name), "does not carry the signature", "--force")
