@@ -387,12 +387,15 @@ def _fsync_folder(folder: Path) -> None:
 
 def _switch_record(path: Path) -> dict[str, Any]:
     """The switch record at ``path``, checked, or a ValueError naming the file."""
-    from chainedform._validation import read_json
-
     try:
-        record = read_json(path, "switch record", max_bytes=1 << 20)
-    except ValueError as e:
-        raise ValueError(f"{path}: not a switch record written by chainedform ({e}); delete it") from None
+        with open(path, "rb") as f:
+            raw = f.read((1 << 20) + 1)
+        if len(raw) > 1 << 20:
+            raise ValueError("larger than 1 MiB")
+        record = json.loads(raw.decode("utf-8"))
+    except (ValueError, RecursionError) as e:  # not UTF-8, not JSON, too large, nested too deep to parse
+        text = " ".join(str(e).split())[:160]
+        raise ValueError(f"{path}: not a switch record written by chainedform ({text}); delete it") from None
     ok = (
         isinstance(record, dict)
         and isinstance(record.get("staging"), str)

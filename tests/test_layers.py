@@ -23,6 +23,7 @@ LAYERS: list[set[str]] = [
     {
         "_validation",
         "_io",
+        "_signals",
         "registry",
         "figures",
         "types",

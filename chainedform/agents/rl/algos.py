@@ -422,14 +422,12 @@ def load_model(path: str | Path, algo: str | Algo, *, residual: bool = False, **
     return get_algo(algo).model_class(residual).load(path, custom_objects=custom, **kwargs)
 
 
-LEGACY_MODULES = {"chainedform.agents._sb3": "chainedform.agents.rl.sb3"}
-"""Module paths that models saved by an earlier release pickle, and where those classes live now."""
-
-
 def _alias_legacy_modules() -> None:
-    """Make the old module paths of :data:`LEGACY_MODULES` resolve, so that a saved model's pickle loads."""
+    """Make the old module paths of :data:`~chainedform.agents.rl.safe_files.LEGACY_MODULES` resolve."""
     import importlib
     import sys
+
+    from chainedform.agents.rl.safe_files import LEGACY_MODULES
 
     for old, new in LEGACY_MODULES.items():
         if old not in sys.modules:

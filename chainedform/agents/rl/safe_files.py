@@ -24,7 +24,18 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ALLOWED", "MAX_ENTRY", "MAX_INFLATED", "load_vecnormalize", "model_custom_objects", "safe_loads"]
+__all__ = [
+    "ALLOWED",
+    "LEGACY_MODULES",
+    "MAX_ENTRY",
+    "MAX_INFLATED",
+    "load_vecnormalize",
+    "model_custom_objects",
+    "safe_loads",
+]
+
+LEGACY_MODULES = {"chainedform.agents._sb3": "chainedform.agents.rl.sb3"}
+"""Module paths that models saved by an earlier release pickle, and where those classes live now."""
 
 MAX_ENTRY = 256 << 20
 """The most bytes one entry of a model zip may inflate to (256 MiB)."""
@@ -85,8 +96,6 @@ class _Refused(pickle.UnpicklingError):
 
 class _Unpickler(pickle.Unpickler):
     def find_class(self, module: str, name: str) -> Any:
-        from chainedform.agents.rl.algos import LEGACY_MODULES
-
         module = next((new for old, new in LEGACY_MODULES.items() if module == old), module)
         if (module, name) == ("torch.storage", "_load_from_bytes"):
             return _storage_from_bytes
