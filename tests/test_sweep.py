@@ -737,3 +737,39 @@ def test_an_interrupted_sweep_says_one_line_and_leaves_no_ray_process(tmp_path, 
     while any(_alive(p) for p in ray_processes) and time.monotonic() < deadline:
         time.sleep(0.5)
     assert not [p for p in ray_processes if _alive(p)]
+
+
+@pytest.mark.sweep
+def test_sweep_force_killed_at_random_instants_keeps_the_earlier_tables(tmp_path):
+    """A real ``sweep --force`` SIGKILLed at random instants: the earlier sweep's tables stay readable, whole;
+    the same command then ends with the new ones and the earlier runs gone."""
+    import random
+    import subprocess
+
+    spec = tmp_path / "one.yaml"
+    spec.write_text(
+        SMOKE.read_text()
+        .replace("scenario: [nominal, theta-error]", "scenario: nominal")
+        .replace("seeds: 2", "seeds: 1")
+    )
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    argv = [sys.executable, "-m", "chainedform", "sweep", "--config", str(spec), "--out", str(out), "--force"]
+    start = time.monotonic()
+    subprocess.run(argv, env=env, check=True, capture_output=True)
+    whole = time.monotonic() - start
+    earlier = json.loads((out / "sweep.json").read_text())
+    rng = random.Random(34)
+    for _ in range(2):
+        proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(rng.uniform(0.2, 0.9) * whole)
+        proc.send_signal(signal.SIGKILL)  # Ray's own processes end when they find their driver gone
+        proc.wait()
+        record = json.loads((out / "sweep.json").read_text())  # a reader: the earlier tables, or the new ones
+        assert len(record["trials"]) == 1 and (out / "sweep.md").is_file()
+        done = subprocess.run(argv, env=env, capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        record = json.loads((out / "sweep.json").read_text())
+        assert record["trials"][0]["trial_id"] != earlier["trials"][0]["trial_id"]
+        assert [p.name for p in (out / "runs").iterdir()] == [Path(record["trials"][0]["model"]).parent.name]
+        earlier = record
