@@ -678,6 +678,7 @@ def test_a_signal_while_the_command_imports_is_one_line(tmp_path, signum):
     lines = [line for line in err.splitlines() if line.strip()]
     assert proc.returncode == 128 + signum and len(lines) == 1, err
     assert "Traceback" not in err and lines[0].startswith("chainedform: error: ")
+    assert "while starting; nothing was written" in lines[0], err  # the handler was in before the heavy imports
     assert not out.exists()
 
 
