@@ -16,12 +16,17 @@
   Taking it settles what an interrupted command left there.
 * A full disk (``ENOSPC``) is raised as :class:`DiskFullError`, whose message names the path and
   says what was kept.
+* :func:`signature` and :func:`check_signature`: the files the project must pickle (a training
+  env in progress, SB3's replay buffer, Ray Tune's ``tuner.pkl``) are read only when they carry
+  the HMAC this user's key (:data:`KEY_FILE`) gave them when they were written: a pickle from
+  elsewhere can run code, so it is refused before it is opened.
 """
 
 from __future__ import annotations
 
 import errno
 import hashlib
+import hmac
 import json
 import os
 import re
@@ -41,10 +46,13 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_text",
     "check_output_file",
+    "check_signature",
+    "current",
     "file_sha256",
     "is_leftover",
     "publish",
     "settle",
+    "signature",
     "staging",
     "switch",
     "write_json",
@@ -58,6 +66,12 @@ SWITCH_NAME = ".chainedform.switch.json"
 
 STAGING_PREFIX = ".staging-"
 """Name prefix of the folders a file set is written into before it switches."""
+
+NEXT_PREFIX = ".next-"
+"""Name prefix of the folders a long writer (a ``train --force`` over an earlier run) fills before they switch.
+
+Unlike a staging folder, such a folder is not removed as a leftover: its writer decides (a run
+with a checkpoint in it is continued by ``--resume``)."""
 
 _TEMPORARY = re.compile(r"\..+\.[0-9a-f]{12}\.tmp(\.[A-Za-z0-9]+)?|\.evaluations\.tmp\.npz")
 """Names of the temporary files of :func:`atomic_path` (and of the validation's history)."""
@@ -191,6 +205,80 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
+# --------------------------------------------------------------------------- signed files
+
+KEY_FILE = "CHAINEDFORM_KEY_FILE"
+"""The environment variable naming this user's signing key (default ``~/.local/state/chainedform/signing.key``)."""
+
+
+def _key_path() -> Path:
+    named = os.environ.get(KEY_FILE)
+    if named:
+        return Path(named)
+    state = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(state) / "chainedform" / "signing.key"
+
+
+def _signing_key() -> bytes:
+    """This user's secret key (32 random bytes, created on first use, readable by the user alone)."""
+    path = _key_path()
+    try:
+        key = path.read_bytes()
+    except FileNotFoundError:
+        path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        except FileExistsError:  # another process created it meanwhile
+            key = path.read_bytes()
+        else:
+            key = secrets.token_bytes(32)
+            with os.fdopen(fd, "wb") as f:
+                f.write(key)
+                f.flush()
+                os.fsync(f.fileno())
+    if len(key) != 32:
+        raise ValueError(f"signing key {path}: holds {len(key)} bytes, expected 32; delete it (or set {KEY_FILE})")
+    return key
+
+
+def signature(path: str | Path) -> str:
+    """The hex HMAC-SHA256 of the file at ``path`` under this user's key: record it where the file is named."""
+    mac = hmac.new(_signing_key(), digestmod=hashlib.sha256)
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            mac.update(block)
+    return mac.hexdigest()
+
+
+def check_signature(path: str | Path, recorded: Any, what: str, way_out: str) -> Path:
+    """Check that the file ``path`` carries the signature ``recorded`` (from :func:`signature`), before it is read.
+
+    Args:
+        path: the file (a pickle).
+        recorded: the signature recorded when it was written (None: none was).
+        what: how the message names the file (``"replay buffer"``).
+        way_out: what the user can do instead (``"start the run again with --force"``).
+
+    Raises:
+        ValueError: one line naming the file: it is missing, was not signed, or was signed by
+            another key or changed since (written elsewhere, truncated, replaced).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} {path} is missing; {way_out}")
+    why = None
+    if not isinstance(recorded, str):
+        why = "no signature of it is recorded"
+    elif not hmac.compare_digest(recorded, signature(path)):
+        why = "it does not carry the signature recorded for it (written elsewhere, or changed since)"
+    if why is not None:
+        raise ValueError(
+            f"{what} {path} was not written by chainedform under this user's key: {why}; a pickle from "
+            f"elsewhere can run code, so it is not read; {way_out}"
+        )
+    return path
+
+
 # --------------------------------------------------------------------------- file sets
 
 
@@ -199,12 +287,15 @@ def staging(folder: str | Path) -> Iterator[Path]:
     """A fresh hidden folder inside ``folder`` to write a file set into, removed at the end.
 
     Files written there are on the destination's filesystem, so :func:`switch` renames them.
-    A staging folder left by a killed command is removed by the next :func:`settle`.
+    A staging folder left by a killed command is removed by the next :func:`settle`. A full disk
+    met in the block is a :class:`DiskFullError` saying that the earlier files are kept.
     """
     path = Path(folder) / f"{STAGING_PREFIX}{secrets.token_hex(6)}"
-    path.mkdir(parents=True)
+    kept = f"the earlier files in {folder} are kept"  # nothing written into a staging folder touches them
     try:
-        yield path
+        with naming_full_disk(folder, kept):
+            path.mkdir(parents=True)
+            yield path
     finally:
         if not _committed(path):  # a committed set not yet all in place is the next settle's to finish
             shutil.rmtree(path, ignore_errors=True)
@@ -237,14 +328,15 @@ def switch(folder: str | Path, staged: str | Path, names: Sequence[str], remove:
     folder, staged = Path(folder), Path(staged)
     if staged.parent.resolve() != folder.resolve():
         raise ValueError(f"the staging folder {staged} must be inside {folder}")
-    missing = [n for n in names if not (staged / n).is_file()]
+    missing = [n for n in names if not (staged / n).exists()]
     if missing:
         raise FileNotFoundError(f"{staged}: the set lacks {', '.join(missing)}")
     record = {"staging": staged.name, "files": list(names), "remove": [n for n in remove if n not in names]}
     with naming_full_disk(folder, f"the earlier files in {folder} are kept"):
         for name in names:  # the files' content reaches the disk before the record that makes them the set
-            with open(staged / name, "rb+") as f:
-                os.fsync(f.fileno())
+            if (staged / name).is_file():
+                with open(staged / name, "rb+") as f:
+                    os.fsync(f.fileno())
         atomic_write_text(folder / SWITCH_NAME, json.dumps(record, indent=2) + "\n")
     _fsync_folder(folder)
     try:
@@ -262,7 +354,9 @@ def _carry_out(folder: Path, record: Mapping[str, Any]) -> None:
     """Do the renames and deletions of a switch record (again: each step is skipped once done)."""
     staged = folder / record["staging"]
     for name in record["files"]:
-        if (staged / name).is_file():
+        if (staged / name).exists():
+            if (staged / name).is_dir() or (folder / name).is_dir():  # a folder of the set replaces what is there
+                _remove(folder / name)
             os.replace(staged / name, folder / name)
     for name in record["remove"]:
         _remove(folder / name)
@@ -294,13 +388,18 @@ def _fsync_folder(folder: Path) -> None:
 def _switch_record(path: Path) -> dict[str, Any]:
     """The switch record at ``path``, checked, or a ValueError naming the file."""
     try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ValueError(f"{path}: not a switch record written by chainedform ({e}); delete it") from None
+        with open(path, "rb") as f:
+            raw = f.read((1 << 20) + 1)
+        if len(raw) > 1 << 20:
+            raise ValueError("larger than 1 MiB")
+        record = json.loads(raw.decode("utf-8"))
+    except (ValueError, RecursionError) as e:  # not UTF-8, not JSON, too large, nested too deep to parse
+        text = " ".join(str(e).split())[:160]
+        raise ValueError(f"{path}: not a switch record written by chainedform ({text}); delete it") from None
     ok = (
         isinstance(record, dict)
         and isinstance(record.get("staging"), str)
-        and record["staging"].startswith(STAGING_PREFIX)
+        and record["staging"].startswith((STAGING_PREFIX, NEXT_PREFIX))
         and "/" not in record["staging"]
         and all(isinstance(record.get(k), list) for k in ("files", "remove"))
         and all(
@@ -312,6 +411,25 @@ def _switch_record(path: Path) -> dict[str, Any]:
     if not ok:
         raise ValueError(f"{path}: not a switch record written by chainedform; delete it")
     return record
+
+
+def current(path: str | Path) -> Path:
+    """Where a reader finds the file ``path`` now, without writing anything.
+
+    Between a switch's commit and its last rename (or after a kill there, until the next command
+    on the folder settles it), a file of the set may still be in the staging folder: a reader
+    that takes each file of the set from here sees the new set whole, never a mix of two.
+    """
+    path = Path(path)
+    record_path = path.parent / SWITCH_NAME
+    if not record_path.is_file():
+        return path
+    try:
+        record = _switch_record(record_path)
+    except (OSError, ValueError):
+        return path
+    staged = path.parent / record["staging"] / path.name
+    return staged if path.name in record["files"] and staged.exists() else path
 
 
 def is_leftover(name: str) -> bool:
@@ -390,7 +508,9 @@ class OutputLock:
     """
 
     def __init__(self, folder: str | Path, option: str = "--out") -> None:
-        self.folder, self.option = Path(folder), option
+        folder = Path(folder)
+        # a symlinked folder is its target: one lock, one settle, one set of messages per real folder
+        self.folder, self.option = folder.resolve() if folder.is_symlink() else folder, option
         self.path = self.folder / LOCK_NAME
         self.held = self.created = False
         self._fd: int | None = None

@@ -68,6 +68,13 @@ def _error_line(message: str) -> str:
     return f"{PROG}: error: {' '.join(str(message).split())}\n"
 
 
+def _path(text: str) -> Path:
+    """A file or folder named on the command line; an empty name is refused (it would mean the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path: name a file or folder (. for the current one)")
+    return Path(text)
+
+
 def _triple(text: str) -> tuple[float, float, float]:
     """``"A,B,C"`` as three finite floats."""
     parts = text.split(",")
@@ -120,7 +127,7 @@ def _add_reproduce(subparsers: Any) -> None:
     )
     p.add_argument(
         "--out",
-        type=Path,
+        type=_path,
         default=Path("results/reproduce"),
         metavar="DIR",
         help="output folder (default: results/reproduce)",
@@ -207,7 +214,7 @@ def _add_simulate(subparsers: Any) -> None:
         metavar="R",
         help=f"solve_ivp relative tolerance in [{r['rtol'][0]:g}, {r['rtol'][1]:g}] (default 1e-10)",
     )
-    p.add_argument("--json", type=Path, metavar="PATH", help="write the result as JSON")
+    p.add_argument("--json", type=_path, metavar="PATH", help="write the result as JSON")
     p.add_argument("--force", action="store_true", help="overwrite an existing --json file")
     p.set_defaults(func=_simulate)
 
@@ -286,8 +293,8 @@ def _add_evaluate(subparsers: Any) -> None:
     p.add_argument("--scenario", default="nominal", metavar="NAME", help=f"{SCENARIO_HELP} (default nominal)")
     p.add_argument("--episodes", type=int, default=100, metavar="N", help=EPISODES_HELP)
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
-    p.add_argument("--json", type=Path, metavar="PATH", help="write the summaries as JSON")
-    p.add_argument("--plot", type=Path, metavar="DIR", help="write PNGs of the first episode into DIR")
+    p.add_argument("--json", type=_path, metavar="PATH", help="write the summaries as JSON")
+    p.add_argument("--plot", type=_path, metavar="DIR", help="write PNGs of the first episode into DIR")
     p.add_argument("--force", action="store_true", help="overwrite an existing --json file or plot")
     p.set_defaults(func=_evaluate)
 
@@ -357,10 +364,10 @@ def _add_train(subparsers: Any) -> None:
     )
     p.add_argument("--timesteps", type=int, metavar="N", help="budget in env steps (default: the config's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="training seed in [0, 5000) (default 0)")
-    p.add_argument("--config", type=Path, metavar="YAML", help="hyperparameters overriding the shipped ones")
+    p.add_argument("--config", type=_path, metavar="YAML", help="hyperparameters overriding the shipped ones")
     p.add_argument(
         "--out",
-        type=Path,
+        type=_path,
         metavar="DIR",
         help="output folder (default runs/<ENV>_<SCENARIO>_<ALGO>_<KIND>_s<S>, ENV without chainedform/, KIND "
         "residual, residual-over-<BASE> or scratch: e.g. "
@@ -445,7 +452,7 @@ def _add_compare(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
     p.add_argument(
         "--out",
-        type=Path,
+        type=_path,
         default=Path("results/compare"),
         metavar="DIR",
         help="output folder (default results/compare)",
@@ -505,7 +512,7 @@ def _add_benchmark(subparsers: Any) -> None:
         "intervals; default 100)",
     )
     p.add_argument("--seed", type=int, default=10_000, metavar="S", help="seed of episode 0 (default 10000)")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder of the three files")
+    p.add_argument("--out", type=_path, required=True, metavar="DIR", help="folder of the three files")
     p.add_argument(
         "--with-shipped",
         action="store_true",
@@ -584,12 +591,12 @@ def _add_sweep(subparsers: Any) -> None:
         "training seeds, and the ratio to the base policy) into --out. Local Ray by default, --address to join "
         "a cluster. Needs pip install -e '.[sweep]'.",
     )
-    p.add_argument("--config", type=Path, metavar="SWEEP.yaml", help="the sweep file (see docs/sweeps.md)")
-    p.add_argument("--out", type=Path, metavar="DIR", help="output folder of the sweep")
+    p.add_argument("--config", type=_path, metavar="SWEEP.yaml", help="the sweep file (see docs/sweeps.md)")
+    p.add_argument("--out", type=_path, metavar="DIR", help="output folder of the sweep")
     p.add_argument("--force", action="store_true", help="replace an earlier sweep in --out")
     p.add_argument(
         "--resume",
-        type=Path,
+        type=_path,
         metavar="DIR",
         help="continue the interrupted sweep in DIR (finished trials are not rerun)",
     )
@@ -642,9 +649,9 @@ def _add_ship(subparsers: Any) -> None:
         "package's pretrained folder (or --out) and write NAME.json: the run's metadata with the learning "
         "curves of every RUN given (the same command with other training seeds). residual:NAME then finds it.",
     )
-    p.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="run folders; the first one's model is shipped")
+    p.add_argument("runs", nargs="+", type=_path, metavar="RUN", help="run folders; the first one's model is shipped")
     p.add_argument("--name", required=True, metavar="NAME", help="the agent's name: lower-case letters, digits, -")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR", help="folder (default: the pretrained folder)")
+    p.add_argument("--out", type=_path, default=None, metavar="DIR", help="folder (default: the pretrained folder)")
     p.add_argument("--force", action="store_true", help="replace an agent of that name")
     p.set_defaults(func=_ship)
 
@@ -797,46 +804,52 @@ def build_parser(only: str | None = None) -> _Parser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``) and return the exit status."""
+    from chainedform._signals import Signals, is_command
+
+    keep = argv is None and is_command()  # the process is the command: its handlers stay to its end
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser(argv[0] if argv and argv[0] in _COMMANDS else None)
+    with Signals(keep=keep) as signals:  # the handlers first: building the parser imports the heavy modules
+        return signals.ended(_run(argv, signals))
+
+
+def _run(argv: list[str], signals: Any) -> int:
+    """Parse ``argv`` and run its command under ``signals`` (see :func:`main`); the exit status."""
     try:
+        parser = build_parser(argv[0] if argv and argv[0] in _COMMANDS else None)
         _refuse_options_before_command(parser, argv)
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version, or a bad option already reported
         return 0 if e.code is None else e.code if isinstance(e.code, int) else 2
-    terminated = []
-
-    def on_sigterm(signum: int, frame: Any) -> None:
-        # the same way out as Ctrl-C: whatever handles Ctrl-C now handles it (Python's raises
-        # KeyboardInterrupt; a sweep's Ray Tune stops its trials and keeps its state), every writer's
-        # cleanup runs, and the message says what was kept
-        terminated.append(signum)
-        if signal.getsignal(signal.SIGINT) in (signal.SIG_IGN, signal.SIG_DFL, None):
-            # started with Ctrl-C ignored (nohup, a background job of a script): no handler would see it
-            raise KeyboardInterrupt
-        signal.raise_signal(signal.SIGINT)
-
-    previous = _handle(signal.SIGTERM, on_sigterm)
+    except KeyboardInterrupt:
+        return _ended(signals, "while starting; nothing was written")
     try:
         return int(args.func(args))
     except KeyboardInterrupt as e:
-        kept = str(e) or "no partial file written"
-        sys.stderr.write(_error_line(f"{'terminated' if terminated else 'interrupted'}: {kept}"))
-        return 128 + signal.SIGTERM if terminated else 130
+        return _ended(signals, str(e) or "no partial file written")
     except (ValueError, OSError) as e:  # OSError: an output that cannot be written; one line, not a traceback
+        _close_progress_bars()
         sys.stderr.write(_error_line(e))
         return 2
-    finally:
-        _handle(signal.SIGTERM, previous)
 
 
-def _handle(signum: int, handler: Any) -> Any:
-    """Install ``handler`` for ``signum`` and return the previous one (nothing outside the main thread)."""
-    import threading
+def _ended(signals: Any, kept: str) -> int:
+    """The one line of a command ended by Ctrl-C (status 130), SIGTERM (143) or SIGHUP (129), and its status."""
+    _close_progress_bars()
+    signum = signals.received[0] if signals.received else signal.SIGINT
+    what = {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated"}.get(signum, "terminated (hang-up)")
+    sys.stderr.write(_error_line(f"{what}: {kept}"))
+    return 128 + int(signum)
 
-    if handler is None or threading.current_thread() is not threading.main_thread():
-        return None
-    return signal.signal(signum, handler)
+
+def _close_progress_bars() -> None:
+    """Close the progress bars still drawn, so that the error line is the last line on the terminal."""
+    tqdm = sys.modules.get("tqdm")
+    for bar in list(getattr(getattr(tqdm, "tqdm", None), "_instances", None) or []):
+        try:
+            bar.close()
+        except Exception:  # a bar that cannot be closed (its stream gone) is left as it is
+            pass
+    sys.stderr.flush()
 
 
 def _refuse_options_before_command(parser: _Parser, argv: Sequence[str]) -> None:

@@ -57,6 +57,12 @@ METADATA = {
     "algo-a-list": (lambda p: _edit(p, {"algo": ["ppo"]}), ["key 'algo' is [\"ppo\"]", "expected an algorithm name"]),
     "history-a-list": (lambda p: _edit(p, {"history": [1]}), ["key 'history' is [1]", "integer in [0, 1000]"]),
     "null": (lambda p: p.write_text("null"), ["must hold a JSON object, got null"]),
+    "curve-without-episodes": (
+        lambda p: _edit(p, {"learning_curves": [{"timesteps": [0], "results": [[]]}]}),
+        ["key 'learning_curves'"],
+    ),
+    "deeply-nested": (lambda p: p.write_text("[" * 100_000 + "]" * 100_000), ["nests lists or objects deeper"]),
+    "huge": (lambda p: p.write_text(" " * (17 << 20)), ["larger than 16777216 bytes"]),
     "a-number": (lambda p: p.write_text("5"), ["must hold a JSON object, got 5"]),
     "bad-utf8": (lambda p: p.write_bytes(b'{"env": "\xff\xfe"}'), ["not UTF-8 text"]),
     "truncated": (lambda p: p.write_text(p.read_text()[:40]), ["not valid JSON"]),
@@ -124,9 +130,20 @@ def test_a_truncated_model_file(agent, capsys):
 # --------------------------------------------------------------------------- a run's evaluation history
 
 
+def _npz(**arrays):
+    import io
+
+    import numpy as np
+
+    buffer = io.BytesIO()
+    np.savez(buffer, **{k: np.asarray(v, dtype=np.int64 if k == "timesteps" else float) for k, v in arrays.items()})
+    return buffer.getvalue()
+
+
 EVALUATIONS = {
     "garbage": (b"not an npz", "not an .npz file"),
     "truncated-zip": (b"PK\x03\x04" + b"\x00" * 20, "not an .npz file"),
+    "no-episodes": (_npz(timesteps=[0, 10], results=[[], []]), "'results' has shape (2, 0)"),
 }
 
 
@@ -184,8 +201,9 @@ CHECKPOINTS = {
     ),
     "state-bad-utf8": (dict(state=b'{"num_timesteps": "\xff"}'), ["state.json: not UTF-8 text"]),
     "state-truncated": (dict(state=b'{"num_timesteps": 6'), ["state.json: not valid JSON"]),
-    "training-state-garbage": (dict(), ["training state", "training_state.pkl: truncated or not written by"]),
-    "training-state-truncated": (dict(training_state=_truncated_pickle()), ["training_state.pkl: truncated"]),
+    "state-deep": (dict(state=b"[" * 100_000 + b"]" * 100_000), ["state.json: nests lists or objects deeper than 64"]),
+    "training-state-an-old-pickle": (dict(), ["training state", "training_state.pkl: a pickle written by an earlier"]),
+    "training-state-truncated-pickle": (dict(training_state=_truncated_pickle()), ["training_state.pkl: a pickle"]),
     "model-truncated": (
         dict(state={"num_timesteps": 64, "run": {}}, training_state=None, model=b"PK\x03\x04trunc"),
         ["model.zip is corrupt or not a ppo model"],
@@ -223,6 +241,26 @@ CONFIGS = {
 }
 
 
+ALIAS_BOMB = "a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"{c}: &{c} [{', '.join(['*' + p] * 10)}]\n" for p, c in zip("abcdefgh", "bcdefghi")
+)
+"""Nine lines of YAML whose aliases expand to 10⁹ entries."""
+
+DEEP_YAML = "ppo:\n  n_steps: " + "[" * 5000 + "]" * 5000 + "\n"
+DEEP_JSON = "[" * 100_000 + "]" * 100_000
+
+CONFIGS.update(
+    {
+        "alias-bomb": (ALIAS_BOMB + "ppo:\n  n_steps: 64\n", ["aliases expand to more than 100000 nodes"]),
+        "alias-bomb-in-a-key": (ALIAS_BOMB + "ppo:\n  policy_kwargs: {net_arch: *i}\n", ["aliases expand"]),
+        "deep-nesting": (DEEP_YAML, ["not valid YAML", "deeper than 64"]),
+        "n-eval-episodes-huge": ("ppo:\n  n_eval_episodes: 1000000000\n", ["n_eval_episodes must be an integer"]),
+        "normalize-episodes-huge": ("ppo:\n  normalize_episodes: 1000000000\n", ["normalize_episodes must be"]),
+        "n-epochs-huge": ("ppo:\n  n_epochs: 1000000000\n", ["n_epochs must be an integer >= 1 and <= 1000"]),
+    }
+)
+
+
 @pytest.mark.parametrize("case", CONFIGS)
 def test_corrupt_training_config(tmp_path, capsys, case):
     text, needles = CONFIGS[case]
@@ -232,6 +270,49 @@ def test_corrupt_training_config(tmp_path, capsys, case):
     args = ["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", "ppo", "--config", config]
     _refused(capsys, [*args, "--out", out], *needles)
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "algo, text, needle",
+    [
+        ("sac", "gradient_steps: 1000000000", "gradient_steps must be an integer >= -1 and <= 1000"),
+        ("ars", "candidate_episodes: 1000000000", "candidate_episodes must be an integer >= 1 and <= 100"),
+        ("ars", "n_delta: 100000000", "n_delta must be an integer >= 1 and <= 1024"),
+    ],
+)
+def test_values_that_multiply_work_are_bounded(tmp_path, capsys, algo, text, needle):
+    config = tmp_path / "c.yaml"
+    config.write_text(f"{algo}:\n  {text}\n")
+    args = ["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", algo, "--config", config]
+    _refused(capsys, [*args, "--out", tmp_path / "run"], needle)
+
+
+def test_timesteps_on_the_command_line_is_bounded_as_in_a_config(tmp_path, capsys):
+    args = ["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", "ppo", "--timesteps", 10**12]
+    _refused(capsys, [*args, "--out", tmp_path / "run"], "timesteps must be an integer in [1, 1000000000]")
+
+
+def test_each_loader_refuses_an_alias_bomb_and_deep_nesting_within_a_second(tmp_path):
+    """The one YAML loader and the one JSON reader: an alias bomb, 5,000-deep YAML, 100,000-deep JSON, a huge file."""
+    import time
+
+    from chainedform._validation import load_yaml, read_json
+
+    cases = [
+        (load_yaml, "bomb.yaml", ALIAS_BOMB, "aliases expand to more than"),
+        (load_yaml, "deep.yaml", DEEP_YAML, "deeper than 64"),
+        (read_json, "deep.json", DEEP_JSON, "deeper than 64"),
+        (read_json, "deep-object.json", '{"a": ' * 70 + "1" + "}" * 70, "deeper than 64"),
+        (read_json, "big.json", " " * (65 << 20), "larger than 67108864 bytes"),
+    ]
+    for loader, name, text, needle in cases:
+        path = tmp_path / name
+        path.write_text(text)
+        start = time.monotonic()
+        with pytest.raises(ValueError) as e:
+            loader(path, "file")
+        assert time.monotonic() - start < 1.0, name
+        assert needle in str(e.value) and str(path) in str(e.value) and "\n" not in str(e.value), str(e.value)
 
 
 def test_sac_buffer_size_is_bounded(tmp_path, capsys):
@@ -248,6 +329,8 @@ SWEEPS = {
         ["evaluation.episodes must be an integer in [10, 100000]"],
     ),
     "bad-utf8": (b"env: \xff\n", ["not UTF-8 text"]),
+    "alias-bomb": (ALIAS_BOMB + "env: Manipulator-v0\n", ["aliases expand to more than 100000 nodes"]),
+    "deep-nesting": ("env: " + "[" * 5000 + "]" * 5000 + "\n", ["deeper than 64"]),
 }
 
 
@@ -259,9 +342,193 @@ def test_corrupt_sweep_file(tmp_path, capsys, case):
     _refused(capsys, ["sweep", "--config", spec, "--out", tmp_path / "out"], str(spec), *needles)
 
 
-def test_a_switch_record_not_written_by_chainedform(tmp_path, capsys):
+@pytest.mark.parametrize("record", ["[1, 2]", DEEP_JSON])
+def test_a_switch_record_not_written_by_chainedform(tmp_path, capsys, record):
     out = tmp_path / "bench"
     out.mkdir()
-    (out / SWITCH_NAME).write_text("[1, 2]")
+    (out / SWITCH_NAME).write_text(record)
     args = ["benchmark", "--env", "Manipulator-v0", "--policies", "expert", "--scenarios", "nominal", "--out", out]
     _refused(capsys, [*args, "--episodes", 10], f"{out / SWITCH_NAME}: not a switch record")
+
+
+def test_a_model_zip_that_inflates_beyond_the_bound_is_refused_before_inflating(agent, capsys):
+    """A zip of a few hundred kB whose ``data`` entry inflates to 257 MiB: refused from its header, not read."""
+    import zipfile
+
+    with zipfile.ZipFile(agent, "a", compression=zipfile.ZIP_DEFLATED) as z, z.open("bomb", "w", force_zip64=True) as f:
+        block = b"\0" * (1 << 20)
+        for _ in range(257):
+            f.write(block)
+    _rebind(agent.with_suffix(".json"), agent)
+    args = ["evaluate", "--env", "Manipulator-v0", "--policy", f"residual:{agent}", "--episodes", 1]
+    _refused(capsys, args, str(agent), "its entry 'bomb' inflates to 269484032 bytes")
+
+
+# --------------------------------------------------------------------------- hostile pickles: nothing of them runs
+
+
+class _Hostile:
+    """A pickle that, unpickled, creates the file ``marker``: what another program's file could do."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        import os
+
+        return os.system, (f"touch {self.marker}",)
+
+
+def _hostile_pickle(marker):
+    import pickle
+
+    return pickle.dumps(_Hostile(marker))
+
+
+def _hostile_zip(src, dest, marker, entry):
+    """``src`` (an SB3 zip) with ``entry`` (a ``data`` key, or a ``.pth``) replaced by a hostile pickle."""
+    import base64
+    import io
+    import zipfile
+
+    import torch
+
+    with zipfile.ZipFile(src) as z:
+        items = {n: z.read(n) for n in z.namelist()}
+    if entry.endswith(".pth"):
+        buffer = io.BytesIO()
+        torch.save(_Hostile(marker), buffer)
+        items[entry] = buffer.getvalue()
+    else:
+        data = json.loads(items["data"])
+        data[entry] = {":type:": "<class 'x'>", ":serialized:": base64.b64encode(_hostile_pickle(marker)).decode()}
+        items["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(dest, "w") as z:
+        for name, blob in items.items():
+            z.writestr(name, blob)
+
+
+def _rebind(meta_path, model_path):
+    """What an attacker who writes the folder does too: the metadata's hash made the hostile model's."""
+    meta = json.loads(meta_path.read_text())
+    meta["model_sha256"] = hashlib.sha256(model_path.read_bytes()).hexdigest()
+    meta_path.write_text(json.dumps(meta))
+
+
+ZIP_ENTRIES = ("observation_space", "policy_class", "lr_schedule", "policy.pth")
+
+
+@pytest.mark.parametrize("entry", ZIP_ENTRIES)
+def test_a_hostile_model_zip_runs_no_code_through_evaluate(agent, tmp_path, capsys, entry):
+    marker = tmp_path / "marker"
+    _hostile_zip(agent, agent, marker, entry)
+    _rebind(agent.with_suffix(".json"), agent)
+    args = ["evaluate", "--env", "Manipulator-v0", "--policy", f"residual:{agent}", "--episodes", 1]
+    line = _refused(capsys, args, str(agent))
+    assert not marker.exists(), line
+
+
+def test_a_hostile_vecnormalize_of_a_zoo_run_runs_no_code(tmp_path):
+    from chainedform.agents.rl.safe_files import load_vecnormalize
+
+    marker, stats = tmp_path / "marker", tmp_path / "vecnormalize.pkl"
+    stats.write_bytes(_hostile_pickle(marker))
+    with pytest.raises(ValueError, match="observation statistics .*vecnormalize.pkl: cannot be read safely") as e:
+        load_vecnormalize(stats)
+    assert not marker.exists() and "\n" not in str(e.value)
+
+
+def test_a_hostile_tuner_pkl_is_refused_before_ray_reads_it(tmp_path, capsys):
+    from chainedform.sweep.spec import load_spec
+
+    pytest.importorskip("ray")
+    out, marker = tmp_path / "sweep", tmp_path / "marker"
+    (out / "tune").mkdir(parents=True)
+    sweep_file = tmp_path / "sweep.yaml"
+    sweep_file.write_text("env: Manipulator-v0\nscenario: nominal\nalgo: ppo\nseeds: [0]\n")
+    (out / "spec.json").write_text(json.dumps(load_spec(sweep_file).to_dict()))
+    (out / "tune" / "tuner.pkl").write_bytes(_hostile_pickle(marker))
+    line = _refused(capsys, ["sweep", "--resume", out], "tuner.pkl", "--force")
+    assert not marker.exists(), line
+    (out / "tuner.json").write_text(json.dumps({"tuner.pkl": "0" * 64}))  # a forged record: no key, no signature
+    line = _refused(capsys, ["sweep", "--resume", out], "tuner.pkl", "does not carry the signature")
+    assert not marker.exists(), line
+
+
+@pytest.fixture(scope="module")
+def trained_runs(tmp_path_factory):
+    """Two small runs written by train: a residual PPO and a residual SAC (its replay buffer), with checkpoints."""
+    from chainedform.agents.rl.train import train
+
+    small = {"policy_kwargs": {"net_arch": [16]}, "eval_freq": 32, "n_eval_episodes": 1, "checkpoint_freq": 32}
+    overrides = {
+        "ppo": {**small, "n_steps": 16, "batch_size": 16, "n_epochs": 1, "n_envs": 1},
+        "sac": {**small, "learning_starts": 16, "buffer_size": 1000, "batch_size": 16},
+    }
+    runs = {}
+    for algo, extra in overrides.items():
+        out = tmp_path_factory.mktemp(algo) / "run"
+        train("Manipulator-v0", "nominal", algo, out, timesteps=64, progress_bar=False, overrides=extra)
+        args = ["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", algo, "--out", str(out)]
+        runs[algo] = (out, args)
+    return runs
+
+
+def _files_read(out, algo):
+    """Each file of a run folder that ``train --resume``, ``evaluate`` or ``ship`` reads, and the command reading it."""
+    resume = [f"checkpoint/{n}" for n in ("model.zip", "training_env.pkl", "training_state.json", "state.json")]
+    resume += ["checkpoint/replay_buffer.pkl"] if algo == "sac" else []
+    return {
+        **{name: "resume" for name in [*resume, "evaluations.npz"]},
+        "best_model.zip": "evaluate",
+        "best_model.json": "ship",
+        "model.json": "ship",
+    }
+
+
+def _make_hostile(path, marker):
+    """Replace ``path`` by a hostile file of its kind (its metadata's hash following, as an attacker would)."""
+    if path.suffix == ".zip":
+        _hostile_zip(path, path, marker, "observation_space")
+        state = path.parent / "state.json" if path.parent.name == "checkpoint" else path.with_suffix(".json")
+        _rebind(state, path)
+    elif path.suffix == ".npz":
+        import numpy as np
+
+        np.savez(path, timesteps=np.array([_Hostile(marker)], dtype=object), results=np.zeros((1, 1)))
+    else:  # a pickle where a JSON file or a pickle is expected
+        path.write_bytes(_hostile_pickle(marker))
+
+
+@pytest.mark.training
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_a_hostile_pickle_in_any_file_of_a_run_folder_runs_no_code(trained_runs, tmp_path, capsys, algo):
+    out0, args = trained_runs[algo]
+    for name, command in _files_read(out0, algo).items():
+        if not (out0 / name).exists():
+            continue
+        out, marker = tmp_path / name.replace("/", "-"), tmp_path / f"marker-{name.replace('/', '-')}"
+        shutil.copytree(out0, out)
+        _make_hostile(out / name, marker)
+        if command == "resume":
+            argv = [*[str(out) if a == str(out0) else a for a in args], "--resume", "--timesteps", "96"]
+        elif command == "evaluate":
+            argv = ["evaluate", "--env", "Manipulator-v0", "--policy", f"residual:{out / name}", "--episodes", "1"]
+        else:
+            argv = ["ship", str(out), "--name", "hostile", "--out", str(tmp_path / "shipped")]
+        status = main(argv)
+        err = capsys.readouterr().err
+        assert not marker.exists(), (name, err)
+        assert status == 2 and err.count("chainedform: error: ") == 1 and "Traceback" not in err, (name, err)
+
+
+@pytest.mark.training
+@pytest.mark.parametrize("content", [b"", b"\x80\x04\x95", b"garbage"], ids=["empty", "truncated", "garbage"])
+@pytest.mark.parametrize("name", ["replay_buffer.pkl", "training_env.pkl"])
+def test_a_damaged_pickle_of_a_checkpoint_is_one_line_on_resume(trained_runs, tmp_path, capsys, name, content):
+    out0, args = trained_runs["sac"]
+    out = tmp_path / "run"
+    shutil.copytree(out0, out)
+    (out / "checkpoint" / name).write_bytes(content)
+    argv = [*[str(out) if a == str(out0) else a for a in args], "--resume", "--timesteps", "96"]
+    _refused(capsys, argv, str(out / "checkpoint" / name), "does not carry the signature", "--force")

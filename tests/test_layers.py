@@ -25,6 +25,7 @@ LAYERS: list[set[str]] = [
         "_io",
         "_table",
         "_source",
+        "_signals",
         "registry",
         "figures",
         "types",

@@ -13,7 +13,6 @@ Nothing here is timed: a subprocess says when it holds its folder, and the test 
 import errno
 import json
 import os
-import pickle
 import random
 import shutil
 import signal
@@ -309,12 +308,8 @@ def _checkpoint(folder, step):
 
 
 def _checkpoint_view(folder, names):
-    """A checkpoint's files, its pickled training state by content (torch pickles storage addresses)."""
-    files = _set(folder, names)
-    if "training_state.pkl" in files:
-        blob = pickle.loads(files["training_state.pkl"])
-        files["training_state.pkl"] = repr([blob["numpy"][1].tolist(), blob["torch"].tolist(), blob["random"]])
-    return files
+    """A checkpoint's files (its random states are JSON: compared as bytes)."""
+    return _set(folder, names)
 
 
 def _whole_checkpoint(folder):
@@ -558,3 +553,254 @@ def test_vector_reset_refuses_a_seed_that_is_not_an_integer(seed):
     with pytest.raises(ValueError, match=r"^seed must be None, an integer >= 0 or a list of 2 such"):
         vec.reset(seed=seed)
     vec.reset(seed=[1, None])  # still allowed
+
+
+# --------------------------------------------------------------------------- train --force, killed at random instants
+
+
+@pytest.mark.training
+def test_train_force_killed_at_random_instants_keeps_a_run_a_reader_loads(tmp_path):
+    """A real ``train --force`` over an earlier run, SIGKILLed at random instants, then the same command again.
+
+    After each kill, before any command settles the folder, a reader loads the run's models: the
+    earlier run's (seed 1) or the new one's (seed 0), whole; the same command then ends with the new run.
+    """
+    import time
+
+    from chainedform.agents.rl.models import load_agent
+
+    config = tmp_path / "small.yaml"
+    config.write_text(
+        "ppo:\n  policy_kwargs: {net_arch: [16]}\n  n_steps: 16\n  batch_size: 16\n  n_epochs: 1\n  n_envs: 1\n"
+        "  eval_freq: 32\n  n_eval_episodes: 1\n  checkpoint_freq: 32\n"
+    )
+    earlier, out = tmp_path / "earlier", tmp_path / "run"
+    common = ["--env", "Manipulator-v0", "--scenario", "nominal", "--algo", "ppo", "--timesteps", "96"]
+    assert main(["train", *common, "--config", str(config), "--seed", "1", "--out", str(earlier)]) == 0
+    argv = [sys.executable, "-m", "chainedform", "train", *common, "--config", str(config), "--seed", "0"]
+    argv += ["--out", str(out), "--force"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+    def seeds():
+        return {name: load_agent(out / name)[1]["seed"] for name in ("model.zip", "best_model.zip")}
+
+    shutil.copytree(earlier, out)
+    start = time.monotonic()
+    subprocess.run(argv, env=env, check=True, capture_output=True)
+    whole = time.monotonic() - start
+    assert seeds() == {"model.zip": 0, "best_model.zip": 0}
+    rng = random.Random(34)
+    for _ in range(3):
+        shutil.rmtree(out)
+        shutil.copytree(earlier, out)
+        proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(rng.uniform(0.3, 1.0) * whole)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        assert set(seeds().values()) in ({1}, {0}), "a reader finds the earlier run or the new one, whole"
+        done = subprocess.run(argv, env=env, capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        assert seeds() == {"model.zip": 0, "best_model.zip": 0}
+        assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []
+
+
+def test_train_force_interrupted_after_a_checkpoint_keeps_the_earlier_run_readable(tmp_path, monkeypatch):
+    """``--force`` ended after a checkpoint: the earlier run stays where readers look; --resume goes on with the new."""
+    out = tmp_path / "run"
+    out.mkdir()
+    for name in ("model.zip", "model.json", "best_model.zip", "best_model.json", "evaluations.npz"):
+        (out / name).write_text(f"earlier {name}")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def killed(run):
+        assert run.out == out / training.NEXT_RUN
+        (run.out / "best_model.zip").write_text("new")
+        _checkpoint(run.checkpoint, 32)
+        raise KeyboardInterrupt(training._interrupted(run))
+
+    monkeypatch.setattr(training, "_train", killed)
+    with pytest.raises(KeyboardInterrupt, match=f"the earlier run in {out} stays until this one ends.*--resume"):
+        training.train("Manipulator-v0", "nominal", "ppo", out, timesteps=64, force=True, progress_bar=False)
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.name != training.NEXT_RUN} == before
+
+    def finished(run):
+        assert run.out == out / training.NEXT_RUN  # the forced run, continued
+        (run.out / "model.zip").write_text("new model")
+        return {}
+
+    monkeypatch.setattr(training, "_train", finished)
+    monkeypatch.setattr(training, "_check_resume", lambda run: None)
+    training.train("Manipulator-v0", "nominal", "ppo", out, timesteps=64, resume=True, progress_bar=False)
+    assert (out / "model.zip").read_text() == "new model" and (out / "best_model.zip").read_text() == "new"
+    assert not (out / "evaluations.npz").exists() and not (out / training.NEXT_RUN).exists()  # replaced, not merged
+
+
+# --------------------------------------------------------------------------- signals, from the first instant to the end
+
+
+def test_sighup_goes_the_way_of_sigterm(tmp_path):
+    out = tmp_path / "bench"
+    proc = _holding(out)
+    proc.send_signal(signal.SIGHUP)
+    _, err = proc.communicate(timeout=120)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert proc.returncode == 128 + signal.SIGHUP and len(lines) == 1, err
+    assert _error_line(err).startswith("chainedform: error: terminated (hang-up): ")
+    assert not out.exists()  # no lock, no staging folder, no empty folder
+
+
+def _catches(pid, signum):
+    """Whether the process ``pid`` has a handler for ``signum`` (Linux: its SigCgt mask)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    mask = next(int(line.split()[1], 16) for line in status.splitlines() if line.startswith("SigCgt:"))
+    return bool(mask >> (signum - 1) & 1)
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="reads a process's signal mask from /proc")
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
+def test_a_signal_while_the_command_imports_is_one_line(tmp_path, signum):
+    """The handlers are in place before the heavy imports: a signal in a command's first second is one line."""
+    import time
+
+    out = tmp_path / "bench"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "chainedform", *_benchmark_args(out)], stderr=subprocess.PIPE, text=True, env=env
+    )
+    deadline = time.monotonic() + 60
+    while not _catches(proc.pid, signal.SIGTERM) and time.monotonic() < deadline:  # SIGINT's is installed first
+        time.sleep(0.002)
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=120)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert proc.returncode == 128 + signum and len(lines) == 1, err
+    assert "Traceback" not in err and lines[0].startswith("chainedform: error: ")
+    assert "while starting; nothing was written" in lines[0], err  # the handler was in before the heavy imports
+    assert not out.exists()
+
+
+def test_a_second_signal_during_the_clean_up_waits_for_it():
+    import time
+
+    from chainedform._signals import Signals
+
+    cleaned = False
+    with Signals() as signals:
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)  # the handler interrupts this
+        except KeyboardInterrupt:
+            for again in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+                os.kill(os.getpid(), again)  # the clean-up is not cut
+                time.sleep(0.01)
+            cleaned = True
+    assert cleaned and signals.received == [signal.SIGTERM]
+
+
+def test_the_error_line_is_the_last_line_with_progress_bars_open(tmp_path, monkeypatch, capsys):
+    """A full disk while a progress bar is drawn: the bars are closed first, the one line ends the output."""
+    from tqdm.auto import tqdm
+
+    out = tmp_path / "bench"
+
+    def with_a_bar(*args, **kwargs):
+        tqdm(total=10, desc="cells", leave=False, file=sys.stderr).update(3)  # left open, as an exception leaves it
+        return _benchmark_result(1)
+
+    monkeypatch.setattr("chainedform.evaluation.benchmark.benchmark", with_a_bar)
+    monkeypatch.setattr("chainedform._io.os.fsync", _no_space)
+    assert main(_benchmark_args(out)) == 2
+    err = capsys.readouterr().err
+    last = err.rstrip("\n").replace("\r", "\n").split("\n")[-1]  # a bar redraws its line after a carriage return
+    assert err.endswith("\n") and last.startswith("chainedform: error: No space left"), err
+
+
+# --------------------------------------------------------------------------- a real full disk (a small tmpfs)
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 16 MiB tmpfs mounted for the test (root only; skipped where mounting is not allowed), and a filler for it."""
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=16m", "tmpfs", str(mount)]).returncode:
+        pytest.skip("mounting a tmpfs needs root")
+
+    def fill(leave=0):
+        """Fill the disk but ``leave`` bytes."""
+        free = os.statvfs(mount).f_bavail * os.statvfs(mount).f_frsize
+        with open(mount / "filler", "wb") as f:
+            f.write(b"\0" * max(0, free - leave))
+
+    try:
+        yield mount, fill
+    finally:
+        subprocess.run(["umount", "-l", str(mount)])
+
+
+@pytest.mark.parametrize("leave", [0, 4096, 16 << 10, 32 << 10, 64 << 10])
+def test_benchmark_on_a_real_full_disk_keeps_the_earlier_results(tiny_disk, monkeypatch, capsys, leave):
+    """With a little space left or none: the new set whole, or one line and the earlier set whole."""
+    mount, fill = tiny_disk
+    out = mount / "bench"
+    report.write_benchmark(_benchmark_result(0), out)
+    before = _set(out, report.BENCHMARK_FILES)
+    fill(leave)
+    monkeypatch.setattr("chainedform.evaluation.benchmark.benchmark", lambda *a, **k: _benchmark_result(1))
+    status = main(_benchmark_args(out, "--force"))
+    if status == 2:
+        line = _error_line(capsys.readouterr().err)
+        assert "No space left on device writing" in line and "kept" in line, line
+        assert _set(out, report.BENCHMARK_FILES) == before
+    else:
+        assert status == 0 and json.loads((out / "benchmark.json").read_text())["seed"] == 1
+    assert _leftovers(out) == [] and (status == 2 or leave > 0)
+    (mount / "filler").unlink()
+    assert main(_benchmark_args(out, "--force")) == 0  # space again: the same command succeeds
+
+
+@pytest.mark.parametrize("leave", [0, 100 << 10])
+def test_ship_on_a_real_full_disk_keeps_the_earlier_agent(tiny_disk, tmp_path, capsys, leave):
+    from chainedform.agents.rl.models import load_agent, pretrained_folder
+
+    mount, fill = tiny_disk
+    run = tmp_path / "run"
+    run.mkdir()
+    for suffix in (".zip", ".json"):
+        shutil.copy(pretrained_folder() / f"manipulator-damping-ppo{suffix}", run / f"best_model{suffix}")
+    np.savez(run / "evaluations.npz", timesteps=np.array([0, 10]), results=np.ones((2, 1)))
+    out = mount / "shipped"
+    assert main(["ship", str(run), "--name", "a", "--out", str(out)]) == 0
+    before = _set(out, ["a.zip", "a.json"])
+    fill(leave)
+    assert main(["ship", str(run), "--name", "a", "--out", str(out), "--force"]) == 2
+    line = _error_line(capsys.readouterr().err)
+    assert "No space left on device writing" in line and "kept" in line, line
+    assert _set(out, ["a.zip", "a.json"]) == before and _leftovers(out) == []
+    load_agent(out / "a.zip")
+
+
+@pytest.mark.training
+def test_train_force_on_a_real_full_disk_keeps_the_earlier_run(tiny_disk, tmp_path, capsys):
+    """``train --force`` over a run on a full tmpfs: one line, the earlier run loads, nothing of the new one left."""
+    from chainedform.agents.rl.models import load_agent
+
+    mount, fill = tiny_disk
+    config = tmp_path / "small.yaml"
+    config.write_text(
+        "ppo:\n  policy_kwargs: {net_arch: [16]}\n  n_steps: 16\n  batch_size: 16\n  n_epochs: 1\n  n_envs: 1\n"
+        "  eval_freq: 32\n  n_eval_episodes: 1\n  checkpoint_freq: 32\n"
+    )
+    out = mount / "run"
+    args = ["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", "ppo", "--timesteps", "64"]
+    args += ["--config", str(config)]
+    assert main([*args, "--seed", "1", "--out", str(out)]) == 0
+    fill(0)
+    assert main([*args, "--seed", "0", "--out", str(out), "--force"]) == 2
+    line = _error_line(capsys.readouterr().err)
+    assert "No space left on device" in line and f"the earlier run in {out} is kept" in line, line
+    assert load_agent(out / "best_model.zip")[1]["seed"] == 1 and load_agent(out / "model.zip")[1]["seed"] == 1
+    assert not (out / training.NEXT_RUN).exists() and _leftovers(out) == []

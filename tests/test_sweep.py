@@ -161,7 +161,24 @@ def test_the_spec_round_trips_through_its_json():
         ({"evaluation": {"episodes": 10**12}}, ["evaluation.episodes must be an integer in [10, 100000]"]),
         ({"evaluation": {"seed": 5000}}, ["evaluation.seed must be an integer >= 10000"]),
         ({"evaluation": {"episode": 20}}, ["unknown key(s) evaluation.['episode']"]),
-        ({"max_failures": -1}, ["max_failures must be an integer >= 0"]),
+        ({"max_failures": -1}, ["max_failures must be an integer in [0, 100]"]),
+        ({"max_failures": 10**12}, ["max_failures must be an integer in [0, 100], got 1000000000000"]),
+        (
+            {
+                "seeds": list(range(100)),
+                "hyperparameters": {**TINY, "gamma": {"grid": [i / 1000 for i in range(1000)]}},
+            },
+            ["100000 trials (the grid), more than a sweep may run (10000)"],
+        ),
+        (
+            {
+                "search": "optuna",
+                "seeds": 1,
+                "num_samples": 10**9,
+                "hyperparameters": {**TINY, "gamma": {"uniform": [0.9, 1]}},
+            },
+            ["1000000000 trials (num_samples), more than a sweep may run (10000)"],
+        ),
         ({"config": "missing.yaml"}, ["config file", "does not exist"]),
     ],
 )
@@ -373,6 +390,17 @@ def test_table_plot_and_best_config_of_a_record(tmp_path):
     assert config["gamma"] == load_config("Manipulator-v0", "ppo")["gamma"]  # the rest: the shipped config
 
 
+def test_the_report_survives_trials_that_died_before_tune_recorded_their_config(tmp_path):
+    """Every trial's Ray worker ended from outside: no env, scenario, algo or seed; the tables are still written."""
+    spec = sweep.parse_spec(_spec(seeds=[0, 1]), "t", ROOT)
+    dead = {"env": None, "scenario": None, "algo": None, "base": None, "seed": None, "hyperparameters": {}}
+    trials = [{**dead, "trial_id": i, "status": "failed", "errors": None, "error": "worker died"} for i in "ab"]
+    record = _record(sweep.aggregate(trials, {}, n_resamples=50), trials, spec)
+    table = sweep.markdown_table(record)
+    assert "| a | – |" in table and "worker died" in table
+    assert sweep.plot_sweep(record, tmp_path / "sweep.png").read_bytes()[:4] == b"\x89PNG"
+
+
 # --------------------------------------------------------------------------- the command's refusals (no Ray)
 
 
@@ -431,6 +459,74 @@ def test_cli_resume_refusals(tmp_path, capsys, no_ray_start):
     _one_error_line(capsys, "--config is not allowed")
     assert main(["sweep", "--out", str(tmp_path)]) == 2
     _one_error_line(capsys, "--config and --out are required")
+
+
+def _a_sweep_folder(out, experiment_state="{}"):
+    """A sweep folder as ``sweep --out`` leaves it once Ray Tune has started (its tuner.pkl signed)."""
+    from chainedform._io import signature
+
+    (out / "tune").mkdir(parents=True)
+    (out / "spec.json").write_text(json.dumps(sweep.load_spec(SMOKE).to_dict()))
+    (out / "tune" / "tuner.pkl").write_bytes(b"a tuner")
+    (out / "tuner.json").write_text(json.dumps({"tuner.pkl": signature(out / "tune" / "tuner.pkl")}))
+    (out / "tune" / "experiment_state-2026-01-01_00-00-00.json").write_text(experiment_state)
+    return out
+
+
+def test_resume_of_a_sweep_still_running_names_the_other_command(tmp_path, capsys, no_ray_start):
+    from chainedform._io import OutputLock
+
+    out = tmp_path / "out"
+    out.mkdir()
+    with OutputLock(out):  # a sweep --out that has not yet written its spec
+        assert main(["sweep", "--resume", str(out)]) == 2
+    _one_error_line(capsys, "is being written by another command (pid", "wait for it to end")
+
+
+@pytest.mark.parametrize(
+    "spec, state, needles",
+    [
+        (None, "garbage", ["Ray Tune's state", "experiment_state", "not valid JSON"]),
+        (None, "[1, 2]", ["Ray Tune's state", "holds list", "--force"]),
+        ("[1, 2]", "{}", ["spec.json holds list, expected a JSON object"]),
+        ("[" * 50_000 + "]" * 50_000, "{}", ["spec.json", "deeper than 64"]),
+        (None, "[" * 50_000 + "]" * 50_000, ["experiment_state", "deeper than 64"]),
+    ],
+)
+def test_resume_of_a_garbage_sweep_folder_is_one_line_before_ray(tmp_path, capsys, no_ray_start, spec, state, needles):
+    out = _a_sweep_folder(tmp_path / "out", state)
+    if spec is not None:
+        (out / "spec.json").write_text(spec)
+    assert main(["sweep", "--resume", str(out)]) == 2
+    _one_error_line(capsys, "--resume", *needles)
+
+
+def test_a_sweep_on_a_full_disk_ends_in_one_line(tmp_path, capsys, monkeypatch):
+    """Ray Tune meets a full disk (its error wraps the OSError): one line naming the folder, no traceback."""
+    import contextlib
+    import errno
+    import types
+
+    class Tuner:
+        def __init__(self, *args, **kwargs):
+            (tmp_path / "out" / "tune").mkdir(parents=True)
+            (tmp_path / "out" / "tune" / "tuner.pkl").write_bytes(b"a tuner")
+
+        def fit(self):
+            try:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            except OSError as e:
+                raise RuntimeError("Tune could not save the experiment state") from e
+
+    tune = types.SimpleNamespace(Tuner=Tuner)
+    _skip_the_ray_check(monkeypatch)
+    monkeypatch.setattr(sweep.tune, "_ray_session", lambda *a: contextlib.nullcontext())
+    for name in ("_param_space", "_tune_config", "_run_config", "_trainable"):
+        monkeypatch.setattr(sweep.tune, name, lambda *a, **k: None)
+    monkeypatch.setitem(sys.modules, "ray", types.SimpleNamespace(tune=tune))
+    monkeypatch.setitem(sys.modules, "ray.tune", tune)
+    assert main(["sweep", "--config", str(SMOKE), "--out", str(tmp_path / "out")]) == 2
+    _one_error_line(capsys, "No space left on device writing", "sweep --resume")
 
 
 def test_cli_without_ray_says_how_to_install(tmp_path, capsys, monkeypatch):
@@ -645,3 +741,39 @@ def test_an_interrupted_sweep_says_one_line_and_leaves_no_ray_process(tmp_path, 
     while any(_alive(p) for p in ray_processes) and time.monotonic() < deadline:
         time.sleep(0.5)
     assert not [p for p in ray_processes if _alive(p)]
+
+
+@pytest.mark.sweep
+def test_sweep_force_killed_at_random_instants_keeps_the_earlier_tables(tmp_path):
+    """A real ``sweep --force`` SIGKILLed at random instants: the earlier sweep's tables stay readable, whole;
+    the same command then ends with the new ones and the earlier runs gone."""
+    import random
+    import subprocess
+
+    spec = tmp_path / "one.yaml"
+    spec.write_text(
+        SMOKE.read_text()
+        .replace("scenario: [nominal, theta-error]", "scenario: nominal")
+        .replace("seeds: 2", "seeds: 1")
+    )
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    argv = [sys.executable, "-m", "chainedform", "sweep", "--config", str(spec), "--out", str(out), "--force"]
+    start = time.monotonic()
+    subprocess.run(argv, env=env, check=True, capture_output=True)
+    whole = time.monotonic() - start
+    earlier = json.loads((out / "sweep.json").read_text())
+    rng = random.Random(34)
+    for _ in range(2):
+        proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(rng.uniform(0.2, 0.9) * whole)
+        proc.send_signal(signal.SIGKILL)  # Ray's own processes end when they find their driver gone
+        proc.wait()
+        record = json.loads((out / "sweep.json").read_text())  # a reader: the earlier tables, or the new ones
+        assert len(record["trials"]) == 1 and (out / "sweep.md").is_file()
+        done = subprocess.run(argv, env=env, capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        record = json.loads((out / "sweep.json").read_text())
+        assert record["trials"][0]["trial_id"] != earlier["trials"][0]["trial_id"]
+        assert [p.name for p in (out / "runs").iterdir()] == [Path(record["trials"][0]["model"]).parent.name]
+        earlier = record

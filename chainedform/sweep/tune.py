@@ -37,6 +37,7 @@ Tune requires of its ``storage_path``.
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import math
@@ -54,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from chainedform._validation import plain
+from chainedform._validation import plain, read_json
 from chainedform.sweep.aggregate import aggregate
 from chainedform.sweep.report import best_config, markdown_table, plot_sweep
 from chainedform.sweep.spec import (
@@ -69,8 +70,11 @@ from chainedform.sweep.spec import (
 
 __all__ = ["SWEEP_FILES", "check_ray", "resume_sweep", "run_sweep"]
 
-SWEEP_FILES = ("spec.json", "tune", "runs", "sweep.json", "sweep.md", "sweep.png", "best.yaml")
-"""What a sweep writes into its folder; ``force`` removes these first."""
+SWEEP_FILES = ("spec.json", "tuner.json", "tune", "runs", "sweep.json", "sweep.md", "sweep.png", "best.yaml")
+"""What a sweep writes into its folder; ``force`` replaces them (see :func:`_clear`)."""
+
+WORK_FILES = ("spec.json", "tuner.json", "tune")
+"""The running state of a sweep: ``force`` removes the earlier sweep's first, before Ray starts."""
 
 TABLE_FILES = ("sweep.json", "sweep.md", "sweep.png", "best.yaml")
 """The tables a sweep ends with, written as one set."""
@@ -110,10 +114,11 @@ def _snapshot(run: Path, dest: Path) -> int | None:
     file is newer than ``state.json`` and none was replaced while it was copied.
     """
     from chainedform._io import file_sha256
+    from chainedform.agents.rl.sb3 import CHECKPOINT_FILES
 
     ckpt = run / "checkpoint"
     state_path = ckpt / "state.json"
-    files = [p for p in (ckpt / n for n in ("model.zip", "replay_buffer.pkl", "training_state.pkl")) if p.is_file()]
+    files = [p for p in (ckpt / n for n in CHECKPOINT_FILES if n != "state.json") if p.is_file()]
     try:
         state_stat = state_path.stat()
         before = {p: p.stat() for p in files}
@@ -129,7 +134,7 @@ def _snapshot(run: Path, dest: Path) -> int | None:
         for name in ("evaluations.npz", "best_model.zip", "best_model.json"):
             if (run / name).is_file():
                 shutil.copy2(run / name, dest / name)
-        state = json.loads((dest / "checkpoint" / "state.json").read_text())
+        state = read_json(dest / "checkpoint" / "state.json", "checkpoint state")
         after = {p: p.stat() for p in files}
     except (OSError, ValueError):
         shutil.rmtree(dest, ignore_errors=True)
@@ -224,8 +229,8 @@ class _Reporter:
 
     def _state_step(self) -> int | None:
         try:
-            return int(json.loads((self.run / "checkpoint" / "state.json").read_text())["num_timesteps"])
-        except (OSError, ValueError, KeyError):
+            return int(read_json(self.run / "checkpoint" / "state.json", "checkpoint state")["num_timesteps"])
+        except (OSError, ValueError, KeyError, TypeError, RecursionError):
             return None
 
 
@@ -501,7 +506,13 @@ def _prepare_out(out: Path, force: bool) -> None:
 
 
 def _clear(out: Path) -> None:
-    for name in SWEEP_FILES:
+    """Remove the earlier sweep's running state; its tables and runs stay, readable, until this sweep's replace them.
+
+    The runs are named by their trial ids, which differ from one sweep to the next, so the new
+    runs never overwrite the earlier ones; :func:`_drop_other_runs` removes those once the new
+    tables are written.
+    """
+    for name in WORK_FILES:
         p = out / name
         if p.is_dir():
             shutil.rmtree(p)
@@ -564,8 +575,37 @@ def run_sweep(
             tune_config=_tune_config(spec, max_concurrent),
             run_config=_run_config(spec, out, verbose),
         )
+        _sign_tuner(out)
         start = time.time()
-        return _finish(tuner.fit(), spec, out, time.time() - start)
+        with _naming_full_disk(out):
+            return _finish(tuner.fit(), spec, out, time.time() - start)
+
+
+TUNER = "tuner.json"
+"""The sweep's record of the signature of Ray Tune's ``tune/tuner.pkl`` (a pickle ``--resume`` reads)."""
+
+
+def _sign_tuner(out: Path) -> None:
+    """Record the signature of the ``tuner.pkl`` Ray Tune just wrote: ``--resume`` reads no other."""
+    from chainedform._io import signature, write_json
+
+    write_json(out / TUNER, {"tuner.pkl": signature(out / EXPERIMENT / "tuner.pkl")}, overwrite=True)
+
+
+def _check_tuner(out: Path) -> None:
+    """Refuse a ``tuner.pkl`` this user's sweep did not write (a pickle can run code), before Ray reads it."""
+    from chainedform._io import check_signature
+
+    recorded = None
+    if (out / TUNER).is_file():
+        record = read_json(out / TUNER, "argument --resume: the sweep's record")
+        recorded = record.get("tuner.pkl") if isinstance(record, dict) else None
+    check_signature(
+        out / EXPERIMENT / "tuner.pkl",
+        recorded,
+        "argument --resume: Ray Tune's state",
+        f"start the sweep again with --force (its signature is recorded in {out / TUNER})",
+    )
 
 
 def resume_sweep(
@@ -589,31 +629,74 @@ def resume_sweep(
 
     out = Path(out)
     _check_options(cpus_per_trial, max_concurrent)
-    spec_path = out / "spec.json"
-    if not spec_path.is_file() or not (out / EXPERIMENT).is_dir():
-        raise ValueError(
-            f"argument --resume: {out} holds no sweep to resume ({spec_path} or {out / EXPERIMENT} is missing)"
-        )
-    try:
-        spec = SweepSpec.from_dict(json.loads(spec_path.read_text()))
-    except json.JSONDecodeError as e:
-        raise ValueError(f"argument --resume: {spec_path} is not valid JSON: {e}") from None
-    check_ray()
-    with OutputLock(out, "--resume"), _ray_session(address, cpus_per_trial):
-        from ray import tune
+    if not out.is_dir():
+        raise ValueError(f"argument --resume: {out} holds no sweep to resume (no such folder)")
+    with OutputLock(out, "--resume"):  # first: a sweep still writing the folder is named, not taken for none
+        spec_path = out / "spec.json"
+        if not spec_path.is_file() or not (out / EXPERIMENT).is_dir():
+            raise ValueError(
+                f"argument --resume: {out} holds no sweep to resume ({spec_path} or {out / EXPERIMENT} is missing)"
+            )
+        data = read_json(spec_path, "argument --resume: the sweep's spec")
+        if not isinstance(data, dict):
+            raise ValueError(f"argument --resume: {spec_path} holds {type(data).__name__}, expected a JSON object")
+        spec = SweepSpec.from_dict(data)
+        _check_tuner(out)
+        _check_experiment_state(out / EXPERIMENT)
+        check_ray()
+        with _ray_session(address, cpus_per_trial), _naming_full_disk(out):
+            from ray import tune
 
-        path = str((out / EXPERIMENT).resolve())
-        if not tune.Tuner.can_restore(path):
-            raise ValueError(f"argument --resume: {path} holds no Ray Tune experiment state to restore")
-        tuner = tune.Tuner.restore(
-            path,
-            trainable=_trainable(spec, out, cpus_per_trial, train_fn),
-            resume_unfinished=True,
-            resume_errored=False,
-            restart_errored=False,
-        )
-        start = time.time()
-        return _finish(tuner.fit(), spec, out, time.time() - start)
+            path = str((out / EXPERIMENT).resolve())
+            if not tune.Tuner.can_restore(path):
+                raise ValueError(f"argument --resume: {path} holds no Ray Tune experiment state to restore")
+            tuner = tune.Tuner.restore(
+                path,
+                trainable=_trainable(spec, out, cpus_per_trial, train_fn),
+                resume_unfinished=True,
+                resume_errored=False,
+                restart_errored=False,
+            )
+            start = time.time()
+            results = tuner.fit()
+            if len(results) == 0 and spec.n_trials > 0:
+                raise ValueError(
+                    f"argument --resume: Ray Tune's state in {path} holds no trial (truncated or not a sweep's); "
+                    "start the sweep again with --force"
+                )
+            return _finish(results, spec, out, time.time() - start)
+
+
+def _check_experiment_state(tune_dir: Path) -> None:
+    """Ray Tune's ``experiment_state-*.json`` files read as JSON (bounded) before Ray does: garbage is one line."""
+    for f in sorted(tune_dir.glob("experiment_state*.json")):
+        data = read_json(f, "argument --resume: Ray Tune's state")
+        if not isinstance(data, dict):
+            raise ValueError(
+                f"argument --resume: Ray Tune's state {f} holds {type(data).__name__}, not a Tune experiment's; "
+                "start the sweep again with --force"
+            )
+
+
+@contextmanager
+def _naming_full_disk(out: Path) -> Iterator[None]:
+    """A full disk met anywhere in Ray Tune (its state, a trial's files) as :class:`~chainedform._io.DiskFullError`."""
+    from chainedform._io import DiskFullError
+
+    try:
+        yield
+    except DiskFullError:
+        raise
+    except Exception as e:
+        seen, cause = set(), e
+        while cause is not None and id(cause) not in seen:
+            seen.add(id(cause))
+            full = getattr(cause, "errno", None) in (errno.ENOSPC, errno.EDQUOT)
+            if full or "No space left on device" in str(cause):
+                kept = f"Ray Tune's state is in {out / EXPERIMENT}; free space, then: chainedform sweep --resume {out}"
+                raise DiskFullError(getattr(cause, "filename", None) or out, kept) from e
+            cause = cause.__cause__ or cause.__context__
+        raise
 
 
 def _trial_record(result: Any) -> dict[str, Any]:
@@ -622,7 +705,7 @@ def _trial_record(result: Any) -> dict[str, Any]:
     path = Path(result.path) if result.path else None
     if not config.get("env") and path is not None and (path / "params.json").is_file():
         # a restored experiment's ended trial may come back without its config: Tune's own copy of it
-        config = json.loads((path / "params.json").read_text())
+        config = read_json(path / "params.json", "trial parameters")
     trial_id = metrics.get("trial_id") or (path.name.removeprefix("trial_") if path else "?")
     record: dict[str, Any] = {
         "trial_id": trial_id,
@@ -649,7 +732,7 @@ def _trial_record(result: Any) -> dict[str, Any]:
     elif metrics.get("done_training") and metrics.get("run"):
         held = Path(metrics["run"]) / "held_out.json"
         if held.is_file():
-            data = json.loads(held.read_text())
+            data = read_json(held, "held-out record")
             record.update(
                 status="completed",
                 model=data["model"],
@@ -683,9 +766,11 @@ def _finish(results: Any, spec: SweepSpec, out: Path, wall_time_s: float) -> dic
     done = len([t for t in trials if t["status"] != "unfinished"])
     total = max(len(trials), spec.n_trials)  # Tune makes the trials as it goes: some may not exist yet
     if done < total:
+        earlier = (out / "sweep.json").is_file()
+        tables = f"; the earlier sweep's tables in {out} are kept until this one ends" if earlier else ""
         raise KeyboardInterrupt(
             f"sweep interrupted with {done} of {total} trials finished; Ray Tune kept "
-            f"its state in {out / EXPERIMENT}; continue with: chainedform sweep --resume {out}"
+            f"its state in {out / EXPERIMENT}{tables}; continue with: chainedform sweep --resume {out}"
         )
     needed = {(t["env"], t["scenario"], reference_policy(t["base"])) for t in trials if t["status"] == "completed"}
     base_errors: dict[tuple[str, str, str], list[float]] = {}
@@ -721,5 +806,17 @@ def _finish(results: Any, spec: SweepSpec, out: Path, wall_time_s: float) -> dic
                 tables["best.yaml"] = best[0].encode()
                 record["best"] = {"trial_id": best[1]["trial_id"], "config": str(out / "best.yaml")}
         publish(out, tables, stale=TABLE_FILES)
+    _drop_other_runs(out, trials)
     record["files"] = [str(out / name) for name in tables]
     return record
+
+
+def _drop_other_runs(out: Path, trials: Sequence[Mapping[str, Any]]) -> None:
+    """Remove the run folders of an earlier sweep (``--force``): those whose trial id is none of ``trials``'."""
+    runs = out / "runs"
+    ids = {f"_{t['trial_id']}" for t in trials if t.get("trial_id") not in (None, "?")}
+    if not runs.is_dir() or not ids:
+        return
+    for p in runs.iterdir():
+        if not any(p.name.endswith(i) for i in ids):
+            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
