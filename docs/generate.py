@@ -32,10 +32,14 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 OUT = DOCS / "_generated"
 REFERENCE = ROOT / "results" / "reference"
+BENCHMARKS = ("manipulator", "chained", "manipulator_v0", "chained_v0")
+"""The benchmarks the results page shows, ``results/reference/benchmark_<name>/``: ``-v1``'s, then 0.2.0's ``-v0``."""
 README = ROOT / "README.md"
 
 ENV_IDS = ("chainedform/ChainedForm-v0", "chainedform/Manipulator-v0", "chainedform/Arm3Link-v0")
@@ -273,6 +277,7 @@ def headline_table(result: Mapping[str, Any]) -> str:
                 verdict = "no ratio: the baseline ends at round-off"
             else:
                 verdict = f"{ratio:.3g}× lower" if ratio >= 1 else f"{1 / ratio:.3g}× higher"
+                verdict += _ratio_interval(cells[best], cells[agent], ratio >= 1)
             base, own = (text.median_cell(cells[p]["terminal_position_error"], episodes) for p in (best, agent))
             rows.append(
                 f"| `{scenario}` | {text.error(_median(cells['expert']))} | `{best}` {base} | "
@@ -284,6 +289,17 @@ def headline_table(result: Mapping[str, Any]) -> str:
         f"bootstrap interval, from `results/reference/benchmark_manipulator/benchmark.json`; "
         f"{text.round_off_note()}:\n\n" + "\n".join(rows) + "\n"
     )
+
+
+def _ratio_interval(base: Mapping[str, Any], agent: Mapping[str, Any], lower: bool) -> str:
+    """`` [lo, hi]``: the 95 % bootstrap interval of the ratio of medians, from the cells' episodes ("" without)."""
+    from chainedform.evaluation.statistics import ratio_ci
+
+    if "per_episode" not in base or "per_episode" not in agent:
+        return ""
+    b, a = (np.asarray(c["per_episode"]["terminal_position_error"], dtype=float) for c in (base, agent))
+    lo, hi = ratio_ci(b, a)["ci95"] if lower else ratio_ci(a, b)["ci95"]
+    return f" [{lo:.3g}, {hi:.3g}]"
 
 
 def _statistics(result: Mapping[str, Any]) -> dict[str, Any] | None:
@@ -492,7 +508,7 @@ def pages() -> dict[str, str]:
     """Every generated text page, by file name."""
     out = {f"{page_name(env_id)}.md": env_page(env_id) for env_id in ENV_IDS}
     out["scenarios.md"] = scenarios_page()
-    for env in ("manipulator", "chained"):
+    for env in BENCHMARKS:
         from chainedform.evaluation.report import markdown_table
 
         result = _load(f"benchmark_{env}/benchmark.json")
@@ -521,7 +537,7 @@ def figures(out: Path) -> None:
     from chainedform.evaluation.figures import plot_profiles
     from chainedform.evaluation.report import plot_benchmark, profile_title
 
-    for env in ("manipulator", "chained"):
+    for env in BENCHMARKS:
         result = _load(f"benchmark_{env}/benchmark.json")
         plot_benchmark(result, out / f"benchmark_{env}.png")
         stats = _statistics(result)

@@ -29,6 +29,7 @@ import torch
 from chainedform import _io
 from chainedform._io import LOCK_NAME, SWITCH_NAME, OutputLock, publish, settle, staging
 from chainedform.agents.rl import train as training
+from chainedform.agents.rl.feedback import TrainResult
 from chainedform.agents.rl.sb3 import CHECKPOINT_FILES, CheckpointLast
 from chainedform.cli import main
 from chainedform.evaluation import compare as comparison
@@ -626,7 +627,9 @@ def test_train_force_interrupted_after_a_checkpoint_keeps_the_earlier_run_readab
     def finished(run):
         assert run.out == out / training.NEXT_RUN  # the forced run, continued
         (run.out / "model.zip").write_text("new model")
-        return {}
+        meta = {"kind": "residual", "algo": "ppo", "env": run.env_id, "scenario": "nominal"}
+        return TrainResult(out=run.out, metadata={**meta, "timesteps_done": 64, "wall_time_s": 0.0}, validations=(),
+                           eval_freq=64)  # fmt: skip
 
     monkeypatch.setattr(training, "_train", finished)
     monkeypatch.setattr(training, "_check_resume", lambda run: None)
