@@ -113,7 +113,8 @@ def test_headline_table_names_each_scenarios_strongest_model_based_baseline():
             ratio = baselines[best] / cells[agent]["terminal_position_error"]["median"]
             assert row[4].startswith(f"{ratio:.3g}× lower" if ratio >= 1 else f"{1 / ratio:.3g}× higher")
         assert row[3].startswith(f"`{agent.removeprefix('residual:')}` ")
-        assert f"{cells[agent]['terminal_position_error']['median']:.2e}" in row[3]
+        own = cells[agent]["terminal_position_error"]["median"]
+        assert ("at round-off" if own < 1e-12 else f"{own:.2e}") in row[3]
 
 
 def _plain(page: str) -> str:
