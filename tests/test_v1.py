@@ -14,7 +14,9 @@ from chainedform.evaluation.rollout import evaluate_episodes
 from chainedform.scenarios import MAGNITUDE_FIELDS, SCENARIOS, SCENARIOS_V1, V1_RANGES, Scenario, get_scenario
 
 V1 = ["chainedform/ChainedForm-v1", "chainedform/Manipulator-v1"]
-REFERENCE = Path(__file__).resolve().parents[1] / "results" / "reference" / "benchmark_manipulator_v0" / "benchmark.json"
+REFERENCE = (
+    Path(__file__).resolve().parents[1] / "results" / "reference" / "benchmark_manipulator_v0" / "benchmark.json"
+)
 ROUND_OFF = 1e-12
 
 
