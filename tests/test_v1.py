@@ -1,5 +1,6 @@
 """The -v1 ids: starts, targets and scenario magnitudes drawn per episode; -v0 exactly as in 0.2.0."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -200,3 +201,20 @@ def test_a_full_controller_cache_never_evicts_a_controller_the_same_batch_reads(
     actions, _ = pol.predict(obs)
     fresh, _ = TVLQRPolicy(vec).predict(obs)
     np.testing.assert_array_equal(actions, fresh)
+
+
+def test_an_episode_that_left_the_observation_bounds_is_still_the_envs_own_observation():
+    """Its last observation is clipped to the space: the experts still recognise it as their env's."""
+    from chainedform.agents.policies.baselines import TVLQRPolicy
+
+    env = gym.make("chainedform/ChainedForm-v1")
+    obs, _ = env.reset(seed=0)
+    pol = TVLQRPolicy(env)
+    pol.predict(obs)
+    state = env.unwrapped.episode_state
+    far = (12.0, *state.measured[1:])  # beyond the position bound 10, as an unstable episode ends
+    env.unwrapped._state = dataclasses.replace(state, measured=far)
+    clipped = obs.copy()
+    clipped[0] = env.observation_space.high[0]
+    action, _ = pol.predict(clipped)
+    assert np.all(np.isfinite(action))

@@ -112,7 +112,10 @@ class ViewPolicy:
         self._controllers: list[Any] = [None] * len(self.views)
         self._episodes: list[int] = [-2] * len(self.views)
         base = getattr(env, "unwrapped", env)  # the env's own observation (15 entries; 21 on Arm3Link-v0)
-        self._obs_size = getattr(base, "single_observation_space", base.observation_space).shape[-1]
+        space = getattr(base, "single_observation_space", base.observation_space)
+        self._obs_size = space.shape[-1]
+        # the observation is the measurement clipped to the space (an episode that left it has ended on it)
+        self._first_bounds = (float(space.low[0]), float(space.high[0]))
 
     CACHE_SIZE = 64
     """Controllers kept by :meth:`_key`: an episode that starts where an earlier one did (a scenario with
@@ -230,7 +233,9 @@ class ViewPolicy:
                     "(the policy plans from the episode's start)"
                 )
             m = view.measured_state
-            if abs(float(rows[i, 0]) - m[0]) > 1e-5 * (1 + abs(m[0])):
+            lo, hi = self._first_bounds
+            m0 = lo if m[0] < lo else hi if m[0] > hi else m[0]
+            if abs(float(rows[i, 0]) - m0) > 1e-5 * (1 + abs(m0)):
                 raise ValueError(
                     f"observation of sub-env {i} does not match that env's state: {type(self).__name__} acts on "
                     "the env it was built from, and predict needs that env's current observation"
