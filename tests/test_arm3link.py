@@ -305,7 +305,8 @@ NORMALIZE_ADVICE = r".*(recommend using a symmetric and normalized|use a symmetr
 
 @pytest.mark.arm
 @pytest.mark.parametrize("render_mode", [None, "rgb_array"])
-def test_check_env_gymnasium_and_sb3_without_warnings(render_mode):
+@pytest.mark.parametrize("arm", [ARM, ARM.replace("-v0", "-v1")])
+def test_check_env_gymnasium_and_sb3_without_warnings(render_mode, arm):
     """As the other envs (tests/test_envs.py): no warning at all with a normalised action box, and
     only the advice to normalise it with the default torque limit."""
     _mujoco()
@@ -318,13 +319,15 @@ def test_check_env_gymnasium_and_sb3_without_warnings(render_mode):
     for kwargs, allowed in (({"action_bound": 1.0}, None), ({}, NORMALIZE_ADVICE)):
         with warnings.catch_warnings():
             warnings.simplefilter("error")
+            # Gymnasium's own word on making an id with a newer version, as for CartPole-v0
+            warnings.filterwarnings("ignore", message=".*is out of date", category=DeprecationWarning)
             if allowed:
                 warnings.filterwarnings("ignore", message=allowed)
-            env = gym.make(ARM, render_mode=render_mode, **kwargs).unwrapped
+            env = gym.make(arm, render_mode=render_mode, **kwargs).unwrapped
             check_env(env, skip_render_check=True)  # the render check tries "human" too: it needs a display
             if render_mode:
                 env_render_passive_checker(env)
-            sb3_check_env(gym.make(ARM, render_mode=render_mode, **kwargs), skip_render_check=render_mode is None)
+            sb3_check_env(gym.make(arm, render_mode=render_mode, **kwargs), skip_render_check=render_mode is None)
 
 
 @pytest.mark.arm
