@@ -270,6 +270,10 @@ def _trial(config: dict[str, Any], settings: dict[str, Any]) -> None:
         except BaseException as e:  # re-raised in the trial's own thread
             outcome["error"] = e
 
+    # SB3 imported here, once, before the training thread and the reporter's checkpoint copies both import
+    # it: two threads importing its circular modules at once fail ("partially initialized module")
+    import chainedform.agents.rl.sb3  # noqa: F401
+
     start = time.time()
     thread = threading.Thread(target=work, name=f"train-{trial_id}", daemon=True)
     thread.start()
