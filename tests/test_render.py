@@ -146,3 +146,10 @@ def test_record_video_writes_an_mp4(tmp_path):
     env.close()
     videos = list((tmp_path / "videos").glob("*.mp4"))
     assert len(videos) == 1 and videos[0].stat().st_size > 1000
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.004])
+def test_the_native_vector_envs_render_fps_is_its_sub_envs(dt):
+    # Gymnasium's vector RecordVideo reads the vector env's own metadata
+    vec = gym.make_vec("chainedform/Manipulator-v1", 2, vectorization_mode="vector_entry_point", dt=dt)
+    assert vec.metadata["render_fps"] == pytest.approx(1 / dt, rel=1e-12)

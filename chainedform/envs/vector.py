@@ -149,6 +149,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._renderers: list[Any] | None = None
         self.single_observation_space = env.observation_space
         self.single_action_space = env.action_space
+        self.metadata = {**self.metadata, "render_fps": env.metadata["render_fps"]}  # the single env's, 1/dt
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
         env.close()
