@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from chainedform.evaluation.oracle_gap import gap_table, oracle_gap
+from chainedform.evaluation.oracle_gap import gap_table, learning_table, oracle_gap, versus_best
 
 
 def test_share_is_the_log_ratio_of_the_gap_closed():
@@ -53,3 +53,45 @@ def test_an_oracle_at_round_off_counts_as_the_floor_and_its_ratio_is_a_bound():
     both = {"tvlqr": 3e-15, "tvlqr-oracle": 2e-15, "x": 1.0}
     table = gap_table({"policies": ["x"], "results": {"nominal": {**out, "median": both, "best_residual": None}}})
     assert "| nominal | — (both at round-off) |" in table
+
+
+def test_versus_best_holds_each_learned_policy_against_the_lowest_model_based_median():
+    rng = np.random.default_rng(3)
+    errors = {
+        "tvlqr": rng.lognormal(-6, 1, 50),
+        "tvlqr-oracle": rng.lognormal(-20, 1, 50),
+        "tvlqr-tuned": rng.lognormal(-7, 1, 50),
+        "tvlqr-adaptive": rng.lognormal(-8, 1, 50),
+        "tvlqr-learned": rng.lognormal(-10, 1, 50),
+        "residual:agent": rng.lognormal(-7, 1, 50),
+    }
+    out = versus_best(errors)
+    assert out["best"] == "tvlqr-adaptive"
+    assert set(out["ratio"]) == {"tvlqr-learned", "residual:agent"}  # the oracle is a bound, not compared
+    r = out["ratio"]["tvlqr-learned"]
+    assert r["ratio"] == pytest.approx(np.median(errors["tvlqr-adaptive"]) / np.median(errors["tvlqr-learned"]))
+    assert r["ci95"][0] < r["ratio"] < r["ci95"][1]
+    table = learning_table(
+        {
+            "results": {
+                "family": {
+                    **oracle_gap(errors),
+                    "median": {p: float(np.median(v)) for p, v in errors.items()},
+                    "success": {p: 0.5 for p in errors},
+                    "versus": out,
+                }
+            }
+        },
+        {"tvlqr-learned": "1 min"},
+    )
+    rows = table.splitlines()[2:]
+    assert [row.split("|")[2].strip() for row in rows] == [
+        "`tvlqr-tuned`", "`tvlqr-adaptive` (strongest model-based)", "`tvlqr-learned`", "`agent`"
+    ]  # fmt: skip
+    assert "1 min" in rows[2] and rows[0].split("|")[6].strip() == ""  # a ratio and a cost for learned rows only
+
+
+def test_versus_best_gives_no_ratio_against_round_off():
+    e = np.full(20, 1e-3)
+    out = versus_best({"tvlqr": e, "tvlqr-oracle": e / 10, "tvlqr-adaptive": np.full(20, 1e-14), "tvlqr-learned": e})
+    assert out["best"] == "tvlqr-adaptive" and out["ratio"]["tvlqr-learned"] is None
