@@ -85,6 +85,40 @@ def test_the_plant_the_oracle_aims_with_is_the_env(scenario):
     np.testing.assert_allclose(predicted, env.unwrapped.measured_state, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("scenario", ["delay:3", "delay:2+deadzone:0.03+drift:0.2"])
+def test_a_controller_taking_over_mid_episode_predicts_through_the_inputs_in_flight(scenario):
+    """Re-planned at sample ``k`` with the inputs sent before it: its aim (:func:`model_ends`) is the env's end.
+
+    Without them the controller takes the inputs still acting on the plant for zero.
+    """
+    from chainedform.agents.policies.adaptive import compensated_tvlqrs, model_ends
+    from chainedform.agents.policies.expert import expert_views
+
+    env = gym.make(MANIPULATOR, scenario=scenario)
+    obs, _ = env.reset(seed=4)
+    pol = OracleTVLQRPolicy(env)
+    view = expert_views(env)[0]
+    start = tuple(view.measured_state[:3])
+    sent = {}
+    for k in range(150):
+        a = pol.predict(obs)[0]
+        sent[k] = tuple(map(float, np.clip(a, env.action_space.low, env.action_space.high)))
+        obs, *_ = env.step(a)
+    now = [(view.sample_index, np.array(view.measured_state))]
+    args = ([view], [view.perturbation], [start], pol.Q, pol.R, pol.Qf, now)
+    law = compensated_tvlqrs(*args, in_flight=[sent])[0]
+    blind = compensated_tvlqrs(*args)[0]
+    predicted = model_ends([view], [view.perturbation], [law], now, [sent])[0]
+    assert law.fresh().sent == sent and blind.sent == {}
+    assert law.fresh().input_at(150, tuple(now[0][1])) != blind.input_at(150, tuple(now[0][1]))
+    for k in range(150, 500):
+        obs, _, term, trunc, info = env.step(np.array(law.input_at(k, tuple(map(float, view.measured_state)))))
+        if term or trunc:
+            break
+    np.testing.assert_allclose(predicted, env.unwrapped.measured_state, rtol=0, atol=1e-12)
+    assert info["is_success"]
+
+
 def test_adaptive_ends_damping_10x_below_the_tuned_tvlqr():
     """The friction identified and the plan re-aimed from the current state on the identified plant."""
     env = gym.make(MANIPULATOR, scenario="damping")

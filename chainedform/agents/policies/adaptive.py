@@ -27,7 +27,7 @@ that many samples shorter and the law acts on the state predicted through the in
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Hashable, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
@@ -67,7 +67,10 @@ class CompensatedTVLQR:
     state predicted there (:meth:`predicted`: the plant stepped from the measured one through the
     ``d`` inputs in flight, each through the dead zone) and the plan's sample ``k`` is that of
     ``k + d`` (the plan is ``d`` samples shorter, :func:`compensated_tvlqrs`). The controller keeps the
-    inputs it sent, so it must be asked in the order of the samples (:meth:`fresh`: one with none).
+    inputs it sent, so it must be asked in the order of the samples (:meth:`fresh`: one as it started).
+    A controller that takes over within an episode (a re-plan at sample ``k``) is given the inputs
+    sent before it in ``in_flight``: else its prediction at ``k`` would take the inputs of samples
+    ``k − d .. k − 1``, which are acting on the plant, for zero.
 
     Attributes:
         law: the TV-LQR in the true coordinates, unclipped (bounds ±inf).
@@ -79,6 +82,10 @@ class CompensatedTVLQR:
         env: the env's parameters (the plant step and the dead zone of the prediction); needed with a delay.
         dead_zone: the dead zone ``f`` of the prediction.
         exact: the prediction steps the plant exactly (frictionless, as the env), else by RK4.
+        in_flight: sample ``i -> (u1, u2)``, the inputs sent (clipped to the action bounds, before the
+            dead zone: what the env's delay line holds) at samples before the controller's first, at
+            least those of the last ``d`` samples before it; a sample not given was sent zero. Empty:
+            the controller starts the episode.
     """
 
     law: TVLQR
@@ -90,10 +97,14 @@ class CompensatedTVLQR:
     env: Any = None
     dead_zone: float = 0.0
     exact: bool = True
+    in_flight: Mapping[int, tuple[float, float]] = field(default_factory=dict, repr=False)
     sent: dict[int, tuple[float, float]] = field(default_factory=dict, init=False, repr=False)
 
+    def __post_init__(self) -> None:
+        self.sent.update(self.in_flight)
+
     def fresh(self) -> CompensatedTVLQR:
-        """The same controller with no input in flight."""
+        """The same controller as it started: only the inputs :attr:`in_flight` in flight."""
         return replace(self)
 
     def input_at(self, k: int, x: Sequence[float]) -> tuple[float, float]:
@@ -164,6 +175,7 @@ def compensated_tvlqrs(
     R: ArrayLike,
     Qf: ArrayLike,
     now: list[tuple[int, Sequence[float]]] | None = None,
+    in_flight: Sequence[Mapping[int, tuple[float, float]]] | None = None,
 ) -> list[CompensatedTVLQR]:
     """The controllers of ``views``' episodes on the plants of ``perts``, planned from the measured ``starts``.
 
@@ -175,26 +187,34 @@ def compensated_tvlqrs(
     (sample ``k`` and the measured state there; None: the start at rest), and the goal moved by the
     predicted terminal miss, up to :data:`SHOOTING_ITERATIONS` times: the plan is aimed so that the
     closed loop on that plant ends at the target.
+
+    ``in_flight`` (per episode, sample ``i -> (u1, u2)``; None: none) are the inputs sent before
+    ``now``'s sample, clipped, before the dead zone: with a delay ``d`` those of the last ``d``
+    samples still act after it. Each controller predicts through them
+    (:attr:`CompensatedTVLQR.in_flight`) and :func:`model_ends` fills the model's delay line with them.
     """
     plant_fns = [_plant_at(v, p) for v, p in zip(views, perts, strict=True)]
+    flights: list[Mapping[int, tuple[float, float]]] = list(in_flight) if in_flight is not None else [{}] * len(views)
     targets = [np.array(v.target, dtype=float) for v in views]
     goals = [t.copy() for t in targets]
     at = now if now is not None else [(0, (*map(float, s), 0.0, 0.0, 0.0)) for s in starts]
     rows = list(range(len(views)))
-    controllers = _compensated(views, plant_fns, perts, starts, goals, Q, R, Qf)
+    controllers = _compensated(views, plant_fns, perts, starts, goals, Q, R, Qf, flights)
 
     def pick(items: list[Any]) -> list[Any]:
         return [items[j] for j in rows]
 
     for _ in range(SHOOTING_ITERATIONS):
-        ends = model_ends(pick(views), pick(perts), pick(controllers), pick(at))
+        ends = model_ends(pick(views), pick(perts), pick(controllers), pick(at), pick(flights))
         misses = {j: end[:3] - targets[j] for j, end in zip(rows, ends, strict=True)}
         rows = [j for j, miss in misses.items() if np.abs(miss).max() > SHOOTING_TOLERANCE]
         if not rows:
             break
         for j in rows:
             goals[j] = goals[j] - misses[j]
-        rebuilt = _compensated(pick(views), pick(plant_fns), pick(perts), pick(starts), pick(goals), Q, R, Qf)
+        rebuilt = _compensated(
+            pick(views), pick(plant_fns), pick(perts), pick(starts), pick(goals), Q, R, Qf, pick(flights)
+        )
         for j, c in zip(rows, rebuilt, strict=True):
             controllers[j] = c
     return controllers
@@ -209,6 +229,7 @@ def _compensated(
     Q: ArrayLike,
     R: ArrayLike,
     Qf: ArrayLike,
+    in_flight: list[Mapping[int, tuple[float, float]]],
 ) -> list[CompensatedTVLQR]:
     """The plans and TV-LQRs from the true starts to the true ``goals`` (positions at rest, measured).
 
@@ -241,21 +262,27 @@ def _compensated(
             law = TVLQR(both.x_ref[i], both.u_ref[i], both.gains[i], both.low, both.high)
             exact = exact_step(plant_fns[j](0), views[j].episode_scenario)
             out[j] = CompensatedTVLQR(
-                law, system, plant_fns[j], low, high, d, views[j].env_params, float(perts[j].deadzone), exact
-            )
+                law, system, plant_fns[j], low, high, d, views[j].env_params, float(perts[j].deadzone), exact,
+                in_flight[j],
+            )  # fmt: skip
     return out
 
 
 def model_ends(
-    views: list[Any], perts: list[Perturbation], controllers: list[Any], now: list[tuple[int, Sequence[float]]]
+    views: list[Any],
+    perts: list[Perturbation],
+    controllers: list[Any],
+    now: list[tuple[int, Sequence[float]]],
+    in_flight: Sequence[Mapping[int, tuple[float, float]]] | None = None,
 ) -> NDArray[np.float64]:
     """The measured states ``(n, 6)`` at the plan's end ``5T / dt`` when ``controllers`` drive the plants of ``perts``.
 
     The env's own transition (:func:`~chainedform.envs.transition.actuate`,
     :func:`~chainedform.envs.transition.advance`) without its noise or impulse: the plant a
     model-based controller believes in, from ``now`` (sample ``k`` and the measured state there, 6
-    floats), the delay line empty. The episodes step as one batch per start sample and integrator
-    (the exact step on a frictionless plant, as the env's).
+    floats), the delay line holding ``in_flight``'s inputs of the samples before ``k`` (per episode,
+    sample ``i -> (u1, u2)``; None, or a sample not given: zero). The episodes step as one batch per
+    start sample and integrator (the exact step on a frictionless plant, as the env's).
     """
     p = views[0].env_params
     models = [replace(q, actuator_noise=0.0, obs_noise=0.0, impulse_step=-1) for q in perts]
@@ -274,8 +301,21 @@ def model_ends(
         )  # fmt: skip
         m = np.array([now[j][1] for j in rows], dtype=float).T
         x = np.array(p.system.to_true(m, plant) if p.system.to_true is not None else m, dtype=float)
-        out[rows] = _run_model(p, replace(s, x=x, k=np.full(len(rows), k)), [controllers[j] for j in rows], k)
+        s = replace(s, x=x, k=np.full(len(rows), k))
+        if pert.delay.any():  # the model's own delay line: its delay need not be the scenario's
+            sent = [in_flight[j] if in_flight is not None else {} for j in rows]
+            s = replace(s, lag=_delay_line(sent, k, int(pert.delay.max())), effects=True)
+        out[rows] = _run_model(p, s, [controllers[j] for j in rows], k)
     return out
+
+
+def _delay_line(in_flight: list[Mapping[int, tuple[float, float]]], k: int, D: int) -> NDArray[np.float64]:
+    """The delay line ``(2D, n)`` at sample ``k``, newest first (as :attr:`EpisodeState.lag`)."""
+    lag = np.zeros((2 * D, len(in_flight)))
+    for c, sent in enumerate(in_flight):
+        for i in range(1, min(D, k) + 1):
+            lag[2 * i - 2 : 2 * i, c] = sent.get(k - i, (0.0, 0.0))
+    return lag
 
 
 def _run_model(p: Any, s: Any, controllers: list[Any], k: int) -> NDArray[np.float64]:
