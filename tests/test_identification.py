@@ -134,7 +134,7 @@ def test_identifier_recovers_the_friction_without_a_bias_on_the_gains():
     pol = AdaptiveTVLQRPolicy(env, forgetting=1.0, margin=1e9)  # identify only, from every sample
     for _ in range(499):
         obs, *_ = env.step(pol.predict(obs)[0])
-    gamma1, gamma2, eta, viscous, coulomb = pol.parameters()
+    gamma1, gamma2, eta, viscous, coulomb, *rates = pol.parameters()
     assert abs(gamma1) < 1e-5 and abs(gamma2) < 1e-5 and abs(eta) < 1e-6  # the start velocity alone: -b dt / 2
     assert viscous == pytest.approx(0.1, rel=2e-3) and coulomb == pytest.approx(0.02, rel=2e-3)
 
@@ -160,7 +160,7 @@ def test_identifier_on_the_plant_recovers_mismatch_within_its_confidence():
         obs, *_ = env.step(pol.predict(obs)[0])
     L = NOMINAL_MANIPULATOR.L_cop
     g2p = 1 / (1 + rho)  # θ̈ = (L_model / L_true) α2
-    truth = np.array([0.0, g2p - 1, -rho * L * g2p, 0.0, 0.0])
+    truth = np.array([0.0, g2p - 1, -rho * L * g2p, 0.0, 0.0, 0.0, 0.0, 0.0])
     err = np.abs(pol.parameters() - truth)
     sd = np.sqrt(np.diag(pol.covariance()))
     assert np.all(err < 5 * sd), (err, sd)
@@ -175,8 +175,8 @@ def test_regressor_is_the_residual_of_a_gain_error_on_the_frictionless_plant():
     u = rng.uniform(-10, 10, (5, 2))
     g1 = 1.05
     r = manipulator_zoh_step(x, u * [g1, 1.0], 0.01)[:, 3:] - manipulator_zoh_step(x, u, 0.01)[:, 3:]
-    Phi = Phi_fn(x, u, 0.01, 1e-2)
-    np.testing.assert_allclose(r, Phi @ np.array([g1 - 1, 0, 0, 0, 0]), atol=1e-12)
+    Phi = Phi_fn(x, u, 0.01, 1e-2, rng.uniform(0, 1, 5))
+    np.testing.assert_allclose(r, Phi @ np.array([g1 - 1, 0, 0, 0, 0, 0, 0, 0]), atol=1e-12)
 
 
 def test_a_delayed_input_acts_exactly_d_samples_later():
@@ -282,3 +282,85 @@ def test_bad_scenario_parameters_are_one_line_errors(bad):
 def test_bad_identifier_settings_are_one_line_errors(settings):
     with pytest.raises(ValueError, match="identifier setting"):
         check_rls_settings(**settings)
+
+
+def simulated_identification(env_id, scenario, f, forgetting=1.0, seed=0):
+    """The identifier fed one noise-free episode of the env's own transitions under random inputs.
+
+    The inputs (a weak PD about the origin plus uniform noise) keep the plant in its bounds; every
+    seventh sample one component is a probe within ``5e-7`` of the dead zone's edge ``f b``, alternately
+    below and above it. Returns the identifier, the env's parameters and the last transition's ``t``.
+    """
+    from chainedform.controllers.identification import Identifier, RLSSettings
+
+    env = gym.make(env_id, scenario=scenario)
+    env.reset(seed=seed)
+    u = env.unwrapped
+    p = u.env_params
+    cfg = p.cfg
+    b = np.array([max(-lo, hi) for lo, hi in zip(cfg.action_low, cfg.action_high)])
+    settings = RLSSettings(forgetting=forgetting, prior=1e4)
+    ident = Identifier(1, settings, p.system.nominal_step, tuple(b), p.params.coulomb_speed, 2 * cfg.n_samples)
+    ident.start(np.array([0]))
+    rng = np.random.default_rng(seed + 1)
+    K = cfg.n_samples
+    x = np.array(u.measured_state, dtype=float)
+    for k in range(K - 1):
+        a = (rng.uniform(-0.3, 0.3, 2) - x[3:5] / 6 - x[:2] / 15) * b
+        if k % 7 == 3:
+            a[k % 2] = np.sign(rng.normal()) * f * (1 + (-5e-7, 5e-7)[(k // 7) % 2]) * b[k % 2]
+        a = np.clip(a, cfg.action_low, cfg.action_high).astype(np.float32).astype(float)  # what the env applies
+        env.step(a)
+        m = np.array(u.measured_state, dtype=float)
+        ident.update(np.array([0]), x[None], a[None], m[None], np.array([k / K]), cfg.dt)
+        x = m
+    return ident, p, (K - 1) / K
+
+
+@pytest.mark.parametrize("d, f, R", [(2, 0.03, 0.2), (0, 0.0, -0.25), (4, 0.012, 0.0)])
+def test_identifier_recovers_a_known_delay_dead_zone_and_drift_on_the_chained_form(d, f, R):
+    """Noise-free: the delay exactly; the dead zone's width, the drift's rate and the gains to 1e-6.
+
+    On the chained form a drift scales the gains by ``1 + ρ(t)``, exactly linear in ``t``: the rates'
+    columns name it.
+    """
+    scenario = "+".join(
+        s for s, on in ((f"delay:{d}", d), (f"deadzone:{f}", f), (f"drift:{R}", R)) if on
+    )  # fmt: skip
+    ident, p, t = simulated_identification("chainedform/ChainedForm-v1", scenario, f or 0.02)
+    assert ident.delay(0) == d
+    fields = ident.fields(0, p.params, t)
+    assert fields["deadzone"] == pytest.approx(f, abs=1e-6)
+    assert fields["drift"] == pytest.approx(R, abs=1e-6)
+    np.testing.assert_allclose(fields["input_gain"], (1.0, 1.0), atol=1e-6)
+    assert fields["viscous"] < 1e-6 and fields["coulomb"] < 1e-6
+
+
+@pytest.mark.parametrize("R", [-0.2, 0.1])
+def test_identifier_recovers_a_known_delay_and_dead_zone_on_the_manipulator_and_its_drift_to_first_order(R):
+    """Noise-free: the delay exactly, the dead zone's width to 1e-6; the drift to the first order of its columns.
+
+    There ``θ̈ = g2 α2 / (1 + ρ(t))`` is not linear in ``t``: the rates' columns fit a line to it over
+    the memory, so ``R`` is exact only to first order (the whole episode: within 20 %; ``λ = 0.95``,
+    the last 20 samples: within 5 %), and ``ρ`` now within ``5e-3`` (``5e-4``).
+    """
+    scenario = f"delay:3+deadzone:0.02+drift:{R}"
+    for forgetting, rel, now in ((1.0, 0.2, 5e-3), (0.95, 0.05, 5e-4)):
+        ident, p, t = simulated_identification("chainedform/Manipulator-v1", scenario, 0.02, forgetting)
+        assert ident.delay(0) == 3
+        fields = ident.fields(0, p.params, t)
+        assert fields["deadzone"] == pytest.approx(0.02, abs=1e-6)
+        assert fields["drift"] == pytest.approx(R, rel=rel)
+        assert fields["model_error"] + fields["drift"] * t == pytest.approx(R * t, abs=now)
+        np.testing.assert_allclose(fields["input_gain"], (1.0, 1.0), atol=5e-3)
+
+
+def test_dead_zone_width_separates_the_components_that_acted_from_those_that_did_not():
+    a = np.array([[0.01, 0.025, 0.0301, 0.0299, 0.05, 0.002]])
+    acted = np.array([[-1.0, -2.0, 3.0, -0.5, 4.0, -0.1]])  # < 0: removing it fit better (it did not act)
+    from chainedform.controllers.identification import dead_zone_width
+
+    assert dead_zone_width(a, acted, np.array([6]))[0] == pytest.approx(0.03)
+    assert dead_zone_width(a, np.abs(acted), np.array([6]))[0] == 0.0  # everything acted: no dead zone
+    assert dead_zone_width(a, acted, np.array([0]))[0] == 0.0  # no evidence
+    assert dead_zone_width(a, -np.abs(acted), np.array([6]), limit=0.1)[0] == pytest.approx(0.075)

@@ -36,13 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from chainedform.agents.policies.baselines import ObservedTVLQRPolicy, TVLQRPolicy, measured_start
 from chainedform.agents.policies.chosen import chosen_setting
-from chainedform.controllers.identification import (
-    N_PARAMS,
-    RLSSettings,
-    check_rls_settings,
-    regressor,
-    rls_update,
-)
+from chainedform.controllers.identification import N_PARAMS, Identifier, RLSSettings, check_rls_settings
 from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
 from chainedform.envs.transition import actuate, advance, carried, dead_zoned, drifted, exact_step, start_episode
 from chainedform.scenarios import Perturbation
@@ -365,14 +359,20 @@ class OracleTVLQRPolicy(TVLQRPolicy):
 class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
     """``tvlqr-adaptive``: ``tvlqr`` re-planned at each step boundary on the plant identified online.
 
-    At every sample the residual of the nominal model's step over the last one, from the last
-    measurement and the input sent (clipped, as the env applies it), updates the identifier's
-    ``φ̂, P`` (:func:`~chainedform.controllers.identification.rls_update`). At ``k = jT/dt`` (``j = 1..4``)
-    the controller is rebuilt on the identified plant (:func:`compensated_tvlqrs`) if that plant's
-    a-priori one-step errors, forgotten as the estimate is, are below the nominal model's divided by
-    ``margin``, and its fit of the past samples better than that of the model the current plan was built
-    on by :data:`REPLAN_GAIN` (a plan is not rebuilt on an estimate that says nothing new); else the
-    last controller stays (at first ``tvlqr`` itself). It acts on the measurement
+    At every sample the transition from the last measurement updates the identifier
+    (:class:`~chainedform.controllers.identification.Identifier`): a bank of recursive-least-squares
+    estimates, one per candidate delay ``d = 0 .. 4``, each fed the input sent ``d`` samples earlier
+    (clipped, as the env applies it) through its own dead zone, on a regressor linear in the gain errors,
+    the CoP offset, the friction and the drift's rates (the gains' and the offset's columns times
+    ``t = k / K``). The delay is the candidate whose a-priori one-step errors, forgotten as the estimates
+    are, are smallest; its dead zone the width that best separates the input components that acted from
+    those that did not (:func:`~chainedform.controllers.identification.dead_zone_width`). At
+    ``k = jT/dt`` (``j = 1..4``) the controller is rebuilt on that identified plant (delay, dead zone,
+    ``ρ_0`` and the drift's rate at ``t``, gains, friction; :func:`compensated_tvlqrs`, with the inputs
+    still in flight) if its forgotten errors are below the nominal model's divided by ``margin``, and
+    it says something the current plan's did not (another delay or dead zone, or a fit of the past
+    samples better by :data:`REPLAN_GAIN`); else the last controller stays (at first ``tvlqr``
+    itself). It acts on the measurement
     (:class:`~chainedform.agents.policies.baselines.ObservedTVLQRPolicy` with ``λ = 1``, whose
     bookkeeping it shares), so it must be asked at every sample of an episode.
 
@@ -404,45 +404,57 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
             if given[key] is None:
                 given[key] = chosen_setting(view, self.kind, key, getattr(RLSSettings, key))
         self.settings = check_rls_settings(**{k: v for k, v in given.items() if v is not None})
-        self._regressor, self._fields = regressor(view.system.nominal_step)
-        self._model = held_input_model(view.system.nominal_step)
+        cfg = view.cfg
+        bound = tuple(max(-lo, hi) for lo, hi in zip(cfg.action_low, cfg.action_high, strict=True))
         n = len(self.views)
+        self.identifier = Identifier(
+            n, self.settings, view.system.nominal_step, bound, view.params.coulomb_speed, 2 * cfg.n_samples
+        )
         self._start_m = np.zeros((n, 3))  # the measured start
-        self._phi = np.zeros((n, N_PARAMS))
-        self._P = np.zeros((n, N_PARAMS, N_PARAMS))
-        self._errors = np.zeros((n, 2))  # forgotten squared errors: nominal model, identified one
-        # the forgotten normal equations Σ ΦᵀΦ, Σ Φᵀr, Σ |r|²: the squared error of any φ over the past samples
-        self._normal = (np.zeros((n, N_PARAMS, N_PARAMS)), np.zeros((n, N_PARAMS)), np.zeros(n))
-        self._planned = np.zeros((n, N_PARAMS))  # the φ the current plan was built on (0: the nominal model)
+        # what the current plan was built on: the delay, the dead zone and φ (0, 0, 0: the nominal model)
+        self._planned_delay = np.zeros(n, dtype=np.int64)
+        self._planned_width = np.zeros(n)
+        self._planned = np.zeros((n, N_PARAMS))
 
     def _key(self, view: Any) -> Hashable | None:
         return None  # re-planned within the episode: never reused
 
     def parameters(self, i: int = 0) -> NDArray[np.float64]:
-        """Sub-env ``i``'s ``φ̂`` (:data:`~chainedform.controllers.identification.PARAMETERS`)."""
-        return self._phi[i].copy()
+        """Sub-env ``i``'s ``φ̂`` (:data:`~chainedform.controllers.identification.PARAMETERS`), its delay's."""
+        return self.identifier.phi[i, self.delay(i)].copy()
 
     def covariance(self, i: int = 0) -> NDArray[np.float64]:
         """Its ``P``: the covariance of ``φ̂`` in the units of the assumed noise (for ``λ = 1``)."""
-        return self._P[i].copy()
+        return self.identifier.P[i, self.delay(i)].copy()
+
+    def delay(self, i: int = 0) -> int:
+        """Sub-env ``i``'s identified delay [samples]."""
+        return self.identifier.delay(i)
+
+    def deadzone(self, i: int = 0) -> float:
+        """Sub-env ``i``'s identified dead zone (a fraction of the action bound)."""
+        return float(self.identifier.width[i, self.delay(i)])
 
     def identified(self, i: int = 0) -> Perturbation:
-        """The perturbation that names sub-env ``i``'s identified plant (gains > 0.1, friction >= 0, ``|ρ| <= 0.9``)."""
+        """The perturbation that names sub-env ``i``'s identified plant at its current sample.
+
+        Gains > 0.1, friction >= 0, ``|ρ| <= 0.9`` over the episode.
+        """
         view = self.views[i]
-        phi = np.clip(self._phi[i], [-0.9, -0.9, -np.inf, 0.0, 0.0], np.inf)
-        named = self._fields(phi, view.params)
-        fields = {k: (tuple(map(float, v)) if isinstance(v, tuple) else float(v)) for k, v in named.items()}
+        t = min(view.sample_index / view.cfg.n_samples, 1.0)
+        named = self.identifier.fields(i, view.params, t)
+        fields = {k: (tuple(map(float, v)) if isinstance(v, tuple) else v) for k, v in named.items()}
+        rho0 = min(max(float(fields["model_error"]), -0.9), 0.9) if "model_error" in fields else 0.0
         if "model_error" in fields:
-            fields["model_error"] = min(max(fields["model_error"], -0.9), 0.9)
+            fields["model_error"] = rho0
+            fields["drift"] = min(max(float(fields["drift"]), -0.9 - rho0), 0.9 - rho0)
         return Perturbation(**fields)
 
     def _start(self, rows: NDArray[np.int64]) -> None:
-        self._phi[rows] = 0.0
-        self._P[rows] = self.settings.prior * np.eye(N_PARAMS)
-        self._errors[rows] = 0.0
+        self.identifier.start(rows)
         self._planned[rows] = 0.0
-        for a in self._normal:
-            a[rows] = 0.0
+        self._planned_delay[rows] = 0
+        self._planned_width[rows] = 0.0
         self._start_m[rows] = [self.views[i].measured_state[:3] for i in rows.tolist()]
 
     def _advance(
@@ -454,20 +466,10 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
         dt: float,
     ) -> NDArray[np.float64]:
         """The identifier's step for sub-envs ``rows`` (from their last measurement); at a boundary, the re-plan."""
-        x = self._estimate[rows]
-        sigma = self.settings.noise
-        r = (measured[:, 3:] - self._model(x, applied, dt)[:, 3:]) / sigma
-        Phi = self._regressor(x, applied, dt, self.views[0].params.coulomb_speed) / sigma
-        lam = self.settings.forgetting
-        self._phi[rows], self._P[rows], e = rls_update(self._phi[rows], self._P[rows], Phi, r, lam)
-        self._errors[rows] = lam * self._errors[rows] + np.stack([(r * r).sum(1), (e * e).sum(1)], axis=1)
-        A, b, c = self._normal
-        A[rows] = lam * A[rows] + np.swapaxes(Phi, -1, -2) @ Phi
-        b[rows] = lam * b[rows] + np.einsum("nmp,nm->np", Phi, r)
-        c[rows] = lam * c[rows] + (r * r).sum(1)
         cfg = self.views[0].cfg
-        per_step = cfg.n_samples // 5
         k = np.array([self.views[i].sample_index for i in rows.tolist()])
+        self.identifier.update(rows, self._estimate[rows], applied, measured, (k - 1) / cfg.n_samples, dt)
+        per_step = cfg.n_samples // 5
         at = rows[(k % per_step == 0) & (k < cfg.n_samples)]
         if len(at):
             self._replan(at.tolist())
@@ -475,8 +477,8 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
 
     def _replan(self, rows: list[int]) -> None:
         """Rebuild sub-envs ``rows``' controllers on their identified plants, where these predict better."""
-        mu = self.settings.margin
-        better = [i for i in rows if self._errors[i, 1] * mu < self._errors[i, 0] and self._moved(i)]
+        mu, ident = self.settings.margin, self.identifier
+        better = [i for i in rows if ident.errors[i, self.delay(i)] * mu < ident.nominal[i] and self._moved(i)]
         if not better:
             return
         for i in better:
@@ -485,19 +487,32 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
         perts = [self.identified(i) for i in better]
         starts = [tuple(self._start_m[i]) for i in better]
         now = [(v.sample_index, v.measured_state) for v in views]
-        for i, c in zip(better, compensated_tvlqrs(views, perts, starts, self.Q, self.R, self.Qf, now), strict=True):
+        flights = [self._in_flight(i) for i in better]
+        made = compensated_tvlqrs(views, perts, starts, self.Q, self.R, self.Qf, now, flights)
+        for i, c in zip(better, made, strict=True):
+            d = self.delay(i)
             self._controllers[i] = c
-            self._planned[i] = self._phi[i]
+            self._planned[i], self._planned_delay[i], self._planned_width[i] = ident.phi[i, d], d, ident.width[i, d]
+
+    def _in_flight(self, i: int) -> dict[int, tuple[float, float]]:
+        """Sub-env ``i``'s inputs sent at the samples before its current one (as many as the identifier keeps)."""
+        k = self.views[i].sample_index
+        sent = self.identifier.sent[i]
+        return {k - 1 - j: (float(sent[j, 0]), float(sent[j, 1])) for j in range(len(sent)) if k - 1 - j >= 0}
 
     def _moved(self, i: int) -> bool:
-        """Whether sub-env ``i``'s estimate fits the past samples :data:`REPLAN_GAIN` times better than its plan's.
+        """Whether sub-env ``i``'s identified plant says something its plan's did not.
 
-        The squared error of a ``φ`` over them is ``Σ|r|² − 2 φ·Σ Φᵀr + φᵀ (Σ ΦᵀΦ) φ`` (forgotten alike):
-        a plan is rebuilt only when the new estimate says something the last one did not.
+        Another delay or dead zone, or an estimate that fits the past samples :data:`REPLAN_GAIN` times
+        better: the squared error of a ``φ`` over them is ``Σ|r|² − 2 φ·Σ Φᵀr + φᵀ (Σ ΦᵀΦ) φ`` (forgotten
+        alike, on the plan's delay).
         """
-        A, b, c = (a[i] for a in self._normal)
+        d, ident = self.delay(i), self.identifier
+        if d != self._planned_delay[i] or ident.width[i, d] != self._planned_width[i]:
+            return True
+        A, b, c = (a[i, d] for a in ident.normal)
 
         def error(phi: NDArray[np.float64]) -> float:
             return float(c - 2 * phi @ b + phi @ A @ phi)
 
-        return error(self._phi[i]) * REPLAN_GAIN < error(self._planned[i])
+        return error(ident.phi[i, d]) * REPLAN_GAIN < error(self._planned[i])
