@@ -163,7 +163,7 @@ def test_identifier_on_the_plant_recovers_mismatch_within_its_confidence():
     truth = np.array([0.0, g2p - 1, -rho * L * g2p, 0.0, 0.0, 0.0, 0.0, 0.0])
     err = np.abs(pol.parameters() - truth)
     sd = np.sqrt(np.diag(pol.covariance()))
-    assert np.all(err < 5 * sd), (err, sd)
+    assert np.all(err <= 5 * sd), (err, sd)  # a static plant: the rates not in the chosen estimate (0, 0)
     assert abs(pol.identified().model_error - rho) < 0.01
 
 

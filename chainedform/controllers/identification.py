@@ -90,12 +90,15 @@ class RLSSettings:
         prior: ``p0`` > 0, the prior variance of each parameter (``P_0 = p0 I``).
         margin: ``μ ≥ 1``: the identified model replaces the nominal one when its one-step prediction
             error (forgotten as the estimate is) is below the nominal model's divided by this.
+        drift_margin: ``ν ≥ 1``: a candidate with the drift's columns is chosen over one without
+            only when its forgotten error is below the other's divided by this (:class:`Identifier`).
     """
 
     forgetting: float = 0.99
     noise: float = 2e-3
     prior: float = 1.0
     margin: float = 4.0
+    drift_margin: float = 2.0
 
 
 def check_rls_settings(**settings: Any) -> RLSSettings:
@@ -109,6 +112,7 @@ def check_rls_settings(**settings: Any) -> RLSSettings:
         "noise": ("a finite number > 0", lambda v: 0 < v < math.inf),
         "prior": ("a finite number > 0", lambda v: 0 < v < math.inf),
         "margin": ("a finite number >= 1", lambda v: 1 <= v < math.inf),
+        "drift_margin": ("a finite number >= 1", lambda v: 1 <= v < math.inf),
     }
     values = {}
     for name, value in settings.items():
@@ -133,7 +137,12 @@ def _with_rates(Phi: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.
 
 
 def _manipulator_regressor(
-    x: NDArray[np.float64], u: NDArray[np.float64], dt: float, coulomb_speed: float, t: NDArray[np.float64]
+    x: NDArray[np.float64],
+    u: NDArray[np.float64],
+    dt: float,
+    coulomb_speed: float,
+    t: NDArray[np.float64],
+    offset: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """``Φ`` ``(n, 3, 8)`` of the manipulator's velocity rows at ``x`` ``(n, 6)`` (measured), ``u`` ``(n, 2)``."""
     n = x.shape[0]
@@ -159,6 +168,14 @@ def _manipulator_regressor(
         axis=1,
     )  # (n, 3, nodes)
     Phi[:, :, 3], Phi[:, :, 4] = _friction_columns(v, w, coulomb_speed)
+    if offset is not None:
+        # the Coulomb friction acts on the true CoP P = M − δ e_θ, Ṗ = Ṁ − δ θ̇ e_θ⊥, and through θ̈ on the
+        # offset's δ θ̈ e_θ⊥ (the viscous terms of the two add up to −b Ṁ exactly): at the estimate's δ
+        d = offset[:, None]
+        perp = np.stack([-np.sin(th), np.cos(th)], axis=1)  # e_θ⊥ at the nodes, (n, 2, nodes)
+        spin = np.tanh(v[:, 2] / coulomb_speed)  # (n, nodes)
+        pc = np.tanh((v[:, :2] - d[:, None] * v[:, 2, None] * perp) / coulomb_speed) + d[:, None] * spin[:, None] * perp
+        Phi[:, :2, 4] = -(pc @ w)
     return _with_rates(Phi, t)
 
 
@@ -170,7 +187,12 @@ def _friction_columns(
 
 
 def _chained_regressor(
-    x: NDArray[np.float64], u: NDArray[np.float64], dt: float, coulomb_speed: float, t: NDArray[np.float64]
+    x: NDArray[np.float64],
+    u: NDArray[np.float64],
+    dt: float,
+    coulomb_speed: float,
+    t: NDArray[np.float64],
+    offset: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """``Φ`` ``(n, 3, 8)`` of the chained form's velocity rows."""
     Phi = np.zeros((x.shape[0], 3, N_PARAMS))
@@ -313,26 +335,30 @@ def dead_zone_width(
 
 
 class Identifier:
-    """A bank of :func:`rls_update` estimates, one per candidate delay, each with its dead zone (batch ``n``).
+    """A bank of :func:`rls_update` estimates over candidate delays and drifts, each with its dead zone (batch ``n``).
 
-    Candidate ``d`` (``0 .. D − 1``, :data:`DELAYS`) takes the input sent ``d`` samples before each
-    transition (``u_{k−d}``, zero before the first) through its dead zone ``f̂_d``: its residual is
-    ``r_k = x_{k+1} − F_nom(x_k, dz(u_{k−d}, f̂_d))`` on its regressor ``Φ(x_k, dz(u_{k−d}, f̂_d), t_k)``
-    (with the drift's columns, ``t_k = k / K``), and its a-priori squared error ``|e|²`` is forgotten
-    as the estimate is, ``E_d ← λ E_d + |e|²``. The delay is the candidate of the smallest ``E_d``.
+    Candidate ``(d, drifting)`` (``d = 0 .. D − 1``, :data:`DELAYS`; the drift's rate columns in its
+    regressor or not) takes the input sent ``d`` samples before each transition (``u_{k−d}``, zero
+    before the first) through its dead zone ``f̂``: its residual is
+    ``r_k = x_{k+1} − F_nom(x_k, dz(u_{k−d}, f̂))`` on its regressor ``Φ(x_k, dz(u_{k−d}, f̂), t_k)``
+    (``t_k = k / K``), and its a-priori squared error ``|e|²`` is forgotten as the estimate is,
+    ``E ← λ E + |e|²``. The chosen candidate is the one of the smallest ``E``, a drifting one's
+    multiplied by the ``drift_margin`` (its three more parameters fit any error a little better).
 
-    The dead zone: at each transition candidate ``d`` predicts the sample with each input component
+    The dead zone: at each transition a candidate predicts the sample with each input component
     present and removed; where a component's magnitude ``a = |u_i| / b_i`` is below
-    :data:`DEADZONE_LIMIT`, ``(a, w)`` is kept, ``w`` the squared error removing it adds, and
-    ``f̂_d`` is :func:`dead_zone_width` of what was kept (not forgotten: the width is fixed). The
-    estimate is then updated with the input of the new width.
+    :data:`DEADZONE_LIMIT`, ``(a, w)`` is kept, ``w`` the squared error removing it adds, and ``f̂`` is
+    :func:`dead_zone_width` of what was kept (not forgotten: the width is fixed). The estimate is then
+    updated with the input through the new width.
 
     Attributes:
-        phi: ``φ̂`` ``(n, D, p)``.
-        P: the covariances ``(n, D, p, p)``.
-        errors: ``E_d`` ``(n, D)``.
+        delays: each candidate's delay ``(C,)`` (``C = 2 D``).
+        drifting: whether it has the drift's columns ``(C,)``.
+        phi: ``φ̂`` ``(n, C, p)``.
+        P: the covariances ``(n, C, p, p)``.
+        errors: ``E`` ``(n, C)``.
         nominal: the nominal model's forgotten squared error ``(n,)`` (``d = 0``, ``φ = 0``, no dead zone).
-        width: ``f̂_d`` ``(n, D)``.
+        width: ``f̂`` ``(n, C)``.
         sent: the inputs sent, newest first ``(n, D, 2)`` (clipped: what the env's delay line holds).
         normal: per candidate the forgotten normal equations ``(Σ ΦᵀΦ, Σ Φᵀr, Σ |r|²)``: the squared
             error of any ``φ`` over the past samples.
@@ -355,35 +381,43 @@ class Identifier:
         self._model = held_input_model(step)
         self.bound = np.asarray(bound, dtype=float)
         self.coulomb_speed = coulomb_speed
-        D, p = delays, N_PARAMS
-        self.phi = np.zeros((n, D, p))
-        self.P = np.zeros((n, D, p, p))
-        self.errors = np.zeros((n, D))
+        self.delays = np.tile(np.arange(delays), 2)
+        self.drifting = np.repeat([False, True], delays)
+        rates = np.isin(np.arange(N_PARAMS), [PARAMETERS.index(r) for r in DRIFTING.values()])
+        self._columns = np.where(self.drifting[:, None] | ~rates, 1.0, 0.0)  # (C, p): a static candidate's rates off
+        C, p = len(self.delays), N_PARAMS
+        self.phi = np.zeros((n, C, p))
+        self.P = np.zeros((n, C, p, p))
+        self.errors = np.zeros((n, C))
         self.nominal = np.zeros(n)
-        self.width = np.zeros((n, D))
-        self.sent = np.zeros((n, D, 2))
-        self.normal = (np.zeros((n, D, p, p)), np.zeros((n, D, p)), np.zeros((n, D)))
-        self._a = np.zeros((n, D, capacity))  # the dead zone's evidence: magnitudes and their weights
-        self._w = np.zeros((n, D, capacity))
-        self._count = np.zeros((n, D), dtype=np.int64)
+        self.width = np.zeros((n, C))
+        self.sent = np.zeros((n, delays, 2))
+        self.normal = (np.zeros((n, C, p, p)), np.zeros((n, C, p)), np.zeros((n, C)))
+        self._a = np.zeros((n, C, capacity))  # the dead zone's evidence: magnitudes and their weights
+        self._w = np.zeros((n, C, capacity))
+        self._count = np.zeros((n, C), dtype=np.int64)
 
     def start(self, rows: NDArray[np.int64]) -> None:
         """Sub-envs ``rows`` start an episode: the prior, nothing sent."""
         self.phi[rows] = 0.0
-        self.P[rows] = self.settings.prior * np.eye(N_PARAMS)
+        self.P[rows] = self.settings.prior * np.eye(N_PARAMS) * self._columns[:, :, None] * self._columns[:, None, :]
         for a in (self.errors, self.nominal, self.width, self.sent, self._count, *self.normal):
             a[rows] = 0
         # the dead zone's evidence is read only below its count
 
+    def chosen(self, i: int) -> int:
+        """Sub-env ``i``'s candidate: the smallest forgotten error, a drifting one's times the ``drift_margin``."""
+        return int(np.argmin(self.errors[i] * np.where(self.drifting, self.settings.drift_margin, 1.0)))
+
     def delay(self, i: int) -> int:
-        """Sub-env ``i``'s identified delay: the candidate of the smallest forgotten error."""
-        return int(np.argmin(self.errors[i]))
+        """Sub-env ``i``'s identified delay [samples]."""
+        return int(self.delays[self.chosen(i)])
 
     def fields(self, i: int, params: Any, t: float) -> dict[str, Any]:
         """The perturbation's fields of sub-env ``i``'s identified plant at ``t`` (delay and dead zone included)."""
-        d = self.delay(i)
-        phi = np.clip(self.phi[i, d], [-0.9, -0.9, -np.inf, 0.0, 0.0, -np.inf, -np.inf, -np.inf], np.inf)
-        return {**self._fields(phi, params, t), "delay": d, "deadzone": float(self.width[i, d])}
+        c = self.chosen(i)
+        phi = np.clip(self.phi[i, c], [-0.9, -0.9, -np.inf, 0.0, 0.0, -np.inf, -np.inf, -np.inf], np.inf)
+        return {**self._fields(phi, params, t), "delay": int(self.delays[c]), "deadzone": float(self.width[i, c])}
 
     def update(
         self,
@@ -399,20 +433,22 @@ class Identifier:
         From the measured ``x`` ``(r, 6)`` under the input ``u`` sent (clipped, ``(r, 2)``) to the
         measured ``m`` ``(r, 6)``, at times ``t = k / K`` ``(r,)`` (``k`` the sample it starts from).
         """
-        r, D = len(rows), self.phi.shape[1]
-        sent = np.concatenate([u[:, None], self.sent[rows, :-1]], axis=1)  # u_{k−d}, (r, D, 2)
-        self.sent[rows] = sent
+        r, C, p = len(rows), len(self.delays), N_PARAMS
+        self.sent[rows] = np.concatenate([u[:, None], self.sent[rows, :-1]], axis=1)  # u_{k−d}
+        sent = self.sent[rows][:, self.delays]  # (r, C, 2)
         sigma, lam = self.settings.noise, self.settings.forgetting
-        V = sent[:, :, None, :] * VARIANTS  # (r, D, 4, 2)
-        X = np.broadcast_to(x[:, None, None], (r, D, 4, 6)).reshape(-1, 6)
-        T = np.broadcast_to(t[:, None, None], (r, D, 4)).reshape(-1)
-        flat = V.reshape(-1, 2)
-        Mv = np.broadcast_to(m[:, None, None, 3:], (r, D, 4, 3)).reshape(-1, 3)
-        R = ((Mv - self._model(X, flat, dt)[:, 3:]) / sigma).reshape(r, D, 4, 3)
-        Phi = (self._regressor(X, flat, dt, self.coulomb_speed, T) / sigma).reshape(r, D, 4, 3, N_PARAMS)
         phi = self.phi[rows]
-        err = ((R - np.einsum("rdvmp,rdp->rdvm", Phi, phi)) ** 2).sum(-1)  # (r, D, 4)
-        a = np.abs(sent) / self.bound  # (r, D, 2)
+        V = sent[:, :, None, :] * VARIANTS  # (r, C, 4, 2)
+        X = np.broadcast_to(x[:, None, None], (r, C, 4, 6)).reshape(-1, 6)
+        T = np.broadcast_to(t[:, None, None], (r, C, 4)).reshape(-1)
+        flat = V.reshape(-1, 2)
+        Mv = np.broadcast_to(m[:, None, None, 3:], (r, C, 4, 3)).reshape(-1, 3)
+        R = ((Mv - self._model(X, flat, dt)[:, 3:]) / sigma).reshape(r, C, 4, 3)
+        offset = np.broadcast_to(_offset(phi, t[:, None])[:, :, None], (r, C, 4)).reshape(-1)
+        Phi = self._regressor(X, flat, dt, self.coulomb_speed, T, offset).reshape(r, C, 4, 3, p)
+        Phi = Phi * (self._columns[None, :, None, None, :] / sigma)
+        err = ((R - np.einsum("rcvmp,rcp->rcvm", Phi, phi)) ** 2).sum(-1)  # (r, C, 4)
+        a = np.abs(sent) / self.bound  # (r, C, 2)
 
         def variant(width: NDArray[np.float64]) -> NDArray[np.int64]:
             off = a < width[:, :, None]
@@ -423,23 +459,22 @@ class Identifier:
         self.nominal[rows] = lam * self.nominal[rows] + (R[:, 0, 0] ** 2).sum(-1)
         self._evidence(rows, a, err, before)
         v = variant(self.width[rows])[:, :, None, None]
-        Rv = np.take_along_axis(R, v, 2)[:, :, 0]  # (r, D, 3)
-        Pv = np.take_along_axis(Phi, v[..., None], 2)[:, :, 0]  # (r, D, 3, p)
-        flatP = Pv.reshape(r * D, 3, N_PARAMS)
+        Rv = np.take_along_axis(R, v, 2)[:, :, 0]  # (r, C, 3)
+        Pv = np.take_along_axis(Phi, v[..., None], 2)[:, :, 0]  # (r, C, 3, p)
         new, P, _ = rls_update(
-            phi.reshape(r * D, -1), self.P[rows].reshape(r * D, N_PARAMS, N_PARAMS), flatP, Rv.reshape(r * D, 3), lam
+            phi.reshape(r * C, p), self.P[rows].reshape(r * C, p, p), Pv.reshape(r * C, 3, p), Rv.reshape(r * C, 3), lam
         )
-        self.phi[rows], self.P[rows] = new.reshape(r, D, -1), P.reshape(r, D, N_PARAMS, N_PARAMS)
+        self.phi[rows], self.P[rows] = new.reshape(r, C, p), P.reshape(r, C, p, p)
         A, b, c = self.normal
         A[rows] = lam * A[rows] + np.swapaxes(Pv, -1, -2) @ Pv
-        b[rows] = lam * b[rows] + np.einsum("rdmp,rdm->rdp", Pv, Rv)
+        b[rows] = lam * b[rows] + np.einsum("rcmp,rcm->rcp", Pv, Rv)
         c[rows] = lam * c[rows] + (Rv * Rv).sum(-1)
 
     def _evidence(
         self, rows: NDArray[np.int64], a: NDArray[np.float64], err: NDArray[np.float64], before: NDArray[np.int64]
     ) -> None:
         """Keep each small component's ``(a, w)``; re-estimate the widths that the new evidence contradicts."""
-        on = np.stack([before % 2 == 0, before < 2], axis=-1)  # (r, D, 2): acting under the current width
+        on = np.stack([before % 2 == 0, before < 2], axis=-1)  # (r, C, 2): acting under the current width
         changed = np.zeros(a.shape[:2], dtype=bool)
         for i in range(2):
             other = (1 - on[:, :, 1 - i]).astype(np.int64) * (2 if i == 0 else 1)  # the other component as classified
@@ -447,13 +482,19 @@ class Identifier:
             without_i = np.take_along_axis(err, (other + (1 if i == 0 else 2))[:, :, None], 2)[:, :, 0]
             w = without_i - with_i
             keep = (a[:, :, i] > 0) & (a[:, :, i] < DEADZONE_LIMIT) & (self._count[rows] < self._a.shape[2])
-            r_i, d_i = np.nonzero(keep)
-            n_i = self._count[rows[r_i], d_i]
-            self._a[rows[r_i], d_i, n_i] = a[r_i, d_i, i]
-            self._w[rows[r_i], d_i, n_i] = w[r_i, d_i]
-            self._count[rows[r_i], d_i] += 1
-            changed[r_i, d_i] |= (w[r_i, d_i] > 0) != on[r_i, d_i, i]
-        r_c, d_c = np.nonzero(changed)
+            r_i, c_i = np.nonzero(keep)
+            n_i = self._count[rows[r_i], c_i]
+            self._a[rows[r_i], c_i, n_i] = a[r_i, c_i, i]
+            self._w[rows[r_i], c_i, n_i] = w[r_i, c_i]
+            self._count[rows[r_i], c_i] += 1
+            changed[r_i, c_i] |= (w[r_i, c_i] > 0) != on[r_i, c_i, i]
+        r_c, c_c = np.nonzero(changed)
         if len(r_c):
             g = rows[r_c]
-            self.width[g, d_c] = dead_zone_width(self._a[g, d_c], self._w[g, d_c], self._count[g, d_c])
+            self.width[g, c_c] = dead_zone_width(self._a[g, c_c], self._w[g, c_c], self._count[g, c_c])
+
+
+def _offset(phi: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The CoP offset ``δ = η / g2'`` of the estimates ``φ̂`` ``(..., p)`` at ``t`` (the manipulator's; 0 elsewhere)."""
+    g2p = 1.0 + phi[..., 1] + phi[..., 6] * t
+    return np.where(np.abs(g2p) > 0.1, (phi[..., 2] + phi[..., 7] * t) / np.where(np.abs(g2p) > 0.1, g2p, 1.0), 0.0)

@@ -44,7 +44,7 @@ from chainedform.types import SampledController
 
 __all__ = ["ADAPTIVE_SETTINGS", "AdaptiveTVLQRPolicy", "CompensatedTVLQR", "OracleTVLQRPolicy", "compensated_tvlqrs"]
 
-ADAPTIVE_SETTINGS = ("forgetting", "noise", "prior", "margin")
+ADAPTIVE_SETTINGS = ("forgetting", "noise", "prior", "margin", "drift_margin")
 """``tvlqr-adaptive``'s settings (:class:`~chainedform.controllers.identification.RLSSettings`)."""
 
 REPLAN_GAIN = 1.1
@@ -378,9 +378,10 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
 
     Args:
         env: the env (see :func:`~chainedform.agents.policies.expert.expert_views`).
-        forgetting, noise, prior, margin: the identifier's settings (None: ``forgetting`` and ``margin``
-            as chosen on the env id's validation episodes, :mod:`~chainedform.agents.policies.chosen`,
-            else the defaults of :class:`~chainedform.controllers.identification.RLSSettings`).
+        forgetting, noise, prior, margin, drift_margin: the identifier's settings (None: ``forgetting``,
+            ``margin`` and ``drift_margin`` as chosen on the env id's validation episodes,
+            :mod:`~chainedform.agents.policies.chosen`, else the defaults of
+            :class:`~chainedform.controllers.identification.RLSSettings`).
         Q, R, Qf: ``tvlqr``'s weights.
     """
 
@@ -393,14 +394,21 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
         noise: float | None = None,
         prior: float | None = None,
         margin: float | None = None,
+        drift_margin: float | None = None,
         Q: ArrayLike | None = None,
         R: ArrayLike | None = None,
         Qf: ArrayLike | None = None,
     ) -> None:
         super().__init__(env, 1.0, Q, R, Qf)
         view = self.views[0]
-        given = {"forgetting": forgetting, "noise": noise, "prior": prior, "margin": margin}
-        for key in ("forgetting", "margin"):  # the env id's validated choice, where it has one
+        given = {
+            "forgetting": forgetting,
+            "noise": noise,
+            "prior": prior,
+            "margin": margin,
+            "drift_margin": drift_margin,
+        }
+        for key in ("forgetting", "margin", "drift_margin"):  # the env id's validated choice, where it has one
             if given[key] is None:
                 given[key] = chosen_setting(view, self.kind, key, getattr(RLSSettings, key))
         self.settings = check_rls_settings(**{k: v for k, v in given.items() if v is not None})
@@ -411,8 +419,8 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
             n, self.settings, view.system.nominal_step, bound, view.params.coulomb_speed, 2 * cfg.n_samples
         )
         self._start_m = np.zeros((n, 3))  # the measured start
-        # what the current plan was built on: the delay, the dead zone and φ (0, 0, 0: the nominal model)
-        self._planned_delay = np.zeros(n, dtype=np.int64)
+        # what the current plan was built on: the candidate, the dead zone and φ (0, 0, 0: the nominal model)
+        self._planned_candidate = np.zeros(n, dtype=np.int64)
         self._planned_width = np.zeros(n)
         self._planned = np.zeros((n, N_PARAMS))
 
@@ -421,11 +429,11 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
 
     def parameters(self, i: int = 0) -> NDArray[np.float64]:
         """Sub-env ``i``'s ``φ̂`` (:data:`~chainedform.controllers.identification.PARAMETERS`), its delay's."""
-        return self.identifier.phi[i, self.delay(i)].copy()
+        return self.identifier.phi[i, self.identifier.chosen(i)].copy()
 
     def covariance(self, i: int = 0) -> NDArray[np.float64]:
         """Its ``P``: the covariance of ``φ̂`` in the units of the assumed noise (for ``λ = 1``)."""
-        return self.identifier.P[i, self.delay(i)].copy()
+        return self.identifier.P[i, self.identifier.chosen(i)].copy()
 
     def delay(self, i: int = 0) -> int:
         """Sub-env ``i``'s identified delay [samples]."""
@@ -433,7 +441,7 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
 
     def deadzone(self, i: int = 0) -> float:
         """Sub-env ``i``'s identified dead zone (a fraction of the action bound)."""
-        return float(self.identifier.width[i, self.delay(i)])
+        return float(self.identifier.width[i, self.identifier.chosen(i)])
 
     def identified(self, i: int = 0) -> Perturbation:
         """The perturbation that names sub-env ``i``'s identified plant at its current sample.
@@ -453,7 +461,7 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
     def _start(self, rows: NDArray[np.int64]) -> None:
         self.identifier.start(rows)
         self._planned[rows] = 0.0
-        self._planned_delay[rows] = 0
+        self._planned_candidate[rows] = 0
         self._planned_width[rows] = 0.0
         self._start_m[rows] = [self.views[i].measured_state[:3] for i in rows.tolist()]
 
@@ -478,7 +486,7 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
     def _replan(self, rows: list[int]) -> None:
         """Rebuild sub-envs ``rows``' controllers on their identified plants, where these predict better."""
         mu, ident = self.settings.margin, self.identifier
-        better = [i for i in rows if ident.errors[i, self.delay(i)] * mu < ident.nominal[i] and self._moved(i)]
+        better = [i for i in rows if ident.errors[i, ident.chosen(i)] * mu < ident.nominal[i] and self._moved(i)]
         if not better:
             return
         for i in better:
@@ -490,9 +498,9 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
         flights = [self._in_flight(i) for i in better]
         made = compensated_tvlqrs(views, perts, starts, self.Q, self.R, self.Qf, now, flights)
         for i, c in zip(better, made, strict=True):
-            d = self.delay(i)
+            j = ident.chosen(i)
             self._controllers[i] = c
-            self._planned[i], self._planned_delay[i], self._planned_width[i] = ident.phi[i, d], d, ident.width[i, d]
+            self._planned[i], self._planned_candidate[i], self._planned_width[i] = ident.phi[i, j], j, ident.width[i, j]
 
     def _in_flight(self, i: int) -> dict[int, tuple[float, float]]:
         """Sub-env ``i``'s inputs sent at the samples before its current one (as many as the identifier keeps)."""
@@ -503,12 +511,13 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
     def _moved(self, i: int) -> bool:
         """Whether sub-env ``i``'s identified plant says something its plan's did not.
 
-        Another delay or dead zone, or an estimate that fits the past samples :data:`REPLAN_GAIN` times
-        better: the squared error of a ``φ`` over them is ``Σ|r|² − 2 φ·Σ Φᵀr + φᵀ (Σ ΦᵀΦ) φ`` (forgotten
-        alike, on the plan's delay).
+        Another candidate (delay, drift) or dead zone, or an estimate that fits the past samples
+        :data:`REPLAN_GAIN` times better: the squared error of a ``φ`` over them is
+        ``Σ|r|² − 2 φ·Σ Φᵀr + φᵀ (Σ ΦᵀΦ) φ`` (forgotten alike, on the plan's candidate).
         """
-        d, ident = self.delay(i), self.identifier
-        if d != self._planned_delay[i] or ident.width[i, d] != self._planned_width[i]:
+        ident = self.identifier
+        d = ident.chosen(i)
+        if d != self._planned_candidate[i] or ident.width[i, d] != self._planned_width[i]:
             return True
         A, b, c = (a[i, d] for a in ident.normal)
 

@@ -3,8 +3,8 @@
 ``chainedform/configs/chosen/<Env>-v<N>.json`` (e.g. ``Manipulator-v1.json``) holds, per env id, what
 ``experiments/choose_baselines.py`` chose on that id's validation episodes (seeds 5000 + j), with the
 command that wrote it: ``tvlqr-tuned``'s weights ``(Q, R, Q_f)`` per scenario, ``tvlqr-observer``'s
-gain, ``tvlqr-kalman``'s ``q`` and ``tvlqr-adaptive``'s ``forgetting`` and ``margin``. A system without a
-file (one registered by a user) takes its :attr:`~chainedform.systems.System.tuned_lqr_weights` and the
+gain, ``tvlqr-kalman``'s ``q`` and ``tvlqr-adaptive``'s ``forgetting``, ``margin`` and ``drift_margin``. A
+system without a file (one registered by a user) takes its :attr:`~chainedform.systems.System.tuned_lqr_weights` and the
 policies' documented defaults.
 """
 

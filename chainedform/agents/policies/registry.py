@@ -478,10 +478,10 @@ register_policy(
         "tvlqr-adaptive",
         "tvlqr re-planned at each step boundary on the plant identified online by recursive least squares "
         "(CoP offset, input gains, viscous and Coulomb friction; theory §8) and aimed by its closed loop on it; "
-        "identifier settings forgetting in (0, 1], noise, prior > 0, margin >= 1",
+        "identifier settings forgetting in (0, 1], noise, prior > 0, margin, drift_margin >= 1",
         _with_settings("tvlqr-adaptive", "AdaptiveTVLQRPolicy", "adaptive"),
         vector=True,
-        options=("forgetting", "noise", "prior", "margin", "Q", "R", "Qf"),
+        options=("forgetting", "noise", "prior", "margin", "drift_margin", "Q", "R", "Qf"),
         check=_check_adaptive,
     )
 )
