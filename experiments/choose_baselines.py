@@ -10,11 +10,13 @@ atomically (a temporary file renamed). Parts not asked for (``--only``) are kept
   position error.
 - ``observer``: ``tvlqr-observer``'s gain ``λ``, and ``kalman``: ``tvlqr-kalman``'s ``q``, each the
   lowest median on ``noisy`` (the scenario a filter is for).
-- ``adaptive``: ``tvlqr-adaptive``'s ``forgetting × margin``: the geometric mean over
+- ``adaptive``: ``tvlqr-adaptive``'s ``forgetting × margin × drift_margin``: the geometric mean over
   :data:`ADAPTIVE_SCENARIOS` of its median divided by ``tvlqr``'s, among the settings never worse than
-  ``tvlqr`` by more than 5 % on any of them.
+  ``tvlqr`` by more than 5 % on any of them (``--forgetting``, ``--margin``, ``--drift-margin`` narrow
+  the grid's axes).
 
     python experiments/choose_baselines.py --env Manipulator-v1 [--only tuned observer kalman adaptive]
+    python experiments/choose_baselines.py --env Manipulator-v1 --only adaptive --forgetting 0.99 --margin 2 4
     python experiments/choose_baselines.py --env Manipulator-v0 --from-reference
 
 ``--from-reference`` writes the file from the choices made earlier by the same grids, which
@@ -52,9 +54,10 @@ R_GRID = (1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
 QF_GRID = (1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9)
 OBSERVER_GRID = (1.0, 0.5, 0.3, 0.2, 0.1, 0.05)
 KALMAN_GRID = (3.0, 10.0, 20.0, 30.0, 50.0, 100.0, 300.0)
-ADAPTIVE_SCENARIOS = ("mismatch", "damping", "actuator", "noisy", "drift", "delay", "dropout", "family")
+ADAPTIVE_SCENARIOS = ("mismatch", "damping", "actuator", "noisy", "drift", "delay", "deadzone", "dropout", "family")
 FORGETTING = (0.99, 0.995, 0.999, 1.0)
 MARGIN = (2.0, 4.0, 10.0)
+DRIFT_MARGIN = (1.0, 1.5, 2.0)
 OUT = Path(__file__).resolve().parents[1] / "chainedform" / "configs" / "chosen"
 REFERENCE = Path(__file__).resolve().parents[1] / "results" / "reference"
 PARTS = ("tuned", "observer", "kalman", "adaptive")
@@ -98,19 +101,20 @@ def one_setting(env_id: str, n: int, kind: str, key: str, grid: tuple[float, ...
     return {key: best, "scenario": "noisy", "validation_medians": {f"{v:g}": m for v, m in medians.items()}}
 
 
-def adaptive(env_id: str, n: int) -> dict:
-    """``tvlqr-adaptive``'s ``forgetting`` and ``margin``, and every setting's ratios to ``tvlqr``."""
+def adaptive(env_id: str, n: int, grid: tuple[tuple[float, ...], ...] = (FORGETTING, MARGIN, DRIFT_MARGIN)) -> dict:
+    """``tvlqr-adaptive``'s ``forgetting``, ``margin`` and ``drift_margin``, and every setting's ratios to ``tvlqr``."""
     base = {s: median(env_id, "tvlqr", s, n) for s in ADAPTIVE_SCENARIOS}
     rows = []
-    for lam, margin in itertools.product(FORGETTING, MARGIN):
-        spec = f"tvlqr-adaptive:forgetting={lam}:margin={margin}"
+    for lam, margin, nu in itertools.product(*grid):
+        spec = f"tvlqr-adaptive:forgetting={lam}:margin={margin}:drift_margin={nu}"
         ratios = {s: median(env_id, spec, s, n) / base[s] for s in ADAPTIVE_SCENARIOS}
         score = math.exp(float(np.mean([math.log(r) for r in ratios.values()])))
-        rows.append({"forgetting": lam, "margin": margin, "ratio_to_tvlqr": ratios, "score": score})
+        rows.append({"forgetting": lam, "margin": margin, "drift_margin": nu, "ratio_to_tvlqr": ratios, "score": score})
         _log(**rows[-1])
     allowed = [r for r in rows if max(r["ratio_to_tvlqr"].values()) <= 1.05] or rows
     best = min(allowed, key=lambda r: r["score"])
-    return {"forgetting": best["forgetting"], "margin": best["margin"], "tvlqr_median": base, "grid": rows}
+    chosen = {k: best[k] for k in ("forgetting", "margin", "drift_margin")}
+    return {**chosen, "tvlqr_median": base, "grid": rows}
 
 
 def from_reference(short: str) -> dict:
@@ -160,6 +164,8 @@ def main() -> None:
     ap.add_argument("--validation", type=int, default=30, help="validation episodes per score (default 30)")
     ap.add_argument("--only", nargs="+", choices=PARTS, default=list(PARTS))
     ap.add_argument("--from-reference", action="store_true")
+    for name, values in (("forgetting", FORGETTING), ("margin", MARGIN), ("drift-margin", DRIFT_MARGIN)):
+        ap.add_argument(f"--{name}", nargs="+", type=float, default=list(values), help=f"adaptive: the {name}s tried")
     a = ap.parse_args()
     env_id = check_env_id(a.env)
     short = env_id.split("/", 1)[1]
@@ -173,7 +179,7 @@ def main() -> None:
             "tuned": lambda: tuned(env_id, a.validation),
             "observer": lambda: one_setting(env_id, a.validation, "tvlqr-observer", "gain", OBSERVER_GRID),
             "kalman": lambda: one_setting(env_id, a.validation, "tvlqr-kalman", "q", KALMAN_GRID),
-            "adaptive": lambda: adaptive(env_id, a.validation),
+            "adaptive": lambda: adaptive(env_id, a.validation, (a.forgetting, a.margin, a.drift_margin)),
         }
         for part in a.only:
             data[KINDS[part]] = {**choose[part](), "command": command}

@@ -329,7 +329,7 @@ def test_identifier_recovers_a_known_delay_dead_zone_and_drift_on_the_chained_fo
     )  # fmt: skip
     ident, p, t = simulated_identification("chainedform/ChainedForm-v1", scenario, f or 0.02)
     assert ident.delay(0) == d
-    fields = ident.fields(0, p.params, t)
+    fields = ident.fields(0, p.params)
     assert fields["deadzone"] == pytest.approx(f, abs=1e-6)
     assert fields["drift"] == pytest.approx(R, abs=1e-6)
     np.testing.assert_allclose(fields["input_gain"], (1.0, 1.0), atol=1e-6)
@@ -341,14 +341,14 @@ def test_identifier_recovers_a_known_delay_and_dead_zone_on_the_manipulator_and_
     """Noise-free: the delay exactly, the dead zone's width to 1e-6; the drift to the first order of its columns.
 
     There ``θ̈ = g2 α2 / (1 + ρ(t))`` is not linear in ``t``: the rates' columns fit a line to it over
-    the memory, so ``R`` is exact only to first order (the whole episode: within 20 %; ``λ = 0.95``,
-    the last 20 samples: within 5 %), and ``ρ`` now within ``5e-3`` (``5e-4``).
+    the memory, read at the memory's centre, so ``R`` is exact only to first order (within 5 %), and
+    ``ρ`` now within ``1e-2`` (the whole episode's line) or ``1e-4`` (``λ = 0.95``: the last 20 samples').
     """
     scenario = f"delay:3+deadzone:0.02+drift:{R}"
-    for forgetting, rel, now in ((1.0, 0.2, 5e-3), (0.95, 0.05, 5e-4)):
+    for forgetting, rel, now in ((1.0, 0.05, 1e-2), (0.95, 0.05, 1e-4)):
         ident, p, t = simulated_identification("chainedform/Manipulator-v1", scenario, 0.02, forgetting)
         assert ident.delay(0) == 3
-        fields = ident.fields(0, p.params, t)
+        fields = ident.fields(0, p.params)
         assert fields["deadzone"] == pytest.approx(0.02, abs=1e-6)
         assert fields["drift"] == pytest.approx(R, rel=rel)
         assert fields["model_error"] + fields["drift"] * t == pytest.approx(R * t, abs=now)

@@ -216,7 +216,7 @@ def _chained_regressor(
 
 
 def _manipulator_fields(phi: NDArray[np.float64], params: Any, t: float) -> dict[str, Any]:
-    """The perturbation's fields of ``φ̂`` (8,) on the manipulator, its drift linearised at ``t``.
+    """The perturbation's fields of ``φ̂`` (8,) on the manipulator, its drift's line read as a tangent at ``t``.
 
     At ``t``: ``g2' = 1 + γ2 + γ2' t``, ``η = η_0 + η' t``, ``ρ = −η / (g2' L_CoP)``, ``g2 = g2' (1 + ρ)``
     and the drift ``R = dρ/dt = −(η' g2' − η γ2') / (g2'² L_CoP)``, ``ρ_0 = ρ − R t``.
@@ -392,6 +392,7 @@ class Identifier:
         self.nominal = np.zeros(n)
         self.width = np.zeros((n, C))
         self.sent = np.zeros((n, delays, 2))
+        self._memory = np.zeros((n, 2))  # the forgotten Σ λ^age and Σ λ^age t: the memory's centre in time
         self.normal = (np.zeros((n, C, p, p)), np.zeros((n, C, p)), np.zeros((n, C)))
         self._a = np.zeros((n, C, capacity))  # the dead zone's evidence: magnitudes and their weights
         self._w = np.zeros((n, C, capacity))
@@ -401,7 +402,7 @@ class Identifier:
         """Sub-envs ``rows`` start an episode: the prior, nothing sent."""
         self.phi[rows] = 0.0
         self.P[rows] = self.settings.prior * np.eye(N_PARAMS) * self._columns[:, :, None] * self._columns[:, None, :]
-        for a in (self.errors, self.nominal, self.width, self.sent, self._count, *self.normal):
+        for a in (self.errors, self.nominal, self.width, self.sent, self._memory, self._count, *self.normal):
             a[rows] = 0
         # the dead zone's evidence is read only below its count
 
@@ -413,11 +414,21 @@ class Identifier:
         """Sub-env ``i``'s identified delay [samples]."""
         return int(self.delays[self.chosen(i)])
 
-    def fields(self, i: int, params: Any, t: float) -> dict[str, Any]:
-        """The perturbation's fields of sub-env ``i``'s identified plant at ``t`` (delay and dead zone included)."""
+    def centre(self, i: int) -> float:
+        """The time ``t_c`` of sub-env ``i``'s memory, ``Σ λ^age t / Σ λ^age``: where a fitted line is best."""
+        w, wt = self._memory[i]
+        return float(wt / w) if w > 0 else 0.0
+
+    def fields(self, i: int, params: Any) -> dict[str, Any]:
+        """The perturbation's fields of sub-env ``i``'s identified plant (delay and dead zone included).
+
+        A drift's line is read at the memory's centre (:meth:`centre`): where the fit of a line to a
+        curved ``ρ``-dependence is closest to its tangent.
+        """
         c = self.chosen(i)
         phi = np.clip(self.phi[i, c], [-0.9, -0.9, -np.inf, 0.0, 0.0, -np.inf, -np.inf, -np.inf], np.inf)
-        return {**self._fields(phi, params, t), "delay": int(self.delays[c]), "deadzone": float(self.width[i, c])}
+        named = self._fields(phi, params, self.centre(i))
+        return {**named, "delay": int(self.delays[c]), "deadzone": float(self.width[i, c])}
 
     def update(
         self,
@@ -457,6 +468,7 @@ class Identifier:
         before = variant(self.width[rows])
         self.errors[rows] = lam * self.errors[rows] + np.take_along_axis(err, before[:, :, None], 2)[:, :, 0]
         self.nominal[rows] = lam * self.nominal[rows] + (R[:, 0, 0] ** 2).sum(-1)
+        self._memory[rows] = lam * self._memory[rows] + np.stack([np.ones(r), t], axis=1)
         self._evidence(rows, a, err, before)
         v = variant(self.width[rows])[:, :, None, None]
         Rv = np.take_along_axis(R, v, 2)[:, :, 0]  # (r, C, 3)

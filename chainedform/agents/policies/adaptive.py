@@ -444,18 +444,11 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
         return float(self.identifier.width[i, self.identifier.chosen(i)])
 
     def identified(self, i: int = 0) -> Perturbation:
-        """The perturbation that names sub-env ``i``'s identified plant at its current sample.
-
-        Gains > 0.1, friction >= 0, ``|ρ| <= 0.9`` over the episode.
-        """
-        view = self.views[i]
-        t = min(view.sample_index / view.cfg.n_samples, 1.0)
-        named = self.identifier.fields(i, view.params, t)
+        """The perturbation that names sub-env ``i``'s identified plant (gains > 0.1, friction >= 0, ``|ρ| <= 0.9``)."""
+        named = self.identifier.fields(i, self.views[i].params)
         fields = {k: (tuple(map(float, v)) if isinstance(v, tuple) else v) for k, v in named.items()}
-        rho0 = min(max(float(fields["model_error"]), -0.9), 0.9) if "model_error" in fields else 0.0
-        if "model_error" in fields:
-            fields["model_error"] = rho0
-            fields["drift"] = min(max(float(fields["drift"]), -0.9 - rho0), 0.9 - rho0)
+        rho0 = min(max(float(fields["model_error"]), -0.9), 0.9)
+        fields["model_error"], fields["drift"] = rho0, min(max(float(fields["drift"]), -0.9 - rho0), 0.9 - rho0)
         return Perturbation(**fields)
 
     def _start(self, rows: NDArray[np.int64]) -> None:
