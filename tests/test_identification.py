@@ -317,7 +317,7 @@ def simulated_identification(env_id, scenario, f, forgetting=1.0, seed=0):
     return ident, p, (K - 1) / K
 
 
-@pytest.mark.parametrize("d, f, R", [(2, 0.03, 0.2), (0, 0.0, -0.25), (4, 0.012, 0.0)])
+@pytest.mark.parametrize("d, f, R", [(2, 0.03, 0.2), (0, 0.0, -0.25), (4, 0.012, 0.0), (1, 0.05, 0.1), (3, 0.02, -0.1)])
 def test_identifier_recovers_a_known_delay_dead_zone_and_drift_on_the_chained_form(d, f, R):
     """Noise-free: the delay exactly; the dead zone's width, the drift's rate and the gains to 1e-6.
 
@@ -336,16 +336,36 @@ def test_identifier_recovers_a_known_delay_dead_zone_and_drift_on_the_chained_fo
     assert fields["viscous"] < 1e-6 and fields["coulomb"] < 1e-6
 
 
+@pytest.mark.parametrize("d, f, rho", [(2, 0.03, 0.1), (1, 0.05, -0.15)])
+def test_identifier_recovers_a_known_delay_dead_zone_and_mismatch_on_the_manipulator(d, f, rho):
+    """Noise-free: the delay exactly; the dead zone's width, ``ρ`` and the gains to 1e-6.
+
+    The regressor is exact to first order in each parameter: the link's turn within the sample by
+    ``θ̈``'s error included (without it ``ρ = −0.15`` was found 1e-5 off).
+    """
+    ident, p, t = simulated_identification(
+        "chainedform/Manipulator-v1", f"delay:{d}+deadzone:{f}+mismatch:{rho}", f
+    )  # fmt: skip
+    assert ident.delay(0) == d
+    fields = ident.fields(0, p.params)
+    assert fields["deadzone"] == pytest.approx(f, abs=1e-6)
+    assert fields["model_error"] == pytest.approx(rho, abs=1e-6)
+    assert fields["drift"] == 0.0  # the static candidate chosen
+    np.testing.assert_allclose(fields["input_gain"], (1.0, 1.0), atol=1e-6)
+    assert fields["viscous"] < 1e-6 and fields["coulomb"] < 1e-6
+
+
 @pytest.mark.parametrize("R", [-0.2, 0.1])
 def test_identifier_recovers_a_known_delay_and_dead_zone_on_the_manipulator_and_its_drift_to_first_order(R):
     """Noise-free: the delay exactly, the dead zone's width to 1e-6; the drift to the first order of its columns.
 
     There ``θ̈ = g2 α2 / (1 + ρ(t))`` is not linear in ``t``: the rates' columns fit a line to it over
-    the memory, read at the memory's centre, so ``R`` is exact only to first order (within 5 %), and
-    ``ρ`` now within ``1e-2`` (the whole episode's line) or ``1e-4`` (``λ = 0.95``: the last 20 samples').
+    the memory, read at the memory's centre, so ``R`` is exact only to first order (within 3 %: 2.4 %
+    and 1.4 % for ``R = −0.2``), and ``ρ`` now within ``1e-2`` (the whole episode's line: 6e-3) or
+    ``1e-4`` (``λ = 0.95``, the last 20 samples': 3e-5).
     """
     scenario = f"delay:3+deadzone:0.02+drift:{R}"
-    for forgetting, rel, now in ((1.0, 0.05, 1e-2), (0.95, 0.05, 1e-4)):
+    for forgetting, rel, now in ((1.0, 0.03, 1e-2), (0.95, 0.03, 1e-4)):
         ident, p, t = simulated_identification("chainedform/Manipulator-v1", scenario, 0.02, forgetting)
         assert ident.delay(0) == 3
         fields = ident.fields(0, p.params)

@@ -168,6 +168,14 @@ def _manipulator_regressor(
         axis=1,
     )  # (n, 3, nodes)
     Phi[:, :, 3], Phi[:, :, 4] = _friction_columns(v, w, coulomb_speed)
+    # θ̈'s error turns the link within the sample, by Δθ(s) = (γ2 α2 − b θ̇ − c tanh(θ̇/v_c)) s²/2, and
+    # with it α1's direction: α1 e_θ⊥ Δθ on ẋ, ẏ, first order in each (without it a mismatch of 0.15
+    # left 1e-5 on ρ, noise-free)
+    q = a1[:, None, None] * np.stack([-np.sin(th), np.cos(th)], axis=1) * (0.5 * h * h)  # (n, 2, nodes)
+    q = q @ w  # α1 ∫ e_θ⊥ s²/2 over the sample, (n, 2)
+    Phi[:, :2, 1] += a2[:, None] * q
+    Phi[:, :2, 3] -= x[:, 5, None] * q
+    Phi[:, :2, 4] -= np.tanh(x[:, 5, None] / coulomb_speed) * q
     if offset is not None:
         # the Coulomb friction acts on the true CoP P = M − δ e_θ, Ṗ = Ṁ − δ θ̇ e_θ⊥, and through θ̈ on the
         # offset's δ θ̈ e_θ⊥ (the viscous terms of the two add up to −b Ṁ exactly): at the estimate's δ
