@@ -82,7 +82,8 @@ class RLSSettings:
     samples' estimate, fitted before every parameter was excited, takes ``mismatch`` from 4.7e-6 to
     1.9e-7 of ``tvlqr``'s error. ``noise`` is the residual's standard deviation on ``noisy``
     (measurement noise 1e-3 on two velocities, actuator noise 0.15 m/s² over 0.01 s: about 2e-3),
-    ``prior`` a parameter of order 1.
+    ``prior`` a parameter of order 1. ``drift_margin`` 2 is held; on ``Manipulator-v1`` the margin is
+    chosen at it for the bank (``experiments/choose_baselines.py``: 4 there too).
 
     Attributes:
         forgetting: ``λ`` in ``(0, 1]``: past samples weigh ``λ^age`` (``1 / (1 − λ)`` samples of memory).

@@ -477,7 +477,8 @@ register_policy(
     PolicyKind(
         "tvlqr-adaptive",
         "tvlqr re-planned at each step boundary on the plant identified online by recursive least squares "
-        "(CoP offset, input gains, viscous and Coulomb friction; theory §8) and aimed by its closed loop on it; "
+        "(CoP offset, input gains, viscous and Coulomb friction; delay, dead zone and drift by a bank of estimates; "
+        "theory §8) and aimed by its closed loop on it; "
         "identifier settings forgetting in (0, 1], noise, prior > 0, margin, drift_margin >= 1",
         _with_settings("tvlqr-adaptive", "AdaptiveTVLQRPolicy", "adaptive"),
         vector=True,
