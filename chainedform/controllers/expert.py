@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from chainedform import _validation as check
 from chainedform._validation import plain
-from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, Plan, SampledPlan, plan_rest_to_rest
+from chainedform.controllers.planner import ACTIVE, INPUT_OF_STEP, Plan, SampledPlan, plan_rest_to_rest
 from chainedform.controllers.tracking import PDGains, pd, pd_input
 from chainedform.dynamics._kernels import jit
 from chainedform.dynamics.manipulator import NOMINAL_MANIPULATOR, ManipulatorParams
@@ -88,7 +88,7 @@ def _pd_table(sampled: SampledPlan) -> tuple[LawRow, ...]:
     for k in range(sampled.n_samples):
         s = int(sampled.step[k]) - 1
         i = ACTIVE[s]
-        rows.append((_INPUT_OF_STEP[s], i, float(sampled.q[k, i]), float(sampled.x[k, i]), float(sampled.x[k, 3 + i])))
+        rows.append((INPUT_OF_STEP[s], i, float(sampled.q[k, i]), float(sampled.x[k, i]), float(sampled.x[k, 3 + i])))
     return tuple(rows)
 
 

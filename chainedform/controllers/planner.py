@@ -30,13 +30,17 @@ from chainedform import _validation as check
 from chainedform._validation import plain
 from chainedform.dynamics.chained import chained_zoh
 
-__all__ = ["ACTIVE", "N_STEPS", "Plan", "PlanPoint", "SampledPlan", "plan_rest_to_rest"]
+__all__ = ["ACTIVE", "INPUT_OF_STEP", "N_STEPS", "Plan", "PlanPoint", "SampledPlan", "plan_rest_to_rest"]
 
 N_STEPS = 5
 ACTIVE = (1, 2, 1, 0, 1)
 """Index (0-based: ξ1, ξ2, ξ3) of the active coordinate of steps 1..5."""
-_INPUT_OF_STEP = (1, 0, 1, 0, 1)
-"""Which input (0: u1, 1: u2) carries ``q`` in steps 1..5."""
+INPUT_OF_STEP = (1, 0, 1, 0, 1)
+"""Which input (0: u1, 1: u2) carries ``q`` in steps 1..5 (0-based, as :data:`ACTIVE`).
+
+Step ``j`` drives its active coordinate (:data:`ACTIVE`) through this input alone: ``u2`` in steps 1,
+3 and 5 (ξ2), ``u1`` in step 2 (ξ3, through ``ξ̈3 = ξ2 u1``) and step 4 (ξ1). A residual gated to the
+step's active input (``gate="active"``) corrects this input only."""
 
 
 class PlanPoint(NamedTuple):
@@ -67,7 +71,7 @@ def _onehot(columns: tuple[int, ...], width: int) -> NDArray[np.float64]:
 
 
 _ACTIVE_ONEHOT = _onehot(ACTIVE, 3)  # which coordinate q drives
-_INPUT_ONEHOT = _onehot(_INPUT_OF_STEP, 2)  # which input carries it
+_INPUT_ONEHOT = _onehot(INPUT_OF_STEP, 2)  # which input carries it
 
 
 @dataclass(frozen=True)
@@ -229,7 +233,7 @@ class SampledPlan:
         q = np.zeros((len(k_all), 3))
         q[k_all, np.asarray(ACTIVE)[step - 1]] = avg
         u = np.zeros((len(k_all), 2))
-        u[k_all, np.asarray(_INPUT_OF_STEP)[step - 1]] = avg
+        u[k_all, np.asarray(INPUT_OF_STEP)[step - 1]] = avg
         rows = [(*(float(v) for v in plan.xi0), 0.0, 0.0, 0.0)]
         for u1, u2 in u.tolist():  # floats: 50x faster than stepping (6,) arrays
             rows.append(chained_zoh(*rows[-1], u1, u2, dt))

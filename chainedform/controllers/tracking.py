@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from chainedform import _validation as check
-from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
+from chainedform.controllers.planner import ACTIVE, INPUT_OF_STEP, N_STEPS
 
 __all__ = ["PDGains", "pd", "pd_input"]
 
@@ -44,7 +44,7 @@ def pd(q_ref: Any, e: Any, e_dot: Any, gains: PDGains) -> Any:
 
 
 _ACTIVE6 = np.append(np.asarray(ACTIVE), 0)
-_INPUT6 = np.append(np.asarray(_INPUT_OF_STEP), 0)
+_INPUT6 = np.append(np.asarray(INPUT_OF_STEP), 0)
 
 
 def pd_input(

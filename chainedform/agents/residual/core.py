@@ -42,7 +42,7 @@ from numpy.typing import NDArray
 
 from chainedform._validation import plain
 from chainedform.agents.residual.bases import GATES, get_base
-from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
+from chainedform.controllers.planner import ACTIVE, INPUT_OF_STEP, N_STEPS
 from chainedform.dynamics._kernels import jit_loop, kernels
 from chainedform.envs.task import error_distance, potential, reward_terms
 
@@ -234,7 +234,7 @@ class ResidualCore:
         self._live = live.astype(np.float64)
         if self.gate == "active":
             self._gate = np.zeros((K + 1, 2))
-            self._gate[k[live], np.asarray(_INPUT_OF_STEP)[step[live]]] = 1.0
+            self._gate[k[live], np.asarray(INPUT_OF_STEP)[step[live]]] = 1.0
         else:
             self._gate = np.ones((K + 1, 2))
 
