@@ -1,6 +1,7 @@
 """Residuals over any base: the zero-residual identity per base and scenario, the batched features,
 the batched evaluation of SB3 agents, the base recorded in (and checked against) a model's metadata."""
 
+import dataclasses
 import json
 import re
 
@@ -107,7 +108,8 @@ def test_a_base_with_settings_is_named_one_way():
     assert get_base("tvlqr-observer:R=1e-4").settings == {"observer": 0.2, "R": 1e-4}
     assert get_base("tvlqr-kalman:q=10").kalman == 10.0 and get_base("tvlqr-kalman:q=10").name == "tvlqr-kalman:q=10.0"
     assert list(BASES) == [
-        *("expert", "expert-theta", "replan", "tvlqr", "tvlqr-tuned", "tvlqr-observer", "tvlqr-kalman", "tvlqr-oracle")
+        *("expert", "expert-theta", "replan", "tvlqr", "tvlqr-tuned", "tvlqr-observer", "tvlqr-kalman", "tvlqr-oracle"),
+        "tvlqr-adaptive",
     ]
     with pytest.raises(ValueError, match="^base tvlqr:Z=1: setting 'Z=1' is not KEY=NUMBER with KEY one of Q, R, Qf$"):
         get_base("tvlqr:Z=1")
@@ -179,7 +181,10 @@ def test_batched_features_equal_the_single_wrapper(base, history):
 
 
 def test_bad_base_and_history():
-    allowed = "expert, expert-theta, replan, tvlqr, tvlqr-tuned, tvlqr-observer, tvlqr-kalman, tvlqr-oracle"
+    allowed = ", ".join(
+        ["expert", "expert-theta", "replan", "tvlqr", "tvlqr-tuned", "tvlqr-observer", "tvlqr-kalman"]
+        + ["tvlqr-oracle", "tvlqr-adaptive"]
+    )
     with pytest.raises(
         ValueError,
         match=f"unknown base 'lqr': allowed {allowed}, or a tvlqr base with the "
@@ -509,12 +514,32 @@ def test_a_controller_is_reused_where_an_episode_starts_as_an_earlier_one(kind):
     assert len({id(c) for c in controllers}) == (1 if kind == "expert" else 4)
 
 
+def _reference_features(core, k, m):
+    """ResidualCore.features by numpy's array arithmetic over the rows: the oracle of its one compiled pass."""
+    from chainedform.agents.residual.core import ERROR_GAIN, TRACKING_RATE
+    from chainedform.envs.task import error_distance
+
+    n, kk = len(k), np.minimum(k, core.K)
+    ref = core.ref[core.rows, kk]
+    e = np.stack(core.system.chained_components(*m.T, core.params), axis=1) - ref
+    u = core.base_inputs(k, m, core.rows)
+    i_act, at = core._i_act[kk], np.arange(n)
+    active = np.stack([e[at, i_act], e[at, 3 + i_act]], axis=1) * core._live[kk, None]
+    extra = np.concatenate(
+        [ref, ERROR_GAIN * e, u / core.half, core._onehot[kk], core._phase[kk, None], ERROR_GAIN * active], axis=1
+    )
+    sigma = e[:, 3:] + TRACKING_RATE * e[:, :3]
+    d = error_distance(np.ascontiguousarray(e[:, :3].T), np.ascontiguousarray(sigma.T), core.cfg.velocity_weight)
+    return extra, u, d, core._gate[kk], e
+
+
 @pytest.mark.parametrize("base", list(BASES))
 def test_compiled_features_equal_the_numpy_ones(base):
-    # ResidualCore.features: the numba pass over the rows and numpy's array arithmetic (the reference)
-    # give the same features, distance and gate, through the plan's steps, after 5T and at a reset;
-    # the base's compiled law (its controllers' rows_law) is each row's input_at bit for bit (also on
-    # a subset of the rows, as for ended episodes); the compiled rewards are tracking_rewards'
+    # ResidualCore.features: its one pass over the rows (compiled; plain Python on the numpy path) and
+    # numpy's array arithmetic (the oracle, above) give the same features, distance and gate, through
+    # the plan's steps, after 5T and at a reset; the base's compiled law (its controllers' rows_law) is
+    # each row's input_at bit for bit (also on a subset of the rows, as for ended episodes); the
+    # compiled rewards are tracking_rewards'
     pytest.importorskip("numba")
     from chainedform.agents.rl.residual_vec_env import ResidualVecEnv
     from chainedform.agents.rl.vec_adapter import NativeVecEnvAdapter
@@ -533,13 +558,17 @@ def test_compiled_features_equal_the_numpy_ones(base):
             try:
                 compiled = core.features(k, m)
                 set_kernels("numpy")
-                reference = core.features(k, m)
+                loop = core.features(k, m)
             finally:
                 set_kernels(previous)
-            assert (core._law is not None) == hasattr(type(core.controllers[0]), "rows_law")
-            assert core._law is not None or base == "tvlqr-oracle"  # the oracle's law is each row's input_at
-            for a, b in zip(compiled, reference, strict=True):
-                np.testing.assert_allclose(a, b, rtol=1e-15, atol=0)
+            reference = _reference_features(core, k, m)
+            for a, b, c in zip(compiled, loop, reference, strict=True):
+                np.testing.assert_allclose(a, c, rtol=1e-15, atol=0)
+                np.testing.assert_allclose(b, c, rtol=1e-15, atol=0)
+            compiled_law = hasattr(type(core.controllers[0]), "rows_law") and not core.base.stateful
+            assert (core._law is not None) == compiled_law
+            # the oracle's law is each row's input_at; the adaptive base's inputs are its policy's
+            assert core._law is not None or base in ("tvlqr-oracle", "tvlqr-adaptive")
             np.testing.assert_array_equal(compiled[1], reference[1])
             rows = np.array([1, 3])
             subset = core.base_inputs(k[rows], m[rows], rows)
@@ -560,3 +589,99 @@ def test_compiled_features_equal_the_numpy_ones(base):
                 set_kernels(previous)
             assert fast[2] == fast[4] == -core.cfg.failure_penalty
             np.testing.assert_allclose(fast, slow, rtol=1e-14, atol=1e-15)
+
+
+def _adaptive_replay(scenario, seed, actions):
+    """tvlqr-adaptive alone on the plain env, sent ``actions`` (None: its own inputs); its inputs and identifier."""
+    from chainedform.agents.policies.adaptive import AdaptiveTVLQRPolicy
+
+    env = gym.make(MANIPULATOR, scenario=scenario)
+    obs, _ = env.reset(seed=seed)
+    policy, inputs = AdaptiveTVLQRPolicy(env), []
+    for a in actions:
+        inputs.append(policy.predict(obs)[0])
+        if a is not None:
+            policy.sent([0], a)
+        obs, *_ = env.step(inputs[-1] if a is None else a)
+    policy.predict(obs)  # the last transition reaches the identifier, as the residual's last observation does
+    return np.array(inputs), policy.parameters(0)
+
+
+def test_a_residual_over_tvlqr_adaptive_tells_its_identifier_the_inputs_applied():
+    # with a residual added, the base's identifier sees the input the env applied (base + residual,
+    # clipped), not the base's own: its estimate and inputs are those of tvlqr-adaptive sent that input
+    scenario, seed = "mismatch+damping", 4
+    env = ResidualWrapper(gym.make(MANIPULATOR, scenario=scenario), base="tvlqr-adaptive", scale=20.0)
+    env.reset(seed=seed)
+    rng, applied, base_inputs, done = np.random.default_rng(0), [], [], False
+    while not done:
+        _, _, te, tr, info = env.step(rng.uniform(-1, 1, 2))
+        applied.append(info["applied_action"])
+        base_inputs.append(info["expert_action"])
+        done = te or tr
+    assert np.abs(np.array(applied)).max() > 30.0  # some inputs beyond the bounds: the identifier takes them clipped
+    inputs, phi = _adaptive_replay(scenario, seed, applied)
+    np.testing.assert_array_equal(np.array(base_inputs), inputs)
+    np.testing.assert_array_equal(env._core.policy.parameters(0), phi)
+    _, own = _adaptive_replay(scenario, seed, [None] * len(applied))
+    assert not np.allclose(phi, own)  # told nothing, the identifier would have seen other inputs
+
+
+def test_zero_residual_over_tvlqr_adaptive_on_the_vector_env_is_the_policy():
+    # the native vector env, past the first episodes' ends (autoreset: the identifiers start again)
+    from chainedform.agents.rl.residual_vec_env import ResidualVecEnv
+    from chainedform.agents.rl.vec_adapter import NativeVecEnvAdapter
+
+    n, scenario = 3, "mismatch+noisy"
+
+    def make():
+        venv = NativeVecEnvAdapter(
+            gym.make_vec(MANIPULATOR, n, vectorization_mode="vector_entry_point", scenario=scenario)
+        )
+        venv.seed(5)
+        return venv
+
+    residual, alone = ResidualVecEnv(make(), base="tvlqr-adaptive"), make()
+    obs, obs_alone = residual.reset(), alone.reset()
+    runner = make_runner("tvlqr-adaptive", alone.venv)
+    for _ in range(520):
+        u = runner.predict(obs_alone)
+        obs, _, done, infos = residual.step(np.zeros((n, 2), dtype=np.float32))
+        obs_alone, _, done_alone, _ = alone.step(u)
+        np.testing.assert_array_equal(np.stack([i["applied_action"] for i in infos]), u)
+        np.testing.assert_array_equal(obs[:, :OBS_SIZE], obs_alone)
+        np.testing.assert_array_equal(done, done_alone)
+
+
+def test_a_short_training_over_tvlqr_adaptive_runs(tmp_path):
+    meta = train(
+        MANIPULATOR,
+        "mismatch",
+        "ppo",
+        tmp_path / "run",
+        timesteps=128,
+        base="tvlqr-adaptive",
+        progress_bar=False,
+        overrides={**TINY_PPO, "n_envs": 2},
+    )
+    assert (
+        meta["base"] == "tvlqr-adaptive" and meta["kind"] == "residual" and (tmp_path / "run" / "model.zip").is_file()
+    )
+    episodes = evaluate_episodes(
+        MANIPULATOR, f"residual:{tmp_path / 'run'}", "mismatch", 2, seed=10, progress_bar=False
+    )
+    assert len(episodes) == 2 and all(np.isfinite(e["terminal_position_error"]) for e in episodes)
+
+
+@pytest.mark.parametrize("base", ["tvlqr-oracle", "tvlqr-adaptive"])
+def test_a_base_on_the_plant_is_refused_where_the_env_gives_none(base, tmp_path):
+    from chainedform.agents.residual.bases import check_base_system
+    from chainedform.systems import SYSTEMS
+
+    check_base_system(get_base(base), SYSTEMS["manipulator"])
+    # a system without a model of its plant, as Arm3Link's (MuJoCo's plant; its own test needs MuJoCo)
+    unmodelled = dataclasses.replace(SYSTEMS["manipulator"], compensate=None)
+    with pytest.raises(ValueError, match=f"^base {base} plans on the episode's plant, and Arm3Link-v1 gives no model"):
+        check_base_system(get_base(base), unmodelled, "Arm3Link-v1")
+    with pytest.raises(ValueError, match="allowed there expert, expert-theta, replan, tvlqr, tvlqr-tuned, "):
+        check_base_system(get_base(base), unmodelled)

@@ -72,7 +72,7 @@ def test_every_option_with_registered_values_says_where_they_are_listed(command)
         assert f"chainedform {LISTED[action.dest]}" in (action.help or ""), (command, action.dest)
 
 
-@pytest.mark.parametrize("base", ["tvlqr-tuned", "tvlqr-observer", "tvlqr-kalman", "tvlqr-oracle"])
+@pytest.mark.parametrize("base", ["tvlqr-tuned", "tvlqr-observer", "tvlqr-kalman", "tvlqr-oracle", "tvlqr-adaptive"])
 def test_train_takes_every_model_based_base(base):
     args = build_parser("train").parse_args(
         ["train", "--env", "Manipulator-v0", "--scenario", "damping", "--algo", "ppo", "--base", base]

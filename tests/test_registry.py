@@ -137,7 +137,7 @@ def test_the_bases_are_the_policy_kinds_that_carry_one():
 
     carrying = [name for name, kind in POLICIES.items() if kind.base is not None]
     assert base_names() == list(BASES) == carrying
-    assert set(base_names()) < set(POLICIES) and "tvlqr-adaptive" in POLICIES and "tvlqr-adaptive" not in BASES
+    assert set(base_names()) < set(POLICIES) and "tvlqr-adaptive" in BASES and "residual" not in BASES
     assert all(BASES[name] is POLICIES[name].base for name in BASES)
     # a kind registered with a base is a base at once: there is no second list to keep in step
     tvlqr = POLICIES["tvlqr"]

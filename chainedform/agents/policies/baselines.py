@@ -20,7 +20,7 @@ vector envs, SB3 ``VecEnv``) and build their controller once per episode, at its
 from __future__ import annotations
 
 import math
-from collections.abc import Hashable
+from collections.abc import Hashable, Sequence
 from typing import Any
 
 import numpy as np
@@ -243,11 +243,20 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
         self._episode = np.full(n, -2, dtype=np.int64)  # the episode and sample of each sub-env's estimate
         self._k = np.full(n, -1, dtype=np.int64)
         self._estimate = np.zeros((n, 6))  # x̂
-        self._input = np.zeros((n, 2))  # the controller's last input (the env applies it clipped)
+        self._input = np.zeros((n, 2))  # the controller's last input
+        self._sent = np.zeros((n, 2))  # the last input sent: the controller's, or one a residual corrected (sent)
 
     def estimate(self, i: int = 0) -> NDArray[np.float64] | None:
         """Sub-env ``i``'s current estimate ``x̂`` (None before its first input)."""
         return self._estimate[i].copy() if self._k[i] >= 0 else None
+
+    def sent(self, rows: Sequence[int] | NDArray[np.int64], inputs: ArrayLike) -> None:
+        """Sub-envs ``rows`` were sent ``inputs`` ``(n, 2)`` at their current samples: the estimate advances with them.
+
+        The next sample's model step takes ``clip(inputs)`` (what the env applied) instead of this
+        policy's own input; asked again at the same sample, the policy still returns its own.
+        """
+        self._sent[np.asarray(rows, dtype=np.int64)] = np.asarray(inputs, dtype=np.float64).reshape(-1, 2)
 
     def _start(self, rows: NDArray[np.int64]) -> None:
         """Sub-envs ``rows`` start an episode (their estimate: the first measurement; nothing else to reset here)."""
@@ -287,7 +296,7 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
             self._start(rows[starting])
         if moving.any():  # the nominal model's step from every moving row's estimate, at once
             r = rows[moving]
-            applied = np.clip(self._input[r], cfg.action_low, cfg.action_high)
+            applied = np.clip(self._sent[r], cfg.action_low, cfg.action_high)
             x[moving] = self._advance(r, applied, m[moving], views[0].system, cfg.dt)
         out = self._input[rows]
         act = np.flatnonzero(~again)
@@ -295,6 +304,7 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
             out[j] = self.controller(int(rows[j])).input_at(int(k[j]), tuple(x[j].tolist()))
         r = rows[act]
         self._estimate[r], self._episode[r], self._k[r], self._input[r] = x[act], episode[act], k[act], out[act]
+        self._sent[r] = out[act]
         return out
 
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from chainedform._validation import plain
 from chainedform.types import SampledController
@@ -171,6 +171,22 @@ class ViewPolicy:
         """The held input for sub-env ``i`` now."""
         u = self._inputs(np.array([i]), [self.views[i].measured_state])[0]
         return (float(u[0]), float(u[1]))
+
+    def inputs(self, rows: Sequence[int] | NDArray[np.int64], measured: ArrayLike) -> NDArray[np.float64]:
+        """The held inputs ``(n, 2)`` of sub-envs ``rows`` now, in the env's units, for their measured states.
+
+        ``measured`` ``(n, 6)`` in full precision (the views' ``measured_state``): what :meth:`predict`
+        computes, without its checks of an observation. A residual core asks its base here.
+        """
+        return self._inputs(np.asarray(rows, dtype=np.int64), list(np.asarray(measured, dtype=np.float64)))
+
+    def sent(self, rows: Sequence[int] | NDArray[np.int64], inputs: ArrayLike) -> None:
+        """Sub-envs ``rows`` were sent ``inputs`` ``(n, 2)`` at their current samples, not this policy's own.
+
+        A residual adds its correction to the base's input: a policy that keeps state over an episode
+        (an estimator, an identifier) must advance with the input the env applied (it clips ``inputs``
+        to the action bounds, as the env does). This one keeps none: nothing to do.
+        """
 
     def _inputs(self, rows: NDArray[np.int64], measured: list[Any]) -> NDArray[np.float64]:
         """The held inputs ``(n, 2)`` of sub-envs ``rows`` now, given their measured states (a subclass may batch)."""

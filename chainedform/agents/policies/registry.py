@@ -86,6 +86,13 @@ class ResidualBase:
             everything is of its estimate.
         weights: the LQR weights set by the base's name (``tvlqr:R=1e-4:Qf=1e5``: ``(("R", 1e-4),
             ("Qf", 1e5))``), the others the system's defaults; empty for a registered base.
+        stateful: the base's policy keeps state over an episode that the inputs applied move (an online
+            identifier): the residual asks it for its input at every sample
+            (:meth:`~chainedform.agents.policies.expert.ViewPolicy.inputs`) and tells it the input sent,
+            base and residual together (:meth:`~chainedform.agents.policies.expert.ViewPolicy.sent`).
+        plant: the base plans on the episode's plant, given or identified, and sends the input that
+            plant needs (the system's :attr:`~chainedform.systems.System.compensate`): an env whose
+            system has no such model of its plant (``Arm3Link``: MuJoCo's) cannot carry it.
     """
 
     name: str
@@ -96,6 +103,8 @@ class ResidualBase:
     observer: float | None = None
     kalman: float | None = None
     weights: tuple[tuple[str, float], ...] = ()
+    stateful: bool = False
+    plant: bool = False
 
     @property
     def settings(self) -> dict[str, float]:
@@ -285,6 +294,13 @@ def _oracle_policy(env: Any) -> Any:
     return OracleTVLQRPolicy(env)
 
 
+def _adaptive_policy(env: Any) -> Any:
+    """``tvlqr-adaptive`` on ``env``, its identifier's settings the env id's chosen ones (the kind's residual base)."""
+    from chainedform.agents.policies.adaptive import AdaptiveTVLQRPolicy
+
+    return AdaptiveTVLQRPolicy(env)
+
+
 def _plan_reference(controller: Any, system: Any, params: Any) -> NDArray[np.float64]:
     """The expert's sampled plan in ξ ``(K + 1, 6)``: the reference of the experts' bases."""
     return np.asarray(controller.reference_xi, dtype=np.float64)
@@ -470,6 +486,7 @@ register_policy(
             _oracle_policy,
             "none",
             _oracle_reference,
+            plant=True,
         ),
     )
 )
@@ -483,5 +500,15 @@ register_policy(
         vector=True,
         options=("forgetting", "noise", "prior", "margin", "Q", "R", "Qf"),
         check=_check_adaptive,
+        base=ResidualBase(
+            "tvlqr-adaptive",
+            "tvlqr re-planned on the plant identified online from the inputs applied, the residual's included "
+            "(its reference: tvlqr's nominal rollout; both inputs)",
+            _adaptive_policy,
+            "none",
+            _lqr_reference,
+            stateful=True,
+            plant=True,
+        ),
     )
 )

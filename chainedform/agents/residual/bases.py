@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import replace
+from typing import Any
 
 from chainedform._validation import key_numbers, plain
 from chainedform.agents.policies.registry import GATES, POLICIES, ResidualBase, base_names, tvlqr_policy
@@ -25,6 +26,7 @@ __all__ = [
     "ResidualBase",
     "base_names",
     "base_with_settings",
+    "check_base_system",
     "get_base",
     "resolve_base",
 ]
@@ -57,7 +59,7 @@ def get_base(name: str | ResidualBase) -> ResidualBase:
         return base_with_settings(kind, text)
     usage = ", ".join(kind + ":" + ":".join(f"{k}=V" for k in keys) for kind, keys in SETTINGS.items())
     policy = POLICIES.get(kind, None) if isinstance(name, str) else None
-    # a policy kind that is no base (tvlqr-adaptive: its identifier must see the inputs the env applies)
+    # a policy kind that is no base (one that needs a model: a residual agent)
     what = (
         f"policy {plain(kind)} is not a residual base" if policy and not policy.base else f"unknown base {plain(name)}"
     )
@@ -106,3 +108,18 @@ def base_with_settings(kind: str, text: str) -> ResidualBase:
 def resolve_base(base: str | None) -> str:
     """The canonical name of the base ``base`` (None: :data:`DEFAULT_BASE`); see :func:`get_base`."""
     return get_base(DEFAULT_BASE if base is None else base).name
+
+
+def check_base_system(base: ResidualBase, system: Any, env_id: str | None = None) -> None:
+    """Refuse ``base`` on an env of ``system`` that cannot carry it (a :attr:`ResidualBase.plant` base, no plant model).
+
+    Raises:
+        ValueError: one line naming the base, the env and the bases allowed on it.
+    """
+    if base.plant and system.compensate is None:
+        allowed = [name for name, b in BASES.items() if not b.plant]
+        where = env_id or f"an env of the {system.name} system"
+        raise ValueError(
+            f"base {base.name} plans on the episode's plant, and {where} gives no model of its plant "
+            f"(System.compensate): allowed there {', '.join(allowed)}"
+        )

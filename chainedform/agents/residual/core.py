@@ -41,10 +41,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform._validation import plain
-from chainedform.agents.residual.bases import GATES, get_base
+from chainedform.agents.policies.expert import expert_views
+from chainedform.agents.residual.bases import GATES, check_base_system, get_base
 from chainedform.controllers.planner import ACTIVE, INPUT_OF_STEP, N_STEPS
 from chainedform.dynamics._kernels import jit_loop, kernels
-from chainedform.envs.task import error_distance, potential, reward_terms
+from chainedform.envs.task import potential, reward_terms
 
 __all__ = [
     "DEFAULT_SCALE_FRACTION",
@@ -189,6 +190,7 @@ class ResidualCore:
         if self.gate not in GATES:
             raise ValueError(f"gate must be one of {', '.join(GATES)}, got {plain(gate)}")
         self.history = check_history(history)
+        check_base_system(self.base, expert_views(env)[0].system, getattr(getattr(env, "spec", None), "id", None))
         self.policy = self.base.policy(env)
         views = self.policy.views
         self.read = _Reader(views)
@@ -261,7 +263,7 @@ class ResidualCore:
         constants (gains, bounds); otherwise, or on the numpy path, each row's ``input_at``.
         """
         first = self.controllers[0]
-        law = getattr(type(first), "rows_law", None)
+        law = None if self.base.stateful else getattr(type(first), "rows_law", None)
         if law is None or any(type(c) is not type(first) for c in self.controllers):
             self._law = None
             return
@@ -283,9 +285,12 @@ class ResidualCore:
         """The base's inputs ``(n, 2)`` of ``rows`` at samples ``k`` and measured states ``m``.
 
         The controllers' compiled law over the rows where there is one (see :meth:`_tabulate`), the same
-        numbers as each row's ``input_at``, which runs otherwise.
+        numbers as each row's ``input_at``, which runs otherwise. A stateful base's policy is asked once per
+        sample (:meth:`observe`): its inputs of that sample.
         """
         n = len(rows)
+        if self.base.stateful:
+            return self.u[rows]
         if self._law is not None and kernels() == "numba":
             u = np.empty((n, 2))
             tables = self._tables if rows is self.rows else self._tables[rows]
@@ -297,52 +302,45 @@ class ResidualCore:
         ).reshape(n, 2)
 
     def features(
-        self, k: NDArray[np.int64], m: NDArray[np.float64], rows: NDArray[np.intp] | None = None
+        self,
+        k: NDArray[np.int64],
+        m: NDArray[np.float64],
+        rows: NDArray[np.intp] | None = None,
+        u: NDArray[np.float64] | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """``(extra (n, 22), base input (n, 2), D (n,), gate (n, 2), e (n, 6))`` of ``rows``.
 
         At samples ``k`` ``(n,)`` and measured states ``m`` ``(n, 6)``, with the rows' current controllers
-        and references (no re-planning); the history is not included.
+        and references (no re-planning) and the base's inputs ``u`` (None: :meth:`base_inputs`); the
+        history is not included. One pass over the rows (:func:`_features_rows`).
         """
         rows = self.rows if rows is None else rows
         n = len(rows)
         kk = np.minimum(k, self.K)  # the schedule's row K is every sample after 5T
-        ref = self.ref[rows, kk]
         e = np.empty((n, 6))
         for j, c in enumerate(self.system.chained_components(*m.T, self.params)):
             e[:, j] = c  # ξ, a column at a time
-        u = self.base_inputs(k, m, rows)
-        if kernels() == "numba":  # the same arithmetic as below, one compiled pass over the rows
-            extra, d, g = np.empty((n, 22)), np.empty(n), np.empty((n, 2))
-            _features_rows(
-                e,
-                ref,
-                u,
-                kk,
-                self.half,
-                self._onehot,
-                self._phase,
-                self._i_act,
-                self._live,
-                self._gate,
-                float(self.cfg.velocity_weight),
-                extra,
-                d,
-                g,
-            )
-            return extra, u, d, g, e
-        e -= ref
-        at = np.arange(n)
-        i_act = self._i_act[kk]
-        active = np.empty((n, 2))
-        active[:, 0], active[:, 1] = e[at, i_act], e[at, 3 + i_act]
-        active *= self._live[kk, None]
-        extra = np.concatenate(
-            [ref, ERROR_GAIN * e, u / self.half, self._onehot[kk], self._phase[kk, None], ERROR_GAIN * active], axis=1
+        if u is None:
+            u = self.base_inputs(k, m, rows)
+        extra, d, g = np.empty((n, 22)), np.empty(n), np.empty((n, 2))
+        kernel = _features_rows if kernels() == "numba" else getattr(_features_rows, "py_func", _features_rows)
+        kernel(
+            e,
+            self.ref[rows, kk],
+            u,
+            kk,
+            self.half,
+            self._onehot,
+            self._phase,
+            self._i_act,
+            self._live,
+            self._gate,
+            float(self.cfg.velocity_weight),
+            extra,
+            d,
+            g,
         )
-        sigma = e[:, 3:] + TRACKING_RATE * e[:, :3]
-        d = error_distance(np.ascontiguousarray(e[:, :3].T), np.ascontiguousarray(sigma.T), self.cfg.velocity_weight)
-        return extra, u, d, self._gate[kk], e
+        return extra, u, d, g, e
 
     def observe(self) -> NDArray[np.float32]:
         """Re-plan the sub-envs that started an episode, then the extra features of every row ``(N, size)``.
@@ -365,10 +363,20 @@ class ResidualCore:
             past[:, 0, :6] = ERROR_GAIN * self.e
             past[:, 0, 6:] = self.applied / self.half
             past[new] = 0.0
-        extra, self.u, self.d, self.g, self.e = self.features(k, m)
+        # a stateful base's policy advances with the inputs it was told were sent (action), at every sample
+        u = self.policy.inputs(self.rows, m) if self.base.stateful else None
+        extra, self.u, self.d, self.g, self.e = self.features(k, m, u=u)
         if self.history:
             extra = np.concatenate([extra, self.past.reshape(self.n, -1)], axis=1)
         return extra.astype(np.float32)
+
+    def reset(self) -> NDArray[np.float32]:
+        """The env was reset (every row starts an episode): no input applied yet, then :meth:`observe`.
+
+        The applied inputs are a new array: the last step's infos hold rows of the old one.
+        """
+        self.applied = np.zeros((self.n, 2))
+        return self.observe()
 
     def terminal_features(
         self, rows: NDArray[np.intp], k: NDArray[np.int64], m: NDArray[np.float64]
@@ -376,7 +384,10 @@ class ResidualCore:
         """Features and ``D`` of ended episodes' last observations (before :meth:`observe` re-plans them)."""
         if self.base.estimates:
             m = self._observed(rows, m)[0]
-        extra, _, d, _, e = self.features(k, m, rows)
+        u = None
+        if self.base.stateful:  # its policy acts at an episode's samples, and this last one has none: 0 after 5T
+            u = np.where((k >= self.K)[:, None], 0.0, self.u[rows])
+        extra, _, d, _, e = self.features(k, m, rows, u)
         if self.history:
             past = np.concatenate(
                 [
@@ -408,6 +419,8 @@ class ResidualCore:
         """``u_base + g ⊙ s ⊙ clip(a, −1, 1)`` for every row ``(N, 2)`` (kept as :attr:`applied`)."""
         a = np.clip(np.asarray(a, dtype=np.float64).reshape(self.n, 2), -1.0, 1.0)
         self.applied = self.u + self.g * self.scale * a
+        if self.base.stateful:
+            self.policy.sent(self.rows, self.applied)
         return self.applied
 
     def rewards(
@@ -450,10 +463,14 @@ def _features_rows(
     d: Any,
     g: Any,
 ) -> None:  # pragma: no cover
-    """:meth:`ResidualCore.features`' arithmetic as one loop over the rows (numba; numpy is the reference).
+    """The residual's features of every row, one loop over the rows (numba; plain Python on the numpy path).
 
-    ``e`` holds ξ on entry and ``ξ − ref`` on exit; ``extra`` ``(n, 22)``, ``d`` ``(n,)`` and ``g``
-    ``(n, 2)`` are written.
+    With ``e = ξ − ξ_ref`` (``ref`` the rows' reference at their samples ``kk``), ``b`` the action's
+    half-range and ``i`` the step's active coordinate: ``extra = [ξ_ref, G e, u / b, onehot(step), τ/T,
+    G e_i live, G ė_i live]`` (``G`` = :data:`ERROR_GAIN`; ``live`` 0 after ``5T``), the tracking distance
+    ``D = sqrt(|e|² + w_v |ė + λ e|²)`` (:data:`TRACKING_RATE`, :func:`~chainedform.envs.task.error_distance`)
+    and the gate ``g``. ``e`` holds ξ on entry and ``ξ − ξ_ref`` on exit; ``extra`` ``(n, 22)``, ``d``
+    ``(n,)`` and ``g`` ``(n, 2)`` are written.
     """
     for r in range(e.shape[0]):
         k = kk[r]

@@ -97,8 +97,7 @@ class ResidualWrapper(
     def reset(self, **kwargs: Any) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Reset the env and re-plan the base."""
         obs, info = self.env.reset(**kwargs)
-        self._core.applied = np.zeros((1, 2))
-        return np.concatenate([obs, self._core.observe()[0]]), info
+        return np.concatenate([obs, self._core.reset()[0]]), info
 
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         """Apply ``u_base + g ⊙ s ⊙ clip(action, −1, 1)``; see the class docstring."""

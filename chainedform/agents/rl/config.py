@@ -22,7 +22,7 @@ from typing import Any
 import gymnasium as gym
 
 from chainedform._validation import plain
-from chainedform.agents.residual.bases import resolve_base
+from chainedform.agents.residual.bases import check_base_system, get_base, resolve_base
 from chainedform.agents.residual.wrapper import ResidualWrapper
 from chainedform.agents.rl.algos import ALGOS, MAX_TIMESTEPS, Algo, check_config, get_algo
 from chainedform.envs import get_scenario
@@ -267,6 +267,14 @@ class RunConfig:
             raise ValueError(
                 "argument --base: a residual's base; an agent trained from scratch (--no-residual) has none"
             )
+        if residual and get_base(base_name).plant:  # a base that needs the env's plant model: before any file
+            probe = gym.make(env_id)
+            try:
+                check_base_system(get_base(base_name), probe.unwrapped.system, env_id)  # type: ignore[attr-defined]
+            except ValueError as e:
+                raise ValueError(f"argument --base: {e}") from None
+            finally:
+                probe.close()
         reward = cfg.pop("reward", "tracking")
         gate = cfg.pop("residual_gate", None)
         eval_freq = int(cfg.pop("eval_freq", 10_000))

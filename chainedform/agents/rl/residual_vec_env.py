@@ -65,8 +65,7 @@ class ResidualVecEnv(VecEnvWrapper):
     def reset(self) -> NDArray[np.float32]:
         """Reset every sub-env and re-plan their bases."""
         obs = self.venv.reset()
-        self.core.applied = np.zeros((self.core.n, 2))  # a new array: the last step's infos hold rows of the old
-        return np.concatenate([obs, self.core.observe()], axis=1)
+        return np.concatenate([obs, self.core.reset()], axis=1)
 
     def step_async(self, actions: np.ndarray) -> None:
         """Turn the residuals ``(N, 2)`` into the inputs ``u_base + g ⊙ s ⊙ a`` and send them."""
