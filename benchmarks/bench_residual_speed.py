@@ -24,7 +24,7 @@ import numpy as np
 from references import pendulum_seconds  # benchmarks/references.py, beside this script
 
 import chainedform  # noqa: F401
-from chainedform.agents.rl.train import train
+from chainedform.agents.rl.train import RunConfig, train
 from chainedform.evaluation.rollout import evaluate_episodes
 
 ENV = "Manipulator-v0"
@@ -36,16 +36,18 @@ def _train_rate(folder: Path, timesteps: int, residual: bool, base: str | None) 
     """Env steps per second of the run's learning (its ``wall_time_s``: the model and ``learn``, not the
     observation statistics gathered before, a fixed cost that a short run would over-weigh)."""
     meta = train(
-        ENV,
-        "mismatch",
-        "ppo",
-        folder,
-        timesteps=timesteps,
-        residual=residual,
-        base=base,
-        progress_bar=False,
-        force=True,
-        overrides=QUIET,
+        RunConfig.from_arguments(
+            ENV,
+            "mismatch",
+            "ppo",
+            folder,
+            timesteps=timesteps,
+            residual=residual,
+            base=base,
+            progress_bar=False,
+            force=True,
+            overrides=QUIET,
+        )
     )
     return meta["timesteps_done"] / meta["wall_time_s"]
 
@@ -93,15 +95,17 @@ def main() -> None:
             "all": rates,
         }
         train(
-            ENV,
-            "mismatch",
-            "ppo",
-            root / "lqr",
-            timesteps=16_000,
-            base="tvlqr",
-            progress_bar=False,
-            force=True,
-            overrides=QUIET,
+            RunConfig.from_arguments(
+                ENV,
+                "mismatch",
+                "ppo",
+                root / "lqr",
+                timesteps=16_000,
+                base="tvlqr",
+                progress_bar=False,
+                force=True,
+                overrides=QUIET,
+            )
         )
         for spec, scenario in (
             ("residual:manipulator-theta-error-ppo", "theta-error"),

@@ -402,13 +402,13 @@ def _env_kwargs(items: list[str] | None) -> dict[str, float] | None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from chainedform.agents.rl.config import default_out
+    from chainedform.agents.rl.config import RunConfig, default_out
     from chainedform.agents.rl.train import train
     from chainedform.systems import check_env_id
 
     env_id = check_env_id(args.env)
     out = args.out or default_out(env_id, args.scenario, args.algo, not args.no_residual, args.seed, args.base)
-    result = train(
+    run = RunConfig.from_arguments(
         env_id,
         args.scenario,
         args.algo,
@@ -423,6 +423,7 @@ def _train(args: argparse.Namespace) -> int:
         base=args.base,
         env_kwargs=_env_kwargs(args.env_kwargs),
     )
+    result = train(run)
     for line in result.lines():
         print(line)
     return 0

@@ -198,6 +198,7 @@ def _patch_warmup(steps: int) -> None:
 def train(args: argparse.Namespace) -> None:
     import torch
 
+    from chainedform.agents.rl.train import RunConfig
     from chainedform.agents.rl.train import train as train_run
 
     torch.set_num_threads(1)
@@ -210,7 +211,7 @@ def train(args: argparse.Namespace) -> None:
     if args.warmup:
         _patch_warmup(args.warmup)
     overrides = {"n_steps": args.n_steps, "batch_size": args.n_steps * 4} if args.n_steps else None
-    train_run(
+    run = RunConfig.from_arguments(
         "Manipulator-v0",
         "mismatch",
         "ppo",
@@ -224,6 +225,7 @@ def train(args: argparse.Namespace) -> None:
         overrides=overrides,
         command=["python", *sys.argv],
     )
+    train_run(run)
 
 
 def curves(folders: list[Path]) -> dict:

@@ -79,6 +79,7 @@ def train(
     """
     import torch
 
+    from chainedform.agents.rl.train import RunConfig
     from chainedform.agents.rl.train import train as train_one
 
     torch.set_num_threads(1)
@@ -90,12 +91,12 @@ def train(
             if (folder / "model.json").is_file():
                 continue
             start = time.time()
-            train_one(
+            train_one(RunConfig.from_arguments(
                 env, scenario, algo, folder, timesteps=timesteps, seed=seed, config=config, force=True,
                 progress_bar=False, base=base,
                 command=["python", "experiments/over_tvlqr.py", "train", "--env", env, "--scenarios", scenario,
                          "--seeds", str(seed), "--base", base, "--algo", algo, "--config", str(config)],
-            )  # fmt: skip
+            ))  # fmt: skip
             row = {"scenario": scenario, "seed": seed, "wall_s": round(time.time() - start, 1)}
             print(json.dumps(row), flush=True)
 

@@ -497,7 +497,7 @@ def test_residual_wrapper_on_the_arm_replays_the_expert_at_zero():
 def test_train_accepts_the_arm(tmp_path):
     _mujoco()
     from chainedform.agents.rl.config import load_config
-    from chainedform.agents.rl.train import train
+    from chainedform.agents.rl.train import RunConfig, train
     from chainedform.systems import check_env_id
 
     assert check_env_id("Arm3Link-v0") == ARM
@@ -508,7 +508,9 @@ def test_train_accepts_the_arm(tmp_path):
         "policy_kwargs:\n  net_arch: [16]\n"
     )
     assert load_config(ARM, "sac", config)["residual_gate"] == "none"
-    meta = train(ARM, "damping", "sac", tmp_path / "run", timesteps=200, seed=0, config=config)
+    meta = train(
+        RunConfig.from_arguments(ARM, "damping", "sac", tmp_path / "run", timesteps=200, seed=0, config=config)
+    )
     assert meta["env"] == ARM and (tmp_path / "run" / "model.zip").is_file()
     assert meta["base"] == "expert-theta"  # the arm's shipped default
 
@@ -518,7 +520,7 @@ def test_train_accepts_the_arm(tmp_path):
 def test_train_puts_any_base_under_the_residual_on_the_arm(tmp_path, base):
     # --base replaces the arm config's default (expert-theta), and so does a --config's residual_base
     _mujoco()
-    from chainedform.agents.rl.train import train
+    from chainedform.agents.rl.train import RunConfig, train
     from chainedform.evaluation.rollout import load_agent
 
     tiny = {
@@ -531,20 +533,26 @@ def test_train_puts_any_base_under_the_residual_on_the_arm(tmp_path, base):
         "normalize": False,
         "policy_kwargs": {"net_arch": [16]},
     }
-    meta = train(ARM, "nominal", "ppo", tmp_path / "run", timesteps=64, base=base, progress_bar=False, overrides=tiny)
+    meta = train(
+        RunConfig.from_arguments(
+            ARM, "nominal", "ppo", tmp_path / "run", timesteps=64, base=base, progress_bar=False, overrides=tiny
+        )
+    )
     assert meta["base"] == base and meta["timesteps_done"] == 64
     model, _ = load_agent(tmp_path / "run" / "model.zip", ARM, "residual", base)
     assert model.predict(np.zeros(model.observation_space.shape, np.float32), deterministic=True)[0].shape == (2,)
     if base == "tvlqr":
         return  # the config's residual_base is read the same way for every base; tvlqr's arm reference costs 12 s
     over = train(
-        ARM,
-        "nominal",
-        "ppo",
-        tmp_path / "cfg",
-        timesteps=64,
-        progress_bar=False,
-        overrides={**tiny, "residual_base": base},
+        RunConfig.from_arguments(
+            ARM,
+            "nominal",
+            "ppo",
+            tmp_path / "cfg",
+            timesteps=64,
+            progress_bar=False,
+            overrides={**tiny, "residual_base": base},
+        )
     )
     assert over["base"] == base
 

@@ -10,7 +10,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper, VecMonitor
 
 from chainedform.agents.rl.residual_vec_env import ResidualVecEnv
 from chainedform.agents.rl.sb3 import ARS_EPISODE_SEED, CommonEpisodesARS
-from chainedform.agents.rl.train import train
+from chainedform.agents.rl.train import RunConfig, train
 from chainedform.agents.rl.vec_adapter import NativeVecEnvAdapter, SeededResets
 from chainedform.cli import main
 
@@ -146,22 +146,24 @@ def test_bad_ars_settings_are_one_line_exit_2(tmp_path, capsys, config, message)
 @pytest.mark.training
 def test_an_ars_residual_over_tvlqr_trains_and_replays_its_base_at_step_0(tmp_path):
     meta = train(
-        "Manipulator-v0",
-        "mismatch",
-        "ars",
-        tmp_path,
-        timesteps=8000,
-        base="tvlqr",
-        progress_bar=False,
-        overrides={
-            "n_envs": 2,
-            "candidate_episodes": 2,
-            "n_delta": 2,
-            "eval_freq": 4000,
-            "n_eval_episodes": 2,
-            "checkpoint_freq": 4000,
-            "residual_history": 1,
-        },
+        RunConfig.from_arguments(
+            "Manipulator-v0",
+            "mismatch",
+            "ars",
+            tmp_path,
+            timesteps=8000,
+            base="tvlqr",
+            progress_bar=False,
+            overrides={
+                "n_envs": 2,
+                "candidate_episodes": 2,
+                "n_delta": 2,
+                "eval_freq": 4000,
+                "n_eval_episodes": 2,
+                "checkpoint_freq": 4000,
+                "residual_history": 1,
+            },
+        )
     )
     assert meta["algo"] == "ars" and meta["base"] == "tvlqr" and meta["timesteps_done"] == 8000
     with np.load(tmp_path / "evaluations.npz") as z:

@@ -14,7 +14,7 @@ from chainedform.agents.policies.registry import POLICIES
 from chainedform.agents.residual.bases import BASES, get_base
 from chainedform.agents.residual.core import observation_layout
 from chainedform.agents.residual.wrapper import ResidualWrapper
-from chainedform.agents.rl.train import train
+from chainedform.agents.rl.train import RunConfig, train
 from chainedform.cli import main
 from chainedform.envs import SCENARIOS
 from chainedform.envs.task import OBS_SIZE
@@ -242,15 +242,17 @@ def test_cli_unknown_base_lists_the_allowed(tmp_path, capsys):
 def test_scratch_has_no_base(tmp_path):
     with pytest.raises(ValueError, match="argument --base"):
         train(
-            "Manipulator-v0",
-            "mismatch",
-            "ppo",
-            tmp_path / "r",
-            timesteps=64,
-            residual=False,
-            base="tvlqr",
-            progress_bar=False,
-            overrides=TINY_PPO,
+            RunConfig.from_arguments(
+                "Manipulator-v0",
+                "mismatch",
+                "ppo",
+                tmp_path / "r",
+                timesteps=64,
+                residual=False,
+                base="tvlqr",
+                progress_bar=False,
+                overrides=TINY_PPO,
+            )
         )
 
 
@@ -259,14 +261,16 @@ def over_tvlqr(tmp_path_factory):
     """A tiny residual PPO over tvlqr with a history of 2 samples (its actions are not zero: log std −1)."""
     out = tmp_path_factory.mktemp("over-tvlqr")
     meta = train(
-        "Manipulator-v0",
-        "mismatch",
-        "ppo",
-        out,
-        timesteps=128,
-        base="tvlqr",
-        progress_bar=False,
-        overrides={**TINY_PPO, "residual_history": 2},
+        RunConfig.from_arguments(
+            "Manipulator-v0",
+            "mismatch",
+            "ppo",
+            out,
+            timesteps=128,
+            base="tvlqr",
+            progress_bar=False,
+            overrides={**TINY_PPO, "residual_history": 2},
+        )
     )
     return out / "model.zip", meta
 
@@ -314,14 +318,16 @@ def test_a_residual_over_the_observer_records_its_gain_and_refuses_another(tmp_p
     from chainedform.agents.policies.baselines import OBSERVER_GAIN
 
     meta = train(
-        "Manipulator-v0",
-        "noisy",
-        "ppo",
-        tmp_path / "r",
-        timesteps=64,
-        base="tvlqr-observer",
-        progress_bar=False,
-        overrides=TINY_PPO,
+        RunConfig.from_arguments(
+            "Manipulator-v0",
+            "noisy",
+            "ppo",
+            tmp_path / "r",
+            timesteps=64,
+            base="tvlqr-observer",
+            progress_bar=False,
+            overrides=TINY_PPO,
+        )
     )
     assert meta["base_settings"] == {"observer": OBSERVER_GAIN}
     path = tmp_path / "r" / "model.zip"
@@ -345,14 +351,16 @@ def test_a_residual_over_a_base_with_settings_rebuilds_it_and_refuses_the_defaul
     # updates that do not move it (a learning rate too small to change a float32 weight), so that
     # best_model.zip stays the residual at step 0
     meta = train(
-        "Manipulator-v0",
-        "mismatch",
-        "ppo",
-        tmp_path / "r",
-        timesteps=64,
-        base="tvlqr:Qf=1e5:R=1e-4",
-        progress_bar=False,
-        overrides={**TINY_PPO, "n_eval_episodes": 3, "learning_rate": 1e-300},
+        RunConfig.from_arguments(
+            "Manipulator-v0",
+            "mismatch",
+            "ppo",
+            tmp_path / "r",
+            timesteps=64,
+            base="tvlqr:Qf=1e5:R=1e-4",
+            progress_bar=False,
+            overrides={**TINY_PPO, "n_eval_episodes": 3, "learning_rate": 1e-300},
+        )
     )
     assert meta["base"] == WEIGHTED and meta["base_settings"] == {"R": 1e-4, "Qf": 1e5}
     path = tmp_path / "r" / "model.zip"
@@ -655,14 +663,16 @@ def test_zero_residual_over_tvlqr_adaptive_on_the_vector_env_is_the_policy():
 
 def test_a_short_training_over_tvlqr_adaptive_runs(tmp_path):
     meta = train(
-        MANIPULATOR,
-        "mismatch",
-        "ppo",
-        tmp_path / "run",
-        timesteps=128,
-        base="tvlqr-adaptive",
-        progress_bar=False,
-        overrides={**TINY_PPO, "n_envs": 2},
+        RunConfig.from_arguments(
+            MANIPULATOR,
+            "mismatch",
+            "ppo",
+            tmp_path / "run",
+            timesteps=128,
+            base="tvlqr-adaptive",
+            progress_bar=False,
+            overrides={**TINY_PPO, "n_envs": 2},
+        )
     )
     assert (
         meta["base"] == "tvlqr-adaptive" and meta["kind"] == "residual" and (tmp_path / "run" / "model.zip").is_file()

@@ -458,7 +458,7 @@ def test_a_hostile_tuner_pkl_is_refused_before_ray_reads_it(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def trained_runs(tmp_path_factory):
     """Two small runs written by train: a residual PPO and a residual SAC (its replay buffer), with checkpoints."""
-    from chainedform.agents.rl.train import train
+    from chainedform.agents.rl.train import RunConfig, train
 
     small = {"policy_kwargs": {"net_arch": [16]}, "eval_freq": 32, "n_eval_episodes": 1, "checkpoint_freq": 32}
     overrides = {
@@ -468,7 +468,11 @@ def trained_runs(tmp_path_factory):
     runs = {}
     for algo, extra in overrides.items():
         out = tmp_path_factory.mktemp(algo) / "run"
-        train("Manipulator-v0", "nominal", algo, out, timesteps=64, progress_bar=False, overrides=extra)
+        train(
+            RunConfig.from_arguments(
+                "Manipulator-v0", "nominal", algo, out, timesteps=64, progress_bar=False, overrides=extra
+            )
+        )
         args = ["train", "--env", "Manipulator-v0", "--scenario", "nominal", "--algo", algo, "--out", str(out)]
         runs[algo] = (out, args)
     return runs

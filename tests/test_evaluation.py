@@ -6,7 +6,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from chainedform.agents.rl.train import train
+from chainedform.agents.rl.train import RunConfig, train
 from chainedform.cli import main
 from chainedform.evaluation.rollout import (
     evaluate,
@@ -36,7 +36,18 @@ def agents(tmp_path_factory):
     for env_id in ("Manipulator-v0", "ChainedForm-v0"):
         for residual in (True, False):
             d = root / f"{env_id}_{'residual' if residual else 'scratch'}"
-            train(env_id, "theta-error", "sac", d, timesteps=100, residual=residual, progress_bar=False, overrides=TINY)
+            train(
+                RunConfig.from_arguments(
+                    env_id,
+                    "theta-error",
+                    "sac",
+                    d,
+                    timesteps=100,
+                    residual=residual,
+                    progress_bar=False,
+                    overrides=TINY,
+                )
+            )
             out[env_id, residual] = d / "model.zip"
     return out
 

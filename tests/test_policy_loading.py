@@ -46,9 +46,13 @@ def test_evaluating_a_shipped_residual_builds_no_optimizer():
 def test_the_policy_alone_acts_as_the_whole_model_for_every_algo(tmp_path, algo):
     from test_training import tiny  # tests/ is on sys.path (pytest's rootdir-relative import)
 
-    from chainedform.agents.rl.train import train
+    from chainedform.agents.rl.train import RunConfig, train
 
-    train("Manipulator-v0", "damping", algo, tmp_path, timesteps=200, progress_bar=False, overrides=tiny(algo))
+    train(
+        RunConfig.from_arguments(
+            "Manipulator-v0", "damping", algo, tmp_path, timesteps=200, progress_bar=False, overrides=tiny(algo)
+        )
+    )
     policy, _ = load_agent(tmp_path / "model.zip", policy_only=True)
     model, _ = load_agent(tmp_path / "model.zip")
     obs = np.random.default_rng(1).normal(size=(64, model.observation_space.shape[0])).astype(np.float32)

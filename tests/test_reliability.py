@@ -621,7 +621,11 @@ def test_train_force_interrupted_after_a_checkpoint_keeps_the_earlier_run_readab
 
     monkeypatch.setattr(training, "_train", killed)
     with pytest.raises(KeyboardInterrupt, match=f"the earlier run in {out} stays until this one ends.*--resume"):
-        training.train("Manipulator-v0", "nominal", "ppo", out, timesteps=64, force=True, progress_bar=False)
+        training.train(
+            training.RunConfig.from_arguments(
+                "Manipulator-v0", "nominal", "ppo", out, timesteps=64, force=True, progress_bar=False
+            )
+        )
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.name != training.NEXT_RUN} == before
 
     def finished(run):
@@ -633,7 +637,11 @@ def test_train_force_interrupted_after_a_checkpoint_keeps_the_earlier_run_readab
 
     monkeypatch.setattr(training, "_train", finished)
     monkeypatch.setattr(training, "_check_resume", lambda run: None)
-    training.train("Manipulator-v0", "nominal", "ppo", out, timesteps=64, resume=True, progress_bar=False)
+    training.train(
+        training.RunConfig.from_arguments(
+            "Manipulator-v0", "nominal", "ppo", out, timesteps=64, resume=True, progress_bar=False
+        )
+    )
     assert (out / "model.zip").read_text() == "new model" and (out / "best_model.zip").read_text() == "new"
     assert not (out / "evaluations.npz").exists() and not (out / training.NEXT_RUN).exists()  # replaced, not merged
 

@@ -8,7 +8,7 @@ import pytest
 
 import chainedform.agents.rl.sb3 as _sb3
 from chainedform.agents.rl.algos import load_model
-from chainedform.agents.rl.train import train
+from chainedform.agents.rl.train import RunConfig, train
 from chainedform.cli import main
 
 CASES = {
@@ -104,12 +104,12 @@ def test_resumed_run_equals_the_uninterrupted_one(tmp_path, monkeypatch, algo):
         "progress_bar": False,
         "overrides": overrides,
     }
-    train(out=tmp_path / "whole", **args)
+    train(RunConfig.from_arguments(out=tmp_path / "whole", **args))
     with monkeypatch.context() as m:
         _kill_at(m, kill)
         with pytest.raises(KeyboardInterrupt, match="kept the checkpoint at step .*--resume"):
-            train(out=tmp_path / "split", **args)
-    train(out=tmp_path / "split", resume=True, **args)
+            train(RunConfig.from_arguments(out=tmp_path / "split", **args))
+    train(RunConfig.from_arguments(out=tmp_path / "split", resume=True, **args))
     whole, p_whole = _parameters(tmp_path / "whole" / "model.zip", algo)
     split, p_split = _parameters(tmp_path / "split" / "model.zip", algo)
     assert whole.num_timesteps == split.num_timesteps == budget

@@ -21,7 +21,7 @@ from chainedform.agents.rl import train as training
 from chainedform.agents.rl.algos import check_config
 from chainedform.agents.rl.config import load_config
 from chainedform.agents.rl.models import load_agent, resolve_model, shipped_agents
-from chainedform.agents.rl.train import train
+from chainedform.agents.rl.train import RunConfig, train
 from chainedform.cli import main
 from chainedform.envs import get_scenario
 from chainedform.paper.experiments import simulate_case
@@ -173,7 +173,11 @@ def test_train_force_interrupted_before_a_checkpoint_keeps_the_earlier_run(tmp_p
 
     monkeypatch.setattr("chainedform.agents.rl.train._train", killed)
     with pytest.raises(KeyboardInterrupt, match="the earlier run .* is kept"):
-        train("Manipulator-v0", "nominal", "sac", tmp_path, timesteps=10, force=True, progress_bar=False)
+        train(
+            RunConfig.from_arguments(
+                "Manipulator-v0", "nominal", "sac", tmp_path, timesteps=10, force=True, progress_bar=False
+            )
+        )
     assert {f: (tmp_path / f).read_bytes() for f in _files(tmp_path) if (tmp_path / f).is_file()} == before
 
 
@@ -276,7 +280,7 @@ def test_resume_with_another_run_is_refused(tmp_path, change, needle):
     _fake_checkpoint(tmp_path)
     args = {"env_id": "Manipulator-v0", "scenario": "nominal", "algo": "sac", "seed": 0, **change}
     with pytest.raises(ValueError, match="argument --resume") as e:
-        train(out=tmp_path, timesteps=200, resume=True, progress_bar=False, **args)
+        train(RunConfig.from_arguments(out=tmp_path, timesteps=200, resume=True, progress_bar=False, **args))
     assert needle in str(e.value)
 
 
@@ -378,13 +382,15 @@ def test_bad_config_values_are_refused_before_anything_is_built(tmp_path, key, v
         ValueError, match=f"{key} must be .*got {value!r}" if isinstance(value, str) else f"{key} must be .*got {value}"
     ):
         train(
-            "Manipulator-v0",
-            "nominal",
-            "ppo",
-            tmp_path / "run",
-            timesteps=64,
-            progress_bar=False,
-            overrides={key: value},
+            RunConfig.from_arguments(
+                "Manipulator-v0",
+                "nominal",
+                "ppo",
+                tmp_path / "run",
+                timesteps=64,
+                progress_bar=False,
+                overrides={key: value},
+            )
         )
     assert not (tmp_path / "run").exists()
 

@@ -4,6 +4,7 @@ The spec, the statistics and the command's refusals run in the default tier and 
 trials that start a local Ray are marked ``sweep`` (``pytest -m sweep``; CI runs them as a tier).
 """
 
+import dataclasses
 import json
 import os
 import signal
@@ -594,16 +595,16 @@ def test_smoke_sweep_writes_every_trial(tmp_path, capsys, monkeypatch, local_ray
 def test_a_raising_trial_fails_with_its_message_and_a_retried_one_resumes(tmp_path, local_ray):
     log = tmp_path / "calls.jsonl"
 
-    def flaky_train(env_id, scenario, algo, out, **kwargs):
+    def flaky_train(run):
         # seed 1 always raises; seed 0 crashes once after half its budget, then Tune retries it from its checkpoint
         with open(log, "a") as f:
-            f.write(json.dumps({"seed": kwargs["seed"], "resume": kwargs["resume"]}) + "\n")
-        if kwargs["seed"] == 1:
+            f.write(json.dumps({"seed": run.seed, "resume": run.resume}) + "\n")
+        if run.seed == 1:
             raise RuntimeError("injected failure of seed 1")
-        if not kwargs["resume"]:
-            train(env_id, scenario, algo, out, **{**kwargs, "timesteps": 500})
+        if not run.resume:
+            train(dataclasses.replace(run, n_timesteps=500))
             raise RuntimeError("injected crash after 500 steps")
-        return train(env_id, scenario, algo, out, **kwargs)
+        return train(run)
 
     spec = sweep.parse_spec(_spec(max_failures=1), "flaky", ROOT)
     # two trials side by side: one fails while the other runs, crashes and is retried
@@ -632,10 +633,10 @@ def test_resume_of_an_interrupted_sweep_reruns_nothing_finished(tmp_path, local_
     log = tmp_path / "calls.jsonl"
     out = tmp_path / "out"
 
-    def logged_train(env_id, scenario, algo, run, **kwargs):
+    def logged_train(run):
         with open(log, "a") as f:
-            f.write(json.dumps({"seed": kwargs["seed"], "resume": kwargs["resume"]}) + "\n")
-        return train(env_id, scenario, algo, run, **kwargs)
+            f.write(json.dumps({"seed": run.seed, "resume": run.resume}) + "\n")
+        return train(run)
 
     def interrupt_after_the_first_trial():
         # one trial at a time: the second one's folder appears once the first has ended

@@ -14,7 +14,7 @@ import chainedform.agents.rl.train as training
 from chainedform.agents.residual.core import OBS_SIZE as RESIDUAL_OBS_SIZE
 from chainedform.agents.rl.algos import load_model
 from chainedform.agents.rl.config import load_config
-from chainedform.agents.rl.train import NonFiniteError, train
+from chainedform.agents.rl.train import NonFiniteError, RunConfig, train
 from chainedform.cli import main
 from chainedform.envs.task import OBS_SIZE
 from chainedform.evaluation.rollout import load_agent
@@ -67,7 +67,11 @@ def tiny(algo):
 @pytest.mark.parametrize("env_id", ["Manipulator-v0", "ChainedForm-v0"])
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo", "a2c", "tqc", "ars"])
 def test_smoke_training_saves_a_loadable_agent(tmp_path, env_id, algo):
-    meta = train(env_id, "theta-error", algo, tmp_path, timesteps=200, progress_bar=False, overrides=tiny(algo))
+    meta = train(
+        RunConfig.from_arguments(
+            env_id, "theta-error", algo, tmp_path, timesteps=200, progress_bar=False, overrides=tiny(algo)
+        )
+    )
     assert meta["timesteps_done"] >= 200
     assert meta["kind"] == "residual" and meta["observation_size"] == RESIDUAL_OBS_SIZE
     files = ("model.zip", "model.json", "best_model.zip", "best_model.json", "evaluations.npz", "checkpoint/model.zip")
@@ -98,21 +102,27 @@ def test_smoke_training_saves_a_loadable_agent(tmp_path, env_id, algo):
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_training_on_the_native_vector_env(tmp_path, algo, residual):
     meta = train(
-        "Manipulator-v0",
-        "theta-error",
-        algo,
-        tmp_path,
-        timesteps=256,
-        residual=residual,
-        progress_bar=False,
-        overrides={**tiny(algo), "n_envs": 4},
+        RunConfig.from_arguments(
+            "Manipulator-v0",
+            "theta-error",
+            algo,
+            tmp_path,
+            timesteps=256,
+            residual=residual,
+            progress_bar=False,
+            overrides={**tiny(algo), "n_envs": 4},
+        )
     )
     assert meta["timesteps_done"] >= 256
     assert meta["observation_size"] == (RESIDUAL_OBS_SIZE if residual else OBS_SIZE)
     data = np.load(tmp_path / "evaluations.npz")
     assert len(data["timesteps"]) >= 1  # eval_freq counts env steps, not vector steps
     with pytest.raises(ValueError, match="n_envs must be an integer >= 1"):
-        train("Manipulator-v0", "theta-error", algo, tmp_path / "x", timesteps=64, overrides={"n_envs": 0})
+        train(
+            RunConfig.from_arguments(
+                "Manipulator-v0", "theta-error", algo, tmp_path / "x", timesteps=64, overrides={"n_envs": 0}
+            )
+        )
 
 
 @pytest.mark.training
@@ -120,13 +130,15 @@ def test_normalize_stores_expert_statistics_in_the_model(tmp_path):
     from chainedform.agents.rl.sb3 import Standardize
 
     train(
-        "Manipulator-v0",
-        "theta-error",
-        "td3",
-        tmp_path,
-        timesteps=200,
-        progress_bar=False,
-        overrides={**TINY, "normalize": True, "normalize_episodes": 2},
+        RunConfig.from_arguments(
+            "Manipulator-v0",
+            "theta-error",
+            "td3",
+            tmp_path,
+            timesteps=200,
+            progress_bar=False,
+            overrides={**TINY, "normalize": True, "normalize_episodes": 2},
+        )
     )
     model, meta = load_agent(tmp_path / "model.zip", "Manipulator-v0", "residual")
     assert meta["normalize"] is True
@@ -147,13 +159,15 @@ def test_save_load_same_actions(tmp_path):
     from chainedform.evaluation.rollout import make_runner
 
     train(
-        "Manipulator-v0",
-        "theta-error",
-        "sac",
-        tmp_path,
-        timesteps=300,
-        progress_bar=False,
-        overrides={**TINY, "learning_starts": 50},
+        RunConfig.from_arguments(
+            "Manipulator-v0",
+            "theta-error",
+            "sac",
+            tmp_path,
+            timesteps=300,
+            progress_bar=False,
+            overrides={**TINY, "learning_starts": 50},
+        )
     )
     env = gym.make("chainedform/Manipulator-v0", scenario="theta-error")
     runner = make_runner(f"residual:{tmp_path / 'model.zip'}", env)
@@ -170,14 +184,16 @@ def test_same_seed_same_model(tmp_path):
     params = []
     for name in ("a", "b"):
         train(
-            "ChainedForm-v0",
-            "theta-error",
-            "sac",
-            tmp_path / name,
-            timesteps=250,
-            seed=3,
-            progress_bar=False,
-            overrides={**TINY, "learning_starts": 50},
+            RunConfig.from_arguments(
+                "ChainedForm-v0",
+                "theta-error",
+                "sac",
+                tmp_path / name,
+                timesteps=250,
+                seed=3,
+                progress_bar=False,
+                overrides={**TINY, "learning_starts": 50},
+            )
         )
         model = load_model(tmp_path / name / "model.zip", "sac")
         params.append(np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()]))
@@ -187,28 +203,51 @@ def test_same_seed_same_model(tmp_path):
 @pytest.mark.training
 def test_scratch_trains_on_the_plain_env(tmp_path):
     meta = train(
-        "Manipulator-v0", "mismatch", "td3", tmp_path, timesteps=150, residual=False, progress_bar=False, overrides=TINY
+        RunConfig.from_arguments(
+            "Manipulator-v0",
+            "mismatch",
+            "td3",
+            tmp_path,
+            timesteps=150,
+            residual=False,
+            progress_bar=False,
+            overrides=TINY,
+        )
     )
     assert meta["kind"] == "scratch" and meta["observation_size"] == OBS_SIZE and meta["scale"] is None
 
 
 @pytest.mark.training
 def test_refuses_to_overwrite_and_resumes(tmp_path):
-    train("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=200, progress_bar=False, overrides=TINY)
+    train(
+        RunConfig.from_arguments(
+            "ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=200, progress_bar=False, overrides=TINY
+        )
+    )
     with pytest.raises(ValueError, match="already holds files.*--force"):
-        train("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=200, progress_bar=False, overrides=TINY)
+        train(
+            RunConfig.from_arguments(
+                "ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=200, progress_bar=False, overrides=TINY
+            )
+        )
     meta = train(
-        "ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=400, resume=True, progress_bar=False, overrides=TINY
+        RunConfig.from_arguments(
+            "ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=400, resume=True, progress_bar=False, overrides=TINY
+        )
     )
     assert meta["timesteps_done"] == 400
     model = load_model(tmp_path / "model.zip", "sac")
     assert model.num_timesteps == 400
-    train("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=100, force=True, progress_bar=False, overrides=TINY)
+    train(
+        RunConfig.from_arguments(
+            "ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=100, force=True, progress_bar=False, overrides=TINY
+        )
+    )
 
 
 def test_resume_needs_a_checkpoint(tmp_path):
     with pytest.raises(ValueError, match="nothing to resume"):
-        train("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=100, resume=True)
+        train(RunConfig.from_arguments("ChainedForm-v0", "nominal", "sac", tmp_path, timesteps=100, resume=True))
 
 
 def test_cli_train_refuses_to_overwrite(tmp_path, capsys):
@@ -255,7 +294,7 @@ def test_bad_input(tmp_path, kwargs, message):
         **kwargs,
     }
     with pytest.raises(ValueError, match=message):
-        train(**args)
+        train(RunConfig.from_arguments(**args))
 
 
 @pytest.mark.training
@@ -273,19 +312,25 @@ def test_env_kwargs_reach_the_training_and_validation_envs(tmp_path, monkeypatch
         "normalize_episodes": 1,
         "env_kwargs": {"error_floor": 1e-5, "effort_weight": 0},
     }
-    meta = train("Manipulator-v0", "damping", "ppo", tmp_path, timesteps=128, progress_bar=False, overrides=over)
+    meta = train(
+        RunConfig.from_arguments(
+            "Manipulator-v0", "damping", "ppo", tmp_path, timesteps=128, progress_bar=False, overrides=over
+        )
+    )
     assert meta["env_kwargs"] == {"error_floor": 1e-5, "effort_weight": 0.0}
     assert len(made) >= 3
     assert all((e.unwrapped.cfg.error_floor, e.unwrapped.cfg.effort_weight) == (1e-5, 0.0) for e in made)
     with pytest.raises(ValueError, match="env_kwargs: error_floor must be a finite number > 0"):
         train(
-            "Manipulator-v0",
-            "damping",
-            "ppo",
-            tmp_path / "b",
-            timesteps=128,
-            progress_bar=False,
-            overrides={**over, "env_kwargs": {"error_floor": -1}},
+            RunConfig.from_arguments(
+                "Manipulator-v0",
+                "damping",
+                "ppo",
+                tmp_path / "b",
+                timesteps=128,
+                progress_bar=False,
+                overrides={**over, "env_kwargs": {"error_floor": -1}},
+            )
         )
     assert not (tmp_path / "b").exists()  # refused before the run's folder is made
 
@@ -380,13 +425,15 @@ def test_nan_guard_stops_with_the_step_and_keeps_the_checkpoint(tmp_path, monkey
     monkeypatch.setattr(run_config, "make_env", lambda *a, **k: _NaNAfter(make(*a, **k), 250))
     with pytest.raises(NonFiniteError, match="non-finite reward at step 250"):
         train(
-            "Manipulator-v0",
-            "nominal",
-            "sac",
-            tmp_path,
-            timesteps=1000,
-            progress_bar=False,
-            overrides={**TINY, "eval_freq": 10_000},
+            RunConfig.from_arguments(
+                "Manipulator-v0",
+                "nominal",
+                "sac",
+                tmp_path,
+                timesteps=1000,
+                progress_bar=False,
+                overrides={**TINY, "eval_freq": 10_000},
+            )
         )
     state = json.loads((tmp_path / "checkpoint" / "state.json").read_text())
     assert state["num_timesteps"] == 200

@@ -15,7 +15,7 @@ import pytest
 from test_training import TINY_PPO as _TINY  # tests/ is on sys.path (pytest's rootdir-relative import)
 
 from chainedform.agents.rl.feedback import TrainResult, ValidationRecord, best_record
-from chainedform.agents.rl.train import best_is_start, train
+from chainedform.agents.rl.train import RunConfig, best_is_start, train
 
 # far above the budget: only step 0 and the end are validated
 TINY_PPO = {**_TINY, "n_envs": 2, "eval_freq": 100_000, "n_eval_episodes": 2, "checkpoint_freq": 1_000}
@@ -57,7 +57,9 @@ def test_the_best_of_equal_validations_is_the_first():
 def test_a_run_shorter_than_eval_freq_is_validated_at_its_end(tmp_path, caplog):
     with caplog.at_level(logging.INFO, logger="chainedform.agents.rl.train"):
         result = train(
-            "Manipulator-v0", "damping", "ppo", tmp_path, timesteps=300, progress_bar=False, overrides=TINY_PPO
+            RunConfig.from_arguments(
+                "Manipulator-v0", "damping", "ppo", tmp_path, timesteps=300, progress_bar=False, overrides=TINY_PPO
+            )
         )
     assert isinstance(result, TrainResult)
     done = result.timesteps_done
@@ -80,7 +82,11 @@ def test_a_run_shorter_than_eval_freq_is_validated_at_its_end(tmp_path, caplog):
 
 @pytest.mark.training
 def test_the_progress_bar_carries_the_validation_and_ends_at_its_total(tmp_path, capsys):
-    train("Manipulator-v0", "damping", "ppo", tmp_path, timesteps=300, progress_bar=True, overrides=TINY_PPO)
+    train(
+        RunConfig.from_arguments(
+            "Manipulator-v0", "damping", "ppo", tmp_path, timesteps=300, progress_bar=True, overrides=TINY_PPO
+        )
+    )
     err = capsys.readouterr().err.replace("\r", "\n")
     counts = [(int(n), int(total)) for n, total in re.findall(r"\| (\d+)/(\d+) \[", err)]
     assert counts and all(n <= total for n, total in counts)

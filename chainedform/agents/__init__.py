@@ -15,13 +15,14 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__all__ = ["ExpertPolicy", "ResidualWrapper", "expert_views", "make_runner", "train"]
+__all__ = ["ExpertPolicy", "ResidualWrapper", "RunConfig", "expert_views", "make_runner", "train"]
 
 _HOME = {
     "ExpertPolicy": "chainedform.agents.policies.expert",
     "expert_views": "chainedform.agents.policies.expert",
     "make_runner": "chainedform.agents.policies.registry",
-    "ResidualWrapper": "chainedform.agents.residual.core",
+    "ResidualWrapper": "chainedform.agents.residual.wrapper",
+    "RunConfig": "chainedform.agents.rl.config",
     "train": "chainedform.agents.rl.train",
 }
 

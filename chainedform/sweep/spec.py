@@ -11,9 +11,12 @@ import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from chainedform._validation import plain
+
+if TYPE_CHECKING:
+    from chainedform.agents.rl.config import RunConfig
 
 __all__ = [
     "AXES",
@@ -24,6 +27,7 @@ __all__ = [
     "SweepSpec",
     "load_spec",
     "parse_spec",
+    "trial_run",
 ]
 
 AXES = ("env", "scenario", "algo", "base")
@@ -479,27 +483,48 @@ def _check_optuna(source: str, hp: Mapping[str, Any], axes: Mapping[str, Sequenc
         )
 
 
+def trial_run(
+    env: str,
+    scenario: str,
+    algo: str,
+    base: str,
+    hyperparameters: dict[str, Any],
+    seed: int,
+    config: str | Path | None,
+    out: Path,
+    resume: bool = False,
+    command: Sequence[str] = (),
+) -> RunConfig:
+    """The training run of one trial (its grid point), as :func:`~chainedform.agents.rl.train.train` runs it.
+
+    ``base`` :data:`NONE_BASE` trains from scratch; a trial that does not resume starts its folder anew.
+    """
+    from chainedform.agents.rl.config import RunConfig
+
+    return RunConfig.from_arguments(
+        env,
+        scenario,
+        algo,
+        out,
+        seed=seed,
+        config=config,
+        residual=base != NONE_BASE,
+        force=not resume,
+        resume=resume,
+        progress_bar=False,
+        overrides=dict(hyperparameters),
+        command=list(command),
+        base=None if base == NONE_BASE else base,
+    )
+
+
 def _check_runs(spec: SweepSpec) -> None:
     """Every training config the sweep will run, checked as ``train`` checks it: before any trial starts."""
-    from chainedform.agents.rl.train import RunConfig
-
     for env, scen, algo, base, point in itertools.product(
         spec.envs, spec.scenarios, spec.algos, spec.bases, _corners(spec.hyperparameters)
     ):
         try:
-            run = RunConfig.from_arguments(
-                env,
-                scen,
-                algo,
-                Path("unused"),
-                seed=spec.seeds[0],
-                config=spec.config,
-                residual=base != NONE_BASE,
-                overrides=point,
-                progress_bar=False,
-                command=[],
-                base=None if base == NONE_BASE else base,
-            )
+            run = trial_run(env, scen, algo, base, point, spec.seeds[0], spec.config, Path("unused"))
         except ValueError as e:
             raise ValueError(f"sweep {spec.source}: hyperparameters for {algo} on {env}: {e}") from None
         if spec.search == "optuna" and run.n_timesteps < run.eval_freq:

@@ -51,7 +51,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -66,7 +66,11 @@ from chainedform.sweep.spec import (
     is_integer,
     load_spec,
     reference_policy,
+    trial_run,
 )
+
+if TYPE_CHECKING:
+    from chainedform.agents.rl.config import RunConfig
 
 __all__ = ["SWEEP_FILES", "check_ray", "resume_sweep", "run_sweep"]
 
@@ -242,31 +246,30 @@ def _trial(config: dict[str, Any], settings: dict[str, Any]) -> None:
     from chainedform.evaluation.rollout import evaluate_episodes
     from chainedform.evaluation.statistics import summarize_errors
 
-    train_fn: Callable[..., dict[str, Any]] = settings["train"]
+    train_fn: Callable[[RunConfig], Mapping[str, Any]] = settings["train"]
     trial_id = tune.get_context().get_trial_id()
     run = Path(settings["out"]) / "runs" / _run_name(config, trial_id)
     run.mkdir(parents=True, exist_ok=True)  # a lock file an attempt killed with its worker left refuses no one
     checkpoint = tune.get_checkpoint()
     if checkpoint is not None:
         _restore(checkpoint, run)
-    kwargs: dict[str, Any] = {
-        "timesteps": None,
-        "seed": int(config["seed"]),
-        "config": settings["config"],
-        "residual": config["base"] != NONE_BASE,
-        "force": checkpoint is None,
-        "resume": checkpoint is not None,
-        "progress_bar": False,
-        "overrides": dict(config["hyperparameters"]),
-        "command": ["chainedform", "sweep", "--trial", trial_id],
-    }
-    if config["base"] != NONE_BASE:
-        kwargs["base"] = config["base"]
+    job = trial_run(
+        config["env"],
+        config["scenario"],
+        config["algo"],
+        config["base"],
+        config["hyperparameters"],
+        int(config["seed"]),
+        settings["config"],
+        run,
+        resume=checkpoint is not None,
+        command=["chainedform", "sweep", "--trial", trial_id],
+    )
     outcome: dict[str, Any] = {}
 
     def work() -> None:
         try:
-            outcome["meta"] = train_fn(config["env"], config["scenario"], config["algo"], run, **kwargs)
+            outcome["meta"] = train_fn(job)
         except BaseException as e:  # re-raised in the trial's own thread
             outcome["error"] = e
 
@@ -546,8 +549,8 @@ def run_sweep(
         cpus_per_trial: CPUs Tune reserves for each trial (training uses one torch thread).
         max_concurrent: at most this many trials at once (None: as many as the CPUs allow).
         verbose: Ray Tune's console verbosity (0 silent, 1 status, 2 per result).
-        train_fn: the training function (default :func:`~chainedform.agents.rl.train.train`), with
-            its signature; a test passes one that fails on purpose.
+        train_fn: the training function (default :func:`~chainedform.agents.rl.train.train`): called with
+            each trial's :class:`~chainedform.agents.rl.config.RunConfig`; a test passes one that fails on purpose.
 
     Returns:
         The sweep record written to ``out/sweep.json`` (see :func:`_finish`).

@@ -150,13 +150,17 @@ def machine() -> str:
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class RunConfig:
-    """Everything one training run is made of, validated: the arguments of ``train`` and its config.
+    """Everything one training run is made of, validated: what :func:`~chainedform.agents.rl.train.train` runs.
 
-    What :func:`~chainedform.agents.rl.train.train` runs. Built by :meth:`from_arguments`; the
-    chainedform keys of the config (see :data:`EXTRA_KEYS`) are attributes, and
-    :attr:`hyperparameters` holds the algorithm's constructor arguments.
+    Built by :meth:`from_arguments`, the one place the arguments of a run are named and checked:
+    ``train(RunConfig.from_arguments("Manipulator-v1", "damping", "ppo", "runs/mine", timesteps=16_000))``.
+    The command line (``chainedform train``), a sweep's trials and the rl-zoo hyperparameter files
+    (:func:`~chainedform.agents.rl.rl_zoo.zoo_hyperparameters`) build it the same way. The chainedform
+    keys of the config (see :data:`EXTRA_KEYS`) are attributes, and :attr:`hyperparameters` holds the
+    algorithm's constructor arguments. A value: ``train`` changes nothing of it, so one config trains
+    again (with ``force``) as it did.
 
     Attributes:
         env_id: the full env id.
@@ -179,6 +183,8 @@ class RunConfig:
         n_eval: validation episodes per evaluation.
         checkpoint_freq: env steps between two checkpoints.
         log_std_init: initial log std of the exploration (None: the algorithm's default).
+        action_noise_std: the Gaussian action noise's std (of the ``[-1, 1]`` action), for an algorithm
+            that takes action noise (TD3).
         n_envs: training sub-envs.
         normalize: standardise the observations with expert-episode statistics.
         normalize_episodes: expert episodes the statistics are taken from.
@@ -207,6 +213,7 @@ class RunConfig:
     n_eval: int
     checkpoint_freq: int
     log_std_init: Any
+    action_noise_std: float
     n_envs: int
     normalize: bool
     normalize_episodes: int
@@ -233,9 +240,26 @@ class RunConfig:
         base: str | None = None,
         env_kwargs: dict[str, Any] | None = None,
     ) -> RunConfig:
-        """Validate the arguments of ``train`` and read the config (the shipped YAML, ``config``, ``overrides``).
+        """Validate a run's arguments and read its config (the shipped YAML, ``config``, ``overrides``).
 
-        The arguments are those of :func:`~chainedform.agents.rl.train.train`.
+        Args:
+            env_id: ``Manipulator-v1``, ``chainedform/ChainedForm-v0``, ... (``chainedform list envs``).
+            scenario: a scenario name (see :func:`chainedform.envs.get_scenario`).
+            algo: a name of :data:`~chainedform.agents.rl.algos.ALGOS`.
+            out: output folder.
+            timesteps: training budget (default: the config's ``n_timesteps``).
+            seed: training seed in ``[0, TRAIN_SEED_LIMIT)``.
+            config: a YAML file overriding the shipped hyperparameters.
+            residual: learn a residual on the base (False: from scratch on the plain env).
+            force: overwrite an existing run in ``out``.
+            resume: continue the run in ``out`` from its last checkpoint.
+            progress_bar: show a progress bar (on stderr) with the last validation and the best so far.
+            overrides: hyperparameters applied after ``config`` (tests use ``net_arch=[16]``).
+            command: the command line recorded in the metadata (None: ``sys.argv``).
+            base: the controller the residual corrects, a name of :data:`~chainedform.agents.residual.bases.BASES`
+                (None: the config's ``residual_base``, else ``expert``).
+            env_kwargs: the env's reward arguments (:data:`ENV_KWARGS`), over the config's ``env_kwargs``
+                key by key.
 
         Raises:
             ValueError: an unknown env, algorithm, scenario or config key, or a value out of range.
@@ -327,6 +351,7 @@ class RunConfig:
             n_eval=n_eval,
             checkpoint_freq=checkpoint_freq,
             log_std_init=log_std_init,
+            action_noise_std=float(noise_std),
             n_envs=n_envs,
             normalize=normalize,
             normalize_episodes=normalize_episodes,

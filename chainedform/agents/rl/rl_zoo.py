@@ -46,14 +46,6 @@ NOT_IN_ZOO = {
 }
 """chainedform config keys with no rl-zoo hyperparameter, and where their role goes instead."""
 
-_WRAPPER_KEYS = {
-    "residual_scale": "scale",
-    "reward": "reward",
-    "residual_gate": "gate",
-    "residual_base": "base",
-    "residual_history": "history",
-}
-
 
 def residual_env(
     env: gym.Env[Any, Any],
@@ -98,43 +90,54 @@ def _dict_literal(d: dict[str, Any]) -> str:
     return f"dict({', '.join(parts)})"
 
 
-def zoo_hyperparameters(algo: str) -> dict[str, dict[str, Any]]:
-    """The rl-zoo hyperparameters of ``algo`` for every env id, from chainedform's shipped config.
+_WRAPPER_KEYS = {
+    "residual_base": "base",
+    "residual_scale": "scale",
+    "reward": "reward",
+    "residual_gate": "gate",
+    "residual_history": "history",
+}
+"""The config keys of the residual's settings, and the keyword of :func:`residual_env` (and the attribute of
+:class:`~chainedform.agents.rl.config.RunConfig`) each is."""
 
-    The algorithm's keys pass through; ``log_std_init`` goes into ``policy_kwargs`` (PPO, A2C; SAC
-    and TQC use it only with gSDE, so it is left out there); ``action_noise_std`` becomes rl-zoo's
-    ``noise_type``/``noise_std``; ``normalize`` becomes observation-only ``VecNormalize``; the residual
-    keys become the kwargs of :func:`residual_env`; the keys of :data:`NOT_IN_ZOO` are left out.
+_WRAPPER_DEFAULTS = {"base": "expert", "scale": None, "reward": "tracking", "gate": None, "history": 0}
+"""The keyword arguments of :func:`residual_env` and their defaults: a zoo file names only the others."""
+
+
+def zoo_hyperparameters(algo: str) -> dict[str, dict[str, Any]]:
+    """The rl-zoo hyperparameters of ``algo`` for every env id, from the run chainedform trains.
+
+    Each env id's :class:`~chainedform.agents.rl.config.RunConfig` of the shipped config (built as
+    ``chainedform train`` builds it) in rl-zoo's words: the algorithm's constructor arguments pass
+    through, ``log_std_init`` with them in ``policy_kwargs`` (PPO, A2C; SAC and TQC use it only with
+    gSDE, so it is left out there); the action noise becomes rl-zoo's ``noise_type``/``noise_std``;
+    ``normalize`` becomes observation-only ``VecNormalize``; the residual's settings that differ from
+    their defaults become the kwargs of :func:`residual_env`; ``n_envs`` is written for an on-policy
+    algorithm and wherever it is not rl-zoo's 1; the keys of :data:`NOT_IN_ZOO` are left out.
     """
     from chainedform.agents.rl.algos import get_algo
-    from chainedform.agents.rl.config import load_config
+    from chainedform.agents.rl.config import RunConfig
     from chainedform.systems import CONFIG_FILES
 
     entry = get_algo(algo)
     out: dict[str, dict[str, Any]] = {}
     for env_id in CONFIG_FILES:
-        cfg = load_config(env_id, entry.name)
-        hp: dict[str, Any] = {}
-        wrapper: dict[str, Any] = {}
-        policy_kwargs = dict(cfg.pop("policy_kwargs", {}) or {})
-        log_std_init = cfg.pop("log_std_init", None)
-        if log_std_init is not None and entry.log_std == "policy":
-            policy_kwargs["log_std_init"] = float(log_std_init)
-        noise_std = cfg.pop("action_noise_std", 0.1 if entry.action_noise else None)
+        run = RunConfig.from_arguments(env_id, "nominal", entry.name, Path("unused"), command=[])
+        hp = {k: v for k, v in run.hyperparameters.items() if k not in (*NOT_IN_ZOO, "action_noise")}
+        hp["policy"], hp["n_timesteps"] = run.policy, run.n_timesteps
+        if not entry.off_policy or run.n_envs != 1:  # on-policy, a rollout is n_steps × n_envs: both written
+            hp["n_envs"] = run.n_envs
         if entry.action_noise:
             hp["noise_type"] = "normal"
-            hp["noise_std"] = float(noise_std)
-        if cfg.pop("normalize", False):
+            hp["noise_std"] = run.action_noise_std
+        if run.normalize:
             hp["normalize"] = "{'norm_obs': True, 'norm_reward': False}"
-        for key, value in cfg.items():
-            if key in NOT_IN_ZOO:
-                continue
-            if key in _WRAPPER_KEYS:
-                wrapper[_WRAPPER_KEYS[key]] = value
-            else:
-                hp[key] = value
-        if policy_kwargs:
-            hp["policy_kwargs"] = _dict_literal(policy_kwargs)
+        if hp.get("policy_kwargs"):
+            hp["policy_kwargs"] = _dict_literal(hp["policy_kwargs"])
+        else:
+            hp.pop("policy_kwargs", None)
+        settings = {kw: getattr(run, kw) for kw in _WRAPPER_KEYS.values()}
+        wrapper = {k: v for k, v in settings.items() if v != _WRAPPER_DEFAULTS[k]}
         hp["env_wrapper"] = [{WRAPPER: wrapper}] if wrapper else WRAPPER
         out[env_id] = dict(sorted(hp.items()))
     return out

@@ -23,6 +23,7 @@ return and success rate and the best so far; every validation, and the run's end
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import errno
 import json
@@ -31,7 +32,7 @@ import math
 import os
 import shlex
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -187,11 +188,7 @@ def _prepare_folder(run: RunConfig) -> Path:
             raise ValueError(
                 f"argument --resume: nothing to resume in {out}: {out / 'checkpoint' / 'model.zip'} does not exist"
             )
-        run.out = work
-        try:
-            _check_resume(run)
-        finally:
-            run.out = out
+        _check_resume(dataclasses.replace(run, out=work))
         return work
     if not any(p.name != LOCK_NAME for p in out.iterdir()):
         return out
@@ -405,46 +402,18 @@ def _save_model(model: Any, model_file: Path, meta: dict[str, Any], **extra: Any
         publish(model_file.parent, {model_file.name: tmp / model_file.name, model_file.stem + ".json": text.encode()})
 
 
-def train(
-    env_id: str,
-    scenario: str,
-    algo: str,
-    out: str | Path,
-    timesteps: int | None = None,
-    seed: int = 0,
-    config: str | Path | None = None,
-    residual: bool = True,
-    force: bool = False,
-    resume: bool = False,
-    progress_bar: bool = True,
-    overrides: dict[str, Any] | None = None,
-    command: Sequence[str] | None = None,
-    base: str | None = None,
-    env_kwargs: dict[str, Any] | None = None,
-) -> TrainResult:
-    """Train one agent and save it in ``out`` (see the module docstring for the files).
+def train(config: RunConfig) -> TrainResult:
+    """Train the run ``config`` and save it in its ``out`` (see the module docstring for the files).
 
-    The steps: :meth:`RunConfig.from_arguments` (validate, read the config), the run folder, the
-    envs and the model (new or resumed), the metadata, learning, and the files of the finished run.
+    ``config`` is built, and checked, by :meth:`RunConfig.from_arguments`::
+
+        train(RunConfig.from_arguments("Manipulator-v1", "damping", "ppo", "runs/mine", timesteps=16_000))
+
+    The steps: the run folder, the envs and the model (new or resumed), the metadata, learning, and
+    the files of the finished run. ``config`` itself is not changed.
 
     Args:
-        env_id: ``chainedform/Manipulator-v0`` or ``chainedform/ChainedForm-v0``.
-        scenario: a scenario name (see :func:`chainedform.envs.get_scenario`).
-        algo: a name of :data:`~chainedform.agents.rl.algos.ALGOS`.
-        out: output folder.
-        timesteps: training budget (default: the config's ``n_timesteps``).
-        seed: training seed in ``[0, TRAIN_SEED_LIMIT)``.
-        config: a YAML file overriding the shipped hyperparameters.
-        residual: learn a residual on the expert (False: from scratch on the plain env).
-        force: overwrite an existing run in ``out``.
-        resume: continue the run in ``out`` from its last checkpoint.
-        progress_bar: show a progress bar (on stderr) with the last validation and the best so far.
-        overrides: hyperparameters applied after ``config`` (tests use ``net_arch=[16]``).
-        command: the command line recorded in the metadata.
-        base: the controller the residual corrects, a name of :data:`~chainedform.agents.residual.bases.BASES`
-            (None: the config's ``residual_base``, else ``expert``).
-        env_kwargs: the env's reward arguments (:data:`~chainedform.agents.rl.config.ENV_KWARGS`), over the
-            config's ``env_kwargs`` key by key.
+        config: the run (:class:`RunConfig`).
 
     Returns:
         The run's :class:`~chainedform.agents.rl.feedback.TrainResult`: its paths, validations (the best:
@@ -452,45 +421,35 @@ def train(
         ``out/model.json``. Its :meth:`~chainedform.agents.rl.feedback.TrainResult.lines` are logged.
 
     Raises:
-        ValueError: bad input, or ``out`` holds a run and neither ``force`` nor ``resume``.
+        TypeError: ``config`` is not a :class:`RunConfig` (an earlier version's ``train(env_id, ...)``).
+        ValueError: ``out`` holds a run and neither ``force`` nor ``resume``, or cannot be resumed.
         NonFiniteError: a NaN or infinity in an observation, reward or action.
     """
     from chainedform._io import DiskFullError, OutputLock
 
-    run = RunConfig.from_arguments(
-        env_id,
-        scenario,
-        algo,
-        out,
-        timesteps,
-        seed,
-        config,
-        residual,
-        force,
-        resume,
-        progress_bar,
-        overrides,
-        command,
-        base,
-        env_kwargs,
-    )
+    if not isinstance(config, RunConfig):
+        raise TypeError(
+            "train takes a RunConfig: train(RunConfig.from_arguments(env_id, scenario, algo, out, ...)), "
+            f"got {type(config).__name__}"
+        )
+    run = config
     if run.out.exists() and not run.out.is_dir():
         raise ValueError(f"argument --out: {run.out} exists and is not a folder")
     out = run.out
     with OutputLock(out):  # a second run on the same folder is refused, not mixed with this one
         work = _prepare_folder(run)
-        run.out = work  # the run's files go there; the earlier run, if any, stays in out until this one ends
+        # the run's files go to work; the earlier run, if any, stays in out until this one ends. SB3 writes
+        # into the constructor's arguments (policy_kwargs): the run has its own copy of them
+        job = dataclasses.replace(run, out=work, hyperparameters=copy.deepcopy(run.hyperparameters))
         try:
-            result = _train(run)
+            result = _train(job)
         except BaseException as e:
-            kept = _kept(run, out)
-            if work != out and not (run.checkpoint / "state.json").is_file():
+            kept = _kept(job, out)
+            if work != out and not (job.checkpoint / "state.json").is_file():
                 _remove(work)  # nothing of this run to continue: the earlier run stays as it was
             if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT):
                 raise DiskFullError(e.filename or out, kept) from e
             raise
-        finally:
-            run.out = out
         if work != out:
             _finish_following(out, work)
         _remove(out / PREVIOUS_RUN)
@@ -511,10 +470,11 @@ def _train(run: RunConfig) -> TrainResult:
     venv, eval_env, probe = _environments(run)
     tb = _tensorboard_log(run)
     if run.normalize and not run.resume:
-        run.hyperparameters["policy_kwargs"] = {
+        policy_kwargs = {
             **run.hyperparameters.get("policy_kwargs", {}),
             **_standardize_kwargs(run.make_env(), run.residual, run.normalize_episodes, run.seed),
         }
+        run = dataclasses.replace(run, hyperparameters={**run.hyperparameters, "policy_kwargs": policy_kwargs})
     start = time.time()
     model, done_before, wall_before = _model(run, venv, tb)
     venv = model.get_env()
