@@ -3,7 +3,9 @@
 Zero-warm-up algorithms, the zero initialisations of a residual policy (one per policy family;
 :mod:`chainedform.agents.rl.algos` says which algorithm uses which), the standardising
 features extractor, the NaN guard, the last-checkpoint callback, and sb3-contrib's ARS made to
-count steps, resume and compare its candidates on common episodes.
+count steps, resume and compare its candidates on common episodes. All of it through SB3's public
+hooks (callbacks, VecEnv wrappers, policy classes, features extractors); the few overrides of SB3's
+private methods are in :mod:`chainedform.agents.rl.sb3_adapter`.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Flatten
 
 from chainedform.agents.rl.errors import NonFiniteError
 from chainedform.agents.rl.feedback import ValidationRecord, best_record, describe_validation, success_text
+from chainedform.agents.rl.sb3_adapter import SeededPerturbations, ZeroWarmup
 
 __all__ = [
     "ARS_EPISODE_SEED",
@@ -108,45 +111,7 @@ def observation_statistics(env: Any, act: Any, episodes: int, seed: int) -> tupl
     return data.mean(axis=0).tolist(), data.std(axis=0).tolist()
 
 
-class _ZeroWarmup:
-    """Off-policy warm-up with the residual held at zero (the expert acts alone), then a critic burn-in.
-
-    For the first ``learning_starts`` steps the residual is exactly zero instead of SB3's uniform
-    random actions, so the replay buffer starts with the expert's own episodes. After that, for
-    ``actor_delay`` gradient steps, only the critic learns (the actor's learning rate is held at
-    zero) while the policy explores around zero: an actor following the gradient of a critic
-    that has only seen ``a = 0`` would walk away from the expert. A slow actor
-    (``actor_learning_rate`` below the critic's) keeps it inside the region the critic knows.
-    """
-
-    num_timesteps: int
-    action_space: Any
-    _n_updates: int
-    actor_delay: int = 0
-    actor_learning_rate: float | None = None
-
-    def __init__(
-        self, *args: Any, actor_delay: int = 0, actor_learning_rate: float | None = None, **kwargs: Any
-    ) -> None:
-        self.actor_delay = int(actor_delay)
-        self.actor_learning_rate = actor_learning_rate
-        super().__init__(*args, **kwargs)
-
-    def _update_learning_rate(self, optimizers: Any) -> None:
-        super()._update_learning_rate(optimizers)  # type: ignore[misc]
-        lr = 0.0 if self._n_updates < self.actor_delay else self.actor_learning_rate
-        if lr is not None:
-            for group in self.actor.optimizer.param_groups:  # type: ignore[attr-defined]
-                group["lr"] = lr
-
-    def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> tuple[Any, Any]:
-        if self.num_timesteps < learning_starts:
-            a = np.zeros((n_envs, *self.action_space.shape), dtype=np.float32)
-            return a, a.copy()
-        return super()._sample_action(learning_starts, action_noise, n_envs)  # type: ignore[misc]
-
-
-class ResidualSAC(_ZeroWarmup, SAC):
+class ResidualSAC(ZeroWarmup, SAC):
     """SAC whose warm-up holds the residual at zero.
 
     Then ``actor_delay`` critic-only gradient steps, then the actor at ``actor_learning_rate``
@@ -154,7 +119,7 @@ class ResidualSAC(_ZeroWarmup, SAC):
     """
 
 
-class ResidualTD3(_ZeroWarmup, TD3):
+class ResidualTD3(ZeroWarmup, TD3):
     """TD3 whose warm-up holds the residual at zero.
 
     Then ``actor_delay`` critic-only gradient steps, then the actor at ``actor_learning_rate``
@@ -162,7 +127,7 @@ class ResidualTD3(_ZeroWarmup, TD3):
     """
 
 
-class ResidualTQC(_ZeroWarmup, TQC):
+class ResidualTQC(ZeroWarmup, TQC):
     """TQC whose warm-up holds the residual at zero.
 
     Then ``actor_delay`` critic-only gradient steps, then the actor at ``actor_learning_rate``
@@ -272,7 +237,7 @@ ARS_EPISODE_SEED = 2**30
 (5000 + j) and evaluation (10000 + j) seeds."""
 
 
-class CommonEpisodesARS(ARS):
+class CommonEpisodesARS(SeededPerturbations, ARS):
     """sb3-contrib's ARS (Mania et al. 2018) as chainedform trains it.
 
     * *Common random numbers*: every candidate of one update (``2 n_delta`` perturbations of the
@@ -336,34 +301,33 @@ class CommonEpisodesARS(ARS):
             raise ValueError(
                 f"candidate_episodes must be a multiple of n_envs ({self.env.num_envs}), got {candidate_episodes}"
             )
-        self._seen_step: Any = None  # the last vector step's observations (see _trigger_callback)
         self._update_env: Any = None  # the training env under the update's seeds, while an update plays
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_seen_step", "_update_env"]
+        return [*super()._excluded_save_params(), "_update_env"]
 
     def _update_seed(self, use: int) -> int:
         """Update ``k``'s seed of its episodes (``use`` 0) or its perturbations (1), from ``(seed, k)``."""
         seq = np.random.SeedSequence([int(self.seed or 0), int(self._n_updates)])
         return int(seq.generate_state(2)[use] % 2**29)
 
-    def _trigger_callback(
-        self, _locals: dict[str, Any], _globals: dict[str, Any], callback: BaseCallback, n_envs: int
-    ) -> None:
-        # evaluate_policy calls this once per unfinished sub-env per vector step: act on the first of each step
-        if _locals["new_observations"] is not self._seen_step:
-            self._seen_step = _locals["new_observations"]
-            self.num_timesteps += n_envs
-            callback.on_step()
+    def perturbation_seed(self) -> int:
+        """This update's seed of its perturbations (:class:`~chainedform.agents.rl.sb3_adapter.SeededPerturbations`)."""
+        return self._update_seed(1)
 
     def evaluate_candidates(self, candidate_weights: torch.Tensor, callback: BaseCallback, async_eval: Any) -> Any:
-        """ARS's scoring of one update's candidates, every candidate on the same seeded episodes."""
+        """ARS's scoring of one update's candidates, every candidate on the same seeded episodes.
+
+        The run's callbacks see one step per vector step (:class:`_OncePerVectorStep`).
+        """
         from chainedform.agents.rl.vec_adapter import SeededResets
 
         env = self.env
         self.env = self._update_env = SeededResets(env, ARS_EPISODE_SEED + self._update_seed(0))
+        once = _OncePerVectorStep(callback, self._update_env)
+        once.init_callback(self)
         try:
-            return super().evaluate_candidates(candidate_weights, callback, async_eval)
+            return super().evaluate_candidates(candidate_weights, once, async_eval)
         finally:
             self.env, self._update_env = env, None
 
@@ -372,10 +336,40 @@ class CommonEpisodesARS(ARS):
         env = super().get_env()
         return env.venv if env is not None and env is self._update_env else env
 
-    def _do_one_update(self, callback: BaseCallback, async_eval: Any) -> None:
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(self._update_seed(1))
-            super()._do_one_update(callback, async_eval)
+
+class _OncePerVectorStep(BaseCallback):
+    """The run's callbacks while ARS's candidates play: one ``on_step`` per vector step, env steps counted.
+
+    sb3-contrib's ``evaluate_policy`` callback (``ARS._trigger_callback``) runs once per unfinished sub-env
+    per vector step and counts ``n_envs`` steps each time; this callback forwards the first call of each
+    vector step (the steps counted by ``env``, the update's env) and sets the model's ``num_timesteps``
+    to the env steps taken: ``n_envs`` per vector step.
+
+    Args:
+        callback: the run's callbacks.
+        env: the env the candidates play on (its ``steps``: the vector steps taken).
+    """
+
+    def __init__(self, callback: BaseCallback, env: Any) -> None:
+        super().__init__()
+        self.callback, self.env = callback, env
+        self.start = self.first = self.forwarded = 0
+
+    def _on_rollout_start(self) -> None:
+        self.start, self.first = int(self.model.num_timesteps), int(self.env.steps)
+        self.forwarded = self.first
+        self.callback.on_rollout_start()
+
+    def _on_step(self) -> bool:
+        steps = int(self.env.steps)
+        self.model.num_timesteps = self.start + (steps - self.first) * self.env.num_envs
+        if steps == self.forwarded:
+            return True  # another sub-env's call in a vector step already forwarded
+        self.forwarded = steps
+        return bool(self.callback.on_step())
+
+    def _on_rollout_end(self) -> None:
+        self.callback.on_rollout_end()
 
 
 class NonFiniteGuard(BaseCallback):

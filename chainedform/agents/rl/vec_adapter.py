@@ -141,11 +141,15 @@ class NativeVecEnvAdapter(VecEnv):
 
 
 class SeededResets(VecEnvWrapper):
-    """Every ``reset`` seeds sub-env ``j`` with ``seed0 + j``: each periodic evaluation replays the same episodes."""
+    """Every ``reset`` seeds sub-env ``j`` with ``seed0 + j``: each periodic evaluation replays the same episodes.
+
+    :attr:`steps` counts the vector steps taken through it.
+    """
 
     def __init__(self, venv: Any, seed0: int) -> None:
         super().__init__(venv)
         self.seed0 = seed0
+        self.steps = 0
 
     def reset(self) -> Any:
         """Seed the sub-envs ``seed0 + j``, then reset them."""
@@ -154,4 +158,5 @@ class SeededResets(VecEnvWrapper):
 
     def step_wait(self) -> Any:
         """The wrapped env's step."""
+        self.steps += 1
         return self.venv.step_wait()
