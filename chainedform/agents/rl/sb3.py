@@ -28,7 +28,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Flatten
 
 from chainedform.agents.rl.errors import NonFiniteError
 from chainedform.agents.rl.feedback import ValidationRecord, best_record, describe_validation, success_text
-from chainedform.agents.rl.sb3_adapter import SeededPerturbations, ZeroWarmup
+from chainedform.agents.rl.sb3_adapter import SeededPerturbations, ZeroWarmup, updates_done
 
 __all__ = [
     "ARS_EPISODE_SEED",
@@ -308,7 +308,7 @@ class CommonEpisodesARS(SeededPerturbations, ARS):
 
     def _update_seed(self, use: int) -> int:
         """Update ``k``'s seed of its episodes (``use`` 0) or its perturbations (1), from ``(seed, k)``."""
-        seq = np.random.SeedSequence([int(self.seed or 0), int(self._n_updates)])
+        seq = np.random.SeedSequence([int(self.seed or 0), updates_done(self)])
         return int(seq.generate_state(2)[use] % 2**29)
 
     def perturbation_seed(self) -> int:

@@ -40,6 +40,7 @@ __all__ = [
     "ZeroWarmup",
     "bare_signature",
     "fingerprint",
+    "updates_done",
 ]
 
 
@@ -121,6 +122,16 @@ CHECKED: dict[str, Fingerprint] = {
 """The SB3 methods the overrides replace or rely on (``module:Class.method``) and their fingerprints as read."""
 
 
+def updates_done(model: Any) -> int:
+    """The updates ``model`` has made: SB3's ``BaseAlgorithm._n_updates``, saved and loaded with the model.
+
+    stable-baselines3 2.3.0-2.9.2 has no public count: the ``train`` of SAC, TD3, TQC (their gradient
+    steps), PPO (its epochs) and A2C (1) adds to it, ARS's ``_do_one_update`` adds 1 at its end (in
+    :data:`CHECKED`'s fingerprint).
+    """
+    return int(model._n_updates)
+
+
 class ZeroWarmup:
     """Off-policy warm-up with the residual held at zero (the base acts alone), then a critic burn-in.
 
@@ -141,7 +152,6 @@ class ZeroWarmup:
     num_timesteps: int
     action_space: Any
     actor: Any
-    _n_updates: int
     actor_delay: int = 0
     actor_learning_rate: float | None = None
 
@@ -157,7 +167,7 @@ class ZeroWarmup:
     # set first, then the actor's own. No public hook: a callback runs before train(), which resets it.
     def _update_learning_rate(self, optimizers: Any) -> None:
         super()._update_learning_rate(optimizers)  # type: ignore[misc]  # the next class in the MRO: SB3's
-        lr = 0.0 if self._n_updates < self.actor_delay else self.actor_learning_rate
+        lr = 0.0 if updates_done(self) < self.actor_delay else self.actor_learning_rate
         if lr is not None:
             for group in self.actor.optimizer.param_groups:
                 group["lr"] = lr

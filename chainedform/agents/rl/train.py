@@ -465,6 +465,7 @@ def _train(run: RunConfig) -> TrainResult:
     from stable_baselines3.common.callbacks import CallbackList
 
     from chainedform.agents.rl.sb3 import CheckpointLast, NonFiniteGuard, TrainingProgress, Validation
+    from chainedform.agents.rl.sb3_adapter import updates_done
 
     torch.set_num_threads(1)
     venv, eval_env, probe = _environments(run)
@@ -515,7 +516,7 @@ def _train(run: RunConfig) -> TrainResult:
         metadata=meta,
         validations=tuple(validation.records),
         eval_freq=run.eval_freq,
-        updates=getattr(model, "_n_updates", None),
+        updates=updates_done(model),
         learning_starts=int(getattr(model, "learning_starts", 0) or 0),
     )
 
