@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform.dynamics.chained import chained_zoh_step
-from chainedform.dynamics.manipulator import _GL_NODES, _GL_WEIGHTS, manipulator_zoh_step
+from chainedform.dynamics.manipulator import GL_NODES, GL_WEIGHTS, manipulator_zoh_step
 
 __all__ = [
     "N_PARAMS",
@@ -119,9 +119,9 @@ def _manipulator_regressor(
     """``Φ`` ``(n, 3, 5)`` of the manipulator's velocity rows at ``x`` ``(n, 6)`` (measured), ``u`` ``(n, 2)``."""
     n = x.shape[0]
     a1, a2 = u[:, 0], u[:, 1]
-    h = np.asarray(_GL_NODES) * dt  # the nominal angle at the quadrature nodes, as the step's
+    h = np.asarray(GL_NODES) * dt  # the nominal angle at the quadrature nodes, as the step's
     th = x[:, 2, None] + x[:, 5, None] * h + 0.5 * a2[:, None] * h * h
-    w = np.asarray(_GL_WEIGHTS) * dt
+    w = np.asarray(GL_WEIGHTS) * dt
     C, S = np.cos(th) @ w, np.sin(th) @ w  # ∫ cos θ, ∫ sin θ over the sample
     Phi = np.zeros((n, 3, N_PARAMS))
     Phi[:, 0, 0], Phi[:, 1, 0] = a1 * C, a1 * S
@@ -158,7 +158,7 @@ def _chained_regressor(
     Phi[:, 0, 0] = u[:, 0] * dt
     Phi[:, 1, 1] = u[:, 1] * dt
     Phi[:, 2, 0] = x[:, 1] * u[:, 0] * dt  # ξ̈3 = ξ2 g1 u1
-    h = np.asarray(_GL_NODES) * dt
+    h = np.asarray(GL_NODES) * dt
     u1, u2 = u[:, 0, None], u[:, 1, None]
     v = np.stack(
         [
@@ -168,7 +168,7 @@ def _chained_regressor(
         ],
         axis=1,
     )  # the nominal velocities at the nodes (ξ̈3 = ξ2 u1 by the midpoint of [0, h])
-    Phi[:, :, 3], Phi[:, :, 4] = _friction_columns(v, np.asarray(_GL_WEIGHTS) * dt, coulomb_speed)
+    Phi[:, :, 3], Phi[:, :, 4] = _friction_columns(v, np.asarray(GL_WEIGHTS) * dt, coulomb_speed)
     return Phi
 
 

@@ -31,7 +31,7 @@ from chainedform import _validation as check
 from chainedform.dynamics._kernels import jit
 from chainedform.dynamics.chained import chained_zoh, chained_zoh_step
 from chainedform.dynamics.held_input import HeldInputModel, StepFunction
-from chainedform.dynamics.manipulator import _GL_NODES, _GL_WEIGHTS, manipulator_zoh, manipulator_zoh_step
+from chainedform.dynamics.manipulator import GL_NODES, GL_WEIGHTS, manipulator_zoh, manipulator_zoh_step
 from chainedform.types import SampledController
 
 __all__ = [
@@ -135,8 +135,8 @@ def _gl_moments(dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     Columns: ``w_j``, ``w_j h_j``, ``w_j h_j²/2`` (velocity integral ``∫ f`` and its derivatives in
     ``θ̇``, ``α2``), then the same times ``(1 − σ_j)`` (position integral ``∫ (1 − s) f``).
     """
-    s = np.array(_GL_NODES)
-    w = np.array(_GL_WEIGHTS)
+    s = np.array(GL_NODES)
+    w = np.array(GL_WEIGHTS)
     h = s * dt
     base = np.stack([w, w * h, w * h * h / 2], axis=1)
     m = np.concatenate([base, base * (1.0 - s)[:, None]], axis=1)

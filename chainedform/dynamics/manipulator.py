@@ -22,7 +22,15 @@ from chainedform.dynamics._batch import StackedRows, nonzero, one_plant
 from chainedform.dynamics._kernels import jit_inline, jit_loop, kernels
 from chainedform.dynamics.integrate import register_one_state
 
-__all__ = ["NOMINAL_MANIPULATOR", "ManipulatorParams", "manipulator_f", "manipulator_zoh", "manipulator_zoh_step"]
+__all__ = [
+    "GL_NODES",
+    "GL_WEIGHTS",
+    "NOMINAL_MANIPULATOR",
+    "ManipulatorParams",
+    "manipulator_f",
+    "manipulator_zoh",
+    "manipulator_zoh_step",
+]
 
 
 def _check(name: str, value: Any, positive: bool) -> None:
@@ -168,12 +176,14 @@ register_one_state(manipulator_f, _f_floats, _scalar_plant)
 
 # Gauss-Legendre nodes and weights on [0, 1]: exact for polynomials of degree <= 7.
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
-_GL_NODES = tuple(float(v) for v in (_GL_X + 1) / 2)
-_GL_WEIGHTS = tuple(float(v) for v in _GL_W / 2)
+GL_NODES = tuple(float(v) for v in (_GL_X + 1) / 2)
+"""The 4-point Gauss-Legendre nodes on [0, 1], the fractions of a sample at which the zero-order-hold step evaluates."""
+GL_WEIGHTS = tuple(float(v) for v in _GL_W / 2)
+"""The weights of :data:`GL_NODES` (their sum is 1)."""
 # The batch path sums over the nodes as one product: row 0 weighs the velocity integral ∫ f,
 # row 1 the position integral ∫ (1 − s) f (on [0, 1]).
-_GL_SUMS = np.array([_GL_WEIGHTS, [w * (1.0 - s) for s, w in zip(_GL_NODES, _GL_WEIGHTS)]])
-_GL_COLUMN = np.array(_GL_NODES)
+_GL_SUMS = np.array([GL_WEIGHTS, [w * (1.0 - s) for s, w in zip(GL_NODES, GL_WEIGHTS)]])
+_GL_COLUMN = np.array(GL_NODES)
 
 
 def manipulator_zoh(
@@ -221,7 +231,7 @@ def manipulator_zoh(
     ic = is_ = mc = ms = 0.0
     centripetal_on = centripetal.any() if isinstance(centripetal, np.ndarray) else centripetal  # δ per plant?
     ha2 = 0.5 * a2
-    for s, w in zip(_GL_NODES, _GL_WEIGHTS):
+    for s, w in zip(GL_NODES, GL_WEIGHTS):
         h = s * dt
         th = theta + thetad * h + ha2 * h * h
         acc = a1
@@ -303,8 +313,8 @@ def _zoh_batch(
 # |θ̇| dt + |α2| dt²/2 below this: the nodes' |e| is, and cos e, sin e by their Taylor series to e¹⁶,
 # e¹⁵ are within 1e-19 (the next terms)
 _SERIES_RADIUS = 0.6
-_S0, _S1, _S2, _S3 = _GL_NODES
-_W0, _W1, _W2, _W3 = _GL_WEIGHTS
+_S0, _S1, _S2, _S3 = GL_NODES
+_W0, _W1, _W2, _W3 = GL_WEIGHTS
 
 
 @jit_inline

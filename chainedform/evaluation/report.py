@@ -31,9 +31,10 @@ import numpy as np
 
 from chainedform._io import atomic_path, publish, staging
 from chainedform.evaluation import text
-from chainedform.evaluation.figures import _pyplot, plot_profiles
+from chainedform.evaluation.figures import plot_profiles
 from chainedform.evaluation.scores import BOUND, MODEL_BASED, strongest_baseline
 from chainedform.evaluation.statistics import ROUND_OFF, floored
+from chainedform.figures import pyplot as _pyplot
 
 __all__ = [
     "BENCHMARK_FILES",
