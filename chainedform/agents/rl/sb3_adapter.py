@@ -86,9 +86,10 @@ def bare_signature(method: Callable[..., Any]) -> str:
     return str(signature.replace(parameters=parameters, return_annotation=empty))
 
 
-SB3_VERSIONS = "stable-baselines3 2.3.0-2.9.2 and sb3-contrib 2.3.0-2.9.2"
-"""The releases the overrides were read against (pyproject.toml allows ``>=2.3,<3``; CI installs the newest):
-across them the methods below differ only in annotations and comments."""
+SB3_VERSIONS = "stable-baselines3 2.3.0 and 2.9.2, sb3-contrib 2.3.0 and 2.9.2"
+"""The releases the overrides were read against: the oldest pyproject.toml allows (``>=2.3,<3``) and the
+newest (what CI installs). The methods of :data:`CHECKED` have the same fingerprint in both: they differ
+only in annotations and comments."""
 
 CHECKED: dict[str, Fingerprint] = {
     # replaced by ZeroWarmup._sample_action
@@ -125,7 +126,7 @@ CHECKED: dict[str, Fingerprint] = {
 def updates_done(model: Any) -> int:
     """The updates ``model`` has made: SB3's ``BaseAlgorithm._n_updates``, saved and loaded with the model.
 
-    stable-baselines3 2.3.0-2.9.2 has no public count: the ``train`` of SAC, TD3, TQC (their gradient
+    stable-baselines3 2.3.0 and 2.9.2 have no public count: the ``train`` of SAC, TD3, TQC (their gradient
     steps), PPO (its epochs) and A2C (1) adds to it, ARS's ``_do_one_update`` adds 1 at its end (in
     :data:`CHECKED`'s fingerprint).
     """
@@ -162,7 +163,7 @@ class ZeroWarmup:
         self.actor_learning_rate = actor_learning_rate
         super().__init__(*args, **kwargs)
 
-    # Overrides BaseAlgorithm._update_learning_rate (stable-baselines3 2.3.0-2.9.2): SAC, TD3 and TQC's
+    # Overrides BaseAlgorithm._update_learning_rate (stable-baselines3 2.3.0 and 2.9.2): SAC, TD3 and TQC's
     # train() call it once, before their gradient steps, with every optimizer; the schedule's rate is
     # set first, then the actor's own. No public hook: a callback runs before train(), which resets it.
     def _update_learning_rate(self, optimizers: Any) -> None:
@@ -172,7 +173,7 @@ class ZeroWarmup:
             for group in self.actor.optimizer.param_groups:
                 group["lr"] = lr
 
-    # Overrides OffPolicyAlgorithm._sample_action (stable-baselines3 2.3.0-2.9.2): before learning_starts
+    # Overrides OffPolicyAlgorithm._sample_action (stable-baselines3 2.3.0 and 2.9.2): before learning_starts
     # SB3 samples the action space; here the action (and the buffer's action, the same in [-1, 1]) is 0.
     # No public hook: the warm-up's actions are drawn inside collect_rollouts.
     def _sample_action(self, learning_starts: int, action_noise: Any = None, n_envs: int = 1) -> tuple[Any, Any]:
@@ -185,14 +186,14 @@ class ZeroWarmup:
 class SeededPerturbations:
     """ARS whose update ``k`` draws its perturbations from torch seeded by :meth:`perturbation_seed`.
 
-    A mixin before sb3-contrib's ``ARS``; torch's global generator is as it was after the update.
+    A mixin before sb3-contrib's ``ARS``; the update leaves torch's global generator as it found it.
     """
 
     def perturbation_seed(self) -> int:
         """The seed of this update's perturbations (a subclass says which)."""
         raise NotImplementedError
 
-    # Overrides ARS._do_one_update (sb3-contrib 2.3.0-2.9.2), whose first draw from torch is the update's
+    # Overrides ARS._do_one_update (sb3-contrib 2.3.0 and 2.9.2), whose first draw from torch is the update's
     # perturbations (th.normal, before evaluate_candidates and any callback): wrapped, not rewritten.
     def _do_one_update(self, callback: BaseCallback, async_eval: Any) -> None:
         with torch.random.fork_rng(devices=[]):
