@@ -473,7 +473,8 @@ def _check_adaptive(settings: dict[str, float]) -> None:
 register_policy(
     PolicyKind(
         "tvlqr-oracle",
-        "tvlqr and its plan on the episode's true plant (given the scenario's drawn parameters; theory §8): "
+        "a bound, not a baseline: tvlqr and its plan on the episode's true plant (given the scenario's drawn "
+        "parameters; theory §8): "
         "planned in the true CoP's coordinates, gains, centripetal term and known friction compensated, aimed by "
         "its closed loop on that plant, through a delay by a predictor",
         _with_settings("tvlqr-oracle", "OracleTVLQRPolicy", "adaptive"),
