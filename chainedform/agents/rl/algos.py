@@ -250,6 +250,7 @@ COMMON_SCHEMA: dict[str, Param] = {
     "residual_gate": Param("choice", choices=("active", "none")),
     "residual_base": Param("choice", choices=tuple(BASES)),
     "residual_history": Param("int", 0, HISTORY_LIMIT),
+    "residual_plant": Param("bool"),
     "eval_freq": _POS_INT,
     "n_eval_episodes": Param("int", 1, MAX_EPISODES),
     "checkpoint_freq": _POS_INT,

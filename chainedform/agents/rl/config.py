@@ -52,6 +52,8 @@ EXTRA_KEYS = {
     "tvlqr-kalman, the tvlqr ones with the policy's settings if given (tvlqr:R=1e-4:Qf=1e5; "
     "default expert)",
     "residual_history": "past samples (tracking errors and inputs) in the residual's observation (default 0)",
+    "residual_plant": "the residual's observation ends with the episode's plant vector (privileged training; "
+    "at run time the true vector or an estimator's estimate in its place; default false)",
     "eval_freq": "env steps between two validation evaluations",
     "n_eval_episodes": "validation episodes per evaluation",
     "checkpoint_freq": "env steps between two checkpoints",
@@ -135,11 +137,20 @@ def make_env(
     gate: str | None = None,
     base: str | None = None,
     history: int = 0,
+    plant: bool = False,
 ) -> gym.Env[Any, Any]:
-    """One env of a run: ``gym.make(env_id, scenario=...)``, in a :class:`ResidualWrapper` if ``residual``."""
+    """One env of a run: ``gym.make(env_id, scenario=...)``, in a :class:`ResidualWrapper` if ``residual``.
+
+    With ``plant``, the residual's observation ends with the episode's true plant vector
+    (:class:`~chainedform.agents.residual.plant.PlantResidualWrapper`).
+    """
     env = gym.make(check_env_id(env_id), scenario=scenario, **(env_kwargs or {}))
     if residual:
         env = ResidualWrapper(env, scale=scale, reward=reward, gate=gate, base=base, history=history)
+        if plant:
+            from chainedform.agents.residual.plant import PlantResidualWrapper
+
+            env = PlantResidualWrapper(env)
     return env
 
 
@@ -173,6 +184,7 @@ class RunConfig:
         scale: the residual's ``s`` (None: the wrapper's default).
         base: the controller the residual corrects (a name of :data:`~chainedform.agents.residual.bases.BASES`).
         history: past samples in the residual's observation.
+        plant: the residual's observation ends with the episode's true plant vector.
         reward: the residual reward, ``"tracking"`` or ``"env"``.
         gate: which inputs the residual corrects (None: the base's).
         eval_freq: env steps between two validation evaluations.
@@ -201,6 +213,7 @@ class RunConfig:
     scale: Any
     base: str
     history: int
+    plant: bool
     reward: str
     gate: str | None
     eval_freq: int
@@ -262,6 +275,12 @@ class RunConfig:
         scale = cfg.pop("residual_scale", None)
         config_base = cfg.pop("residual_base", None)
         history = int(cfg.pop("residual_history", 0))
+        plant = bool(cfg.pop("residual_plant", False))
+        if plant and not residual:
+            raise ValueError(
+                "config key residual_plant: the plant vector joins a residual's observation; "
+                "an agent trained from scratch (--no-residual) has none"
+            )
         base_name = resolve_base(base if base is not None else config_base)
         if not residual and base is not None:
             raise ValueError(
@@ -313,6 +332,7 @@ class RunConfig:
             scale=scale,
             base=base_name,
             history=history,
+            plant=plant,
             reward=reward,
             gate=gate,
             eval_freq=eval_freq,
@@ -344,6 +364,7 @@ class RunConfig:
             gate=self.gate,
             base=self.base,
             history=self.history,
+            plant=self.plant,
         )
 
 

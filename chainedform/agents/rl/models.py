@@ -15,6 +15,7 @@ from typing import Any
 
 from chainedform._validation import read_json
 from chainedform.agents.residual.core import observation_layout
+from chainedform.agents.residual.plant import PLANT_LAYOUT
 
 __all__ = [
     "ALLOW_UNHASHED",
@@ -54,6 +55,8 @@ def _metadata_fields() -> dict[str, tuple[Any, str]]:
         "timesteps": (optional(is_int(0)), "an integer >= 0"),
         "timesteps_done": (optional(is_int(0)), "an integer >= 0"),
         "seed": (optional(is_int()), "an integer"),
+        "plant": (optional(lambda v: v == "true"), 'null or "true" (trained with the true plant vector)'),
+        "plant_estimator": (optional(is_str), "null or a plant estimator's name (a string)"),
         "learning_curves": (optional(list_of(_is_curve)), 'a list of {"timesteps": [...], "results": [[...], ...]}'),
     }
 
@@ -260,10 +263,15 @@ def load_agent(
             )
     history = int(meta.get("history") or 0)
     env_size = _env_observation_size(meta["env"])
-    expected = len(observation_layout(history, env_size)) if meta["kind"] == "residual" else env_size
+    if meta.get("plant") and meta["kind"] != "residual":
+        raise ValueError(
+            f"model {path}: its metadata gives a plant to a {meta['kind']} agent (only a residual has one)"
+        )
+    residual_layout = observation_layout(history, env_size) + (PLANT_LAYOUT if meta.get("plant") else [])
+    expected = len(residual_layout) if meta["kind"] == "residual" else env_size
     layout = meta.get("observation_layout")
     if meta["observation_size"] != expected or (
-        meta["kind"] == "residual" and layout is not None and layout != observation_layout(history, env_size)
+        meta["kind"] == "residual" and layout is not None and layout != residual_layout
     ):
         raise ValueError(
             f"model {path} was trained for an observation layout of size {meta['observation_size']}, but a "

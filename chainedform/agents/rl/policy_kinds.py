@@ -14,20 +14,33 @@ import numpy as np
 
 from chainedform.agents.policies.registry import PolicyKind, Runner, register_policy
 from chainedform.agents.residual.core import ResidualCore, check_scale, default_scale
+from chainedform.agents.residual.plant import (
+    PlantEstimator,
+    PlantFeatures,
+    PlantResidualWrapper,
+    get_estimator,
+    true_plants,
+)
 from chainedform.agents.residual.wrapper import ResidualWrapper
 from chainedform.agents.rl.models import load_agent, resolve_model
 
 __all__: list[str] = []
 
 
-def _agent(kind: str) -> Callable[[Any, str | None], Runner]:
+def _agent(kind: str, privileged: bool = False) -> Callable[[Any, str | None], Runner]:
     def build(env: Any, arg: str | None) -> Runner:
         assert arg is not None
         env_id = env.spec.id if env.spec is not None else None
         model, meta = load_agent(resolve_model(arg), env_id, kind, policy_only=True)  # acting needs no optimizer
+        if privileged and not meta.get("plant"):
+            raise ValueError(
+                f"model {arg}: residual-privileged runs a residual trained with the plant vector; "
+                f"this one has none: use residual:{arg}"
+            )
         normalize = _vecnormalize(meta.get("vecnormalize"))
+        estimator = _estimator(meta, privileged)
         if hasattr(env, "num_envs"):  # a native vector env: one predict for every sub-env
-            return _vector_agent(env, model, meta, normalize)
+            return _vector_agent(env, model, meta, normalize, estimator)
         if kind == "residual":
             env = ResidualWrapper(
                 env,
@@ -37,12 +50,24 @@ def _agent(kind: str) -> Callable[[Any, str | None], Runner]:
                 reward=meta.get("reward", "tracking"),
                 gate=meta.get("gate"),
             )
+            if meta.get("plant"):
+                env = PlantResidualWrapper(env, estimator)
         return Runner(env, lambda o: model.predict(normalize(o), deterministic=True)[0], "", meta)
 
     return build
 
 
-def _vector_agent(vec: Any, model: Any, meta: dict[str, Any], normalize: Callable[[Any], Any]) -> Runner:
+def _estimator(meta: dict[str, Any], privileged: bool) -> PlantEstimator | None:
+    """The estimate a residual trained with the plant vector runs with: its ``plant_estimator``'s (None: the truth)."""
+    name = meta.get("plant_estimator")
+    if privileged or not meta.get("plant") or name is None:
+        return None
+    return get_estimator(name, meta["env"])
+
+
+def _vector_agent(
+    vec: Any, model: Any, meta: dict[str, Any], normalize: Callable[[Any], Any], estimator: PlantEstimator | None
+) -> Runner:
     """An SB3 agent on a native vector env: ``predict`` takes and returns one row per sub-env.
 
     A residual's runner returns the physical input ``u_base + g ⊙ s ⊙ a`` (what the single-env
@@ -53,11 +78,22 @@ def _vector_agent(vec: Any, model: Any, meta: dict[str, Any], normalize: Callabl
         return Runner(vec, lambda o: model.predict(normalize(o), deterministic=True)[0], "", meta)
     scale = check_scale(meta.get("scale"), default_scale(vec))
     core = ResidualCore(vec, meta["base"], meta.get("gate"), scale, meta["history"])
+    plant = (
+        PlantFeatures(core.n, vec.single_observation_space.shape[0], true_plants(vec), estimator)
+        if meta.get("plant")
+        else None
+    )
 
     def predict(obs: Any) -> Any:
+        episodes = core.episodes.copy()
         aug = np.concatenate([obs, core.observe()], axis=1)
+        if plant is not None:
+            aug = np.concatenate([aug, plant.observe(obs, np.flatnonzero(core.episodes != episodes))], axis=1)
         a = model.predict(normalize(aug), deterministic=True)[0]
-        return core.action(a).copy()
+        u = core.action(a).copy()
+        if plant is not None:
+            plant.record(u)
+        return u
 
     return Runner(vec, predict, "", meta)
 
@@ -76,6 +112,16 @@ register_policy(
         "residual",
         "a residual agent on its base controller: a model written by train, or a shipped agent's name",
         _agent("residual"),
+        needs_model=True,
+        check_arg=resolve_model,
+        vector=True,
+    )
+)
+register_policy(
+    PolicyKind(
+        "residual-privileged",
+        "a residual trained with the plant vector, run with the episode's true one (a bound: not its estimate)",
+        _agent("residual", privileged=True),
         needs_model=True,
         check_arg=resolve_model,
         vector=True,

@@ -42,6 +42,7 @@ from chainedform._io import NEXT_PREFIX
 from chainedform._validation import read_json
 from chainedform.agents.residual.bases import get_base
 from chainedform.agents.residual.core import observation_layout
+from chainedform.agents.residual.plant import PLANT_LAYOUT
 from chainedform.agents.rl.config import VALIDATION_SEED, RunConfig, machine
 from chainedform.agents.rl.errors import NonFiniteError
 from chainedform.agents.rl.feedback import TrainResult, ValidationRecord
@@ -118,6 +119,10 @@ def _native_venv(run: RunConfig, validation: bool = False) -> Any:
             base=run.base,
             history=run.history,
         )
+        if run.plant:
+            from chainedform.agents.rl.plant_vec_env import PlantResidualVecEnv
+
+            venv = PlantResidualVecEnv(venv)
     return VecMonitor(venv)
 
 
@@ -353,7 +358,7 @@ def _metadata(run: RunConfig, probe: gym.Env[Any, Any]) -> dict[str, Any]:
         "algo": run.algo.name,
         "kind": "residual" if run.residual else "scratch",
         "observation_size": obs_size,
-        "observation_layout": observation_layout(run.history, env_size)
+        "observation_layout": observation_layout(run.history, env_size) + (PLANT_LAYOUT if run.plant else [])
         if run.residual
         else observation_layout(0, env_size)[:env_size],
         "scale": np.asarray(probe.get_wrapper_attr("scale")).tolist() if run.residual else None,
@@ -361,6 +366,9 @@ def _metadata(run: RunConfig, probe: gym.Env[Any, Any]) -> dict[str, Any]:
         # a base's own constants (its estimator's) are part of what the residual was trained over
         "base_settings": get_base(run.base).settings if run.residual else None,
         "history": run.history if run.residual else None,
+        # trained with the episode's true plant vector last in its observation; at run time the shipped
+        # agent's plant_estimator (if named) gives the estimate in its place
+        "plant": "true" if run.plant else None,
         "gate": probe.get_wrapper_attr("gate") if run.residual else None,
         "normalize": run.normalize,
         "reward": run.reward if run.residual else "env",

@@ -1,0 +1,142 @@
+"""A residual with the plant vector in its observation: the true vector (privileged) or an estimator's."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import chainedform  # noqa: F401
+from chainedform.agents.residual.core import observation_layout
+from chainedform.agents.residual.plant import (
+    PLANT_LAYOUT,
+    NominalEstimator,
+    PlantFeatures,
+    PlantResidualWrapper,
+    true_plants,
+)
+from chainedform.agents.residual.wrapper import ResidualWrapper
+from chainedform.scenarios import PLANT_FIELDS
+
+ID = "chainedform/Manipulator-v1"
+P = len(PLANT_FIELDS)
+
+
+def _vec_residual(n, scenario, estimator=None):
+    from chainedform.agents.rl.plant_vec_env import PlantResidualVecEnv
+    from chainedform.agents.rl.residual_vec_env import ResidualVecEnv
+    from chainedform.agents.rl.vec_adapter import NativeVecEnvAdapter
+
+    vec = gym.make_vec(ID, num_envs=n, vectorization_mode="vector_entry_point", scenario=scenario)
+    return PlantResidualVecEnv(ResidualVecEnv(NativeVecEnvAdapter(vec), base="tvlqr", history=2), estimator), vec
+
+
+@pytest.mark.parametrize("scenario", ["family", "delay"])
+def test_the_privileged_observation_ends_with_the_envs_plant_vector_on_single_and_vector_envs(scenario):
+    n, seed = 3, 21
+    venv, vec = _vec_residual(n, scenario)
+    venv.seed(seed)
+    obs = venv.reset()
+    singles = [PlantResidualWrapper(ResidualWrapper(gym.make(ID, scenario=scenario), base="tvlqr", history=2))
+               for _ in range(n)]  # fmt: skip
+    single_obs = [env.reset(seed=seed + j)[0] for j, env in enumerate(singles)]
+    rng = np.random.default_rng(0)
+    for step in range(501):  # past the 500-sample episode's end: the new episodes' plants follow
+        np.testing.assert_array_equal(obs[:, -P:], vec.unwrapped.plant_vectors.astype(np.float32))
+        if step < 500:
+            for j, env in enumerate(singles):
+                np.testing.assert_allclose(obs[j], single_obs[j], rtol=1e-6, atol=1e-9)  # the features' round-off
+                np.testing.assert_array_equal(obs[j][-P:], env.unwrapped.plant_vector.astype(np.float32))
+        a = rng.uniform(-0.1, 0.1, (n, 2)).astype(np.float32)
+        obs, _, dones, infos = venv.step(a)
+        if step < 499:
+            single_obs = [env.step(a[j])[0] for j, env in enumerate(singles)]
+        if dones.any():
+            for i in np.flatnonzero(dones):
+                assert infos[i]["terminal_observation"].shape == obs[i].shape
+    assert venv.observation_space.shape == (len(observation_layout(2)) + P,)
+    assert singles[0].observation_space.shape == venv.observation_space.shape
+
+
+class _Recorder:
+    """An estimator that returns the truth it is given and keeps what it was called with."""
+
+    window = 3
+
+    def __init__(self, truth):
+        self.truth, self.calls = truth, []
+
+    def __call__(self, observations, actions, lengths):
+        self.calls.append((observations.copy(), actions.copy(), lengths.copy()))
+        return self.truth()
+
+
+def test_an_estimator_sees_the_episodes_last_observations_and_inputs_oldest_first():
+    env = ResidualWrapper(gym.make(ID, scenario="family"), base="tvlqr")
+    est = _Recorder(true_plants(env))
+    wrapped = PlantResidualWrapper(env, est)
+    obs, _ = wrapped.reset(seed=5)
+    seen, sent = [obs[:15]], []
+    for _ in range(4):
+        obs, _, _, _, info = wrapped.step(np.array([0.3, -0.2], dtype=np.float32))
+        seen.append(obs[:15])
+        sent.append(info["applied_action"])
+    o, a, n = est.calls[-1]
+    np.testing.assert_allclose(o[0], np.array(seen[-3:], dtype=np.float64))
+    np.testing.assert_allclose(a[0], np.array([*sent[-2:], np.zeros(2)]))
+    assert n.tolist() == [3] and est.calls[0][2].tolist() == [1]
+    np.testing.assert_array_equal(obs[-P:], env.unwrapped.plant_vector.astype(np.float32))
+    wrapped.reset(seed=6)  # a new episode starts with an empty history
+    o, a, n = est.calls[-1]
+    assert n.tolist() == [1] and not o[0, :-1].any() and not a.any()
+
+
+def test_the_nominal_estimator_puts_zeros_in_place_of_the_plant():
+    feats = PlantFeatures(2, 15, estimator=NominalEstimator())
+    assert not feats.observe(np.ones((2, 15)), np.arange(2)).any()
+
+
+def test_a_bad_estimate_is_one_line():
+    class Bad:
+        window = 2
+
+        def __call__(self, o, a, n):
+            return np.full((len(o), P), np.nan)
+
+    with pytest.raises(ValueError) as e:
+        PlantFeatures(1, 15, estimator=Bad()).observe(np.zeros((1, 15)))
+    assert "plant estimator" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_residual_plant_must_be_true_or_false_and_needs_a_residual(tmp_path):
+    from chainedform.agents.rl.config import RunConfig
+
+    with pytest.raises(ValueError, match="residual_plant"):
+        RunConfig.from_arguments(ID, "family", "ars", tmp_path, overrides={"residual_plant": "yes"})
+    with pytest.raises(ValueError, match="residual_plant"):
+        RunConfig.from_arguments(ID, "family", "ars", tmp_path, residual=False, overrides={"residual_plant": True})
+
+
+@pytest.mark.training
+def test_a_residual_trains_with_the_plant_vector_and_runs_with_the_truth_or_an_estimate(tmp_path):
+    from chainedform.agents.rl.train import train
+    from chainedform.evaluation.rollout import evaluate_episodes
+
+    result = train(
+        ID,
+        "family",
+        "ars",
+        tmp_path,
+        timesteps=8000,
+        base="tvlqr",
+        progress_bar=False,
+        overrides={"n_envs": 2, "candidate_episodes": 2, "n_delta": 2, "eval_freq": 4000, "n_eval_episodes": 2,
+                   "checkpoint_freq": 4000, "residual_history": 1, "residual_plant": True},
+    )  # fmt: skip
+    meta = result.metadata
+    assert meta["plant"] == "true" and meta["observation_layout"] == observation_layout(1) + PLANT_LAYOUT
+    model = tmp_path / "model.zip"
+    vector = evaluate_episodes(ID, f"residual:{model}", "family", 3, 10_000, progress_bar=False)
+    single = evaluate_episodes(ID, f"residual:{model}", "family", 3, 10_000, progress_bar=False, vectorized=False)
+    for v, s in zip(vector, single, strict=True):
+        assert v["terminal_position_error"] == pytest.approx(s["terminal_position_error"], rel=1e-9, abs=1e-13)
+    privileged = evaluate_episodes(ID, f"residual-privileged:{model}", "family", 3, 10_000, progress_bar=False)
+    assert [e["terminal_position_error"] for e in privileged] == [e["terminal_position_error"] for e in vector]
