@@ -485,3 +485,23 @@ register_policy(
         check=_check_adaptive,
     )
 )
+
+
+def _learned_build(env: Any, arg: str | None) -> Runner:
+    from chainedform.agents.adaptation.policy import LearnedTVLQRPolicy
+
+    pol = LearnedTVLQRPolicy(env, **parse_settings(POLICIES["tvlqr-learned"], arg))
+    return Runner(env, lambda o: pol.predict(o)[0], "")
+
+
+register_policy(
+    PolicyKind(
+        "tvlqr-learned",
+        "tvlqr, then from the first step boundary tvlqr-oracle's law on the plant the shipped adaptation module "
+        "estimates from the episode's history (re-estimated and re-planned at each boundary; a -v1 id's module)",
+        _learned_build,
+        vector=True,
+        options=SETTINGS["tvlqr"],
+        check=_check_tvlqr,
+    )
+)
