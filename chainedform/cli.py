@@ -653,13 +653,21 @@ def _add_ship(subparsers: Any) -> None:
     p.add_argument("--name", required=True, metavar="NAME", help="the agent's name: lower-case letters, digits, -")
     p.add_argument("--out", type=_path, default=None, metavar="DIR", help="folder (default: the pretrained folder)")
     p.add_argument("--force", action="store_true", help="replace an agent of that name")
+    p.add_argument(
+        "--estimator",
+        default=None,
+        metavar="NAME",
+        help="for a residual trained with the plant vector (residual_plant): the plant estimator it runs with, "
+        "nominal or a shipped adaptation module (e.g. manipulator-v1-plant-estimator); residual:NAME then puts its "
+        "estimate in place of the true vector (residual-privileged:NAME runs the truth)",
+    )
     p.set_defaults(func=_ship)
 
 
 def _ship(args: argparse.Namespace) -> int:
     from chainedform.agents.rl.ship import ship_agent
 
-    meta = ship_agent(args.runs, args.name, args.out, args.force)
+    meta = ship_agent(args.runs, args.name, args.out, args.force, estimator=args.estimator)
     print(json.dumps({k: v for k, v in meta.items() if k != "learning_curves"}, indent=2))
     return 0
 

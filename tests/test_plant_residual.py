@@ -1,5 +1,8 @@
 """A residual with the plant vector in its observation: the true vector (privileged) or an estimator's."""
 
+import json
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -14,6 +17,7 @@ from chainedform.agents.residual.plant import (
     true_plants,
 )
 from chainedform.agents.residual.wrapper import ResidualWrapper
+from chainedform.agents.rl.models import agent_metadata, pretrained_folder, shipped_agents
 from chainedform.scenarios import PLANT_FIELDS
 
 ID = "chainedform/Manipulator-v1"
@@ -59,51 +63,57 @@ def test_the_privileged_observation_ends_with_the_envs_plant_vector_on_single_an
 class _Recorder:
     """An estimator that returns the truth it is given and keeps what it was called with."""
 
-    window = 3
-
     def __init__(self, truth):
         self.truth, self.calls = truth, []
 
-    def __call__(self, observations, actions, lengths):
-        self.calls.append((observations.copy(), actions.copy(), lengths.copy()))
-        return self.truth()
+    def estimate(self, measured, applied, rows=None):
+        self.calls.append((np.array(measured), np.array(applied), rows))
+        return self.truth()[np.asarray(rows)]
 
 
-def test_an_estimator_sees_the_episodes_last_observations_and_inputs_oldest_first():
+def test_an_estimator_sees_the_episodes_measured_states_and_the_inputs_applied():
     env = ResidualWrapper(gym.make(ID, scenario="family"), base="tvlqr")
     est = _Recorder(true_plants(env))
     wrapped = PlantResidualWrapper(env, est)
     obs, _ = wrapped.reset(seed=5)
-    seen, sent = [obs[:15]], []
-    for _ in range(4):
-        obs, _, _, _, info = wrapped.step(np.array([0.3, -0.2], dtype=np.float32))
-        seen.append(obs[:15])
-        sent.append(info["applied_action"])
-    o, a, n = est.calls[-1]
-    np.testing.assert_allclose(o[0], np.array(seen[-3:], dtype=np.float64))
-    np.testing.assert_allclose(a[0], np.array([*sent[-2:], np.zeros(2)]))
-    assert n.tolist() == [3] and est.calls[0][2].tolist() == [1]
-    np.testing.assert_array_equal(obs[-P:], env.unwrapped.plant_vector.astype(np.float32))
-    wrapped.reset(seed=6)  # a new episode starts with an empty history
-    o, a, n = est.calls[-1]
-    assert n.tolist() == [1] and not o[0, :-1].any() and not a.any()
+    base = env.unwrapped
+    lo, hi = np.array(base.cfg.action_low), np.array(base.cfg.action_high)
+    seen, sent = [base.measured_state], []
+    for a in ([0.3, -0.2], [1.0, 1.0], [-1.0, 0.5]):
+        obs, _, _, _, info = wrapped.step(np.array(a, dtype=np.float32))
+        seen.append(base.measured_state)
+        sent.append(np.clip(info["applied_action"], lo, hi))  # what the env applied
+    measured, applied, _ = est.calls[-1]
+    np.testing.assert_array_equal(measured[0], np.array(seen))
+    np.testing.assert_array_equal(applied[0], np.array(sent))
+    assert est.calls[0][0].shape == (1, 1, 6) and est.calls[0][1].shape == (1, 0, 2)
+    np.testing.assert_array_equal(obs[-P:], base.plant_vector.astype(np.float32))
+    wrapped.reset(seed=6)  # a new episode's history is its own
+    measured, applied, _ = est.calls[-1]
+    assert measured.shape == (1, 1, 6) and applied.shape == (1, 0, 2)
 
 
 def test_the_nominal_estimator_puts_zeros_in_place_of_the_plant():
-    feats = PlantFeatures(2, 15, estimator=NominalEstimator())
-    assert not feats.observe(np.ones((2, 15)), np.arange(2)).any()
+    feats = PlantFeatures(2, 500, ([-30, -30], [30, 30]), estimator=NominalEstimator())
+    assert not feats.observe(np.zeros(2, dtype=np.int64), np.ones((2, 6))).any()
 
 
 def test_a_bad_estimate_is_one_line():
     class Bad:
-        window = 2
-
-        def __call__(self, o, a, n):
-            return np.full((len(o), P), np.nan)
+        def estimate(self, measured, applied, rows=None):
+            return np.full((len(measured), P), np.nan)
 
     with pytest.raises(ValueError) as e:
-        PlantFeatures(1, 15, estimator=Bad()).observe(np.zeros((1, 15)))
+        PlantFeatures(1, 500, ([-30, -30], [30, 30]), estimator=Bad()).observe(np.zeros(1, np.int64), np.zeros((1, 6)))
     assert "plant estimator" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_an_unknown_estimator_is_one_line():
+    from chainedform.agents.residual.plant import get_estimator
+
+    with pytest.raises(ValueError) as e:
+        get_estimator("no-such-module", ID)
+    assert "plant estimator 'no-such-module'" in str(e.value) and "\n" not in str(e.value)
 
 
 def test_residual_plant_must_be_true_or_false_and_needs_a_residual(tmp_path):
@@ -137,6 +147,42 @@ def test_a_residual_trains_with_the_plant_vector_and_runs_with_the_truth_or_an_e
     vector = evaluate_episodes(ID, f"residual:{model}", "family", 3, 10_000, progress_bar=False)
     single = evaluate_episodes(ID, f"residual:{model}", "family", 3, 10_000, progress_bar=False, vectorized=False)
     for v, s in zip(vector, single, strict=True):
-        assert v["terminal_position_error"] == pytest.approx(s["terminal_position_error"], rel=1e-9, abs=1e-13)
+        # the features' round-off differs between the two paths (as for every residual), the episodes agree
+        assert v["terminal_position_error"] == pytest.approx(s["terminal_position_error"], rel=1e-5)
     privileged = evaluate_episodes(ID, f"residual-privileged:{model}", "family", 3, 10_000, progress_bar=False)
     assert [e["terminal_position_error"] for e in privileged] == [e["terminal_position_error"] for e in vector]
+    # shipped with an estimator, residual:NAME runs on its estimate: the nominal one is a residual told zeros
+    from chainedform.agents.rl.ship import ship_agent
+
+    with pytest.raises(ValueError, match="argument --estimator: plant estimator 'nope'"):
+        ship_agent([tmp_path], "rma", tmp_path / "shipped", estimator="nope")
+    shipped = ship_agent([tmp_path], "rma", tmp_path / "shipped", estimator="nominal")
+    assert shipped["plant_estimator"] == "nominal"
+    agent = tmp_path / "shipped" / "rma.zip"
+    estimated = evaluate_episodes(ID, f"residual:{agent}", "family", 3, 10_000, progress_bar=False)
+    told_truth = evaluate_episodes(ID, f"residual-privileged:{agent}", "family", 3, 10_000, progress_bar=False)
+    best = evaluate_episodes(ID, f"residual:{tmp_path / 'best_model.zip'}", "family", 3, 10_000, progress_bar=False)
+    assert [e["terminal_position_error"] for e in told_truth] == [e["terminal_position_error"] for e in best]
+    alone = evaluate_episodes(ID, f"residual:{agent}", "family", 3, 10_000, progress_bar=False, vectorized=False)
+    for v, s in zip(estimated, alone, strict=True):
+        assert v["terminal_position_error"] == pytest.approx(s["terminal_position_error"], rel=1e-5)
+
+
+RMA = "manipulator-v1-family-ars-rma-over-tvlqr-tuned"
+PUBLISHED = Path(__file__).resolve().parents[1] / "results" / "reference" / "rma" / "benchmark.json"
+
+
+@pytest.mark.shipped
+@pytest.mark.skipif(RMA not in shipped_agents(), reason=f"{RMA} is not shipped")
+@pytest.mark.parametrize("kind", ["residual", "residual-privileged"])
+def test_the_shipped_rma_residual_gives_its_published_episodes(kind):
+    from chainedform.evaluation.rollout import evaluate_episodes
+
+    meta = agent_metadata(pretrained_folder() / f"{RMA}.zip")
+    assert meta["plant"] == "true" and meta["plant_estimator"] is not None and len(meta["learning_curves"]) == 3
+    spec = f"{kind}:{RMA}"
+    cell = json.loads(PUBLISHED.read_text())["results"]["family"][spec]["per_episode"]
+    episodes = evaluate_episodes(ID, spec, "family", 100, 10_000, progress_bar=False)
+    assert [e["seed"] for e in episodes] == cell["seed"]
+    errors = [e["terminal_position_error"] for e in episodes]
+    np.testing.assert_allclose(errors, cell["terminal_position_error"], rtol=1e-9, atol=1e-13)

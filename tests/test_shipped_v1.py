@@ -12,7 +12,9 @@ from chainedform.evaluation.rollout import evaluate_episodes
 from chainedform.evaluation.statistics import ratio_ci
 
 BENCHMARK = Path(__file__).resolve().parents[1] / "results" / "reference" / "benchmark_manipulator" / "benchmark.json"
-AGENTS = [name for name in shipped_agents() if name.startswith("manipulator-v1-")]
+AGENTS = [
+    n for n in shipped_agents() if n.startswith("manipulator-v1-") and "-rma-" not in n
+]  # RMA: test_plant_residual
 
 
 @pytest.mark.shipped

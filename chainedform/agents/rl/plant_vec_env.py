@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
-from chainedform.agents.residual.plant import PlantEstimator, PlantFeatures, plant_space, true_plants
+from chainedform.agents.residual.plant import Estimator, PlantFeatures, plant_space, true_plants
 from chainedform.agents.rl.residual_vec_env import ResidualVecEnv
 
 __all__ = ["PlantResidualVecEnv"]
@@ -26,30 +26,24 @@ class PlantResidualVecEnv(VecEnvWrapper):
         estimator: the estimate in place of the true vector (None: the true vector).
     """
 
-    def __init__(self, venv: ResidualVecEnv, estimator: PlantEstimator | None = None) -> None:
+    def __init__(self, venv: ResidualVecEnv, estimator: Estimator | None = None) -> None:
         if not isinstance(venv, ResidualVecEnv):
             raise ValueError(f"PlantResidualVecEnv wraps a ResidualVecEnv, got {type(venv).__name__}")
-        self.core = venv.core
-        self._obs_size = int(venv.venv.observation_space.shape[0])  # type: ignore[index]
+        self.core = core = venv.core
         truth = true_plants(venv.venv) if estimator is None else None
-        self.features = PlantFeatures(venv.num_envs, self._obs_size, truth, estimator)
+        self.features = PlantFeatures(venv.num_envs, core.K, (core.lo, core.hi), truth, estimator)
         space = venv.observation_space
         assert isinstance(space, gym.spaces.Box)
         super().__init__(venv, observation_space=plant_space(space))
 
-    def _with_plant(self, obs: NDArray[np.float32], new: NDArray[np.intp]) -> NDArray[np.float32]:
-        plant = self.features.observe(obs[:, : self._obs_size], new)
-        return np.concatenate([obs, plant], axis=1).astype(np.float32)
+    def _with_plant(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        k, m, _ = self.core.read()
+        return np.concatenate([obs, self.features.observe(k, m)], axis=1).astype(np.float32)
 
     def reset(self) -> NDArray[np.float32]:
         """Reset every sub-env; every history starts empty."""
         obs = self.venv.reset()
-        return self._with_plant(obs, np.arange(self.num_envs))  # type: ignore[arg-type]
-
-    def step_async(self, actions: np.ndarray) -> None:
-        """Send the residuals."""
-        self._episodes = self.core.episodes.copy()
-        self.venv.step_async(actions)
+        return self._with_plant(obs)  # type: ignore[arg-type]
 
     def step_wait(self) -> VecEnvStepReturn:
         """Step; the inputs sent join the histories, and the plant vectors join the observations."""
@@ -58,5 +52,4 @@ class PlantResidualVecEnv(VecEnvWrapper):
         last = self.features.last.astype(np.float32)
         for i in np.flatnonzero(dones).tolist():
             infos[i]["terminal_observation"] = np.concatenate([infos[i]["terminal_observation"], last[i]])
-        new = np.flatnonzero(self.core.episodes != self._episodes)
-        return self._with_plant(obs, new), rewards, dones, infos  # type: ignore[arg-type]
+        return self._with_plant(obs), rewards, dones, infos  # type: ignore[arg-type]

@@ -15,7 +15,7 @@ import numpy as np
 from chainedform.agents.policies.registry import PolicyKind, Runner, register_policy
 from chainedform.agents.residual.core import ResidualCore, check_scale, default_scale
 from chainedform.agents.residual.plant import (
-    PlantEstimator,
+    Estimator,
     PlantFeatures,
     PlantResidualWrapper,
     get_estimator,
@@ -57,7 +57,7 @@ def _agent(kind: str, privileged: bool = False) -> Callable[[Any, str | None], R
     return build
 
 
-def _estimator(meta: dict[str, Any], privileged: bool) -> PlantEstimator | None:
+def _estimator(meta: dict[str, Any], privileged: bool) -> Estimator | None:
     """The estimate a residual trained with the plant vector runs with: its ``plant_estimator``'s (None: the truth)."""
     name = meta.get("plant_estimator")
     if privileged or not meta.get("plant") or name is None:
@@ -66,7 +66,7 @@ def _estimator(meta: dict[str, Any], privileged: bool) -> PlantEstimator | None:
 
 
 def _vector_agent(
-    vec: Any, model: Any, meta: dict[str, Any], normalize: Callable[[Any], Any], estimator: PlantEstimator | None
+    vec: Any, model: Any, meta: dict[str, Any], normalize: Callable[[Any], Any], estimator: Estimator | None
 ) -> Runner:
     """An SB3 agent on a native vector env: ``predict`` takes and returns one row per sub-env.
 
@@ -78,17 +78,14 @@ def _vector_agent(
         return Runner(vec, lambda o: model.predict(normalize(o), deterministic=True)[0], "", meta)
     scale = check_scale(meta.get("scale"), default_scale(vec))
     core = ResidualCore(vec, meta["base"], meta.get("gate"), scale, meta["history"])
-    plant = (
-        PlantFeatures(core.n, vec.single_observation_space.shape[0], true_plants(vec), estimator)
-        if meta.get("plant")
-        else None
-    )
+    truth = true_plants(vec) if estimator is None else None
+    plant = PlantFeatures(core.n, core.K, (core.lo, core.hi), truth, estimator) if meta.get("plant") else None
 
     def predict(obs: Any) -> Any:
-        episodes = core.episodes.copy()
         aug = np.concatenate([obs, core.observe()], axis=1)
         if plant is not None:
-            aug = np.concatenate([aug, plant.observe(obs, np.flatnonzero(core.episodes != episodes))], axis=1)
+            k, m, _ = core.read()
+            aug = np.concatenate([aug, plant.observe(k, m)], axis=1)
         a = model.predict(normalize(aug), deterministic=True)[0]
         u = core.action(a).copy()
         if plant is not None:

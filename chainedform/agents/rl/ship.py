@@ -46,7 +46,13 @@ def _curve(run: Path) -> dict[str, Any]:
     return {"seed": seed, "timesteps": z["timesteps"].tolist(), "results": z["results"].tolist()}
 
 
-def ship_agent(runs: Sequence[str | Path], name: str, out: str | Path | None = None, force: bool = False) -> dict:
+def ship_agent(
+    runs: Sequence[str | Path],
+    name: str,
+    out: str | Path | None = None,
+    force: bool = False,
+    estimator: str | None = None,
+) -> dict:
     """Ship ``runs[0]``'s best model as ``name``, with the learning curves of every run.
 
     Args:
@@ -54,6 +60,8 @@ def ship_agent(runs: Sequence[str | Path], name: str, out: str | Path | None = N
         name: the agent's name (:data:`NAME`), how ``residual:NAME`` finds it.
         out: the folder to write into (default :func:`pretrained_folder`).
         force: replace an agent of that name.
+        estimator: for a residual trained with the plant vector, the plant estimator it runs with
+            (:func:`~chainedform.agents.residual.plant.get_estimator`), written as ``plant_estimator``.
 
     Returns:
         The metadata written (``NAME.json``).
@@ -79,6 +87,18 @@ def ship_agent(runs: Sequence[str | Path], name: str, out: str | Path | None = N
     if final.is_file():  # the wall time and the steps done are known once the run has finished
         done = _read_json(final)
         meta.update({k: done[k] for k in ("wall_time_s", "timesteps_done") if k in done})
+    if estimator is not None:
+        if meta.get("plant") != "true":
+            raise ValueError(
+                f"argument --estimator: {first} was not trained with the plant vector (config key residual_plant)"
+            )
+        from chainedform.agents.residual.plant import get_estimator
+
+        try:
+            get_estimator(estimator, meta["env"])  # loads it: a module of another env is refused here
+        except ValueError as e:
+            raise ValueError(f"argument --estimator: {e}") from None
+        meta["plant_estimator"] = estimator
     meta["learning_curves"] = [_curve(run) for run in folders]
     meta["name"] = name
     dest = Path(out) if out is not None else pretrained_folder()

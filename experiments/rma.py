@@ -1,0 +1,115 @@
+"""Train, ship and benchmark the RMA residual on ``Manipulator-v1`` ``family`` (config: ``experiments/rma.yaml``).
+
+A residual over ``tvlqr-tuned`` trained with the episode's true plant vector in its observation, shipped
+to run with an adaptation module's estimate in its place (Kumar et al., RSS 2021):
+
+    python experiments/rma.py train [--seeds 0 1 2]      # the seeds at once, one process each
+    python experiments/rma.py ship [--estimator NAME]    # the best seed on validation, its estimator named
+    python experiments/rma.py bench [--out DIR]          # held-out episodes: the agent with the estimate, the
+                                                         # truth (residual-privileged) and the nominal vector
+
+``train`` skips a seed whose folder holds a finished model. ``ship`` ships the seed whose best validation
+return is highest as ``manipulator-v1-family-ars-rma-over-tvlqr-tuned`` with every seed's curves, and
+writes the estimator's name into its metadata (``plant_estimator``), which evaluation reads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = "experiments/rma.yaml"
+ENV = "chainedform/Manipulator-v1"
+SCENARIO = "family"
+NAME = "manipulator-v1-family-ars-rma-over-tvlqr-tuned"
+ESTIMATOR = "manipulator-v1-plant-estimator"
+MEMBERS = ("mismatch", "damping", "actuator", "delay", "deadzone", "drift")
+BASELINES = ("tvlqr", "tvlqr-tuned", "tvlqr-adaptive", "tvlqr-oracle")
+
+
+def run_dir(runs: Path, seed: int) -> Path:
+    return runs / f"{SCENARIO}-s{seed}"
+
+
+def train(runs: Path, seeds: list[int], force: bool) -> None:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    procs = []
+    for seed in seeds:
+        out = run_dir(runs, seed)
+        if not force and (ROOT / out / "model.zip").is_file() and (ROOT / out / "best_model.zip").is_file():
+            print(f"{out}: done already", flush=True)
+            continue
+        cmd = ["chainedform", "train", "--env", ENV, "--scenario", SCENARIO, "--algo", "ars",
+               "--config", CONFIG, "--seed", str(seed), "--out", str(out)]  # fmt: skip
+        if force:
+            cmd.append("--force")
+        elif (ROOT / out).exists():
+            cmd.append("--resume")
+        print(" ".join(cmd), flush=True)
+        log = open(ROOT / runs / f"{SCENARIO}-s{seed}.log", "w")  # noqa: SIM115  (closed when the process ends)
+        procs.append((subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT), log))
+    failed = 0
+    for p, log in procs:
+        failed += p.wait() != 0
+        log.close()
+    if failed:
+        raise SystemExit(f"{failed} run(s) failed: see their logs in {runs}")
+
+
+def best_validation(run: Path) -> float:
+    """The run's best validation return (its ``evaluations.npz``)."""
+    with np.load(ROOT / run / "evaluations.npz") as data:
+        return float(np.max(np.mean(data["results"], axis=1)))
+
+
+def ship(runs: Path, seeds: list[int], estimator: str, force: bool) -> None:
+    folders = [run_dir(runs, s) for s in seeds]
+    best = max(folders, key=best_validation)
+    rest = [f for f in folders if f != best]
+    cmd = ["chainedform", "ship", "--name", NAME, "--estimator", estimator, str(best), *map(str, rest)]
+    cmd += ["--force"] if force else []
+    print(" ".join(cmd), flush=True)
+    subprocess.run(cmd, check=True, cwd=ROOT)
+
+
+def bench(out: Path, episodes: int) -> None:
+    policies = [*BASELINES, f"residual:{NAME}", f"residual-privileged:{NAME}"]
+    cmd = ["chainedform", "benchmark", "--env", ENV, "--policies", ",".join(policies),
+           "--scenarios", ",".join([SCENARIO, *MEMBERS]), "--episodes", str(episodes), "--out", str(out), "--force"]  # fmt: skip
+    print(" ".join(cmd), flush=True)
+    subprocess.run(cmd, check=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    result = json.loads((out / "benchmark.json").read_text())["results"]
+    for scenario, cells in result.items():
+        medians = {p: cells[p]["median"] for p in cells if isinstance(cells[p], dict) and "median" in cells[p]}
+        print(scenario, json.dumps({p: f"{m:.3g}" for p, m in medians.items()}))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("cmd", choices=["train", "ship", "bench"])
+    ap.add_argument("--runs", type=Path, default=Path("runs/rma"), help="run folders (relative to the checkout)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--estimator", default=ESTIMATOR, help="ship: the plant estimator the agent runs with")
+    ap.add_argument("--out", type=Path, default=ROOT / "results" / "reference" / "rma")
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument(
+        "--force", action="store_true", help="train: start the runs again; ship: replace an agent of the same name"
+    )
+    a = ap.parse_args()
+    (ROOT / a.runs).mkdir(parents=True, exist_ok=True)
+    if a.cmd == "train":
+        train(a.runs, a.seeds, a.force)
+    elif a.cmd == "ship":
+        ship(a.runs, a.seeds, a.estimator, a.force)
+    else:
+        bench(a.out, a.episodes)
+
+
+if __name__ == "__main__":
+    main()
