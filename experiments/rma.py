@@ -5,8 +5,9 @@ to run with an adaptation module's estimate in its place (Kumar et al., RSS 2021
 
     python experiments/rma.py train [--seeds 0 1 2]      # the seeds at once, one process each
     python experiments/rma.py ship [--estimator NAME]    # the best seed on validation, its estimator named
-    python experiments/rma.py bench [--out DIR]          # held-out episodes: the agent with the estimate, the
-                                                         # truth (residual-privileged) and the nominal vector
+    python experiments/rma.py bench [--out DIR]          # held-out episodes: the baselines, the agent on its
+                                                         # estimate, on the truth (residual-privileged) and on
+                                                         # the nominal vector (--estimators), and the ratios
 
 ``train`` skips a seed whose folder holds a finished model. ``ship`` ships the seed whose best validation
 return is highest as ``manipulator-v1-family-ars-rma-over-tvlqr-tuned`` with every seed's curves, and
@@ -78,16 +79,45 @@ def ship(runs: Path, seeds: list[int], estimator: str, force: bool) -> None:
     subprocess.run(cmd, check=True, cwd=ROOT)
 
 
-def bench(out: Path, episodes: int) -> None:
-    policies = [*BASELINES, f"residual:{NAME}", f"residual-privileged:{NAME}"]
-    cmd = ["chainedform", "benchmark", "--env", ENV, "--policies", ",".join(policies),
+def bench(out: Path, episodes: int, estimators: list[str]) -> None:
+    """The benchmark of the baselines, the agent on its estimate and on the truth (and on other estimators')."""
+    shipped = [f"residual:{NAME}", f"residual-privileged:{NAME}"]
+    extra = [_with_estimator(e) for e in estimators]
+    cmd = ["chainedform", "benchmark", "--env", ENV, "--policies", ",".join([*BASELINES, *shipped, *extra]),
            "--scenarios", ",".join([SCENARIO, *MEMBERS]), "--episodes", str(episodes), "--out", str(out), "--force"]  # fmt: skip
     print(" ".join(cmd), flush=True)
     subprocess.run(cmd, check=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"})
-    result = json.loads((out / "benchmark.json").read_text())["results"]
-    for scenario, cells in result.items():
-        medians = {p: cells[p]["median"] for p in cells if isinstance(cells[p], dict) and "median" in cells[p]}
-        print(scenario, json.dumps({p: f"{m:.3g}" for p, m in medians.items()}))
+    summary = summarize(json.loads((ROOT / out / "benchmark.json").read_text())["results"], shipped[0], shipped[1])
+    (ROOT / out / "rma_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary, indent=2))
+
+
+def _with_estimator(estimator: str) -> str:
+    """The shipped agent as a copy whose metadata names ``estimator`` (``runs/rma/with-<estimator>/``)."""
+    folder = ROOT / "runs" / "rma" / f"with-{estimator}"
+    meta = json.loads((ROOT / "chainedform" / "pretrained" / f"{NAME}.json").read_text())
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{NAME}.zip").write_bytes((ROOT / "chainedform" / "pretrained" / f"{NAME}.zip").read_bytes())
+    (folder / f"{NAME}.json").write_text(json.dumps({**meta, "plant_estimator": estimator}, indent=2))
+    return f"residual:{(folder / f'{NAME}.zip').relative_to(ROOT)}"
+
+
+def summarize(results: dict, agent: str, privileged: str) -> dict:
+    """Per scenario: the best non-oracle model-based policy, its ratio to the agent (estimate and truth), the RMA gap."""
+    from chainedform.evaluation.statistics import ratio_ci
+
+    out = {}
+    for scenario, cells in results.items():
+        errors = {p: np.asarray(c["per_episode"]["terminal_position_error"]) for p, c in cells.items()}
+        success = {p: c["success_rate"] for p, c in cells.items()}
+        models = [p for p in BASELINES if p != "tvlqr-oracle" and p in errors]
+        best = min(models, key=lambda p: float(np.median(errors[p])))
+        row = {"median": {p: float(np.median(e)) for p, e in errors.items()}, "success": success, "best_model": best}
+        for p in (agent, privileged, *[q for q in errors if q.startswith("residual:runs/")]):
+            row[f"{best} / {p}"] = ratio_ci(errors[best], np.maximum(errors[p], 1e-300))
+        row["rma gap: estimate / truth"] = ratio_ci(errors[agent], np.maximum(errors[privileged], 1e-300))
+        out[scenario] = row
+    return out
 
 
 def main() -> None:
@@ -96,8 +126,9 @@ def main() -> None:
     ap.add_argument("--runs", type=Path, default=Path("runs/rma"), help="run folders (relative to the checkout)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--estimator", default=ESTIMATOR, help="ship: the plant estimator the agent runs with")
-    ap.add_argument("--out", type=Path, default=ROOT / "results" / "reference" / "rma")
+    ap.add_argument("--out", type=Path, default=Path("results/reference/rma"))
     ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--estimators", nargs="*", default=["nominal"], help="bench: the agent on these estimators too")
     ap.add_argument(
         "--force", action="store_true", help="train: start the runs again; ship: replace an agent of the same name"
     )
@@ -108,7 +139,7 @@ def main() -> None:
     elif a.cmd == "ship":
         ship(a.runs, a.seeds, a.estimator, a.force)
     else:
-        bench(a.out, a.episodes)
+        bench(a.out, a.episodes, a.estimators)
 
 
 if __name__ == "__main__":
