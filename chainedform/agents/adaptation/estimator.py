@@ -250,9 +250,7 @@ ESTIMATOR_NAME = "{stem}-plant-estimator"
 
 def shipped_name(env_id: str) -> str:
     """The stem of ``env_id``'s shipped estimator in ``chainedform/pretrained/``."""
-    base = env_id.split("/")[-1].lower()
-    stem = base.replace("chainedform-", "chained-form-") if base.startswith("chainedform-") else base
-    return ESTIMATOR_NAME.format(stem=stem)
+    return ESTIMATOR_NAME.format(stem=env_id.split("/")[-1].lower())
 
 
 def shipped_estimator(env_id: str, env: Any = None) -> PlantEstimator:

@@ -94,6 +94,10 @@ class LearnedTVLQRPolicy(ObservedTVLQRPolicy):
         v = self._planned[i]
         return None if np.isnan(v).any() else v.copy()
 
+    def history(self, i: int = 0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Sub-env ``i``'s recorded history: the measurements ``(K + 1, 6)`` and applied inputs ``(K, 2)`` (zeros ahead)."""
+        return self._m[i].copy(), self._u[i].copy()
+
     def _make_many(self, views: list[Any]) -> list[SampledController]:
         rows = [self._rows[id(v)] for v in views]
         self._planned[rows] = np.nan  # (a vector env's episodes are built before their first sample is recorded)
