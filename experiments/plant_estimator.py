@@ -39,6 +39,8 @@ from chainedform.agents.adaptation.train import (
 )
 from chainedform.scenarios import PLANT_FIELDS
 
+DEFAULT = EstimatorRun()
+
 
 def _ints(text: str) -> tuple[int, ...]:
     try:
@@ -104,13 +106,13 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--out", required=True, help="the folder to write NAME.npz, NAME.json, NAME-held-out.npz into")
     t.add_argument("--force", action="store_true", help="replace the module of that name in --out")
     t.add_argument("--name", default=None, help="file stem (default: the env id's shipped name)")
-    t.add_argument("--family", type=int, default=1000, help="training episodes of family")
-    t.add_argument("--members", type=int, default=80, help="training episodes of each family member")
-    t.add_argument("--validation", type=int, default=200, help="validation episodes of family")
-    t.add_argument("--test", type=int, default=100, help="test episodes of family (published estimates)")
-    t.add_argument("--window", type=_ints, default=(200, 400), help="candidate history windows W [samples]")
-    t.add_argument("--hidden", type=_ints, default=(64, 128), help="candidate hidden widths")
-    t.add_argument("--epochs", type=int, default=300)
+    t.add_argument("--family", type=int, default=DEFAULT.family, help="training episodes of family")
+    t.add_argument("--members", type=int, default=DEFAULT.members, help="training episodes of each family member")
+    t.add_argument("--validation", type=int, default=DEFAULT.validation, help="validation episodes of family")
+    t.add_argument("--test", type=int, default=DEFAULT.test, help="test episodes of family (published estimates)")
+    t.add_argument("--window", type=_ints, default=DEFAULT.windows, help="candidate history windows W [samples]")
+    t.add_argument("--hidden", type=_ints, default=DEFAULT.hiddens, help="candidate hidden widths")
+    t.add_argument("--epochs", type=int, default=DEFAULT.settings.epochs)
     t.add_argument("--seed", type=int, default=0, help="torch's seed")
     t.add_argument("--cache", default=None, help="a folder keeping the collected episodes (read back when there)")
     t.set_defaults(func=_train)

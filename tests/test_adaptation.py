@@ -68,7 +68,7 @@ def test_true_vector_from_the_first_boundary_is_tvlqr_then_replans_once():
     pol = LearnedTVLQRPolicy(vec, TruePlant(expert_views(vec)), first=1)
     per_step = vec.unwrapped.cfg.n_samples // 5
     planned = []
-    for k in range(2 * per_step + 1):
+    for _ in range(2 * per_step + 1):
         a, _ = pol.predict(obs)
         planned.append([pol.planned(i) is not None for i in range(4)])
         obs, *_ = vec.step(a)
@@ -128,7 +128,7 @@ def test_estimator_whose_metadata_does_not_match_the_env_is_refused(tmp_path):
     with pytest.raises(ValueError, match=r"was trained on env 'chainedform/Manipulator-v1', not 'chainedform/Manip"):
         load_estimator(copy, "chainedform/Manipulator-v0")
     copy.with_suffix(".json").write_text(json.dumps({**meta, "env": "chainedform/ChainedForm-v1"}))
-    with pytest.raises(ValueError, match="was trained on env 'chainedform/ChainedForm-v1', not 'chainedform/Manipulator-v1'"):
+    with pytest.raises(ValueError, match="on env 'chainedform/ChainedForm-v1', not 'chainedform/Manipulator-v1'"):
         load_estimator(copy, ENV)
     copy.with_suffix(".json").write_text(json.dumps({**meta, "sha256": "0" * 64}))
     with pytest.raises(ValueError, match="its sha256 is not the one"):
@@ -180,7 +180,8 @@ def test_train_command_keeps_an_existing_module_without_force(tmp_path, capsys):
 @pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped estimator")
 def test_evaluate_command_refuses_an_estimator_of_another_env(capsys):
     assert _script("evaluate", "--estimator", str(SHIPPED), "--env", "chainedform/ChainedForm-v1") == 2
-    assert "was trained on env 'chainedform/Manipulator-v1', not 'chainedform/ChainedForm-v1'" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "was trained on env 'chainedform/Manipulator-v1', not 'chainedform/ChainedForm-v1'" in err
 
 
 def _published():

@@ -13,7 +13,7 @@ it is ``tvlqr-oracle``, input for input.
 
 from __future__ import annotations
 
-from collections.abc import Hashable
+from collections.abc import Hashable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +28,7 @@ from chainedform.agents.adaptation.estimator import (
     shipped_estimator,
     vector_perturbation,
 )
-from chainedform.agents.policies.adaptive import CompensatedTVLQR, compensated_tvlqrs
+from chainedform.agents.policies.adaptive import compensated_tvlqrs
 from chainedform.agents.policies.baselines import ObservedTVLQRPolicy, measured_start
 from chainedform.scenarios import PLANT_FIELDS
 from chainedform.types import SampledController
@@ -95,7 +95,7 @@ class LearnedTVLQRPolicy(ObservedTVLQRPolicy):
         return None if np.isnan(v).any() else v.copy()
 
     def history(self, i: int = 0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Sub-env ``i``'s recorded history: the measurements ``(K + 1, 6)`` and applied inputs ``(K, 2)`` (zeros ahead)."""
+        """Sub-env ``i``'s history: the measurements ``(K + 1, 6)``, the applied inputs ``(K, 2)`` (zeros ahead)."""
         return self._m[i].copy(), self._u[i].copy()
 
     def _make_many(self, views: list[Any]) -> list[SampledController]:
@@ -155,14 +155,13 @@ class LearnedTVLQRPolicy(ObservedTVLQRPolicy):
         views = [self.views[i] for i in which]
         perts = [vector_perturbation(vectors[j]) for j in moved]
         starts = [tuple(self._start_m[i]) for i in which]
-        now = [(k, tuple(self._m[i, k])) for i in which]
-        built = compensated_tvlqrs(views, perts, starts, self.Q, self.R, self.Qf, now)
+        now: list[tuple[int, Sequence[float]]] = [(k, tuple(map(float, self._m[i, k]))) for i in which]
+        flights = [self._in_flight(i, k, p.delay) for i, p in zip(which, perts, strict=True)]
+        built = compensated_tvlqrs(views, perts, starts, self.Q, self.R, self.Qf, now, flights)
         for j, i, c in zip(moved, which, built, strict=True):
-            self._seed(c, i, k)
             self._controllers[i] = c
             self._planned[i] = vectors[j]
 
-    def _seed(self, c: CompensatedTVLQR, i: int, k: int) -> None:
-        """Give a controller with a delay the inputs sub-env ``i`` sent over the ``d`` samples before ``k``."""
-        for s in range(max(k - c.delay, 0), k):
-            c.sent[s] = (float(self._u[i, s, 0]), float(self._u[i, s, 1]))
+    def _in_flight(self, i: int, k: int, d: int) -> dict[int, tuple[float, float]]:
+        """The inputs sub-env ``i`` sent (clipped) over the ``d`` samples before ``k``: acting still, with a delay."""
+        return {s: (float(self._u[i, s, 0]), float(self._u[i, s, 1])) for s in range(max(k - d, 0), k)}

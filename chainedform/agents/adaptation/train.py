@@ -242,7 +242,7 @@ def _weights(net: Any, mean: NDArray[np.float64], std: NDArray[np.float64], wind
 def npz_bytes(arrays: dict[str, NDArray[np.float64]]) -> bytes:
     """The arrays as an ``.npz`` file's bytes (plain float64 arrays: loaded without pickle)."""
     buf = io.BytesIO()
-    np.savez(buf, **{k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()})
+    np.savez(buf, allow_pickle=False, **{k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()})
     return buf.getvalue()
 
 
@@ -305,9 +305,9 @@ class EstimatorRun:
     """
 
     env: str = "chainedform/Manipulator-v1"
-    family: int = 1000
-    members: int = 80
-    validation: int = 200
+    family: int = 600
+    members: int = 40
+    validation: int = 100
     test: int = 100
     windows: tuple[int, ...] = (200, 400)
     hiddens: tuple[int, ...] = (64, 128)
@@ -347,9 +347,9 @@ def _data(
 ) -> Episodes:
     parts, at = [], seed
     for scenario, n in counts.items():
-        if n:
-            parts.append(cached_collect(env, scenario, at, n, cache, say))
-            at += n
+        for start in range(0, n, CHUNK):  # cached chunk by chunk: an interrupted run keeps what it ran
+            parts.append(cached_collect(env, scenario, at + start, min(CHUNK, n - start), cache, say))
+        at += n
     return Episodes.joined(parts)
 
 
@@ -373,7 +373,7 @@ def cached_collect(
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {"measured": data.measured, "applied": data.applied, "plants": data.plants, "seeds": data.seeds}
         buf = io.BytesIO()
-        np.savez(buf, **arrays)
+        np.savez(buf, allow_pickle=False, **arrays)
         atomic_write_bytes(path, buf.getvalue())
     return data
 
@@ -419,8 +419,9 @@ def train_estimator(
             on_family = np.tile(fam, BOUNDARIES)
             errs = normalised_errors(est.forward(Xv[on_family]), Yv[on_family], spread)
             score = float(np.mean(errs**2))
-            grid.append({"window": window, "hidden": hidden, "validation_loss": min(vl), "family_errors": errs.tolist(),
-                         "family_score": score, "first_loss": tl[0], "last_loss": tl[-1], "seconds": clock() - t})  # fmt: skip
+            grid.append({"window": window, "hidden": hidden, "validation_loss": min(vl), "family_score": score,
+                         "family_errors": errs.tolist(), "first_loss": tl[0], "last_loss": tl[-1],
+                         "seconds": clock() - t})  # fmt: skip
             say(f"window {window} hidden {hidden}: validation family score {score:.4f} ({clock() - t:.0f} s)")
             if best is None or score < best[0]:
                 best = (score, weights, settings)
@@ -445,12 +446,21 @@ def train_estimator(
         "settings": chosen.__dict__,
         "data": {
             "behaviour": "tvlqr up to the first boundary, then tvlqr-oracle's law re-planned there on the true plant",
-            "train": {"seeds": [int(train.seeds.min()), int(train.seeds.max())], "episodes": len(train.plants),
-                      "scenarios": {"family": run.family, **dict.fromkeys(MEMBERS, run.members)}},
-            "validation": {"seeds": [VALIDATION_SEED, int(val.seeds.max())], "episodes": len(val.plants),
-                           "scenarios": val_counts},
-            "test": {"seeds": [TEST_SEED, TEST_SEED + run.test - 1], "episodes": len(test.plants),
-                     "scenarios": {"family": run.test}},
+            "train": {
+                "seeds": [int(train.seeds.min()), int(train.seeds.max())],
+                "episodes": len(train.plants),
+                "scenarios": {"family": run.family, **dict.fromkeys(MEMBERS, run.members)},
+            },
+            "validation": {
+                "seeds": [VALIDATION_SEED, int(val.seeds.max())],
+                "episodes": len(val.plants),
+                "scenarios": val_counts,
+            },
+            "test": {
+                "seeds": [TEST_SEED, TEST_SEED + run.test - 1],
+                "episodes": len(test.plants),
+                "scenarios": {"family": run.test},
+            },
             "examples_per_episode": BOUNDARIES,
         },  # fmt: skip
         "prior_spread": spread.tolist(),
