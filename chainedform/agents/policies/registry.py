@@ -125,6 +125,8 @@ class PolicyKind:
         check_arg: ``(arg) -> Any``, raising ``ValueError`` for a bad ``:PATH_OR_NAME`` (a kind that
             needs a model: the model must exist).
         base: what a residual needs to correct this kind (None: a residual cannot sit on it).
+        everywhere: the kind acts on every env id without a file of its own (False: ``tvlqr-learned``, whose
+            adaptation module is shipped for some ids only), so it is among :func:`model_free_policies`.
     """
 
     name: str
@@ -136,6 +138,7 @@ class PolicyKind:
     check: Callable[[dict[str, float]], None] | None = None
     check_arg: Callable[[str], Any] | None = None
     base: ResidualBase | None = None
+    everywhere: bool = True
 
     @property
     def usage(self) -> str:
@@ -225,8 +228,8 @@ def make_runner(spec: str, env: Any) -> Runner:
 
 
 def model_free_policies() -> list[str]:
-    """The kinds that need no model file (the benchmark's default policies)."""
-    return [k.name for k in POLICIES.values() if not k.needs_model]
+    """The kinds that need no model file and act on every env id (the benchmark's default policies)."""
+    return [k.name for k in POLICIES.values() if not k.needs_model and k.everywhere]
 
 
 # ---------------------------------------------------------------------------------------------- the kinds
@@ -503,5 +506,6 @@ register_policy(
         vector=True,
         options=SETTINGS["tvlqr"],
         check=_check_tvlqr,
+        everywhere=False,
     )
 )
