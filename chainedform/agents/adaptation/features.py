@@ -7,8 +7,8 @@ Per sample ``i`` of the window (the last ``W`` samples before sample ``k``) and 
 
 is regressed on the identifier's columns ``Φ(m_i, u_{i−d})``
 (:func:`~chainedform.controllers.identification.regressor`: the gain errors, the CoP offset, viscous
-and Coulomb friction) and five more: the first three times ``i / K`` (a drift's change of ρ over the
-episode) and the two gain columns of the small part of the input ``u·1[|u| < c b]`` (``c`` =
+and Coulomb friction, and the rates of the first three over the episode, their columns times ``i / K``:
+a drift) and two more: the gain columns of the small part of the input ``u·1[|u| < c b]`` (``c`` =
 :data:`SMALL_INPUT`, a dead zone removes it). The features of the window are, per ``d``, the ridge
 solution of those ten columns and the log of its residual sum of squares (the delay shows as the
 ``d`` that fits best; the dead zone as the small input's coefficient; the noise as the floor of the
@@ -41,8 +41,8 @@ NOISE = 2e-3
 RIDGE = 1e-6
 """The ridge on the normal equations of the columns scaled to unit norm: a column never excited stays at 0."""
 
-N_COLUMNS = N_PARAMS + 3 + 2
-"""Regressor columns per candidate delay: the identifier's, three drift columns, two small-input columns."""
+N_COLUMNS = N_PARAMS + 2
+"""Regressor columns per candidate delay: the identifier's (their drift rates among them), two small-input columns."""
 
 N_FEATURES = (MAX_DELAY + 1) * (N_COLUMNS + 1) + 3
 """Features of one window."""
@@ -87,15 +87,15 @@ class FeatureMap:
         x = measured[:, lo:k].reshape(-1, 6)
         v_next = measured[:, lo + 1 : k + 1, 3:].reshape(-1, 3)
         padded = np.concatenate([np.zeros((N, MAX_DELAY, 2)), applied], axis=1)  # zero before the first input
-        t = np.broadcast_to(np.arange(lo, k, dtype=np.float64) / self.n_samples, (N, w)).reshape(-1, 1, 1)
+        t = np.broadcast_to(np.arange(lo, k, dtype=np.float64) / self.n_samples, (N, w)).reshape(-1)
         b = np.asarray(self.bound)
         nominal = 0.0
         for d in range(MAX_DELAY + 1):
             u = padded[:, MAX_DELAY + lo - d : MAX_DELAY + k - d].reshape(-1, 2)
             r = (v_next - self.model(x, u, self.dt)[:, 3:]) / NOISE
-            Phi = self.columns(x, u, self.dt, self.coulomb_speed) / NOISE
-            small = self.columns(x, np.where(np.abs(u) < SMALL_INPUT * b, u, 0.0), self.dt, self.coulomb_speed)
-            A = np.concatenate([Phi, t * Phi[:, :, :3], small[:, :, :2] / NOISE], axis=2)
+            Phi = self.columns(x, u, self.dt, self.coulomb_speed, t) / NOISE
+            small = self.columns(x, np.where(np.abs(u) < SMALL_INPUT * b, u, 0.0), self.dt, self.coulomb_speed, t)
+            A = np.concatenate([Phi, small[:, :, :2] / NOISE], axis=2)
             A = A.reshape(N, w * 3, N_COLUMNS)
             r = r.reshape(N, w * 3)
             phi, rss = _ridge(A, r)
