@@ -98,6 +98,44 @@ def test_the_nominal_estimator_puts_zeros_in_place_of_the_plant():
     assert not feats.observe(np.zeros(2, dtype=np.int64), np.ones((2, 6))).any()
 
 
+class _Clock:
+    """An estimator whose estimate is the sample it is asked at (every entry), and which keeps those samples."""
+
+    def __init__(self):
+        self.asked = []
+
+    def estimate(self, measured, applied, rows=None):
+        k = np.asarray(measured).shape[1] - 1
+        self.asked.append(k)
+        return np.full((len(measured), P), float(k))
+
+
+def test_an_estimate_renewed_at_the_boundaries_is_nominal_until_the_first_and_held_between():
+    from chainedform.agents.residual.plant import RenewedAtBoundaries, get_estimator
+
+    clock = _Clock()
+    feats = PlantFeatures(2, 500, ([-30, -30], [30, 30]), estimator=RenewedAtBoundaries(clock, 500))
+    seen = []
+    for k in range(501):
+        seen.append(feats.observe(np.array([k, max(k - 150, 0)]), np.zeros((2, 6))))
+        feats.record(np.zeros((2, 2)))
+    seen = np.array(seen)  # (501 samples, 2 rows, 9)
+    expected = lambda k: 100.0 * min(k // 100, 4)  # noqa: E731  the last boundary renewed at k = 400
+    for k in (0, 1, 99, 100, 101, 199, 200, 399, 400, 499, 500):
+        np.testing.assert_array_equal(seen[k, 0], expected(k))
+        np.testing.assert_array_equal(seen[k, 1], expected(max(k - 150, 0)))
+    assert sorted(set(clock.asked)) == [100, 200, 300, 400]  # asked at the boundaries only
+    # a new episode of a row starts nominal again
+    feats.observe(np.array([0, 351]), np.zeros((2, 6)))
+    np.testing.assert_array_equal(feats.last[0], 0.0)
+    np.testing.assert_array_equal(feats.last[1], 300.0)
+    # by name: NAME@boundaries is NAME renewed at the boundaries
+    named = get_estimator("nominal@boundaries", ID)
+    assert isinstance(named, RenewedAtBoundaries) and named.period == 100
+    with pytest.raises(ValueError, match="plant estimator 'nope'"):
+        get_estimator("nope@boundaries", ID)
+
+
 def test_a_bad_estimate_is_one_line():
     class Bad:
         def estimate(self, measured, applied, rows=None):

@@ -40,6 +40,7 @@ __all__ = [
     "NominalEstimator",
     "PlantFeatures",
     "PlantResidualWrapper",
+    "RenewedAtBoundaries",
     "get_estimator",
     "plant_space",
     "true_plants",
@@ -197,6 +198,41 @@ class NominalEstimator:
         return np.zeros((len(np.asarray(measured)), len(PLANT_FIELDS)))
 
 
+class RenewedAtBoundaries:
+    """An estimator's estimate renewed only at the plan-step boundaries, as ``tvlqr-learned`` renews its own.
+
+    The nominal plant (the zero vector) until the first boundary ``k = K/5``; at each boundary
+    ``k = jK/5`` (``j = 1..4``) ``inner``'s estimate from the history so far, held until the next one and
+    to the episode's end. The adaptation module is trained on the histories at those boundaries; between
+    and before them its input is one it never saw. Kept per row (``rows``, the sub-envs): it must be asked
+    at every sample of a row's episode (as :class:`PlantFeatures` does), from sample 0 on.
+
+    Args:
+        inner: the estimator asked at the boundaries.
+        n_samples: samples of an episode (``K``, a multiple of 5).
+    """
+
+    def __init__(self, inner: Estimator, n_samples: int) -> None:
+        self.inner, self.period, self.K = inner, int(n_samples) // 5, int(n_samples)
+        self.held = np.zeros((0, len(PLANT_FIELDS)))
+
+    def estimate(self, measured: ArrayLike, applied: ArrayLike, rows: ArrayLike | None = None) -> NDArray[np.float64]:
+        """The held vectors ``(N, 9)`` of ``rows`` (None: all) at sample ``k`` (``measured``: ``(N, k + 1, 6)``)."""
+        m = np.asarray(measured, dtype=np.float64)
+        r = np.arange(len(m)) if rows is None else np.asarray(rows, dtype=np.int64)
+        if len(r) and r.max() >= len(self.held):
+            self.held = np.concatenate([self.held, np.zeros((r.max() + 1 - len(self.held), len(PLANT_FIELDS)))])
+        k = m.shape[1] - 1
+        if k == 0:
+            self.held[r] = 0.0
+        elif k % self.period == 0 and k < self.K:
+            self.held[r] = np.asarray(self.inner.estimate(m, applied, r), dtype=np.float64).reshape(len(r), -1)
+        return self.held[r].copy()
+
+
+RENEW_SUFFIX = "@boundaries"
+"""``NAME@boundaries``: estimator ``NAME`` renewed at the plan-step boundaries only (:class:`RenewedAtBoundaries`)."""
+
 ESTIMATORS = ("nominal",)
 """The estimators by name besides the shipped adaptation modules (``NAME.npz`` in ``chainedform/pretrained/``)."""
 
@@ -204,9 +240,14 @@ ESTIMATORS = ("nominal",)
 def get_estimator(name: str, env_id: str) -> Estimator:
     """The plant estimator ``name`` for ``env_id``: ``nominal`` (:class:`NominalEstimator`) or a shipped module.
 
+    ``NAME@boundaries`` is estimator ``NAME`` renewed at the plan-step boundaries only (:class:`RenewedAtBoundaries`).
+
     Raises:
         ValueError: an unknown name, or a module trained for another env (one line naming it).
     """
+    if isinstance(name, str) and name.endswith(RENEW_SUFFIX) and len(name) > len(RENEW_SUFFIX):
+        inner = get_estimator(name[: -len(RENEW_SUFFIX)], env_id)
+        return RenewedAtBoundaries(inner, gym.make(env_id).unwrapped.cfg.n_samples)
     if name == "nominal":
         return NominalEstimator()
     from importlib import resources
