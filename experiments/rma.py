@@ -4,14 +4,19 @@ A residual over ``tvlqr-tuned`` trained with the episode's true plant vector in 
 to run with an adaptation module's estimate in its place (Kumar et al., RSS 2021):
 
     python experiments/rma.py train [--seeds 0 1 2]      # the seeds at once, one process each
+    python experiments/rma.py choose                     # the best seed's estimator schedule on validation episodes
     python experiments/rma.py ship [--estimator NAME]    # the best seed on validation, its estimator named
     python experiments/rma.py bench [--out DIR]          # held-out episodes: the baselines, the agent on its
                                                          # estimate, on the truth (residual-privileged) and on
                                                          # the nominal vector (--estimators), and the ratios
 
-``train`` skips a seed whose folder holds a finished model. ``ship`` ships the seed whose best validation
-return is highest as ``manipulator-v1-family-ars-rma-over-tvlqr-tuned`` with every seed's curves, and
-writes the estimator's name into its metadata (``plant_estimator``), which evaluation reads.
+``train`` skips a seed whose folder holds a finished model. ``choose`` runs the seed whose best validation
+return is highest on 100 validation episodes (seeds 5000-5099) with the adaptation module's estimate
+renewed at every sample (``NAME``) and at the plan-step boundaries only (``NAME@boundaries``), beside the
+true and the nominal vector, and keeps the schedule of lower median terminal error (``choice.json`` in
+the runs folder). ``ship`` ships that seed as ``manipulator-v1-family-ars-rma-over-tvlqr-tuned`` with every
+seed's curves, and writes the chosen estimator's name into its metadata (``plant_estimator``), which
+evaluation reads, with the choice's validation figures (``estimator_validation``).
 """
 
 from __future__ import annotations
@@ -69,14 +74,57 @@ def best_validation(run: Path) -> float:
         return float(np.max(np.mean(data["results"], axis=1)))
 
 
-def ship(runs: Path, seeds: list[int], estimator: str, force: bool) -> None:
+VALIDATION_SEED = 5000
+"""The first validation episode's seed (``chainedform.agents.rl.train``: validation seeds are ``5000 + j``)."""
+
+
+def choose(runs: Path, seeds: list[int], episodes: int) -> dict:
+    """The best seed on validation episodes with each estimator schedule; the schedule of lower median error."""
+    from chainedform.evaluation.rollout import evaluate_episodes
+
+    best = max((run_dir(runs, s) for s in seeds), key=best_validation)
+    meta = json.loads((ROOT / best / "best_model.json").read_text())
+    candidates = [ESTIMATOR, f"{ESTIMATOR}@boundaries"]
+    figures = {}
+    for estimator in [*candidates, "nominal", None]:
+        folder = ROOT / runs / "choice" / (estimator or "privileged")
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "agent.zip").write_bytes((ROOT / best / "best_model.zip").read_bytes())
+        (folder / "agent.json").write_text(json.dumps({**meta, "plant_estimator": estimator}, indent=2))
+        kind = "residual" if estimator else "residual-privileged"
+        episodes_ = evaluate_episodes(ENV, f"{kind}:{folder / 'agent.zip'}", SCENARIO, episodes, VALIDATION_SEED,
+                                      progress_bar=False)  # fmt: skip
+        errors = np.array([e["terminal_position_error"] for e in episodes_])
+        success = float(np.mean([e["success"] for e in episodes_]))
+        figures[estimator or "true plant vector"] = {"median": float(np.median(errors)), "success_rate": success}
+        print(estimator or "true plant vector", figures[estimator or "true plant vector"], flush=True)
+    chosen = min(candidates, key=lambda e: figures[e]["median"])
+    choice = {"run": str(best), "episodes": episodes, "seed": VALIDATION_SEED, "scenario": SCENARIO,
+              "figures": figures, "chosen": chosen}  # fmt: skip
+    (ROOT / runs / "choice.json").write_text(json.dumps(choice, indent=2) + "\n")
+    print(json.dumps(choice, indent=2))
+    return choice
+
+
+def ship(runs: Path, seeds: list[int], estimator: str | None, force: bool) -> None:
     folders = [run_dir(runs, s) for s in seeds]
     best = max(folders, key=best_validation)
     rest = [f for f in folders if f != best]
+    choice_file = ROOT / runs / "choice.json"
+    choice = json.loads(choice_file.read_text()) if choice_file.is_file() else None
+    if estimator is None:
+        if choice is None or choice["run"] != str(best):
+            raise SystemExit(f"no choice of estimator for {best}: run `python experiments/rma.py choose` first")
+        estimator = choice["chosen"]
     cmd = ["chainedform", "ship", "--name", NAME, "--estimator", estimator, str(best), *map(str, rest)]
     cmd += ["--force"] if force else []
     print(" ".join(cmd), flush=True)
     subprocess.run(cmd, check=True, cwd=ROOT)
+    if choice is not None and choice["run"] == str(best):
+        path = ROOT / "chainedform" / "pretrained" / f"{NAME}.json"
+        shipped = json.loads(path.read_text())
+        shipped["estimator_validation"] = {k: v for k, v in choice.items() if k != "run"}
+        path.write_text(json.dumps(shipped, indent=2) + "\n")
 
 
 def bench(out: Path, episodes: int, estimators: list[str]) -> None:
@@ -122,10 +170,10 @@ def summarize(results: dict, agent: str, privileged: str) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("cmd", choices=["train", "ship", "bench"])
+    ap.add_argument("cmd", choices=["train", "choose", "ship", "bench"])
     ap.add_argument("--runs", type=Path, default=Path("runs/rma"), help="run folders (relative to the checkout)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--estimator", default=ESTIMATOR, help="ship: the plant estimator the agent runs with")
+    ap.add_argument("--estimator", help="ship: the plant estimator the agent runs with (default: choose's)")
     ap.add_argument("--out", type=Path, default=Path("results/reference/rma"))
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--estimators", nargs="*", default=["nominal"], help="bench: the agent on these estimators too")
@@ -136,6 +184,8 @@ def main() -> None:
     (ROOT / a.runs).mkdir(parents=True, exist_ok=True)
     if a.cmd == "train":
         train(a.runs, a.seeds, a.force)
+    elif a.cmd == "choose":
+        choose(a.runs, a.seeds, a.episodes)
     elif a.cmd == "ship":
         ship(a.runs, a.seeds, a.estimator, a.force)
     else:
