@@ -1,8 +1,5 @@
 """A residual with the plant vector in its observation: the true vector (privileged) or an estimator's."""
 
-import json
-from pathlib import Path
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -17,7 +14,6 @@ from chainedform.agents.residual.plant import (
     true_plants,
 )
 from chainedform.agents.residual.wrapper import ResidualWrapper
-from chainedform.agents.rl.models import agent_metadata, pretrained_folder, shipped_agents
 from chainedform.scenarios import PLANT_FIELDS
 
 ID = "chainedform/Manipulator-v1"
@@ -204,23 +200,3 @@ def test_a_residual_trains_with_the_plant_vector_and_runs_with_the_truth_or_an_e
     alone = evaluate_episodes(ID, f"residual:{agent}", "family", 3, 10_000, progress_bar=False, vectorized=False)
     for v, s in zip(estimated, alone, strict=True):
         assert v["terminal_position_error"] == pytest.approx(s["terminal_position_error"], rel=1e-5)
-
-
-RMA = "manipulator-v1-family-ars-rma-over-tvlqr-tuned"
-PUBLISHED = Path(__file__).resolve().parents[1] / "results" / "reference" / "rma" / "benchmark.json"
-
-
-@pytest.mark.shipped
-@pytest.mark.skipif(RMA not in shipped_agents(), reason=f"{RMA} is not shipped")
-@pytest.mark.parametrize("kind", ["residual", "residual-privileged"])
-def test_the_shipped_rma_residual_gives_its_published_episodes(kind):
-    from chainedform.evaluation.rollout import evaluate_episodes
-
-    meta = agent_metadata(pretrained_folder() / f"{RMA}.zip")
-    assert meta["plant"] == "true" and meta["plant_estimator"] is not None and len(meta["learning_curves"]) == 3
-    spec = f"{kind}:{RMA}"
-    cell = json.loads(PUBLISHED.read_text())["results"]["family"][spec]["per_episode"]
-    episodes = evaluate_episodes(ID, spec, "family", 100, 10_000, progress_bar=False)
-    assert [e["seed"] for e in episodes] == cell["seed"]
-    errors = [e["terminal_position_error"] for e in episodes]
-    np.testing.assert_allclose(errors, cell["terminal_position_error"], rtol=1e-9, atol=1e-13)

@@ -14,7 +14,7 @@ from chainedform.evaluation.statistics import ratio_ci
 BENCHMARK = Path(__file__).resolve().parents[1] / "results" / "reference" / "benchmark_manipulator" / "benchmark.json"
 AGENTS = [
     n for n in shipped_agents() if n.startswith("manipulator-v1-") and "-rma-" not in n
-]  # RMA: test_plant_residual
+]  # RMA: test_shipped_rma
 
 
 @pytest.mark.shipped
