@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 from pathlib import Path
 
@@ -127,17 +128,93 @@ def ship(runs: Path, seeds: list[int], estimator: str | None, force: bool) -> No
         path.write_text(json.dumps(shipped, indent=2) + "\n")
 
 
-def bench(out: Path, episodes: int, estimators: list[str]) -> None:
-    """The benchmark of the baselines, the agent on its estimate and on the truth (and on other estimators')."""
-    shipped = [f"residual:{NAME}", f"residual-privileged:{NAME}"]
-    extra = [_with_estimator(e) for e in estimators]
-    cmd = ["chainedform", "benchmark", "--env", ENV, "--policies", ",".join([*BASELINES, *shipped, *extra]),
-           "--scenarios", ",".join([SCENARIO, *MEMBERS]), "--episodes", str(episodes), "--out", str(out), "--force"]  # fmt: skip
-    print(" ".join(cmd), flush=True)
-    subprocess.run(cmd, check=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"})
-    summary = summarize(json.loads((ROOT / out / "benchmark.json").read_text())["results"], shipped[0], shipped[1])
+def bench(out: Path, episodes: int, estimators: list[str], jobs: int, baselines_only: bool) -> None:
+    """The benchmark of the baselines, the agent on its estimate and on the truth (and on other estimators').
+
+    Every (scenario, policy) cell runs in one of ``jobs`` processes and is kept in ``out/cells/`` (a
+    cell of the agent with the shipped model's sha256 and estimator): a cell already there is not run
+    again, so the baselines may run before the agent is shipped (``--baselines-only``).
+    """
+    policies = list(BASELINES)
+    shipped: list[str] = []
+    if not baselines_only:
+        shipped = [f"residual:{NAME}", f"residual-privileged:{NAME}"]
+        policies += [*shipped, *[_with_estimator(e) for e in estimators]]
+    cells = [(s, p) for s in (SCENARIO, *MEMBERS) for p in policies]
+    todo = [(s, p) for s, p in cells if _cached(out, s, p, episodes) is None]
+    todo.sort(key=lambda c: c[1] != "tvlqr-adaptive")  # the slowest first
+    print(f"{len(cells) - len(todo)} cells kept, {len(todo)} to run in {jobs} process(es)", flush=True)
+    if todo:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+            futures = {pool.submit(_run_cell, str(out), s, p, episodes): (s, p) for s, p in todo}
+            for f in as_completed(futures):
+                print(f"{futures[f]}: {f.result():.0f} s", flush=True)
+    if baselines_only:
+        return
+    from chainedform.evaluation.report import write_benchmark
+    from chainedform.evaluation.rollout import EVAL_SEED
+    from chainedform.evaluation.scores import benchmark_statistics
+
+    results: dict = {s: {} for s in (SCENARIO, *MEMBERS)}
+    for s, p in cells:
+        results[s][p] = _cached(out, s, p, episodes)
+    result = {"env": ENV, "seed": EVAL_SEED, "episodes": episodes, "results": results}
+    result["statistics"] = benchmark_statistics(result)
+    write_benchmark(result, ROOT / out, force=True)
+    summary = summarize(results, shipped[0], shipped[1])
     (ROOT / out / "rma_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
+
+
+def _agent_key(policy: str) -> str | None:
+    """What a cell of the agent depends on: the shipped model's sha256 and estimator (None: a baseline)."""
+    if NAME not in policy:
+        return None
+    path = ROOT / policy.split(":", 1)[1] if "/" in policy else ROOT / "chainedform" / "pretrained" / f"{NAME}.zip"
+    meta = json.loads(path.with_suffix(".json").read_text())
+    return f"{meta['model_sha256']} {meta.get('plant_estimator')}"
+
+
+def _cell_file(out: Path, scenario: str, policy: str) -> Path:
+    return ROOT / out / "cells" / f"{scenario}__{re.sub(r'[^A-Za-z0-9.-]+', '_', policy)}.json"
+
+
+def _cached(out: Path, scenario: str, policy: str, episodes: int) -> dict | None:
+    path = _cell_file(out, scenario, policy)
+    if not path.is_file():
+        return None
+    kept = json.loads(path.read_text())
+    same = kept["key"] == [scenario, policy, episodes, _agent_key(policy)]
+    return kept["cell"] if same else None
+
+
+def _run_cell(out: str, scenario: str, policy: str, episodes: int) -> float:
+    """Run one cell on the held-out episodes (as ``chainedform benchmark``) and keep it; its wall time [s]."""
+    import time
+
+    import torch
+
+    from chainedform.evaluation.rollout import EVAL_SEED, episode_table, evaluate_episodes
+    from chainedform.evaluation.statistics import summarize_errors
+
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    eps = evaluate_episodes(ENV, policy, scenario, episodes, EVAL_SEED, progress_bar=False)
+    cell = {
+        "terminal_position_error": summarize_errors([e["terminal_position_error"] for e in eps]),
+        "success_rate": float(np.mean([e["success"] for e in eps])),
+        "effort": float(np.mean([e["effort"] for e in eps])),
+        "per_episode": episode_table(eps),
+    }
+    wall = time.perf_counter() - t0
+    path = _cell_file(Path(out), scenario, policy)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    key = [scenario, policy, episodes, _agent_key(policy)]
+    path.write_text(json.dumps({"key": key, "wall_time_s": wall, "cell": cell}) + "\n")
+    return wall
 
 
 def _with_estimator(estimator: str) -> str:
@@ -177,6 +254,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("results/reference/rma"))
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--estimators", nargs="*", default=["nominal"], help="bench: the agent on these estimators too")
+    ap.add_argument("--jobs", type=int, default=2, help="bench: processes running the cells")
+    ap.add_argument("--baselines-only", action="store_true", help="bench: run (and keep) the baselines' cells only")
     ap.add_argument(
         "--force", action="store_true", help="train: start the runs again; ship: replace an agent of the same name"
     )
@@ -189,7 +268,7 @@ def main() -> None:
     elif a.cmd == "ship":
         ship(a.runs, a.seeds, a.estimator, a.force)
     else:
-        bench(a.out, a.episodes, a.estimators)
+        bench(a.out, a.episodes, a.estimators, a.jobs, a.baselines_only)
 
 
 if __name__ == "__main__":
