@@ -4,7 +4,7 @@ A residual over ``tvlqr-tuned`` trained with the episode's true plant vector in 
 to run with an adaptation module's estimate in its place (Kumar et al., RSS 2021):
 
     python experiments/rma.py train [--seeds 0 1 2]      # the seeds at once, one process each
-    python experiments/rma.py choose                     # the best seed's estimator schedule on validation episodes
+    python experiments/rma.py choose                     # the best seed's estimator, chosen on validation episodes
     python experiments/rma.py ship [--estimator NAME]    # the best seed on validation, its estimator named
     python experiments/rma.py bench [--out DIR]          # held-out episodes: the baselines, the agent on its
                                                          # estimate, on the truth (residual-privileged) and on
@@ -12,9 +12,11 @@ to run with an adaptation module's estimate in its place (Kumar et al., RSS 2021
 
 ``train`` skips a seed whose folder holds a finished model. ``choose`` runs the seed whose best validation
 return is highest on 100 validation episodes (seeds 5000-5099) with the adaptation module's estimate
-renewed at every sample (``NAME``) and at the plan-step boundaries only (``NAME@boundaries``), beside the
-true and the nominal vector, and keeps the schedule of lower median terminal error (``choice.json`` in
-the runs folder). ``ship`` ships that seed as ``manipulator-v1-family-ars-rma-over-tvlqr-tuned`` with every
+renewed at the plan-step boundaries (``NAME@boundaries``, the histories it is trained on) and with the
+nominal vector, beside the true one, and keeps the estimator of lower median terminal error
+(``choice.json`` in the runs folder). The module asked at every sample (``NAME``) is left out: its estimate
+before the first boundary is further from the truth than the nominal vector, and it costs 125 times the
+module's evaluations. ``ship`` ships that seed as ``manipulator-v1-family-ars-rma-over-tvlqr-tuned`` with every
 seed's curves, and writes the chosen estimator's name into its metadata (``plant_estimator``), which
 evaluation reads, with the choice's validation figures (``estimator_validation``).
 """
@@ -85,10 +87,10 @@ def choose(runs: Path, seeds: list[int], episodes: int) -> dict:
 
     best = max((run_dir(runs, s) for s in seeds), key=best_validation)
     meta = json.loads((ROOT / best / "best_model.json").read_text())
-    candidates = [ESTIMATOR, f"{ESTIMATOR}@boundaries"]
+    candidates = [f"{ESTIMATOR}@boundaries", "nominal"]
     figures = {}
-    for estimator in [*candidates, "nominal", None]:
-        folder = ROOT / runs / "choice" / (estimator or "privileged")
+    for estimator in [*candidates, None]:
+        folder = ROOT / runs / "choice" / (estimator or "privileged").replace("@", "-at-")
         folder.mkdir(parents=True, exist_ok=True)
         (folder / "agent.zip").write_bytes((ROOT / best / "best_model.zip").read_bytes())
         (folder / "agent.json").write_text(json.dumps({**meta, "plant_estimator": estimator}, indent=2))
