@@ -130,22 +130,24 @@ def ship(runs: Path, seeds: list[int], estimator: str | None, force: bool) -> No
         path.write_text(json.dumps(shipped, indent=2) + "\n")
 
 
-def bench(out: Path, episodes: int, estimators: list[str], jobs: int, baselines_only: bool) -> None:
+def bench(out: Path, episodes: int, estimators: list[str], jobs: int, part: str) -> None:
     """The benchmark of the baselines, the agent on its estimate and on the truth (and on other estimators').
 
     Every (scenario, policy) cell runs in one of ``jobs`` processes and is kept in ``out/cells/`` (a
     cell of the agent with the shipped model's sha256 and estimator): a cell already there is not run
-    again, so the baselines may run before the agent is shipped (``--baselines-only``).
+    again, so the baselines may run before the agent is shipped or beside its cells (``--part``); the
+    benchmark is written once every cell is there.
     """
     policies = list(BASELINES)
     shipped: list[str] = []
-    if not baselines_only:
+    if part != "baselines":
         shipped = [f"residual:{NAME}", f"residual-privileged:{NAME}"]
         policies += [*shipped, *[_with_estimator(e) for e in estimators]]
     cells = [(s, p) for s in (SCENARIO, *MEMBERS) for p in policies]
-    todo = [(s, p) for s, p in cells if _cached(out, s, p, episodes) is None]
+    mine = [(s, p) for s, p in cells if part == "all" or (p in BASELINES) == (part == "baselines")]
+    todo = [(s, p) for s, p in mine if _cached(out, s, p, episodes) is None]
     todo.sort(key=lambda c: c[1] != "tvlqr-adaptive")  # the slowest first
-    print(f"{len(cells) - len(todo)} cells kept, {len(todo)} to run in {jobs} process(es)", flush=True)
+    print(f"{len(mine) - len(todo)} cells kept, {len(todo)} to run in {jobs} process(es)", flush=True)
     if todo:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -154,7 +156,9 @@ def bench(out: Path, episodes: int, estimators: list[str], jobs: int, baselines_
             futures = {pool.submit(_run_cell, str(out), s, p, episodes): (s, p) for s, p in todo}
             for f in as_completed(futures):
                 print(f"{futures[f]}: {f.result():.0f} s", flush=True)
-    if baselines_only:
+    missing = [c for c in cells if _cached(out, *c, episodes) is None]
+    if part == "baselines" or missing:
+        print(f"{len(missing)} cells still to run: the benchmark is written once every cell is there", flush=True)
         return
     from chainedform.evaluation.report import write_benchmark
     from chainedform.evaluation.rollout import EVAL_SEED
@@ -257,7 +261,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--estimators", nargs="*", default=["nominal"], help="bench: the agent on these estimators too")
     ap.add_argument("--jobs", type=int, default=2, help="bench: processes running the cells")
-    ap.add_argument("--baselines-only", action="store_true", help="bench: run (and keep) the baselines' cells only")
+    ap.add_argument("--part", choices=["all", "baselines", "agent"], default="all", help="bench: the cells to run")
     ap.add_argument(
         "--force", action="store_true", help="train: start the runs again; ship: replace an agent of the same name"
     )
@@ -270,7 +274,7 @@ def main() -> None:
     elif a.cmd == "ship":
         ship(a.runs, a.seeds, a.estimator, a.force)
     else:
-        bench(a.out, a.episodes, a.estimators, a.jobs, a.baselines_only)
+        bench(a.out, a.episodes, a.estimators, a.jobs, a.part)
 
 
 if __name__ == "__main__":
