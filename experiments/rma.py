@@ -123,11 +123,16 @@ def ship(runs: Path, seeds: list[int], estimator: str | None, force: bool) -> No
     cmd += ["--force"] if force else []
     print(" ".join(cmd), flush=True)
     subprocess.run(cmd, check=True, cwd=ROOT)
+    path = ROOT / "chainedform" / "pretrained" / f"{NAME}.json"
+    shipped = json.loads(path.read_text())
+    shipped["seeds"] = [  # every seed's training: its wall time and best validation return
+        {"seed": s, "wall_time_s": json.loads((ROOT / f / "model.json").read_text()).get("wall_time_s"),
+         "best_validation_return": best_validation(f), "shipped": f == best}
+        for s, f in zip(seeds, folders, strict=True)
+    ]  # fmt: skip
     if choice is not None and choice["run"] == str(best):
-        path = ROOT / "chainedform" / "pretrained" / f"{NAME}.json"
-        shipped = json.loads(path.read_text())
         shipped["estimator_validation"] = {k: v for k, v in choice.items() if k != "run"}
-        path.write_text(json.dumps(shipped, indent=2) + "\n")
+    path.write_text(json.dumps(shipped, indent=2) + "\n")
 
 
 def bench(out: Path, episodes: int, estimators: list[str], jobs: int, part: str) -> None:
