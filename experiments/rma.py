@@ -9,6 +9,7 @@ to run with an adaptation module's estimate in its place (Kumar et al., RSS 2021
     python experiments/rma.py bench [--out DIR]          # held-out episodes: the baselines, the agent on its
                                                          # estimate, on the truth (residual-privileged) and on
                                                          # the nominal vector (--estimators), and the ratios
+    python experiments/rma.py seeds                      # every seed on the held-out family episodes (seeds.json)
 
 ``train`` skips a seed whose folder holds a finished model. ``choose`` runs the seed whose best validation
 return is highest on 100 validation episodes (seeds 5000-5099) with the adaptation module's estimate
@@ -228,6 +229,40 @@ def _run_cell(out: str, scenario: str, policy: str, episodes: int) -> float:
     return wall
 
 
+def seeds_on_test(runs: Path, seeds: list[int], out: Path, episodes: int) -> None:
+    """Every seed's best model on the held-out ``family`` episodes, on the shipped agent's estimator and the truth."""
+    from chainedform.evaluation.rollout import EVAL_SEED, evaluate_episodes
+
+    estimator = json.loads((ROOT / "chainedform" / "pretrained" / f"{NAME}.json").read_text())["plant_estimator"]
+    rows = []
+    for seed in seeds:
+        run = run_dir(runs, seed)
+        folder = ROOT / runs / "seeds" / f"s{seed}"
+        folder.mkdir(parents=True, exist_ok=True)
+        meta = json.loads((ROOT / run / "best_model.json").read_text())
+        (folder / "agent.zip").write_bytes((ROOT / run / "best_model.zip").read_bytes())
+        (folder / "agent.json").write_text(json.dumps({**meta, "plant_estimator": estimator}, indent=2))
+        row = {"seed": seed, "run": str(run), "best_validation_return": best_validation(run)}
+        for kind, label in (("residual", "estimate"), ("residual-privileged", "truth")):
+            eps = evaluate_episodes(ENV, f"{kind}:{folder / 'agent.zip'}", SCENARIO, episodes, EVAL_SEED,
+                                    progress_bar=False)  # fmt: skip
+            errors = [e["terminal_position_error"] for e in eps]
+            row[label] = {"median": float(np.median(errors)), "success_rate": float(np.mean([e["success"] for e in eps])),
+                          "terminal_position_error": errors}  # fmt: skip
+            print(seed, label, row[label]["median"], row[label]["success_rate"], flush=True)
+        rows.append(row)
+    (ROOT / out).mkdir(parents=True, exist_ok=True)
+    doc = {
+        "env": ENV,
+        "scenario": SCENARIO,
+        "seed": EVAL_SEED,
+        "episodes": episodes,
+        "estimator": estimator,
+        "seeds": rows,
+    }
+    (ROOT / out / "seeds.json").write_text(json.dumps(doc, indent=1) + "\n")
+
+
 def _with_estimator(estimator: str) -> str:
     """The shipped agent as a copy whose metadata names ``estimator`` (``runs/rma/with-<estimator>/``)."""
     folder = ROOT / "runs" / "rma" / f"with-{estimator}"
@@ -258,7 +293,7 @@ def summarize(results: dict, agent: str, privileged: str) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("cmd", choices=["train", "choose", "ship", "bench"])
+    ap.add_argument("cmd", choices=["train", "choose", "ship", "bench", "seeds"])
     ap.add_argument("--runs", type=Path, default=Path("runs/rma"), help="run folders (relative to the checkout)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--estimator", help="ship: the plant estimator the agent runs with (default: choose's)")
@@ -278,6 +313,8 @@ def main() -> None:
         choose(a.runs, a.seeds, a.episodes)
     elif a.cmd == "ship":
         ship(a.runs, a.seeds, a.estimator, a.force)
+    elif a.cmd == "seeds":
+        seeds_on_test(a.runs, a.seeds, a.out, a.episodes)
     else:
         bench(a.out, a.episodes, a.estimators, a.jobs, a.part)
 
