@@ -139,7 +139,7 @@ def ship(runs: Path, seeds: list[int], estimator: str | None, force: bool) -> No
 def bench(out: Path, episodes: int, estimators: list[str], jobs: int, part: str) -> None:
     """The benchmark of the baselines, the agent on its estimate and on the truth (and on other estimators').
 
-    Every (scenario, policy) cell runs in one of ``jobs`` processes and is kept in ``out/cells/`` (a
+    Every (scenario, policy) cell runs in one of ``jobs`` processes and is kept in ``runs/rma/cells/`` (a
     cell of the agent with the shipped model's sha256 and estimator): a cell already there is not run
     again, so the baselines may run before the agent is shipped or beside its cells (``--part``); the
     benchmark is written once every cell is there.
@@ -190,8 +190,12 @@ def _agent_key(policy: str) -> str | None:
     return f"{meta['model_sha256']} {meta.get('plant_estimator')}"
 
 
+CELLS = Path("runs/rma/cells")
+"""Where ``bench`` keeps its cells, one folder per ``--out``'s name."""
+
+
 def _cell_file(out: Path, scenario: str, policy: str) -> Path:
-    return ROOT / out / "cells" / f"{scenario}__{re.sub(r'[^A-Za-z0-9.-]+', '_', policy)}.json"
+    return ROOT / CELLS / Path(out).name / f"{scenario}__{re.sub(r'[^A-Za-z0-9.-]+', '_', policy)}.json"
 
 
 def _cached(out: Path, scenario: str, policy: str, episodes: int) -> dict | None:
