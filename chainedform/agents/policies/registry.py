@@ -134,6 +134,8 @@ class PolicyKind:
         check_arg: ``(arg) -> Any``, raising ``ValueError`` for a bad ``:PATH_OR_NAME`` (a kind that
             needs a model: the model must exist).
         base: what a residual needs to correct this kind (None: a residual cannot sit on it).
+        everywhere: the kind acts on every env id without a file of its own (False: ``tvlqr-learned``, whose
+            adaptation module is shipped for some ids only), so it is among :func:`model_free_policies`.
     """
 
     name: str
@@ -145,6 +147,7 @@ class PolicyKind:
     check: Callable[[dict[str, float]], None] | None = None
     check_arg: Callable[[str], Any] | None = None
     base: ResidualBase | None = None
+    everywhere: bool = True
 
     @property
     def usage(self) -> str:
@@ -234,8 +237,8 @@ def make_runner(spec: str, env: Any) -> Runner:
 
 
 def model_free_policies() -> list[str]:
-    """The kinds that need no model file (the benchmark's default policies)."""
-    return [k.name for k in POLICIES.values() if not k.needs_model]
+    """The kinds that need no model file and act on every env id (the benchmark's default policies)."""
+    return [k.name for k in POLICIES.values() if not k.needs_model and k.everywhere]
 
 
 # ---------------------------------------------------------------------------------------------- the kinds
@@ -512,5 +515,26 @@ register_policy(
             stateful=True,
             plant=True,
         ),
+    )
+)
+
+
+def _learned_build(env: Any, arg: str | None) -> Runner:
+    from chainedform.agents.adaptation.policy import LearnedTVLQRPolicy
+
+    pol = LearnedTVLQRPolicy(env, **parse_settings(POLICIES["tvlqr-learned"], arg))
+    return Runner(env, lambda o: pol.predict(o)[0], "")
+
+
+register_policy(
+    PolicyKind(
+        "tvlqr-learned",
+        "tvlqr, then from the first step boundary tvlqr-oracle's law on the plant the shipped adaptation module "
+        "estimates from the episode's history (re-estimated and re-planned at each boundary; a -v1 id's module)",
+        _learned_build,
+        vector=True,
+        options=SETTINGS["tvlqr"],
+        check=_check_tvlqr,
+        everywhere=False,
     )
 )
