@@ -8,6 +8,10 @@ and the width on the validation episodes, fits the network (torch) and writes ``
 ``NAME.json`` (the metadata: data, seeds, window, wall time, command, sha256, errors per entry) and
 ``NAME-held-out.npz`` (the test episodes' estimates) into ``--out`` as one set. ``evaluate`` prints the
 estimator's normalised error per entry on ``--episodes`` test episodes of ``--scenario`` as JSON.
+``compare --benchmarks DIR ... --out DIR`` reads ``chainedform benchmark`` results (the same episodes) and
+writes, per scenario, each policy's median and success rate and the ratio ``e(best)/e(tvlqr-learned)``
+of the best model-based policy without the true plant to ``tvlqr-learned`` with its 95 % bootstrap
+interval (``compare.json``, ``compare.md``).
 A bad argument is one line on stderr and exit status 2.
 """
 
@@ -97,6 +101,66 @@ def _evaluate(a: argparse.Namespace) -> int:
     return 0
 
 
+MODEL_BASED = ("tvlqr-tuned", "tvlqr-adaptive")
+"""The model-based policies without the true plant that ``compare`` takes the best of per scenario."""
+
+
+def _compare(a: argparse.Namespace) -> int:
+    from chainedform.evaluation.statistics import ratio_ci
+
+    cells: dict[str, dict[str, dict]] = {}
+    seeds = None
+    for folder in a.benchmarks:
+        path = Path(folder) / "benchmark.json"
+        if not path.is_file():
+            raise ValueError(f"argument --benchmarks: {path} does not exist (chainedform benchmark --out writes it)")
+        result = json.loads(path.read_text())
+        for scenario, policies in result["results"].items():
+            for policy, cell in policies.items():
+                s = cell["per_episode"]["seed"]
+                if seeds is not None and s != seeds:
+                    raise ValueError(f"argument --benchmarks: {path} holds other episodes (seeds {s[0]}..{s[-1]})")
+                seeds = s
+                cells.setdefault(scenario, {})[policy] = cell
+    rows = []
+    for scenario, policies in cells.items():
+        missing = [p for p in (*MODEL_BASED, "tvlqr-learned") if p not in policies]
+        if missing:
+            raise ValueError(f"argument --benchmarks: no {missing[0]} on {scenario!r}")
+        err = {p: np.asarray(c["per_episode"]["terminal_position_error"]) for p, c in policies.items()}
+        best = min(MODEL_BASED, key=lambda p: float(np.median(err[p])))
+        r = ratio_ci(err[best], err["tvlqr-learned"])
+        rows.append({
+            "scenario": scenario,
+            "policies": {p: {"median": float(np.median(e)), "ci95_median": policies[p]["terminal_position_error"][
+                "ci95_median"], "success_rate": policies[p]["success_rate"]} for p, e in err.items()},
+            "best_model_based": best, "ratio": r["ratio"], "ratio_ci95": r["ci95"],
+        })  # fmt: skip
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(dict.fromkeys(p for r in rows for p in r["policies"]))
+    lines = [
+        f"Terminal position error: median [95 % CI] (success) over {len(seeds or [])} episodes per cell "
+        f"(seeds {seeds[0]}–{seeds[-1]}); ratio: e(best of {', '.join(MODEL_BASED)}) / e(tvlqr-learned) "
+        "[95 % bootstrap interval].",
+        "",
+        "| scenario | " + " | ".join(f"`{n}`" for n in names) + " | best | ratio |",
+        "|---" * (len(names) + 3) + "|",
+    ]
+    for r in rows:
+        c = r["policies"]
+        lines.append(
+            f"| `{r['scenario']}` | "
+            + " | ".join(f"{c[n]['median']:.3g} [{c[n]['ci95_median'][0]:.2g}, {c[n]['ci95_median'][1]:.2g}] "
+                         f"({c[n]['success_rate']:.0%})" for n in names)
+            + f" | `{r['best_model_based']}` | {r['ratio']:.3g} [{r['ratio_ci95'][0]:.3g}, {r['ratio_ci95'][1]:.3g}] |"
+        )  # fmt: skip
+    (out / "compare.json").write_text(json.dumps({"benchmarks": a.benchmarks, "rows": rows}, indent=1) + "\n")
+    (out / "compare.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Parse, run; a bad argument or file is one line and exit status 2."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -122,6 +186,10 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--scenario", default="family")
     e.add_argument("--episodes", type=int, default=100)
     e.set_defaults(func=_evaluate)
+    c = sub.add_parser("compare", help="tvlqr-learned against the best model-based policy, from benchmark results")
+    c.add_argument("--benchmarks", nargs="+", required=True, help="chainedform benchmark --out folders")
+    c.add_argument("--out", required=True, help="the folder to write compare.json and compare.md into")
+    c.set_defaults(func=_compare)
     a = p.parse_args(argv)
     try:
         return int(a.func(a))
