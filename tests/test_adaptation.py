@@ -263,3 +263,45 @@ def test_perturbation_fields_named():
     names = {f.name for f in fields(q)}
     assert {"model_error", "viscous", "coulomb", "input_gain", "actuator_noise", "delay", "deadzone", "drift"} <= names
     assert q.delay == round(v[6] * 4.0)
+
+
+def test_prior_in_phi_round_trips_through_the_identifiers_map():
+    """The network's vector carried into φ and back by the identifier's map is the vector (its linear entries)."""
+    from dataclasses import replace
+
+    from chainedform.agents.adaptation.refine import prior_in_phi
+
+    fmap = feature_map_of(ENV)
+    s = get_scenario("family", 1)
+    rng = np.random.default_rng(5)
+    vectors = np.array([plant_vector(s.sample(rng, 500, 100)) for _ in range(50)])
+    for t in (0.2, 0.8):
+        phi, _ = prior_in_phi(vectors, np.ones(9), float(fmap.params.L_cop), t)
+        for v, p in zip(vectors, phi, strict=True):
+            back = plant_vector(replace(vector_perturbation(v), **fmap.fields(p, fmap.params, t)))
+            np.testing.assert_allclose(back[[0, 1, 2, 3, 4, 8]], v[[0, 1, 2, 3, 4, 8]], rtol=0, atol=1e-12)
+
+
+def test_posterior_fits_the_history_where_the_prior_is_wide_and_keeps_the_prior_where_it_is_tight():
+    """On noise-free mismatch and damping episodes, from a zero prior: the fit recovers the magnitudes."""
+    from chainedform.agents.adaptation.refine import posterior
+
+    fmap = feature_map_of(ENV)
+    for scenario in ("mismatch", "damping"):
+        data = collect(ENV, scenario, 7, 3, upto=3)
+        prior = np.zeros_like(data.plants)
+        prior[:, 6:8] = data.plants[:, 6:8]
+        sd = np.ones(9)
+        sd[8] = 1e-6  # no drift
+        fitted = posterior(fmap, data.measured, data.applied, prior, sd)
+        assert np.abs(data.plants).max() > 0.2
+        np.testing.assert_allclose(fitted[:, [0, 1, 3, 4]], data.plants[:, [0, 1, 3, 4]], rtol=0, atol=0.01)
+        kept = posterior(fmap, data.measured, data.applied, prior, np.full(9, 1e-9))
+        np.testing.assert_allclose(kept, prior, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("bad", [0, 6, True, 2.5])
+def test_posterior_from_refused(bad):
+    env = gym.make(ENV, scenario="family")
+    with pytest.raises(ValueError, match=r"posterior_from must be a boundary in 1..5"):
+        LearnedTVLQRPolicy(env, posterior_from=bad)

@@ -59,6 +59,8 @@ class FeatureMap:
         n_samples: ``K = 5T / dt``.
         bound: the action bound per input ``(2,)`` (the larger magnitude of its two bounds).
         coulomb_speed: the friction law's ``v_c``.
+        fields: the identifier's map from ``φ`` to a perturbation's fields ``(φ, params, t) -> dict``.
+        params: the system's parameters (what ``fields`` reads).
     """
 
     columns: Any
@@ -67,6 +69,8 @@ class FeatureMap:
     n_samples: int
     bound: tuple[float, float]
     coulomb_speed: float
+    fields: Any = None
+    params: Any = None
 
     def __call__(self, measured: NDArray[np.float64], applied: NDArray[np.float64], window: int) -> NDArray[np.float64]:
         """The features ``(N, F)`` at sample ``k`` from the history of ``N`` episodes.
@@ -121,7 +125,7 @@ def _ridge(A: NDArray[np.float64], r: NDArray[np.float64]) -> tuple[NDArray[np.f
 def feature_map(view: Any) -> FeatureMap:
     """The :class:`FeatureMap` of the system and task of ``view`` (an env or a sub-env view)."""
     system, cfg = view.system, view.cfg
-    columns, _ = regressor(system.nominal_step)
+    columns, fields = regressor(system.nominal_step)
     bound = tuple(max(-lo, hi) for lo, hi in zip(cfg.action_low, cfg.action_high, strict=True))
     return FeatureMap(
         columns,
@@ -130,4 +134,6 @@ def feature_map(view: Any) -> FeatureMap:
         int(cfg.n_samples),
         (float(bound[0]), float(bound[1])),
         float(view.params.coulomb_speed),
+        fields,
+        view.params,
     )

@@ -2,7 +2,9 @@
 
 Until the first plan-step boundary the policy is ``tvlqr``. At each boundary ``k = jT/dt``
 (``j = 1..4``) the module estimates the episode's plant vector from the history so far
-(:meth:`~chainedform.agents.adaptation.estimator.PlantEstimator.estimate`), the vector is read as a
+(:meth:`~chainedform.agents.adaptation.estimator.PlantEstimator.estimate`; from boundary
+:data:`POSTERIOR_FROM` on, its linear entries are refined by the least-squares fit of the whole history
+with the network's estimate as the prior, :mod:`~chainedform.agents.adaptation.refine`), the vector is read as a
 perturbation (:func:`~chainedform.agents.adaptation.estimator.vector_perturbation`) and, where it
 moved, the controller is rebuilt on it as ``tvlqr-adaptive`` rebuilds its own:
 :func:`~chainedform.agents.policies.adaptive.compensated_tvlqrs` from the measured start, aimed
@@ -33,10 +35,15 @@ from chainedform.agents.policies.baselines import ObservedTVLQRPolicy, measured_
 from chainedform.scenarios import PLANT_FIELDS
 from chainedform.types import SampledController
 
-__all__ = ["LearnedTVLQRPolicy"]
+__all__ = ["POSTERIOR_FROM", "LearnedTVLQRPolicy"]
 
 BOUNDARIES = 4
 """The plan-step boundaries ``k = jT/dt``, ``j = 1..BOUNDARIES``, at which the estimate is renewed."""
+
+
+POSTERIOR_FROM = 2
+"""The first boundary at which a network's estimate is refined (:func:`~chainedform.agents.adaptation.refine.posterior`;
+chosen on validation episodes, see the theory page of the adaptation module)."""
 
 
 class LearnedTVLQRPolicy(ObservedTVLQRPolicy):
@@ -52,6 +59,9 @@ class LearnedTVLQRPolicy(ObservedTVLQRPolicy):
         first: the first boundary ``j`` at which the estimate is used, in ``0..4`` (0: from the start, on the
             estimate of the empty history: with :class:`~chainedform.agents.adaptation.estimator.TruePlant`,
             ``tvlqr-oracle``).
+        posterior_from: the first boundary at which a shipped or loaded module's estimate is refined
+            (:class:`~chainedform.agents.adaptation.refine.PosteriorEstimator`), in ``1..5`` (5: never);
+            an estimator object given is used as it is.
         Q, R, Qf: ``tvlqr``'s weights.
     """
 
@@ -65,8 +75,13 @@ class LearnedTVLQRPolicy(ObservedTVLQRPolicy):
         Q: ArrayLike | None = None,
         R: ArrayLike | None = None,
         Qf: ArrayLike | None = None,
+        posterior_from: int = POSTERIOR_FROM,
     ) -> None:
+        from chainedform.agents.adaptation.refine import PosteriorEstimator
+
         super().__init__(env, 1.0, Q, R, Qf)
+        if isinstance(posterior_from, bool) or posterior_from not in range(1, BOUNDARIES + 2):
+            raise ValueError(f"posterior_from must be a boundary in 1..{BOUNDARIES + 1}, got {posterior_from!r}")
         if isinstance(first, bool) or first not in range(BOUNDARIES + 1):
             raise ValueError(f"first must be a boundary in 0..{BOUNDARIES}, got {first!r}")
         self.first = int(first)
@@ -77,6 +92,11 @@ class LearnedTVLQRPolicy(ObservedTVLQRPolicy):
             estimator = shipped_estimator(env_id, env)
         elif isinstance(estimator, (str, Path)):
             estimator = load_estimator(estimator, env)
+        else:
+            posterior_from = BOUNDARIES + 1
+        if posterior_from <= BOUNDARIES:
+            per_step = self.views[0].cfg.n_samples // 5
+            estimator = PosteriorEstimator(estimator, posterior_from * per_step)
         self.estimator: Estimator = estimator
         cfg = self.views[0].cfg
         n, K = len(self.views), cfg.n_samples
