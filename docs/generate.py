@@ -429,6 +429,8 @@ def shipped_table() -> str:
 
     rows = ["| name | scenario | algorithm | base | trained by | wall time |", "|---|---|---|---|---|---|"]
     for path in sorted(Path(shipped.__file__).parent.glob("*.json")):
+        if not path.with_suffix(".zip").is_file():
+            continue  # not an agent's (an adaptation module's metadata sits beside its .npz)
         meta = json.loads(path.read_text(encoding="utf-8"))
         base = meta.get("base", "expert") if meta["kind"] == "residual" else "none (from scratch)"
         rows.append(
