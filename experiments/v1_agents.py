@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,16 @@ def run_dir(runs: Path, scenario: str, seed: int) -> Path:
     return runs / f"{scenario}-s{seed}"
 
 
-def train(runs: Path, scenarios: list[str], seeds: list[int]) -> None:
+def command(scenario: str, seed: int, out: Path) -> list[str]:
+    """The ``chainedform train`` command of one run."""
+    return ["chainedform", "train", "--env", ENV, "--scenario", scenario, "--algo", "ars",
+            "--base", base_for(scenario), "--config", CONFIG, "--seed", str(seed), "--out", str(out)]  # fmt: skip
+
+
+def train(
+    runs: Path, scenarios: list[str], seeds: list[int], command: Callable[[str, int, Path], list[str]] = command
+) -> None:
+    """Every ``command(scenario, seed, out)`` one after the other, with one torch thread."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     for scenario in scenarios:
         for seed in seeds:
@@ -50,8 +60,7 @@ def train(runs: Path, scenarios: list[str], seeds: list[int]) -> None:
             if (out / "model.zip").is_file() and (out / "best_model.zip").is_file():
                 print(f"{out}: done already", flush=True)
                 continue
-            cmd = ["chainedform", "train", "--env", ENV, "--scenario", scenario, "--algo", "ars",
-                   "--base", base_for(scenario), "--config", CONFIG, "--seed", str(seed), "--out", str(out)]  # fmt: skip
+            cmd = command(scenario, seed, out)
             if out.exists():
                 cmd.append("--resume")
             print(" ".join(cmd), flush=True)
@@ -64,12 +73,13 @@ def best_validation(run: Path) -> float:
         return float(np.max(np.mean(data["results"], axis=1)))
 
 
-def ship(runs: Path, scenarios: list[str], seeds: list[int], force: bool) -> None:
+def ship(runs: Path, scenarios: list[str], seeds: list[int], force: bool, prefix: str = "manipulator-v1") -> None:
+    """Ship, per scenario, the seed of the best validation return as ``<prefix>-<scenario>-ars-over-tvlqr``."""
     for scenario in scenarios:
         folders = [run_dir(runs, scenario, s) for s in seeds]
         best = max(folders, key=best_validation)
         rest = [f for f in folders if f != best]
-        name = f"manipulator-v1-{scenario}-ars-over-tvlqr"
+        name = f"{prefix}-{scenario}-ars-over-tvlqr"
         cmd = ["chainedform", "ship", "--name", name, str(best), *map(str, rest), *(["--force"] if force else [])]
         print(" ".join(cmd), flush=True)
         subprocess.run(cmd, check=True, cwd=ROOT)
