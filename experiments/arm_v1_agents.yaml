@@ -1,7 +1,7 @@
 # The residuals over tvlqr on the full arm with drawn starts and targets (chainedform/Arm3Link-v1) on
 # damping, trained and shipped by experiments/arm_v1_agents.py (nominal: arm_v1_nominal.yaml). The block
 # is the package's ARS block of chainedform/configs/arm3link.yaml with these keys changed; PPO's block
-# (experiments/over_tvlqr_arm.yaml's, 80k steps in 7 min on the shared cores) did not beat tvlqr on
+# (experiments/over_tvlqr_arm.yaml's, 80k steps in 7 min on 2 cores) did not beat tvlqr on
 # nominal's validation episodes, and ARS steps about 4x faster.
 ars:
   residual_base: tvlqr
@@ -12,7 +12,7 @@ ars:
   learning_rate: 1.0e-3      # 1e-2 (the manipulator's) fell below tvlqr on validation; 1e-3 rose on damping's
   delta_std: 1.0e-3
   reward: env
-  n_timesteps: 384000        # 24 updates: 8-10 min a seed on 2 cores shared with 6 other engineers
+  n_timesteps: 384000        # 24 updates: 8-10 min a seed on 2 cores
   eval_freq: 32000           # every 2 updates
   n_eval_episodes: 10
   checkpoint_freq: 64000
