@@ -498,7 +498,8 @@ def _add_benchmark(subparsers: Any) -> None:
         "of the median and the IQM, how many episodes ended differently, success rate, effort, and "
         "every episode (keyed by its seed); per scenario, each policy's probability of improvement "
         "over the strongest baseline. Defaults: "
-        f"policies {','.join(model_free_policies())}; scenarios: every scenario and {COMPOSED}.",
+        f"policies {','.join(model_free_policies())} (those the env can build); "
+        f"scenarios: every scenario and {COMPOSED}.",
     )
     p.add_argument("--env", default=DEFAULT_ENV, metavar="ID", help=ENV_HELP)
     p.add_argument("--policies", metavar="P,...", help=f"comma-separated: {POLICY_HELP}")

@@ -174,6 +174,8 @@ CONFIG_FILES = {
 }
 """Each env id's shipped training config (``chainedform/configs``), in registration order (``-v0``, then ``-v1``)."""
 ENV_SHORT = {env_id: env_id.split("/", 1)[1] for env_id in CONFIG_FILES}
+SIMULATORS = {env_id: "MuJoCo" for env_id, config in CONFIG_FILES.items() if config == "arm3link.yaml"}
+"""The simulator of each env id whose plant is one (not a closed-form model)."""
 
 
 def check_env_id(env_id: str) -> str:

@@ -180,6 +180,22 @@ def _mujoco():
 
 
 @pytest.mark.arm
+@pytest.mark.parametrize("policy", ["tvlqr-oracle", "tvlqr-adaptive"])
+def test_the_plant_model_policies_are_refused_where_they_are_built_on_the_arm(policy):
+    _mujoco()
+    from chainedform.agents.policies.registry import make_runner
+
+    env = gym.make("chainedform/Arm3Link-v1")
+    try:
+        refusal = rf"^{policy} needs a plant it can model .*Arm3Link-v1's plant is MuJoCo's$"
+        with pytest.raises(ValueError, match=refusal):
+            make_runner(policy, env)
+        assert make_runner("tvlqr", env).spec == "tvlqr"
+    finally:
+        env.close()
+
+
+@pytest.mark.arm
 def test_mj_inverse_matches_the_closed_form():
     mujoco = _mujoco()
     from chainedform.envs.arm3link.mjcf import arm_mjcf

@@ -239,3 +239,24 @@ def test_reproduce_into_a_file_fails_before_running(tmp_path, capsys):
     not_a_dir.write_text("")
     assert main(["reproduce", "--out", str(not_a_dir)]) == 2
     _one_error_line(capsys, str(not_a_dir))
+
+
+ARM_COMMANDS = {
+    "evaluate": ["evaluate", "--policy"],
+    "compare": ["compare", "--scenario", "nominal", "--policies"],
+    "benchmark": ["benchmark", "--scenarios", "nominal", "--policies"],
+}
+
+
+@pytest.mark.parametrize("policy", ["tvlqr-oracle", "tvlqr-adaptive", "tvlqr-adaptive:forgetting=0.99"])
+@pytest.mark.parametrize("command", sorted(ARM_COMMANDS))
+def test_the_plant_model_policies_are_refused_on_the_arm_in_one_line(command, policy, tmp_path, capsys):
+    *args, option = ARM_COMMANDS[command]
+    policies = policy if command == "evaluate" else f"tvlqr,{policy}"
+    out = [] if command == "evaluate" else ["--out", str(tmp_path / "out")]
+    assert main([*args, "--env", "chainedform/Arm3Link-v1", option, policies, "--episodes", "30", *out]) == 2
+    name = policy.split(":")[0]
+    line = _one_error_line(capsys, option, f"{name} needs a plant it can model", "chainedform/Manipulator-v1")
+    assert line.endswith("; chainedform/Arm3Link-v1's plant is MuJoCo's")
+    assert capsys.readouterr().out == ""
+    assert not (tmp_path / "out").exists()

@@ -158,3 +158,19 @@ def test_the_bases_are_the_policy_kinds_that_carry_one():
 def test_get_with_a_default_is_dicts():
     reg = _colours()
     assert reg.get("pink", None) is None and reg.get("red", None) is reg["red"]
+
+
+def test_the_plant_model_kinds_are_built_only_on_the_envs_whose_plant_they_model():
+    from chainedform.agents.policies.registry import get_policy_kind, model_free_policies
+
+    every = model_free_policies()
+    assert model_free_policies("chainedform/Manipulator-v1") == every
+    on_arm = model_free_policies("chainedform/Arm3Link-v1")
+    assert on_arm == [p for p in every if p not in ("tvlqr-oracle", "tvlqr-adaptive")]
+    for name in ("tvlqr-oracle", "tvlqr-adaptive"):
+        kind = get_policy_kind(name)
+        kind.check_env("ChainedForm-v1")  # the short id too
+        kind.check_env("chainedform/Manipulator-v0")
+        with pytest.raises(ValueError, match=rf"^{name} needs .*; chainedform/Arm3Link-v0's plant is MuJoCo's$"):
+            kind.check_env("Arm3Link-v0")
+    get_policy_kind("tvlqr").check_env("chainedform/Arm3Link-v1")  # the others take every env

@@ -50,9 +50,9 @@ def default_scenarios() -> list[str]:
     return [*SCENARIOS, COMPOSED]
 
 
-def default_policies() -> list[str]:
-    """Every policy kind that needs no model file."""
-    return model_free_policies()
+def default_policies(env_id: str | None = None) -> list[str]:
+    """Every policy kind that needs no model file (with ``env_id``: that it can be built on)."""
+    return model_free_policies(env_id)
 
 
 def shipped_cells(env_id: str) -> list[tuple[str, str]]:
@@ -114,7 +114,7 @@ def benchmark(
     from chainedform.systems import check_env_id
 
     env_id = check_env_id(env_id)
-    pols = _names("policies", policies, default_policies())
+    pols = _names("policies", policies, default_policies(env_id))
     scens = _names("scenarios", scenarios, default_scenarios())
     cells = [(s, p) for s in scens for p in pols]
     if shipped:

@@ -110,13 +110,19 @@ def check_policies(env_id: str, specs: Sequence[str], option: str) -> None:
 
     Raises:
         ValueError: a policy that cannot be built: its model file missing or corrupt, its metadata
-            bad, another env's; the message starts with ``option`` and names the policy.
+            bad, another env's; a kind that cannot be built on ``env_id``; the message starts
+            with ``option`` and names the policy.
     """
     from chainedform.systems import check_env_id
 
     env_id = check_env_id(env_id)
     for spec in specs:
-        if not POLICIES[parse_policy(spec)[0]].needs_model:
+        kind = POLICIES[parse_policy(spec)[0]]
+        try:
+            kind.check_env(env_id)
+        except ValueError as e:
+            raise ValueError(f"{option}: {e}") from None
+        if not kind.needs_model:
             continue
         env = gym.make(env_id)
         try:

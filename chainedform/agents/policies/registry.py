@@ -125,6 +125,8 @@ class PolicyKind:
         check_arg: ``(arg) -> Any``, raising ``ValueError`` for a bad ``:PATH_OR_NAME`` (a kind that
             needs a model: the model must exist).
         base: what a residual needs to correct this kind (None: a residual cannot sit on it).
+        envs: the env ids the kind can be built on (None: every env); :meth:`check_env` refuses the others.
+        needs: what the kind needs of an env that the others lack, for that refusal.
     """
 
     name: str
@@ -136,6 +138,19 @@ class PolicyKind:
     check: Callable[[dict[str, float]], None] | None = None
     check_arg: Callable[[str], Any] | None = None
     base: ResidualBase | None = None
+    envs: tuple[str, ...] | None = None
+    needs: str = ""
+
+    def check_env(self, env_id: str) -> None:
+        """Refuse an env id not in :attr:`envs` (``ValueError``, one line naming the allowed ones)."""
+        from chainedform.systems import SIMULATORS, check_env_id
+
+        env_id = check_env_id(env_id)
+        if self.envs is None or env_id in self.envs:
+            return
+        simulator = SIMULATORS.get(env_id)
+        why = f"{env_id}'s plant is {simulator}'s" if simulator else f"not {env_id}"
+        raise ValueError(f"{self.name} needs {self.needs or 'another env'} ({', '.join(self.envs)}); {why}")
 
     @property
     def usage(self) -> str:
@@ -145,6 +160,12 @@ class PolicyKind:
         if self.options:
             return self.name + "".join(f"[:{key}=V]" for key in self.options)
         return self.name
+
+
+def _env_id(env: Any) -> str | None:
+    """The registered id of ``env`` (a single env or a native vector env), None for one made otherwise."""
+    spec = getattr(env, "spec", None)
+    return getattr(spec, "id", None)
 
 
 POLICIES: Registry[PolicyKind] = Registry("policy", label=lambda name, kind: kind.usage)
@@ -219,14 +240,18 @@ def make_runner(spec: str, env: Any) -> Runner:
     ``env`` is a plain chainedform env, or a native vector env for a kind with ``vector``.
     """
     name, arg = parse_policy(spec)
+    env_id = _env_id(env)
+    if env_id is not None:
+        POLICIES[name].check_env(env_id)
     runner = POLICIES[name].build(env, arg)
     runner.spec = spec
     return runner
 
 
-def model_free_policies() -> list[str]:
-    """The kinds that need no model file (the benchmark's default policies)."""
-    return [k.name for k in POLICIES.values() if not k.needs_model]
+def model_free_policies(env_id: str | None = None) -> list[str]:
+    """The kinds that need no model file (the benchmark's default policies); with ``env_id``, those it can build."""
+    kinds = [k for k in POLICIES.values() if not k.needs_model]
+    return [k.name for k in kinds if env_id is None or k.envs is None or env_id in k.envs]
 
 
 # ---------------------------------------------------------------------------------------------- the kinds
@@ -447,6 +472,10 @@ register_policy(
 )
 
 
+MODELLED_ENVS = tuple(f"chainedform/{name}-v{v}" for name in ("ChainedForm", "Manipulator") for v in (0, 1))
+"""The envs whose plant ``tvlqr-oracle`` and ``tvlqr-adaptive`` model: the closed-form ones (the arm's is MuJoCo's)."""
+
+
 def _check_adaptive(settings: dict[str, float]) -> None:
     from chainedform.controllers.identification import check_rls_settings
 
@@ -464,6 +493,8 @@ register_policy(
         vector=True,
         options=SETTINGS["tvlqr"],
         check=_check_tvlqr,
+        envs=MODELLED_ENVS,
+        needs="a plant it can model",
         base=ResidualBase(
             "tvlqr-oracle",
             "tvlqr planned on the episode's true plant, given its drawn parameters (a bound: both inputs)",
@@ -483,5 +514,7 @@ register_policy(
         vector=True,
         options=("forgetting", "noise", "prior", "margin", "Q", "R", "Qf"),
         check=_check_adaptive,
+        envs=MODELLED_ENVS,
+        needs="a plant it can model",
     )
 )
