@@ -1,5 +1,6 @@
 """Evaluation: determinism under a seed, the summary's shape, clear errors for bad models and specs."""
 
+import importlib.util
 import json
 import zipfile
 
@@ -231,6 +232,8 @@ def test_shipped_agents_load_by_name():
     for name in shipped_agents():
         path = resolve_model(name)
         _, meta = load_agent(path)
+        if meta["env"].startswith("chainedform/Arm3Link") and importlib.util.find_spec("mujoco") is None:
+            continue  # the arm's agents need the arm extra
         s = evaluate(meta["env"], f"{meta['kind']}:{name}", meta["scenario"], episodes=1, progress_bar=False)
         assert np.isfinite(s["terminal_position_error"]["median"])
 
