@@ -173,8 +173,8 @@ def report(runs: Path, scenarios: list[str], seeds: list[int]) -> dict:
 def markdown(table: dict) -> str:
     """Per scenario: the bases, each seed and the three seeds' episodes; medians with 95 % intervals."""
 
-    def cell(median: float, ci: list[float]) -> str:
-        return f"{median:.3g} [{ci[0]:.3g}, {ci[1]:.3g}]"
+    def cell(median: float, ci: list[float], f: str = ".2e") -> str:
+        return f"{median:{f}} [{ci[0]:{f}}, {ci[1]:{f}}]"
 
     lines = [
         f"Terminal position error on `{table['env']}`, held-out episodes {table['seed']}-"
@@ -193,12 +193,12 @@ def markdown(table: dict) -> str:
             e, r = c["error"], c["tvlqr_over_residual"]
             name = f"residual, seed {s}" + (" (shipped)" if c["shipped"] else "")
             lines.append(f"| `{scenario}` | {name} | {cell(e['median'], e['ci95_median'])} | "
-                         f"{cell(e['iqm'], e['ci95_iqm'])} | {cell(r['ratio'], r['ci95'])} | "
+                         f"{cell(e['iqm'], e['ci95_iqm'])} | {cell(r['ratio'], r['ci95'], '.3g')} | "
                          f"{c['success_rate']:.0%} | {c['wall_time_s'] / 60:.1f} min |")  # fmt: skip
         t = row["three_seeds"]
         r = t["tvlqr_over_residual"]
         lines.append(f"| `{scenario}` | residual, three seeds | {cell(t['median'], t['ci95_median'])} | "
-                     f"{cell(t['iqm'], t['ci95_iqm'])} | {cell(r['ratio'], r['ci95'])} | "
+                     f"{cell(t['iqm'], t['ci95_iqm'])} | {cell(r['ratio'], r['ci95'], '.3g')} | "
                      f"{t['success_rate']:.0%} | |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
