@@ -68,8 +68,11 @@ def evaluate(runs: Path, todo: list[tuple[str, str]]) -> None:
 
     for scenario, spec in todo:
         path = cell_file(runs, scenario, spec)
-        if path.is_file():
+        running = path.with_suffix(".running")  # another process's cell
+        if path.is_file() or running.is_file():
             continue
+        path.parent.mkdir(parents=True, exist_ok=True)
+        running.touch()
         start = time.perf_counter()
         eps = evaluate_episodes(ENV, spec, scenario, EPISODES, SEED, progress_bar=False)
         cell = {
@@ -78,8 +81,8 @@ def evaluate(runs: Path, todo: list[tuple[str, str]]) -> None:
             "effort": float(np.mean([e["effort"] for e in eps])),
             "per_episode": episode_table(eps),
         }
-        path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps({**cell, "wall_time_s": round(time.perf_counter() - start, 1)}))
+        running.unlink()
         print(f"{scenario} {spec}: median {cell['terminal_position_error']['median']:.3g}", flush=True)
 
 
