@@ -14,7 +14,7 @@ per scenario, the seed whose best validation return (episodes 5000+) is highest,
 ``tvlqr``, ``tvlqr-tuned`` and every seed's residual on the held-out episodes 10000-10099 of each
 scenario (a cell kept in ``RUNS/eval`` is not run again: two processes may share the cells);
 ``report`` writes ``results/reference/benchmark_arm`` (what ``chainedform benchmark --env
-chainedform/Arm3Link-v1 --policies tvlqr,tvlqr-tuned --scenarios nominal,damping --shipped`` writes:
+chainedform/Arm3Link-v1 --policies tvlqr,tvlqr-tuned --scenarios nominal,damping --with-shipped`` writes:
 the shipped agent's cell is its seed's, the same model on the same episodes) and
 ``results/reference/arm_v1_agents.json``/``.md``: per scenario each seed's median and IQM with
 their bootstrap intervals, ``tvlqr``'s median over each seed's and over the three seeds' episodes
