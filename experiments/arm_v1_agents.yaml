@@ -12,7 +12,7 @@ ars:
   learning_rate: 1.0e-3      # 1e-2 (the manipulator's) fell below tvlqr on validation; 1e-3 rose on damping's
   delta_std: 1.0e-3
   reward: env
-  n_timesteps: 128000        # 8 updates: 16 min a seed on 2 cores
+  n_timesteps: 128000        # 8 updates: 7-18 min a seed on 2 cores
   eval_freq: 32000           # every 2 updates
   n_eval_episodes: 10
   checkpoint_freq: 64000

@@ -9,7 +9,7 @@ ars:
   learning_rate: 1.0e-4
   delta_std: 1.0e-4
   reward: env
-  n_timesteps: 128000        # 4 updates: 12 min a seed on 2 cores
+  n_timesteps: 128000        # 4 updates: 12-20 min a seed on 2 cores
   eval_freq: 32000           # every update
   n_eval_episodes: 10
   checkpoint_freq: 64000
