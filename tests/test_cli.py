@@ -260,3 +260,11 @@ def test_the_plant_model_policies_are_refused_on_the_arm_in_one_line(command, po
     assert line.endswith("; chainedform/Arm3Link-v1's plant is MuJoCo's")
     assert capsys.readouterr().out == ""
     assert not (tmp_path / "out").exists()
+
+
+def test_a_residual_over_the_oracle_is_refused_on_the_arm_in_one_line(tmp_path, capsys):
+    args = ["train", "--env", "chainedform/Arm3Link-v1", "--scenario", "nominal", "--algo", "ars"]
+    assert main([*args, "--base", "tvlqr-oracle", "--out", str(tmp_path / "run")]) == 2
+    line = _one_error_line(capsys, "--base", "tvlqr-oracle needs a plant it can model")
+    assert line.endswith("; chainedform/Arm3Link-v1's plant is MuJoCo's")
+    assert not (tmp_path / "run").exists()

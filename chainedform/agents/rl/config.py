@@ -263,6 +263,13 @@ class RunConfig:
         config_base = cfg.pop("residual_base", None)
         history = int(cfg.pop("residual_history", 0))
         base_name = resolve_base(base if base is not None else config_base)
+        if residual:  # a base that models the plant is refused on an env whose plant it cannot model
+            from chainedform.agents.policies.registry import POLICIES
+
+            try:
+                POLICIES[base_name.partition(":")[0]].check_env(env_id)
+            except ValueError as e:
+                raise ValueError(f"argument --base: {e}") from None
         if not residual and base is not None:
             raise ValueError(
                 "argument --base: a residual's base; an agent trained from scratch (--no-residual) has none"
