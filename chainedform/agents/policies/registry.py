@@ -142,11 +142,16 @@ class PolicyKind:
     needs: str = ""
 
     def check_env(self, env_id: str) -> None:
-        """Refuse an env id not in :attr:`envs` (``ValueError``, one line naming the allowed ones)."""
+        """Refuse a package env id not in :attr:`envs` (``ValueError``, one line naming the allowed ones)."""
         from chainedform.systems import SIMULATORS, check_env_id
 
-        env_id = check_env_id(env_id)
-        if self.envs is None or env_id in self.envs:
+        if self.envs is None:
+            return
+        try:
+            env_id = check_env_id(env_id)
+        except ValueError:  # an env registered otherwise (a user's system): the kind's build decides
+            return
+        if env_id in self.envs:
             return
         simulator = SIMULATORS.get(env_id)
         why = f"{env_id}'s plant is {simulator}'s" if simulator else f"not {env_id}"
