@@ -6,9 +6,11 @@ return a new state and never change the one they are given. The shells draw the 
 single env from its ``np_random``; the vector env from each sub-env's generator, in the same order
 per generator) and keep what is theirs: validation, autoreset, the rendering path.
 
-Component-wise: the state's fields are Python floats for one env (the fast path), or arrays over
-the sub-envs of a vector env (positions ``(3, N)``, the plant's state ``(6, N)``), through the same
-code; only the few lines that build arrays differ, side by side below. A step is::
+The state (:class:`EpisodeState`) is what a step changes (the plant's state, the sample count,
+``Φ``, the measurement, the delay line, the plant under a drift) and the :class:`Episode` it
+belongs to (what a reset fixes); a step makes a new one by name. Its fields are Python floats for
+one env, or arrays over the sub-envs of a vector env (positions ``(3, N)``, the plant's state
+``(6, N)``). A step is::
 
     actuate:  (only with a delay, dead zone or drift) delay line → dead zone → this sample's plant
     advance:  actuator noise → plant step (the held, clipped action) → k + 1 → impulse
@@ -18,10 +20,10 @@ code; only the few lines that build arrays differ, side by side below. A step is
 and a reset is :func:`start_episode` (perturbation, true plant, true start) then :func:`observe`.
 The reward and the termination are those of :mod:`chainedform.envs.task`.
 
-With the numba kernels (:mod:`chainedform.dynamics._kernels`), :func:`observe` on a batch and the
-batch's clip (:func:`clip_actions`) run as compiled loops (the end of this module) that restate
-the numpy path's operations in its order: the same numbers, held equal by ``tests/test_kernels.py``
-on every scenario. The numpy path is the reference, and the only one for the single env.
+On a batch, :func:`observe` and the actions' clip (:func:`clip_actions`) are compiled loops over
+the sub-envs (numba, the end of this module; :func:`~chainedform.dynamics._kernels.jit`) that do
+:mod:`chainedform.envs.task`'s operations in its order, around numpy's ``log``. A numpy statement
+of the same step is kept in the tests as their oracle (``tests/transition_oracle.py``).
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform.dynamics._batch import nonzero, stacked
-from chainedform.dynamics._kernels import jit, kernels
+from chainedform.dynamics._kernels import jit
 from chainedform.envs.task import (
     N_STEPS,
     OBS_SIZE,
@@ -136,7 +138,7 @@ class EnvParams:
 
     @cached_property
     def kernel_args(self) -> tuple[Any, ...]:
-        """The constants of the compiled batch path (:func:`_observe_compiled`), as contiguous arrays.
+        """The constants of the compiled batch path (:func:`_observe_batch`), as contiguous arrays.
 
         ``(c, limits, phase, steps, obs_low, obs_high)``: ``c = (w_v, δ, β, dt, penalty, tol_p,
         tol_v)``, the 6 bounds of :func:`~chainedform.envs.task.is_failure`, the tables of
@@ -155,56 +157,130 @@ class EnvParams:
         return self.obs_low[:, None], self.obs_high[:, None]
 
 
-@dataclass(slots=True)
-class EpisodeState:
-    """Where an episode is: everything a step reads and writes (floats, or arrays over the batch).
+@dataclass(frozen=True, slots=True)
+class Episode:
+    """What an episode fixes at its start (in a batch: arrays over the sub-envs; the flags over all of them).
 
     Attributes:
-        x: the plant's true state, 6 components (a ``(6, N)`` array in a batch).
-        k: samples taken (``t = k dt``).
-        phi: the potential ``Φ`` of the last state that did not fail.
-        target: the target positions (at rest), 3 components.
+        target: the target positions (at rest), 3 components (``(3, N)`` in a batch).
         nominal: where the expert believes the episode started, 3 components.
-        measurement: what the measurement map gives of ``x`` (no noise), 6 components.
-        measured: what the observation shows: :attr:`measurement` plus the observation noise.
+        goal_obs: :attr:`target` and :attr:`nominal`, the observation's entries 6-11, made once per
+            episode, not per step: 6 floats for one env, float32 rows ``(6, N)`` in a batch.
         pert: the episode's perturbation.
-        plant: the true plant (:attr:`System.make_plant` of the perturbation).
         scenario: the scenario the perturbation was drawn from.
         episode_id: counts the (sub-)env's resets.
-        frictionless: ``plant.is_frictionless`` (in a batch: of every sub-env), which selects the
-            exact plant step.
+        frictionless: the plant steps exactly (:func:`exact_step`; in a batch: every sub-env's).
         actuator_noise: whether the actuator noise is on (in a batch: in some sub-env).
         obs_noise: whether the observation noise is on (likewise).
         impulse: whether an impulse is to come (likewise).
-        goal_obs: :attr:`target` and :attr:`nominal`, the observation's entries 6-11, made once per
-            episode, not per step: 6 floats for one env, float32 rows ``(6, N)`` in a batch.
-        lag: the delay line: the actions of the last ``D`` samples, newest first, ``(u1, u2)`` each
-            (``2D`` floats; ``(2D, N)`` in a batch), ``D`` the scenario's longest delay; None
-            without a delay.
-        effects: a delay, a dead zone or a drift is on (in a batch: in some sub-env): the shells
-            call :func:`actuate` before :func:`advance`.
+        effects: a delay, a dead zone or a drift is on (likewise): the shells call :func:`actuate`
+            before :func:`advance`.
         dropout: the measurement dropout is on (likewise).
     """
 
-    x: Any
-    k: Any
-    phi: Any
     target: Any
     nominal: Any
-    measurement: Any
-    measured: Any
+    goal_obs: Any
     pert: Perturbation
-    plant: Any
     scenario: Scenario
     episode_id: Any
     frictionless: bool
     actuator_noise: bool
     obs_noise: bool
     impulse: bool
-    goal_obs: Any = None
-    lag: Any = None
-    effects: bool = False
-    dropout: bool = False
+    effects: bool
+    dropout: bool
+
+
+@dataclass(slots=True)
+class EpisodeState:
+    """Where an episode is: what a step changes, and the :class:`Episode` it belongs to.
+
+    A step makes a new state by name (``EpisodeState(x=..., ...)`` or ``dataclasses.replace``);
+    the episode's constants are read through it (``s.pert`` is ``s.episode.pert``).
+
+    Attributes:
+        x: the plant's true state, 6 components (a ``(6, N)`` array in a batch).
+        k: samples taken (``t = k dt``).
+        phi: the potential ``Φ`` of the last state that did not fail.
+        measurement: what the measurement map gives of ``x`` (no noise), 6 components.
+        measured: what the observation shows: :attr:`measurement` plus the observation noise.
+        plant: the true plant (:attr:`System.make_plant` of the perturbation; a drift changes it
+            every sample).
+        lag: the delay line: the actions of the last ``D`` samples, newest first, ``(u1, u2)`` each
+            (``2D`` floats; ``(2D, N)`` in a batch), ``D`` the scenario's longest delay; None
+            without a delay.
+        episode: the episode's constants.
+    """
+
+    x: Any
+    k: Any
+    phi: Any
+    measurement: Any
+    measured: Any
+    plant: Any
+    lag: Any
+    episode: Episode
+
+    @property
+    def target(self) -> Any:
+        """:attr:`Episode.target`."""
+        return self.episode.target
+
+    @property
+    def nominal(self) -> Any:
+        """:attr:`Episode.nominal`."""
+        return self.episode.nominal
+
+    @property
+    def goal_obs(self) -> Any:
+        """:attr:`Episode.goal_obs`."""
+        return self.episode.goal_obs
+
+    @property
+    def pert(self) -> Perturbation:
+        """:attr:`Episode.pert`."""
+        return self.episode.pert
+
+    @property
+    def scenario(self) -> Scenario:
+        """:attr:`Episode.scenario`."""
+        return self.episode.scenario
+
+    @property
+    def episode_id(self) -> Any:
+        """:attr:`Episode.episode_id`."""
+        return self.episode.episode_id
+
+    @property
+    def frictionless(self) -> bool:
+        """:attr:`Episode.frictionless`."""
+        return self.episode.frictionless
+
+    @property
+    def actuator_noise(self) -> bool:
+        """:attr:`Episode.actuator_noise`."""
+        return self.episode.actuator_noise
+
+    @property
+    def obs_noise(self) -> bool:
+        """:attr:`Episode.obs_noise`."""
+        return self.episode.obs_noise
+
+    @property
+    def impulse(self) -> bool:
+        """:attr:`Episode.impulse`."""
+        return self.episode.impulse
+
+    @property
+    def effects(self) -> bool:
+        """:attr:`Episode.effects`."""
+        return self.episode.effects
+
+    @property
+    def dropout(self) -> bool:
+        """:attr:`Episode.dropout`."""
+        return self.episode.dropout
 
 
 def clip_action(p: EnvParams, a1: Any, a2: Any) -> tuple[Any, Any]:
@@ -225,20 +301,10 @@ def clip_actions(p: EnvParams, a: NDArray[Any], u: NDArray[np.float64]) -> tuple
     """
     lo, hi = p.cfg.action_low, p.cfg.action_high
     effort = np.empty(u.shape[1])
-    if kernels() == "numba":
-        if a.dtype != np.float32 and a.dtype != np.float64:  # one compiled loop per dtype: these two
-            a = a.astype(np.float64)
-        a = np.ascontiguousarray(a)  # and one layout
-        bad = _clip_rows(a, lo[0], hi[0], lo[1], hi[1], u, effort)
-        return u[0], u[1], effort, bad
-    u[:] = a.T  # contiguous rows: faster to clip and to compute with than columns of `a`
-    finite = np.isfinite(u).all(axis=0)
-    if not finite.all():
-        return u[0], u[1], effort, int(np.flatnonzero(~finite)[0])
-    a1, a2 = clip_action(p, u[0], u[1])
-    np.multiply(a1, a1, out=effort)
-    effort += a2 * a2
-    return a1, a2, effort, -1
+    if a.dtype != np.float32 and a.dtype != np.float64:  # one compiled loop per dtype: these two
+        a = a.astype(np.float64)
+    bad = _clip_rows(np.ascontiguousarray(a), lo[0], hi[0], lo[1], hi[1], u, effort)  # and one layout
+    return u[0], u[1], effort, bad
 
 
 def start_episode(
@@ -292,11 +358,22 @@ def start_episode(
         flags = (exact_step(plant, scenario), nonzero(pert.actuator_noise), nonzero(pert.obs_noise), impulse)
     n_lag = 2 * scenario.max_delay
     lag = None if not n_lag else np.zeros((n_lag, x.shape[1])) if batch else (0.0,) * n_lag
-    effects = lag is not None or nonzero(pert.deadzone) or nonzero(pert.drift)
-    return EpisodeState(
-        x, k, phi, target, nominal, None, None, pert, plant, scenario, episode_id, *flags, goal_obs, lag, effects,
-        nonzero(pert.dropout),
-    )  # fmt: skip
+    frictionless, actuator_noise, obs_noise, impulse = flags
+    episode = Episode(
+        target=target,
+        nominal=nominal,
+        goal_obs=goal_obs,
+        pert=pert,
+        scenario=scenario,
+        episode_id=episode_id,
+        frictionless=frictionless,
+        actuator_noise=actuator_noise,
+        obs_noise=obs_noise,
+        impulse=impulse,
+        effects=lag is not None or nonzero(pert.deadzone) or nonzero(pert.drift),
+        dropout=nonzero(pert.dropout),
+    )
+    return EpisodeState(x=x, k=k, phi=phi, measurement=None, measured=None, plant=plant, lag=lag, episode=episode)
 
 
 def actuate(p: EnvParams, s: EpisodeState, u1: Any, u2: Any) -> tuple[Any, Any, EpisodeState]:
@@ -339,10 +416,7 @@ def actuate(p: EnvParams, s: EpisodeState, u1: Any, u2: Any) -> tuple[Any, Any, 
         plant = p.system.make_plant(drifted(pert, s.k, p.n_samples), p.params)
         x = carried(p.system, x, s.plant, plant)
         x = np.array(x, dtype=np.float64) if batch else list(x)
-    state = EpisodeState(
-        x, s.k, s.phi, s.target, s.nominal, s.measurement, s.measured, pert, plant, s.scenario, s.episode_id,
-        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs, lag, s.effects, s.dropout,
-    )  # fmt: skip
+    state = replace(s, x=x, plant=plant, lag=lag)
     return u1, u2, state
 
 
@@ -442,67 +516,42 @@ def observe(
     Returns:
         ``(obs, state, reward, terminated, truncated, info)``; in a batch, the observation is
         ``(N, 15)`` (Fortran order: built as ``(15, N)`` rows) and ``info`` a dict of arrays over the batch, of
-        :data:`INFO_KEYS`. With the numba kernels (:mod:`chainedform.dynamics._kernels`), a batch
-        runs as two compiled loops (:func:`_failure_rows`, :func:`_reward_rows`) around numpy's
-        ``log``: the same operations, the same numbers.
+        :data:`INFO_KEYS`. A batch runs as compiled loops (:func:`_failure_rows`,
+        :func:`_reward_rows`, ...) around numpy's ``log``.
 
     Raises:
         ValueError: a fresh episode's start is outside the workspace (the scenario put it there).
     """
-    cfg, pert = p.cfg, s.pert
     m = p.system.measure(x, s.plant)
-    batch = isinstance(k, np.ndarray)
-    if batch and kernels() == "numba":
-        return _observe_compiled(p, s, x, k, m, effort, z, fresh, sub_envs, w)
+    if isinstance(k, np.ndarray):
+        return _observe_batch(p, s, x, k, m, effort, z, fresh, sub_envs, w)
+    cfg = p.cfg
     # the errors: position minus target, and the velocity (the target is at rest)
-    if batch:
-        if m is not x:
-            m = np.array(m)
-        e = np.array(m)  # (6, N), fresh: the info hands out its rows as (N, 3) views
-        e[:3] -= s.target
-        dp, dv = e, None  # both errors as one (6, N) array: the task functions take it so
-        d = error_distance(e, None, cfg.velocity_weight)
-        failed = is_failure(d, m, p.position_limit, p.velocity_limit)
-    else:
-        g = s.target
-        dp = (m[0] - g[0], m[1] - g[1], m[2] - g[2])
-        dv = (m[3], m[4], m[5])
-        d = error_distance(dp, dv, cfg.velocity_weight)
-        failed = is_failure(d, m, p.position_limit, p.velocity_limit)
+    g = s.target
+    dp = (m[0] - g[0], m[1] - g[1], m[2] - g[2])
+    dv = (m[3], m[4], m[5])
+    d = error_distance(dp, dv, cfg.velocity_weight)
+    failed = is_failure(d, m, p.position_limit, p.velocity_limit)
     if s.obs_noise:
-        measured = m + pert.obs_noise * z if batch else tuple(v + pert.obs_noise * n for v, n in zip(m, z))
+        measured = tuple(v + s.pert.obs_noise * n for v, n in zip(m, z))
     else:
-        measured = m if batch or type(m) is tuple else tuple(m)
+        measured = m if type(m) is tuple else tuple(m)
     if s.dropout and w is not None:
         measured = _dropped(s, measured, w, fresh)
-    if (failed & fresh).any() if batch else fresh and failed:
-        j = int(np.flatnonzero(failed & fresh)[0]) if batch else 0
-        start = m[:3, j].tolist() if batch else list(m[:3])
-        which = f" of sub-env {j if sub_envs is None else int(sub_envs[j])}" if batch else ""
-        raise ValueError(f"the scenario {s.scenario.name!r} put the start {start}{which} outside the workspace")
+    if fresh and failed:
+        raise ValueError(f"the scenario {s.scenario.name!r} put the start {list(m[:3])} outside the workspace")
     # the reward (task.reward_terms) and Φ; a failed step: the penalty, and Φ stays
-    if batch:
-        phi = potential(d, cfg)
-        reward = reward_terms(phi, s.phi, effort, cfg)
-        if failed.any():
-            np.copyto(reward, -cfg.failure_penalty, where=failed)
-            np.copyto(phi, s.phi, where=failed)
-        if fresh is not False:
-            reward[fresh] = 0.0
-        truncated = np.greater(k >= p.end, failed)  # and not failed
+    if failed:
+        reward, phi = -cfg.failure_penalty, s.phi
     else:
-        if failed:
-            reward, phi = -cfg.failure_penalty, s.phi
-        else:
-            phi = potential(d, cfg)
-            reward = 0.0 if fresh else reward_terms(phi, s.phi, effort, cfg)
-        truncated = k >= p.end and not failed
+        phi = potential(d, cfg)
+        reward = 0.0 if fresh else reward_terms(phi, s.phi, effort, cfg)
+    truncated = k >= p.end and not failed
     obs = _observation(p, s, k, measured, failed)
     info = _info(p, k, dp, dv, failed)
     state = EpisodeState(
-        x, k, phi, s.target, s.nominal, m, measured, pert, s.plant, s.scenario, s.episode_id,
-        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs, s.lag, s.effects, s.dropout,
-    )  # fmt: skip
+        x=x, k=k, phi=phi, measurement=m, measured=measured, plant=s.plant, lag=s.lag, episode=s.episode
+    )
     return obs, state, reward, failed, truncated, info
 
 
@@ -522,33 +571,23 @@ def last_observation(p: EnvParams, s: EpisodeState) -> NDArray[np.float32]:
     Clipped everywhere: a state that did not fail is within the bounds (so its observation is as
     it was), one that failed was clipped.
     """
-    return _observation(p, s, s.k, s.measured, np.ones(len(s.k), dtype=bool))  # type: ignore[no-any-return]
+    n = len(s.k)
+    _, _, phase, steps, lo, hi = p.kernel_args
+    out = np.empty((n, OBS_SIZE), dtype=np.float32, order="F")  # the caller's: owns its data
+    obs = out.T
+    _measured_rows(np.ascontiguousarray(s.measured, dtype=np.float64), obs)
+    obs[6:12] = s.goal_obs
+    _clock_rows(s.k, steps, phase, p.cfg.dt, np.empty(n, dtype=np.int64), np.empty(n), obs)
+    _clip_rows_where(_NO_FRESH(n), True, lo, hi, obs)
+    return out
 
 
 def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> Any:
-    """The observation: measured state, target, nominal start, time features (float32).
+    """One env's observation: measured state, target, nominal start, time features (float32).
 
     A failed state's, and a noisy one's, is clipped to the bounds with NaN as 0 (only the
     measurement can be out of them: the target, the start and the time features are within).
     """
-    if isinstance(k, np.ndarray):
-        phase = p.tables[0]
-        out = np.empty((len(k), OBS_SIZE), dtype=np.float32, order="F")  # the caller's: owns its data
-        obs = out.T  # built as rows (contiguous): faster
-        obs[:6] = m
-        obs[6:12] = s.goal_obs
-        for j in range(3):  # a 1-d table per row: faster than one 2-d take
-            phase[j].take(k, out=obs[12 + j], mode="clip")
-        lo, hi = p.obs_columns
-        if s.obs_noise:
-            np.clip(obs, lo, hi, out=obs)
-            np.copyto(obs, 0.0, where=obs != obs)  # np.nan_to_num once clipped, 5x faster
-        elif failed.any():
-            rows = np.flatnonzero(failed)
-            block = np.clip(obs[:6, rows], lo[:6], hi[:6])
-            np.copyto(block, 0.0, where=block != block)
-            obs[:6, rows] = block
-        return out
     ph = p.phase[k] if k < len(p.phase) else p.phase[-1]  # after 5T: those of 5T (as the batch's clipped take)
     obs = np.array((*m, *s.goal_obs, *ph), dtype=np.float32)
     if failed or s.obs_noise:
@@ -558,17 +597,8 @@ def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> 
 
 
 def _info(p: EnvParams, k: Any, dp: Any, dv: Any, failed: Any) -> dict[str, Any]:
-    """The step's info (:data:`INFO_KEYS`): the errors, success, plan step and time.
-
-    In a batch, ``dp`` is both errors ``(6, N)`` and ``dv`` None.
-    """
+    """One env's step info (:data:`INFO_KEYS`): the errors, success, plan step and time."""
     cfg = p.cfg
-    if isinstance(k, np.ndarray):
-        success = within_tolerance(dp, None, cfg.position_tolerance, cfg.velocity_tolerance)
-        np.greater(success, failed, out=success)  # and not failed
-        _, steps, _ = p.tables
-        values = (dp[:3].T, dp[3:].T, success, steps.take(k, mode="clip"), k * cfg.dt)  # the table's products
-        return dict(zip(INFO_KEYS, values))
     success = not failed and within_tolerance(dp, dv, cfg.position_tolerance, cfg.velocity_tolerance)
     step, time = p.clock[k] if k < len(p.clock) else (plan_step(k, p.samples_per_period), k * cfg.dt)
     e = np.array((*dp, *dv))  # one array, two views: fresh, the caller's
@@ -576,10 +606,9 @@ def _info(p: EnvParams, k: Any, dp: Any, dv: Any, failed: Any) -> dict[str, Any]
 
 
 # ---------------------------------------------------------------------- the compiled batch path
-# observe() on a batch as one loop over the sub-envs (numba): the same operations as the numpy path
-# above and as chainedform.envs.task's functions, in the same order, so the same numbers (the
-# logarithm is libm's, as the single env's math.log; numpy's may differ in the last bit).
-# tests/test_kernels.py holds the two paths equal on every scenario.
+# observe() on a batch as loops over the sub-envs (numba): chainedform.envs.task's operations in
+# their order; tests/test_transition_oracle.py holds them equal to a numpy statement of the step
+# on every scenario.
 
 
 @jit
@@ -727,7 +756,7 @@ def _first_common(a: Any, b: Any) -> int:  # pragma: no cover  (compiled)
     return -1
 
 
-def _observe_compiled(
+def _observe_batch(
     p: EnvParams, s: EpisodeState, x: Any, k: Any, m: Any, effort: Any, z: Any, fresh: Any, sub_envs: Any, w: Any
 ) -> tuple[Any, EpisodeState, Any, Any, Any, dict[str, Any]]:
     """:func:`observe` of a batch, its loops compiled and numpy's ``log``.
@@ -774,9 +803,8 @@ def _observe_compiled(
         _clip_rows_where(failed, bool(s.obs_noise), lo, hi, obs)
     info = dict(zip(INFO_KEYS, (e[:3].T, e[3:].T, success, step, time)))
     state = EpisodeState(
-        x, k, phi, s.target, s.nominal, m, measured, s.pert, s.plant, s.scenario, s.episode_id,
-        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs, s.lag, s.effects, s.dropout,
-    )  # fmt: skip
+        x=x, k=k, phi=phi, measurement=m, measured=measured, plant=s.plant, lag=s.lag, episode=s.episode
+    )
     return out, state, reward, failed, truncated, info
 
 

@@ -76,14 +76,6 @@ def _head(full: Any, k: int) -> Any:
     return part
 
 
-def _moved(s: EpisodeState, x: Any, k: Any) -> EpisodeState:
-    """``s`` with the plant's state and sample count of :func:`advance` (a step's, before autoreset)."""
-    return EpisodeState(
-        x, k, s.phi, s.target, s.nominal, s.measurement, s.measured, s.pert, s.plant, s.scenario, s.episode_id,
-        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs, s.lag, s.effects, s.dropout,
-    )  # fmt: skip
-
-
 class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
     """N sub-envs of a :class:`~chainedform.envs.rest_to_rest.RestToRestEnv` subclass, as arrays.
 
@@ -218,7 +210,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         z = self._normals(2, np.flatnonzero(~reset & (s.pert.actuator_noise > 0))) if s.actuator_noise else None
         x, k = advance(p, s, a1, a2, z)
         if restarted is not None:
-            s = self._merge(_moved(s, x, k), restarted, self._restart(s, restarted))
+            s = self._merge(replace(s, x=x, k=k), restarted, self._restart(s, restarted))
             x, k = s.x, s.k
         z = self._normals(6, None) if s.obs_noise else None
         w = self._uniforms(np.flatnonzero(~reset)) if s.dropout else None
@@ -296,10 +288,25 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         else:
             s = self._state
             assert s is not None
-            s = replace(s, x=s.x.copy(), k=s.k.copy(), phi=s.phi.copy(), target=s.target.copy(),
-                        nominal=s.nominal.copy(), measurement=s.measurement.copy(), measured=s.measured.copy(),
-                        episode_id=s.episode_id.copy(), goal_obs=s.goal_obs.copy(),
-                        lag=None if s.lag is None else s.lag.copy())  # fmt: skip
+            e = s.episode
+            own = replace(
+                e,
+                target=e.target.copy(),
+                nominal=e.nominal.copy(),
+                goal_obs=e.goal_obs.copy(),
+                episode_id=e.episode_id.copy(),
+            )
+            lag = None if s.lag is None else s.lag.copy()
+            s = replace(
+                s,
+                x=s.x.copy(),
+                k=s.k.copy(),
+                phi=s.phi.copy(),
+                measurement=s.measurement.copy(),
+                measured=s.measured.copy(),
+                lag=lag,
+                episode=own,
+            )
             s = self._merge(s, idx, part)
             s.phi[idx] = part.phi
             s.measurement[:, idx] = part.measurement
@@ -410,11 +417,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         one = self._same_start
         if one is None:
             one = self._same_start = self._start(s, idx[:1], None)
-        return EpisodeState(
-            one.x, one.k, one.phi, one.target, one.nominal, one.measurement, one.measured, one.pert, one.plant,
-            one.scenario, s.episode_id[idx] + 1, one.frictionless, one.actuator_noise, one.obs_noise, one.impulse,
-            one.goal_obs, one.lag, one.effects, one.dropout,
-        )  # fmt: skip
+        return replace(one, episode=replace(one.episode, episode_id=s.episode_id[idx] + 1))
 
     def _merge(self, s: EpisodeState, idx: NDArray[np.intp], part: EpisodeState) -> EpisodeState:
         """``s`` with the new episodes ``part`` in sub-envs ``idx``, written into ``s``'s arrays.
@@ -423,23 +426,28 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         measurement are ``observe``'s to set. A code path, once on, stays on: it is exact for
         sub-envs that do not need it.
         """
+        e, new = s.episode, part.episode
         s.x[:, idx] = part.x
         s.k[idx] = part.k
-        s.target[:, idx] = part.target
-        s.nominal[:, idx] = part.nominal
-        s.goal_obs[:, idx] = part.goal_obs
-        s.episode_id[idx] = part.episode_id
+        e.target[:, idx] = new.target
+        e.nominal[:, idx] = new.nominal
+        e.goal_obs[:, idx] = new.goal_obs
+        e.episode_id[idx] = new.episode_id
         if s.lag is not None:
             s.lag[:, idx] = part.lag
-        if part.pert is not s.pert and not self._same_plant:
-            _assign(s.pert, idx, part.pert)
+        if new.pert is not e.pert and not self._same_plant:
+            _assign(e.pert, idx, new.pert)
             _assign(s.plant, idx, part.plant)
-        return EpisodeState(
-            s.x, s.k, s.phi, s.target, s.nominal, s.measurement, s.measured, s.pert, s.plant, s.scenario,
-            s.episode_id, s.frictionless and part.frictionless, s.actuator_noise or part.actuator_noise,
-            s.obs_noise or part.obs_noise, s.impulse or part.impulse, s.goal_obs, s.lag, s.effects or part.effects,
-            s.dropout or part.dropout,
-        )  # fmt: skip
+        merged = replace(
+            e,
+            frictionless=e.frictionless and new.frictionless,
+            actuator_noise=e.actuator_noise or new.actuator_noise,
+            obs_noise=e.obs_noise or new.obs_noise,
+            impulse=e.impulse or new.impulse,
+            effects=e.effects or new.effects,
+            dropout=e.dropout or new.dropout,
+        )
+        return replace(s, episode=merged)
 
     def _info(self, values: dict[str, Any], rows: NDArray[np.intp] | None) -> dict[str, Any]:
         """The vector info (Gymnasium's convention, each key with a ``_key`` mask) from ``values``.
