@@ -26,7 +26,7 @@ from chainedform.controllers import PDGains, SampledChainedExpert, plan_rest_to_
 from chainedform.dynamics import chained_zoh
 from chainedform.envs import register_system_env
 from chainedform.envs.task import rk4_components
-from chainedform.systems import System
+from chainedform.systems import Plant, System, Task, View
 
 KAPPA = 0.5  # the coupling gain κ of the nominal model [-]
 
@@ -162,31 +162,35 @@ def expert(
 COUPLED = System(
     name="coupled",
     env_id="examples/Coupled-v0",
-    coordinates=("p1", "p2", "p3"),
-    symbols=("p1", "p2", "p3"),
-    units=("m", "", "m"),
-    inputs=("v1", "v2"),
-    params=NOMINAL,
-    f=f,
-    nominal_step=nominal_step,
-    to_chained=to_chained,
-    from_chained=from_chained,
-    chained_components=chained_components,
+    plant=Plant(
+        coordinates=("p1", "p2", "p3"),
+        symbols=("p1", "p2", "p3"),
+        units=("m", "", "m"),
+        inputs=("v1", "v2"),
+        params=NOMINAL,
+        f=f,
+        nominal_step=nominal_step,
+        to_chained=to_chained,
+        from_chained=from_chained,
+        chained_components=chained_components,
+        make_plant=make_plant,
+        plant_step=plant_step,
+        true_start=true_start,
+        measure=measure,
+    ),
+    task=Task(
+        default_start=(3.0, 0.5, 0.5),
+        default_target=(1.0, 1.0, 0.0),
+        start_range=((1.0, -1.0, -0.75), (4.0, 1.0, 0.75)),
+        target_range=((-1.0, -1.0, -0.75), (2.0, 1.0, 0.75)),
+        start_limit=(5.0, 5.0, 2.5),
+        position_limit=(10.0, 10.0, 5.0),
+        velocity_limit=(20.0, 20.0, 10.0),
+        action_bound=20.0,
+    ),
     expert=expert,
-    make_plant=make_plant,
-    plant_step=plant_step,
-    true_start=true_start,
-    measure=measure,
     config="chained_form.yaml",
-    default_start=(3.0, 0.5, 0.5),
-    default_target=(1.0, 1.0, 0.0),
-    start_range=((1.0, -1.0, -0.75), (4.0, 1.0, 0.75)),
-    target_range=((-1.0, -1.0, -0.75), (2.0, 1.0, 0.75)),
-    start_limit=(5.0, 5.0, 2.5),
-    position_limit=(10.0, 10.0, 5.0),
-    velocity_limit=(20.0, 20.0, 10.0),
-    action_bound=20.0,
-    drawing="heading",
+    view=View(style="heading"),
 )
 
 

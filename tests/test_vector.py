@@ -207,7 +207,7 @@ def test_sb3_ppo_and_evaluate_policy_on_the_adapter():
         warnings.filterwarnings("ignore", message="Evaluation environment is not wrapped with a ``Monitor``")
         mean, std = evaluate_policy(ExpertPolicy(adapter), adapter, n_eval_episodes=4)
     # the return telescopes to log(D_0 + δ) − log(D_K + δ) − effort: the expert ends within ~δ of the target
-    d0 = np.linalg.norm(np.subtract(CHAINED.default_start, CHAINED.default_target))
+    d0 = np.linalg.norm(np.subtract(CHAINED.task.default_start, CHAINED.task.default_target))
     delta = TaskConfig().error_floor
     assert mean > np.log(d0 + delta) - np.log(2 * delta)
 
@@ -243,7 +243,7 @@ def test_stacked_checks_equal_component_checks():
     m[3:, 8:12] = 20.0
     goal = rng.uniform(-1, 1, (3, 1))
     dp, dv = m[:3] - goal, m[3:]
-    plim, vlim = MANIPULATOR.position_limit, MANIPULATOR.velocity_limit
+    plim, vlim = MANIPULATOR.task.position_limit, MANIPULATOR.task.velocity_limit
     with np.errstate(invalid="ignore"):
         d = error_distance(dp, dv, 0.7)
         np.testing.assert_array_equal(d, error_distance(tuple(dp), tuple(dv), 0.7))

@@ -22,7 +22,7 @@ from chainedform.dynamics import (
 from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.envs.task import rk4_components
 from chainedform.scenarios import Perturbation
-from chainedform.systems import System, register_system
+from chainedform.systems import Plant, System, Task, View, register_system
 
 __all__ = ["CHAINED", "ChainedFormEnv"]
 
@@ -100,33 +100,37 @@ CHAINED = register_system(
     System(
         name="chained",
         env_id="chainedform/ChainedForm-v0",
-        coordinates=("xi1", "xi2", "xi3"),
-        symbols=("ξ1", "ξ2", "ξ3"),
-        units=("", "", ""),
-        inputs=("u1", "u2"),
-        params=NOMINAL_CHAINED,
-        f=chained_f,
-        nominal_step=chained_zoh_step,
-        to_chained=_identity,
-        from_chained=_identity,
-        chained_components=_identity_components,
+        plant=Plant(
+            coordinates=("xi1", "xi2", "xi3"),
+            symbols=("ξ1", "ξ2", "ξ3"),
+            units=("", "", ""),
+            inputs=("u1", "u2"),
+            params=NOMINAL_CHAINED,
+            f=chained_f,
+            nominal_step=chained_zoh_step,
+            to_chained=_identity,
+            from_chained=_identity,
+            chained_components=_identity_components,
+            make_plant=make_plant,
+            plant_step=plant_step,
+            true_start=true_start,
+            measure=measure,
+            compensate=compensate,
+        ),
+        task=Task(
+            default_start=(3.0, 0.5, 1.0),
+            default_target=(1.0, 1.0, 0.0),
+            start_range=((1.0, -1.0, -1.5), (4.0, 1.0, 1.5)),
+            target_range=((-1.0, -1.0, -1.5), (2.0, 1.0, 1.5)),
+            start_limit=(5.0, 5.0, 5.0),
+            position_limit=(10.0, 10.0, 10.0),
+            velocity_limit=(20.0, 20.0, 20.0),
+            action_bound=20.0,
+        ),
         expert=expert,
-        make_plant=make_plant,
-        plant_step=plant_step,
-        true_start=true_start,
-        measure=measure,
-        compensate=compensate,
         config="chained_form.yaml",
-        default_start=(3.0, 0.5, 1.0),
-        default_target=(1.0, 1.0, 0.0),
-        start_range=((1.0, -1.0, -1.5), (4.0, 1.0, 1.5)),
-        target_range=((-1.0, -1.0, -1.5), (2.0, 1.0, 1.5)),
-        start_limit=(5.0, 5.0, 5.0),
-        position_limit=(10.0, 10.0, 10.0),
-        velocity_limit=(20.0, 20.0, 20.0),
-        action_bound=20.0,
         lqr_weights=(1.0, 1e-3, 1e7),  # results/reference/tune_tvlqr.json: chosen on validation seeds 5000 + j
-        drawing="heading",
+        view=View(style="heading"),
     )
 )
 

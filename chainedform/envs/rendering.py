@@ -45,7 +45,7 @@ class Renderer:
     def __init__(self, env: Any, human: bool = False) -> None:
         self.human = human
         self.window = False  # a human mode's window (none without a display)
-        self.manipulator = env.system.drawing == "link"
+        self.manipulator = env.system.view.style == "link"
         w, h = FRAME_SIZE
         if human:
             import matplotlib

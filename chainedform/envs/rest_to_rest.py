@@ -154,17 +154,17 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if isinstance(version, bool) or version not in VERSIONS:
             raise ValueError(f"version must be one of {', '.join(map(str, VERSIONS))} (the env id's), got {version!r}")
         self.version = int(version)
-        system = self.system
+        system, task = self.system, self.system.task
         self.coordinates = system.coordinates
-        self.DEFAULT_START, self.DEFAULT_TARGET = system.default_start, system.default_target
-        self.START_RANGE, self.TARGET_RANGE = system.start_range, system.target_range
-        self.POSITION_LIMIT = getattr(self, "POSITION_LIMIT", system.position_limit)
-        self.START_LIMIT = getattr(self, "START_LIMIT", system.start_limit)
-        self.VELOCITY_LIMIT = system.velocity_limit
+        self.DEFAULT_START, self.DEFAULT_TARGET = task.default_start, task.default_target
+        self.START_RANGE, self.TARGET_RANGE = task.start_range, task.target_range
+        self.POSITION_LIMIT = getattr(self, "POSITION_LIMIT", task.position_limit)
+        self.START_LIMIT = getattr(self, "START_LIMIT", task.start_limit)
+        self.VELOCITY_LIMIT = task.velocity_limit
         if self.params is None:
             self.params = system.params
         T, dt = check_timing(T, dt)
-        bound = system.action_bound if action_bound is None else action_bound
+        bound = task.action_bound if action_bound is None else action_bound
         if np.ndim(bound) == 0:
             b = check.positive("action_bound", bound)
             low, high = (-b, -b), (b, b)

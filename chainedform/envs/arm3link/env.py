@@ -60,7 +60,7 @@ from chainedform.envs.manipulator import MANIPULATOR
 from chainedform.envs.rendering import Renderer
 from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.scenarios import SCENARIOS, Scenario
-from chainedform.systems import System, register_system
+from chainedform.systems import Plant, System, View, register_system
 
 __all__ = [
     "ARM3LINK",
@@ -110,34 +110,31 @@ ARM3LINK = register_system(
     System(
         name="arm3link",
         env_id="chainedform/Arm3Link-v0",
-        coordinates=MANIPULATOR.coordinates,
-        symbols=MANIPULATOR.symbols,
-        units=MANIPULATOR.units,
-        inputs=("tau1", "tau2"),
-        params=NOMINAL_ARM,
-        f=arm_f_chi,
-        nominal_step=ARM_HOLD,
-        to_chained=arm_to_chained,
-        from_chained=arm_from_chained,
-        chained_components=arm_chi_to_xi_components,
+        plant=Plant(
+            coordinates=MANIPULATOR.coordinates,
+            symbols=MANIPULATOR.symbols,
+            units=MANIPULATOR.units,
+            inputs=("tau1", "tau2"),
+            params=NOMINAL_ARM,
+            f=arm_f_chi,
+            nominal_step=ARM_HOLD,
+            to_chained=arm_to_chained,
+            from_chained=arm_from_chained,
+            chained_components=arm_chi_to_xi_components,
+            # the env binds MuJoCo's timestep and integrator (Arm3LinkEnv.__init__)
+            make_plant=functools.partial(make_plant, timestep=DEFAULT_TIMESTEP, dt=0.01, integrator="RK4"),
+            plant_step=plant_step,
+            true_start=true_start,
+            measure=measure,
+        ),
+        task=replace(  # the manipulator's boxes, within the arm's reach, its torques' bound
+            MANIPULATOR.task, start_limit=(4.5, 4.5, 1.2), position_limit=(4.5, 4.5, 1.4), action_bound=TORQUE_LIMIT
+        ),
         expert=expert,
-        # the env binds MuJoCo's timestep and integrator (Arm3LinkEnv.__init__)
-        make_plant=functools.partial(make_plant, timestep=DEFAULT_TIMESTEP, dt=0.01, integrator="RK4"),
-        plant_step=plant_step,
-        true_start=true_start,
-        measure=measure,
         config="arm3link.yaml",
-        default_start=MANIPULATOR.default_start,
-        default_target=MANIPULATOR.default_target,
-        start_range=MANIPULATOR.start_range,
-        target_range=MANIPULATOR.target_range,
-        start_limit=(4.5, 4.5, 1.2),
-        position_limit=(4.5, 4.5, 1.4),
-        velocity_limit=MANIPULATOR.velocity_limit,
-        action_bound=TORQUE_LIMIT,
         # chosen on validation seeds 5000, 5001 of damping, mismatch, actuator: R in {1e-3, .., 1}, Q_f in {1e4, 1e6}
         lqr_weights=(1.0, 1e-3, 1e4),
-        drawing="link",
+        view=View(style="link"),
     )
 )
 
@@ -315,12 +312,13 @@ class Arm3LinkEnv(RestToRestEnv):
         ):
             self._check_point(name, value, box)
         # this env's entry: MuJoCo's settings in the plant, and the model tvlqr linearises is its own nominal arm
-        self.system = replace(  # type: ignore[misc]
-            self.system,
+        plant = replace(
+            self.system.plant,
             params=params,
             nominal_step=arm_hold(params),
             make_plant=functools.partial(make_plant, timestep=timestep, dt=dt, integrator=integrator),
         )
+        self.system = replace(self.system, plant=plant)  # type: ignore[misc]
         self.env_params = replace(self.env_params, system=self.system)
         low = np.concatenate([self.observation_space.low, [-math.pi] * 3, [-JOINT_VELOCITY_LIMIT] * 3])
         high = np.concatenate([self.observation_space.high, [math.pi] * 3, [JOINT_VELOCITY_LIMIT] * 3])
