@@ -10,7 +10,8 @@ the numpy step, 1.5-3x faster. The rest of the vector env's step (the actions' c
 failure, reward and observation: :mod:`chainedform.envs.transition`) is a few compiled loops
 around numpy's ``log``, each simple enough to vectorise (one fused loop over all of it, with its
 many memory streams and branches, was 2-3x slower than these).
-Numba is optional (``pip install chainedform[fast]``); without it, with the environment variable
+Numba is a dependency (the env's batch step, :mod:`chainedform.envs.transition`, is compiled loops
+only); the plant steps here keep a numpy path: without numba, with the environment variable
 ``CHAINEDFORM_KERNELS=numpy`` (read at import), or after ``set_kernels("numpy")``, numpy runs.
 Numba is imported on the first call of a kernel, not with this module, and each kernel is compiled
 once per install: numba caches the machine code (``cache=True``) and later processes load it.

@@ -31,6 +31,7 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass, replace
 from functools import cached_property
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -222,65 +223,19 @@ class EpisodeState:
     lag: Any
     episode: Episode
 
-    @property
-    def target(self) -> Any:
-        """:attr:`Episode.target`."""
-        return self.episode.target
-
-    @property
-    def nominal(self) -> Any:
-        """:attr:`Episode.nominal`."""
-        return self.episode.nominal
-
-    @property
-    def goal_obs(self) -> Any:
-        """:attr:`Episode.goal_obs`."""
-        return self.episode.goal_obs
-
-    @property
-    def pert(self) -> Perturbation:
-        """:attr:`Episode.pert`."""
-        return self.episode.pert
-
-    @property
-    def scenario(self) -> Scenario:
-        """:attr:`Episode.scenario`."""
-        return self.episode.scenario
-
-    @property
-    def episode_id(self) -> Any:
-        """:attr:`Episode.episode_id`."""
-        return self.episode.episode_id
-
-    @property
-    def frictionless(self) -> bool:
-        """:attr:`Episode.frictionless`."""
-        return self.episode.frictionless
-
-    @property
-    def actuator_noise(self) -> bool:
-        """:attr:`Episode.actuator_noise`."""
-        return self.episode.actuator_noise
-
-    @property
-    def obs_noise(self) -> bool:
-        """:attr:`Episode.obs_noise`."""
-        return self.episode.obs_noise
-
-    @property
-    def impulse(self) -> bool:
-        """:attr:`Episode.impulse`."""
-        return self.episode.impulse
-
-    @property
-    def effects(self) -> bool:
-        """:attr:`Episode.effects`."""
-        return self.episode.effects
-
-    @property
-    def dropout(self) -> bool:
-        """:attr:`Episode.dropout`."""
-        return self.episode.dropout
+    # the episode's fields, read through the state (C-level getters: the single env's step reads them)
+    target = property(attrgetter("episode.target"), doc=":attr:`Episode.target`.")
+    nominal = property(attrgetter("episode.nominal"), doc=":attr:`Episode.nominal`.")
+    goal_obs = property(attrgetter("episode.goal_obs"), doc=":attr:`Episode.goal_obs`.")
+    pert = property(attrgetter("episode.pert"), doc=":attr:`Episode.pert`.")
+    scenario = property(attrgetter("episode.scenario"), doc=":attr:`Episode.scenario`.")
+    episode_id = property(attrgetter("episode.episode_id"), doc=":attr:`Episode.episode_id`.")
+    frictionless = property(attrgetter("episode.frictionless"), doc=":attr:`Episode.frictionless`.")
+    actuator_noise = property(attrgetter("episode.actuator_noise"), doc=":attr:`Episode.actuator_noise`.")
+    obs_noise = property(attrgetter("episode.obs_noise"), doc=":attr:`Episode.obs_noise`.")
+    impulse = property(attrgetter("episode.impulse"), doc=":attr:`Episode.impulse`.")
+    effects = property(attrgetter("episode.effects"), doc=":attr:`Episode.effects`.")
+    dropout = property(attrgetter("episode.dropout"), doc=":attr:`Episode.dropout`.")
 
 
 def clip_action(p: EnvParams, a1: Any, a2: Any) -> tuple[Any, Any]:
