@@ -1,7 +1,7 @@
 """Episode draws: what a reset takes from a (sub-)env's generator, and in which order.
 
-:func:`draw_episode` is one env's reset; :func:`draw_episodes` the same numbers for a batch of
-generators (one per sub-env of a vector env), as arrays over them.
+:func:`draw_episodes` draws a batch of generators' resets (one per sub-env of a vector env) as
+arrays over them; :func:`draw_episode` is the batch of one, as floats (the single env's).
 """
 
 from __future__ import annotations
@@ -151,17 +151,6 @@ def options_dict(options: Any, allowed: Sequence[str] = RESET_OPTIONS) -> dict[s
     return dict(options)
 
 
-def _draw(arg: Any, box: Any, rng: np.random.Generator) -> tuple[float, float, float]:
-    if arg == "random":  # rng.uniform(low, high) as low + (high − low) U, the same numbers, faster
-        u = rng.random(3).tolist()
-        return (
-            box[0][0] + (box[1][0] - box[0][0]) * u[0],
-            box[0][1] + (box[1][1] - box[0][1]) * u[1],
-            box[0][2] + (box[1][2] - box[0][2]) * u[2],
-        )
-    return arg  # type: ignore[no-any-return]
-
-
 def draw_episode(
     rng: np.random.Generator,
     start: Any,
@@ -171,30 +160,15 @@ def draw_episode(
     target_range: Any,
     scenario: Scenario | None = None,
 ) -> tuple[Point, Point, Point, list[float], list[float]]:
-    """Everything an episode draws from the env's generator at reset, in this order.
-
-    Args:
-        rng: the (sub-)env's generator.
-        start: the plant's start, 3 numbers or ``"random"`` (drawn uniformly from ``start_range``).
-        target: 3 numbers or ``"random"`` (from ``target_range``).
-        nominal_start: where the expert believes the plant starts: ``None`` (= ``start``), 3 numbers
-            or ``"random"``.
-        start_range: ``(low, high)`` of the random start.
-        target_range: ``(low, high)`` of the random target.
-        scenario: the episode's scenario; its numbers are drawn unless :func:`needs_draws` says
-            no (then zeros). None: always drawn.
+    """:func:`draw_episodes` of one generator (the single env's reset), as floats.
 
     Returns:
-        ``(start, target, nominal_start, u, g)``, with ``u, g`` the raw scenario draws of
+        ``(start, target, nominal_start, u, g)``: three points and the raw scenario draws of
         :meth:`Scenario.draw`.
     """
-    s = _draw(start, start_range, rng)
-    g = _draw(target, target_range, rng)
-    nominal = s if nominal_start is None else _draw(nominal_start, start_range, rng)
-    if scenario is not None and not needs_draws(scenario, start, target, nominal_start):
-        return s, g, nominal, [0.0] * DRAW_UNIFORMS, [0.0] * DRAW_NORMALS
-    n_u = DRAW_UNIFORMS if scenario is None else scenario.n_uniforms
-    return s, g, nominal, rng.random(n_u).tolist(), rng.standard_normal(DRAW_NORMALS).tolist()
+    s, g, nominal, u, z = draw_episodes([rng], start, target, nominal_start, start_range, target_range, scenario)
+    point = s[:, 0].tolist(), g[:, 0].tolist(), nominal[:, 0].tolist()
+    return (*(tuple(v) for v in point), u[:, 0].tolist(), z[:, 0].tolist())  # type: ignore[return-value]
 
 
 def needs_draws(scenario: Scenario, start: Any, target: Any, nominal_start: Any) -> bool:
@@ -218,11 +192,23 @@ def draw_episodes(
     target_range: Any,
     scenario: Scenario | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`draw_episode` for each generator of ``rngs``: the same numbers, as arrays over them.
+    """Everything a reset draws from each (sub-)env's generator of ``rngs``, in this order, as arrays over them.
 
-    Each generator fills its uniforms in one call (consecutive ``random`` calls give the numbers
-    of one longer call, in order), then the scenario's normals in another: two calls per episode,
-    the least a generator of its own allows.
+    Each generator fills its uniforms in one call: the random points' (start, target, nominal
+    start, those that are ``"random"``: ``low + (high − low) U`` per component), then the
+    scenario's; then the scenario's normals in another call. Two calls per episode, the least a
+    generator of its own allows; the numbers of a generator do not depend on the others.
+
+    Args:
+        rngs: the (sub-)envs' generators.
+        start: the plant's start, 3 numbers or ``"random"`` (drawn uniformly from ``start_range``).
+        target: 3 numbers or ``"random"`` (from ``target_range``).
+        nominal_start: where the expert believes the plant starts: ``None`` (= ``start``), 3 numbers
+            or ``"random"``.
+        start_range: ``(low, high)`` of the random start.
+        target_range: ``(low, high)`` of the random target.
+        scenario: the episodes' scenario; its numbers are drawn unless :func:`needs_draws` says
+            no (then zeros, the generators untouched). None: always drawn.
 
     Returns:
         ``(start, target, nominal_start, u, g)``: the points ``(3, K)`` and the raw scenario draws
