@@ -318,3 +318,40 @@ def test_nothing_random_draws_nothing_and_still_equals_single_envs(env_id):
         assert_same_step(s1, s2, t)
         ended += int((s1[2] | s1[3]).sum())
     assert ended >= n
+
+
+def _every_scenario():
+    from chainedform.envs import ENV_IDS, id_version, scenario_registry
+
+    return [(env_id, name) for env_id in ENV_IDS for name in scenario_registry(id_version(env_id))]
+
+
+@pytest.mark.parametrize(("env_id", "scenario"), _every_scenario())
+def test_single_env_equals_the_vector_env_of_one_bit_for_bit(env_id, scenario):
+    """One env and the native vector env with N = 1: every observation, reward, flag and info entry, exactly.
+
+    Over episodes that end by termination and by truncation (with the vector env's autoreset and
+    the single env's reset), random start and target.
+    """
+    kwargs = dict(scenario=scenario, start="random", target="random", dt=0.05)
+    vec, one = make_vec(env_id, 1, **kwargs), make_sync(env_id, 1, **kwargs)
+    r1, r2 = vec.reset(seed=7), one.reset(seed=7)
+    np.testing.assert_array_equal(r1[0], r2[0])
+    rng = np.random.default_rng(1)
+    bound = vec.single_action_space.high
+    ended = 0
+    for t in range(330):
+        a = (rng.uniform(-1.3, 1.3, (1, 2)) * bound).astype(np.float32)
+        if t < 40:
+            a[0] = bound  # pushes until it leaves the workspace: a termination first
+        s1, s2 = vec.step(a), one.step(a)
+        for x, y, name in zip(s1[:4], s2[:4], ("obs", "reward", "terminated", "truncated")):
+            x, y = np.asarray(x), np.asarray(y)
+            assert x.dtype == y.dtype, (name, t)
+            np.testing.assert_array_equal(x, y, err_msg=f"{name} at step {t}")
+        assert s1[4].keys() == s2[4].keys()
+        for key in s1[4]:
+            np.testing.assert_array_equal(s1[4][key], s2[4][key], err_msg=f"info[{key!r}] at step {t}")
+        np.testing.assert_array_equal(vec.measured_state[0], one.envs[0].unwrapped.measured_state)
+        ended += bool(s1[2][0] | s1[3][0])
+    assert ended >= 2

@@ -14,6 +14,7 @@ from chainedform.dynamics.manipulator import (
     ManipulatorParams,
     manipulator_f,
     manipulator_zoh,
+    manipulator_zoh_one,
     manipulator_zoh_step,
 )
 from chainedform.dynamics.maps import (
@@ -46,6 +47,7 @@ __all__ = [
     "u_to_alpha_components",
     "manipulator_f",
     "manipulator_zoh",
+    "manipulator_zoh_one",
     "manipulator_zoh_step",
     "rk4_hold",
     "u_to_alpha",

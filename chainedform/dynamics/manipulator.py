@@ -22,7 +22,7 @@ from chainedform.dynamics._batch import StackedRows, nonzero, one_plant
 from chainedform.dynamics._kernels import jit_inline, jit_loop, kernels
 from chainedform.dynamics.integrate import register_one_state
 
-__all__ = ["NOMINAL_MANIPULATOR", "ManipulatorParams", "manipulator_f", "manipulator_zoh", "manipulator_zoh_step"]
+__all__ = ["NOMINAL_MANIPULATOR", "ManipulatorParams", "manipulator_f", "manipulator_zoh", "manipulator_zoh_one", "manipulator_zoh_step"]
 
 
 def _check(name: str, value: Any, positive: bool) -> None:
@@ -350,38 +350,67 @@ def _node(s: float, weight: float, w: float, al: float, b: float, d: float, c0: 
     return wa * (c0 * ce - s0 * se), wa * (s0 * ce + c0 * se)
 
 
+@jit_inline
+def _zoh_plant(  # pragma: no cover  (compiled)
+    x: float, y: float, th: float, xd: float, yd: float, w: float, b: float, al: float, t: float, d: float, dt: float
+) -> tuple[float, float, float, float, float, float]:
+    """One plant's step from ``t = tan(θ/2)``: the series nodes, written out without a branch (the loop vectorises)."""
+    dt2 = dt * dt
+    tt = t * t  # cos θ, sin θ from t = tan(θ/2), as the numpy path's
+    den = tt + 1.0
+    c0 = (1.0 - tt) / den
+    s0 = (t + t) / den
+    c_0, n_0 = _node(_S0, _W0, w, al, b, d, c0, s0, dt)
+    c_1, n_1 = _node(_S1, _W1, w, al, b, d, c0, s0, dt)
+    c_2, n_2 = _node(_S2, _W2, w, al, b, d, c0, s0, dt)
+    c_3, n_3 = _node(_S3, _W3, w, al, b, d, c0, s0, dt)
+    ic = c_0 + c_1 + c_2 + c_3
+    is_ = n_0 + n_1 + n_2 + n_3
+    mc = (1.0 - _S0) * c_0 + (1.0 - _S1) * c_1 + (1.0 - _S2) * c_2 + (1.0 - _S3) * c_3
+    ms = (1.0 - _S0) * n_0 + (1.0 - _S1) * n_1 + (1.0 - _S2) * n_2 + (1.0 - _S3) * n_3
+    return (
+        x + xd * dt + mc * dt2,
+        y + yd * dt + ms * dt2,
+        th + w * dt + al * (0.5 * dt2),
+        xd + ic * dt,
+        yd + is_ * dt,
+        w + al * dt,
+    )
+
+
 @jit_loop
 def _zoh_rows_kernel(X: Any, aux: Any, dt: float, out: Any) -> float:  # pragma: no cover  (compiled)
-    """``out`` (6, N): the step of the states ``X`` (6, N), ``aux`` = (α1, α2, tan(θ/2), δ) (4, N).
+    """``out`` (6, N): :func:`_zoh_plant` of the states ``X`` (6, N), ``aux`` = (α1, α2, tan(θ/2), δ) (4, N).
 
     Returns ``max(|θ̇| dt + |α2| dt²/2)``: the plants beyond :data:`_SERIES_RADIUS` are to be redone.
-    The nodes written out, without a branch, so that the loop vectorises.
     """
     dt2 = dt * dt
     for i in range(X.shape[1]):
-        w, al, b, d, t = X[5, i], aux[1, i], aux[0, i], aux[3, i], aux[2, i]
-        tt = t * t  # cos θ, sin θ from t = tan(θ/2), as the numpy path's
-        den = tt + 1.0
-        c0 = (1.0 - tt) / den
-        s0 = (t + t) / den
-        c_0, n_0 = _node(_S0, _W0, w, al, b, d, c0, s0, dt)
-        c_1, n_1 = _node(_S1, _W1, w, al, b, d, c0, s0, dt)
-        c_2, n_2 = _node(_S2, _W2, w, al, b, d, c0, s0, dt)
-        c_3, n_3 = _node(_S3, _W3, w, al, b, d, c0, s0, dt)
-        ic = c_0 + c_1 + c_2 + c_3
-        is_ = n_0 + n_1 + n_2 + n_3
-        mc = (1.0 - _S0) * c_0 + (1.0 - _S1) * c_1 + (1.0 - _S2) * c_2 + (1.0 - _S3) * c_3
-        ms = (1.0 - _S0) * n_0 + (1.0 - _S1) * n_1 + (1.0 - _S2) * n_2 + (1.0 - _S3) * n_3
-        out[0, i] = X[0, i] + X[3, i] * dt + mc * dt2
-        out[1, i] = X[1, i] + X[4, i] * dt + ms * dt2
-        out[2, i] = X[2, i] + w * dt + al * (0.5 * dt2)
-        out[3, i] = X[3, i] + ic * dt
-        out[4, i] = X[4, i] + is_ * dt
-        out[5, i] = w + al * dt
+        r = _zoh_plant(X[0, i], X[1, i], X[2, i], X[3, i], X[4, i], X[5, i], aux[0, i], aux[1, i], aux[2, i],
+                       aux[3, i], dt)  # fmt: skip
+        for j in range(6):
+            out[j, i] = r[j]
     reach = 0.0
     for i in range(X.shape[1]):
         reach = max(reach, abs(X[5, i]) * dt + 0.5 * abs(aux[1, i]) * dt2)
     return reach
+
+
+def manipulator_zoh_one(
+    x: float, y: float, theta: float, xd: float, yd: float, thetad: float, a1: float, a2: float, dt: float,
+    centripetal: float = 0.0,
+) -> list[float]:  # fmt: skip
+    """One plant's step as the batch's (:func:`manipulator_zoh` on rows): the same function, the same numbers.
+
+    The env's plant step, for one env as for each sub-env of the vector env: :func:`_zoh_plant`
+    compiled, ``tan(θ/2)`` from numpy (as the rows'), and a plant too fast for the series through
+    the rows' own fallback.
+    """
+    if kernels() != "numba" or abs(thetad) * dt + 0.5 * abs(a2) * (dt * dt) >= _SERIES_RADIUS:
+        cols = [np.array([float(v)]) for v in (x, y, theta, xd, yd, thetad, a1, a2)]
+        return np.ravel(np.array(manipulator_zoh(*cols, dt, centripetal))).tolist()
+    t = float(np.tan(theta * 0.5))
+    return list(_zoh_plant(x, y, theta, xd, yd, thetad, a1, a2, t, float(centripetal), dt))
 
 
 def _zoh_rows(

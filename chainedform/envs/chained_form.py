@@ -52,8 +52,8 @@ def plant_step(
 def true_start(start: Sequence[Any], p: Perturbation, plant: ChainedParams) -> list[Any]:
     """``ξ(0)``: ``ξ2 = tan((1 + ε) arctan ξ2_0)`` (the θ error), plus the start offset, at rest."""
     batch = isinstance(p.theta_error, np.ndarray)
-    tan, atan = (np.tan, np.arctan) if batch else (math.tan, math.atan)
-    xi2 = tan((1 + p.theta_error) * atan(start[1]))
+    xi2 = np.tan((1 + p.theta_error) * np.arctan(start[1]))  # numpy's on floats too: the batch's numbers
+    xi2 = xi2 if batch else float(xi2)
     o = p.start_offset
     zero = np.zeros_like(xi2) if batch else 0.0
     return [start[0] + o[0], xi2 + o[1], start[2] + o[2], zero, zero, zero]

@@ -18,6 +18,7 @@ from chainedform.dynamics import (
     chi_to_xi_components,
     manipulator_f,
     manipulator_zoh,
+    manipulator_zoh_one,
     manipulator_zoh_step,
     xi_to_chi,
 )
@@ -54,8 +55,17 @@ def plant_step(
     """Exact under the hold when frictionless (:func:`manipulator_zoh`), RK4 otherwise."""
     if frictionless:
         g = plant.input_gain
-        return manipulator_zoh(*state, g[0] * u1, g[1] * u2, dt, centripetal=plant.centripetal)
+        if isinstance(state, np.ndarray):  # a batch (6, N)
+            return manipulator_zoh(*state, g[0] * u1, g[1] * u2, dt, centripetal=plant.centripetal)
+        return manipulator_zoh_one(*state, g[0] * u1, g[1] * u2, dt, plant.centripetal)
     return rk4_components(manipulator_f, state, u1, u2, plant, dt)
+
+
+def _cos_sin(th: Any) -> tuple[Any, Any]:
+    """numpy's ``cos θ``, ``sin θ`` (floats for a float): one env's numbers are those of a batch's sub-env."""
+    if isinstance(th, np.ndarray):
+        return np.cos(th), np.sin(th)
+    return float(np.cos(th)), float(np.sin(th))
 
 
 def measure(state: Sequence[Any], plant: ManipulatorParams) -> Sequence[Any]:
@@ -64,8 +74,7 @@ def measure(state: Sequence[Any], plant: ManipulatorParams) -> Sequence[Any]:
     if not nonzero(d):
         return state
     x, y, th, xd, yd, thd = state
-    cos, sin = (np.cos, np.sin) if isinstance(th, np.ndarray) else (math.cos, math.sin)
-    c, s = cos(th), sin(th)
+    c, s = _cos_sin(th)
     return (x + d * c, y + d * s, th, xd - d * s * thd, yd + d * c * thd, thd)
 
 
@@ -75,8 +84,7 @@ def to_true(m: Sequence[Any], plant: ManipulatorParams) -> Sequence[Any]:
     if not nonzero(d):
         return m
     x, y, th, xd, yd, thd = m
-    cos, sin = (np.cos, np.sin) if isinstance(th, np.ndarray) else (math.cos, math.sin)
-    c, s = cos(th), sin(th)
+    c, s = _cos_sin(th)
     return (x - d * c, y - d * s, th, xd + d * s * thd, yd - d * c * thd, thd)
 
 
@@ -99,10 +107,9 @@ def true_start(start: Sequence[Any], p: Perturbation, plant: ManipulatorParams) 
     o = p.start_offset
     th = start[2] * (1 + p.theta_error) + o[2]
     d = plant.centripetal
-    batch = isinstance(th, np.ndarray)
-    cos, sin = (np.cos, np.sin) if batch else (math.cos, math.sin)
-    zero = np.zeros_like(th) if batch else 0.0
-    return [start[0] + o[0] - d * cos(th), start[1] + o[1] - d * sin(th), th, zero, zero, zero]
+    zero = np.zeros_like(th) if isinstance(th, np.ndarray) else 0.0
+    c, s = _cos_sin(th)
+    return [start[0] + o[0] - d * c, start[1] + o[1] - d * s, th, zero, zero, zero]
 
 
 def expert(

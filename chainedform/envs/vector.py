@@ -221,7 +221,10 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._prev_done = terminated | truncated
         if self.render_mode is not None:
             self._trace(None if restarted is None else restarted.tolist())
-        return obs, reward, terminated, truncated, self._info(values, None)  # new arrays: the caller's
+        info = self._info(values, None)  # new arrays: the caller's
+        if restarted is not None and self.options.version >= 1:  # -v1: the restarted sub-envs' reset info's plant
+            info.update(self._info({"plant": self.plant_vectors[restarted]}, restarted))
+        return obs, reward, terminated, truncated, info
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
