@@ -13,8 +13,7 @@ from chainedform.agents.rl.vec_adapter import NativeVecEnvAdapter
 from chainedform.envs import SCENARIOS
 from chainedform.envs.chained_form import CHAINED
 from chainedform.envs.episodes import draw_episode, draw_episodes
-from chainedform.envs.manipulator import MANIPULATOR
-from chainedform.envs.task import OBS_SIZE, TaskConfig, error_distance, is_failure, within_tolerance
+from chainedform.envs.task import OBS_SIZE, TaskConfig
 from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv
 
 IDS = ["chainedform/ChainedForm-v0", "chainedform/Manipulator-v0"]
@@ -233,27 +232,6 @@ def test_draw_episodes_equals_draw_episode_per_generator(start, target, nominal)
             for got, want in zip((s, g, nom, u, z), expected):
                 np.testing.assert_array_equal(got[:, i], np.asarray(want, dtype=float))
     assert [r.random() for r in batch_rngs] == [r.random() for r in single_rngs]
-
-
-def test_stacked_checks_equal_component_checks():
-    """error_distance, is_failure, within_tolerance on (3|6, N) arrays: the component-wise results."""
-    rng = np.random.default_rng(4)
-    m = rng.uniform(-12, 12, (6, 40)) * rng.choice([1e-3, 1.0], (6, 40))
-    m[:, :8] = [[10.0, -10.0, np.nan, np.inf, -np.inf, -0.0, 9.999999999999998, 10.000000000000002]] * 6
-    m[3:, 8:12] = 20.0
-    goal = rng.uniform(-1, 1, (3, 1))
-    dp, dv = m[:3] - goal, m[3:]
-    plim, vlim = MANIPULATOR.task.position_limit, MANIPULATOR.task.velocity_limit
-    with np.errstate(invalid="ignore"):
-        d = error_distance(dp, dv, 0.7)
-        np.testing.assert_array_equal(d, error_distance(tuple(dp), tuple(dv), 0.7))
-        e = np.concatenate([dp, dv])  # both errors as one (6, N) array
-        np.testing.assert_array_equal(error_distance(e, None, 0.7), d)
-        assert_same(is_failure(d, m, plim, vlim), is_failure(d, tuple(m), plim, vlim), "is_failure")
-        for tol in (1e-2, 5.0):
-            got = within_tolerance(dp, dv, tol, 2 * tol)
-            assert_same(got, within_tolerance(tuple(dp), tuple(dv), tol, 2 * tol), "within_tolerance")
-            assert_same(within_tolerance(e, None, tol, 2 * tol), got, "within_tolerance (6, N)")
 
 
 @pytest.mark.parametrize(

@@ -6,10 +6,11 @@ the same order, so the same numbers, bit for bit.
 """
 
 import dataclasses
+import math
 
 import numpy as np
 
-from chainedform.envs.task import OBS_SIZE, error_distance, is_failure, potential, reward_terms, within_tolerance
+from chainedform.envs.task import OBS_SIZE, error_distance, is_failure, reward_terms, within_tolerance
 from chainedform.envs.transition import INFO_KEYS
 
 
@@ -21,7 +22,7 @@ def observe(p, s, x, k, effort, z, fresh=False, sub_envs=None, w=None):
         m = np.array(m)
     e = np.array(m)  # (6, N): position minus target, and the velocity (the target is at rest)
     e[:3] -= s.target
-    d = error_distance(e, None, cfg.velocity_weight)
+    d = error_distance(e[:3], e[3:], cfg.velocity_weight)
     failed = is_failure(d, m, p.position_limit, p.velocity_limit)
     measured = m + pert.obs_noise * z if s.obs_noise else m
     if s.dropout and w is not None:
@@ -35,7 +36,7 @@ def observe(p, s, x, k, effort, z, fresh=False, sub_envs=None, w=None):
         start = m[:3, j].tolist()
         where = f"the start {start} of sub-env {which}"
         raise ValueError(f"the scenario {s.scenario.name!r} put {where} outside the workspace")
-    phi = potential(d, cfg)
+    phi = -np.array([math.log(v) for v in (d + cfg.error_floor).tolist()])  # potential, by libm's log
     reward = reward_terms(phi, s.phi, effort, cfg)
     if failed.any():
         np.copyto(reward, -cfg.failure_penalty, where=failed)
@@ -44,7 +45,7 @@ def observe(p, s, x, k, effort, z, fresh=False, sub_envs=None, w=None):
         reward[fresh] = 0.0
     truncated = np.greater(k >= p.end, failed)  # and not failed
     obs = observation(p, s, k, measured, failed)
-    success = within_tolerance(e, None, cfg.position_tolerance, cfg.velocity_tolerance)
+    success = within_tolerance(e[:3], e[3:], cfg.position_tolerance, cfg.velocity_tolerance)
     np.greater(success, failed, out=success)  # and not failed
     steps = p.tables[1]
     info = dict(zip(INFO_KEYS, (e[:3].T, e[3:].T, success, steps.take(k, mode="clip"), k * cfg.dt)))

@@ -22,7 +22,14 @@ from chainedform.dynamics._batch import StackedRows, nonzero, one_plant
 from chainedform.dynamics._kernels import jit_inline, jit_loop, kernels
 from chainedform.dynamics.integrate import register_one_state
 
-__all__ = ["NOMINAL_MANIPULATOR", "ManipulatorParams", "manipulator_f", "manipulator_zoh", "manipulator_zoh_one", "manipulator_zoh_step"]
+__all__ = [
+    "NOMINAL_MANIPULATOR",
+    "ManipulatorParams",
+    "manipulator_f",
+    "manipulator_zoh",
+    "manipulator_zoh_one",
+    "manipulator_zoh_step",
+]
 
 
 def _check(name: str, value: Any, positive: bool) -> None:

@@ -62,7 +62,7 @@ def plant_step(
 
 
 def _cos_sin(th: Any) -> tuple[Any, Any]:
-    """numpy's ``cos θ``, ``sin θ`` (floats for a float): one env's numbers are those of a batch's sub-env."""
+    """Numpy's ``cos θ``, ``sin θ`` (floats for a float): one env's numbers are those of a batch's sub-env."""
     if isinstance(th, np.ndarray):
         return np.cos(th), np.sin(th)
     return float(np.cos(th)), float(np.sin(th))

@@ -20,24 +20,8 @@ from gymnasium.envs.registration import registry
 from numpy.typing import NDArray
 
 from chainedform import _validation as check
-from chainedform.envs.episodes import EpisodeOptions, draw_episode, draw_episodes, needs_draws
-from chainedform.envs.task import (
-    N_STEPS,
-    OBS_SIZE,
-    TaskConfig,
-    _bounds,
-    check_timing,
-    error_distance,
-    is_failure,
-    kick,
-    noisy_input,
-    phase_features,
-    plan_step,
-    potential,
-    reward_terms,
-    rk4_components,
-    within_tolerance,
-)
+from chainedform.envs.episodes import EpisodeOptions
+from chainedform.envs.task import TaskConfig, _bounds, check_timing
 from chainedform.envs.transition import (
     EnvParams,
     EpisodeState,
@@ -50,26 +34,7 @@ from chainedform.envs.transition import (
 from chainedform.scenarios import VERSIONS, Perturbation, Scenario, plant_vector
 from chainedform.systems import System
 
-# the task's names, re-exported from their old home (chainedform.envs.task, .episodes since the split)
-__all__ = [
-    "N_STEPS",
-    "OBS_SIZE",
-    "RestToRestEnv",
-    "TaskConfig",
-    "draw_episode",
-    "draw_episodes",
-    "error_distance",
-    "is_failure",
-    "kick",
-    "needs_draws",
-    "noisy_input",
-    "phase_features",
-    "plan_step",
-    "potential",
-    "reward_terms",
-    "rk4_components",
-    "within_tolerance",
-]
+__all__ = ["RestToRestEnv", "own_horizon", "registered_limit"]
 
 
 UNBOUNDED = 2**62

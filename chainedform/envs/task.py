@@ -13,20 +13,19 @@ terminating step (:func:`is_failure`) gives ``−failure_penalty`` instead, and 
 last state before it. Defaults (:class:`TaskConfig`): ``w_v = 1``, ``δ = 1e-3``, ``β = 1e-3``,
 penalty 10. This is the one statement of the reward; the env manuals refer to it.
 
-Every function here is component-wise: Python floats (one env, the fast path) or arrays over a
-batch of sub-envs (the vector env), dispatching on the type, so both envs run the same code.
+Every function here is component-wise, on Python floats (the single env's step) or arrays (the
+rows of a batch); the vector env's compiled loops (:mod:`chainedform.envs.transition`) do the same
+operations in the same order, and the tests hold the two equal bit for bit.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from chainedform import _validation as check
 from chainedform.dynamics import rk4_hold
@@ -136,26 +135,14 @@ def reward_terms(phi: Any, phi_previous: Any, effort: Any, cfg: TaskConfig) -> A
     return phi - phi_previous - cfg.effort_weight * effort * cfg.dt
 
 
-def error_distance(dp: Sequence[Any], dv: Sequence[Any] | None, velocity_weight: float) -> Any:
+def error_distance(dp: Sequence[Any], dv: Sequence[Any], velocity_weight: float) -> Any:
     """The distance to the target at rest, ``D = sqrt(|Δp|² + w_v |v|²)`` (floats or arrays).
 
     Args:
-        dp: position error, 3 components (or stacked as a ``(3, N)`` array); or, with ``dv`` ``None``,
-            both errors stacked as a ``(6, N)`` array.
+        dp: position error, 3 components (or a ``(3, N)`` array, its rows the components).
         dv: velocity (the target is at rest), 3 components (or ``(3, N)``).
         velocity_weight: ``w_v``.
     """
-    if isinstance(dp, np.ndarray) and dp.ndim == 2:  # stacked (3, N): the same sums, fewer calls
-        p = dp * dp
-        v = p[3:] if dv is None else dv * dv  # (6, N): one product
-        p2 = p[0] + p[1]
-        p2 += p[2]
-        v2 = v[0] + v[1]
-        v2 += v[2]
-        if velocity_weight != 1.0:  # w_v v² is v² for w_v = 1
-            v2 *= velocity_weight
-        p2 += v2
-        return np.sqrt(p2, out=p2)
     sqrt = np.sqrt if isinstance(dp[0], np.ndarray) else math.sqrt
     p2 = dp[0] * dp[0]
     p2 += dp[1] * dp[1]  # in place on arrays; the same sums as written out
@@ -170,14 +157,9 @@ def error_distance(dp: Sequence[Any], dv: Sequence[Any] | None, velocity_weight:
 def is_failure(distance: Any, m: Sequence[Any], plim: Sequence[float], vlim: Sequence[float]) -> Any:
     """Termination: the state is non-finite, or a measured component leaves its bound.
 
-    Floats or arrays; ``m`` may also be the 6 components stacked as one ``(6, N)`` array (one
-    pass over them, the same result). ``distance`` is non-finite with the state; bounds
+    Floats or arrays, component-wise. ``distance`` is non-finite with the state; bounds
     ``|m_i| ≤ plim_i`` (positions), ``≤ vlim_i`` (velocities).
     """
-    if isinstance(m, np.ndarray) and m.ndim == 2:  # not (every |m_i| <= its bound and D finite): NaN fails both
-        ok = (np.abs(m) <= _limits((*plim, *vlim), m.shape[1])).all(axis=0)
-        ok &= distance < math.inf
-        return np.logical_not(ok, out=ok)
     return (
         (distance != distance)
         | (distance == math.inf)
@@ -190,18 +172,8 @@ def is_failure(distance: Any, m: Sequence[Any], plim: Sequence[float], vlim: Seq
     )
 
 
-def within_tolerance(dp: Sequence[Any], dv: Sequence[Any] | None, tol_p: float, tol_v: float) -> Any:
-    """Success test: every ``|position error| ≤ tol_p`` and ``|velocity error| ≤ tol_v``.
-
-    Floats or arrays; ``dp``, ``dv`` may also be stacked as ``(3, N)`` arrays, or both errors as one
-    ``(6, N)`` array ``dp`` with ``dv`` ``None``.
-    """
-    if isinstance(dp, np.ndarray) and dp.ndim == 2:
-        if dv is None:  # (6, N): one test against the tolerances' columns
-            return (np.abs(dp) <= _limits((tol_p, tol_p, tol_p, tol_v, tol_v, tol_v), dp.shape[1])).all(axis=0)
-        out = (np.abs(dp) <= tol_p).all(axis=0)
-        out &= (np.abs(dv) <= tol_v).all(axis=0)
-        return out
+def within_tolerance(dp: Sequence[Any], dv: Sequence[Any], tol_p: float, tol_v: float) -> Any:
+    """Success test: every ``|position error| ≤ tol_p`` and ``|velocity error| ≤ tol_v`` (floats or arrays)."""
     return (
         (abs(dp[0]) <= tol_p)
         & (abs(dp[1]) <= tol_p)
@@ -210,14 +182,6 @@ def within_tolerance(dp: Sequence[Any], dv: Sequence[Any] | None, tol_p: float, 
         & (abs(dv[1]) <= tol_v)
         & (abs(dv[2]) <= tol_v)
     )
-
-
-@functools.lru_cache(maxsize=16)
-def _limits(values: tuple[float, ...], n: int) -> NDArray[np.float64]:
-    """``values`` as the read-only columns of a ``(len, n)`` array: compares twice as fast as a ``(len, 1)``."""
-    out = np.repeat(np.array(values, dtype=np.float64)[:, None], n, axis=1)
-    out.flags.writeable = False
-    return out
 
 
 def plan_step(k: Any, samples_per_period: int) -> Any:

@@ -655,7 +655,10 @@ def _failure_rows(  # pragma: no cover  (compiled)
 def _reward_rows(  # pragma: no cover  (compiled)
     d_delta: Any, phi_prev: Any, effort: Any, fresh: Any, failed: Any, c: Any, phi: Any, reward: Any
 ) -> None:
-    """``Φ = −log(D + δ)`` (libm's ``log``, as the single env's) and the reward: ``−penalty`` and the last ``Φ`` on failure, 0 when fresh."""
+    """``Φ = −log(D + δ)`` (libm's ``log``, as the single env's) and the reward.
+
+    ``−penalty`` and the last ``Φ`` on failure, 0 when fresh.
+    """
     beta, dt, penalty = c[2], c[3], c[4]
     for i in range(d_delta.shape[0]):
         f = failed[i]
