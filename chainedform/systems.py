@@ -20,8 +20,11 @@ an array over a batch of sub-envs (the vector env).
 
 from __future__ import annotations
 
+import functools
+import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from importlib import resources
 from typing import Any, Generic, TypeVar, overload
 
 import numpy as np
@@ -38,6 +41,7 @@ __all__ = [
     "Task",
     "View",
     "check_env_id",
+    "chosen_lqr_weights",
     "get_system",
     "register_system",
     "system_names",
@@ -175,7 +179,8 @@ class System:
         config: file name of the shipped training config in ``chainedform/configs``.
         view: how a frame is drawn (:class:`View`).
         lqr_weights: ``(Q, R, Q_f)`` of the ``tvlqr`` baseline on this system (numbers, diagonals
-            or matrices; chosen on validation episodes).
+            or matrices); the built-in systems' are :func:`chosen_lqr_weights`, chosen on validation
+            episodes.
         tuned_lqr_weights: scenario name -> ``(Q, R, Q_f)`` of ``tvlqr-tuned`` on a system whose env
             ids have no chosen-settings file (:mod:`chainedform.agents.policies.chosen`, where the
             built-in systems' weights are); a scenario not in it takes :attr:`lqr_weights`.
@@ -213,6 +218,31 @@ class System:
     measure = _FromPlant[Callable[..., Sequence[Any]]]()
     to_true = _FromPlant["Callable[..., Sequence[Any]] | None"]()
     compensate = _FromPlant["Callable[..., tuple[float, float]] | None"]()
+
+
+LQR_WEIGHTS_FILE = "tvlqr_weights.json"
+"""The data file of the built-in systems' ``tvlqr`` weights in ``chainedform/configs``."""
+
+
+@functools.lru_cache(maxsize=1)
+def _lqr_weights_data() -> dict[str, Any]:
+    with resources.files("chainedform.configs").joinpath(LQR_WEIGHTS_FILE).open("rb") as f:
+        return json.load(f)["systems"]  # type: ignore[no-any-return]
+
+
+def chosen_lqr_weights(name: str) -> tuple[float, float, float]:
+    """``(Q, R, Q_f)`` of ``tvlqr`` on the built-in system ``name``, as ``experiments/tune_tvlqr.py`` chose them.
+
+    Read from ``chainedform/configs/tvlqr_weights.json`` (its entries name the command that wrote each).
+
+    Raises:
+        ValueError: the file has no entry ``name``; the message lists its entries.
+    """
+    data = _lqr_weights_data()
+    if name not in data:
+        raise ValueError(f"no tvlqr weights for system {name!r} in {LQR_WEIGHTS_FILE}: allowed {', '.join(data)}")
+    entry = data[name]
+    return float(entry["Q"]), float(entry["R"]), float(entry["Q_f"])
 
 
 SYSTEMS: Registry[System] = Registry("system", help=lambda system: system.env_id)

@@ -22,7 +22,7 @@ from chainedform.dynamics import (
 from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.envs.task import rk4_components
 from chainedform.scenarios import Perturbation
-from chainedform.systems import Plant, System, Task, View, register_system
+from chainedform.systems import Plant, System, Task, View, chosen_lqr_weights, register_system
 
 __all__ = ["CHAINED", "ChainedFormEnv"]
 
@@ -129,7 +129,7 @@ CHAINED = register_system(
         ),
         expert=expert,
         config="chained_form.yaml",
-        lqr_weights=(1.0, 1e-3, 1e7),  # results/reference/tune_tvlqr.json: chosen on validation seeds 5000 + j
+        lqr_weights=chosen_lqr_weights("chained"),  # written by experiments/tune_tvlqr.py --write
         view=View(style="heading"),
     )
 )

@@ -60,7 +60,7 @@ from chainedform.envs.manipulator import MANIPULATOR
 from chainedform.envs.rendering import Renderer
 from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.scenarios import SCENARIOS, Scenario
-from chainedform.systems import Plant, System, View, register_system
+from chainedform.systems import Plant, System, View, chosen_lqr_weights, register_system
 
 __all__ = [
     "ARM3LINK",
@@ -132,8 +132,7 @@ ARM3LINK = register_system(
         ),
         expert=expert,
         config="arm3link.yaml",
-        # chosen on validation seeds 5000, 5001 of damping, mismatch, actuator: R in {1e-3, .., 1}, Q_f in {1e4, 1e6}
-        lqr_weights=(1.0, 1e-3, 1e4),
+        lqr_weights=chosen_lqr_weights("arm3link"),  # written by experiments/tune_tvlqr.py --write
         view=View(style="link"),
     )
 )
