@@ -61,6 +61,15 @@ def _assign(full: Any, idx: NDArray[np.intp], part: Any) -> None:
             a[idx] = b
 
 
+def _copied(s: EpisodeState) -> EpisodeState:
+    """``s`` with copies of its arrays and its episode's (a partial reset writes into them; not the plant's)."""
+
+    def arrays(d: Any) -> dict[str, Any]:
+        return {f.name: v.copy() for f in fields(d) if isinstance(v := getattr(d, f.name), np.ndarray)}
+
+    return replace(s, **arrays(s), episode=replace(s.episode, **arrays(s.episode)))
+
+
 def _head(full: Any, k: int) -> Any:
     """The batch dataclass ``full`` over its first ``k`` sub-envs (views).
 
@@ -289,28 +298,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             opts = self.options
             self._nothing_random = self._same_plant and not needs_draws(opts.scenario, opts.start, opts.target, None)
         else:
-            s = self._state
-            assert s is not None
-            e = s.episode
-            own = replace(
-                e,
-                target=e.target.copy(),
-                nominal=e.nominal.copy(),
-                goal_obs=e.goal_obs.copy(),
-                episode_id=e.episode_id.copy(),
-            )
-            lag = None if s.lag is None else s.lag.copy()
-            s = replace(
-                s,
-                x=s.x.copy(),
-                k=s.k.copy(),
-                phi=s.phi.copy(),
-                measurement=s.measurement.copy(),
-                measured=s.measured.copy(),
-                lag=lag,
-                episode=own,
-            )
-            s = self._merge(s, idx, part)
+            assert self._state is not None
+            s = self._merge(_copied(self._state), idx, part)
             s.phi[idx] = part.phi
             s.measurement[:, idx] = part.measurement
             s.measured[:, idx] = part.measured
@@ -587,18 +576,7 @@ class ExpertView:
         """The episode's target."""
         return tuple(float(v) for v in self.vec.episode_state.target[:, self.i])  # type: ignore[return-value]
 
-    def make_expert(
-        self,
-        theta_aware: bool = False,
-        kp: float = 1.0,
-        kd: float = 1.0,
-        c: float = 1.0,
-        start: Any = None,
-    ) -> Any:
-        """The single env's expert for this sub-env's episode (see ``RestToRestEnv.make_expert``)."""
-        s = self.nominal_start if start is None else start
-        cfg = self.cfg
-        return self.system.expert(s, self.target, cfg.T, cfg.dt, self.params, theta_aware, kp, kd, c)
+    make_expert = RestToRestEnv.make_expert  # the single env's: it reads nominal_start, target, cfg, system, params
 
 
 class ChainedFormVectorEnv(RestToRestVectorEnv):
