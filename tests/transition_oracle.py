@@ -6,11 +6,10 @@ the same order, so the same numbers, bit for bit.
 """
 
 import dataclasses
-import math
 
 import numpy as np
 
-from chainedform.envs.task import OBS_SIZE, error_distance, is_failure, reward_terms, within_tolerance
+from chainedform.envs.task import OBS_SIZE, error_distance, is_failure, potential, reward_terms, within_tolerance
 from chainedform.envs.transition import INFO_KEYS
 
 
@@ -36,7 +35,7 @@ def observe(p, s, x, k, effort, z, fresh=False, sub_envs=None, w=None):
         start = m[:3, j].tolist()
         where = f"the start {start} of sub-env {which}"
         raise ValueError(f"the scenario {s.scenario.name!r} put {where} outside the workspace")
-    phi = -np.array([math.log(v) for v in (d + cfg.error_floor).tolist()])  # potential, by libm's log
+    phi = potential(d, cfg)
     reward = reward_terms(phi, s.phi, effort, cfg)
     if failed.any():
         np.copyto(reward, -cfg.failure_penalty, where=failed)

@@ -116,9 +116,14 @@ def check_timing(T: Any, dt: Any) -> tuple[float, float]:
 
 
 def potential(distance: Any, cfg: TaskConfig) -> Any:
-    """The potential ``Φ = −log(D + δ)`` of the distance ``D`` to the target at rest (floats or arrays)."""
-    log = np.log if isinstance(distance, np.ndarray) else math.log
-    return -log(distance + cfg.error_floor)
+    """The potential ``Φ = −log(D + δ)`` of the distance ``D`` to the target at rest (floats or arrays).
+
+    numpy's ``log`` on a float too: its vectorised loop gives a batch's entries the same numbers
+    as one float, which libm's ``log`` does not always.
+    """
+    if isinstance(distance, np.ndarray):
+        return -np.log(distance + cfg.error_floor)
+    return -float(np.log(distance + cfg.error_floor))
 
 
 def reward_terms(phi: Any, phi_previous: Any, effort: Any, cfg: TaskConfig) -> Any:

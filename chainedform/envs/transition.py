@@ -29,7 +29,6 @@ of the same step is kept in the tests as their oracle (``tests/transition_oracle
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass, replace
 from functools import cached_property
 from operator import attrgetter
@@ -653,16 +652,13 @@ def _failure_rows(  # pragma: no cover  (compiled)
 
 @jit
 def _reward_rows(  # pragma: no cover  (compiled)
-    d_delta: Any, phi_prev: Any, effort: Any, fresh: Any, failed: Any, c: Any, phi: Any, reward: Any
+    log_d: Any, phi_prev: Any, effort: Any, fresh: Any, failed: Any, c: Any, phi: Any, reward: Any
 ) -> None:
-    """``Φ = −log(D + δ)`` (libm's ``log``, as the single env's) and the reward.
-
-    ``−penalty`` and the last ``Φ`` on failure, 0 when fresh.
-    """
+    """``Φ`` and the reward from ``log(D + δ)``: ``−penalty`` and the last ``Φ`` on failure, 0 when fresh."""
     beta, dt, penalty = c[2], c[3], c[4]
-    for i in range(d_delta.shape[0]):
+    for i in range(log_d.shape[0]):
         f = failed[i]
-        p = phi_prev[i] if f else -math.log(d_delta[i])
+        p = phi_prev[i] if f else -log_d[i]
         phi[i] = p
         r = -penalty if f else p - phi_prev[i] - beta * effort[i] * dt
         reward[i] = 0.0 if fresh[i] else r
@@ -737,6 +733,7 @@ def _observe_batch(
             f"the scenario {s.scenario.name!r} put the start {m[:3, first].tolist()} of sub-env {which} outside "
             "the workspace"
         )
+    np.log(dist, out=dist)  # numpy's, vectorised: the single env's potential takes it too
     if not isinstance(effort, np.ndarray):
         effort = np.full(n, effort, dtype=np.float64)
     _reward_rows(dist, s.phi, effort, _NO_FRESH(n) if fresh is False else fresh, failed, c, phi, reward)
