@@ -60,7 +60,7 @@ def observation(p, s, k, m, failed):
     obs[6:12] = s.goal_obs
     for j in range(3):
         phase[j].take(k, out=obs[12 + j], mode="clip")
-    lo, hi = p.obs_columns
+    lo, hi = p.obs_low[:, None], p.obs_high[:, None]
     if s.obs_noise:
         np.clip(obs, lo, hi, out=obs)
         np.copyto(obs, 0.0, where=obs != obs)

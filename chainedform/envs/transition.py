@@ -152,11 +152,6 @@ class EnvParams:
         phase, steps, _ = self.tables
         return c, limits, phase, steps, self.obs_low.copy(), self.obs_high.copy()
 
-    @cached_property
-    def obs_columns(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        """The observation bounds as ``(15, 1)`` columns (the batch path's observations are ``(15, N)``)."""
-        return self.obs_low[:, None], self.obs_high[:, None]
-
 
 @dataclass(frozen=True, slots=True)
 class Episode:
