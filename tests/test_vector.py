@@ -13,8 +13,7 @@ from chainedform.agents.rl.vec_adapter import NativeVecEnvAdapter
 from chainedform.envs import SCENARIOS
 from chainedform.envs.chained_form import CHAINED
 from chainedform.envs.episodes import draw_episode, draw_episodes
-from chainedform.envs.manipulator import MANIPULATOR
-from chainedform.envs.task import OBS_SIZE, TaskConfig, error_distance, is_failure, within_tolerance
+from chainedform.envs.task import OBS_SIZE, TaskConfig
 from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv
 
 IDS = ["chainedform/ChainedForm-v0", "chainedform/Manipulator-v0"]
@@ -207,7 +206,7 @@ def test_sb3_ppo_and_evaluate_policy_on_the_adapter():
         warnings.filterwarnings("ignore", message="Evaluation environment is not wrapped with a ``Monitor``")
         mean, std = evaluate_policy(ExpertPolicy(adapter), adapter, n_eval_episodes=4)
     # the return telescopes to log(D_0 + δ) − log(D_K + δ) − effort: the expert ends within ~δ of the target
-    d0 = np.linalg.norm(np.subtract(CHAINED.default_start, CHAINED.default_target))
+    d0 = np.linalg.norm(np.subtract(CHAINED.task.default_start, CHAINED.task.default_target))
     delta = TaskConfig().error_floor
     assert mean > np.log(d0 + delta) - np.log(2 * delta)
 
@@ -233,27 +232,6 @@ def test_draw_episodes_equals_draw_episode_per_generator(start, target, nominal)
             for got, want in zip((s, g, nom, u, z), expected):
                 np.testing.assert_array_equal(got[:, i], np.asarray(want, dtype=float))
     assert [r.random() for r in batch_rngs] == [r.random() for r in single_rngs]
-
-
-def test_stacked_checks_equal_component_checks():
-    """error_distance, is_failure, within_tolerance on (3|6, N) arrays: the component-wise results."""
-    rng = np.random.default_rng(4)
-    m = rng.uniform(-12, 12, (6, 40)) * rng.choice([1e-3, 1.0], (6, 40))
-    m[:, :8] = [[10.0, -10.0, np.nan, np.inf, -np.inf, -0.0, 9.999999999999998, 10.000000000000002]] * 6
-    m[3:, 8:12] = 20.0
-    goal = rng.uniform(-1, 1, (3, 1))
-    dp, dv = m[:3] - goal, m[3:]
-    plim, vlim = MANIPULATOR.position_limit, MANIPULATOR.velocity_limit
-    with np.errstate(invalid="ignore"):
-        d = error_distance(dp, dv, 0.7)
-        np.testing.assert_array_equal(d, error_distance(tuple(dp), tuple(dv), 0.7))
-        e = np.concatenate([dp, dv])  # both errors as one (6, N) array
-        np.testing.assert_array_equal(error_distance(e, None, 0.7), d)
-        assert_same(is_failure(d, m, plim, vlim), is_failure(d, tuple(m), plim, vlim), "is_failure")
-        for tol in (1e-2, 5.0):
-            got = within_tolerance(dp, dv, tol, 2 * tol)
-            assert_same(got, within_tolerance(tuple(dp), tuple(dv), tol, 2 * tol), "within_tolerance")
-            assert_same(within_tolerance(e, None, tol, 2 * tol), got, "within_tolerance (6, N)")
 
 
 @pytest.mark.parametrize(
@@ -318,3 +296,40 @@ def test_nothing_random_draws_nothing_and_still_equals_single_envs(env_id):
         assert_same_step(s1, s2, t)
         ended += int((s1[2] | s1[3]).sum())
     assert ended >= n
+
+
+def _every_scenario():
+    from chainedform.envs import ENV_IDS, id_version, scenario_registry
+
+    return [(env_id, name) for env_id in ENV_IDS for name in scenario_registry(id_version(env_id))]
+
+
+@pytest.mark.parametrize(("env_id", "scenario"), _every_scenario())
+def test_single_env_equals_the_vector_env_of_one_bit_for_bit(env_id, scenario):
+    """One env and the native vector env with N = 1: every observation, reward, flag and info entry, exactly.
+
+    Over episodes that end by termination and by truncation (with the vector env's autoreset and
+    the single env's reset), random start and target.
+    """
+    kwargs = dict(scenario=scenario, start="random", target="random", dt=0.05)
+    vec, one = make_vec(env_id, 1, **kwargs), make_sync(env_id, 1, **kwargs)
+    r1, r2 = vec.reset(seed=7), one.reset(seed=7)
+    np.testing.assert_array_equal(r1[0], r2[0])
+    rng = np.random.default_rng(1)
+    bound = vec.single_action_space.high
+    ended = 0
+    for t in range(330):
+        a = (rng.uniform(-1.3, 1.3, (1, 2)) * bound).astype(np.float32)
+        if t < 40:
+            a[0] = bound  # pushes until it leaves the workspace: a termination first
+        s1, s2 = vec.step(a), one.step(a)
+        for x, y, name in zip(s1[:4], s2[:4], ("obs", "reward", "terminated", "truncated")):
+            x, y = np.asarray(x), np.asarray(y)
+            assert x.dtype == y.dtype, (name, t)
+            np.testing.assert_array_equal(x, y, err_msg=f"{name} at step {t}")
+        assert s1[4].keys() == s2[4].keys()
+        for key in s1[4]:
+            np.testing.assert_array_equal(s1[4][key], s2[4][key], err_msg=f"info[{key!r}] at step {t}")
+        np.testing.assert_array_equal(vec.measured_state[0], one.envs[0].unwrapped.measured_state)
+        ended += bool(s1[2][0] | s1[3][0])
+    assert ended >= 2

@@ -61,6 +61,15 @@ def _assign(full: Any, idx: NDArray[np.intp], part: Any) -> None:
             a[idx] = b
 
 
+def _copied(s: EpisodeState) -> EpisodeState:
+    """``s`` with copies of its arrays and its episode's (a partial reset writes into them; not the plant's)."""
+
+    def arrays(d: Any) -> dict[str, Any]:
+        return {f.name: v.copy() for f in fields(d) if isinstance(v := getattr(d, f.name), np.ndarray)}
+
+    return replace(s, **arrays(s), episode=replace(s.episode, **arrays(s.episode)))
+
+
 def _head(full: Any, k: int) -> Any:
     """The batch dataclass ``full`` over its first ``k`` sub-envs (views).
 
@@ -74,14 +83,6 @@ def _head(full: Any, k: int) -> Any:
         elif isinstance(a, np.ndarray):
             object.__setattr__(part, f.name, a[:k])
     return part
-
-
-def _moved(s: EpisodeState, x: Any, k: Any) -> EpisodeState:
-    """``s`` with the plant's state and sample count of :func:`advance` (a step's, before autoreset)."""
-    return EpisodeState(
-        x, k, s.phi, s.target, s.nominal, s.measurement, s.measured, s.pert, s.plant, s.scenario, s.episode_id,
-        s.frictionless, s.actuator_noise, s.obs_noise, s.impulse, s.goal_obs, s.lag, s.effects, s.dropout,
-    )  # fmt: skip
 
 
 class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
@@ -218,7 +219,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         z = self._normals(2, np.flatnonzero(~reset & (s.pert.actuator_noise > 0))) if s.actuator_noise else None
         x, k = advance(p, s, a1, a2, z)
         if restarted is not None:
-            s = self._merge(_moved(s, x, k), restarted, self._restart(s, restarted))
+            s = self._merge(replace(s, x=x, k=k), restarted, self._restart(s, restarted))
             x, k = s.x, s.k
         z = self._normals(6, None) if s.obs_noise else None
         w = self._uniforms(np.flatnonzero(~reset)) if s.dropout else None
@@ -229,7 +230,10 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         self._prev_done = terminated | truncated
         if self.render_mode is not None:
             self._trace(None if restarted is None else restarted.tolist())
-        return obs, reward, terminated, truncated, self._info(values, None)  # new arrays: the caller's
+        info = self._info(values, None)  # new arrays: the caller's
+        if restarted is not None and self.options.version >= 1:  # -v1: the restarted sub-envs' reset info's plant
+            info.update(self._info({"plant": self.plant_vectors[restarted]}, restarted))
+        return obs, reward, terminated, truncated, info
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -294,13 +298,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             opts = self.options
             self._nothing_random = self._same_plant and not needs_draws(opts.scenario, opts.start, opts.target, None)
         else:
-            s = self._state
-            assert s is not None
-            s = replace(s, x=s.x.copy(), k=s.k.copy(), phi=s.phi.copy(), target=s.target.copy(),
-                        nominal=s.nominal.copy(), measurement=s.measurement.copy(), measured=s.measured.copy(),
-                        episode_id=s.episode_id.copy(), goal_obs=s.goal_obs.copy(),
-                        lag=None if s.lag is None else s.lag.copy())  # fmt: skip
-            s = self._merge(s, idx, part)
+            assert self._state is not None
+            s = self._merge(_copied(self._state), idx, part)
             s.phi[idx] = part.phi
             s.measurement[:, idx] = part.measurement
             s.measured[:, idx] = part.measured
@@ -410,11 +409,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         one = self._same_start
         if one is None:
             one = self._same_start = self._start(s, idx[:1], None)
-        return EpisodeState(
-            one.x, one.k, one.phi, one.target, one.nominal, one.measurement, one.measured, one.pert, one.plant,
-            one.scenario, s.episode_id[idx] + 1, one.frictionless, one.actuator_noise, one.obs_noise, one.impulse,
-            one.goal_obs, one.lag, one.effects, one.dropout,
-        )  # fmt: skip
+        return replace(one, episode=replace(one.episode, episode_id=s.episode_id[idx] + 1))
 
     def _merge(self, s: EpisodeState, idx: NDArray[np.intp], part: EpisodeState) -> EpisodeState:
         """``s`` with the new episodes ``part`` in sub-envs ``idx``, written into ``s``'s arrays.
@@ -423,23 +418,28 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         measurement are ``observe``'s to set. A code path, once on, stays on: it is exact for
         sub-envs that do not need it.
         """
+        e, new = s.episode, part.episode
         s.x[:, idx] = part.x
         s.k[idx] = part.k
-        s.target[:, idx] = part.target
-        s.nominal[:, idx] = part.nominal
-        s.goal_obs[:, idx] = part.goal_obs
-        s.episode_id[idx] = part.episode_id
+        e.target[:, idx] = new.target
+        e.nominal[:, idx] = new.nominal
+        e.goal_obs[:, idx] = new.goal_obs
+        e.episode_id[idx] = new.episode_id
         if s.lag is not None:
             s.lag[:, idx] = part.lag
-        if part.pert is not s.pert and not self._same_plant:
-            _assign(s.pert, idx, part.pert)
+        if new.pert is not e.pert and not self._same_plant:
+            _assign(e.pert, idx, new.pert)
             _assign(s.plant, idx, part.plant)
-        return EpisodeState(
-            s.x, s.k, s.phi, s.target, s.nominal, s.measurement, s.measured, s.pert, s.plant, s.scenario,
-            s.episode_id, s.frictionless and part.frictionless, s.actuator_noise or part.actuator_noise,
-            s.obs_noise or part.obs_noise, s.impulse or part.impulse, s.goal_obs, s.lag, s.effects or part.effects,
-            s.dropout or part.dropout,
-        )  # fmt: skip
+        merged = replace(
+            e,
+            frictionless=e.frictionless and new.frictionless,
+            actuator_noise=e.actuator_noise or new.actuator_noise,
+            obs_noise=e.obs_noise or new.obs_noise,
+            impulse=e.impulse or new.impulse,
+            effects=e.effects or new.effects,
+            dropout=e.dropout or new.dropout,
+        )
+        return replace(s, episode=merged)
 
     def _info(self, values: dict[str, Any], rows: NDArray[np.intp] | None) -> dict[str, Any]:
         """The vector info (Gymnasium's convention, each key with a ``_key`` mask) from ``values``.
@@ -576,18 +576,7 @@ class ExpertView:
         """The episode's target."""
         return tuple(float(v) for v in self.vec.episode_state.target[:, self.i])  # type: ignore[return-value]
 
-    def make_expert(
-        self,
-        theta_aware: bool = False,
-        kp: float = 1.0,
-        kd: float = 1.0,
-        c: float = 1.0,
-        start: Any = None,
-    ) -> Any:
-        """The single env's expert for this sub-env's episode (see ``RestToRestEnv.make_expert``)."""
-        s = self.nominal_start if start is None else start
-        cfg = self.cfg
-        return self.system.expert(s, self.target, cfg.T, cfg.dt, self.params, theta_aware, kp, kd, c)
+    make_expert = RestToRestEnv.make_expert  # the single env's: it reads nominal_start, target, cfg, system, params
 
 
 class ChainedFormVectorEnv(RestToRestVectorEnv):
