@@ -23,6 +23,8 @@ from chainedform.dynamics._kernels import jit_inline, jit_loop, kernels
 from chainedform.dynamics.integrate import register_one_state
 
 __all__ = [
+    "GL_NODES",
+    "GL_WEIGHTS",
     "NOMINAL_MANIPULATOR",
     "ManipulatorParams",
     "manipulator_f",
