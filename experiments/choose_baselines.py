@@ -18,7 +18,7 @@ atomically (a temporary file renamed). Parts not asked for (``--only``) are kept
     python experiments/choose_baselines.py --env Manipulator-v0 --from-reference
 
 ``--from-reference`` writes the file from the choices made earlier by the same grids, which
-``results/reference/`` records (``over_tvlqr/per_scenario*.json``, ``observer*.json``, ``kalman*.json``,
+``results/reference/`` records (``over_tvlqr/per_scenario*.json``, ``observer*.json``, ``kalman.json``,
 ``tune_adaptive/tune_adaptive.json``).
 """
 

@@ -310,3 +310,31 @@ def test_the_commands_in_the_docs_write_where_nothing_is_committed():
     for path in written:
         assert path.isupper() or path.startswith(("/", "results/", "runs/")), path
         assert not path.startswith("results/reference"), path
+
+
+# ---------------------------------------------------------------------------------- reference files
+
+
+def _reference_rows() -> list[tuple[list[str], str]]:
+    """README's table of ``results/reference/``: per row the names in its first column and its readers."""
+    rows = []
+    for line in (REFERENCE / "README.md").read_text(encoding="utf-8").splitlines():
+        cells = [cell.strip() for cell in line.strip().strip("|").split(" | ")]
+        if line.startswith("| `") and len(cells) == 3:
+            rows.append((re.findall(r"`([^`]+)`", cells[0]), cells[2]))
+    return rows
+
+
+def test_the_reference_readme_names_every_file_the_folder_holds_and_its_reader():
+    rows = _reference_rows()
+    names = [name for row_names, _ in rows for name in row_names]
+    assert names and len(names) == len(set(names)), names
+    held = {p.relative_to(REFERENCE).as_posix() for p in REFERENCE.rglob("*") if p.is_file()} - {"README.md"}
+    unnamed = sorted(f for f in held if not any(f == n or (n.endswith("/") and f.startswith(n)) for n in names))
+    assert not unnamed, f"results/reference/ holds files its README does not name: {unnamed}"
+    missing = sorted(n for n in names if not (REFERENCE / n).exists())
+    assert not missing, f"results/reference/README.md names files that are not there: {missing}"
+    for row_names, readers in rows:
+        assert readers, f"{row_names}: no reader named"
+        for reader in re.findall(r"`((?:docs|tests|experiments)/[^`\s]+)`", readers):
+            assert (ROOT / reader).is_file(), f"{row_names}: the reader {reader} does not exist"

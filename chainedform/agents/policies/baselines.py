@@ -301,7 +301,7 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
 KALMAN_NOISE = 30.0
 """``tvlqr-kalman``'s default ``q``: chosen on 30 validation episodes of ``noisy`` (seeds 5000 + j) among 3, 10,
 20, 30, 50, 100, 300, the best on ``Manipulator-v0`` (on ``ChainedForm-v0`` 300 was, within 10 % of 30's median)
-(``python experiments/over_tvlqr.py kalman [--env ChainedForm-v0]``, ``results/reference/over_tvlqr/kalman*.json``)."""
+(``python experiments/over_tvlqr.py kalman``, ``results/reference/over_tvlqr/kalman.json``)."""
 
 
 def check_kalman_noise(q: Any) -> float:
