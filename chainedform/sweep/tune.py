@@ -42,10 +42,12 @@ import json
 import logging
 import math
 import numbers
+import os
 import re
 import shutil
 import signal
 import socket
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -330,12 +332,31 @@ def _trial(config: dict[str, Any], settings: dict[str, Any]) -> None:
 
 
 def check_ray() -> None:
-    """Raise ImportError with the install command when Ray Tune or Optuna is missing."""
+    """Raise ImportError with the install command when Ray Tune or Optuna is missing.
+
+    Ray imported here for the first time is imported without its C++ failure-signal handler in this
+    process (``RAY_DISABLE_FAILURE_SIGNAL_HANDLER``, which Ray reads once, as it is imported; Ray's
+    own processes, started later, do not inherit it): that handler takes SIGTERM from the command's
+    own (a stack dump and an abort, from the moment ``ray.init`` connects), and ``ray.shutdown``
+    leaves SIGTERM at the default action behind it. A program that imported Ray before keeps Ray's.
+    """
+    first = "ray" not in sys.modules
+    before = os.environ.get(_NO_FAILURE_HANDLER)
+    if first:
+        os.environ[_NO_FAILURE_HANDLER] = "1"
     try:
         import optuna  # noqa: F401
         import ray.tune  # noqa: F401
     except ImportError as e:
         raise ImportError(f"chainedform sweep needs Ray Tune and Optuna ({e}): pip install -e '.[sweep]'") from None
+    finally:
+        if first and before is None:
+            os.environ.pop(_NO_FAILURE_HANDLER, None)
+        elif first and before is not None:
+            os.environ[_NO_FAILURE_HANDLER] = before
+
+
+_NO_FAILURE_HANDLER = "RAY_DISABLE_FAILURE_SIGNAL_HANDLER"
 
 
 def _check_address(address: str) -> None:
@@ -392,21 +413,77 @@ def _ray_session(address: str | None, cpus_per_trial: float) -> Iterator[None]:
 
 
 def _start_ray(address: str | None) -> None:
-    """``ray.init`` (a local Ray, or the cluster at ``address``), the command's SIGTERM handler kept.
+    """``ray.init`` (a local Ray, or the cluster at ``address``) with the command's signal handlers kept.
 
-    ``ray.init`` installs SIGTERM handlers of its own (Python's, and its C++ core's, which aborts with a
-    stack dump); the command's, which ends a sweep as Ctrl-C does, is put back after it.
+    ``ray.init`` called in the main thread puts a SIGTERM handler of its own in place (``sys.exit``,
+    raised wherever ``ray.init`` is), so a SIGTERM while it starts Ray ended the command without its
+    line. It runs in a thread of its own instead (Ray then leaves the handlers alone), and the main
+    thread, where Python runs signal handlers, waits for it: a signal meanwhile (the command's
+    handlers raise ``KeyboardInterrupt``) lets ``ray.init`` finish, shuts the Ray it started down and
+    is raised then, so the command says its one line and leaves no Ray process. A further signal
+    during that wait waits too, as during any clean-up.
     """
     import ray
 
-    main_thread = threading.current_thread() is threading.main_thread()
-    sigterm = signal.getsignal(signal.SIGTERM) if main_thread else None
+    if threading.current_thread() is not threading.main_thread():
+        _init_ray(ray, address)  # a caller's thread: the signals are the main thread's business
+        return
+    done = threading.Event()
+    failed: list[BaseException] = []
+    held = {signal.SIGINT, signal.SIGTERM, *([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])}
+    mask = signal.pthread_sigmask if hasattr(signal, "pthread_sigmask") else None
+
+    def init() -> None:
+        try:
+            if mask is not None:  # the thread starts with the signals held; Ray's processes must not inherit that
+                mask(signal.SIG_SETMASK, previous)
+            _init_ray(ray, address)
+        except BaseException as e:  # handed to the main thread, which raises it
+            failed.append(e)
+        finally:
+            done.set()
+
+    thread = threading.Thread(target=init, name="chainedform-ray-init", daemon=True)
+    # the signals are held while the thread starts, so a KeyboardInterrupt cannot leave it half started
+    previous = mask(signal.SIG_BLOCK, held) if mask is not None else set()
+    try:
+        thread.start()
+    finally:
+        interrupted = _wait_for(done if thread.is_alive() or done.is_set() else None, mask, previous)
+    if interrupted is not None:
+        ray.shutdown()  # whatever ray.init started, or nothing
+        raise interrupted
+    if failed:
+        raise failed[0]
+
+
+def _wait_for(done: threading.Event | None, mask: Callable[..., Any] | None, previous: Any) -> KeyboardInterrupt | None:
+    """Release the held signals and wait for ``done`` (None: nothing to wait for); the interruption met, if any.
+
+    It polls (``time.sleep``, which a signal interrupts cleanly) rather than blocking on the event, whose
+    lock a ``KeyboardInterrupt`` raised inside its wait could leave held.
+    """
+    interrupted = None
+    try:
+        if mask is not None:
+            mask(signal.SIG_SETMASK, previous)
+        while done is not None and not done.is_set():
+            time.sleep(0.05)
+    except KeyboardInterrupt as e:
+        interrupted = e
+    while done is not None and not done.is_set():  # the rest of ray.init: it is not cut
+        try:
+            time.sleep(0.05)
+        except KeyboardInterrupt:
+            pass
+    return interrupted
+
+
+def _init_ray(ray: Any, address: str | None) -> None:
     try:
         ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
     except ConnectionError as e:
         raise ValueError(f"argument --address: cannot join the Ray cluster at {address}: {e}") from None
-    if sigterm is not None:
-        signal.signal(signal.SIGTERM, sigterm)
 
 
 def _trainable(spec: SweepSpec, out: Path, cpus_per_trial: float, train_fn: Callable[..., Any] | None) -> Any:
@@ -480,7 +557,8 @@ def _tune_config(spec: SweepSpec, max_concurrent: int | None) -> Any:
         reuse_actors=True,  # a trial's worker keeps torch and SB3 imported
         trial_dirname_creator=lambda trial: f"trial_{trial.trial_id}",
         trial_name_creator=lambda trial: f"trial_{trial.trial_id}",
-        **({"metric": METRIC, "mode": "max"} if spec.search == "optuna" else {}),
+        metric=METRIC if spec.search == "optuna" else None,
+        mode="max" if spec.search == "optuna" else None,
     )
 
 
@@ -489,7 +567,7 @@ def _check_options(cpus_per_trial: Any, max_concurrent: Any) -> None:
         isinstance(cpus_per_trial, numbers.Real)
         and not isinstance(cpus_per_trial, bool)
         and math.isfinite(cpus_per_trial)
-        and cpus_per_trial > 0
+        and float(cpus_per_trial) > 0
     ):
         raise ValueError(f"argument --cpus-per-trial: must be a number > 0, got {plain(cpus_per_trial)}")
     if max_concurrent is not None and not (is_integer(max_concurrent) and max_concurrent >= 1):
@@ -692,7 +770,8 @@ def _naming_full_disk(out: Path) -> Iterator[None]:
     except DiskFullError:
         raise
     except Exception as e:
-        seen, cause = set(), e
+        seen: set[int] = set()
+        cause: BaseException | None = e
         while cause is not None and id(cause) not in seen:
             seen.add(id(cause))
             full = getattr(cause, "errno", None) in (errno.ENOSPC, errno.EDQUOT)
@@ -771,10 +850,10 @@ def _finish(results: Any, spec: SweepSpec, out: Path, wall_time_s: float) -> dic
     total = max(len(trials), spec.n_trials)  # Tune makes the trials as it goes: some may not exist yet
     if done < total:
         earlier = (out / "sweep.json").is_file()
-        tables = f"; the earlier sweep's tables in {out} are kept until this one ends" if earlier else ""
+        kept = f"; the earlier sweep's tables in {out} are kept until this one ends" if earlier else ""
         raise KeyboardInterrupt(
             f"sweep interrupted with {done} of {total} trials finished; Ray Tune kept "
-            f"its state in {out / EXPERIMENT}{tables}; continue with: chainedform sweep --resume {out}"
+            f"its state in {out / EXPERIMENT}{kept}; continue with: chainedform sweep --resume {out}"
         )
     needed = {(t["env"], t["scenario"], reference_policy(t["base"])) for t in trials if t["status"] == "completed"}
     base_errors: dict[tuple[str, str, str], list[float]] = {}
