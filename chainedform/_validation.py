@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -147,7 +148,9 @@ def _yaml_size(root: Any) -> tuple[int, int]:
     """The nodes a composed YAML document expands to (aliases counted at each use) and its depth, without recursion."""
     import yaml
 
-    total, memo, stack = {}, {}, [(root, False)]
+    total: dict[int, int] = {}
+    memo: dict[int, tuple[int, int]] = {}
+    stack = [(root, False)]
     while stack:
         node, children_done = stack.pop()
         key = id(node)
@@ -260,11 +263,11 @@ def shown(value: Any, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def is_int(lo: int | None = None, hi: int | None = None) -> Any:
+def is_int(lo: int | None = None, hi: int | None = None) -> Callable[[Any], bool]:
     """A predicate: an integer (not a bool) in ``[lo, hi]``."""
 
     def ok(v: Any) -> bool:
-        return (
+        return bool(
             isinstance(v, (int, np.integer))
             and not isinstance(v, bool)
             and (lo is None or v >= lo)
@@ -274,11 +277,11 @@ def is_int(lo: int | None = None, hi: int | None = None) -> Any:
     return ok
 
 
-def is_number(lo: float | None = None) -> Any:
+def is_number(lo: float | None = None) -> Callable[[Any], bool]:
     """A predicate: a finite real number (not a bool), at least ``lo``."""
 
     def ok(v: Any) -> bool:
-        return (
+        return bool(
             isinstance(v, (int, float, np.integer, np.floating))
             and not isinstance(v, bool)
             and math.isfinite(v)
@@ -303,12 +306,12 @@ def is_sha256(v: Any) -> bool:
     return isinstance(v, str) and len(v) == 64 and all(c in "0123456789abcdef" for c in v)
 
 
-def optional(ok: Any) -> Any:
+def optional(ok: Callable[[Any], bool]) -> Callable[[Any], bool]:
     """A predicate: None, or what ``ok`` accepts."""
     return lambda v: v is None or ok(v)
 
 
-def list_of(ok: Any) -> Any:
+def list_of(ok: Callable[[Any], bool]) -> Callable[[Any], bool]:
     """A predicate: a list whose every item ``ok`` accepts."""
     return lambda v: isinstance(v, list) and all(ok(x) for x in v)
 

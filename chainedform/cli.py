@@ -64,7 +64,7 @@ EPISODES_HELP = "episodes, in [1, 100000] (default 100)"  # chainedform.evaluati
 POLICY_HELP = "KIND, KIND:SETTINGS or residual:PATH_OR_NAME (chainedform list policies; shipped agents: list agents)"
 
 
-def _error_line(message: str) -> str:
+def _error_line(message: str | BaseException) -> str:
     return f"{PROG}: error: {' '.join(str(message).split())}\n"
 
 
@@ -86,7 +86,7 @@ def _triple(text: str) -> tuple[float, float, float]:
         raise argparse.ArgumentTypeError(f"must be three comma-separated numbers A,B,C, got {text!r}")
     if not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"must be three finite numbers, got {text!r}")
-    return values  # type: ignore[return-value]
+    return values
 
 
 def _positive(text: str) -> float:

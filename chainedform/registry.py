@@ -65,7 +65,7 @@ class _Reads(Generic[T]):
             return self._entries()[key]
         except (KeyError, TypeError):  # TypeError: an unhashable name
             if default is not _MISSING:
-                return default  # type: ignore[no-any-return]
+                return default
             raise ValueError(self.refusal(name)) from None
 
     def refusal(self, name: Any) -> str:

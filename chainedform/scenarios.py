@@ -123,6 +123,11 @@ class Perturbation:
     dropout: float = 0.0
 
 
+def _with_fields(scenario: Scenario, **changes: Any) -> Scenario:
+    """``dataclasses.replace`` with fields named at run time (``__post_init__`` checks each value)."""
+    return replace(scenario, **changes)
+
+
 @dataclass(frozen=True)
 class Scenario:
     """Magnitudes of the perturbations; ranges ``(low, high)`` are drawn uniformly per episode.
@@ -207,7 +212,7 @@ class Scenario:
         fixed = SCENARIOS.get(self.name, self)  # -v0's twin: the other magnitudes at their 0.2.0 values
         current = getattr(fixed, self.main)
         new: object = (value, value) if isinstance(current, tuple) else value
-        return replace(fixed, name=f"{self.name}:{value:g}", version=self.version, **{self.main: new})
+        return _with_fields(fixed, name=f"{self.name}:{value:g}", version=self.version, **{self.main: new})
 
     def __add__(self, other: Scenario) -> Scenario:
         """Compose two scenarios of one version; a perturbation both set is an error."""
@@ -465,8 +470,8 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario(
             "damping",
             "unmodelled viscous damping 0.2 1/s and Coulomb friction 0.02; 'damping:B' sets the viscous part",
-            viscous=0.2,
-            coulomb=0.02,
+            viscous=(0.2, 0.2),
+            coulomb=(0.02, 0.02),
             main="viscous",
         ),
         Scenario(
@@ -492,26 +497,26 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario(
             "delay",
             "the input acts 2 samples late (zero before the first action); 'delay:D' sets the delay in samples",
-            delay=2,
+            delay=(2, 2),
             main="delay",
         ),
         Scenario(
             "deadzone",
             "an input below 2 % of its bound has no effect (per component); 'deadzone:F' sets the fraction",
-            deadzone=0.02,
+            deadzone=(0.02, 0.02),
             main="deadzone",
         ),
         Scenario(
             "drift",
             "true L_CoP (chained form: input gains) drifts: ρ from 0 to +20 % linearly over 5T; 'drift:R' sets "
             "the change",
-            drift=0.2,
+            drift=(0.2, 0.2),
             main="drift",
         ),
         Scenario(
             "dropout",
             "with probability 0.1 a sample's measurement repeats the previous one; 'dropout:P' sets it",
-            dropout=0.1,
+            dropout=(0.1, 0.1),
             main="dropout",
         ),
         Scenario(
@@ -550,7 +555,7 @@ _V1_DESCRIPTIONS = {
 }
 
 SCENARIOS_V1: dict[str, Scenario] = {
-    name: replace(s, version=1, description=_V1_DESCRIPTIONS.get(name, s.description), **V1_RANGES.get(name, {}))
+    name: _with_fields(s, version=1, description=_V1_DESCRIPTIONS.get(name, s.description), **V1_RANGES.get(name, {}))
     for name, s in SCENARIOS.items()
 }
 """The ``-v1`` registry: :data:`SCENARIOS` with :data:`V1_RANGES` drawn per episode."""

@@ -38,22 +38,22 @@ class ComputedTorqueExpert:
     @property
     def reference_xi(self) -> NDArray[np.float64]:
         """The reduced-model plan the inner expert tracks, ``(K + 1, 6)`` in ξ."""
-        return self.inner.reference_xi  # type: ignore[no-any-return]
+        return self.inner.reference_xi
 
     @property
     def plan_steps(self) -> NDArray[np.int64]:
         """The plan step (1..5) of each sample."""
-        return self.inner.plan_steps  # type: ignore[no-any-return]
+        return self.inner.plan_steps
 
     def alpha_at(self, k: int, chi: Sequence[float]) -> tuple[float, float]:
         """The reduced model's input ``α`` at sample ``k``."""
-        return self.inner.input_at(k, chi)  # type: ignore[no-any-return]
+        return self.inner.input_at(k, chi)
 
     def input_at(self, k: int, chi: Sequence[float]) -> tuple[float, float]:
         """The held torques ``(τ1, τ2)`` at sample ``k`` for the measured χ-state."""
         a1, a2 = self.alpha_at(k, chi)
-        x = tuple(float(v) for v in chi[:6])
+        x: tuple[float, ...] = tuple(float(v) for v in chi[:6])
         if self.hold == "midpoint":
-            x = manipulator_zoh(*x, a1, a2, self.dt / 2)
+            x = manipulator_zoh(x[0], x[1], x[2], x[3], x[4], x[5], a1, a2, self.dt / 2)
         tau = alpha_to_torque_components(inverse_kinematics_components(x, self.params), a1, a2, self.params)
         return tau[0], tau[1]

@@ -30,7 +30,7 @@ def observer_update(
     ``measured`` exactly.
     """
     prior = system.nominal_step(estimate, applied, dt)
-    return (1.0 - gain) * prior + gain * measured  # type: ignore[no-any-return]
+    return (1.0 - gain) * prior + gain * measured
 
 
 def kalman_update(

@@ -303,7 +303,7 @@ class SampledManipulatorExpert:
         if self.theta_aware and table[k][0] == 1:
             # coordinate 2 of the θ plan is θ: reorder χ to (x, θ, y, ẋ, θ̇, ẏ)
             return self.theta.input_at(k, (chi[0], chi[2], chi[1], chi[3], chi[5], chi[4]))
-        xi = chi_to_xi_components(*chi, self.params.L_cop)
+        xi = chi_to_xi_components(chi[0], chi[1], chi[2], chi[3], chi[4], chi[5], self.params.L_cop)
         u1, u2 = self.chained.input_at(k, xi)
         return u_to_alpha_components(u1, u2, chi[2], chi[5])
 

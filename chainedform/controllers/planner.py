@@ -230,7 +230,8 @@ class SampledPlan:
         q[k_all, np.asarray(ACTIVE)[step - 1]] = avg
         u = np.zeros((len(k_all), 2))
         u[k_all, np.asarray(_INPUT_OF_STEP)[step - 1]] = avg
-        rows = [(*(float(v) for v in plan.xi0), 0.0, 0.0, 0.0)]
+        p1, p2, p3 = (float(v) for v in plan.xi0)
+        rows = [(p1, p2, p3, 0.0, 0.0, 0.0)]
         for u1, u2 in u.tolist():  # floats: 50x faster than stepping (6,) arrays
             rows.append(chained_zoh(*rows[-1], u1, u2, dt))
         return cls(plan=plan, dt=dt, q=q, u=u, x=np.array(rows), step=step)

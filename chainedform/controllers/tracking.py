@@ -83,9 +83,8 @@ def pd_input(
         s = int(k)
         if s < N_STEPS:
             i = int(_ACTIVE6[s])
-            u[_INPUT6[s]] = pd(
-                float(q_ref[i]), float(xi_ref[i]) - float(x[i]), float(xi_dot_ref[i]) - float(x[i + 3]), gains
-            )
+            qr, xr, vr = np.asarray(q_ref), np.asarray(xi_ref), np.asarray(xi_dot_ref)
+            u[_INPUT6[s]] = pd(float(qr[i]), float(xr[i]) - float(x[i]), float(vr[i]) - float(x[i + 3]), gains)
         return u
     i = _ACTIVE6[k]
     shape = np.broadcast_shapes(np.shape(x)[:-1], np.shape(q_ref)[:-1], np.shape(k))

@@ -396,7 +396,7 @@ def _solve_spd(S: NDArray[np.float64], Y: NDArray[np.float64]) -> NDArray[np.flo
     round-off); anything else ``np.linalg.solve``.
     """
     if S.shape[-1] != 2 or S.ndim == 2:
-        return np.linalg.solve(S, Y)
+        return np.asarray(np.linalg.solve(S, Y), dtype=np.float64)
     l11 = np.sqrt(S[..., 0, 0])
     l21 = S[..., 1, 0] / l11
     l22 = np.sqrt(S[..., 1, 1] - l21 * l21)  # the Schur complement, > 0 for S > 0

@@ -23,7 +23,7 @@ def one_plant(*values: Any) -> bool:
     return True
 
 
-class StackedRows(tuple):  # type: ignore[type-arg]
+class StackedRows(tuple):
     """The rows of one array ``(k, ...)`` as a tuple of ``k`` views, which keeps that array as ``array``.
 
     A batch function that returns components (a state as 6 arrays) returns them so: a caller that

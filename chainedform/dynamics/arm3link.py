@@ -187,7 +187,7 @@ def elbow_cosine(chi: ArrayLike, params: ArmParams = NOMINAL_ARM) -> NDArray[np.
     """``cos q2`` that the pose ``χ`` needs (outside ``[−1, 1]``: joint 3 out of reach)."""
     p = joint3_position(chi, params)
     r2 = p[..., 0] ** 2 + p[..., 1] ** 2
-    return (r2 - params.l1**2 - params.l2**2) / (2 * params.l1 * params.l2)  # type: ignore[no-any-return]
+    return (r2 - params.l1**2 - params.l2**2) / (2 * params.l1 * params.l2)
 
 
 def inverse_kinematics(chi: ArrayLike, params: ArmParams = NOMINAL_ARM) -> NDArray[np.float64]:
@@ -409,7 +409,7 @@ def arm_step_components(
     """:func:`arm_step` on 6 floats (the q-state) and the two torques."""
 
     def f(x: list[float]) -> list[float]:
-        M, h = dynamics_terms(*x, params)
+        M, h = dynamics_terms(x[0], x[1], x[2], x[3], x[4], x[5], params)
         qdd = _solve3(M, [tau1 - h[0], tau2 - h[1], -h[2]])
         return [x[3], x[4], x[5], *qdd]
 
@@ -460,5 +460,5 @@ def alpha_to_torque_components(qs: list[float], a1: float, a2: float, params: Ar
     qdd1 = (l2 * c12 * ax + l2 * s12 * ay) / det
     qdd2 = (-(l1 * c1 + l2 * c12) * ax - (l1 * s1 + l2 * s12) * ay) / det
     qdd = (qdd1, qdd2, a2 - qdd1 - qdd2)
-    M, h = dynamics_terms(*qs, params)
+    M, h = dynamics_terms(qs[0], qs[1], qs[2], qs[3], qs[4], qs[5], params)
     return tuple(sum(M[j][c] * qdd[c] for c in range(3)) + h[j] for j in range(3))  # type: ignore[return-value]

@@ -34,7 +34,8 @@ def _hold_step(params: ArmParams, x: Any, u: Any, dt: float) -> NDArray[np.float
 
 def _hold_components(params: ArmParams, *args: float) -> tuple[float, ...]:
     qs = inverse_kinematics_components(args[:6], params)
-    return forward_kinematics_components(*arm_step_components(qs, args[6], args[7], args[8], params), params)
+    q1, q2, q3, qd1, qd2, qd3 = arm_step_components(qs, args[6], args[7], args[8], params)
+    return forward_kinematics_components(q1, q2, q3, qd1, qd2, qd3, params)
 
 
 def _hold_jacobian(params: ArmParams, x: Any, u: Any, dt: float) -> NDArray[np.float64]:

@@ -150,7 +150,8 @@ def chained_zoh_rows(x: NDArray[np.float64], u1: NDArray[np.float64], u2: NDArra
         u1, u2 = np.broadcast_to(u1, x.shape[1:]), np.broadcast_to(u2, x.shape[1:])
         _zoh_rows_kernel(x, np.asarray(u1, dtype=np.float64), np.asarray(u2, dtype=np.float64), float(dt), out)
         return StackedRows(out, list(out))
-    return chained_zoh(*x, u1, u2, dt)
+    p1, p2, p3, v1, v2, v3 = x
+    return chained_zoh(p1, p2, p3, v1, v2, v3, u1, u2, dt)
 
 
 def chained_zoh_step(x: ArrayLike, u: ArrayLike, dt: float | ArrayLike) -> NDArray[np.float64]:
@@ -166,5 +167,7 @@ def chained_zoh_step(x: ArrayLike, u: ArrayLike, dt: float | ArrayLike) -> NDArr
     """
     x = np.asarray(x, dtype=float)
     u = np.asarray(u, dtype=float)
-    out = chained_zoh(*np.moveaxis(x, -1, 0), *np.moveaxis(u, -1, 0), np.asarray(dt, dtype=float))
+    p1, p2, p3, v1, v2, v3 = np.moveaxis(x, -1, 0)
+    u1, u2 = np.moveaxis(u, -1, 0)
+    out = chained_zoh(p1, p2, p3, v1, v2, v3, u1, u2, np.asarray(dt, dtype=float))
     return np.stack(np.broadcast_arrays(*out), axis=-1)

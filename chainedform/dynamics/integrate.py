@@ -10,7 +10,8 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["register_one_state", "rk4_hold", "rk4_hold_one"]
 
-Dynamics = Callable[[float, NDArray[np.float64], NDArray[np.float64], Any], NDArray[np.float64]]
+Dynamics = Callable[[float, NDArray[np.float64], ArrayLike, Any], NDArray[np.float64]]
+"""``f(t, x, u, params)``: the time derivative of the state ``x`` under the input ``u``."""
 
 
 def rk4_hold(
@@ -73,7 +74,7 @@ def rk4_hold_one(
     """
     one = _ONE_STATE.get(f)
     if one is None or not one[1](params):
-        return rk4_hold(f, 0.0, np.array(x), np.array(u), dt, params, substeps).tolist()  # type: ignore[no-any-return]
+        return rk4_hold(f, 0.0, np.array(x), np.array(u), dt, params, substeps).tolist()
     g = one[0]
     h = dt / substeps
     h2, h6 = h / 2, h / 6

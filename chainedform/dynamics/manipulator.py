@@ -406,7 +406,8 @@ def _zoh_rows(
     if _zoh_rows_kernel(X, aux, dt, out) >= _SERIES_RADIUS:
         far = np.flatnonzero(np.abs(X[5]) * dt + 0.5 * np.abs(aux[1]) * (dt * dt) >= _SERIES_RADIUS)
         cen = aux[3, far] if isinstance(centripetal, np.ndarray) else centripetal
-        out[:, far] = np.array(_zoh_batch(*X[:, far], aux[0, far], aux[1, far], dt, cen))
+        x, y, theta, xd, yd, thetad = X[:, far]
+        out[:, far] = np.array(_zoh_batch(x, y, theta, xd, yd, thetad, aux[0, far], aux[1, far], dt, cen))
     return StackedRows(out, list(out))
 
 
@@ -423,5 +424,7 @@ def manipulator_zoh_step(x: ArrayLike, alpha: ArrayLike, dt: float | ArrayLike) 
     """Array form of :func:`manipulator_zoh`: state ``(..., 6)`` after holding ``α`` ``(..., 2)``."""
     x = np.asarray(x, dtype=float)
     alpha = np.asarray(alpha, dtype=float)
-    out = manipulator_zoh(*np.moveaxis(x, -1, 0), *np.moveaxis(alpha, -1, 0), np.asarray(dt, dtype=float))
+    q1, q2, q3, q4, q5, q6 = np.moveaxis(x, -1, 0)
+    a1, a2 = np.moveaxis(alpha, -1, 0)
+    out = manipulator_zoh(q1, q2, q3, q4, q5, q6, a1, a2, np.asarray(dt, dtype=float))
     return np.stack(np.broadcast_arrays(*out), axis=-1)

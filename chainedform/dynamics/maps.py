@@ -89,7 +89,8 @@ def chi_to_xi(
     """Manipulator state ``(x, y, θ, ẋ, ẏ, θ̇)`` → chained-form state ``(ξ, ξ̇)``, shape ``(..., 6)``."""
     chi = np.asarray(chi, dtype=float)
     check_theta(chi[..., 2], margin)
-    return np.stack(chi_to_xi_components(*np.moveaxis(chi, -1, 0), params.L_cop), axis=-1)
+    x, y, theta, xd, yd, thetad = np.moveaxis(chi, -1, 0)
+    return np.stack(chi_to_xi_components(x, y, theta, xd, yd, thetad, params.L_cop), axis=-1)
 
 
 def xi_to_chi(

@@ -45,7 +45,8 @@ def plant_step(
     if frictionless:
         if isinstance(state, np.ndarray):  # a batch (6, N): one loop over it
             return chained_zoh_rows(state, plant.input_gain[0] * u1, plant.input_gain[1] * u2, dt)
-        return chained_zoh(*state, plant.input_gain[0] * u1, plant.input_gain[1] * u2, dt)
+        p1, p2, p3, v1, v2, v3 = state
+        return chained_zoh(p1, p2, p3, v1, v2, v3, plant.input_gain[0] * u1, plant.input_gain[1] * u2, dt)
     return rk4_components(chained_f, state, u1, u2, plant, dt)
 
 

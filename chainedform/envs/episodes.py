@@ -159,7 +159,7 @@ def _draw(arg: Any, box: Any, rng: np.random.Generator) -> tuple[float, float, f
             box[0][1] + (box[1][1] - box[0][1]) * u[1],
             box[0][2] + (box[1][2] - box[0][2]) * u[2],
         )
-    return arg  # type: ignore[no-any-return]
+    return arg
 
 
 def draw_episode(

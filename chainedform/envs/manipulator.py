@@ -54,7 +54,8 @@ def plant_step(
     """Exact under the hold when frictionless (:func:`manipulator_zoh`), RK4 otherwise."""
     if frictionless:
         g = plant.input_gain
-        return manipulator_zoh(*state, g[0] * u1, g[1] * u2, dt, centripetal=plant.centripetal)
+        x, y, theta, xd, yd, thetad = state
+        return manipulator_zoh(x, y, theta, xd, yd, thetad, g[0] * u1, g[1] * u2, dt, centripetal=plant.centripetal)
     return rk4_components(manipulator_f, state, u1, u2, plant, dt)
 
 
@@ -273,8 +274,8 @@ class ManipulatorEnv(RestToRestEnv):
             raise ValueError(f"theta_limit must be in (0, π/2 − 1e-3) rad, got {theta_limit}")
         if not isinstance(params, ManipulatorParams):
             raise ValueError(f"params must be a ManipulatorParams, got {type(params).__name__}")
-        self.POSITION_LIMIT = (10.0, 10.0, theta_limit)  # type: ignore[misc]
-        self.START_LIMIT = (5.0, 5.0, min(1.2, theta_limit - 0.1))  # type: ignore[misc]
+        self.POSITION_LIMIT = (10.0, 10.0, theta_limit)
+        self.START_LIMIT = (5.0, 5.0, min(1.2, theta_limit - 0.1))
         self.params = params
         try:
             super().__init__(*args, **kwargs)

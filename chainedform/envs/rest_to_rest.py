@@ -318,32 +318,32 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     @property
     def sample_index(self) -> int:
         """Samples taken in this episode (``t = k dt``)."""
-        return self.episode_state.k  # type: ignore[no-any-return]
+        return self.episode_state.k
 
     @property
     def measured_state(self) -> tuple[float, ...]:
         """The measured state in full precision (the observation's first 6 entries, before float32)."""
-        return self.episode_state.measured  # type: ignore[no-any-return]
+        return self.episode_state.measured
 
     @property
     def nominal_start(self) -> tuple[float, float, float]:
         """Where the expert believes the episode started (positions, at rest)."""
-        return self.episode_state.nominal  # type: ignore[no-any-return]
+        return self.episode_state.nominal
 
     @property
     def target(self) -> tuple[float, float, float]:
         """The episode's target (positions, at rest)."""
-        return self.episode_state.target  # type: ignore[no-any-return]
+        return self.episode_state.target
 
     @property
     def episode_id(self) -> int:
         """Counts resets; an expert re-plans when it changes."""
-        return self.episode_state.episode_id  # type: ignore[no-any-return]
+        return self.episode_state.episode_id
 
     @property
     def episode_scenario(self) -> Scenario:
         """The scenario this episode was drawn from (:attr:`scenario` is the next episodes')."""
-        return self.episode_state.scenario  # type: ignore[no-any-return]
+        return self.episode_state.scenario
 
     @property
     def perturbation(self) -> Perturbation:
@@ -387,7 +387,7 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
         if self._renderer is None:
             self._renderer = Renderer(self, human=self.render_mode == "human")
-        return self._renderer.draw(self)  # type: ignore[no-any-return]
+        return self._renderer.draw(self)
 
     def __getstate__(self) -> dict[str, Any]:
         # a renderer's figure (or MuJoCo's) is not picklable: a copy or an unpickled env draws its own on render()

@@ -136,7 +136,9 @@ def reward_terms(phi: Any, phi_previous: Any, effort: Any, cfg: TaskConfig) -> A
     return phi - phi_previous - cfg.effort_weight * effort * cfg.dt
 
 
-def error_distance(dp: Sequence[Any], dv: Sequence[Any] | None, velocity_weight: float) -> Any:
+def error_distance(
+    dp: Sequence[Any] | NDArray[Any], dv: Sequence[Any] | NDArray[Any] | None, velocity_weight: float
+) -> Any:
     """The distance to the target at rest, ``D = sqrt(|Δp|² + w_v |v|²)`` (floats or arrays).
 
     Args:
@@ -147,7 +149,7 @@ def error_distance(dp: Sequence[Any], dv: Sequence[Any] | None, velocity_weight:
     """
     if isinstance(dp, np.ndarray) and dp.ndim == 2:  # stacked (3, N): the same sums, fewer calls
         p = dp * dp
-        v = p[3:] if dv is None else dv * dv  # (6, N): one product
+        v = p[3:] if dv is None else np.multiply(dv, dv)  # (6, N): one product
         p2 = p[0] + p[1]
         p2 += p[2]
         v2 = v[0] + v[1]
@@ -156,6 +158,7 @@ def error_distance(dp: Sequence[Any], dv: Sequence[Any] | None, velocity_weight:
             v2 *= velocity_weight
         p2 += v2
         return np.sqrt(p2, out=p2)
+    assert dv is not None  # None only beside a stacked (6, N) dp
     sqrt = np.sqrt if isinstance(dp[0], np.ndarray) else math.sqrt
     p2 = dp[0] * dp[0]
     p2 += dp[1] * dp[1]  # in place on arrays; the same sums as written out
@@ -190,7 +193,9 @@ def is_failure(distance: Any, m: Sequence[Any], plim: Sequence[float], vlim: Seq
     )
 
 
-def within_tolerance(dp: Sequence[Any], dv: Sequence[Any] | None, tol_p: float, tol_v: float) -> Any:
+def within_tolerance(
+    dp: Sequence[Any] | NDArray[Any], dv: Sequence[Any] | NDArray[Any] | None, tol_p: float, tol_v: float
+) -> Any:
     """Success test: every ``|position error| ≤ tol_p`` and ``|velocity error| ≤ tol_v``.
 
     Floats or arrays; ``dp``, ``dv`` may also be stacked as ``(3, N)`` arrays, or both errors as one
@@ -202,6 +207,7 @@ def within_tolerance(dp: Sequence[Any], dv: Sequence[Any] | None, tol_p: float, 
         out = (np.abs(dp) <= tol_p).all(axis=0)
         out &= (np.abs(dv) <= tol_v).all(axis=0)
         return out
+    assert dv is not None  # None only beside a stacked (6, N) dp
     return (
         (abs(dp[0]) <= tol_p)
         & (abs(dp[1]) <= tol_p)

@@ -277,7 +277,7 @@ def start_episode(
     if pert is None:
         pert = scenario.perturbation(u, g, p.n_samples, p.samples_per_period)
         plant = p.system.make_plant(pert, p.params)
-    x = p.system.true_start(start, pert, plant)
+    x: Any = p.system.true_start(start, pert, plant)  # floats, or (6, N) rows of a batch
     batch = isinstance(pert.impulse_step, np.ndarray)
     if batch:
         x = np.array(x, dtype=np.float64)
@@ -288,7 +288,7 @@ def start_episode(
         k, phi = 0, 0.0
         goal_obs = (*target, *nominal)
     if flags is None:
-        impulse = bool((pert.impulse_step >= 0).any()) if batch else pert.impulse_step >= 0
+        impulse = bool(np.any(pert.impulse_step >= 0)) if batch else pert.impulse_step >= 0
         flags = (exact_step(plant, scenario), nonzero(pert.actuator_noise), nonzero(pert.obs_noise), impulse)
     n_lag = 2 * scenario.max_delay
     lag = None if not n_lag else np.zeros((n_lag, x.shape[1])) if batch else (0.0,) * n_lag
@@ -319,7 +319,7 @@ def actuate(p: EnvParams, s: EpisodeState, u1: Any, u2: Any) -> tuple[Any, Any, 
     pert, lag, x, plant = s.pert, s.lag, s.x, s.plant
     batch = isinstance(s.k, np.ndarray)
     if lag is not None:
-        d = pert.delay
+        d: Any = pert.delay  # an int, or (N,) of a batch
         if batch:
             new = np.empty_like(lag)
             new[0], new[1], new[2:] = u1, u2, lag[:-2]
@@ -358,7 +358,8 @@ def exact_step(plant: Any, scenario: Scenario) -> bool:
 def drifted(pert: Perturbation, k: Any, n_samples: int) -> Perturbation:
     """The perturbation of sample ``k`` under a drift: ``ρ_k = ρ_0 + R min(k / K, 1)`` (``k`` an int or an array)."""
     t = np.minimum(k / n_samples, 1.0) if isinstance(k, np.ndarray) else min(k / n_samples, 1.0)
-    return replace(pert, model_error=pert.model_error + pert.drift * t)
+    model_error: Any = pert.model_error + pert.drift * t  # a float, or (N,) of a batch
+    return replace(pert, model_error=model_error)
 
 
 def carried(system: System, x: Any, old: Any, new: Any) -> Any:
@@ -396,7 +397,7 @@ def advance(p: EnvParams, s: EpisodeState, u1: Any, u2: Any, z: Any) -> tuple[An
         lo, hi = p.cfg.action_low, p.cfg.action_high
         u1 = noisy_input(u1, pert.actuator_noise, lo[0], hi[0], z[0])
         u2 = noisy_input(u2, pert.actuator_noise, lo[1], hi[1], z[1])
-    x = p.system.plant_step(s.x, u1, u2, s.plant, s.frictionless, p.cfg.dt)
+    x: Any = p.system.plant_step(s.x, u1, u2, s.plant, s.frictionless, p.cfg.dt)  # floats, or (6, N) rows
     k = s.k + 1
     batch = isinstance(k, np.ndarray)
     if batch:
@@ -450,11 +451,13 @@ def observe(
         ValueError: a fresh episode's start is outside the workspace (the scenario put it there).
     """
     cfg, pert = p.cfg, s.pert
-    m = p.system.measure(x, s.plant)
+    m: Any = p.system.measure(x, s.plant)  # floats, or (6, N) rows of a batch
     batch = isinstance(k, np.ndarray)
     if batch and kernels() == "numba":
         return _observe_compiled(p, s, x, k, m, effort, z, fresh, sub_envs, w)
     # the errors: position minus target, and the velocity (the target is at rest)
+    dp: Any  # floats, or (6, N) / (3, N) arrays of a batch
+    dv: Any
     if batch:
         if m is not x:
             m = np.array(m)
@@ -522,7 +525,7 @@ def last_observation(p: EnvParams, s: EpisodeState) -> NDArray[np.float32]:
     Clipped everywhere: a state that did not fail is within the bounds (so its observation is as
     it was), one that failed was clipped.
     """
-    return _observation(p, s, s.k, s.measured, np.ones(len(s.k), dtype=bool))  # type: ignore[no-any-return]
+    return _observation(p, s, s.k, s.measured, np.ones(len(s.k), dtype=bool))
 
 
 def _observation(p: EnvParams, s: EpisodeState, k: Any, m: Any, failed: Any) -> Any:

@@ -480,12 +480,12 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     @property
     def sample_index(self) -> NDArray[np.int64]:
         """Samples taken in each sub-env's episode ``(N,)``."""
-        return self.episode_state.k.copy()  # type: ignore[no-any-return]
+        return self.episode_state.k.copy()
 
     @property
     def measured_state(self) -> NDArray[np.float64]:
         """The measured states ``(N, 6)`` in full precision (the observations' first 6 columns)."""
-        return self.episode_state.measured.T.copy()  # type: ignore[no-any-return]
+        return self.episode_state.measured.T.copy()
 
 
 class ExpertView:
@@ -551,7 +551,7 @@ class ExpertView:
     @property
     def episode_scenario(self) -> Scenario:
         """The scenario this sub-env's episode was drawn from."""
-        return self.vec.episode_state.scenario  # type: ignore[no-any-return]
+        return self.vec.episode_state.scenario
 
     @property
     def perturbation(self) -> Perturbation:

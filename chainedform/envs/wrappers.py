@@ -22,7 +22,7 @@ from chainedform.scenarios import PLANT_BOUND
 __all__ = ["PlantObservation", "PlantObservationVector"]
 
 
-def _with_plant(space: gym.spaces.Box) -> gym.spaces.Box:
+def _with_plant(space: gym.spaces.Box) -> gym.spaces.Box[np.float32]:
     bound = np.asarray(PLANT_BOUND, dtype=np.float32)
     low = np.concatenate([space.low, -bound]).astype(np.float32)
     return gym.spaces.Box(low, np.concatenate([space.high, bound]).astype(np.float32), dtype=np.float32)
@@ -57,7 +57,7 @@ class PlantObservationVector(gym.vector.VectorObservationWrapper):
     def _plants(self) -> NDArray[np.float64]:
         base = self.env.unwrapped
         if hasattr(type(base), "plant_vectors"):
-            return base.plant_vectors  # type: ignore[no-any-return]
+            return base.plant_vectors  # type: ignore[attr-defined]
         return np.stack([e.unwrapped.plant_vector for e in base.envs])  # type: ignore[attr-defined]
 
     def observations(self, observations: NDArray[np.float32]) -> NDArray[np.float32]:

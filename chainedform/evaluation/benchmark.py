@@ -155,7 +155,7 @@ def run_cells(
     if progress_bar:
         from tqdm.auto import tqdm
 
-        cells = tqdm(cells, desc=env_id.split("/")[-1], unit="cell")  # type: ignore[assignment]
+        cells = tqdm(cells, desc=env_id.split("/")[-1], unit="cell")
     for s, p in cells:
         eps = evaluate_episodes(env_id, p, s, episodes, seed, env_kwargs, progress_bar=progress_bar)
         results[s][p] = {

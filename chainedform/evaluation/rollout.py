@@ -27,6 +27,7 @@ from chainedform.agents.policies.registry import POLICIES, Runner, make_runner, 
 from chainedform.agents.rl import policy_kinds as _policy_kinds  # noqa: F401  (registers residual and scratch)
 from chainedform.agents.rl.models import agent_metadata, load_agent, resolve_model, shipped_agents
 from chainedform.envs import get_scenario
+from chainedform.envs.vector import RestToRestVectorEnv
 from chainedform.evaluation.statistics import MAX_EPISODES, distinct_count
 
 __all__ = [
@@ -212,7 +213,9 @@ def _vector_episodes(
     vec = gym.make_vec(
         env_id, num_envs=episodes, vectorization_mode="vector_entry_point", scenario=scenario, **(env_kwargs or {})
     )
-    cfg = vec.unwrapped.cfg
+    base = vec.unwrapped
+    assert isinstance(base, RestToRestVectorEnv)  # vector_entry_point: the native vector env
+    cfg = base.cfg
     lo, hi = np.array(cfg.action_low), np.array(cfg.action_high)
     obs, _ = vec.reset(seed=seed)
     runner = make_runner(spec, vec)

@@ -87,6 +87,14 @@ def cell_errors(cell: Mapping[str, Any]) -> NDArray[np.float64] | None:
     return np.asarray(episodes["terminal_position_error"], dtype=np.float64)
 
 
+def _known_errors(cell: Mapping[str, Any]) -> NDArray[np.float64]:
+    """:func:`cell_errors` of a cell that holds its episodes (the callers checked)."""
+    errors = cell_errors(cell)
+    if errors is None:
+        raise ValueError("a benchmark cell without its per-episode errors")
+    return errors
+
+
 def _median(cell: Mapping[str, Any]) -> float:
     return float(cell["terminal_position_error"]["median"])
 
@@ -131,12 +139,12 @@ def _pooled_iqm(*strata: NDArray[np.float64], axis: int = -1) -> NDArray[np.floa
 
 def _improvements(cells: Mapping[str, Any], seed: int) -> dict[str, Any]:
     baseline = strongest_baseline(cells)
-    ref = floored(cell_errors(cells[baseline]))
+    ref = floored(_known_errors(cells[baseline]))
     out = {}
     for policy, cell in cells.items():
         if policy == baseline:
             continue
-        out[policy] = improvement_ci(floored(cell_errors(cell)), ref, seed=seed)
+        out[policy] = improvement_ci(floored(_known_errors(cell)), ref, seed=seed)
     return {"baseline": baseline, "policies": out}
 
 
@@ -194,7 +202,7 @@ def benchmark_statistics(result: Mapping[str, Any], seed: int = 0) -> dict[str, 
     results = result["results"]
     if any(cell_errors(c) is None for cells in results.values() for c in cells.values()):
         return None
-    if any(len(cell_errors(c)) < MIN_EPISODES for cells in results.values() for c in cells.values()):
+    if any(len(_known_errors(c)) < MIN_EPISODES for cells in results.values() for c in cells.values()):
         return None
     improvement = {
         s: _improvements(cells, seed) for s, cells in results.items() if any(p in cells for p in MODEL_BASED)

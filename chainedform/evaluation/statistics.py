@@ -137,11 +137,11 @@ def _interval_sample(name: str, values: ArrayLike) -> NDArray[np.float64]:
 
 
 def _bootstrap_options(confidence: Any, n_resamples: Any, seed: Any) -> dict[str, Any]:
-    if not (isinstance(confidence, numbers.Real) and not isinstance(confidence, bool) and 0 < confidence < 1):
+    if not (isinstance(confidence, numbers.Real) and not isinstance(confidence, bool) and 0 < float(confidence) < 1):
         raise ValueError(f"confidence must be a number in (0, 1), got {plain(confidence)}")
-    if not (isinstance(n_resamples, numbers.Integral) and not isinstance(n_resamples, bool) and n_resamples >= 1):
+    if not (isinstance(n_resamples, numbers.Integral) and not isinstance(n_resamples, bool) and int(n_resamples) >= 1):
         raise ValueError(f"n_resamples must be an integer >= 1, got {plain(n_resamples)}")
-    if not (isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and seed >= 0):
+    if not (isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and int(seed) >= 0):
         raise ValueError(f"seed must be an integer >= 0, got {plain(seed)}")
     return {
         "confidence_level": float(confidence),

@@ -104,7 +104,7 @@ class ReplanPolicy(ExpertPolicy):
 
     def _make(self, view: Any) -> SampledController:
         start = measured_start(view, "replan")
-        return view.make_expert(self.theta_aware, self.kp, self.kd, self.c, start=start)  # type: ignore[no-any-return]
+        return view.make_expert(self.theta_aware, self.kp, self.kd, self.c, start=start)
 
 
 class TVLQRPolicy(ViewPolicy):

@@ -28,7 +28,7 @@ def chosen_file(env_name: str, version: int) -> str:
 
 @functools.lru_cache(maxsize=16)
 def _read(name: str) -> dict[str, Any] | None:
-    path = resources.files("chainedform.configs").joinpath("chosen", name)
+    path = resources.files("chainedform.configs") / "chosen" / name
     if not path.is_file():
         return None
     with path.open("rb") as f:

@@ -72,8 +72,10 @@ def action_map(env: Any, policy: str = "the policy") -> Callable[[NDArray[np.flo
     e = env
     while isinstance(e, gym.Wrapper):
         if isinstance(e, RescaleAction):
-            lo_w, hi_w = e.action_space.low.astype(np.float64), e.action_space.high.astype(np.float64)
-            lo, hi = e.env.action_space.low.astype(np.float64), e.env.action_space.high.astype(np.float64)
+            outer, inner = e.action_space, e.env.action_space
+            assert isinstance(outer, gym.spaces.Box) and isinstance(inner, gym.spaces.Box)  # RescaleAction's spaces
+            lo_w, hi_w = outer.low.astype(np.float64), outer.high.astype(np.float64)
+            lo, hi = inner.low.astype(np.float64), inner.high.astype(np.float64)
             maps.append((lo_w, (hi_w - lo_w) / (hi - lo), lo))
         elif isinstance(e, gym.ActionWrapper) and not isinstance(e, ClipAction):
             raise ValueError(
@@ -165,7 +167,7 @@ class ViewPolicy:
         if eid != self._episodes[i]:
             self._controllers[i] = self._built([view])[0]
             self._episodes[i] = eid
-        return self._controllers[i]  # type: ignore[no-any-return]
+        return self._controllers[i]
 
     def action(self, i: int = 0) -> tuple[float, float]:
         """The held input for sub-env ``i`` now."""
@@ -273,7 +275,7 @@ class ExpertPolicy(ViewPolicy):
         self.kp, self.kd, self.c = kp, kd, c
 
     def _make(self, view: Any) -> SampledController:
-        return view.make_expert(self.theta_aware, self.kp, self.kd, self.c)  # type: ignore[no-any-return]
+        return view.make_expert(self.theta_aware, self.kp, self.kd, self.c)
 
     def _key(self, view: Any) -> Hashable | None:
         cfg = view.cfg

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import replace
+from typing import Any
 
 from chainedform._validation import key_numbers, plain
 from chainedform.agents.policies.registry import GATES, POLICIES, ResidualBase, base_names, tvlqr_policy
@@ -91,7 +92,7 @@ def base_with_settings(kind: str, text: str) -> ResidualBase:
     canonical = kind + ":" + ":".join(f"{k}={settings[k]!r}" for k in SETTINGS[kind] if k in settings)
     registered = BASES[kind]
     weights = tuple((k, settings[k]) for k in SETTINGS["tvlqr"] if k in settings)  # tvlqr's settings: its weights
-    estimator = {field: settings[key] for key, field in _ESTIMATOR_FIELDS.items() if key in settings}
+    estimator: dict[str, Any] = {field: settings[key] for key, field in _ESTIMATOR_FIELDS.items() if key in settings}
     policy = functools.partial(tvlqr_policy, **dict(weights))  # picklable, as the registered factories
     return replace(
         registered,

@@ -286,7 +286,7 @@ class ResidualCore:
         numbers as each row's ``input_at``, which runs otherwise.
         """
         n = len(rows)
-        if self._law is not None and kernels() == "numba":
+        if self._law is not None and self._tables is not None and kernels() == "numba":
             u = np.empty((n, 2))
             tables = self._tables if rows is self.rows else self._tables[rows]
             self._law(tables, k, m, self._law_constants, u)
@@ -401,6 +401,7 @@ class ResidualCore:
         applied = np.clip(self.applied[rows], self.lo, self.hi)  # what the env applied
         estimate, dt = self.estimate[rows], self.cfg.dt
         if self.base.kalman is None:
+            assert self.base.observer is not None  # a base estimates with one of the two
             return observer_update(self.system, estimate, applied, m, float(self.base.observer), dt), None
         return kalman_step(self.system, estimate, applied, self.cov[rows], m, float(self.base.kalman), dt)
 
@@ -517,10 +518,10 @@ def tracking_rewards(
     with np.errstate(invalid="ignore"):
         r = reward_terms(potential(d, cfg), potential(d_prev, cfg), np.einsum("ij,ij->i", uc, uc), cfg)
     r[np.asarray(failed) | ~np.isfinite(d)] = -float(cfg.failure_penalty)
-    return r  # type: ignore[no-any-return]
+    return r
 
 
-def augmented_space(space: gym.Space[Any], extra: int = OBS_SIZE - 15) -> gym.spaces.Box:
+def augmented_space(space: gym.Space[Any], extra: int = OBS_SIZE - 15) -> gym.spaces.Box[np.float32]:
     """The residual observation space: ``space`` (the env's 15 entries) and ``extra`` unbounded features."""
     assert isinstance(space, gym.spaces.Box)
     big = np.full(extra, np.inf, dtype=np.float32)

@@ -68,7 +68,7 @@ def _vecnormalize(path: str | None) -> Callable[[Any], Any]:
         return lambda o: o
     from chainedform.agents.rl.safe_files import load_vecnormalize
 
-    return load_vecnormalize(path).normalize_obs  # type: ignore[no-any-return]
+    return load_vecnormalize(path).normalize_obs
 
 
 register_policy(

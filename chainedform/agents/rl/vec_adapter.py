@@ -63,7 +63,7 @@ class NativeVecEnvAdapter(VecEnv):
         self.reset_infos = self._split(info, np.ones(self.num_envs, dtype=bool))
         self._reset_seeds()
         self._reset_options()
-        return obs  # type: ignore[no-any-return]
+        return obs
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the actions ``(N, 2)`` for :meth:`step_wait`."""

@@ -379,7 +379,7 @@ class Arm3LinkEnv(RestToRestEnv):
     @property
     def plant(self) -> ArmPlant:
         """The episode's true arm (its MuJoCo model and data)."""
-        return self.episode_state.plant  # type: ignore[no-any-return]
+        return self.episode_state.plant
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> NDArray[np.uint8] | None:
@@ -432,7 +432,7 @@ class Arm3LinkEnv(RestToRestEnv):
         model.site_size[tl] = (0.06, 0.625 * L, 0.0)
         data.site_xmat[tl] = (0.0, -s, c, 0.0, c, s, -1.0, 0.0, 0.0)  # its local z along (cos θ, sin θ, 0)
         renderer.update_scene(data, camera="top")
-        return renderer.render()  # type: ignore[no-any-return]
+        return renderer.render()
 
     def close(self) -> None:
         """Close the renderers, if any."""

@@ -194,7 +194,8 @@ def measure(state: Sequence[Any], plant: ArmPlant) -> tuple[float, ...]:
     """The CoP pose of link 3 at the model's ``L_CoP`` (forward kinematics of the joint state)."""
     if isinstance(state[0], np.ndarray):
         return tuple(forward_kinematics(np.stack(state, axis=-1), plant.nominal).T)
-    return forward_kinematics_components(*state, plant.nominal)
+    q1, q2, q3, qd1, qd2, qd3 = state
+    return forward_kinematics_components(q1, q2, q3, qd1, qd2, qd3, plant.nominal)
 
 
 def true_start(start: Sequence[Any], p: Perturbation, plant: ArmPlant) -> list[Any]:
@@ -205,7 +206,7 @@ def true_start(start: Sequence[Any], p: Perturbation, plant: ArmPlant) -> list[A
     """
     o = p.start_offset
     chi = np.array([start[0] + o[0], start[1] + o[1], start[2] * (1 + p.theta_error) + o[2], 0.0, 0.0, 0.0])
-    check_reach("the scenario's start", chi[:3], plant.nominal)
+    check_reach("the scenario's start", chi[:3].tolist(), plant.nominal)
     q = inverse_kinematics(chi, plant.nominal)
     return [float(q[0]), float(q[1]), float(q[2]), 0.0, 0.0, 0.0]
 
