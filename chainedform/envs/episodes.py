@@ -133,7 +133,9 @@ class EpisodeOptions:
             rng, self.start, self.target, nominal_start, self.start_range, self.target_range, self.scenario
         )
 
-    def draw_batch(self, rngs: Sequence[np.random.Generator], nominal_start: Any) -> tuple[NDArray[np.float64], ...]:
+    def draw_batch(
+        self, rngs: Sequence[np.random.Generator] | NDArray[np.object_], nominal_start: Any
+    ) -> tuple[NDArray[np.float64], ...]:
         """:func:`draw_episodes` from these options."""
         return draw_episodes(
             rngs, self.start, self.target, nominal_start, self.start_range, self.target_range, self.scenario
@@ -210,7 +212,7 @@ def needs_draws(scenario: Scenario, start: Any, target: Any, nominal_start: Any)
 
 
 def draw_episodes(
-    rngs: Sequence[np.random.Generator],
+    rngs: Sequence[np.random.Generator] | NDArray[np.object_],
     start: Any,
     target: Any,
     nominal_start: Any,

@@ -13,12 +13,15 @@ only the moving artists are drawn per frame (a few milliseconds at 480 × 480).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from chainedform.envs.task import N_STEPS, plan_step
+
+if TYPE_CHECKING:  # matplotlib is imported when a renderer is made
+    from matplotlib.artist import Artist
 
 __all__ = ["FRAME_SIZE", "Renderer"]
 
@@ -87,14 +90,18 @@ class Renderer:
             self.L = 0.4  # the heading arrow's length, in ξ units
         from matplotlib.patches import FancyArrow
 
-        ghost = dict(color="tab:green", alpha=0.35, animated=False)
+        ghost: dict[str, Any] = dict(color="tab:green", alpha=0.35, animated=False)
         (self.target_link,) = ax.plot([], [], lw=6, solid_capstyle="round", **ghost)
         (self.target_mark,) = ax.plot([], [], "x", ms=10, mew=2, **ghost)
         (self.path,) = ax.plot([], [], lw=1.2, color="tab:blue", alpha=0.7, animated=True)
         (self.link,) = ax.plot([], [], lw=6, color="tab:gray", solid_capstyle="round", animated=True)
-        arrow = dict(width=0.04 * self.L, head_width=0.25 * self.L, head_length=0.3 * self.L, length_includes_head=True)
-        self.target_arrow = ax.add_patch(FancyArrow(0, 0, 0, 0, color="tab:green", alpha=0.35, **arrow))
-        self.arrow = ax.add_patch(FancyArrow(0, 0, 0, 0, color="tab:gray", animated=True, **arrow))
+        arrow: dict[str, Any] = dict(
+            width=0.04 * self.L, head_width=0.25 * self.L, head_length=0.3 * self.L, length_includes_head=True
+        )
+        self.target_arrow = FancyArrow(0, 0, 0, 0, color="tab:green", alpha=0.35, **arrow)
+        self.arrow = FancyArrow(0, 0, 0, 0, color="tab:gray", animated=True, **arrow)
+        ax.add_patch(self.target_arrow)
+        ax.add_patch(self.arrow)
         self.target_arrow.set_visible(not self.manipulator)
         self.arrow.set_visible(not self.manipulator)
         (self.joint,) = ax.plot([], [], "o", ms=9, mfc="white", mec="k", mew=1.5, animated=True)
@@ -143,8 +150,9 @@ class Renderer:
             else ("ChainedForm-v0: (ξ1, ξ3), heading arctan ξ2")
         )
         self.title.set_text(name)
-        self.fig.canvas.draw()
-        self.background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
+        canvas: Any = self.fig.canvas  # the backend's (Agg, or an interactive one): both blit
+        canvas.draw()
+        self.background = canvas.copy_from_bbox(self.fig.bbox)
 
     def draw(self, env: Any) -> NDArray[np.uint8] | None:
         """The frame of ``env`` now."""
@@ -155,14 +163,14 @@ class Renderer:
         if env.episode_id != self.episode or outside:
             self.episode = env.episode_id
             self._static(env, path)
-        canvas = self.fig.canvas
+        canvas: Any = self.fig.canvas  # the backend's (Agg, or an interactive one): both blit
         canvas.restore_region(self.background)
         self.path.set_data(px, py)
         xs, ys, j = self._pose(path[-1])
         if self.manipulator:
             self.link.set_data(xs, ys)
             self.joint.set_data([j[0]], [j[1]])  # type: ignore[index]
-            moving = (self.path, self.link, self.joint, self.cop, self.text)
+            moving: tuple[Artist, ...] = (self.path, self.link, self.joint, self.cop, self.text)
         else:
             self.arrow.set_data(x=xs[0], y=ys[0], dx=xs[1] - xs[0], dy=ys[1] - ys[0])
             moving = (self.path, self.arrow, self.cop, self.text)

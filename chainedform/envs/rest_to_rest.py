@@ -120,7 +120,7 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (:attr:`episode_state`) and its path (for rendering).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 50}  # noqa: RUF012
 
     system: ClassVar[System]  # set by the subclasses: the plant of the registry
     params: Any = None  # the nominal model the expert uses (and the plant's unperturbed parameters)

@@ -112,7 +112,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     """
 
     env_class: ClassVar[type[RestToRestEnv]]
-    metadata: ClassVar[dict[str, Any]] = {
+    metadata: dict[str, Any] = {  # noqa: RUF012
         "render_modes": ["rgb_array"],
         "render_fps": 50,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
@@ -252,6 +252,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(n)]
         else:
+            assert not isinstance(seed, bool)  # _check_seed refused it
             seeds = list(seed)
             if len(seeds) != n:
                 raise ValueError(f"seed as a list must have num_envs={n} entries, got {len(seeds)}")
@@ -291,8 +292,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             self._same_plant = self.options.scenario.is_nominal
             self._heads = {}
             self._same_start = None
-            opts = self.options
-            self._nothing_random = self._same_plant and not needs_draws(opts.scenario, opts.start, opts.target, None)
+            now = self.options
+            self._nothing_random = self._same_plant and not needs_draws(now.scenario, now.start, now.target, None)
         else:
             s = self._state
             assert s is not None
@@ -316,7 +317,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         return obs, self._info(values, None if mask is None else idx)  # new arrays: the caller's
 
     # ------------------------------------------------------------------ rendering
-    def render(self) -> list[NDArray[np.uint8]] | None:
+    def render(self) -> list[NDArray[np.uint8]] | None:  # type: ignore[override]  # a list, as CartPole's vector env
         """A frame of each sub-env (``rgb_array``), a list of N ``(480, 480, 3)`` arrays, as CartPole's vector env.
 
         Each is the single env's drawing (:class:`~chainedform.envs.rendering.Renderer`) of that
@@ -558,7 +559,7 @@ class ExpertView:
         """This sub-env's episode's draw from the scenario (floats)."""
         pert = self.vec.episode_state.pert
         i = self.i
-        values = {}
+        values: dict[str, Any] = {}
         for f in fields(pert):
             v = getattr(pert, f.name)
             values[f.name] = (
@@ -606,7 +607,7 @@ def _check_seed(seed: Any, n: int) -> None:
     """Refuse a seed that is not None, an integer >= 0 or a list of ``n`` such (or None) in one line."""
 
     def ok(v: Any) -> bool:
-        return isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 0
+        return isinstance(v, (int, np.integer)) and not isinstance(v, bool) and bool(v >= 0)
 
     if seed is None or ok(seed):
         return

@@ -96,7 +96,7 @@ class CompensatedTVLQR:
         """The same controller with no input in flight."""
         return replace(self)
 
-    def input_at(self, k: int, x: Sequence[float]) -> tuple[float, float]:
+    def input_at(self, k: int, x: Sequence[float] | NDArray[np.float64]) -> tuple[float, float]:
         """The held input at sample ``k`` for the measured state ``x`` (6 floats)."""
         if k >= self.law.n_samples:
             return (0.0, 0.0)
@@ -391,7 +391,9 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
         view = self.views[i]
         phi = np.clip(self._phi[i], [-0.9, -0.9, -np.inf, 0.0, 0.0], np.inf)
         named = self._fields(phi, view.params)
-        fields = {k: (tuple(map(float, v)) if isinstance(v, tuple) else float(v)) for k, v in named.items()}
+        fields: dict[str, Any] = {
+            k: (tuple(map(float, v)) if isinstance(v, tuple) else float(v)) for k, v in named.items()
+        }
         if "model_error" in fields:
             fields["model_error"] = min(max(fields["model_error"], -0.9), 0.9)
         return Perturbation(**fields)

@@ -369,8 +369,9 @@ def _check_env_kwargs(env_id: str, kwargs: dict[str, float]) -> dict[str, float]
     """``kwargs`` in the env's ranges: one env is made with them here, before the run's folder is touched."""
     if not kwargs:
         return kwargs
+    make_kwargs: dict[str, Any] = kwargs  # the env's own keywords
     try:
-        gym.make(env_id, **kwargs).close()
+        gym.make(env_id, **make_kwargs).close()
     except ValueError as e:
         raise ValueError(f"env_kwargs: {e}") from None
     return kwargs

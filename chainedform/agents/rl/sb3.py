@@ -71,6 +71,9 @@ class Standardize(BaseFeaturesExtractor):
         std: per-entry standard deviation.
     """
 
+    mean: torch.Tensor  # buffers (register_buffer)
+    inv_std: torch.Tensor
+
     def __init__(self, observation_space: Any, mean: Any, std: Any) -> None:
         n = int(observation_space.shape[0])
         super().__init__(observation_space, features_dim=n)
@@ -213,6 +216,8 @@ def zero_ars_policy(model: Any, log_std_init: float | None = None) -> None:
 
 class _ExtractorARSPolicy(ARSPolicy):
     """sb3-contrib's ARS policy with a features extractor of the caller's (``Standardize`` for ``normalize``)."""
+
+    _extractor: tuple[type[BaseFeaturesExtractor], dict[str, Any]]  # set before Module.__init__
 
     def __init__(
         self,
@@ -370,7 +375,7 @@ class CommonEpisodesARS(ARS):
     def get_env(self) -> Any:
         """The training env (inside an update too, where it plays under the update's seeds: what a checkpoint keeps)."""
         env = super().get_env()
-        return env.venv if env is not None and env is self._update_env else env
+        return env.venv if env is not None and env is self._update_env else env  # type: ignore[attr-defined]  # SeededResets
 
     def _do_one_update(self, callback: BaseCallback, async_eval: Any) -> None:
         with torch.random.fork_rng(devices=[]):
@@ -464,7 +469,7 @@ class CheckpointLast(BaseCallback):
             self.model.save(tmp / "model.zip")
             files = ["model.zip"]
             if getattr(self.model, "replay_buffer", None) is not None:
-                self.model.save_replay_buffer(tmp / "replay_buffer.pkl")
+                self.model.save_replay_buffer(tmp / "replay_buffer.pkl")  # type: ignore[attr-defined]  # off-policy
                 files.append("replay_buffer.pkl")
             try:
                 (tmp / "training_env.pkl").write_bytes(dumps_vec_env(self.model.get_env()))
@@ -491,7 +496,8 @@ def random_states() -> dict[str, Any]:
     import base64
     import random
 
-    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    kind, keys, pos, has_gauss, gauss = np.random.get_state(legacy=True)
+    keys = np.asarray(keys)  # (624,) uint32
     version, internal, python_gauss = random.getstate()
     return {
         "numpy": {"kind": kind, "keys": keys.tolist(), "pos": int(pos), "has_gauss": int(has_gauss), "gauss": gauss},
@@ -623,6 +629,7 @@ def load_acting_policy(path: str | Path) -> Any:
     # with torch.load(weights_only=True)
     custom = model_custom_objects(path)
     data, params, _ = load_from_zip_file(path, device="cpu", load_data=True, custom_objects=custom)
+    assert data is not None  # load_data=True
     cls = data["policy_class"]
     accepted = inspect.signature(cls.__init__).parameters
     kwargs = dict(data.get("policy_kwargs") or {})
@@ -712,7 +719,7 @@ def dumps_vec_env(venv: Any) -> bytes:
     return buffer.getvalue()
 
 
-def _rebuild_wrapper(cls: type, state: dict[str, Any]) -> Any:
+def _rebuild_wrapper(cls: Any, state: dict[str, Any]) -> Any:
     import inspect
 
     obj = cls.__new__(cls)
@@ -783,7 +790,7 @@ class Validation(EvalCallback):
         self.best_model_save_path = None
         keep_going = super()._on_step()
         if len(self.evaluations_results) > n:
-            os.replace(self.log_path + ".npz", self.out / "evaluations.npz")
+            os.replace(f"{self.log_path}.npz", self.out / "evaluations.npz")
             log.info(describe_validation(self.records))
         if self.best_mean_reward > best:
             self.save_best(self.model, self.out / "best_model.zip")

@@ -99,12 +99,13 @@ def _native_venv(run: RunConfig, validation: bool = False) -> Any:
     from chainedform.agents.rl.residual_vec_env import ResidualVecEnv
     from chainedform.agents.rl.vec_adapter import NativeVecEnvAdapter, SeededResets
 
+    env_kwargs: dict[str, Any] = run.env_kwargs  # the env's own keywords
     vec = gym.make_vec(
         run.env_id,
         num_envs=run.n_eval if validation else run.n_envs,
         vectorization_mode="vector_entry_point",
         scenario=run.scenario,
-        **run.env_kwargs,
+        **env_kwargs,
     )
     venv: Any = NativeVecEnvAdapter(vec)
     if validation:

@@ -20,6 +20,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
+from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
@@ -59,7 +60,7 @@ class NativeVecEnvAdapter(VecEnv):
         """Reset every sub-env, with the seeds given to :meth:`seed` (used once) if any."""
         seed = self._seeds if any(s is not None for s in self._seeds) else None
         options = self._options[0] if self._options and self._options[0] else None
-        obs, info = self.venv.reset(seed=seed, options=options)
+        obs, info = self.venv.reset(seed=seed, options=options)  # type: ignore[arg-type]  # the native env takes N seeds
         self.reset_infos = self._split(info, np.ones(self.num_envs, dtype=bool))
         self._reset_seeds()
         self._reset_options()
@@ -89,7 +90,9 @@ class NativeVecEnvAdapter(VecEnv):
         return obs, np.asarray(reward, dtype=np.float32), done, infos
 
     @staticmethod
-    def _split(info: dict[str, Any], mask: np.ndarray, idx: Sequence[int] | None = None) -> list[dict[str, Any]]:
+    def _split(
+        info: dict[str, Any], mask: np.ndarray, idx: Sequence[int] | NDArray[np.integer] | None = None
+    ) -> list[dict[str, Any]]:
         """Gymnasium's vector info (arrays with ``_key`` masks) → one dict per sub-env (of ``idx``)."""
         rows = range(len(mask)) if idx is None else idx
         out: list[dict[str, Any]] = [{} for _ in rows]

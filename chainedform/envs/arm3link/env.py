@@ -322,8 +322,10 @@ class Arm3LinkEnv(RestToRestEnv):
             make_plant=functools.partial(make_plant, timestep=timestep, dt=dt, integrator=integrator),
         )
         self.env_params = replace(self.env_params, system=self.system)
-        low = np.concatenate([self.observation_space.low, [-math.pi] * 3, [-JOINT_VELOCITY_LIMIT] * 3])
-        high = np.concatenate([self.observation_space.high, [math.pi] * 3, [JOINT_VELOCITY_LIMIT] * 3])
+        space = self.observation_space
+        assert isinstance(space, gym.spaces.Box)  # RestToRestEnv's
+        low = np.concatenate([space.low, [-math.pi] * 3, [-JOINT_VELOCITY_LIMIT] * 3])
+        high = np.concatenate([space.high, [math.pi] * 3, [JOINT_VELOCITY_LIMIT] * 3])
         self.observation_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self.render_backend: str | None = None
         self._mj_renderer: Any = None
@@ -468,5 +470,6 @@ class ArmRenderer(Renderer):
         corners = np.array([[-0.1 * reach, -0.5 * reach, 0.0], [0.9 * reach, 0.5 * reach, 0.0]])
         super()._static(env, np.vstack([np.asarray(path, dtype=float)[:, :3], corners]))
         self.title.set_text("Arm3Link-v0: the arm (matplotlib), joint 3 o, CoP ×")
-        self.fig.canvas.draw()
-        self.background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
+        canvas: Any = self.fig.canvas  # the backend's (Agg, or an interactive one): both blit
+        canvas.draw()
+        self.background = canvas.copy_from_bbox(self.fig.bbox)
