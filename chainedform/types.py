@@ -8,7 +8,13 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["EpisodeView", "SampledController", "SampledExpert"]
+__all__ = ["Component", "EpisodeView", "SampledController", "SampledExpert"]
+
+Component = float | NDArray[np.float64]
+"""One coordinate of a state (or an input): a float for one plant, an array over a batch of plants.
+
+The component-wise dynamics take either and do the same operations on both: their results are of the
+kind of their arguments (floats from floats), which a type checker cannot follow, so they return ``Any``."""
 
 
 @runtime_checkable

@@ -10,7 +10,7 @@ import functools
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from chainedform.dynamics.arm3link import (
     NOMINAL_ARM,
@@ -24,11 +24,12 @@ from chainedform.dynamics.arm3link import (
 )
 from chainedform.dynamics.held_input import HeldInputModel
 from chainedform.dynamics.maps import chi_to_xi, chi_to_xi_components, xi_to_chi
+from chainedform.types import Component
 
 __all__ = ["ARM_HOLD", "arm_chi_to_xi_components", "arm_f_chi", "arm_from_chained", "arm_hold", "arm_to_chained"]
 
 
-def _hold_step(params: ArmParams, x: Any, u: Any, dt: float) -> NDArray[np.float64]:
+def _hold_step(params: ArmParams, x: ArrayLike, u: ArrayLike, dt: float) -> NDArray[np.float64]:
     return arm_step_chi(x, u, dt, params)
 
 
@@ -38,7 +39,7 @@ def _hold_components(params: ArmParams, *args: float) -> tuple[float, ...]:
     return forward_kinematics_components(q1, q2, q3, qd1, qd2, qd3, params)
 
 
-def _hold_jacobian(params: ArmParams, x: Any, u: Any, dt: float) -> NDArray[np.float64]:
+def _hold_jacobian(params: ArmParams, x: ArrayLike, u: ArrayLike, dt: float) -> NDArray[np.float64]:
     x = np.asarray(x, dtype=float)
     z = np.concatenate([x, np.broadcast_to(np.asarray(u, dtype=float), x.shape[:-1] + (2,))], axis=-1)
     h = 1e-6 * (1.0 + np.abs(z))  # (..., 8)
@@ -66,7 +67,7 @@ ARM_HOLD = arm_hold(NOMINAL_ARM)
 """The nominal arm (:data:`~chainedform.dynamics.arm3link.NOMINAL_ARM`) under a held torque (:func:`arm_hold`)."""
 
 
-def arm_f_chi(t: float, x: Any, u: Any, params: ArmParams = NOMINAL_ARM) -> NDArray[np.float64]:
+def arm_f_chi(t: float, x: ArrayLike, u: ArrayLike, params: ArmParams = NOMINAL_ARM) -> NDArray[np.float64]:
     """``χ̇`` ``(..., 6)`` of the frictionless arm under torques ``u``.
 
     The joint accelerations, then ``p̈ = Σ_k r_k (φ̈_k e⊥(φ_k) − φ̇_k² e(φ_k))`` (``r = (l1, l2, L_CoP)``)
@@ -84,16 +85,18 @@ def arm_f_chi(t: float, x: Any, u: Any, params: ArmParams = NOMINAL_ARM) -> NDAr
     return np.concatenate([np.asarray(x, dtype=float)[..., 3:], np.stack([xdd, ydd, a[..., 2]], axis=-1)], axis=-1)
 
 
-def arm_to_chained(x: Any, params: ArmParams) -> NDArray[np.float64]:
+def arm_to_chained(x: ArrayLike, params: ArmParams) -> NDArray[np.float64]:
     """``χ`` ``(..., 6)`` of link 3's CoP to the chained form's ``ξ``."""
     return chi_to_xi(x, params.link3)
 
 
-def arm_from_chained(xi: Any, params: ArmParams) -> NDArray[np.float64]:
+def arm_from_chained(xi: ArrayLike, params: ArmParams) -> NDArray[np.float64]:
     """``ξ`` ``(..., 6)`` back to link 3's CoP pose ``χ``."""
     return xi_to_chi(xi, params.link3)
 
 
-def arm_chi_to_xi_components(x: Any, y: Any, th: Any, xd: Any, yd: Any, thd: Any, params: ArmParams) -> Any:
+def arm_chi_to_xi_components(
+    x: Component, y: Component, th: Component, xd: Component, yd: Component, thd: Component, params: ArmParams
+) -> Any:
     """:func:`arm_to_chained` on components (floats or arrays)."""
     return chi_to_xi_components(x, y, th, xd, yd, thd, params.L_cop)

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from chainedform.dynamics._batch import StackedRows, nonzero, one_plant
 from chainedform.dynamics._kernels import jit, kernels
 from chainedform.dynamics.integrate import register_one_state
+from chainedform.types import Component
 
 __all__ = ["NOMINAL_CHAINED", "ChainedParams", "chained_f", "chained_zoh", "chained_zoh_rows", "chained_zoh_step"]
 
@@ -101,7 +102,15 @@ register_one_state(chained_f, _f_floats, _scalar_plant)
 
 
 def chained_zoh(
-    p1: Any, p2: Any, p3: Any, v1: Any, v2: Any, v3: Any, u1: Any, u2: Any, dt: Any
+    p1: Component,
+    p2: Component,
+    p3: Component,
+    v1: Component,
+    v2: Component,
+    v3: Component,
+    u1: Component,
+    u2: Component,
+    dt: Component,
 ) -> tuple[Any, Any, Any, Any, Any, Any]:
     """Exact state after holding ``(u1, u2)`` for ``dt``, component-wise (theory §5).
 

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from chainedform.dynamics._batch import StackedRows, nonzero, one_plant
 from chainedform.dynamics._kernels import jit_inline, jit_loop, kernels
 from chainedform.dynamics.integrate import register_one_state
+from chainedform.types import Component
 
 __all__ = ["NOMINAL_MANIPULATOR", "ManipulatorParams", "manipulator_f", "manipulator_zoh", "manipulator_zoh_step"]
 
@@ -177,16 +178,16 @@ _GL_COLUMN = np.array(_GL_NODES)
 
 
 def manipulator_zoh(
-    x: Any,
-    y: Any,
-    theta: Any,
-    xd: Any,
-    yd: Any,
-    thetad: Any,
-    a1: Any,
-    a2: Any,
-    dt: Any,
-    centripetal: Any = 0.0,
+    x: Component,
+    y: Component,
+    theta: Component,
+    xd: Component,
+    yd: Component,
+    thetad: Component,
+    a1: Component,
+    a2: Component,
+    dt: Component,
+    centripetal: Component = 0.0,
 ) -> tuple[Any, Any, Any, Any, Any, Any]:
     """State of the frictionless reduced model after holding ``(α1, α2)`` for ``dt``, component-wise.
 
@@ -218,7 +219,10 @@ def manipulator_zoh(
                 return rows
         return _zoh_batch(x, y, theta, xd, yd, thetad, a1, a2, dt, centripetal)
     cos, sin = math.cos, math.sin
-    ic = is_ = mc = ms = 0.0
+    ic: Component = 0.0  # the node sums: floats, or arrays once a term is
+    is_: Component = 0.0
+    mc: Component = 0.0
+    ms: Component = 0.0
     centripetal_on = centripetal.any() if isinstance(centripetal, np.ndarray) else centripetal  # δ per plant?
     ha2 = 0.5 * a2
     for s, w in zip(_GL_NODES, _GL_WEIGHTS):
@@ -247,7 +251,16 @@ def manipulator_zoh(
 
 
 def _zoh_batch(
-    x: Any, y: Any, theta: Any, xd: Any, yd: Any, thetad: Any, a1: Any, a2: Any, dt: Any, centripetal: Any
+    x: Component,
+    y: Component,
+    theta: Component,
+    xd: Component,
+    yd: Component,
+    thetad: Component,
+    a1: Component,
+    a2: Component,
+    dt: Component,
+    centripetal: Component,
 ) -> tuple[Any, Any, Any, Any, Any, Any]:
     """:func:`manipulator_zoh` when ``θ(s)`` is an array: the 4 nodes as one batch, trigonometry by ``tan``."""
     shape = np.broadcast(theta, thetad, a2, dt).shape
@@ -385,7 +398,16 @@ def _zoh_rows_kernel(X: Any, aux: Any, dt: float, out: Any) -> float:  # pragma:
 
 
 def _zoh_rows(
-    x: Any, y: Any, theta: Any, xd: Any, yd: Any, thetad: Any, a1: Any, a2: Any, dt: float, centripetal: Any
+    x: Component,
+    y: Component,
+    theta: Component,
+    xd: Component,
+    yd: Component,
+    thetad: Component,
+    a1: Component,
+    a2: Component,
+    dt: float,
+    centripetal: Component,
 ) -> StackedRows | None:
     """:func:`_zoh_batch` compiled, for states of one shape ``(N,)`` and one ``dt`` (else None).
 

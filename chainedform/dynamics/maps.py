@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from chainedform.dynamics.manipulator import NOMINAL_MANIPULATOR, ManipulatorParams
+from chainedform.types import Component
 
 __all__ = [
     "THETA_MARGIN",
@@ -68,7 +69,7 @@ def _trig(theta: Any) -> tuple[Callable[[Any], Any], Callable[[Any], Any]]:
 
 
 def chi_to_xi_components(
-    x: Any, y: Any, theta: Any, xd: Any, yd: Any, thetad: Any, L_cop: float
+    x: Component, y: Component, theta: Component, xd: Component, yd: Component, thetad: Component, L_cop: float
 ) -> tuple[Any, Any, Any, Any, Any, Any]:
     """Component-wise ``χ → ξ`` (floats or arrays of one shape); θ is assumed in the domain."""
     cos, tan = _trig(theta)
@@ -76,7 +77,7 @@ def chi_to_xi_components(
     return (x - L_cop, tan(theta), y, xd, thetad / (c * c), yd)
 
 
-def u_to_alpha_components(u1: Any, u2: Any, theta: Any, thetad: Any) -> tuple[Any, Any]:
+def u_to_alpha_components(u1: Component, u2: Component, theta: Component, thetad: Component) -> tuple[Any, Any]:
     """Component-wise ``u → α`` at ``(θ, θ̇)``: ``α1 = u1 sec θ``, ``α2 = u2 cos²θ − 2 θ̇² tan θ``."""
     cos, tan = _trig(theta)
     c = cos(theta)
