@@ -10,7 +10,6 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -147,7 +146,13 @@ class SampledChainedExpert:
         return np.array([self.gains.kp, self.gains.kd])
 
     @staticmethod
-    def rows_law(tables: Any, k: Any, x: Any, constants: Any, out: Any) -> None:
+    def rows_law(
+        tables: NDArray[np.float64],
+        k: NDArray[np.integer],
+        x: NDArray[np.float64],
+        constants: NDArray[np.float64],
+        out: NDArray[np.float64],
+    ) -> None:
         """:meth:`input_at` of many episodes at once (see :func:`chained_expert_rows`)."""
         chained_expert_rows(tables, k, x, constants, out)
 
@@ -319,7 +324,13 @@ class SampledManipulatorExpert:
         return np.array([g.kp, g.kd, h.kp, h.kd, self.params.L_cop, float(self.theta_aware)])
 
     @staticmethod
-    def rows_law(tables: Any, k: Any, x: Any, constants: Any, out: Any) -> None:
+    def rows_law(
+        tables: NDArray[np.float64],
+        k: NDArray[np.integer],
+        x: NDArray[np.float64],
+        constants: NDArray[np.float64],
+        out: NDArray[np.float64],
+    ) -> None:
         """:meth:`input_at` of many episodes at once (see :func:`manipulator_expert_rows`)."""
         manipulator_expert_rows(tables, k, x, constants, out)
 
@@ -330,7 +341,13 @@ class SampledManipulatorExpert:
 
 
 @jit
-def chained_expert_rows(tables: Any, k: Any, x: Any, constants: Any, out: Any) -> None:  # pragma: no cover
+def chained_expert_rows(
+    tables: NDArray[np.float64],
+    k: NDArray[np.integer],
+    x: NDArray[np.float64],
+    constants: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:  # pragma: no cover
     """:meth:`SampledChainedExpert.input_at` for many episodes, one row each.
 
     Episode ``r``'s table ``tables[r]`` ``(K, 5)`` at sample ``k[r]`` and state ``x[r]`` into
@@ -349,7 +366,13 @@ def chained_expert_rows(tables: Any, k: Any, x: Any, constants: Any, out: Any) -
 
 
 @jit
-def manipulator_expert_rows(tables: Any, k: Any, chi: Any, constants: Any, out: Any) -> None:  # pragma: no cover
+def manipulator_expert_rows(
+    tables: NDArray[np.float64],
+    k: NDArray[np.integer],
+    chi: NDArray[np.float64],
+    constants: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:  # pragma: no cover
     """:meth:`SampledManipulatorExpert.input_at` for many episodes, one row each.
 
     Tables ``(N, K, 10)`` (see :attr:`SampledManipulatorExpert.law_table`): ``χ → ξ``, the PD,
