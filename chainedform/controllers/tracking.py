@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from chainedform import _validation as check
 from chainedform.controllers.planner import _INPUT_OF_STEP, ACTIVE, N_STEPS
+from chainedform.types import Component
 
 __all__ = ["PDGains", "pd", "pd_input"]
 
@@ -31,7 +32,7 @@ class PDGains:
         object.__setattr__(self, "kd", check.positive("kd", self.kd))
 
 
-def pd(q_ref: Any, e: Any, e_dot: Any, gains: PDGains) -> Any:
+def pd(q_ref: Component, e: Component, e_dot: Component, gains: PDGains) -> Any:
     """The PD law on one coordinate, ``q = q_ref + k_p e + k_d ė`` (floats or arrays).
 
     Args:

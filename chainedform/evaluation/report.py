@@ -25,7 +25,7 @@ import json
 import re
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,6 +34,11 @@ from chainedform.evaluation import text
 from chainedform.evaluation.figures import _pyplot, plot_profiles
 from chainedform.evaluation.scores import BOUND, MODEL_BASED, strongest_baseline
 from chainedform.evaluation.statistics import ROUND_OFF, floored
+
+if TYPE_CHECKING:  # matplotlib is imported when a figure is drawn
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from matplotlib.image import AxesImage
 
 __all__ = [
     "BENCHMARK_FILES",
@@ -228,7 +233,7 @@ def _row_label(env_id: str, policy: str) -> str:
     return text.policy_label(short) if policy == BOUND else short
 
 
-def _figure(result: Mapping[str, Any]) -> Any:
+def _figure(result: Mapping[str, Any]) -> Figure:
     plt = _pyplot()
     scenarios = list(result["results"])
     policies = _policies(result)
@@ -257,7 +262,9 @@ def _figure(result: Mapping[str, Any]) -> Any:
     return fig
 
 
-def _draw(ax: Any, result: Mapping[str, Any], scenarios: list[str], policies: list[str], limits: Any) -> Any:
+def _draw(
+    ax: Axes, result: Mapping[str, Any], scenarios: list[str], policies: list[str], limits: tuple[float, float]
+) -> AxesImage:
     from matplotlib.patches import Rectangle
 
     episodes = result["episodes"]
@@ -303,7 +310,7 @@ def _draw(ax: Any, result: Mapping[str, Any], scenarios: list[str], policies: li
     return image
 
 
-def _save(fig: Any, path: Path) -> None:
+def _save(fig: Figure, path: Path) -> None:
     plt = _pyplot()
     try:
         fig.savefig(path, format="png", dpi=110, bbox_inches="tight")  # no label clipped
