@@ -159,7 +159,7 @@ class _FromPlant(Generic[T]):
     def __get__(self, system: System | None, owner: type | None = None) -> T | _FromPlant[T]:
         if system is None:  # read on the class (documentation tools)
             return self
-        return getattr(system.plant, self.name)  # type: ignore[no-any-return]  # the plant's field of this name
+        return getattr(system.plant, self.name)  # the plant's field of this name
 
 
 @dataclass(frozen=True)
@@ -227,7 +227,7 @@ LQR_WEIGHTS_FILE = "tvlqr_weights.json"
 @functools.lru_cache(maxsize=1)
 def _lqr_weights_data() -> dict[str, Any]:
     with resources.files("chainedform.configs").joinpath(LQR_WEIGHTS_FILE).open("rb") as f:
-        return json.load(f)["systems"]  # type: ignore[no-any-return]
+        return json.load(f)["systems"]
 
 
 def chosen_lqr_weights(name: str) -> tuple[float, float, float]:

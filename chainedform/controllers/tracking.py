@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from chainedform import _validation as check
 from chainedform.controllers.planner import ACTIVE, INPUT_OF_STEP, N_STEPS
+from chainedform.types import Component
 
 __all__ = ["PDGains", "pd", "pd_input"]
 
@@ -31,7 +32,7 @@ class PDGains:
         object.__setattr__(self, "kd", check.positive("kd", self.kd))
 
 
-def pd(q_ref: Any, e: Any, e_dot: Any, gains: PDGains) -> Any:
+def pd(q_ref: Component, e: Component, e_dot: Component, gains: PDGains) -> Any:
     """The PD law on one coordinate, ``q = q_ref + k_p e + k_d ė`` (floats or arrays).
 
     Args:
@@ -83,9 +84,8 @@ def pd_input(
         s = int(k)
         if s < N_STEPS:
             i = int(_ACTIVE6[s])
-            u[_INPUT6[s]] = pd(
-                float(q_ref[i]), float(xi_ref[i]) - float(x[i]), float(xi_dot_ref[i]) - float(x[i + 3]), gains
-            )
+            qr, xr, vr = np.asarray(q_ref), np.asarray(xi_ref), np.asarray(xi_dot_ref)
+            u[_INPUT6[s]] = pd(float(qr[i]), float(xr[i]) - float(x[i]), float(vr[i]) - float(x[i + 3]), gains)
         return u
     i = _ACTIVE6[k]
     shape = np.broadcast_shapes(np.shape(x)[:-1], np.shape(q_ref)[:-1], np.shape(k))

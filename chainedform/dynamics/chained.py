@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from chainedform.dynamics._batch import StackedRows, nonzero, one_plant
 from chainedform.dynamics._kernels import jit, kernels
 from chainedform.dynamics.integrate import register_one_state
+from chainedform.types import Component
 
 __all__ = ["NOMINAL_CHAINED", "ChainedParams", "chained_f", "chained_zoh", "chained_zoh_rows", "chained_zoh_step"]
 
@@ -101,7 +102,15 @@ register_one_state(chained_f, _f_floats, _scalar_plant)
 
 
 def chained_zoh(
-    p1: Any, p2: Any, p3: Any, v1: Any, v2: Any, v3: Any, u1: Any, u2: Any, dt: Any
+    p1: Component,
+    p2: Component,
+    p3: Component,
+    v1: Component,
+    v2: Component,
+    v3: Component,
+    u1: Component,
+    u2: Component,
+    dt: Component,
 ) -> tuple[Any, Any, Any, Any, Any, Any]:
     """Exact state after holding ``(u1, u2)`` for ``dt``, component-wise (theory §5).
 
@@ -150,7 +159,8 @@ def chained_zoh_rows(x: NDArray[np.float64], u1: NDArray[np.float64], u2: NDArra
         u1, u2 = np.broadcast_to(u1, x.shape[1:]), np.broadcast_to(u2, x.shape[1:])
         _zoh_rows_kernel(x, np.asarray(u1, dtype=np.float64), np.asarray(u2, dtype=np.float64), float(dt), out)
         return StackedRows(out, list(out))
-    return chained_zoh(*x, u1, u2, dt)
+    p1, p2, p3, v1, v2, v3 = x
+    return chained_zoh(p1, p2, p3, v1, v2, v3, u1, u2, dt)
 
 
 def chained_zoh_step(x: ArrayLike, u: ArrayLike, dt: float | ArrayLike) -> NDArray[np.float64]:
@@ -166,5 +176,7 @@ def chained_zoh_step(x: ArrayLike, u: ArrayLike, dt: float | ArrayLike) -> NDArr
     """
     x = np.asarray(x, dtype=float)
     u = np.asarray(u, dtype=float)
-    out = chained_zoh(*np.moveaxis(x, -1, 0), *np.moveaxis(u, -1, 0), np.asarray(dt, dtype=float))
+    p1, p2, p3, v1, v2, v3 = np.moveaxis(x, -1, 0)
+    u1, u2 = np.moveaxis(u, -1, 0)
+    out = chained_zoh(p1, p2, p3, v1, v2, v3, u1, u2, np.asarray(dt, dtype=float))
     return np.stack(np.broadcast_arrays(*out), axis=-1)

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from chainedform.dynamics._batch import StackedRows, nonzero, one_plant
 from chainedform.dynamics._kernels import jit_inline, jit_loop, kernels
 from chainedform.dynamics.integrate import register_one_state
+from chainedform.types import Component
 
 __all__ = [
     "GL_NODES",
@@ -188,16 +189,16 @@ _GL_COLUMN = np.array(GL_NODES)
 
 
 def manipulator_zoh(
-    x: Any,
-    y: Any,
-    theta: Any,
-    xd: Any,
-    yd: Any,
-    thetad: Any,
-    a1: Any,
-    a2: Any,
-    dt: Any,
-    centripetal: Any = 0.0,
+    x: Component,
+    y: Component,
+    theta: Component,
+    xd: Component,
+    yd: Component,
+    thetad: Component,
+    a1: Component,
+    a2: Component,
+    dt: Component,
+    centripetal: Component = 0.0,
 ) -> tuple[Any, Any, Any, Any, Any, Any]:
     """State of the frictionless reduced model after holding ``(α1, α2)`` for ``dt``, component-wise.
 
@@ -229,7 +230,10 @@ def manipulator_zoh(
                 return rows
         return _zoh_batch(x, y, theta, xd, yd, thetad, a1, a2, dt, centripetal)
     cos, sin = math.cos, math.sin
-    ic = is_ = mc = ms = 0.0
+    ic: Component = 0.0  # the node sums: floats, or arrays once a term is
+    is_: Component = 0.0
+    mc: Component = 0.0
+    ms: Component = 0.0
     centripetal_on = centripetal.any() if isinstance(centripetal, np.ndarray) else centripetal  # δ per plant?
     ha2 = 0.5 * a2
     for s, w in zip(GL_NODES, GL_WEIGHTS):
@@ -258,7 +262,16 @@ def manipulator_zoh(
 
 
 def _zoh_batch(
-    x: Any, y: Any, theta: Any, xd: Any, yd: Any, thetad: Any, a1: Any, a2: Any, dt: Any, centripetal: Any
+    x: Component,
+    y: Component,
+    theta: Component,
+    xd: Component,
+    yd: Component,
+    thetad: Component,
+    a1: Component,
+    a2: Component,
+    dt: Component,
+    centripetal: Component,
 ) -> tuple[Any, Any, Any, Any, Any, Any]:
     """:func:`manipulator_zoh` when ``θ(s)`` is an array: the 4 nodes as one batch, trigonometry by ``tan``."""
     shape = np.broadcast(theta, thetad, a2, dt).shape
@@ -418,14 +431,25 @@ def manipulator_zoh_one(
     the rows' own fallback.
     """
     if kernels() != "numba" or abs(thetad) * dt + 0.5 * abs(a2) * (dt * dt) >= _SERIES_RADIUS:
-        cols = [np.array([float(v)]) for v in (x, y, theta, xd, yd, thetad, a1, a2)]
-        return np.ravel(np.array(manipulator_zoh(*cols, dt, centripetal))).tolist()
+        c = [np.array([float(v)]) for v in (x, y, theta, xd, yd, thetad, a1, a2)]
+        return np.ravel(
+            np.array(manipulator_zoh(c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], dt, centripetal))
+        ).tolist()
     t = float(np.tan(theta * 0.5))
     return list(_zoh_plant(x, y, theta, xd, yd, thetad, a1, a2, t, float(centripetal), dt))
 
 
 def _zoh_rows(
-    x: Any, y: Any, theta: Any, xd: Any, yd: Any, thetad: Any, a1: Any, a2: Any, dt: float, centripetal: Any
+    x: Component,
+    y: Component,
+    theta: Component,
+    xd: Component,
+    yd: Component,
+    thetad: Component,
+    a1: Component,
+    a2: Component,
+    dt: float,
+    centripetal: Component,
 ) -> StackedRows | None:
     """:func:`_zoh_batch` compiled, for states of one shape ``(N,)`` and one ``dt`` (else None).
 
@@ -446,7 +470,8 @@ def _zoh_rows(
     if _zoh_rows_kernel(X, aux, dt, out) >= _SERIES_RADIUS:
         far = np.flatnonzero(np.abs(X[5]) * dt + 0.5 * np.abs(aux[1]) * (dt * dt) >= _SERIES_RADIUS)
         cen = aux[3, far] if isinstance(centripetal, np.ndarray) else centripetal
-        out[:, far] = np.array(_zoh_batch(*X[:, far], aux[0, far], aux[1, far], dt, cen))
+        x, y, theta, xd, yd, thetad = X[:, far]
+        out[:, far] = np.array(_zoh_batch(x, y, theta, xd, yd, thetad, aux[0, far], aux[1, far], dt, cen))
     return StackedRows(out, list(out))
 
 
@@ -463,5 +488,7 @@ def manipulator_zoh_step(x: ArrayLike, alpha: ArrayLike, dt: float | ArrayLike) 
     """Array form of :func:`manipulator_zoh`: state ``(..., 6)`` after holding ``α`` ``(..., 2)``."""
     x = np.asarray(x, dtype=float)
     alpha = np.asarray(alpha, dtype=float)
-    out = manipulator_zoh(*np.moveaxis(x, -1, 0), *np.moveaxis(alpha, -1, 0), np.asarray(dt, dtype=float))
+    q1, q2, q3, q4, q5, q6 = np.moveaxis(x, -1, 0)
+    a1, a2 = np.moveaxis(alpha, -1, 0)
+    out = manipulator_zoh(q1, q2, q3, q4, q5, q6, a1, a2, np.asarray(dt, dtype=float))
     return np.stack(np.broadcast_arrays(*out), axis=-1)

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from chainedform.dynamics.manipulator import NOMINAL_MANIPULATOR, ManipulatorParams
+from chainedform.types import Component
 
 __all__ = [
     "THETA_MARGIN",
@@ -68,7 +69,7 @@ def _trig(theta: Any) -> tuple[Callable[[Any], Any], Callable[[Any], Any]]:
 
 
 def chi_to_xi_components(
-    x: Any, y: Any, theta: Any, xd: Any, yd: Any, thetad: Any, L_cop: float
+    x: Component, y: Component, theta: Component, xd: Component, yd: Component, thetad: Component, L_cop: float
 ) -> tuple[Any, Any, Any, Any, Any, Any]:
     """Component-wise ``χ → ξ`` (floats or arrays of one shape); θ is assumed in the domain."""
     cos, tan = _trig(theta)
@@ -76,7 +77,7 @@ def chi_to_xi_components(
     return (x - L_cop, tan(theta), y, xd, thetad / (c * c), yd)
 
 
-def u_to_alpha_components(u1: Any, u2: Any, theta: Any, thetad: Any) -> tuple[Any, Any]:
+def u_to_alpha_components(u1: Component, u2: Component, theta: Component, thetad: Component) -> tuple[Any, Any]:
     """Component-wise ``u → α`` at ``(θ, θ̇)``: ``α1 = u1 sec θ``, ``α2 = u2 cos²θ − 2 θ̇² tan θ``."""
     cos, tan = _trig(theta)
     c = cos(theta)
@@ -89,7 +90,8 @@ def chi_to_xi(
     """Manipulator state ``(x, y, θ, ẋ, ẏ, θ̇)`` → chained-form state ``(ξ, ξ̇)``, shape ``(..., 6)``."""
     chi = np.asarray(chi, dtype=float)
     check_theta(chi[..., 2], margin)
-    return np.stack(chi_to_xi_components(*np.moveaxis(chi, -1, 0), params.L_cop), axis=-1)
+    x, y, theta, xd, yd, thetad = np.moveaxis(chi, -1, 0)
+    return np.stack(chi_to_xi_components(x, y, theta, xd, yd, thetad, params.L_cop), axis=-1)
 
 
 def xi_to_chi(

@@ -113,7 +113,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     """
 
     env_class: ClassVar[type[RestToRestEnv]]
-    metadata: ClassVar[dict[str, Any]] = {
+    metadata: dict[str, Any] = {  # noqa: RUF012
         "render_modes": ["rgb_array"],
         "render_fps": 50,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
@@ -256,6 +256,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(n)]
         else:
+            assert not isinstance(seed, bool)  # _check_seed refused it
             seeds = list(seed)
             if len(seeds) != n:
                 raise ValueError(f"seed as a list must have num_envs={n} entries, got {len(seeds)}")
@@ -295,8 +296,8 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
             self._same_plant = self.options.scenario.is_nominal
             self._heads = {}
             self._same_start = None
-            opts = self.options
-            self._nothing_random = self._same_plant and not needs_draws(opts.scenario, opts.start, opts.target, None)
+            now = self.options
+            self._nothing_random = self._same_plant and not needs_draws(now.scenario, now.start, now.target, None)
         else:
             assert self._state is not None
             s = self._merge(_copied(self._state), idx, part)
@@ -315,7 +316,7 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
         return obs, self._info(values, None if mask is None else idx)  # new arrays: the caller's
 
     # ------------------------------------------------------------------ rendering
-    def render(self) -> list[NDArray[np.uint8]] | None:
+    def render(self) -> list[NDArray[np.uint8]] | None:  # type: ignore[override]  # a list, as CartPole's vector env
         """A frame of each sub-env (``rgb_array``), a list of N ``(480, 480, 3)`` arrays, as CartPole's vector env.
 
         Each is the single env's drawing (:class:`~chainedform.envs.rendering.Renderer`) of that
@@ -480,12 +481,12 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     @property
     def sample_index(self) -> NDArray[np.int64]:
         """Samples taken in each sub-env's episode ``(N,)``."""
-        return self.episode_state.k.copy()  # type: ignore[no-any-return]
+        return self.episode_state.k.copy()
 
     @property
     def measured_state(self) -> NDArray[np.float64]:
         """The measured states ``(N, 6)`` in full precision (the observations' first 6 columns)."""
-        return self.episode_state.measured.T.copy()  # type: ignore[no-any-return]
+        return self.episode_state.measured.T.copy()
 
 
 class ExpertView:
@@ -551,14 +552,14 @@ class ExpertView:
     @property
     def episode_scenario(self) -> Scenario:
         """The scenario this sub-env's episode was drawn from."""
-        return self.vec.episode_state.scenario  # type: ignore[no-any-return]
+        return self.vec.episode_state.scenario
 
     @property
     def perturbation(self) -> Perturbation:
         """This sub-env's episode's draw from the scenario (floats)."""
         pert = self.vec.episode_state.pert
         i = self.i
-        values = {}
+        values: dict[str, Any] = {}
         for f in fields(pert):
             v = getattr(pert, f.name)
             values[f.name] = (
@@ -595,7 +596,7 @@ def _check_seed(seed: Any, n: int) -> None:
     """Refuse a seed that is not None, an integer >= 0 or a list of ``n`` such (or None) in one line."""
 
     def ok(v: Any) -> bool:
-        return isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 0
+        return isinstance(v, (int, np.integer)) and not isinstance(v, bool) and bool(v >= 0)
 
     if seed is None or ok(seed):
         return

@@ -101,7 +101,7 @@ class CompensatedTVLQR:
         """The same controller as it started: only the inputs :attr:`in_flight` in flight."""
         return replace(self)
 
-    def input_at(self, k: int, x: Sequence[float]) -> tuple[float, float]:
+    def input_at(self, k: int, x: Sequence[float] | NDArray[np.float64]) -> tuple[float, float]:
         """The held input at sample ``k`` for the measured state ``x`` (6 floats)."""
         if k >= self.law.n_samples:
             return (0.0, 0.0)
@@ -296,9 +296,10 @@ def model_ends(
         m = np.array([now[j][1] for j in rows], dtype=float).T
         x = np.array(p.system.to_true(m, plant) if p.system.to_true is not None else m, dtype=float)
         s = replace(s, x=x, k=np.full(len(rows), k))
-        if pert.delay.any():  # the model's own delay line: its delay need not be the scenario's
+        if np.any(pert.delay):  # the model's own delay line: its delay need not be the scenario's
             sent = [in_flight[j] if in_flight is not None else {} for j in rows]
-            s = replace(s, lag=_delay_line(sent, k, int(pert.delay.max())), effects=True)
+            lag = _delay_line(sent, k, int(np.max(pert.delay)))
+            s = replace(s, lag=lag, episode=replace(s.episode, effects=True))
         out[rows] = _run_model(p, s, [controllers[j] for j in rows], k)
     return out
 
@@ -446,7 +447,7 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
     def identified(self, i: int = 0) -> Perturbation:
         """The perturbation that names sub-env ``i``'s identified plant (gains > 0.1, friction >= 0, ``|ρ| <= 0.9``)."""
         named = self.identifier.fields(i, self.views[i].params)
-        fields = {k: (tuple(map(float, v)) if isinstance(v, tuple) else v) for k, v in named.items()}
+        fields: dict[str, Any] = {k: (tuple(map(float, v)) if isinstance(v, tuple) else v) for k, v in named.items()}
         rho0 = min(max(float(fields["model_error"]), -0.9), 0.9)
         fields["model_error"], fields["drift"] = rho0, min(max(float(fields["drift"]), -0.9 - rho0), 0.9 - rho0)
         return Perturbation(**fields)

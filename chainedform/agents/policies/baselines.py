@@ -104,7 +104,7 @@ class ReplanPolicy(ExpertPolicy):
 
     def _make(self, view: Any) -> SampledController:
         start = measured_start(view, "replan")
-        return view.make_expert(self.theta_aware, self.kp, self.kd, self.c, start=start)  # type: ignore[no-any-return]
+        return view.make_expert(self.theta_aware, self.kp, self.kd, self.c, start=start)
 
 
 class TVLQRPolicy(ViewPolicy):
@@ -311,7 +311,7 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
 KALMAN_NOISE = 30.0
 """``tvlqr-kalman``'s default ``q``: chosen on 30 validation episodes of ``noisy`` (seeds 5000 + j) among 3, 10,
 20, 30, 50, 100, 300, the best on ``Manipulator-v0`` (on ``ChainedForm-v0`` 300 was, within 10 % of 30's median)
-(``python experiments/over_tvlqr.py kalman [--env ChainedForm-v0]``, ``results/reference/over_tvlqr/kalman*.json``)."""
+(``python experiments/over_tvlqr.py kalman``, ``results/reference/over_tvlqr/kalman.json``)."""
 
 
 def check_kalman_noise(q: Any) -> float:

@@ -563,7 +563,8 @@ register_policy(
 def _learned_build(env: Any, arg: str | None) -> Runner:
     from chainedform.agents.adaptation.policy import LearnedTVLQRPolicy
 
-    pol = LearnedTVLQRPolicy(env, **parse_settings(POLICIES["tvlqr-learned"], arg))
+    settings: dict[str, Any] = parse_settings(POLICIES["tvlqr-learned"], arg)  # Q, R, Qf
+    pol = LearnedTVLQRPolicy(env, **settings)
     return Runner(env, lambda o: pol.predict(o)[0], "")
 
 

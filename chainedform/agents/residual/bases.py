@@ -93,7 +93,7 @@ def base_with_settings(kind: str, text: str) -> ResidualBase:
     canonical = kind + ":" + ":".join(f"{k}={settings[k]!r}" for k in SETTINGS[kind] if k in settings)
     registered = BASES[kind]
     weights = tuple((k, settings[k]) for k in SETTINGS["tvlqr"] if k in settings)  # tvlqr's settings: its weights
-    estimator = {field: settings[key] for key, field in _ESTIMATOR_FIELDS.items() if key in settings}
+    estimator: dict[str, Any] = {field: settings[key] for key, field in _ESTIMATOR_FIELDS.items() if key in settings}
     policy = functools.partial(tvlqr_policy, **dict(weights))  # picklable, as the registered factories
     return replace(
         registered,

@@ -247,7 +247,10 @@ def get_estimator(name: str, env_id: str) -> Estimator:
     """
     if isinstance(name, str) and name.endswith(RENEW_SUFFIX) and len(name) > len(RENEW_SUFFIX):
         inner = get_estimator(name[: -len(RENEW_SUFFIX)], env_id)
-        return RenewedAtBoundaries(inner, gym.make(env_id).unwrapped.cfg.n_samples)
+        probe: Any = gym.make(env_id).unwrapped  # a package env: its task's samples per episode
+        n_samples = int(probe.cfg.n_samples)
+        probe.close()
+        return RenewedAtBoundaries(inner, n_samples)
     if name == "nominal":
         return NominalEstimator()
     from importlib import resources

@@ -319,8 +319,10 @@ class Arm3LinkEnv(RestToRestEnv):
         )
         self.system = replace(self.system, plant=plant)  # type: ignore[misc]
         self.env_params = replace(self.env_params, system=self.system)
-        low = np.concatenate([self.observation_space.low, [-math.pi] * 3, [-JOINT_VELOCITY_LIMIT] * 3])
-        high = np.concatenate([self.observation_space.high, [math.pi] * 3, [JOINT_VELOCITY_LIMIT] * 3])
+        space = self.observation_space
+        assert isinstance(space, gym.spaces.Box)  # RestToRestEnv's
+        low = np.concatenate([space.low, [-math.pi] * 3, [-JOINT_VELOCITY_LIMIT] * 3])
+        high = np.concatenate([space.high, [math.pi] * 3, [JOINT_VELOCITY_LIMIT] * 3])
         self.observation_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self.render_backend: str | None = None
         self._mj_renderer: Any = None
@@ -376,7 +378,7 @@ class Arm3LinkEnv(RestToRestEnv):
     @property
     def plant(self) -> ArmPlant:
         """The episode's true arm (its MuJoCo model and data)."""
-        return self.episode_state.plant  # type: ignore[no-any-return]
+        return self.episode_state.plant
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> NDArray[np.uint8] | None:
@@ -429,7 +431,7 @@ class Arm3LinkEnv(RestToRestEnv):
         model.site_size[tl] = (0.06, 0.625 * L, 0.0)
         data.site_xmat[tl] = (0.0, -s, c, 0.0, c, s, -1.0, 0.0, 0.0)  # its local z along (cos θ, sin θ, 0)
         renderer.update_scene(data, camera="top")
-        return renderer.render()  # type: ignore[no-any-return]
+        return renderer.render()
 
     def close(self) -> None:
         """Close the renderers, if any."""
@@ -465,5 +467,6 @@ class ArmRenderer(Renderer):
         corners = np.array([[-0.1 * reach, -0.5 * reach, 0.0], [0.9 * reach, 0.5 * reach, 0.0]])
         super()._static(env, np.vstack([np.asarray(path, dtype=float)[:, :3], corners]))
         self.title.set_text("Arm3Link-v0: the arm (matplotlib), joint 3 o, CoP ×")
-        self.fig.canvas.draw()
-        self.background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
+        canvas: Any = self.fig.canvas  # the backend's (Agg, or an interactive one): both blit
+        canvas.draw()
+        self.background = canvas.copy_from_bbox(self.fig.bbox)
