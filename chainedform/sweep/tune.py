@@ -454,10 +454,55 @@ def _start_ray(address: str | None) -> None:
     finally:
         interrupted = _wait_for(done if thread.is_alive() or done.is_set() else None, mask, previous)
     if interrupted is not None:
+        started = _descendants(os.getpid())  # what ray.init started (its raylet's agents among them)
         ray.shutdown()  # whatever ray.init started, or nothing
+        _end(started)
         raise interrupted
     if failed:
         raise failed[0]
+
+
+def _descendants(pid: int) -> list[int]:
+    """The pids of every live process below ``pid``, read from ``/proc`` (none where there is no ``/proc``)."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        children.setdefault(parent, []).append(int(stat.parent.name))
+    found, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.append(child)
+            todo.append(child)
+    return found
+
+
+def _end(pids: list[int], grace: float = 5.0) -> None:
+    """Wait up to ``grace`` seconds for ``pids`` to end, then kill the rest.
+
+    ``ray.shutdown`` ends the raylet, but the agents it started may be starting themselves still, with
+    SIGTERM ignored: orphaned, they would outlive the command.
+    """
+    until = time.monotonic() + grace
+    while pids and time.monotonic() < until:
+        pids = [p for p in pids if _alive(p)]
+        time.sleep(0.1)
+    for p in pids:
+        try:
+            os.kill(p, signal.SIGKILL)
+        except OSError:  # ended meanwhile
+            pass
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, ended but not yet reaped, does not)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in ("Z", "X")
 
 
 def _wait_for(done: threading.Event | None, mask: Callable[..., Any] | None, previous: Any) -> KeyboardInterrupt | None:
