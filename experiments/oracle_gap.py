@@ -48,12 +48,22 @@ def main() -> None:
 
 
 def training_costs(result: dict[str, Any]) -> dict[str, str]:
-    """Each shipped agent's training cost as a table cell: its steps and the wall time of the seed shipped."""
-    from chainedform.agents.rl.models import agent_metadata, resolve_model
+    """Each learned policy's training cost as a table cell.
+
+    A shipped agent: its steps and the wall time of the seed shipped; ``tvlqr-learned``: its adaptation
+    module's training episodes and the wall time of its one train command (collection and fit).
+    """
+    from chainedform.agents.adaptation.estimator import shipped_name
+    from chainedform.agents.rl.models import agent_metadata, pretrained_folder, resolve_model
 
     costs: dict[str, str] = {}
     for row in result["results"].values():
         for spec in row["median"]:
+            if spec == "tvlqr-learned" and spec not in costs:
+                path = pretrained_folder() / f"{shipped_name(result['env'])}.json"
+                meta = json.loads(path.read_text())
+                episodes = meta["data"]["train"]["episodes"] + meta["data"]["validation"]["episodes"]
+                costs[spec] = f"{episodes} episodes, {meta['wall_time_s'] / 60:.1f} min"
             if spec.startswith("residual:") and spec not in costs:
                 meta = agent_metadata(resolve_model(spec.partition(":")[2]))
                 seeds = len(meta.get("learning_curves") or [None])
