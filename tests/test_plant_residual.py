@@ -161,10 +161,11 @@ def test_residual_plant_must_be_true_or_false_and_needs_a_residual(tmp_path):
 
 @pytest.mark.training
 def test_a_residual_trains_with_the_plant_vector_and_runs_with_the_truth_or_an_estimate(tmp_path):
+    from chainedform.agents.rl.config import RunConfig
     from chainedform.agents.rl.train import train
     from chainedform.evaluation.rollout import evaluate_episodes
 
-    result = train(
+    config = RunConfig.from_arguments(
         ID,
         "family",
         "ars",
@@ -175,7 +176,7 @@ def test_a_residual_trains_with_the_plant_vector_and_runs_with_the_truth_or_an_e
         overrides={"n_envs": 2, "candidate_episodes": 2, "n_delta": 2, "eval_freq": 4000, "n_eval_episodes": 2,
                    "checkpoint_freq": 4000, "residual_history": 1, "residual_plant": True},
     )  # fmt: skip
-    meta = result.metadata
+    meta = train(config).metadata
     assert meta["plant"] == "true" and meta["observation_layout"] == observation_layout(1) + PLANT_LAYOUT
     model = tmp_path / "model.zip"
     vector = evaluate_episodes(ID, f"residual:{model}", "family", 3, 10_000, progress_bar=False)
