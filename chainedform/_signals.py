@@ -40,13 +40,18 @@ def _signals(names: tuple[str, ...]) -> list[int]:
     return [getattr(signal, n) for n in names if hasattr(signal, n)]
 
 
+def _end_starting(signum: int) -> None:
+    """End a command that has written nothing yet: its one line and ``128 + signum``, at once."""
+    what = "interrupted" if signum == signal.SIGINT else "terminated"
+    os.write(2, f"{PROG}: error: {what}: while starting; nothing was written\n".encode())
+    os._exit(128 + signum)
+
+
 def install_early() -> None:
     """While the command starts: SIGINT (unless ignored), SIGTERM or SIGHUP end it with one line, nothing written."""
 
     def end(signum: int, frame: Any) -> None:
-        what = "interrupted" if signum == signal.SIGINT else "terminated"
-        os.write(2, f"{PROG}: error: {what}: while starting; nothing was written\n".encode())
-        os._exit(128 + signum)
+        _end_starting(signum)
 
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         signal.signal(signal.SIGINT, end)  # first: SIGTERM caught means SIGINT is too
@@ -67,6 +72,10 @@ class Signals:
         self._interrupting = False
         self.received: list[int] = []
         self.status: int | None = None
+        self.starting = False
+        """Set while the command imports and parses (nothing written yet): a signal ends it at once, as
+        :func:`install_early`'s, since a ``KeyboardInterrupt`` raised inside a library's import can be
+        swallowed by its ``except:`` (the command would go on as if no signal had come)."""
         self._previous: dict[int, Any] = {}
 
     @property
@@ -75,6 +84,8 @@ class Signals:
         return any(s != signal.SIGINT for s in self.received)
 
     def _on_ending(self, signum: int, frame: Any) -> None:
+        if self.starting:
+            _end_starting(signum)
         if self.status is not None:  # the command has ended: its status stands
             sys.stderr.flush()
             os._exit(self.status)
@@ -87,6 +98,8 @@ class Signals:
         signal.raise_signal(signal.SIGINT)  # whoever handles Ctrl-C now (Ray Tune during a sweep) handles it
 
     def _on_interrupt(self, signum: int, frame: Any) -> None:
+        if self.starting:
+            _end_starting(signum)
         if self.status is not None:
             sys.stderr.flush()
             os._exit(self.status)

@@ -825,9 +825,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _run(argv: list[str], signals: Any) -> int:
     """Parse ``argv`` and run its command under ``signals`` (see :func:`main`); the exit status."""
     try:
-        parser = build_parser(argv[0] if argv and argv[0] in _COMMANDS else None)
-        _refuse_options_before_command(parser, argv)
-        args = parser.parse_args(argv)
+        signals.starting = signals.keep  # the process is the command: a signal in its imports ends it at once
+        try:
+            parser = build_parser(argv[0] if argv and argv[0] in _COMMANDS else None)
+            _refuse_options_before_command(parser, argv)
+            args = parser.parse_args(argv)
+        finally:
+            signals.starting = False
     except SystemExit as e:  # --help, --version, or a bad option already reported
         return 0 if e.code is None else e.code if isinstance(e.code, int) else 2
     except KeyboardInterrupt:

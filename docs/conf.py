@@ -62,6 +62,7 @@ autodoc_type_aliases = {
     "Point": "chainedform.systems.Point",
     "Box": "chainedform.systems.Box",
     "Vector3": "chainedform.paper.results.Vector3",
+    "Component": "chainedform.types.Component",
 }
 napoleon_google_docstring = True
 napoleon_numpy_docstring = False

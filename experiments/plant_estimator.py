@@ -28,7 +28,7 @@ import numpy as np
 
 from chainedform._io import OutputLock, publish
 from chainedform.agents.adaptation.estimator import load_estimator, shipped_name
-from chainedform.agents.adaptation.train import (
+from chainedform.agents.rl.estimator_train import (
     TEST_SEED,
     EstimatorRun,
     TrainSettings,

@@ -20,7 +20,9 @@ from chainedform.agents.adaptation import (
 )
 from chainedform.agents.adaptation.estimator import shipped_name
 from chainedform.agents.adaptation.policy import BOUNDARIES
-from chainedform.agents.adaptation.train import (
+from chainedform.agents.policies.adaptive import OracleTVLQRPolicy
+from chainedform.agents.policies.expert import expert_views
+from chainedform.agents.rl.estimator_train import (
     TEST_SEED,
     TrainSettings,
     boundary_features,
@@ -29,8 +31,6 @@ from chainedform.agents.adaptation.train import (
     fit,
     prior_spread,
 )
-from chainedform.agents.policies.adaptive import OracleTVLQRPolicy
-from chainedform.agents.policies.expert import expert_views
 from chainedform.agents.rl.models import pretrained_folder
 from chainedform.scenarios import PLANT_FIELDS, family_member, get_scenario, plant_member, plant_vector
 

@@ -690,7 +690,8 @@ def test_a_base_on_the_plant_is_refused_where_the_env_gives_none(base, tmp_path)
 
     check_base_system(get_base(base), SYSTEMS["manipulator"])
     # a system without a model of its plant, as Arm3Link's (MuJoCo's plant; its own test needs MuJoCo)
-    unmodelled = dataclasses.replace(SYSTEMS["manipulator"], compensate=None)
+    manipulator = SYSTEMS["manipulator"]
+    unmodelled = dataclasses.replace(manipulator, plant=dataclasses.replace(manipulator.plant, compensate=None))
     with pytest.raises(ValueError, match=f"^base {base} plans on the episode's plant, and Arm3Link-v1 gives no model"):
         check_base_system(get_base(base), unmodelled, "Arm3Link-v1")
     with pytest.raises(ValueError, match="allowed there expert, expert-theta, replan, tvlqr, tvlqr-tuned, "):

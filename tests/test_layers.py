@@ -39,6 +39,7 @@ LAYERS: list[set[str]] = [
     {"paper"},
     {""},  # the package itself: chainedform/__init__.py re-exports the layers below it, never agents
     {"agents", "agents.policies"},  # agents/__init__.py names its subpackages' main classes, imported on first use
+    {"agents.adaptation"},  # the learned plant estimate and tvlqr-learned (its training, torch, in agents.rl)
     {"agents.residual"},
     {"agents.rl"},
     {"evaluation"},

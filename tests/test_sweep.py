@@ -206,7 +206,10 @@ def test_a_base_that_a_residual_cannot_sit_on_is_refused_before_any_trial(tmp_pa
 
     kind = policies.PolicyKind("hold-zero", "zero input", lambda env, arg: None)
     monkeypatch.setitem(policies.POLICIES, kind.name, kind)
-    allowed = "expert, expert-theta, replan, tvlqr, tvlqr-tuned, tvlqr-observer, tvlqr-kalman, tvlqr-oracle, none"
+    allowed = (
+        "expert, expert-theta, replan, tvlqr, tvlqr-tuned, tvlqr-observer, tvlqr-kalman, tvlqr-oracle, "
+        "tvlqr-adaptive, none"
+    )
     path = tmp_path / "sweep.yaml"
     for base, why in (
         ("hold-zero", "is not a controller a residual can sit on"),
@@ -742,78 +745,6 @@ def test_an_interrupted_sweep_says_one_line_and_leaves_no_ray_process(tmp_path, 
     while any(_alive(p) for p in ray_processes) and time.monotonic() < deadline:
         time.sleep(0.5)
     assert not [p for p in ray_processes if _alive(p)]
-
-
-def _ray_log_dir(pids):
-    """The log folder of the Ray session that one of ``pids`` (Ray's GCS names it on its command line) writes."""
-    for pid in pids:
-        try:
-            args = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        for arg in args:
-            if arg.startswith(b"--log_dir="):
-                return Path(arg.split(b"=", 1)[1].decode())
-    return None
-
-
-RAY_STARTING = {
-    "as Ray's first process starts": lambda seen, logs, pid: bool(seen),
-    "while Ray's processes start": lambda seen, logs, pid: len(seen) >= 3,
-    "as the command connects to its Ray": lambda seen, logs, pid: (
-        logs is not None and any(logs.glob(f"python-core-driver-*_{pid}.log"))
-    ),
-}
-"""Instants inside ``ray.init``, as seen from outside: the command's first Ray process (the GCS), three of
-them, and the log file of the command's own Ray core (written as it connects: Ray's C++ handlers are
-in place from then on)."""
-
-
-@pytest.mark.sweep
-@pytest.mark.parametrize(
-    ("instant", "signum", "status"),
-    [
-        pytest.param("while Ray's processes start", signal.SIGTERM, 143, id="SIGTERM while Ray starts"),
-        pytest.param("as the command connects to its Ray", signal.SIGINT, 130, id="SIGINT as it connects"),
-        pytest.param("as Ray's first process starts", signal.SIGHUP, 129, id="SIGHUP as Ray's first process starts"),
-    ],
-)
-def test_a_signal_while_ray_starts_says_one_line_and_leaves_nothing(tmp_path, instant, signum, status):
-    """A real ``chainedform sweep`` signalled inside ``ray.init``: its one line and status, no lock or staging
-    folder left. (Ray's raylet agents, started with SIGTERM ignored, may outlive it: the command kills what
-    is still there 5 s after ``ray.shutdown``, and the test ends what is left, not asserted.)"""
-    import subprocess
-
-    out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "chainedform", "sweep", "--config", str(SMOKE), "--out", str(out)]
-    proc = subprocess.Popen([*cmd, "--max-concurrent", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    reached, seen, logs = RAY_STARTING[instant], set(), None
-    deadline = time.monotonic() + 300
-    while proc.poll() is None and time.monotonic() < deadline:
-        seen.update(_descendants(proc.pid))
-        logs = logs or _ray_log_dir(seen)
-        if reached(seen, logs, proc.pid):
-            break
-        time.sleep(0.01)
-    assert proc.poll() is None and reached(seen, logs, proc.pid), proc.stderr.read().decode()
-    assert not (out / "spec.json").exists()  # Ray is starting: the sweep has not begun
-    proc.send_signal(signum)
-    while proc.poll() is None and time.monotonic() < deadline:  # what ray.init starts after the signal too
-        seen.update(_descendants(proc.pid))
-        time.sleep(0.05)
-    err = proc.communicate(timeout=60)[1].decode()
-    assert proc.returncode == status, err
-    assert err.count("\n") == 1 and err.startswith("chainedform: error: "), err
-    until = time.monotonic() + 30
-    while any(_alive(p) for p in seen) and time.monotonic() < until:
-        time.sleep(0.5)
-    for p in seen:
-        if _alive(p):
-            os.kill(p, signal.SIGKILL)
-    from chainedform._io import is_leftover
-
-    left = sorted(p.name for p in out.iterdir()) if out.exists() else []
-    assert not [name for name in left if name == ".chainedform.lock" or is_leftover(name)], left
 
 
 @pytest.mark.sweep

@@ -42,12 +42,10 @@ import json
 import logging
 import math
 import numbers
-import os
 import re
 import shutil
 import signal
 import socket
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -335,31 +333,12 @@ def _trial(config: dict[str, Any], settings: dict[str, Any]) -> None:
 
 
 def check_ray() -> None:
-    """Raise ImportError with the install command when Ray Tune or Optuna is missing.
-
-    Ray imported here for the first time is imported without its C++ failure-signal handler in this
-    process (``RAY_DISABLE_FAILURE_SIGNAL_HANDLER``, which Ray reads once, as it is imported; Ray's
-    own processes, started later, do not inherit it): that handler takes SIGTERM from the command's
-    own (a stack dump and an abort, from the moment ``ray.init`` connects), and ``ray.shutdown``
-    leaves SIGTERM at the default action behind it. A program that imported Ray before keeps Ray's.
-    """
-    first = "ray" not in sys.modules
-    before = os.environ.get(_NO_FAILURE_HANDLER)
-    if first:
-        os.environ[_NO_FAILURE_HANDLER] = "1"
+    """Raise ImportError with the install command when Ray Tune or Optuna is missing."""
     try:
         import optuna  # noqa: F401
         import ray.tune  # noqa: F401
     except ImportError as e:
         raise ImportError(f"chainedform sweep needs Ray Tune and Optuna ({e}): pip install -e '.[sweep]'") from None
-    finally:
-        if first and before is None:
-            os.environ.pop(_NO_FAILURE_HANDLER, None)
-        elif first and before is not None:
-            os.environ[_NO_FAILURE_HANDLER] = before
-
-
-_NO_FAILURE_HANDLER = "RAY_DISABLE_FAILURE_SIGNAL_HANDLER"
 
 
 def _check_address(address: str) -> None:
@@ -416,122 +395,21 @@ def _ray_session(address: str | None, cpus_per_trial: float) -> Iterator[None]:
 
 
 def _start_ray(address: str | None) -> None:
-    """``ray.init`` (a local Ray, or the cluster at ``address``) with the command's signal handlers kept.
+    """``ray.init`` (a local Ray, or the cluster at ``address``), the command's SIGTERM handler kept.
 
-    ``ray.init`` called in the main thread puts a SIGTERM handler of its own in place (``sys.exit``,
-    raised wherever ``ray.init`` is), so a SIGTERM while it starts Ray ended the command without its
-    line. It runs in a thread of its own instead (Ray then leaves the handlers alone), and the main
-    thread, where Python runs signal handlers, waits for it: a signal meanwhile (the command's
-    handlers raise ``KeyboardInterrupt``) lets ``ray.init`` finish, shuts the Ray it started down and
-    is raised then, so the command says its one line and leaves no Ray process. A further signal
-    during that wait waits too, as during any clean-up.
+    ``ray.init`` installs SIGTERM handlers of its own (Python's, and its C++ core's, which aborts with a
+    stack dump); the command's, which ends a sweep as Ctrl-C does, is put back after it.
     """
     import ray
 
-    if threading.current_thread() is not threading.main_thread():
-        _init_ray(ray, address)  # a caller's thread: the signals are the main thread's business
-        return
-    done = threading.Event()
-    failed: list[BaseException] = []
-    held = {signal.SIGINT, signal.SIGTERM, *([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])}
-    mask = signal.pthread_sigmask if hasattr(signal, "pthread_sigmask") else None
-
-    def init() -> None:
-        try:
-            if mask is not None:  # the thread starts with the signals held; Ray's processes must not inherit that
-                mask(signal.SIG_SETMASK, previous)
-            _init_ray(ray, address)
-        except BaseException as e:  # handed to the main thread, which raises it
-            failed.append(e)
-        finally:
-            done.set()
-
-    thread = threading.Thread(target=init, name="chainedform-ray-init", daemon=True)
-    # the signals are held while the thread starts, so a KeyboardInterrupt cannot leave it half started
-    previous = mask(signal.SIG_BLOCK, held) if mask is not None else set()
-    try:
-        thread.start()
-    finally:
-        interrupted = _wait_for(done if thread.is_alive() or done.is_set() else None, mask, previous)
-    if interrupted is not None:
-        started = _descendants(os.getpid())  # what ray.init started (its raylet's agents among them)
-        ray.shutdown()  # whatever ray.init started, or nothing
-        _end(started)
-        raise interrupted
-    if failed:
-        raise failed[0]
-
-
-def _descendants(pid: int) -> list[int]:
-    """The pids of every live process below ``pid``, read from ``/proc`` (none where there is no ``/proc``)."""
-    children: dict[int, list[int]] = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, IndexError, ValueError):
-            continue
-        children.setdefault(parent, []).append(int(stat.parent.name))
-    found, todo = [], [pid]
-    while todo:
-        for child in children.get(todo.pop(), []):
-            found.append(child)
-            todo.append(child)
-    return found
-
-
-def _end(pids: list[int], grace: float = 5.0) -> None:
-    """Wait up to ``grace`` seconds for ``pids`` to end, then kill the rest.
-
-    ``ray.shutdown`` ends the raylet, but the agents it started may be starting themselves still, with
-    SIGTERM ignored: orphaned, they would outlive the command.
-    """
-    until = time.monotonic() + grace
-    while pids and time.monotonic() < until:
-        pids = [p for p in pids if _alive(p)]
-        time.sleep(0.1)
-    for p in pids:
-        try:
-            os.kill(p, signal.SIGKILL)
-        except OSError:  # ended meanwhile
-            pass
-
-
-def _alive(pid: int) -> bool:
-    """Whether ``pid`` runs (a zombie, ended but not yet reaped, does not)."""
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return False
-    return state not in ("Z", "X")
-
-
-def _wait_for(done: threading.Event | None, mask: Callable[..., Any] | None, previous: Any) -> KeyboardInterrupt | None:
-    """Release the held signals and wait for ``done`` (None: nothing to wait for); the interruption met, if any.
-
-    It polls (``time.sleep``, which a signal interrupts cleanly) rather than blocking on the event, whose
-    lock a ``KeyboardInterrupt`` raised inside its wait could leave held.
-    """
-    interrupted = None
-    try:
-        if mask is not None:
-            mask(signal.SIG_SETMASK, previous)
-        while done is not None and not done.is_set():
-            time.sleep(0.05)
-    except KeyboardInterrupt as e:
-        interrupted = e
-    while done is not None and not done.is_set():  # the rest of ray.init: it is not cut
-        try:
-            time.sleep(0.05)
-        except KeyboardInterrupt:
-            pass
-    return interrupted
-
-
-def _init_ray(ray: Any, address: str | None) -> None:
+    main_thread = threading.current_thread() is threading.main_thread()
+    sigterm = signal.getsignal(signal.SIGTERM) if main_thread else None
     try:
         ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
     except ConnectionError as e:
         raise ValueError(f"argument --address: cannot join the Ray cluster at {address}: {e}") from None
+    if sigterm is not None:
+        signal.signal(signal.SIGTERM, sigterm)
 
 
 def _trainable(spec: SweepSpec, out: Path, cpus_per_trial: float, train_fn: Callable[..., Any] | None) -> Any:

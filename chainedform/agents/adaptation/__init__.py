@@ -6,7 +6,7 @@
   features to the episode's plant vector (:func:`~chainedform.scenarios.plant_vector`), run in numpy
   from its shipped weights; :func:`load_estimator`, :func:`shipped_estimator`, :func:`vector_perturbation`.
 * :mod:`~chainedform.agents.adaptation.policy`: :class:`LearnedTVLQRPolicy` (``tvlqr-learned``).
-* :mod:`~chainedform.agents.adaptation.train`: the data and the training (torch, imported only there).
+* :mod:`~chainedform.agents.rl.estimator_train`: the data and the training (torch, imported only there).
 """
 
 from chainedform.agents.adaptation.estimator import (

@@ -7,7 +7,7 @@
 The network is ``v̂ = W_3 tanh(W_2 tanh(W_1 z + b_1) + b_2) + b_3`` on the standardised features
 ``z = (f − μ) / σ`` of :class:`~chainedform.agents.adaptation.features.FeatureMap`; its weights, ``μ``,
 ``σ`` and the window ``W`` are an ``.npz`` of plain arrays (read with ``allow_pickle=False``), trained by
-:mod:`chainedform.agents.adaptation.train` (torch). The metadata JSON beside it names the env id, the
+:mod:`chainedform.agents.rl.estimator_train` (torch). The metadata JSON beside it names the env id, the
 data's seeds, the command and the file's sha256, checked when it is loaded.
 """
 

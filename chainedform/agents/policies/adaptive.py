@@ -305,7 +305,10 @@ def model_ends(
 
 
 def _delay_line(in_flight: list[Mapping[int, tuple[float, float]]], k: int, D: int) -> NDArray[np.float64]:
-    """The delay line ``(2D, n)`` at sample ``k``, newest first (as :attr:`EpisodeState.lag`)."""
+    """The delay line ``(2D, n)`` at sample ``k``, newest first.
+
+    As :attr:`~chainedform.envs.transition.EpisodeState.lag`.
+    """
     lag = np.zeros((2 * D, len(in_flight)))
     for c, sent in enumerate(in_flight):
         for i in range(1, min(D, k) + 1):

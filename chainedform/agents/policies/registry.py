@@ -561,10 +561,10 @@ register_policy(
 
 
 def _learned_build(env: Any, arg: str | None) -> Runner:
-    from chainedform.agents.adaptation.policy import LearnedTVLQRPolicy
-
+    # the kind's entry point by name, as Gymnasium's: agents.adaptation is a layer above this registry
+    cls = importlib.import_module("chainedform.agents.adaptation.policy").LearnedTVLQRPolicy
     settings: dict[str, Any] = parse_settings(POLICIES["tvlqr-learned"], arg)  # Q, R, Qf
-    pol = LearnedTVLQRPolicy(env, **settings)
+    pol = cls(env, **settings)
     return Runner(env, lambda o: pol.predict(o)[0], "")
 
 
