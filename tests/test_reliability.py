@@ -679,7 +679,12 @@ def test_a_signal_while_the_command_imports_is_one_line(tmp_path, signum):
     out = tmp_path / "bench"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "chainedform", *_benchmark_args(out)], stderr=subprocess.PIPE, text=True, env=env
+        [sys.executable, "-m", "chainedform", *_benchmark_args(out)],
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        # Ctrl-C as at a terminal: a background job of a script (as CI's tiers) starts with it ignored
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 60
     while not _catches(proc.pid, signal.SIGTERM) and time.monotonic() < deadline:  # SIGINT's is installed first

@@ -125,7 +125,7 @@ def test_the_spec_round_trips_through_its_json():
             [
                 "base 'oracle'",
                 "allowed expert, expert-theta, replan, tvlqr, tvlqr-tuned, tvlqr-observer, tvlqr-kalman, "
-                "tvlqr-oracle, none",
+                "tvlqr-oracle, tvlqr-adaptive, none",
             ],
         ),
         ({"seeds": 0}, ["seeds must be a count >= 1"]),
