@@ -747,6 +747,66 @@ def test_an_interrupted_sweep_says_one_line_and_leaves_no_ray_process(tmp_path, 
     assert not [p for p in ray_processes if _alive(p)]
 
 
+def _comm(pid):
+    try:
+        return Path(f"/proc/{pid}/comm").read_text().strip()
+    except OSError:
+        return ""
+
+
+@pytest.mark.sweep
+@pytest.mark.parametrize("started", ["gcs_server", "raylet"])
+@pytest.mark.parametrize(("signum", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_while_ray_starts_ends_the_sweep_with_its_one_line(tmp_path, started, signum, status):
+    """A signal that lands inside ``ray.init`` (as soon as Ray has started its ``started`` process)
+    ends the sweep as one after it does: its one line, its exit status, no Ray process left."""
+    import subprocess
+
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "chainedform", "sweep", "--config", str(SMOKE), "--out", str(out)]
+    # Ctrl-C as at a terminal: a background job (CI's tiers) would start the command with SIGINT ignored
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    deadline = time.monotonic() + 240
+    ray_processes = []
+    while proc.poll() is None and time.monotonic() < deadline:
+        ray_processes = _descendants(proc.pid)
+        if any(_comm(p) == started for p in ray_processes):
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, proc.stderr.read().decode()
+    assert not (out / "tune").exists()  # Ray is still starting: Tune has not begun
+    proc.send_signal(signum)
+    err = proc.communicate(timeout=120)[1].decode()
+    assert proc.returncode == status, err
+    assert err.count("\n") == 1 and err.startswith("chainedform: error: "), err
+    deadline = time.monotonic() + 30
+    while any(_alive(p) for p in ray_processes) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert not [p for p in ray_processes if _alive(p)]
+
+
+@pytest.mark.sweep
+def test_ray_still_installs_its_sigterm_handlers_where_the_sweep_holds_them():
+    """The sweep holds signals while Ray starts by making ``ray._private.utils.set_sigterm_handler``
+    do nothing for that time: this fails when Ray installs its handlers some other way."""
+    import inspect
+
+    import ray._private.node
+    import ray._private.utils
+    import ray._private.worker
+
+    assert list(inspect.signature(ray._private.utils.set_sigterm_handler).parameters) == ["sigterm_handler"]
+    assert "ray._private.utils.set_sigterm_handler(" in inspect.getsource(ray._private.node.Node)
+    assert "ray._private.utils.set_sigterm_handler(" in inspect.getsource(ray._private.worker.init)
+    for module in (ray._private.node, ray._private.worker):
+        assert "signal.signal(signal.SIGTERM" not in inspect.getsource(module)
+
+
 @pytest.mark.sweep
 def test_sweep_force_killed_at_random_instants_keeps_the_earlier_tables(tmp_path):
     """A real ``sweep --force`` SIGKILLed at random instants: the earlier sweep's tables stay readable, whole;

@@ -42,6 +42,7 @@ import json
 import logging
 import math
 import numbers
+import os
 import re
 import shutil
 import signal
@@ -334,11 +335,21 @@ def _trial(config: dict[str, Any], settings: dict[str, Any]) -> None:
 
 def check_ray() -> None:
     """Raise ImportError with the install command when Ray Tune or Optuna is missing."""
+    _quiet_failure_handler()
     try:
         import optuna  # noqa: F401
         import ray.tune  # noqa: F401
     except ImportError as e:
         raise ImportError(f"chainedform sweep needs Ray Tune and Optuna ({e}): pip install -e '.[sweep]'") from None
+
+
+def _quiet_failure_handler() -> None:
+    """Ray without its C++ failure-signal handler (read when Ray is imported), unless the caller asked for it.
+
+    That handler, in place from the middle of ``ray.init``, meets a SIGTERM with a stack dump and an
+    abort, so a sweep stopped while Ray starts would end without the command's one line.
+    """
+    os.environ.setdefault("RAY_DISABLE_FAILURE_SIGNAL_HANDLER", "1")
 
 
 def _check_address(address: str) -> None:
@@ -395,21 +406,52 @@ def _ray_session(address: str | None, cpus_per_trial: float) -> Iterator[None]:
 
 
 def _start_ray(address: str | None) -> None:
-    """``ray.init`` (a local Ray, or the cluster at ``address``), the command's SIGTERM handler kept.
+    """``ray.init`` (a local Ray, or the cluster at ``address``) with the command's signal handlers kept.
 
-    ``ray.init`` installs SIGTERM handlers of its own (Python's, and its C++ core's, which aborts with a
-    stack dump); the command's, which ends a sweep as Ctrl-C does, is put back after it.
+    ``ray.init`` would install SIGTERM handlers of its own (Python's, which exit at once, and its C++
+    core's, which aborts with a stack dump), and a signal that cut the start short left Ray half made
+    (the process could crash on its way out). So the start is not interrupted: a SIGTERM, SIGHUP or
+    Ctrl-C that comes during it is held, and handed to the command's handlers once Ray is up, which
+    end the sweep as they would a moment later (its one line, Ray shut down).
     """
+    _quiet_failure_handler()
     import ray
 
-    main_thread = threading.current_thread() is threading.main_thread()
-    sigterm = signal.getsignal(signal.SIGTERM) if main_thread else None
+    with _signals_held():
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
+        except ConnectionError as e:
+            raise ValueError(f"argument --address: cannot join the Ray cluster at {address}: {e}") from None
+
+
+@contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGTERM, SIGHUP and SIGINT held while the block runs, then raised again for the earlier handlers.
+
+    Ray installs its SIGTERM handlers through ``ray._private.utils.set_sigterm_handler`` (Ray 2.61),
+    which does nothing meanwhile; ``test_sweep.py`` checks that Ray still has that function.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    import ray._private.utils as ray_utils
+
+    held: list[int] = []
+    kinds = [s for s in (signal.SIGTERM, getattr(signal, "SIGHUP", None), signal.SIGINT) if s is not None]
+    previous = {s: signal.getsignal(s) for s in kinds}
+    for s in kinds:
+        if previous[s] is not signal.SIG_IGN:  # an ignored signal stays ignored (nohup)
+            signal.signal(s, lambda signum, frame: held.append(signum))
+    install = ray_utils.set_sigterm_handler
+    ray_utils.set_sigterm_handler = lambda handler: None
     try:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
-    except ConnectionError as e:
-        raise ValueError(f"argument --address: cannot join the Ray cluster at {address}: {e}") from None
-    if sigterm is not None:
-        signal.signal(signal.SIGTERM, sigterm)
+        yield
+    finally:
+        ray_utils.set_sigterm_handler = install
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if held:
+            signal.raise_signal(held[0])
 
 
 def _trainable(spec: SweepSpec, out: Path, cpus_per_trial: float, train_fn: Callable[..., Any] | None) -> Any:
