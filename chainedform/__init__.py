@@ -8,19 +8,7 @@ from chainedform import _signals
 if _signals.is_command():  # the chainedform command: a signal while it imports ends it with one line
     _signals.install_early()
 
-from chainedform.controllers import (
-    ChainedExpert,
-    ManipulatorExpert,
-    PDGains,
-    Plan,
-    SampledChainedExpert,
-    chained_expert,
-    manipulator_expert,
-    plan_rest_to_rest,
-)
-from chainedform.dynamics import ChainedParams, ManipulatorParams, SingularityError
 from chainedform.envs import register_envs
-from chainedform.paper.simulation import Trajectory, run_expert, simulate
 
 register_envs()
 
@@ -43,3 +31,36 @@ __all__ = [
     "run_expert",
     "simulate",
 ]
+
+# the names above come from their modules on first use: ``import chainedform`` registers the envs and
+# no more, so the command's help and a library user's import do not load the controllers
+_LAZY = {
+    "ChainedExpert": "chainedform.controllers",
+    "ManipulatorExpert": "chainedform.controllers",
+    "PDGains": "chainedform.controllers",
+    "Plan": "chainedform.controllers",
+    "SampledChainedExpert": "chainedform.controllers",
+    "chained_expert": "chainedform.controllers",
+    "manipulator_expert": "chainedform.controllers",
+    "plan_rest_to_rest": "chainedform.controllers",
+    "ChainedParams": "chainedform.dynamics",
+    "ManipulatorParams": "chainedform.dynamics",
+    "SingularityError": "chainedform.dynamics",
+    "Trajectory": "chainedform.paper.simulation",
+    "run_expert": "chainedform.paper.simulation",
+    "simulate": "chainedform.paper.simulation",
+}
+
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'chainedform' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})

@@ -144,8 +144,22 @@ class Registry(_Reads[T]):
     def __init__(self, what: str, **options: Any) -> None:  # the options: label, help, key (above)
         super().__init__(what, **options)
         self._items: dict[str, T] = {}
+        self._pending: list[Callable[[], object]] = []
+
+    def defer(self, load: Callable[[], object]) -> None:
+        """Run ``load`` before the registry is next read or written, and not before.
+
+        ``load`` registers entries (it imports the modules that hold them): entries whose modules are
+        costly to import are known without importing them until someone asks.
+        """
+        self._pending.append(load)
+
+    def _load(self) -> None:
+        while self._pending:
+            self._pending.pop(0)()
 
     def _entries(self) -> dict[str, T]:
+        self._load()
         return self._items
 
     def register(self, name: str, item: T, *, replace: bool = False) -> T:
@@ -158,6 +172,7 @@ class Registry(_Reads[T]):
         """
         if not isinstance(name, str) or not name:
             raise TypeError(f"a {self.what}'s name must be a non-empty string, got {name!r}")
+        self._load()
         old = self._items.get(name)
         if old is not None and not replace and old is not item and old != item:
             raise ValueError(f"{self.what} {name!r} is registered already (pass replace=True to redefine it)")

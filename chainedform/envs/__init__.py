@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any
+import importlib
+from typing import TYPE_CHECKING, Any
 
 from gymnasium.envs.registration import register, registry
 
-from chainedform.envs.chained_form import ChainedFormEnv
-from chainedform.envs.manipulator import ManipulatorEnv
-from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.envs.task import N_STEPS, TaskConfig
-from chainedform.envs.vector import ChainedFormVectorEnv, ManipulatorVectorEnv, RestToRestVectorEnv
 from chainedform.scenarios import (
     SCENARIOS,
     SCENARIOS_V1,
@@ -21,7 +18,20 @@ from chainedform.scenarios import (
     get_scenario,
     scenario_registry,
 )
-from chainedform.systems import System, register_system
+from chainedform.systems import SYSTEMS, System, register_system
+
+if TYPE_CHECKING:
+    from chainedform.envs.rest_to_rest import RestToRestEnv
+    from chainedform.envs.vector import RestToRestVectorEnv
+
+
+def _register_builtin_systems() -> None:
+    """The built-in systems, in this order; their env modules are imported when the systems are first read."""
+    for module, name in (("chained_form", "CHAINED"), ("manipulator", "MANIPULATOR")):
+        register_system(getattr(importlib.import_module(f"chainedform.envs.{module}"), name))
+
+
+SYSTEMS.defer(_register_builtin_systems)
 
 __all__ = [
     "ARM_ENV_ID",
@@ -132,6 +142,9 @@ def register_system_env(
     env_id = system.env_id if env_id is None else env_id
     if env_id in registry and not replace:
         raise ValueError(f"env id {env_id!r} is registered already (pass replace=True to redefine it)")
+    from chainedform.envs.rest_to_rest import RestToRestEnv
+    from chainedform.envs.vector import RestToRestVectorEnv
+
     register_system(system, replace=replace)
     name = "".join(part.capitalize() for part in system.name.replace("-", "_").split("_"))
     doc = f"The rest-to-rest task on the system {system.name!r} (``{env_id}``); see :class:`RestToRestEnv`."
@@ -143,3 +156,27 @@ def register_system_env(
         del registry[env_id]
     register(id=env_id, entry_point=env_class, vector_entry_point=vector_class, max_episode_steps=MAX_EPISODE_STEPS)
     return env_class, vector_class
+
+
+# the env classes come from their modules on first use: registering the ids needs none of them, so
+# ``import chainedform`` (and the command's help) does not load the dynamics' and controllers' code
+_CLASSES = {
+    "ChainedFormEnv": "chainedform.envs.chained_form",
+    "ManipulatorEnv": "chainedform.envs.manipulator",
+    "RestToRestEnv": "chainedform.envs.rest_to_rest",
+    "ChainedFormVectorEnv": "chainedform.envs.vector",
+    "ManipulatorVectorEnv": "chainedform.envs.vector",
+    "RestToRestVectorEnv": "chainedform.envs.vector",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _CLASSES:
+        value = getattr(importlib.import_module(_CLASSES[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'chainedform.envs' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_CLASSES})

@@ -22,7 +22,7 @@ from chainedform.dynamics import (
 from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.envs.task import rk4_components
 from chainedform.scenarios import Perturbation
-from chainedform.systems import Plant, System, Task, View, chosen_lqr_weights, register_system
+from chainedform.systems import Plant, System, Task, View, chosen_lqr_weights
 
 __all__ = ["CHAINED", "ChainedFormEnv"]
 
@@ -97,42 +97,40 @@ def _identity_components(*state_and_params: Any) -> tuple[Any, ...]:
     return state_and_params[:6]
 
 
-CHAINED = register_system(
-    System(
-        name="chained",
-        env_id="chainedform/ChainedForm-v0",
-        plant=Plant(
-            coordinates=("xi1", "xi2", "xi3"),
-            symbols=("ξ1", "ξ2", "ξ3"),
-            units=("", "", ""),
-            inputs=("u1", "u2"),
-            params=NOMINAL_CHAINED,
-            f=chained_f,
-            nominal_step=chained_zoh_step,
-            to_chained=_identity,
-            from_chained=_identity,
-            chained_components=_identity_components,
-            make_plant=make_plant,
-            plant_step=plant_step,
-            true_start=true_start,
-            measure=measure,
-            compensate=compensate,
-        ),
-        task=Task(
-            default_start=(3.0, 0.5, 1.0),
-            default_target=(1.0, 1.0, 0.0),
-            start_range=((1.0, -1.0, -1.5), (4.0, 1.0, 1.5)),
-            target_range=((-1.0, -1.0, -1.5), (2.0, 1.0, 1.5)),
-            start_limit=(5.0, 5.0, 5.0),
-            position_limit=(10.0, 10.0, 10.0),
-            velocity_limit=(20.0, 20.0, 20.0),
-            action_bound=20.0,
-        ),
-        expert=expert,
-        config="chained_form.yaml",
-        lqr_weights=chosen_lqr_weights("chained"),  # written by experiments/tune_tvlqr.py --write
-        view=View(style="heading"),
-    )
+CHAINED = System(
+    name="chained",
+    env_id="chainedform/ChainedForm-v0",
+    plant=Plant(
+        coordinates=("xi1", "xi2", "xi3"),
+        symbols=("ξ1", "ξ2", "ξ3"),
+        units=("", "", ""),
+        inputs=("u1", "u2"),
+        params=NOMINAL_CHAINED,
+        f=chained_f,
+        nominal_step=chained_zoh_step,
+        to_chained=_identity,
+        from_chained=_identity,
+        chained_components=_identity_components,
+        make_plant=make_plant,
+        plant_step=plant_step,
+        true_start=true_start,
+        measure=measure,
+        compensate=compensate,
+    ),
+    task=Task(
+        default_start=(3.0, 0.5, 1.0),
+        default_target=(1.0, 1.0, 0.0),
+        start_range=((1.0, -1.0, -1.5), (4.0, 1.0, 1.5)),
+        target_range=((-1.0, -1.0, -1.5), (2.0, 1.0, 1.5)),
+        start_limit=(5.0, 5.0, 5.0),
+        position_limit=(10.0, 10.0, 10.0),
+        velocity_limit=(20.0, 20.0, 20.0),
+        action_bound=20.0,
+    ),
+    expert=expert,
+    config="chained_form.yaml",
+    lqr_weights=chosen_lqr_weights("chained"),  # written by experiments/tune_tvlqr.py --write
+    view=View(style="heading"),
 )
 
 

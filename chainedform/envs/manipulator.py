@@ -26,7 +26,7 @@ from chainedform.dynamics._batch import nonzero
 from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.envs.task import rk4_components
 from chainedform.scenarios import Perturbation
-from chainedform.systems import Plant, System, Task, View, chosen_lqr_weights, register_system
+from chainedform.systems import Plant, System, Task, View, chosen_lqr_weights
 
 __all__ = ["MANIPULATOR", "ManipulatorEnv"]
 
@@ -133,43 +133,41 @@ def _chi_to_xi_components(x: Any, y: Any, th: Any, xd: Any, yd: Any, thd: Any, p
     return chi_to_xi_components(x, y, th, xd, yd, thd, params.L_cop)
 
 
-MANIPULATOR = register_system(
-    System(
-        name="manipulator",
-        env_id="chainedform/Manipulator-v0",
-        plant=Plant(
-            coordinates=("x", "y", "theta"),
-            symbols=("x", "y", "θ"),
-            units=("m", "m", "rad"),
-            inputs=("alpha1", "alpha2"),
-            params=NOMINAL_MANIPULATOR,
-            f=manipulator_f,
-            nominal_step=manipulator_zoh_step,
-            to_chained=chi_to_xi,
-            from_chained=xi_to_chi,
-            chained_components=_chi_to_xi_components,
-            make_plant=make_plant,
-            plant_step=plant_step,
-            true_start=true_start,
-            measure=measure,
-            to_true=to_true,
-            compensate=compensate,
-        ),
-        task=Task(
-            default_start=(3.33, 1.0, 0.46),
-            default_target=(1.33, 0.0, 0.78),
-            start_range=((2.5, 0.5, 0.2), (3.5, 1.5, 0.6)),
-            target_range=((1.0, -0.3, 0.5), (1.6, 0.3, 0.9)),
-            start_limit=(5.0, 5.0, 1.2),
-            position_limit=(10.0, 10.0, 1.4),
-            velocity_limit=(20.0, 20.0, 50.0),
-            action_bound=30.0,
-        ),
-        expert=expert,
-        config="manipulator.yaml",
-        lqr_weights=chosen_lqr_weights("manipulator"),  # written by experiments/tune_tvlqr.py --write
-        view=View(style="link"),
-    )
+MANIPULATOR = System(
+    name="manipulator",
+    env_id="chainedform/Manipulator-v0",
+    plant=Plant(
+        coordinates=("x", "y", "theta"),
+        symbols=("x", "y", "θ"),
+        units=("m", "m", "rad"),
+        inputs=("alpha1", "alpha2"),
+        params=NOMINAL_MANIPULATOR,
+        f=manipulator_f,
+        nominal_step=manipulator_zoh_step,
+        to_chained=chi_to_xi,
+        from_chained=xi_to_chi,
+        chained_components=_chi_to_xi_components,
+        make_plant=make_plant,
+        plant_step=plant_step,
+        true_start=true_start,
+        measure=measure,
+        to_true=to_true,
+        compensate=compensate,
+    ),
+    task=Task(
+        default_start=(3.33, 1.0, 0.46),
+        default_target=(1.33, 0.0, 0.78),
+        start_range=((2.5, 0.5, 0.2), (3.5, 1.5, 0.6)),
+        target_range=((1.0, -0.3, 0.5), (1.6, 0.3, 0.9)),
+        start_limit=(5.0, 5.0, 1.2),
+        position_limit=(10.0, 10.0, 1.4),
+        velocity_limit=(20.0, 20.0, 50.0),
+        action_bound=30.0,
+    ),
+    expert=expert,
+    config="manipulator.yaml",
+    lqr_weights=chosen_lqr_weights("manipulator"),  # written by experiments/tune_tvlqr.py --write
+    view=View(style="link"),
 )
 
 
