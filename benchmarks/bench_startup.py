@@ -9,12 +9,14 @@ the medians (on a loaded machine the two differ by the load's swings).
   <= 1.5: a command parses its options before it imports what it works with).
 - ``import``: ``python -c "import chainedform"`` (which registers the envs).
 - ``evaluate``: ``chainedform evaluate`` of a shipped residual (``--episodes 1``): ``first`` in a
-  process whose numba cache is empty (``NUMBA_CACHE_DIR`` a new folder, as after an install: the
-  kernels it runs compile and are cached), ``second`` in the next process, on that cache; their
-  ratios to ``python -c "import gymnasium"`` and, ``ratio_to_pendulum`` (target for ``first``:
-  <= 3), to 100 000 ``Pendulum-v1`` steps, both measured in the same rounds. What is left of
-  ``second`` is mostly importing torch and stable-baselines3 and the episode itself (the model's
-  policy is loaded alone: no optimizer is built, so torch does not import ``torch._dynamo``).
+  process whose numba cache is empty (``NUMBA_CACHE_DIR`` a new folder, as after an install),
+  ``second`` in the next process, on that cache, and ``compiling`` as ``first`` with every kernel
+  compiled at its first call (``CHAINEDFORM_INTERPRETED_CALLS=0``: what running the kernels' first
+  calls interpreted saves); their ratios to ``python -c "import gymnasium"`` and,
+  ``ratio_to_pendulum`` (target for ``first``: <= 3), to 100 000 ``Pendulum-v1`` steps, both
+  measured in the same rounds. What is left is mostly importing torch and stable-baselines3 and
+  the episode itself (the model's policy is loaded alone: no optimizer is built, so torch does not
+  import ``torch._dynamo``).
 - ``numba_cache``: where the kernels are cached without ``NUMBA_CACHE_DIR`` (numba's choice: the
   ``__pycache__`` beside the module, else a user cache folder), whether it is writable, and
   whether a second process loads a kernel from it rather than compiling it.
@@ -125,14 +127,17 @@ def measure(repeats: int, evaluate: bool) -> dict[str, object]:
     reference = times.pop("reference")
     first: list[float] = []
     second: list[float] = []
+    compiling: list[float] = []
     beside: list[float] = []  # the reference of these rounds: as many measurements as each command has
     pendulum: list[float] = []  # 100 000 Pendulum-v1 steps, in these rounds too
     for _ in range(repeats if evaluate else 0):  # rounds of their own
         beside.append(run(REFERENCE, env))
         pendulum.append(pendulum_seconds())
-        with tempfile.TemporaryDirectory() as cache:  # an empty numba cache: the first process compiles
+        with tempfile.TemporaryDirectory() as cache:  # an empty numba cache, as after an install
             first.append(run(EVALUATE, _env(NUMBA_CACHE_DIR=cache)))
             second.append(run(EVALUATE, _env(NUMBA_CACHE_DIR=cache)))
+        with tempfile.TemporaryDirectory() as cache:
+            compiling.append(run(EVALUATE, _env(NUMBA_CACHE_DIR=cache, CHAINEDFORM_INTERPRETED_CALLS="0")))
     record: dict[str, object] = {
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
         "repeats": repeats,
@@ -150,6 +155,7 @@ def measure(repeats: int, evaluate: bool) -> dict[str, object]:
             "reference_best_s": round(min(beside), 3),
             "first": {**_figure(first, beside), **_to_pendulum(first, pendulum)},
             "second": {**_figure(second, beside), **_to_pendulum(second, pendulum)},
+            "compiling": {**_figure(compiling, beside), **_to_pendulum(compiling, pendulum)},
             "pendulum_100k_steps": {
                 "best_s": round(min(pendulum), 3),
                 "median_s": round(statistics.median(pendulum), 3),
@@ -162,6 +168,7 @@ def measure(repeats: int, evaluate: bool) -> dict[str, object]:
 def numba_cache(env: dict[str, str]) -> dict[str, object] | None:
     """The default numba cache of a kernel, as two fresh processes see it (None without numba)."""
     env = {k: v for k, v in env.items() if k != "NUMBA_CACHE_DIR"}
+    env["CHAINEDFORM_INTERPRETED_CALLS"] = "0"  # the probe's one call compiles
     probe = [sys.executable, "-c", CACHE_PROBE]
     try:
         import numba  # noqa: F401

@@ -117,10 +117,28 @@ def _refuse_overwrite(paths: Sequence[Path], hint: str) -> None:
 # --------------------------------------------------------------------------- reproduce
 
 
+LISTS = ("envs", "scenarios", "policies", "bases", "algos", "agents")
+"""What ``chainedform list`` lists, each read from its registry."""
+
+
+_SUMMARIES = {
+    "reproduce": "run the paper's experiments and write figures and result tables",
+    "simulate": "one continuous-time run of the expert, rest to rest",
+    "evaluate": "evaluate policies (the expert, the baselines, residual or scratch agents) on held-out episodes",
+    "train": "train a residual agent on a base controller (or one from scratch) with stable-baselines3",
+    "compare": "compare policies on the same held-out episodes: table, figures, learning curves",
+    "benchmark": "every policy on every scenario: a table with 95 %% confidence intervals",
+    "sweep": "a grid (or an Optuna search) of training runs as Ray Tune trials, aggregated over seeds",
+    "ship": "ship a trained run's best model as a pretrained agent (model, metadata, hash)",
+    "list": "list the names the options take: " + ", ".join(LISTS),
+}
+"""Each subcommand's one line in ``chainedform --help`` (which builds no subcommand's options)."""
+
+
 def _add_reproduce(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "reproduce",
-        help="run the paper's experiments and write figures and result tables",
+        help=_SUMMARIES["reproduce"],
         description="Run the paper's experiments in continuous time (theory §2–§4): the chained-form "
         "reference case, the manipulator nominal case and the initial θ-error runs; write PNG "
         "figures, results.md and results.json into --out.",
@@ -164,7 +182,7 @@ def _add_simulate(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "simulate",
-        help="one continuous-time run of the expert, rest to rest",
+        help=_SUMMARIES["simulate"],
         description="Simulate the paper's expert (state-transition plan + PD) over [0, 5T] in "
         f"continuous time. Coordinates are the system's own: {describe_coordinates()}.",
     )
@@ -277,7 +295,7 @@ def _policy_kinds() -> str:
 def _add_evaluate(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "evaluate",
-        help="evaluate policies (the expert, the baselines, residual or scratch agents) on held-out episodes",
+        help=_SUMMARIES["evaluate"],
         description="Run each --policy for --episodes episodes, episode j reset with seed S + j "
         "(evaluation seeds start at 10000, disjoint from training seeds [0, 5000) and validation "
         f"seeds 5000 + j). Policies: {_policy_kinds()} (NAME: a shipped agent in chainedform/pretrained).",
@@ -350,7 +368,7 @@ def _add_train(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "train",
-        help="train a residual agent on a base controller (or one from scratch) with stable-baselines3",
+        help=_SUMMARIES["train"],
         description="Train an SB3 agent. By default it learns a residual u = clip(u_base + g·s·a) on the paper's "
         "expert (--base: another base); --no-residual learns from scratch on the plain env with the same budget. "
         "Hyperparameters: "
@@ -435,7 +453,7 @@ def _train(args: argparse.Namespace) -> int:
 def _add_compare(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "compare",
-        help="compare policies on the same held-out episodes: table, figures, learning curves",
+        help=_SUMMARIES["compare"],
         description="Evaluate every policy of --policies on the same episodes (seed S + j) and write "
         "comparison.md, comparison.json, errors.png (terminal-error distributions), episode.png "
         "(one episode overlaid with the expert's) and learning_curves.png (from the runs' "
@@ -490,7 +508,7 @@ def _add_benchmark(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "benchmark",
-        help="every policy on every scenario: a table with 95 %% confidence intervals",
+        help=_SUMMARIES["benchmark"],
         description="Run every --policies entry on every --scenarios entry for --episodes held-out "
         "episodes (episode j reset with seed S + j, the same episodes for every policy) and write "
         "benchmark.json, benchmark.md (scenarios x policies, the best per row in bold) and "
@@ -586,7 +604,7 @@ def _benchmark_argument(message: str) -> str:
 def _add_sweep(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "sweep",
-        help="a grid (or an Optuna search) of training runs as Ray Tune trials, aggregated over seeds",
+        help=_SUMMARIES["sweep"],
         description="Run every point of the sweep file (env x scenario x algo x base x seeds x hyperparameters) "
         "as a Ray Tune trial: train, report the validation curve, evaluate on held-out episodes; write "
         "sweep.json, sweep.md and sweep.png (per cell: median, IQM and 95 % stratified bootstrap intervals over "
@@ -646,7 +664,7 @@ def _sweep(args: argparse.Namespace) -> int:
 def _add_ship(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "ship",
-        help="ship a trained run's best model as a pretrained agent (model, metadata, hash)",
+        help=_SUMMARIES["ship"],
         description="Copy RUN/best_model.zip (the model its validation episodes chose) as NAME.zip into the "
         "package's pretrained folder (or --out) and write NAME.json: the run's metadata with the learning "
         "curves of every RUN given (the same command with other training seeds). residual:NAME then finds it.",
@@ -676,14 +694,11 @@ def _ship(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------------- list
 
-LISTS = ("envs", "scenarios", "policies", "bases", "algos", "agents")
-"""What ``chainedform list`` lists, each read from its registry."""
-
 
 def _add_list(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "list",
-        help="list the names the options take: " + ", ".join(LISTS),
+        help=_SUMMARIES["list"],
         description="List the registered names, one a line with its description: env ids (--env), scenarios "
         "(--scenario, --scenarios), policy kinds (--policy, --policies), residual bases (--base), algorithms "
         "(--algo) and shipped agents (residual:NAME, scratch:NAME). Without an argument, all of them.",
@@ -795,7 +810,9 @@ def build_parser(only: str | None = None) -> _Parser:
 
     Args:
         only: build this subcommand alone: a command line that names it needs no other (its options,
-            help and errors are the same), and the others' help texts read the registries.
+            help and errors are the same), and the others' help texts read the registries; ``""``:
+            every subcommand with its one line and no options (a command line that names none:
+            ``chainedform --help``, or an error).
     """
     from chainedform import __version__
 
@@ -807,7 +824,9 @@ def build_parser(only: str | None = None) -> _Parser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     subparsers = parser.add_subparsers(title="commands", dest="command", required=True, metavar="COMMAND")
     for name, add in _COMMANDS.items():
-        if only is None or name == only:
+        if only == "":
+            subparsers.add_parser(name, help=_SUMMARIES[name])
+        elif only is None or name == only:
             add(subparsers)
     return parser
 
@@ -827,7 +846,7 @@ def _run(argv: list[str], signals: Any) -> int:
     try:
         signals.starting = signals.keep  # the process is the command: a signal in its imports ends it at once
         try:
-            parser = build_parser(argv[0] if argv and argv[0] in _COMMANDS else None)
+            parser = build_parser(argv[0] if argv and argv[0] in _COMMANDS else "")
             _refuse_options_before_command(parser, argv)
             args = parser.parse_args(argv)
         finally:

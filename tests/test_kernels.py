@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import chainedform  # noqa: F401  (registers the ids)
-from chainedform.dynamics import chained_zoh, chained_zoh_rows, manipulator_zoh
-from chainedform.dynamics._kernels import kernels, set_kernels
+from chainedform.dynamics import _kernels, chained_zoh, chained_zoh_rows, manipulator_zoh
+from chainedform.dynamics._kernels import kernels, set_interpreted_calls, set_kernels
 from chainedform.envs import SCENARIOS, register_system_env
 from chainedform.systems import SYSTEMS
 
@@ -23,9 +23,11 @@ pytest.importorskip("numba")
 
 @pytest.fixture
 def path():
-    previous = kernels()
+    """``set_kernels``, with every kernel compiled at its first call (the compiled path, not its interpreted tier)."""
+    previous, calls = kernels(), set_interpreted_calls(0)
     yield set_kernels
     set_kernels(previous)
+    set_interpreted_calls(calls)
 
 
 def test_chained_rows_kernel_is_the_scalar_step_bit_for_bit(path):
@@ -170,8 +172,9 @@ print(json.dumps([stats.cache_path, os.access(stats.cache_path, os.W_OK),
 """
 
 
-def _probe(**env):
-    env = {**{k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}, "CHAINEDFORM_KERNELS": "numba", **env}
+def _probe(**extra):
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env = {**env, "CHAINEDFORM_KERNELS": "numba", "CHAINEDFORM_INTERPRETED_CALLS": "0", **extra}
     out = subprocess.run([sys.executable, "-c", CACHE_PROBE], env=env, capture_output=True, text=True, check=True)
     return json.loads(out.stdout)
 
@@ -185,3 +188,120 @@ def test_a_kernel_compiles_once_and_a_fresh_process_loads_it_from_the_cache(tmp_
     path, writable, _, _ = _probe()
     assert writable, path
     assert _probe()[2:] == [1, 0]
+
+
+# ------------------------------------------------------------------------- the interpreted tier
+@pytest.fixture
+def tiers():
+    """Run a function with every kernel interpreted, then with every kernel compiled."""
+    previous, calls, rows = kernels(), _kernels._tier["calls"], _kernels._tier["rows"]
+
+    def both(run):
+        set_kernels("numba")
+        _kernels._forget_compiled()
+        _kernels._tier.update(calls=10**9, rows=10**9)
+        interpreted = run()
+        assert all(kernel._dispatcher is None for kernel in _kernels._MADE)  # nothing compiled: all interpreted
+        assert any(kernel._calls for kernel in _kernels._MADE)
+        _kernels._tier.update(calls=0)
+        return interpreted, run()
+
+    yield both
+    set_kernels(previous)
+    _kernels._tier.update(calls=calls, rows=rows)
+
+
+@pytest.mark.parametrize("env_id", ["chainedform/ChainedForm-v0", "chainedform/Manipulator-v0"])
+@pytest.mark.parametrize("scenario", SCENARIO_NAMES)
+def test_the_interpreted_tier_is_the_compiled_kernels_bit_for_bit(tiers, env_id, scenario):
+    """A kernel's first calls run its Python function: the same numbers as its machine code, to the bit."""
+
+    def run():
+        env = gym.make_vec(
+            env_id,
+            num_envs=3,
+            vectorization_mode="vector_entry_point",
+            scenario=scenario,
+            start="random",
+            target="random",
+            dt=0.05,
+        )
+        obs, info = env.reset(seed=7)
+        out = [obs, *info.values()]
+        rng = np.random.default_rng(2)
+        bound = env.single_action_space.high
+        for _ in range(60):
+            a = (rng.uniform(-1.25, 1.25, (3, 2)) * bound).astype(np.float32)
+            a[0] = bound  # terminations and autoresets
+            obs, reward, terminated, truncated, info = env.step(a)
+            out += [obs, reward, terminated, truncated, *info.values(), env.measured_state]
+        return out
+
+    interpreted, compiled = tiers(run)
+    for a, b in zip(interpreted, compiled, strict=True):
+        assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("policy", ["tvlqr", "expert", "residual:manipulator-v1-damping-ars-over-tvlqr"])
+def test_the_interpreted_tier_gives_the_compiled_episodes_of_the_controllers(tiers, policy):
+    from chainedform.evaluation.rollout import evaluate_episodes
+
+    def run():
+        return evaluate_episodes("chainedform/Manipulator-v1", policy, "family", episodes=2, progress_bar=False)
+
+    interpreted, compiled = tiers(run)
+    assert json.dumps(interpreted, sort_keys=True, default=str) == json.dumps(compiled, sort_keys=True, default=str)
+
+
+@pytest.mark.parametrize("rows", [1, _kernels.INTERPRETED_ROWS, _kernels.INTERPRETED_ROWS + 1, 64])
+def test_a_kernel_call_is_small_by_the_rows_of_its_batch(monkeypatch, rows):
+    """Every kernel a vector env, the expert, tvlqr and a residual reach reads its batch's size right."""
+    from chainedform.evaluation.rollout import evaluate_episodes
+
+    seen = []
+    call = _kernels._Kernel.__call__
+
+    def spy(self, *args):
+        if any(getattr(a, "shape", None) for a in args):  # a batch kernel (not a scalar one inside another)
+            seen.append((self.__name__, _kernels._small(args)))
+        return call(self, *args)
+
+    _kernels._forget_compiled()
+    monkeypatch.setattr(_kernels._Kernel, "__call__", spy)
+    monkeypatch.setitem(_kernels._tier, "calls", 10**9)
+    for policy in ("tvlqr", "expert", "residual:manipulator-v1-damping-ars-over-tvlqr"):
+        evaluate_episodes("chainedform/Manipulator-v1", policy, "damping", episodes=rows, progress_bar=False)
+    evaluate_episodes("chainedform/ChainedForm-v1", "expert", "noisy", episodes=rows, progress_bar=False)
+    names = {name for name, _ in seen}
+    assert {"_clip_rows", "_failure_rows", "tvlqr_rows", "_features_rows"} <= names, names
+    assert {small for _, small in seen} == {rows <= _kernels.INTERPRETED_ROWS}, sorted(set(seen))
+
+
+def test_a_short_evaluation_imports_no_numba_and_a_long_run_compiles(tmp_path):
+    probe = """
+import sys, gymnasium as gym, numpy as np
+import chainedform
+from chainedform.dynamics import _kernels, manipulator
+from chainedform.envs import transition
+from chainedform.evaluation.rollout import evaluate_episodes
+evaluate_episodes("chainedform/Manipulator-v1", "tvlqr", "damping", episodes=1, progress_bar=False)
+print("numba" in sys.modules)
+for env in (gym.make_vec("chainedform/Manipulator-v1", num_envs=1, vectorization_mode="vector_entry_point"),
+            gym.make("chainedform/Manipulator-v1")):
+    env.reset(seed=0)
+    for _ in range(_kernels.INTERPRETED_CALLS + 1):
+        env.step(env.action_space.sample() * 0)
+print(isinstance(transition._clip_rows, _kernels._Kernel), isinstance(manipulator._zoh_plant, _kernels._Kernel))
+print(sorted({k.__name__ for k in _kernels._MADE if k._dispatcher is None and k._calls}))
+"""
+    env = {k: v for k, v in os.environ.items() if k != "CHAINEDFORM_INTERPRETED_CALLS"}
+    env.update(NUMBA_CACHE_DIR=str(tmp_path), CHAINEDFORM_KERNELS="numba")
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+    lines = out.stdout.splitlines()
+    assert lines[:2] == ["False", "False False"], out.stderr  # the vector env's and the plant's kernels compiled
+    assert lines[2] == "[]", lines  # and no kernel still interpreted after its 2000 calls
+
+
+def test_set_interpreted_calls_takes_a_count():
+    with pytest.raises(ValueError, match=r"^calls must be a non-negative int, got -1$"):
+        set_interpreted_calls(-1)

@@ -13,8 +13,10 @@ many memory streams and branches, was 2-3x slower than these).
 Numba is a dependency (the env's batch step, :mod:`chainedform.envs.transition`, is compiled loops
 only); the plant steps here keep a numpy path: without numba, with the environment variable
 ``CHAINEDFORM_KERNELS=numpy`` (read at import), or after ``set_kernels("numpy")``, numpy runs.
-Numba is imported on the first call of a kernel, not with this module, and each kernel is compiled
-once per install: numba caches the machine code (``cache=True``) and later processes load it.
+Numba is imported when a kernel is first compiled, not with this module, and each kernel is compiled
+once per install: numba caches the machine code (``cache=True``) and later processes load it. A
+kernel's first calls on a small batch run its Python function instead (:data:`INTERPRETED_CALLS`),
+so a short run (an evaluation of one episode) neither imports numba nor compiles.
 """
 
 from __future__ import annotations
@@ -26,7 +28,17 @@ from collections.abc import Callable
 from types import CodeType
 from typing import Any
 
-__all__ = ["KERNELS", "jit", "jit_inline", "jit_loop", "kernels", "set_kernels"]
+__all__ = [
+    "INTERPRETED_CALLS",
+    "INTERPRETED_ROWS",
+    "KERNELS",
+    "jit",
+    "jit_inline",
+    "jit_loop",
+    "kernels",
+    "set_interpreted_calls",
+    "set_kernels",
+]
 
 KERNELS = ("numba", "numpy")
 """The paths :func:`set_kernels` takes."""
@@ -65,14 +77,26 @@ class _Kernel:
     """
 
     def __init__(self, f: Callable[..., Any], options: dict[str, Any]) -> None:
+        _MADE.append(self)
         self.py_func = f
         self._options = options
         self._dispatcher: Any = None
+        self._calls = 0
         self.__name__, self.__qualname__, self.__doc__ = f.__name__, f.__qualname__, f.__doc__
         self.__module__, self.__wrapped__ = f.__module__, f
 
     def __call__(self, *args: Any) -> Any:
-        """``f(*args)`` compiled."""
+        """``f(*args)``: interpreted while the work is small (see :data:`INTERPRETED_CALLS`), then compiled."""
+        if self._dispatcher is None:
+            if _inside.depth:  # called by a kernel running interpreted: part of its call, not one of its own
+                return self.py_func(*args)
+            if self._calls < _tier["calls"] and _small(args):
+                self._calls += 1
+                _inside.depth += 1
+                try:
+                    return self.py_func(*args)
+                finally:
+                    _inside.depth -= 1
         return self.dispatcher(*args)
 
     @property
@@ -100,6 +124,70 @@ class _Kernel:
         for name in [name for name, value in module.items() if value is self]:
             module[name] = dispatcher
         return dispatcher
+
+
+INTERPRETED_CALLS = 2000
+"""A kernel's first calls on a small batch (at most :data:`INTERPRETED_ROWS` rows) run its Python
+function, numba neither imported nor compiling; the next call compiles it (or loads it from the cache).
+
+Compiling a kernel costs a process 0.2-0.6 s (2 cores), and an evaluation of one episode calls each
+kernel 500 times on one row: interpreted, those calls cost less than the compilation. The function
+is the same (loops over the rows, in the same order, on float64 scalars), so the numbers are too:
+``tests/test_kernels.py`` holds the two tiers equal bit for bit on every scenario.
+``CHAINEDFORM_INTERPRETED_CALLS`` (read at import) sets the number; 0 compiles on the first call."""
+
+INTERPRETED_ROWS = 8
+"""The largest batch a kernel runs interpreted (the largest size of an argument's last axis)."""
+
+
+class _Depth(threading.local):
+    depth = 0  # this thread's kernels running interpreted, one inside the other
+
+
+_inside = _Depth()
+_tier = {"calls": int(os.environ.get("CHAINEDFORM_INTERPRETED_CALLS", INTERPRETED_CALLS)), "rows": INTERPRETED_ROWS}
+
+
+def set_interpreted_calls(calls: int) -> int:
+    """Set how many of each kernel's first small calls run interpreted (0: compile at the first call).
+
+    Returns the previous number.
+    """
+    if not isinstance(calls, int) or calls < 0:
+        raise ValueError(f"calls must be a non-negative int, got {calls!r}")
+    previous = _tier["calls"]
+    _tier["calls"] = calls
+    return previous
+
+
+def _small(args: tuple[Any, ...]) -> bool:
+    """Whether the call's batch has at most :data:`INTERPRETED_ROWS` rows.
+
+    A kernel's batch is its first array argument's first axis, or its last for an array of
+    (components, rows): a state ``(6, N)`` or an input ``(2, N)``.
+    """
+    for a in args:
+        shape = getattr(a, "shape", None)
+        if shape:
+            rows = shape[-1] if len(shape) == 2 and shape[0] in (2, 6) else shape[0]
+            return bool(rows <= _tier["rows"])
+    return True
+
+
+_MADE: list[_Kernel] = []
+"""Every kernel made, in the order of definition."""
+
+
+def _forget_compiled() -> None:
+    """Every kernel back to its state before its first call (a test's way to run the interpreted tier again)."""
+    with _compiling:
+        for kernel in _MADE:
+            dispatcher, kernel._dispatcher, kernel._calls = kernel._dispatcher, None, 0
+            if dispatcher is None:
+                continue
+            module = kernel.py_func.__globals__
+            for name in [name for name, value in module.items() if value is dispatcher]:
+                module[name] = kernel
 
 
 def _global_names(code: CodeType) -> set[str]:
