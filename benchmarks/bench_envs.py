@@ -30,7 +30,7 @@ import gymnasium as gym
 
 import chainedform  # noqa: F401  (registers the ids)
 from chainedform.agents import ExpertPolicy
-from chainedform.dynamics._kernels import kernels, set_kernels
+from chainedform.dynamics._kernels import kernels, set_interpreted_calls, set_kernels
 
 IDS = ("chainedform/ChainedForm-v0", "chainedform/Manipulator-v0")
 
@@ -99,6 +99,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run, noisy figures)")
     parser.add_argument("--num-envs", type=int, default=4096, help="sub-envs of the vector envs (default 4096)")
     args = parser.parse_args()
+    set_interpreted_calls(0)  # steady-state figures: every kernel compiled from its first call (its cache)
     reps = 3 if args.quick else 9
     single_steps = 2000 if args.quick else 10_000
     vector_steps = 60 if args.quick else 510  # >= one whole episode (500 steps): its mass autoreset counts
