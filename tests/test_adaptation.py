@@ -305,3 +305,23 @@ def test_posterior_from_refused(bad):
     env = gym.make(ENV, scenario="family")
     with pytest.raises(ValueError, match=r"posterior_from must be a boundary in 1..5"):
         LearnedTVLQRPolicy(env, posterior_from=bad)
+
+
+@pytest.mark.parametrize(
+    ("scenario", "linear", "dead_zone"),
+    [("mismatch+delay", 1e-5, 0.0), ("deadzone:0.03", 1e-9, 5e-3), ("mismatch+delay+deadzone", 1e-5, 5e-3)],
+)
+def test_refined_estimate_recovers_a_noise_free_member(scenario, linear, dead_zone):
+    """From the shipped network's prior, the refinement finds the delay exactly, the linear entries and the dead zone.
+
+    Noise-free, after three plan steps: the history's own noise (none) lets the data decide, and the
+    delay and the dead zone are chosen as the identifier's bank chooses them.
+    """
+    from chainedform.agents.adaptation.refine import PosteriorEstimator
+
+    data = collect(ENV, scenario, 7, 4, upto=3)
+    v = PosteriorEstimator(shipped_estimator(ENV), 100).estimate(data.measured, data.applied)
+    err = np.abs(v - data.plants)
+    np.testing.assert_array_equal(np.rint(v[:, 6] * 4), np.rint(data.plants[:, 6] * 4))
+    assert err[:, [0, 1, 2, 3, 4, 8]].max() < linear
+    assert err[:, 7].max() <= dead_zone + 1e-12
