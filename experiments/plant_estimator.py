@@ -12,6 +12,11 @@ estimator's normalised error per entry on ``--episodes`` test episodes of ``--sc
 writes, per scenario, each policy's median and success rate and the ratio ``e(best)/e(tvlqr-learned)``
 of the best model-based policy without the true plant to ``tvlqr-learned`` with its 95 % bootstrap
 interval (``compare.json``, ``compare.md``).
+``ablation --out DIR`` runs, per scenario on the test episodes, ``tvlqr-adaptive``, ``tvlqr-learned`` and the
+refinement with the family's prior in place of the network (``FamilyPrior``: no learning), and writes each
+one's median and success rate and the ratios ``e(tvlqr-adaptive)/e(no network)`` and
+``e(no network)/e(tvlqr-learned)`` with their 95 % bootstrap intervals (``ablation.json``, ``ablation.md``):
+what the network adds beside the least squares.
 A bad argument is one line on stderr and exit status 2.
 """
 
@@ -98,6 +103,86 @@ def _evaluate(a: argparse.Namespace) -> int:
     errs = [normalised_errors(e, data.plants, spread).tolist() for e in estimates]
     print(json.dumps({"scenario": a.scenario, "episodes": len(data.plants), "fields": list(PLANT_FIELDS),
                       "normalised_errors_per_boundary": errs}))  # fmt: skip
+    return 0
+
+
+def _episodes(env_id: str, scenario: str, make, seed: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Terminal position errors and successes of ``n`` episodes (seeds ``seed + j``) of the policy ``make(vec)``."""
+    import gymnasium as gym
+
+    from chainedform.evaluation.rollout import terminal_error
+
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", scenario=scenario)
+    obs, _ = vec.reset(seed=seed)
+    pol = make(vec)
+    done, error, success = np.zeros(n, dtype=bool), np.zeros(n), np.zeros(n, dtype=bool)
+    while not done.all():
+        obs, _, term, trunc, info = vec.step(pol.predict(obs)[0])
+        ended = (term | trunc) & ~done
+        error[ended] = terminal_error(info["position_error"][ended])
+        success[ended] = info["is_success"][ended]
+        done |= ended
+    vec.close()
+    return error, success
+
+
+ABLATION_SCENARIOS = "family,mismatch,damping,actuator,delay,deadzone,drift"
+
+
+def _ablation(a: argparse.Namespace) -> int:
+    from chainedform.agents.adaptation.features import MAX_DELAY
+    from chainedform.agents.adaptation.policy import POSTERIOR_FROM, LearnedTVLQRPolicy
+    from chainedform.agents.adaptation.refine import FamilyPrior, PosteriorEstimator
+    from chainedform.agents.policies.adaptive import AdaptiveTVLQRPolicy
+    from chainedform.agents.rl.estimator_train import prior_moments
+    from chainedform.evaluation.statistics import ratio_ci
+
+    fmap = feature_map_of(a.env)
+    mean, spread = prior_moments()
+    start = POSTERIOR_FROM * (fmap.n_samples // 5)
+
+    def no_network(vec):  # every candidate delay: the prior's mean names none
+        est = PosteriorEstimator(FamilyPrior(fmap, mean, spread), start, delays=MAX_DELAY)
+        return LearnedTVLQRPolicy(vec, est, first=POSTERIOR_FROM)
+
+    makers = {"tvlqr-adaptive": AdaptiveTVLQRPolicy, "tvlqr-learned": LearnedTVLQRPolicy, "no network": no_network}
+    rows = []
+    for scenario in a.scenarios.split(","):
+        err, ok = {}, {}
+        for name, make in makers.items():
+            err[name], ok[name] = _episodes(a.env, scenario, make, TEST_SEED, a.episodes)
+        adaptive_over = ratio_ci(err["tvlqr-adaptive"], err["no network"])
+        learned_over = ratio_ci(err["no network"], err["tvlqr-learned"])
+        rows.append({
+            "scenario": scenario,
+            "median": {n: float(np.median(e)) for n, e in err.items()},
+            "success": {n: float(np.mean(v)) for n, v in ok.items()},
+            "adaptive_over_no_network": {"ratio": adaptive_over["ratio"], "ci95": adaptive_over["ci95"]},
+            "no_network_over_learned": {"ratio": learned_over["ratio"], "ci95": learned_over["ci95"]},
+        })  # fmt: skip
+        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    lines = [
+        f"Terminal position error, median (success), over {a.episodes} episodes per cell (seeds {TEST_SEED}–"
+        f"{TEST_SEED + a.episodes - 1}); `no network`: the refinement with `family`'s prior in place of the "
+        "network's estimate; ratios of medians [95 % bootstrap interval].",
+        "",
+        "| scenario | `tvlqr-adaptive` | no network | `tvlqr-learned` | adaptive / no network | no network / learned |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        m, s = r["median"], r["success"]
+        cells = [f"{m[n]:.3g} ({s[n]:.0%})" for n in ("tvlqr-adaptive", "no network", "tvlqr-learned")]
+        ratios = [r["adaptive_over_no_network"], r["no_network_over_learned"]]
+        lines.append(
+            f"| `{r['scenario']}` | " + " | ".join(cells) + " | "
+            + " | ".join(f"{q['ratio']:.3g} [{q['ci95'][0]:.3g}, {q['ci95'][1]:.3g}]" for q in ratios) + " |"
+        )  # fmt: skip
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    record = {"env": a.env, "seed": TEST_SEED, "episodes": a.episodes, "rows": rows}
+    (out / "ablation.json").write_text(json.dumps(record, indent=1) + "\n")
+    (out / "ablation.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
     return 0
 
 
@@ -190,6 +275,12 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--benchmarks", nargs="+", required=True, help="chainedform benchmark --out folders")
     c.add_argument("--out", required=True, help="the folder to write compare.json and compare.md into")
     c.set_defaults(func=_compare)
+    b = sub.add_parser("ablation", help="what the network adds: the refinement with the family's prior in its place")
+    b.add_argument("--env", default="chainedform/Manipulator-v1")
+    b.add_argument("--scenarios", default=ABLATION_SCENARIOS)
+    b.add_argument("--episodes", type=int, default=100)
+    b.add_argument("--out", required=True, help="the folder to write ablation.json and ablation.md into")
+    b.set_defaults(func=_ablation)
     a = p.parse_args(argv)
     try:
         return int(a.func(a))

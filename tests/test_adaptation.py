@@ -325,3 +325,18 @@ def test_refined_estimate_recovers_a_noise_free_member(scenario, linear, dead_zo
     np.testing.assert_array_equal(np.rint(v[:, 6] * 4), np.rint(data.plants[:, 6] * 4))
     assert err[:, [0, 1, 2, 3, 4, 8]].max() < linear
     assert err[:, 7].max() <= dead_zone + 1e-12
+
+
+def test_refinement_from_the_family_prior_alone_recovers_a_noise_free_member():
+    """Without the network (the family's prior in its place, every delay a candidate) the fit still finds the plant."""
+    from chainedform.agents.adaptation.features import MAX_DELAY
+    from chainedform.agents.adaptation.refine import FamilyPrior, PosteriorEstimator
+    from chainedform.agents.rl.estimator_train import prior_moments
+
+    mean, spread = prior_moments(draws=10_000)
+    prior = FamilyPrior(feature_map_of(ENV), mean, spread)
+    assert prior.estimate(np.zeros((3, 5, 6)), np.zeros((3, 4, 2))).shape == (3, 9)
+    data = collect(ENV, "mismatch+delay", 7, 4, upto=3)
+    v = PosteriorEstimator(prior, 100, delays=MAX_DELAY).estimate(data.measured, data.applied)
+    np.testing.assert_array_equal(np.rint(v[:, 6] * 4), np.rint(data.plants[:, 6] * 4))
+    assert np.abs(v - data.plants)[:, [0, 1, 2, 3, 4, 8]].max() < 1e-5

@@ -27,7 +27,7 @@ from chainedform.agents.adaptation.features import MAX_DELAY, NOISE, FeatureMap
 from chainedform.controllers.identification import DEADZONE_LIMIT, N_PARAMS, dead_zone_width
 from chainedform.scenarios import PLANT_FIELDS, PLANT_SCALES, plant_vector
 
-__all__ = ["PosteriorEstimator", "posterior", "prior_in_phi"]
+__all__ = ["BANK", "FamilyPrior", "PosteriorEstimator", "posterior", "prior_in_phi"]
 
 WEAK = 1e-6
 """The prior's precision is multiplied by this in the fit that estimates the rows' noise."""
@@ -252,3 +252,29 @@ class PosteriorEstimator:
         if one:
             return posterior(self.base.features, m[None], u[None], v[None], self.sd, **self.bank)[0]
         return posterior(self.base.features, m, u, v, self.sd, **self.bank)
+
+
+class FamilyPrior:
+    """No network: the family's prior itself as the estimate (its mean, its spread as the error).
+
+    :class:`PosteriorEstimator` over it is the refinement's least squares with the family's prior in
+    place of the network's estimate: a model-based identifier, the ablation that says what the
+    network adds.
+
+    Args:
+        features: the env's feature map (:func:`~chainedform.agents.adaptation.features.feature_map`).
+        mean: the prior's mean plant vector ``(9,)``; its delay entry is rounded to a whole delay.
+        spread: the prior's standard deviation per entry ``(9,)``.
+    """
+
+    def __init__(self, features: FeatureMap, mean: Any, spread: Any) -> None:
+        self.features = features
+        self.mean = np.asarray(mean, dtype=np.float64).copy()
+        scale = PLANT_SCALES[6]
+        self.mean[6] = np.rint(self.mean[6] * scale) / scale
+        self.meta = {"validation_errors": dict.fromkeys(PLANT_FIELDS, 1.0), "prior_spread": list(map(float, spread))}
+
+    def estimate(self, measured: Any, applied: Any, rows: Any = None) -> NDArray[np.float64]:
+        """The prior's mean, whatever the history: ``(N, 9)`` (``(9,)`` for one episode)."""
+        m = np.asarray(measured)
+        return self.mean.copy() if m.ndim == 2 else np.tile(self.mean, (m.shape[0], 1))

@@ -131,13 +131,24 @@ def boundary_features(fmap: FeatureMap, data: Episodes, window: int, upto: int =
     return np.stack(out)
 
 
-def prior_spread(version: int = 1, draws: int = 100_000, seed: int = 0) -> NDArray[np.float64]:
-    """The standard deviation of each plant entry under ``family``'s draw ``(9,)`` (``draws`` draws of ``seed``)."""
+def prior_moments(
+    version: int = 1, draws: int = 100_000, seed: int = 0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The mean and the standard deviation of each plant entry under ``family``'s draw, ``(9,)`` each.
+
+    From ``draws`` draws of ``seed``.
+    """
     s = get_scenario("family", version)
     rng = np.random.default_rng(seed)
     u = [rng.random(draws) for _ in range(s.n_uniforms)]
     g = [np.zeros(draws)] * 6
-    return np.asarray(plant_vector(s.perturbation(u, g, 500, 100)).std(axis=0), dtype=np.float64)
+    v = plant_vector(s.perturbation(u, g, 500, 100))
+    return np.asarray(v.mean(axis=0), dtype=np.float64), np.asarray(v.std(axis=0), dtype=np.float64)
+
+
+def prior_spread(version: int = 1, draws: int = 100_000, seed: int = 0) -> NDArray[np.float64]:
+    """The standard deviation of each plant entry under ``family``'s draw ``(9,)`` (``draws`` draws of ``seed``)."""
+    return prior_moments(version, draws, seed)[1]
 
 
 def normalised_errors(
