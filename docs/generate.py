@@ -15,7 +15,7 @@ What it writes, into ``docs/_generated/`` (not committed: the build writes it ag
 - ``family_curves.png``: the family residuals' validation curves;
 - ``headline.md``: the front page's table (also between README's markers);
 - ``tuned_tvlqr.md``, ``sweep_<name>.md``, ``arm.md``, ``paper.md``, ``shipped.md``, ``oracle_gap_v1.md``,
-  ``learning_v1.md``, ``family_residual.md``: the other tables.
+  ``learning_v1.md``, ``ablation_v1.md``, ``family_residual.md``: the other tables.
 
 Every number on those pages is read from ``results/reference/`` (see its README); none is typed.
 """
@@ -440,8 +440,8 @@ def shipped_table() -> str:
     return "\n".join(rows) + "\n"
 
 
-def oracle_gap_v1_tables() -> tuple[str, str]:
-    """On ``Manipulator-v1``: the oracle gap with the shares closed, and the table of where learning adds."""
+def oracle_gap_v1_tables() -> tuple[str, str, str]:
+    """On ``Manipulator-v1``: the oracle gap with the shares closed, where learning adds, what the network adds."""
     from chainedform.evaluation.oracle_gap import gap_table
 
     folder = "oracle_gap_manipulator_v1"
@@ -452,7 +452,11 @@ def oracle_gap_v1_tables() -> tuple[str, str]:
     )
     gap = head + "oracle_gap.json`:\n\n" + nowrap(gap_table(record), "the oracle gap and the shares closed [95 % CI]")
     learning = head + "learning.md`:\n\n" + (REFERENCE / folder / "learning.md").read_text()
-    return gap, learning
+    ablation = (
+        f"From `results/reference/{folder}/ablation/ablation.md`:\n\n"
+        + (REFERENCE / folder / "ablation" / "ablation.md").read_text()
+    )
+    return gap, learning, ablation
 
 
 def _family_residual() -> Any:
@@ -529,7 +533,7 @@ def pages() -> dict[str, str]:
     out["paper.md"] = _nowrap_tables(paper_table(), "terminal errors at t = 5T")
     out["shipped.md"] = shipped_table()
     out["speed.md"] = speed_table()
-    out["oracle_gap_v1.md"], out["learning_v1.md"] = oracle_gap_v1_tables()
+    out["oracle_gap_v1.md"], out["learning_v1.md"], out["ablation_v1.md"] = oracle_gap_v1_tables()
     out["family_residual.md"] = family_residual_table()
     results = [name for name in out if not name.startswith("env_") and name not in ("scenarios.md", "headline.md")]
     out["headline_page.md"] = out["headline.md"]  # the results page's copy, its numbers unbroken
