@@ -3,10 +3,11 @@
 Until the first plan-step boundary the policy is ``tvlqr``. At each boundary ``k = jT/dt``
 (``j = 1..4``) the module estimates the episode's plant vector from the history so far
 (:meth:`~chainedform.agents.adaptation.estimator.PlantEstimator.estimate`; from boundary
-:data:`POSTERIOR_FROM` on, its linear entries are refined by the least-squares fit of the whole history
-with the network's estimate as the prior, :mod:`~chainedform.agents.adaptation.refine`), the vector is read as a
-perturbation (:func:`~chainedform.agents.adaptation.estimator.vector_perturbation`) and, where it
-moved, the controller is rebuilt on it as ``tvlqr-adaptive`` rebuilds its own:
+:data:`POSTERIOR_FROM` on, it is refined by the least-squares fit of the whole history, its delay and dead zone
+chosen as the identifier's bank chooses them, with the network's estimate as the prior,
+:mod:`~chainedform.agents.adaptation.refine`), the vector is read as a perturbation
+(:func:`~chainedform.agents.adaptation.estimator.vector_perturbation`) and, where it moved, the
+controller is rebuilt on it as ``tvlqr-adaptive`` rebuilds its own:
 :func:`~chainedform.agents.policies.adaptive.compensated_tvlqrs` from the measured start, aimed
 from the current sample and state, followed from the current sample, its predictor seeded with the
 inputs in flight. Given the true vector from the start (``estimator=TruePlant(...)``, ``first=0``)

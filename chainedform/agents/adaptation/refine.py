@@ -1,18 +1,25 @@
-"""The network's estimate as the prior of a least-squares fit of the linear parameters (a posterior mean).
+"""The network's estimate as the prior of a least-squares fit of the history, the identifier's bank around it.
 
 The identifier's regressor is linear in ``φ = (γ1, γ2, η, b, c, γ1', γ2', η')``
 (:func:`~chainedform.controllers.identification.regressor`) once the input that acted is known; the
-delay and the dead zone make it unknown, and the network reads them. So, per episode, with the
-estimate's delay ``d̂`` and dead zone ``f̂``: the input that acted is ``ũ_i = dz(u_{i−d̂}, f̂ b)``, the
-residuals ``r_i = ẋ_{i+1} − F_nom(m_i, ũ_i)`` of every sample of the history (divided by ``σ``) are
-regressed on ``Φ(m_i, ũ_i, i / K) / σ`` with the network's estimate ``φ_0`` as a Gaussian prior of
-standard deviations ``s`` (the network's validation error per entry, carried into ``φ``):
+delay and the dead zone make it unknown. Per episode and candidate ``(d, f)``: the input that acted is
+``ũ_i = dz(u_{i−d}, f b)``, the residuals ``r_i = ẋ_{i+1} − F_nom(m_i, ũ_i)`` of every sample of the
+history (divided by ``σ_0`` = :data:`~chainedform.agents.adaptation.features.NOISE`) are regressed on
+``A_i = Φ(m_i, ũ_i, i / K) / σ_0`` with the network's estimate ``φ_0`` as a Gaussian prior of standard
+deviations ``s`` (the network's validation error per entry, carried into ``φ``):
 
-    φ̂ = (AᵀA + S⁻²)⁻¹ (Aᵀr + S⁻² φ_0),
+    φ̂ = (AᵀA / σ̂² + S⁻²)⁻¹ (Aᵀr / σ̂² + S⁻² φ_0),
 
-and the fit's plant (the identifier's map from ``φ`` to the mismatch, the drift, the gains and the
-friction at ``t = k / K``) replaces those entries. Where the history excites a parameter the data
-decide; where it does not (the first gain before step 2), the network does.
+``σ̂²`` the history's own noise (:func:`_fit`): a noise-free history decides what it excites, the prior
+keeps what it does not (the first gain before step 2). The candidates (:data:`BANK`) are the network's
+delay ``d̂`` and its neighbours, each through the network's dead zone and through none; the fit with the
+smallest residual is taken, its dead zone read from the history as the identifier reads its own
+(:func:`~chainedform.controllers.identification.dead_zone_width`), and the chosen candidate fitted again
+with the Coulomb friction's column at the fitted CoP offset. The fit's plant (the identifier's map from
+``φ``, a drift's line read at the history's centre) replaces the mismatch, the drift, the gains and the
+friction, the candidate's delay and dead zone the network's.
+
+:class:`FamilyPrior` puts ``family``'s prior in the network's place: the same fit with no learning.
 """
 
 from __future__ import annotations
