@@ -84,8 +84,8 @@ def time_batched(n: int, steps: int) -> tuple[float, float]:
     from mujoco import rollout
 
     from chainedform.dynamics.arm3link import NOMINAL_ARM
+    from chainedform.dynamics.arm3link_mjcf import arm_mjcf
     from chainedform.envs.arm3link.env import DEFAULT_TIMESTEP
-    from chainedform.envs.arm3link.mjcf import arm_mjcf
 
     model = mujoco.MjModel.from_xml_string(arm_mjcf(NOMINAL_ARM, DEFAULT_TIMESTEP))
     sub = round(0.01 / DEFAULT_TIMESTEP)

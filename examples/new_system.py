@@ -24,8 +24,8 @@ import numpy as np
 import chainedform  # noqa: F401  (registers the built-in ids)
 from chainedform.controllers import PDGains, SampledChainedExpert, plan_rest_to_rest
 from chainedform.dynamics import chained_zoh
+from chainedform.dynamics.integrate import rk4_components
 from chainedform.envs import register_system_env
-from chainedform.envs.task import rk4_components
 from chainedform.systems import Plant, System, Task, View
 
 KAPPA = 0.5  # the coupling gain κ of the nominal model [-]

@@ -226,7 +226,7 @@ def gain_oracle(rhos: list[float]) -> list[dict]:
 
     What of ``tvlqr``'s error under ``mismatch`` is the gain ``θ̈ = α2 / (1 + ρ)`` (which one number
     learned from the history would undo), and what is the rest of the model's error (the centripetal
-    term and the offset of the measured point, :func:`chainedform.envs.manipulator.make_plant`).
+    term and the offset of the measured point, :func:`chainedform.dynamics.manipulator_plant.make_plant`).
     """
     import gymnasium as gym
 

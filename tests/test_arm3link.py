@@ -141,15 +141,15 @@ def test_arm_params_refuse_bad_values():
         ArmParams(elbow=0)
 
 
-def test_mujoco_is_imported_in_envs_only():
-    """No module below envs (nor the package's __init__) imports mujoco, at module level or in a function."""
+def test_mujoco_is_imported_in_envs_and_the_arm_model_only():
+    """No module below envs (nor the package's __init__) but the arm's MJCF model imports mujoco, anywhere in it."""
     for path in ROOT.rglob("*.py"):
         rel = path.relative_to(ROOT).parts
         tree = ast.parse(path.read_text())
         names = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         names |= {(n.module or "").split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
         if "mujoco" in names:
-            assert rel[0] == "envs", f"{'/'.join(rel)} imports mujoco"
+            assert rel[0] == "envs" or rel == ("dynamics", "arm3link_mjcf.py"), f"{'/'.join(rel)} imports mujoco"
 
 
 def test_without_mujoco_the_package_imports_and_make_says_how_to_install():
@@ -198,7 +198,7 @@ def test_the_plant_model_policies_are_refused_where_they_are_built_on_the_arm(po
 @pytest.mark.arm
 def test_mj_inverse_matches_the_closed_form():
     mujoco = _mujoco()
-    from chainedform.envs.arm3link.mjcf import arm_mjcf
+    from chainedform.dynamics.arm3link_mjcf import arm_mjcf
 
     m = mujoco.MjModel.from_xml_string(arm_mjcf(NOMINAL_ARM, 1e-3))
     d = mujoco.MjData(m)
@@ -226,7 +226,7 @@ def test_the_arm_follows_the_reduced_model(timestep, tol):
     model's exact held-α step under the θ-aware expert's α to 6e-8 (timestep 10 ms) and 6e-12 (1 ms),
     RK4's h⁴."""
     mujoco = _mujoco()
-    from chainedform.envs.arm3link.mjcf import arm_mjcf
+    from chainedform.dynamics.arm3link_mjcf import arm_mjcf
 
     dt = 0.01
     expert = MANIPULATOR.expert(START, TARGET, 1.0, dt, NOMINAL_ARM.link3, True)

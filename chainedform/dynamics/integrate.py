@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["register_one_state", "rk4_hold", "rk4_hold_one"]
+__all__ = ["register_one_state", "rk4_components", "rk4_hold", "rk4_hold_one"]
 
 Dynamics = Callable[[float, NDArray[np.float64], ArrayLike, Any], NDArray[np.float64]]
 """``f(t, x, u, params)``: the time derivative of the state ``x`` under the input ``u``."""
@@ -85,3 +85,16 @@ def rk4_hold_one(
         k4 = g([a + h * b for a, b in zip(x, k3)], u, params)
         x = [a + h6 * (p + 2 * q + 2 * r + w) for a, p, q, r, w in zip(x, k1, k2, k3, k4)]
     return x
+
+
+def rk4_components(f: Any, state: Sequence[Any], u1: Any, u2: Any, params: Any, dt: float) -> Sequence[Any]:
+    """:func:`~chainedform.dynamics.rk4_hold` of ``f`` on a component-wise state.
+
+    The state is 6 floats (returns a list) or 6 arrays over the batch (returns a tuple of 6
+    contiguous arrays).
+    """
+    if isinstance(state[0], np.ndarray):
+        x = np.stack(state, axis=-1)
+        u = np.stack(np.broadcast_arrays(u1, u2), axis=-1)
+        return tuple(rk4_hold(f, 0.0, x, u, dt, params).T.copy())
+    return rk4_hold_one(f, [float(v) for v in state], (float(u1), float(u2)), dt, params)

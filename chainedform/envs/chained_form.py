@@ -2,75 +2,23 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from dataclasses import replace
-from typing import Any
-
-import numpy as np
-from numpy.typing import NDArray
 
 from chainedform.controllers import PDGains, SampledChainedExpert, plan_rest_to_rest
-from chainedform.dynamics import (
-    NOMINAL_CHAINED,
-    ChainedParams,
-    chained_f,
-    chained_zoh,
-    chained_zoh_rows,
-    chained_zoh_step,
+from chainedform.dynamics import NOMINAL_CHAINED, ChainedParams, chained_f, chained_zoh_step
+from chainedform.dynamics.chained_plant import (
+    compensate,
+    identity,
+    identity_components,
+    make_plant,
+    measure,
+    plant_step,
+    true_start,
 )
 from chainedform.envs.rest_to_rest import RestToRestEnv
-from chainedform.envs.task import rk4_components
-from chainedform.scenarios import Perturbation
 from chainedform.systems import Plant, System, Task, View, chosen_lqr_weights, register_system
 
 __all__ = ["CHAINED", "ChainedFormEnv"]
-
-
-def make_plant(p: Perturbation, params: ChainedParams) -> ChainedParams:
-    """The true plant: damping and friction of ``p``, input gains ``g (1 + ρ)``."""
-    g = p.input_gain
-    return replace(
-        params,
-        viscous=p.viscous,
-        coulomb=p.coulomb,
-        input_gain=(g[0] * (1 + p.model_error), g[1] * (1 + p.model_error)),
-    )
-
-
-def plant_step(
-    state: Sequence[Any], u1: Any, u2: Any, plant: ChainedParams, frictionless: bool, dt: float
-) -> Sequence[Any]:
-    """Exact under the hold when frictionless (:func:`chained_zoh`), RK4 otherwise."""
-    if frictionless:
-        if isinstance(state, np.ndarray):  # a batch (6, N): one loop over it
-            return chained_zoh_rows(state, plant.input_gain[0] * u1, plant.input_gain[1] * u2, dt)
-        p1, p2, p3, v1, v2, v3 = state
-        return chained_zoh(p1, p2, p3, v1, v2, v3, plant.input_gain[0] * u1, plant.input_gain[1] * u2, dt)
-    return rk4_components(chained_f, state, u1, u2, plant, dt)
-
-
-def true_start(start: Sequence[Any], p: Perturbation, plant: ChainedParams) -> list[Any]:
-    """``ξ(0)``: ``ξ2 = tan((1 + ε) arctan ξ2_0)`` (the θ error), plus the start offset, at rest."""
-    batch = isinstance(p.theta_error, np.ndarray)
-    xi2 = np.tan((1 + p.theta_error) * np.arctan(start[1]))  # numpy's on floats too: the batch's numbers
-    xi2 = xi2 if batch else float(xi2)
-    o = p.start_offset
-    zero = np.zeros_like(xi2) if batch else 0.0
-    return [start[0] + o[0], xi2 + o[1], start[2] + o[2], zero, zero, zero]
-
-
-def measure(state: Sequence[Any], plant: ChainedParams) -> Sequence[Any]:
-    """The chained form is measured as it is."""
-    return state
-
-
-def compensate(b1: float, b2: float, x: Sequence[float], plant: ChainedParams) -> tuple[float, float]:
-    """The ``u`` that gives the true plant the nominal ``β``: gains divided out, friction on ``ξ1, ξ2`` cancelled."""
-    g1, g2 = plant.input_gain
-    b, c, cs = plant.viscous, plant.coulomb, plant.coulomb_speed
-    v1, v2 = x[3], x[4]
-    return (b1 + b * v1 + c * math.tanh(v1 / cs)) / g1, (b2 + b * v2 + c * math.tanh(v2 / cs)) / g2
 
 
 def expert(
@@ -89,14 +37,6 @@ def expert(
     return SampledChainedExpert(plan.sampled(dt), PDGains(kp, kd))
 
 
-def _identity(x: Any, params: Any = None) -> NDArray[np.float64]:
-    return np.asarray(x, dtype=np.float64)
-
-
-def _identity_components(*state_and_params: Any) -> tuple[Any, ...]:
-    return state_and_params[:6]
-
-
 CHAINED = register_system(
     System(
         name="chained",
@@ -109,9 +49,9 @@ CHAINED = register_system(
             params=NOMINAL_CHAINED,
             f=chained_f,
             nominal_step=chained_zoh_step,
-            to_chained=_identity,
-            from_chained=_identity,
-            chained_components=_identity_components,
+            to_chained=identity,
+            from_chained=identity,
+            chained_components=identity_components,
             make_plant=make_plant,
             plant_step=plant_step,
             true_start=true_start,

@@ -28,8 +28,6 @@ from typing import Any
 import numpy as np
 
 from chainedform import _validation as check
-from chainedform.dynamics import rk4_hold
-from chainedform.dynamics.integrate import rk4_hold_one
 
 __all__ = [
     "DT_MIN",
@@ -46,7 +44,6 @@ __all__ = [
     "plan_step",
     "potential",
     "reward_terms",
-    "rk4_components",
     "within_tolerance",
 ]
 
@@ -210,19 +207,6 @@ def noisy_input(u: Any, std: Any, low: float, high: float, n: Any) -> Any:
 def kick(state: Sequence[Any], impulse: Sequence[Any]) -> tuple[Any, ...]:
     """The state after a velocity impulse (3 components added to the velocities)."""
     return (*state[:3], state[3] + impulse[0], state[4] + impulse[1], state[5] + impulse[2])
-
-
-def rk4_components(f: Any, state: Sequence[Any], u1: Any, u2: Any, params: Any, dt: float) -> Sequence[Any]:
-    """:func:`~chainedform.dynamics.rk4_hold` of ``f`` on a component-wise state.
-
-    The state is 6 floats (returns a list) or 6 arrays over the batch (returns a tuple of 6
-    contiguous arrays).
-    """
-    if isinstance(state[0], np.ndarray):
-        x = np.stack(state, axis=-1)
-        u = np.stack(np.broadcast_arrays(u1, u2), axis=-1)
-        return tuple(rk4_hold(f, 0.0, x, u, dt, params).T.copy())
-    return rk4_hold_one(f, [float(v) for v in state], (float(u1), float(u2)), dt, params)
 
 
 def _bounds(name: str, value: Any) -> tuple[float, float]:

@@ -37,15 +37,7 @@ from chainedform.dynamics.arm3link import (
     inverse_kinematics,
     inverse_kinematics_components,
 )
-from chainedform.dynamics.arm_hold import (
-    ARM_HOLD,
-    arm_chi_to_xi_components,
-    arm_f_chi,
-    arm_from_chained,
-    arm_hold,
-    arm_to_chained,
-)
-from chainedform.envs.arm3link.mjcf import (
+from chainedform.dynamics.arm3link_mjcf import (
     ELBOW_MARGIN,
     ArmPlant,
     arm_mjcf,
@@ -55,6 +47,14 @@ from chainedform.envs.arm3link.mjcf import (
     mujoco,
     plant_step,
     true_start,
+)
+from chainedform.dynamics.arm_hold import (
+    ARM_HOLD,
+    arm_chi_to_xi_components,
+    arm_f_chi,
+    arm_from_chained,
+    arm_hold,
+    arm_to_chained,
 )
 from chainedform.envs.manipulator import MANIPULATOR
 from chainedform.envs.rendering import Renderer

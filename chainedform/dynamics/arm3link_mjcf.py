@@ -12,7 +12,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,7 +31,9 @@ from chainedform.dynamics.arm3link import (
     forward_kinematics_components,
     inverse_kinematics,
 )
-from chainedform.scenarios import Perturbation
+
+if TYPE_CHECKING:
+    from chainedform.scenarios import Perturbation
 
 __all__ = ["ELBOW_MARGIN", "mujoco", "ArmPlant", "arm_mjcf", "make_plant", "measure", "plant_step", "true_start"]
 
