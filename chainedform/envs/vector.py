@@ -28,7 +28,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from chainedform._validation import check_memory, plain
+from chainedform._validation import check_memory, is_int, plain
 from chainedform.envs.chained_form import ChainedFormEnv
 from chainedform.envs.episodes import RESET_OPTIONS, EpisodeOptions, needs_draws, options_dict
 from chainedform.envs.manipulator import ManipulatorEnv
@@ -120,14 +120,10 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     }
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None, **kwargs: Any) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        if not is_int(1)(num_envs):
             raise ValueError(f"num_envs must be an integer >= 1, got {plain(num_envs)}")
         check_memory("num_envs", int(num_envs), 4096)  # 1.4 kB per sub-env measured, a step's temporaries on top
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, (int, np.integer))
-            or not (max_episode_steps >= 1 or max_episode_steps == -1)
-        ):
+        if max_episode_steps is not None and not (is_int(1)(max_episode_steps) or is_int(-1, -1)(max_episode_steps)):
             raise ValueError(f"max_episode_steps must be an integer >= 1, -1 or None, got {plain(max_episode_steps)}")
         render_mode = kwargs.pop("render_mode", None)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -247,19 +243,10 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
                 array of the sub-envs to reset (alone: the other options apply to all sub-envs).
         """
         n = self.num_envs
-        _check_seed(seed, n)
+        seeds = _seeds(seed, n)
         super().reset(seed=seed if isinstance(seed, int) else None)
         opts = options_dict(options, (*RESET_OPTIONS, "reset_mask"))
         mask = opts.pop("reset_mask", None)
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(n)]
-        else:
-            assert not isinstance(seed, bool)  # _check_seed refused it
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed as a list must have num_envs={n} entries, got {len(seeds)}")
         if mask is not None:
             if not isinstance(mask, np.ndarray) or mask.shape != (n,) or mask.dtype != np.bool_:
                 raise ValueError(f"options['reset_mask'] must be a boolean numpy array of shape ({n},), got {mask!r}")
@@ -447,20 +434,16 @@ class RestToRestVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
 
         ``values`` are over all sub-envs, or (``rows`` given) over those of ``rows``: zeros elsewhere.
         """
+        mask = self._all
+        if rows is not None:
+            mask = np.zeros(self.num_envs, dtype=bool)
+            mask[rows] = True
         info: dict[str, Any] = {}
-        if rows is None:
-            for key in values:
-                info[key] = values[key]
-                info[f"_{key}"] = self._all.copy()
-            return info
-        mask = np.zeros(self.num_envs, dtype=bool)
-        mask[rows] = True
-        for key in values:
-            v = values[key]
-            out = np.zeros((self.num_envs, *v.shape[1:]), dtype=v.dtype)
-            out[rows] = v
-            info[key] = out
-            info[f"_{key}"] = mask.copy()
+        for key, v in values.items():
+            if rows is not None:
+                v, part = np.zeros((self.num_envs, *v.shape[1:]), dtype=v.dtype), v
+                v[rows] = part
+            info[key], info[f"_{key}"] = v, mask.copy()
         return info
 
     # ------------------------------------------------------------------ expert access
@@ -498,35 +481,19 @@ class ExpertView:
     """
 
     __slots__ = ("i", "vec")
+    SHARED = ("version", "cfg", "system", "params", "env_params")
+    """What every sub-env shares, read from the vector env: its ``version``, ``cfg``, ``system``, ``params``
+    and ``env_params``."""
 
     def __init__(self, vec: RestToRestVectorEnv, i: int) -> None:
         self.vec = vec
         self.i = i
 
-    @property
-    def version(self) -> int:
-        """The env id's version."""
-        return self.vec.options.version
-
-    @property
-    def cfg(self) -> TaskConfig:
-        """The task."""
-        return self.vec.cfg
-
-    @property
-    def system(self) -> System:
-        """The plant's registry entry."""
-        return self.vec.system
-
-    @property
-    def params(self) -> Any:
-        """The nominal model (the expert's)."""
-        return self.vec.params
-
-    @property
-    def env_params(self) -> EnvParams:
-        """The env's parameters."""
-        return self.vec.env_params
+    def __getattr__(self, name: str) -> Any:
+        """One of :attr:`SHARED`, the vector env's (called only for a name the view does not have)."""
+        if name in ExpertView.SHARED:
+            return getattr(self.vec, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def path(self) -> list[Any]:
@@ -592,14 +559,12 @@ class ManipulatorVectorEnv(RestToRestVectorEnv):
     env_class = ManipulatorEnv
 
 
-def _check_seed(seed: Any, n: int) -> None:
-    """Refuse a seed that is not None, an integer >= 0 or a list of ``n`` such (or None) in one line."""
-
-    def ok(v: Any) -> bool:
-        return isinstance(v, (int, np.integer)) and not isinstance(v, bool) and bool(v >= 0)
-
-    if seed is None or ok(seed):
-        return
-    if isinstance(seed, (list, tuple)) and all(s is None or ok(s) for s in seed):
-        return
+def _seeds(seed: Any, n: int) -> list[int | None]:
+    """Each sub-env's seed: ``seed + i`` for an int, the list's entries, or None; one line for anything else."""
+    if seed is None or is_int(0)(seed):
+        return [None if seed is None else int(seed) + i for i in range(n)]
+    if isinstance(seed, (list, tuple)) and all(s is None or is_int(0)(s) for s in seed):
+        if len(seed) != n:
+            raise ValueError(f"seed as a list must have num_envs={n} entries, got {len(seed)}")
+        return list(seed)
     raise ValueError(f"seed must be None, an integer >= 0 or a list of {n} such (or None), got {seed!r}")
