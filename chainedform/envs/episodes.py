@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,6 +16,9 @@ from numpy.typing import NDArray
 from chainedform import _validation as check
 from chainedform.envs.task import Point
 from chainedform.scenarios import DRAW_NORMALS, DRAW_UNIFORMS, Scenario, get_scenario
+
+if TYPE_CHECKING:
+    from chainedform.systems import Task
 
 __all__ = ["RESET_OPTIONS", "EpisodeOptions", "draw_episode", "draw_episodes", "needs_draws", "options_dict"]
 
@@ -30,14 +33,11 @@ class EpisodeOptions:
 
     Args:
         scenario: a scenario or its name (:func:`~chainedform.envs.get_scenario`).
-        start: the plant's start, 3 numbers, ``"random"`` or None (``default_start``).
+        start: the plant's start, 3 numbers, ``"random"`` or None (the task's ``default_start``).
         target: likewise (``default_target``).
+        task: the system's task: the default start and target, the boxes a ``"random"`` one is drawn
+            from, and ``start_limit``, ``|p_i| ≤`` it for a start or target given by the user.
         coordinates: the names of the 3 positions (for the messages).
-        start_limit: ``|p_i| ≤`` this for a start or target given by the user.
-        default_start: the start when none is given.
-        default_target: the target when none is given.
-        start_range: ``(low, high)`` of a random start.
-        target_range: ``(low, high)`` of a random target.
         n_samples: samples in an episode (``5T / dt``), the longest input delay allowed (None: unchecked).
         version: the env id's version: the scenario registry names are read from
             (:func:`~chainedform.scenarios.scenario_registry`), and what an omitted start or target
@@ -49,24 +49,18 @@ class EpisodeOptions:
         scenario: str | Scenario,
         start: Any,
         target: Any,
+        task: Task,
         coordinates: Sequence[str],
-        start_limit: Point,
-        default_start: Point,
-        default_target: Point,
-        start_range: Any,
-        target_range: Any,
         n_samples: int | None = None,
         version: int = 0,
     ) -> None:
         self.n_samples = n_samples
         self.version = version
+        self.task = task
         self.coordinates = tuple(coordinates)
-        self.start_limit = tuple(start_limit)
-        self.default_start, self.default_target = tuple(default_start), tuple(default_target)
-        self.start_range, self.target_range = start_range, target_range
         self.scenario = self.check_scenario(scenario)
-        self.start = self.check_point("start", start, self.default_start)
-        self.target = self.check_point("target", target, self.default_target)
+        self.start = self.check_point("start", start)
+        self.target = self.check_point("target", target)
 
     def check_scenario(self, scenario: str | Scenario) -> Scenario:
         """The scenario parsed, its input delay no longer than an episode (:attr:`n_samples`, if known)."""
@@ -78,25 +72,28 @@ class EpisodeOptions:
             )
         return s
 
-    def check_point(self, name: str, value: Any, default: Any) -> Any:
-        """``value`` validated: None (``default``; version 1: ``"random"``), ``"random"`` or 3 numbers in the limit.
+    def check_point(self, name: str, value: Any) -> Any:
+        """``value`` validated: None (the default; version 1: ``"random"``), ``"random"`` or 3 numbers in the limit.
 
+        ``name`` is ``start``, ``target`` or ``nominal_start`` (whose default and box are the start's).
         The default point, and the box a random one is drawn from, are checked against the limit
         too: a limit that excludes them (the manipulator's ``theta_limit``) is refused here, not
         at a later reset.
         """
-        lim = np.array(self.start_limit)
+        task = self.task
+        lim = np.array(task.start_limit)
         region = f"the allowed region |{', '.join(self.coordinates)}| <= {lim.tolist()}"
         if value is None and self.version >= 1 and name != "nominal_start":
             value = "random"
         if value is None:
+            default = task.default_target if name == "target" else task.default_start
             if np.any(np.abs(default) > lim):
                 raise ValueError(f"the default {name} {list(default)} is outside {region}: give a {name}")
             return tuple(default)
         if isinstance(value, str):
             if value != "random":
                 raise ValueError(f"{name} must be 3 numbers or 'random', got {value!r}")
-            box = self.target_range if name == "target" else self.start_range
+            box = task.target_range if name == "target" else task.start_range
             if np.any(np.abs(np.asarray(box, dtype=float)) > lim):
                 raise ValueError(f"{name}='random' draws from {np.asarray(box).tolist()}, which leaves {region}")
             return "random"
@@ -117,29 +114,26 @@ class EpisodeOptions:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}: allowed {', '.join(RESET_OPTIONS)}")
         if "scenario" in opts:
             self.scenario = self.check_scenario(opts["scenario"])
-        if "start" in opts:
-            self.start = self.check_point("start", opts["start"], self.default_start)
-        if "target" in opts:
-            self.target = self.check_point("target", opts["target"], self.default_target)
+        for name in ("start", "target"):
+            if name in opts:
+                setattr(self, name, self.check_point(name, opts[name]))
         if opts.get("nominal_start") is None:
             return None
-        return self.check_point("nominal_start", opts["nominal_start"], self.default_start)
+        return self.check_point("nominal_start", opts["nominal_start"])
 
     def draw(
         self, rng: np.random.Generator, nominal_start: Any
     ) -> tuple[Point, Point, Point, list[float], list[float]]:  # noqa: E501
         """:func:`draw_episode` from these options."""
-        return draw_episode(
-            rng, self.start, self.target, nominal_start, self.start_range, self.target_range, self.scenario
-        )
+        t = self.task
+        return draw_episode(rng, self.start, self.target, nominal_start, t.start_range, t.target_range, self.scenario)
 
     def draw_batch(
         self, rngs: Sequence[np.random.Generator] | NDArray[np.object_], nominal_start: Any
     ) -> tuple[NDArray[np.float64], ...]:
         """:func:`draw_episodes` from these options."""
-        return draw_episodes(
-            rngs, self.start, self.target, nominal_start, self.start_range, self.target_range, self.scenario
-        )
+        t = self.task
+        return draw_episodes(rngs, self.start, self.target, nominal_start, t.start_range, t.target_range, self.scenario)
 
 
 def options_dict(options: Any, allowed: Sequence[str] = RESET_OPTIONS) -> dict[str, Any]:

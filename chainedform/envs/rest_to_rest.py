@@ -159,10 +159,8 @@ class RestToRestEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             position_tolerance=check.positive("position_tolerance", position_tolerance),
             velocity_tolerance=check.positive("velocity_tolerance", velocity_tolerance),
         )
-        self.options = EpisodeOptions(
-            scenario, start, target, self.coordinates, self.START_LIMIT, self.DEFAULT_START, self.DEFAULT_TARGET,
-            self.START_RANGE, self.TARGET_RANGE, self.cfg.n_samples, self.version,
-        )  # fmt: skip
+        task = replace(task, start_limit=self.START_LIMIT)  # the start limit a subclass may narrow
+        self.options = EpisodeOptions(scenario, start, target, task, self.coordinates, self.cfg.n_samples, self.version)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
