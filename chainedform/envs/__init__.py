@@ -83,29 +83,23 @@ def register_envs() -> None:
     native vector env; :func:`~chainedform.envs.rest_to_rest.own_horizon` says how it and the
     task's own end ``5T / dt`` relate when ``T`` or ``dt`` change.
     """
-    entries = {
-        "ChainedForm": ("chainedform.envs.chained_form:ChainedFormEnv", "ChainedFormVectorEnv"),
-        "Manipulator": ("chainedform.envs.manipulator:ManipulatorEnv", "ManipulatorVectorEnv"),
+    vector = "chainedform.envs.vector:"
+    entries = {  # the arm has no native vector env: make_vec steps it with vectorization_mode="sync"
+        "ChainedForm": ("chainedform.envs.chained_form:ChainedFormEnv", f"{vector}ChainedFormVectorEnv"),
+        "Manipulator": ("chainedform.envs.manipulator:ManipulatorEnv", f"{vector}ManipulatorVectorEnv"),
+        "Arm3Link": ("chainedform.envs.arm3link.env:Arm3LinkEnv", None),
     }
     for version in VERSIONS:
-        for name, (entry, vector) in entries.items():
+        for name, (entry, vector_entry) in entries.items():
             env_id = f"chainedform/{name}-v{version}"
             if env_id not in registry:
                 register(
                     id=env_id,
                     entry_point=entry,
-                    vector_entry_point=f"chainedform.envs.vector:{vector}",
+                    vector_entry_point=vector_entry,
                     max_episode_steps=MAX_EPISODE_STEPS,
                     kwargs={"version": version} if version else {},
                 )
-        arm = f"chainedform/Arm3Link-v{version}"
-        if arm not in registry:  # no native vector env: make_vec steps it with vectorization_mode="sync"
-            register(
-                id=arm,
-                entry_point="chainedform.envs.arm3link.env:Arm3LinkEnv",
-                max_episode_steps=MAX_EPISODE_STEPS,
-                kwargs={"version": version} if version else {},
-            )
 
 
 def register_system_env(

@@ -129,13 +129,9 @@ class EnvParams:
         return [(plan_step(k, self.samples_per_period), k * self.cfg.dt) for k in range(self.n_samples + 1)]
 
     @cached_property
-    def tables(self) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.float64]]:
-        """:attr:`phase` ``(3, K + 1)`` float32 and :attr:`clock` as arrays indexed by ``k`` (the batch path)."""
-        return (
-            np.array(self.phase, dtype=np.float32).T.copy(),
-            np.array([c[0] for c in self.clock], dtype=np.int64),
-            np.array([c[1] for c in self.clock], dtype=np.float64),
-        )
+    def tables(self) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+        """:attr:`phase` ``(3, K + 1)`` float32 and :attr:`clock`'s plan steps, arrays over ``k`` (the batch path)."""
+        return np.array(self.phase, dtype=np.float32).T.copy(), np.array([c[0] for c in self.clock], dtype=np.int64)
 
     @cached_property
     def kernel_args(self) -> tuple[Any, ...]:
@@ -149,7 +145,7 @@ class EnvParams:
         c = np.array([cfg.velocity_weight, cfg.error_floor, cfg.effort_weight, cfg.dt, cfg.failure_penalty,
                       cfg.position_tolerance, cfg.velocity_tolerance], dtype=np.float64)  # fmt: skip
         limits = np.array([*self.position_limit, *self.velocity_limit], dtype=np.float64)
-        phase, steps, _ = self.tables
+        phase, steps = self.tables
         return c, limits, phase, steps, self.obs_low.copy(), self.obs_high.copy()
 
 
