@@ -17,11 +17,12 @@ import numpy as np
 from chainedform.dynamics._batch import nonzero
 from chainedform.dynamics.integrate import rk4_components
 from chainedform.dynamics.manipulator import ManipulatorParams, manipulator_f, manipulator_zoh, manipulator_zoh_one
+from chainedform.dynamics.maps import chi_to_xi_components
 
 if TYPE_CHECKING:
     from chainedform.scenarios import Perturbation
 
-__all__ = ["compensate", "make_plant", "measure", "plant_step", "to_true", "true_start"]
+__all__ = ["chained_components", "compensate", "make_plant", "measure", "plant_step", "to_true", "true_start"]
 
 
 def make_plant(p: Perturbation, params: ManipulatorParams) -> ManipulatorParams:
@@ -104,3 +105,8 @@ def true_start(start: Sequence[Any], p: Perturbation, plant: ManipulatorParams) 
     zero = np.zeros_like(th) if isinstance(th, np.ndarray) else 0.0
     c, s = _cos_sin(th)
     return [start[0] + o[0] - d * c, start[1] + o[1] - d * s, th, zero, zero, zero]
+
+
+def chained_components(x: Any, y: Any, th: Any, xd: Any, yd: Any, thd: Any, params: ManipulatorParams) -> Any:
+    """The chained-form state ``ξ`` of the components of ``χ`` (:func:`~chainedform.dynamics.chi_to_xi_components`)."""
+    return chi_to_xi_components(x, y, th, xd, yd, thd, params.L_cop)

@@ -5,16 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from chainedform.controllers import PDGains, SampledChainedExpert, plan_rest_to_rest
-from chainedform.dynamics import NOMINAL_CHAINED, ChainedParams, chained_f, chained_zoh_step
-from chainedform.dynamics.chained_plant import (
-    compensate,
-    identity,
-    identity_components,
-    make_plant,
-    measure,
-    plant_step,
-    true_start,
-)
+from chainedform.dynamics import NOMINAL_CHAINED, ChainedParams, chained_f, chained_plant, chained_zoh_step
 from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.systems import Plant, System, Task, View, chosen_lqr_weights, register_system
 
@@ -49,14 +40,14 @@ CHAINED = register_system(
             params=NOMINAL_CHAINED,
             f=chained_f,
             nominal_step=chained_zoh_step,
-            to_chained=identity,
-            from_chained=identity,
-            chained_components=identity_components,
-            make_plant=make_plant,
-            plant_step=plant_step,
-            true_start=true_start,
-            measure=measure,
-            compensate=compensate,
+            to_chained=chained_plant.identity,
+            from_chained=chained_plant.identity,
+            chained_components=chained_plant.identity_components,
+            make_plant=chained_plant.make_plant,
+            plant_step=chained_plant.plant_step,
+            true_start=chained_plant.true_start,
+            measure=chained_plant.measure,
+            compensate=chained_plant.compensate,
         ),
         task=Task(
             default_start=(3.0, 0.5, 1.0),

@@ -12,12 +12,11 @@ from chainedform.dynamics import (
     NOMINAL_MANIPULATOR,
     ManipulatorParams,
     chi_to_xi,
-    chi_to_xi_components,
     manipulator_f,
+    manipulator_plant,
     manipulator_zoh_step,
     xi_to_chi,
 )
-from chainedform.dynamics.manipulator_plant import compensate, make_plant, measure, plant_step, to_true, true_start
 from chainedform.envs.rest_to_rest import RestToRestEnv
 from chainedform.systems import Plant, System, Task, View, chosen_lqr_weights, register_system
 
@@ -40,10 +39,6 @@ def expert(
     return SampledManipulatorExpert.from_plan(plan, dt, PDGains(kp, kd), params, theta_aware)
 
 
-def _chi_to_xi_components(x: Any, y: Any, th: Any, xd: Any, yd: Any, thd: Any, params: ManipulatorParams) -> Any:
-    return chi_to_xi_components(x, y, th, xd, yd, thd, params.L_cop)
-
-
 MANIPULATOR = register_system(
     System(
         name="manipulator",
@@ -58,13 +53,13 @@ MANIPULATOR = register_system(
             nominal_step=manipulator_zoh_step,
             to_chained=chi_to_xi,
             from_chained=xi_to_chi,
-            chained_components=_chi_to_xi_components,
-            make_plant=make_plant,
-            plant_step=plant_step,
-            true_start=true_start,
-            measure=measure,
-            to_true=to_true,
-            compensate=compensate,
+            chained_components=manipulator_plant.chained_components,
+            make_plant=manipulator_plant.make_plant,
+            plant_step=manipulator_plant.plant_step,
+            true_start=manipulator_plant.true_start,
+            measure=manipulator_plant.measure,
+            to_true=manipulator_plant.to_true,
+            compensate=manipulator_plant.compensate,
         ),
         task=Task(
             default_start=(3.33, 1.0, 0.46),
