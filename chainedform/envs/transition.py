@@ -525,7 +525,7 @@ def last_observation(p: EnvParams, s: EpisodeState) -> NDArray[np.float32]:
     _measured_rows(np.ascontiguousarray(s.measured, dtype=np.float64), obs)
     obs[6:12] = s.goal_obs
     _clock_rows(s.k, steps, phase, p.cfg.dt, np.empty(n, dtype=np.int64), np.empty(n), obs)
-    _clip_rows_where(_NO_FRESH(n), True, lo, hi, obs)
+    _clip_columns(np.arange(n), lo, hi, obs)
     return out
 
 
@@ -686,12 +686,16 @@ def _noisy_rows(m: Any, noise: Any, z: Any, measured: Any, obs: Any) -> None:  #
 
 
 @jit
-def _clip_rows_where(failed: Any, every: bool, lo: Any, hi: Any, obs: Any) -> None:  # pragma: no cover
-    """Clip the measured rows of the observation ``(15, N)`` where failed (or in ``every`` sub-env)."""
-    for i in range(failed.shape[0]):
-        if every or failed[i]:
-            for j in range(6):
-                obs[j, i] = _clipped(obs[j, i], lo[j], hi[j])
+def _clip_columns(columns: Any, lo: Any, hi: Any, obs: Any) -> None:  # pragma: no cover  (compiled)
+    """Clip the measured rows of the observation ``(15, N)`` in the sub-envs ``columns``.
+
+    Over the indices, not a scan of a mask: a scan that tested every sub-env for the few that failed
+    took 25 us a step at N = 4096, the indices (``np.flatnonzero``) 4 us.
+    """
+    for c in range(columns.shape[0]):
+        i = columns[c]
+        for j in range(6):
+            obs[j, i] = _clipped(obs[j, i], lo[j], hi[j])
 
 
 @jit
@@ -747,7 +751,7 @@ def _observe_batch(
     step = np.empty(n, dtype=np.int64)
     _clock_rows(k, steps, phase, p.cfg.dt, step, time, obs)
     if s.obs_noise or n_failed:
-        _clip_rows_where(failed, bool(s.obs_noise), lo, hi, obs)
+        _clip_columns(np.arange(n) if s.obs_noise else np.flatnonzero(failed), lo, hi, obs)
     info = dict(zip(INFO_KEYS, (e[:3].T, e[3:].T, success, step, time)))
     state = EpisodeState(
         x=x, k=k, phi=phi, measurement=m, measured=measured, plant=s.plant, lag=s.lag, episode=s.episode
