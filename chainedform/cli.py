@@ -287,7 +287,8 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _policy_kinds() -> str:
     """The policy kinds of the registry, as written on the command line."""
-    from chainedform.evaluation.rollout import POLICIES
+    import chainedform.agents.rl.policy_kinds  # noqa: F401  (registers residual:, residual-privileged:, scratch:)
+    from chainedform.agents.policies.registry import POLICIES
 
     return ", ".join(k.usage for k in POLICIES.values())
 

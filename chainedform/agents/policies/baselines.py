@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from chainedform.agents.policies.chosen import chosen_setting, tuned_lqr_weights
 from chainedform.agents.policies.expert import ExpertPolicy, ViewPolicy
+from chainedform.agents.policies.settings import KALMAN_NOISE, OBSERVER_GAIN, SETTINGS
 from chainedform.controllers.estimators import kalman_step, observer_update
 from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
 from chainedform.types import SampledController
@@ -46,12 +47,6 @@ __all__ = [
     "check_observer_gain",
     "measured_start",
 ]
-
-OBSERVER_GAIN = 0.2
-"""``tvlqr-observer``'s default gain ``λ``: chosen on 30 validation episodes of ``noisy`` (seeds 5000 + j)
-among 1, 0.5, 0.3, 0.2, 0.1, 0.05, the best on both ``Manipulator-v0`` and ``ChainedForm-v0``
-(``python experiments/over_tvlqr.py observer [--env ChainedForm-v0]``,
-``results/reference/over_tvlqr/observer*.json``)."""
 
 
 def _number(value: Any, ok: Any, what: str) -> float:
@@ -308,24 +303,9 @@ class ObservedTVLQRPolicy(TVLQRPolicy):
         return out
 
 
-KALMAN_NOISE = 30.0
-"""``tvlqr-kalman``'s default ``q``: chosen on 30 validation episodes of ``noisy`` (seeds 5000 + j) among 3, 10,
-20, 30, 50, 100, 300, the best on ``Manipulator-v0`` (on ``ChainedForm-v0`` 300 was, within 10 % of 30's median)
-(``python experiments/over_tvlqr.py kalman``, ``results/reference/over_tvlqr/kalman.json``)."""
-
-
 def check_kalman_noise(q: Any) -> float:
     """Validate ``tvlqr-kalman``'s process noise ``q``: a finite number > 0."""
     return _number(q, lambda v: 0.0 < v < math.inf, "kalman noise q must be a finite number > 0")
-
-
-SETTINGS = {
-    "tvlqr": ("Q", "R", "Qf"),
-    "tvlqr-observer": ("gain", "Q", "R", "Qf"),
-    "tvlqr-kalman": ("q", "Q", "R", "Qf"),
-}
-"""The settings each tvlqr policy takes (its keyword arguments; ``tvlqr:R=1e-4:Qf=1e5``), in the order a
-name writes them: the policy kinds' and the residual bases' of the same names."""
 
 
 def check_settings(settings: dict[str, float]) -> None:

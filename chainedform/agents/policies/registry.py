@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from chainedform._validation import key_numbers
-from chainedform.agents.policies.baselines import KALMAN_NOISE, OBSERVER_GAIN, SETTINGS
+from chainedform.agents.policies.settings import KALMAN_NOISE, OBSERVER_GAIN, SETTINGS
 from chainedform.registry import Registry
 
 __all__ = [
