@@ -8,6 +8,7 @@ from chainedform import _signals
 if _signals.is_command():  # the chainedform command: a signal while it imports ends it with one line
     _signals.install_early()
 
+from chainedform._lazy import lazy_names
 from chainedform.envs import register_envs
 
 register_envs()
@@ -52,15 +53,4 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> object:
-    if name in _LAZY:
-        import importlib
-
-        value = getattr(importlib.import_module(_LAZY[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'chainedform' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_LAZY})
+__getattr__, __dir__ = lazy_names(__name__, globals(), _LAZY)

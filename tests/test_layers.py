@@ -22,6 +22,7 @@ ROOT = Path(chainedform.__file__).parent
 LAYERS: list[set[str]] = [
     {
         "_validation",
+        "_lazy",
         "_io",
         "_table",
         "_source",

@@ -12,8 +12,7 @@ The names below are imported on first use, so that ``import chainedform.agents``
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from chainedform._lazy import lazy_names
 
 __all__ = ["ExpertPolicy", "ResidualWrapper", "RunConfig", "expert_views", "make_runner", "train"]
 
@@ -27,7 +26,4 @@ _HOME = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _HOME:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(_HOME[name]), name)
+__getattr__, __dir__ = lazy_names(__name__, globals(), _HOME)

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 from gymnasium.envs.registration import register, registry
 
+from chainedform._lazy import lazy_names
 from chainedform.envs.task import N_STEPS, TaskConfig
 from chainedform.scenarios import (
     SCENARIOS,
@@ -164,13 +165,4 @@ _CLASSES = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name in _CLASSES:
-        value = getattr(importlib.import_module(_CLASSES[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'chainedform.envs' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_CLASSES})
+__getattr__, __dir__ = lazy_names(__name__, globals(), _CLASSES)

@@ -33,6 +33,7 @@ __all__ = [
     "DT_MIN",
     "MAX_SAMPLES",
     "N_STEPS",
+    "plan_step_at",
     "OBS_SIZE",
     "T_MAX",
     "TaskConfig",
@@ -49,6 +50,19 @@ __all__ = [
 
 N_STEPS = 5
 """Steps of the plan; an episode lasts ``N_STEPS · T``."""
+
+
+def plan_step_at(k: Any, n_samples: int) -> Any:
+    """The plan step that sample index ``k`` (an int or an array) begins, -1 where it begins none.
+
+    An episode of ``n_samples`` samples has :data:`N_STEPS` steps of ``n_samples // N_STEPS``; sample
+    ``n_samples`` (the end) begins none.
+    """
+    per_step = n_samples // N_STEPS
+    k = np.asarray(k)
+    return np.where((k % per_step == 0) & (k < n_samples), k // per_step, -1)
+
+
 OBS_SIZE = 15
 """Entries of an observation: measured state (6), target (3), nominal start (3), time features (3)."""
 Point = tuple[float, float, float]

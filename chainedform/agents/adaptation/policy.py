@@ -33,6 +33,7 @@ from chainedform.agents.adaptation.estimator import (
 )
 from chainedform.agents.policies.adaptive import compensated_tvlqrs
 from chainedform.agents.policies.baselines import ObservedTVLQRPolicy, measured_start
+from chainedform.envs.task import plan_step_at
 from chainedform.scenarios import PLANT_FIELDS
 from chainedform.types import SampledController
 
@@ -158,8 +159,7 @@ class LearnedTVLQRPolicy(ObservedTVLQRPolicy):
         k = np.array([self.views[i].sample_index for i in rows.tolist()])
         self._u[rows, k - 1] = applied
         self._m[rows, k] = measured
-        per_step = cfg.n_samples // 5
-        due = (k % per_step == 0) & (k < cfg.n_samples) & (k // per_step >= max(self.first, 1))
+        due = plan_step_at(k, cfg.n_samples) >= max(self.first, 1)
         for kb in np.unique(k[due]).tolist():
             self._replan(rows[due & (k == kb)].tolist(), int(kb))
         return measured

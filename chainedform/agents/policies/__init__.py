@@ -6,9 +6,7 @@ load the controllers.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
+from chainedform._lazy import lazy_names
 from chainedform.agents.policies.registry import (
     POLICIES,
     PolicyKind,
@@ -33,7 +31,8 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    if name in ("ExpertPolicy", "ViewPolicy", "expert_views"):
-        return getattr(importlib.import_module("chainedform.agents.policies.expert"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__ = lazy_names(
+    __name__,
+    globals(),
+    {name: "chainedform.agents.policies.expert" for name in ("ExpertPolicy", "ViewPolicy", "expert_views")},
+)

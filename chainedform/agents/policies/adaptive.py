@@ -38,6 +38,7 @@ from chainedform.agents.policies.baselines import ObservedTVLQRPolicy, TVLQRPoli
 from chainedform.agents.policies.chosen import chosen_setting
 from chainedform.controllers.identification import N_PARAMS, Identifier, RLSSettings, check_rls_settings
 from chainedform.controllers.tvlqr import TVLQR, held_input_model, tvlqr_for
+from chainedform.envs.task import plan_step_at
 from chainedform.envs.transition import actuate, advance, carried, dead_zoned, drifted, exact_step, start_episode
 from chainedform.scenarios import Perturbation
 from chainedform.types import SampledController
@@ -474,8 +475,7 @@ class AdaptiveTVLQRPolicy(ObservedTVLQRPolicy):
         cfg = self.views[0].cfg
         k = np.array([self.views[i].sample_index for i in rows.tolist()])
         self.identifier.update(rows, self._estimate[rows], applied, measured, (k - 1) / cfg.n_samples, dt)
-        per_step = cfg.n_samples // 5
-        at = rows[(k % per_step == 0) & (k < cfg.n_samples)]
+        at = rows[plan_step_at(k, cfg.n_samples) >= 0]
         if len(at):
             self._replan(at.tolist())
         return measured
