@@ -53,4 +53,4 @@ _LAZY = {
 }
 
 
-__getattr__, __dir__ = lazy_names(__name__, globals(), _LAZY)
+__getattr__ = lazy_names(__name__, _LAZY)

@@ -26,4 +26,4 @@ _HOME = {
 }
 
 
-__getattr__, __dir__ = lazy_names(__name__, globals(), _HOME)
+__getattr__ = lazy_names(__name__, _HOME)

@@ -165,4 +165,4 @@ _CLASSES = {
 }
 
 
-__getattr__, __dir__ = lazy_names(__name__, globals(), _CLASSES)
+__getattr__ = lazy_names(__name__, _CLASSES)

@@ -31,8 +31,7 @@ __all__ = [
 ]
 
 
-__getattr__, __dir__ = lazy_names(
+__getattr__ = lazy_names(
     __name__,
-    globals(),
     {name: "chainedform.agents.policies.expert" for name in ("ExpertPolicy", "ViewPolicy", "expert_views")},
 )
